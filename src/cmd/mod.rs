@@ -1,0 +1,76 @@
+//! Subcommand glue: one file per subcommand, each with `Args` and `run`.
+
+pub mod config;
+pub mod info;
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use patchgraph::Config;
+
+/// Options every subcommand takes.
+#[derive(clap::Args, Clone, Debug)]
+pub struct Global {
+    /// TOML configuration file (see configs/).
+    #[arg(long, global = true, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Override one configuration value, e.g. --set patch.sigma=0.05.
+    #[arg(long = "set", global = true, value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Worker threads (default: all cores).
+    #[arg(long, global = true)]
+    pub threads: Option<usize>,
+    /// Print no progress.
+    #[arg(long, short, global = true)]
+    pub quiet: bool,
+}
+
+impl Global {
+    /// The configuration: file (or defaults), then --set overrides.
+    pub fn load_config(&self) -> anyhow::Result<Config> {
+        let base = match &self.config {
+            Some(p) => Config::load(p).map_err(UsageError::from)?,
+            None => Config::default(),
+        };
+        Ok(base.with_overrides(&self.set).map_err(UsageError::from)?)
+    }
+
+    /// Sets the global rayon pool size once.
+    #[allow(dead_code)]
+    pub fn init_threads(&self) -> anyhow::Result<()> {
+        if let Some(n) = self.threads {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n.max(1))
+                .build_global()
+                .context("cannot set up the thread pool")?;
+        }
+        Ok(())
+    }
+}
+
+/// An error in how the tool was called (exit code 2).
+#[derive(Debug, thiserror::Error)]
+#[error(transparent)]
+pub struct UsageError(#[from] pub patchgraph::config::ConfigError);
+
+/// The error and its causes on one line.
+pub fn one_line(e: &anyhow::Error) -> String {
+    let mut s = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !s.contains(&c) {
+            s.push_str(": ");
+            s.push_str(&c);
+        }
+    }
+    s.replace('\n', " ")
+}
+
+/// Exit code for an error: 2 for usage/config errors, 1 otherwise.
+pub fn exit_code(e: &anyhow::Error) -> u8 {
+    if e.downcast_ref::<UsageError>().is_some() {
+        2
+    } else {
+        1
+    }
+}

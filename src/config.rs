@@ -1,0 +1,514 @@
+//! The one parameter struct, its TOML form and `--set key=value` overrides.
+//!
+//! Every field has a documented default (see `configs/default.toml` and the
+//! README's table). Unknown keys are errors that name the key, so a typo in a
+//! preset never silently falls back to a default.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// Errors from loading or overriding the configuration.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ConfigError {
+    #[error("{path}: cannot read config: {source}")]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{origin}: {message}")]
+    Parse { origin: String, message: String },
+    #[error("--set {assignment}: expected key=value, e.g. patch.sigma=0.05")]
+    BadAssignment { assignment: String },
+    #[error("--set {key}: unknown key (known sections: input, patch, segment, optimize, feature, border, mesh, tiling)")]
+    UnknownKey { key: String },
+    #[error("{field} = {value}: {reason}")]
+    Invalid {
+        field: &'static str,
+        value: String,
+        reason: &'static str,
+    },
+}
+
+/// A length that is either derived from the data (`"auto"`) or given in
+/// input units (metres for survey data).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(untagged)]
+pub enum Length {
+    #[default]
+    #[serde(with = "auto_str")]
+    Auto,
+    Value(f64),
+}
+
+mod auto_str {
+    use serde::{Deserialize, Deserializer, Serializer};
+    pub fn serialize<S: Serializer>(s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str("auto")
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<(), D::Error> {
+        let s = String::deserialize(d)?;
+        if s == "auto" {
+            Ok(())
+        } else {
+            Err(serde::de::Error::custom(format!(
+                "expected \"auto\" or a number, got \"{s}\""
+            )))
+        }
+    }
+}
+
+/// All parameters of a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub input: InputConfig,
+    pub patch: PatchConfig,
+    pub segment: SegmentConfig,
+    pub optimize: OptimizeConfig,
+    pub feature: FeatureConfig,
+    pub border: BorderConfig,
+    pub mesh: MeshConfig,
+    pub tiling: TilingConfig,
+}
+
+/// Reading the input.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InputConfig {
+    /// LAS classifications to keep; empty keeps all. Default: empty.
+    pub classes: Vec<u8>,
+    /// Points per chunk handed out by readers. Default 1 048 576.
+    pub chunk_points: usize,
+}
+
+impl Default for InputConfig {
+    fn default() -> Self {
+        InputConfig {
+            classes: Vec::new(),
+            chunk_points: 1 << 20,
+        }
+    }
+}
+
+/// Patch graph initialisation (§3.1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PatchConfig {
+    /// Patch spacing σ. `"auto"` = `sigma_factor` × median nearest-neighbour
+    /// spacing. Default `"auto"`.
+    pub sigma: Length,
+    /// Multiple of the median nearest-neighbour spacing used when
+    /// `sigma = "auto"`. Default 8.
+    pub sigma_factor: f64,
+    /// Patches are connected when their centres are closer than this many σ.
+    /// Default 2 (the paper's value).
+    pub connect_radius: f64,
+    /// Seed for every random choice (RANSAC), combined with tile and patch
+    /// ids. Default 0.
+    pub seed: u64,
+}
+
+impl Default for PatchConfig {
+    fn default() -> Self {
+        PatchConfig {
+            sigma: Length::Auto,
+            sigma_factor: 8.0,
+            connect_radius: 2.0,
+            seed: 0,
+        }
+    }
+}
+
+/// Segmentation of patches that straddle creases (§3.2).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SegmentConfig {
+    /// A patch is split when its residual exceeds this multiple of the global
+    /// noise level. Default 2 (the paper's value).
+    pub split_ratio: f64,
+    /// RANSAC inlier threshold as a multiple of σ_noise. Default 2.5.
+    pub inlier_factor: f64,
+    /// RANSAC hypotheses per primitive search. Default 200.
+    pub ransac_iterations: usize,
+    /// A primitive needs at least this fraction of the candidate points.
+    /// Default 0.1.
+    pub min_support: f64,
+    /// Topology edges whose normals at the consistency points have a dot
+    /// product below this are removed. Default 0.6 (the paper's value).
+    pub normal_dot: f64,
+}
+
+impl Default for SegmentConfig {
+    fn default() -> Self {
+        SegmentConfig {
+            split_ratio: 2.0,
+            inlier_factor: 2.5,
+            ransac_iterations: 200,
+            min_support: 0.1,
+            normal_dot: 0.6,
+        }
+    }
+}
+
+/// The global energy minimisation (§3.3).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OptimizeConfig {
+    /// Weight of the data term. Default 1.
+    pub lambda_fit: f64,
+    /// Weight of the curvature term. Default 1.
+    pub lambda_cur: f64,
+    /// Weight of the consistency term. Default 1.
+    pub lambda_con: f64,
+    /// Maximum conjugate-gradient iterations. Default 10 (the paper converges
+    /// in 3 to 5).
+    pub max_iterations: usize,
+    /// Stop when the relative energy decrease falls below this. Default 1e-4.
+    pub tolerance: f64,
+}
+
+impl Default for OptimizeConfig {
+    fn default() -> Self {
+        OptimizeConfig {
+            lambda_fit: 1.0,
+            lambda_cur: 1.0,
+            lambda_con: 1.0,
+            max_iterations: 10,
+            tolerance: 1e-4,
+        }
+    }
+}
+
+/// Crease and corner detection (§3.4).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FeatureConfig {
+    /// Unconnected patches closer than this many σ give feature points.
+    /// Default 1.5 (the paper's value).
+    pub pair_distance: f64,
+    /// Lines with this many points or fewer are pruned. Default 3.
+    pub min_line_points: usize,
+    /// Tangents of consecutive line points must agree within this angle
+    /// (degrees). Default 30.
+    pub max_tangent_angle: f64,
+    /// Line ends closer than this many σ merge into one corner. Default 1.
+    pub corner_merge: f64,
+    /// Spline upsampling step as a fraction of σ. Default 0.25.
+    pub upsample_step: f64,
+}
+
+impl Default for FeatureConfig {
+    fn default() -> Self {
+        FeatureConfig {
+            pair_distance: 1.5,
+            min_line_points: 3,
+            max_tangent_angle: 30.0,
+            corner_merge: 1.0,
+            upsample_step: 0.25,
+        }
+    }
+}
+
+/// Border detection (§3.5).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BorderConfig {
+    /// Detect borders at all. Default true.
+    pub enabled: bool,
+    /// Cones around the normal. Default 7 (the paper's value).
+    pub cones: usize,
+    /// A point with at least this many empty cones is a border candidate.
+    /// Default 2 (the paper's value).
+    pub empty_cones: usize,
+}
+
+impl Default for BorderConfig {
+    fn default() -> Self {
+        BorderConfig {
+            enabled: true,
+            cones: 7,
+            empty_cones: 2,
+        }
+    }
+}
+
+/// Triangulation (§3.6).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MeshConfig {
+    /// Target edge length ρ. `"auto"` = `edge_factor` × σ. Default `"auto"`.
+    pub edge_length: Length,
+    /// Multiple of σ used when `edge_length = "auto"`. Default 0.35.
+    pub edge_factor: f64,
+    /// Write vertex coordinates as f64 (default true). False writes f32
+    /// relative to a recorded origin.
+    pub double_precision: bool,
+}
+
+impl Default for MeshConfig {
+    fn default() -> Self {
+        MeshConfig {
+            edge_length: Length::Auto,
+            edge_factor: 0.35,
+            double_precision: true,
+        }
+    }
+}
+
+/// The out-of-core split.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TilingConfig {
+    /// Memory budget in MiB for the whole run; 0 = half the machine's RAM.
+    /// Default 0.
+    pub memory_mib: u64,
+    /// Most points one tile may hold (core plus halo). Default 4 000 000.
+    pub max_tile_points: u64,
+    /// Halo width as a multiple of σ. Default 3.
+    pub halo_factor: f64,
+    /// zstd level for spill files. Default 3.
+    pub zstd_level: i32,
+}
+
+impl Default for TilingConfig {
+    fn default() -> Self {
+        TilingConfig {
+            memory_mib: 0,
+            max_tile_points: 4_000_000,
+            halo_factor: 3.0,
+            zstd_level: 3,
+        }
+    }
+}
+
+impl Config {
+    /// Parses a TOML document; `origin` names it in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Config, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            origin: origin.to_string(),
+            message: e.message().to_string() + &span_hint(text, e.span()),
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Loads a TOML file.
+    pub fn load(path: &Path) -> Result<Config, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Config::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Applies `key=value` overrides, where key is dotted (`patch.sigma`) and
+    /// value is a TOML value (`0.05`, `"auto"`, `[2, 6]`, `true`). A bare
+    /// word that is not valid TOML is taken as a string.
+    pub fn with_overrides<S: AsRef<str>>(&self, sets: &[S]) -> Result<Config, ConfigError> {
+        if sets.is_empty() {
+            return Ok(self.clone());
+        }
+        let mut table = toml::Table::try_from(self).map_err(|e| ConfigError::Parse {
+            origin: "config".into(),
+            message: e.to_string(),
+        })?;
+        for s in sets {
+            let s = s.as_ref();
+            let (key, raw) = s
+                .split_once('=')
+                .ok_or_else(|| ConfigError::BadAssignment {
+                    assignment: s.to_string(),
+                })?;
+            let key = key.trim();
+            let raw = raw.trim();
+            let value = parse_value(raw);
+            let parts: Vec<&str> = key.split('.').collect();
+            if parts.len() != 2 || parts.iter().any(|p| p.is_empty()) {
+                return Err(ConfigError::UnknownKey {
+                    key: key.to_string(),
+                });
+            }
+            let section = table
+                .get_mut(parts[0])
+                .and_then(|v| v.as_table_mut())
+                .ok_or_else(|| ConfigError::UnknownKey {
+                    key: key.to_string(),
+                })?;
+            if !section.contains_key(parts[1]) {
+                return Err(ConfigError::UnknownKey {
+                    key: key.to_string(),
+                });
+            }
+            section.insert(parts[1].to_string(), value);
+        }
+        let text = toml::to_string(&table).map_err(|e| ConfigError::Parse {
+            origin: "--set".into(),
+            message: e.to_string(),
+        })?;
+        Config::from_toml_str(&text, "--set")
+    }
+
+    /// Checks ranges that serde cannot.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        fn positive(field: &'static str, v: f64) -> Result<(), ConfigError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::Invalid {
+                    field,
+                    value: v.to_string(),
+                    reason: "must be a positive finite number",
+                })
+            }
+        }
+        if let Length::Value(s) = self.patch.sigma {
+            positive("patch.sigma", s)?;
+        }
+        if let Length::Value(s) = self.mesh.edge_length {
+            positive("mesh.edge_length", s)?;
+        }
+        positive("patch.sigma_factor", self.patch.sigma_factor)?;
+        positive("patch.connect_radius", self.patch.connect_radius)?;
+        positive("segment.split_ratio", self.segment.split_ratio)?;
+        positive("segment.inlier_factor", self.segment.inlier_factor)?;
+        positive("feature.pair_distance", self.feature.pair_distance)?;
+        positive("feature.upsample_step", self.feature.upsample_step)?;
+        positive("mesh.edge_factor", self.mesh.edge_factor)?;
+        positive("tiling.halo_factor", self.tiling.halo_factor)?;
+        for (field, v) in [
+            ("optimize.lambda_fit", self.optimize.lambda_fit),
+            ("optimize.lambda_cur", self.optimize.lambda_cur),
+            ("optimize.lambda_con", self.optimize.lambda_con),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ConfigError::Invalid {
+                    field,
+                    value: v.to_string(),
+                    reason: "must be a non-negative finite number",
+                });
+            }
+        }
+        if !(-1.0..=1.0).contains(&self.segment.normal_dot) {
+            return Err(ConfigError::Invalid {
+                field: "segment.normal_dot",
+                value: self.segment.normal_dot.to_string(),
+                reason: "must lie in [-1, 1]",
+            });
+        }
+        if !(0.0..=1.0).contains(&self.segment.min_support) {
+            return Err(ConfigError::Invalid {
+                field: "segment.min_support",
+                value: self.segment.min_support.to_string(),
+                reason: "must lie in [0, 1]",
+            });
+        }
+        if self.border.cones < 3
+            || self.border.empty_cones == 0
+            || self.border.empty_cones >= self.border.cones
+        {
+            return Err(ConfigError::Invalid {
+                field: "border.empty_cones",
+                value: format!("{} of {} cones", self.border.empty_cones, self.border.cones),
+                reason: "need at least 3 cones and 1 <= empty_cones < cones",
+            });
+        }
+        if self.input.chunk_points == 0 {
+            return Err(ConfigError::Invalid {
+                field: "input.chunk_points",
+                value: "0".into(),
+                reason: "must be at least 1",
+            });
+        }
+        if self.tiling.max_tile_points < 1000 {
+            return Err(ConfigError::Invalid {
+                field: "tiling.max_tile_points",
+                value: self.tiling.max_tile_points.to_string(),
+                reason: "must be at least 1000",
+            });
+        }
+        Ok(())
+    }
+}
+
+fn parse_value(raw: &str) -> toml::Value {
+    // Parse the value as the right-hand side of a one-line TOML document so
+    // numbers, booleans, strings and arrays all work.
+    let doc = format!("v = {raw}");
+    match toml::from_str::<toml::Table>(&doc) {
+        Ok(mut t) => t
+            .remove("v")
+            .unwrap_or(toml::Value::String(raw.to_string())),
+        Err(_) => toml::Value::String(raw.to_string()),
+    }
+}
+
+fn span_hint(text: &str, span: Option<std::ops::Range<usize>>) -> String {
+    match span {
+        Some(r) => {
+            let line = text[..r.start.min(text.len())].matches('\n').count() + 1;
+            format!(" (line {line})")
+        }
+        None => String::new(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_round_trip_through_toml() {
+        let c = Config::default();
+        let text = toml::to_string(&c).unwrap();
+        assert_eq!(Config::from_toml_str(&text, "t").unwrap(), c);
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let e = Config::from_toml_str("[patch]\nsigmaa = 1.0\n", "f.toml").unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("sigmaa"), "{msg}");
+        assert!(msg.contains("f.toml"), "{msg}");
+        let e = Config::default()
+            .with_overrides(&["mesh.edge_lenght=0.1"])
+            .unwrap_err();
+        assert!(e.to_string().contains("mesh.edge_lenght"));
+        let e = Config::default()
+            .with_overrides(&["nosuch.x=1"])
+            .unwrap_err();
+        assert!(e.to_string().contains("nosuch.x"));
+    }
+
+    #[test]
+    fn overrides_parse_values() {
+        let c = Config::default()
+            .with_overrides(&[
+                "patch.sigma=0.05",
+                "input.classes=[2,6]",
+                "border.enabled=false",
+                "mesh.edge_length=auto",
+            ])
+            .unwrap();
+        assert_eq!(c.patch.sigma, Length::Value(0.05));
+        assert_eq!(c.input.classes, vec![2, 6]);
+        assert!(!c.border.enabled);
+        assert_eq!(c.mesh.edge_length, Length::Auto);
+    }
+
+    #[test]
+    fn invalid_values_are_refused() {
+        assert!(Config::default()
+            .with_overrides(&["patch.sigma=-1"])
+            .is_err());
+        assert!(Config::default()
+            .with_overrides(&["patch.sigma=\"big\""])
+            .is_err());
+        assert!(Config::default()
+            .with_overrides(&["segment.normal_dot=2"])
+            .is_err());
+        assert!(Config::default().with_overrides(&["patch.sigma"]).is_err());
+    }
+}

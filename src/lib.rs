@@ -1,0 +1,36 @@
+//! patchgraph: feature-preserving, out-of-core surface reconstruction from
+//! laser scans, after Jenke, Wand and Straßer, "Patch-Graph Reconstruction for
+//! Piecewise Smooth Surfaces" (VMV 2008).
+//!
+//! The crate is laid out as the pipeline reads, top to bottom:
+//!
+//! - [`config`]: the one parameter struct and its TOML form.
+//! - [`geom`]: small value types shared by every stage (bounds, meshes,
+//!   feature lines). No algorithms.
+//! - [`io`]: point readers (LAS/LAZ, PLY, XYZ) and mesh/line writers. Knows
+//!   nothing of geometry processing.
+//! - [`synth`]: analytic test scenes with ground truth (the generator).
+//! - [`patch`]: the patch graph of one in-memory tile (§3.1–3.3).
+//! - [`feature`]: creases, corners and borders (§3.4–3.5).
+//! - [`mesh`]: projection operator and front-growing mesher (§3.6).
+//! - [`tiling`]: scan, plan, bucket: the out-of-core split into tiles.
+//! - [`pipeline`]: stage orchestration.
+//! - [`spatial`]: k-d tree queries and PCA normals shared by the geometry stages.
+//! - [`progress`]: the observer through which the library reports progress;
+//!   the library itself never prints.
+
+pub mod config;
+pub mod error;
+pub mod feature;
+pub mod geom;
+pub mod io;
+pub mod mesh;
+pub mod patch;
+pub mod pipeline;
+pub mod progress;
+pub mod spatial;
+pub mod synth;
+pub mod tiling;
+
+pub use config::Config;
+pub use error::{Error, Result};

@@ -1,0 +1,151 @@
+//! The patch graph of one in-memory tile (paper §3.1–§3.3).
+//!
+//! Owns: patches (centre, local frame, quadratic local surface function),
+//! their topology graph, the noise estimate, segmentation and the global
+//! optimisation. Input is a slice of points in a tile-local frame; this
+//! module knows nothing of files, tiles or threads beyond rayon.
+//!
+//! The types below are the contract the feature and mesh stages build on.
+
+/// Orthonormal local frame of a patch: T(x) = ((x−o)·u, (x−o)·v, (x−o)·n).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Frame {
+    pub origin: [f64; 3],
+    pub u: [f64; 3],
+    pub v: [f64; 3],
+    pub n: [f64; 3],
+}
+
+impl Frame {
+    /// World (tile-local) point to (u, v, n).
+    pub fn to_local(&self, p: [f64; 3]) -> [f64; 3] {
+        let d = [
+            p[0] - self.origin[0],
+            p[1] - self.origin[1],
+            p[2] - self.origin[2],
+        ];
+        [dot(d, self.u), dot(d, self.v), dot(d, self.n)]
+    }
+
+    /// (u, v, n) back to world.
+    pub fn to_world(&self, l: [f64; 3]) -> [f64; 3] {
+        let mut p = self.origin;
+        for i in 0..3 {
+            p[i] += l[0] * self.u[i] + l[1] * self.v[i] + l[2] * self.n[i];
+        }
+        p
+    }
+
+    /// A frame-local direction back to world.
+    pub fn dir_to_world(&self, l: [f64; 3]) -> [f64; 3] {
+        let mut p = [0.0; 3];
+        for i in 0..3 {
+            p[i] = l[0] * self.u[i] + l[1] * self.v[i] + l[2] * self.n[i];
+        }
+        p
+    }
+}
+
+/// Quadratic local surface function n = f(u, v) = Σ c_i b_i(u, v) over the
+/// basis 1, u, v, uv, u², v².
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Lsf {
+    pub c: [f64; 6],
+}
+
+impl Lsf {
+    /// The six basis values at (u, v).
+    #[inline]
+    pub fn basis(u: f64, v: f64) -> [f64; 6] {
+        [1.0, u, v, u * v, u * u, v * v]
+    }
+
+    #[inline]
+    pub fn eval(&self, u: f64, v: f64) -> f64 {
+        let b = Lsf::basis(u, v);
+        (0..6).map(|i| self.c[i] * b[i]).sum()
+    }
+
+    /// (f_u, f_v).
+    #[inline]
+    pub fn gradient(&self, u: f64, v: f64) -> [f64; 2] {
+        let c = &self.c;
+        [
+            c[1] + c[3] * v + 2.0 * c[4] * u,
+            c[2] + c[3] * u + 2.0 * c[5] * v,
+        ]
+    }
+
+    /// Unit normal in frame coordinates: (−f_u, −f_v, 1)/|…|.
+    #[inline]
+    pub fn normal_local(&self, u: f64, v: f64) -> [f64; 3] {
+        let [fu, fv] = self.gradient(u, v);
+        let l = (fu * fu + fv * fv + 1.0).sqrt();
+        [-fu / l, -fv / l, 1.0 / l]
+    }
+}
+
+/// Which primitive a sub-patch came from, if it was split by RANSAC.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Primitive {
+    Plane,
+    Cylinder { radius: f64 },
+    Sphere { radius: f64 },
+}
+
+/// One node of the patch graph.
+#[derive(Clone, Debug)]
+pub struct Patch {
+    /// Centre in tile-local coordinates (the downsampled point, or for a
+    /// sub-patch the centroid of its points).
+    pub center: [f64; 3],
+    pub frame: Frame,
+    pub lsf: Lsf,
+    /// Indices of the points assigned to this patch.
+    pub points: Vec<u32>,
+    /// RMS residual of the LSF over its points (σ_noise,patch).
+    pub residual: f64,
+    /// Index of the original patch this one was split from (itself if not
+    /// split).
+    pub origin_patch: u32,
+    /// Set when the patch is a RANSAC sub-patch.
+    pub primitive: Option<Primitive>,
+}
+
+impl Patch {
+    /// Projects `p` onto the LSF along the frame normal: (surface point,
+    /// unit normal), both in tile-local coordinates.
+    pub fn project(&self, p: [f64; 3]) -> ([f64; 3], [f64; 3]) {
+        let l = self.frame.to_local(p);
+        let h = self.lsf.eval(l[0], l[1]);
+        let q = self.frame.to_world([l[0], l[1], h]);
+        let n = self.frame.dir_to_world(self.lsf.normal_local(l[0], l[1]));
+        (q, n)
+    }
+}
+
+/// The patch graph of one tile.
+#[derive(Clone, Debug)]
+pub struct PatchGraph {
+    /// Patch spacing σ used to build the graph.
+    pub sigma: f64,
+    /// Global noise level σ_noise.
+    pub noise: f64,
+    pub patches: Vec<Patch>,
+    /// Sorted neighbour lists (topology graph), symmetric.
+    pub adjacency: Vec<Vec<u32>>,
+    /// PCA normal per input point (unoriented).
+    pub point_normals: Vec<[f64; 3]>,
+}
+
+impl PatchGraph {
+    /// True if patches a and b share a topology edge.
+    pub fn connected(&self, a: u32, b: u32) -> bool {
+        self.adjacency[a as usize].binary_search(&b).is_ok()
+    }
+}
+
+#[inline]
+pub(crate) fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}

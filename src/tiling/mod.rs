@@ -1,0 +1,1 @@
+//! The out-of-core split: scan, plan, bucket, spill files and the manifest.
