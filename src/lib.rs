@@ -19,6 +19,10 @@
 //! - [`progress`]: the observer through which the library reports progress;
 //!   the library itself never prints.
 
+// Geometry code indexes coordinates by axis (`for i in 0..3`); rewriting
+// that as iterator chains hides the arithmetic it is about.
+#![allow(clippy::needless_range_loop)]
+
 pub mod config;
 pub mod error;
 pub mod feature;
