@@ -4,6 +4,9 @@
 //! meshes/feature lines into files, atomically. Knows nothing of geometry
 //! processing.
 
+pub mod atomic;
+pub mod ply_write;
+
 use std::path::PathBuf;
 
 use crate::geom::Bounds3;
@@ -100,4 +103,47 @@ pub enum WriteError {
         #[source]
         source: std::io::Error,
     },
+}
+
+/// A point source over points already in memory (tests, generated scenes).
+pub struct MemorySource {
+    info: SourceInfo,
+    xyz: Vec<[f64; 3]>,
+    pos: usize,
+}
+
+impl MemorySource {
+    pub fn new(name: &str, xyz: Vec<[f64; 3]>) -> MemorySource {
+        let mut b = Bounds3::empty();
+        for p in &xyz {
+            b.extend(*p);
+        }
+        MemorySource {
+            info: SourceInfo {
+                path: PathBuf::from(name),
+                format: "memory".into(),
+                version: None,
+                point_format: None,
+                count: Some(xyz.len() as u64),
+                bounds: Some(b),
+                quantization: None,
+                crs: None,
+            },
+            xyz,
+            pos: 0,
+        }
+    }
+}
+
+impl PointSource for MemorySource {
+    fn info(&self) -> &SourceInfo {
+        &self.info
+    }
+    fn read_chunk(&mut self, chunk: &mut PointChunk, max: usize) -> Result<bool, ReadError> {
+        chunk.clear();
+        let end = (self.pos + max.max(1)).min(self.xyz.len());
+        chunk.xyz.extend_from_slice(&self.xyz[self.pos..end]);
+        self.pos = end;
+        Ok(!chunk.is_empty())
+    }
 }
