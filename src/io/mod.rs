@@ -1,13 +1,29 @@
 //! Point readers and mesh/line writers for the survey and mesh formats.
 //!
-//! Owns: turning files into chunks of f64 points ([`PointSource`]) and
-//! meshes/feature lines into files, atomically. Knows nothing of geometry
-//! processing.
+//! Owns: turning files into chunks of f64 points ([`PointSource`], opened by
+//! extension with [`open_points`]), describing point files ([`describe`]),
+//! and reading/writing meshes and feature lines ([`write_mesh`],
+//! [`write_features`], [`read_mesh`], [`read_features`]), every write atomic.
+//! Knows nothing of geometry processing.
+//!
+//! Formats: LAS 1.0–1.4 and LAZ (incl. COPC, read as plain LAZ) through the
+//! `las` crate ([`las`]), PLY point clouds and meshes ([`ply`]), XYZ/TXT/PTS
+//! text ([`xyz`]), OBJ meshes and lines ([`obj`]).
 
 pub mod atomic;
+pub mod crs;
+pub mod describe;
+pub mod las;
+pub mod mesh_io;
+pub mod obj;
+pub mod ply;
 pub mod ply_write;
+pub mod xyz;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+pub use describe::{describe, ClassCount, FileReport};
+pub use mesh_io::{read_features, read_mesh, write_features, write_mesh, MeshWriteOptions};
 
 use crate::geom::Bounds3;
 
@@ -81,7 +97,8 @@ pub trait PointSource: Send {
     fn read_chunk(&mut self, chunk: &mut PointChunk, max: usize) -> Result<bool, ReadError>;
 }
 
-/// Errors from reading point files. Every variant names the file.
+/// Errors from reading point, mesh and line files. Every variant names the
+/// file and carries the offending values; every message is one line.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum ReadError {
@@ -91,6 +108,84 @@ pub enum ReadError {
         #[source]
         source: std::io::Error,
     },
+    #[error("{path}: is a directory, not a file")]
+    NotAFile { path: PathBuf },
+    #[error("{path}: file is empty")]
+    Empty { path: PathBuf },
+    #[error(
+        "{path}: unknown file extension {extension:?} (expected .las, .laz, .ply, .xyz, .txt or .pts)"
+    )]
+    UnknownFormat { path: PathBuf, extension: String },
+    #[error("{path}: bad header: {reason}")]
+    BadHeader { path: PathBuf, reason: String },
+    #[error("{path}: truncated: header says {promised} points, file holds {found}")]
+    Truncated {
+        path: PathBuf,
+        promised: u64,
+        found: u64,
+    },
+    #[error("{path}: non-finite coordinate at {line_or_index}")]
+    NonFinite {
+        path: PathBuf,
+        line_or_index: String,
+    },
+    #[error("{path}: line {line}: {reason}")]
+    BadLine {
+        path: PathBuf,
+        line: u64,
+        reason: String,
+    },
+    #[error("{path}: {reason}")]
+    BadData { path: PathBuf, reason: String },
+    #[error("{path}: {source}")]
+    Las {
+        path: PathBuf,
+        #[source]
+        source: ::las::Error,
+    },
+    #[error(
+        "{path}: LAZ data is corrupt or truncated: decoding points {first}..{end} (of {promised}) failed: {source}"
+    )]
+    LazDecode {
+        path: PathBuf,
+        first: u64,
+        end: u64,
+        promised: u64,
+        #[source]
+        source: laz::LasZipError,
+    },
+    #[error(
+        "{path}: a classification filter was given but {format} files carry no classification"
+    )]
+    NoClassification { path: PathBuf, format: String },
+}
+
+impl ReadError {
+    pub(crate) fn io(path: &Path, source: std::io::Error) -> ReadError {
+        ReadError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+    pub(crate) fn header(path: &Path, reason: impl Into<String>) -> ReadError {
+        ReadError::BadHeader {
+            path: path.to_path_buf(),
+            reason: reason.into(),
+        }
+    }
+    pub(crate) fn data(path: &Path, reason: impl Into<String>) -> ReadError {
+        ReadError::BadData {
+            path: path.to_path_buf(),
+            reason: reason.into(),
+        }
+    }
+    pub(crate) fn line(path: &Path, line: u64, reason: impl Into<String>) -> ReadError {
+        ReadError::BadLine {
+            path: path.to_path_buf(),
+            line,
+            reason: reason.into(),
+        }
+    }
 }
 
 /// Errors from writing outputs. Every variant names the file.
@@ -103,6 +198,98 @@ pub enum WriteError {
         #[source]
         source: std::io::Error,
     },
+    #[error("{path}: unknown output extension {extension:?} (expected .ply or .obj)")]
+    UnknownFormat { path: PathBuf, extension: String },
+    #[error("{path}: {reason}")]
+    Invalid { path: PathBuf, reason: String },
+}
+
+/// What to read. `Default` reads every point.
+#[derive(Clone, Debug, Default)]
+pub struct ReadOptions {
+    /// LAS classification codes to keep; empty keeps every point. Filtering
+    /// happens while decoding. Formats without classification refuse a
+    /// non-empty filter ([`ReadError::NoClassification`]).
+    pub classes: Vec<u8>,
+}
+
+/// The point formats [`open_points`] knows, chosen by extension.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PointFormat {
+    Las,
+    Laz,
+    Ply,
+    Xyz,
+}
+
+impl PointFormat {
+    /// The format for `path` by its extension (case-insensitive); `.copc.laz`
+    /// is LAZ.
+    pub fn from_path(path: &Path) -> Result<PointFormat, ReadError> {
+        let ext = path
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase())
+            .unwrap_or_default();
+        match ext.as_str() {
+            "las" => Ok(PointFormat::Las),
+            "laz" => Ok(PointFormat::Laz),
+            "ply" => Ok(PointFormat::Ply),
+            "xyz" | "txt" | "pts" => Ok(PointFormat::Xyz),
+            _ => Err(ReadError::UnknownFormat {
+                path: path.to_path_buf(),
+                extension: ext,
+            }),
+        }
+    }
+}
+
+/// Checks that `path` is a readable, non-empty regular file and returns its
+/// length. Directories are refused here because `File::open` accepts them on
+/// Unix and the failure would only show up as a confusing read error later.
+pub(crate) fn check_file(path: &Path) -> Result<u64, ReadError> {
+    let meta = std::fs::metadata(path).map_err(|e| ReadError::io(path, e))?;
+    if meta.is_dir() {
+        return Err(ReadError::NotAFile {
+            path: path.to_path_buf(),
+        });
+    }
+    if meta.len() == 0 {
+        return Err(ReadError::Empty {
+            path: path.to_path_buf(),
+        });
+    }
+    Ok(meta.len())
+}
+
+/// Opens a point file as a streaming [`PointSource`], choosing the reader by
+/// extension (case-insensitive): `.las`, `.laz` (and `.copc.laz`), `.ply`,
+/// `.xyz`/`.txt`/`.pts`. The header is read and checked here, so a file whose
+/// header promises more points than it holds fails at open.
+pub fn open_points(path: &Path, opts: &ReadOptions) -> Result<Box<dyn PointSource>, ReadError> {
+    let format = PointFormat::from_path(path)?;
+    check_file(path)?;
+    match format {
+        PointFormat::Las | PointFormat::Laz => Ok(Box::new(las::LasSource::open(path, opts)?)),
+        PointFormat::Ply => {
+            no_filter(path, opts, "PLY")?;
+            ply::open_ply_points(path)
+        }
+        PointFormat::Xyz => {
+            no_filter(path, opts, "XYZ")?;
+            Ok(Box::new(xyz::XyzSource::open(path)?))
+        }
+    }
+}
+
+fn no_filter(path: &Path, opts: &ReadOptions, format: &str) -> Result<(), ReadError> {
+    if opts.classes.is_empty() {
+        Ok(())
+    } else {
+        Err(ReadError::NoClassification {
+            path: path.to_path_buf(),
+            format: format.into(),
+        })
+    }
 }
 
 /// A point source over points already in memory (tests, generated scenes).

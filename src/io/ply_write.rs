@@ -13,16 +13,20 @@ use crate::geom::{FeatureSet, LineKind, TriMesh};
 use crate::io::atomic::AtomicFile;
 use crate::io::WriteError;
 
-/// How to write vertex coordinates.
-#[derive(Clone, Debug, Default)]
-pub struct PlyOptions {
-    /// `None`: double coordinates as they are. `Some(o)`: float coordinates
-    /// minus `o`, with `o` in a header comment.
-    pub float_origin: Option<[f64; 3]>,
-    /// OGC WKT to record in a header comment.
-    pub crs_wkt: Option<String>,
-    /// Extra header comments (one line each).
-    pub comments: Vec<String>,
+/// How to write vertex coordinates: the options every mesh writer shares.
+/// `None` origin: `double` coordinates as they are; `Some(o)`: `float`
+/// coordinates minus `o`, with `o` in a header comment.
+pub type PlyOptions = crate::io::mesh_io::MeshWriteOptions;
+
+fn check_vertex(f: &AtomicFile, i: usize, p: [f64; 3]) -> Result<(), WriteError> {
+    if p.iter().all(|c| c.is_finite()) {
+        Ok(())
+    } else {
+        Err(WriteError::Invalid {
+            path: f.path().to_path_buf(),
+            reason: format!("vertex {i} is not finite: {p:?}"),
+        })
+    }
 }
 
 fn header_common(out: &mut Vec<u8>, opts: &PlyOptions) {
@@ -80,14 +84,22 @@ pub fn write_mesh_ply(path: &Path, mesh: &TriMesh, opts: &PlyOptions) -> Result<
     );
     f.write_all(&head).map_err(|e| f.err(e))?;
     let mut buf = Vec::with_capacity(1 << 16);
-    for v in &mesh.vertices {
+    for (i, v) in mesh.vertices.iter().enumerate() {
+        check_vertex(&f, i, *v)?;
         put_vertex(&mut buf, *v, opts);
         if buf.len() > 1 << 16 {
             f.write_all(&buf).map_err(|e| f.err(e))?;
             buf.clear();
         }
     }
-    for t in &mesh.faces {
+    let n = mesh.vertices.len();
+    for (i, t) in mesh.faces.iter().enumerate() {
+        if let Some(&bad) = t.iter().find(|&&v| v as usize >= n) {
+            return Err(WriteError::Invalid {
+                path: path.to_path_buf(),
+                reason: format!("face {i} uses vertex {bad}, mesh has {n}"),
+            });
+        }
         buf.push(3);
         for &i in t {
             buf.extend_from_slice(&(i as i32).to_le_bytes());
@@ -140,7 +152,8 @@ pub fn write_features_ply(
         )
         .as_bytes(),
     );
-    for (p, k) in &verts {
+    for (i, (p, k)) in verts.iter().enumerate() {
+        check_vertex(&f, i, *p)?;
         put_vertex(&mut buf, *p, opts);
         buf.push(*k);
     }
