@@ -177,7 +177,7 @@ fn laz_decompressor(
     path: &Path,
     header: &Header,
     offset_to_points: u64,
-) -> Result<Box<dyn LazDecompressor + Send>, ReadError> {
+) -> Result<(Box<dyn LazDecompressor + Send>, bool), ReadError> {
     let vlr = header.laz_vlr().map_err(|source| ReadError::Las {
         path: path.to_path_buf(),
         source,
@@ -203,11 +203,36 @@ fn laz_decompressor(
     };
     let laz_err =
         |e: laz::LasZipError| ReadError::header(path, format!("cannot start LAZ decoding: {e}"));
-    match ParLasZipDecompressor::selective(open()?, vlr.clone(), selection) {
-        Ok(d) => Ok(Box::new(d)),
-        Err(_) => Ok(Box::new(
-            LasZipDecompressor::selective(open()?, vlr, selection).map_err(laz_err)?,
-        )),
+    if let Ok(d) = ParLasZipDecompressor::selective(open()?, vlr.clone(), selection) {
+        return Ok((Box::new(d), false));
+    }
+    if let Ok(d) = LasZipDecompressor::selective(open()?, vlr.clone(), selection) {
+        return Ok((Box::new(d), false));
+    }
+    // No readable chunk table (typically a truncated file: the table is
+    // at the end). Fixed-size chunks decode without it; hiding `Seek` makes
+    // `laz` skip the table offset and start at the first chunk, so the
+    // failure, if any, comes with the index of the point that could not be
+    // decoded.
+    let d = LasZipDecompressor::selective(NoSeek(open()?), vlr, selection).map_err(laz_err)?;
+    Ok((Box::new(d), true))
+}
+
+/// A reader that refuses to seek (see [`laz_decompressor`]).
+struct NoSeek<R>(R);
+
+impl<R: Read> Read for NoSeek<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        self.0.read(buf)
+    }
+}
+
+impl<R> Seek for NoSeek<R> {
+    fn seek(&mut self, _: SeekFrom) -> std::io::Result<u64> {
+        Err(std::io::Error::new(
+            std::io::ErrorKind::Unsupported,
+            "no seeking: chunk table unreadable",
+        ))
     }
 }
 
@@ -219,6 +244,9 @@ enum Backend {
     Laz {
         dec: Box<dyn LazDecompressor + Send>,
         buf: Vec<u8>,
+        /// Decode point by point, to name the exact point that fails (only
+        /// for files already known to be damaged: no chunk table).
+        one_by_one: bool,
     },
 }
 
@@ -304,7 +332,12 @@ impl LasSource {
             path: path.to_path_buf(),
             source,
         };
-        let header = Header::new(BufReader::new(&mut file)).map_err(las_err)?;
+        let header = Header::new(BufReader::new(&mut file)).map_err(|e| match e {
+            ::las::Error::Io(io) if io.kind() == std::io::ErrorKind::UnexpectedEof => {
+                ReadError::header(path, "file ends inside the header or its VLRs/EVLRs")
+            }
+            e => las_err(e),
+        })?;
         let format = *header.point_format();
         let record_len = format.len() as usize;
         let t = header.transforms();
@@ -362,9 +395,11 @@ impl LasSource {
             (15, 0x1F)
         };
         let backend = if facts.compressed {
+            let (dec, one_by_one) = laz_decompressor(path, &header, facts.offset_to_points)?;
             Backend::Laz {
-                dec: laz_decompressor(path, &header, facts.offset_to_points)?,
+                dec,
                 buf: Vec::new(),
+                one_by_one,
             }
         } else {
             let map = MmapBytes::map(path)?;
@@ -423,16 +458,29 @@ impl LasSource {
                     *released = upto;
                 }
             }
-            Backend::Laz { dec, buf } => {
-                buf.resize(n as usize * self.dec.record_len, 0);
-                dec.decompress_many(buf)
-                    .map_err(|source| ReadError::LazDecode {
-                        path: self.info.path.clone(),
-                        first,
-                        end: first + n,
-                        promised: self.promised,
-                        source,
-                    })?;
+            Backend::Laz {
+                dec,
+                buf,
+                one_by_one,
+            } => {
+                let rl = self.dec.record_len;
+                buf.resize(n as usize * rl, 0);
+                let err = |first, end, source| ReadError::LazDecode {
+                    path: self.info.path.clone(),
+                    first,
+                    end,
+                    promised: self.promised,
+                    source,
+                };
+                if *one_by_one {
+                    for (i, rec) in buf.chunks_exact_mut(rl).enumerate() {
+                        let at = first + i as u64;
+                        dec.decompress_one(rec).map_err(|e| err(at, at + 1, e))?;
+                    }
+                } else {
+                    dec.decompress_many(buf)
+                        .map_err(|e| err(first, first + n, e))?;
+                }
                 self.dec.decode(buf, chunk);
             }
         }

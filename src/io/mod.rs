@@ -144,7 +144,8 @@ pub enum ReadError {
         source: ::las::Error,
     },
     #[error(
-        "{path}: LAZ data is corrupt or truncated: decoding points {first}..{end} (of {promised}) failed: {source}"
+        "{path}: LAZ data is corrupt or truncated: decoding {} (of {promised}) failed: {source}",
+        span(*.first, *.end)
     )]
     LazDecode {
         path: PathBuf,
@@ -158,6 +159,15 @@ pub enum ReadError {
         "{path}: a classification filter was given but {format} files carry no classification"
     )]
     NoClassification { path: PathBuf, format: String },
+}
+
+/// "point 7" or "points 0..1065" for error messages.
+fn span(first: u64, end: u64) -> String {
+    if end == first + 1 {
+        format!("point {first}")
+    } else {
+        format!("points {first}..{end}")
+    }
 }
 
 impl ReadError {

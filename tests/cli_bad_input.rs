@@ -1,0 +1,138 @@
+//! Bad input through the real binary: each case exits with status 1 and a
+//! single stderr line that names the file and says what is wrong; nothing
+//! panics.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
+}
+
+/// Runs `patchgraph info <path>` and checks the failure; returns stderr.
+fn fails(path: &Path, want: &[&str]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_patchgraph"))
+        .arg("info")
+        .arg(path)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(1), "stderr: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err:?}");
+    assert!(err.starts_with("patchgraph: error: "), "{err}");
+    assert!(
+        err.contains(&path.display().to_string()),
+        "names the file: {err}"
+    );
+    for w in want {
+        assert!(err.contains(w), "wanted {w:?} in {err}");
+    }
+    assert!(out.stdout.is_empty());
+    err
+}
+
+fn truncated_copy(dir: &Path, name: &str, keep: usize) -> PathBuf {
+    let bytes = std::fs::read(data(name)).unwrap();
+    let p = dir.join(format!("cut-{name}"));
+    std::fs::write(&p, &bytes[..keep]).unwrap();
+    p
+}
+
+#[test]
+fn empty_file() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["empty.las", "empty.laz", "empty.ply", "empty.xyz"] {
+        let p = dir.path().join(name);
+        std::fs::write(&p, b"").unwrap();
+        fails(&p, &["file is empty"]);
+    }
+}
+
+#[test]
+fn truncated_las_reports_promised_and_held_counts() {
+    let dir = tempfile::tempdir().unwrap();
+    // autzen-utm.las: 1065 PF3 records of 34 bytes after 1,207 header bytes.
+    let p = truncated_copy(dir.path(), "autzen-utm.las", 20_000);
+    let held = (20_000 - 1_207) / 34;
+    fails(
+        &p,
+        &[&format!(
+            "truncated: header says 1065 points, file holds {held}"
+        )],
+    );
+    // Cut inside the header itself.
+    let p = truncated_copy(dir.path(), "1.2_3.las", 100);
+    fails(&p, &["too short for a LAS header"]);
+}
+
+#[test]
+fn truncated_laz_reports_the_failing_point() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = truncated_copy(dir.path(), "simple.laz", 9_000);
+    let err = fails(&p, &["LAZ data is corrupt or truncated", "(of 1065)"]);
+    // The index of the first point that could not be decoded.
+    let at: u64 = err
+        .split("decoding point ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no point index in {err}"));
+    assert!(at > 0 && at < 1065, "{at}");
+}
+
+#[test]
+fn non_finite_coordinates_in_ply_and_xyz() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("nan.ply");
+    std::fs::write(
+        &p,
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n1 1 1\n2 inf 2\n",
+    )
+    .unwrap();
+    fails(&p, &["non-finite coordinate", "vertex 2", "line 10"]);
+    let p = dir.path().join("nan.xyz");
+    std::fs::write(&p, "1 2 3\n4 5 6\n7 nan 9\n").unwrap();
+    fails(&p, &["non-finite coordinate at line 3"]);
+}
+
+#[test]
+fn malformed_ply_header() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("bad.ply");
+    std::fs::write(
+        &p,
+        "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float\nend_header\n1\n",
+    )
+    .unwrap();
+    fails(&p, &["bad header", "line 5", "malformed property"]);
+}
+
+#[test]
+fn unknown_extension() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("scan.e57");
+    std::fs::write(&p, b"whatever").unwrap();
+    fails(&p, &["unknown file extension \"e57\""]);
+}
+
+#[test]
+fn missing_or_unreadable_path() {
+    let dir = tempfile::tempdir().unwrap();
+    fails(&dir.path().join("nope.las"), &["No such file or directory"]);
+    // Running as root, permissions do not stop reads: a directory where a
+    // file is expected is the unreadable case.
+    let d = dir.path().join("folder.laz");
+    std::fs::create_dir(&d).unwrap();
+    fails(&d, &["is a directory, not a file"]);
+}
+
+#[test]
+fn not_a_las_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("fake.las");
+    std::fs::write(&p, vec![b'x'; 400]).unwrap();
+    fails(&p, &["not a LAS file"]);
+}
