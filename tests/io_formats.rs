@@ -83,8 +83,8 @@ fn binary_ply(pts: &[[f64; 3]], big: bool) -> Vec<u8> {
         b.extend_from_slice(&[1, 2, 3]);
     }
     b.push(3);
-    for j in 0..3 {
-        put!(j as i32);
+    for j in 0..3i32 {
+        put!(j);
     }
     b
 }
