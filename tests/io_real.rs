@@ -343,3 +343,32 @@ fn every_shared_real_file_streams_its_header_count_and_bounds() {
         }
     }
 }
+
+/// Real PLY/OBJ meshes from the shared folder read with the face counts
+/// trimesh reports for them (SOURCES.md).
+#[test]
+#[ignore = "reads shared real data; run with --ignored in release"]
+fn shared_real_meshes_read_with_their_face_counts() {
+    let root = std::env::var_os("PATCHGRAPH_REAL_DATA")
+        .map(PathBuf::from)
+        .into_iter()
+        .chain([
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real"),
+            PathBuf::from("/work/shared/data/real"),
+        ])
+        .find(|p| p.join("cad").is_dir())
+        .expect("shared real data not found: set PATCHGRAPH_REAL_DATA");
+    for (file, faces) in [
+        ("cad/trimesh/featuretype.ply", 3476),
+        ("cad/trimesh/octagonal_pocket.ply", 3262),
+        ("cad/trimesh/cycloidal.ply", 43368),
+        ("cad/libigl/cylinder.obj", 436),
+        ("cad/common-3d-test-models/fandisk.obj", 12946),
+        ("cad/easy3d/room.obj", 2204),
+    ] {
+        let m = patchgraph::io::read_mesh(&root.join(file)).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(m.faces.len(), faces, "{file}");
+        let n = m.vertices.len() as u32;
+        assert!(m.faces.iter().flatten().all(|&i| i < n));
+    }
+}

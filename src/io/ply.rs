@@ -317,6 +317,8 @@ enum Body {
         map: MmapBytes,
         pos: usize,
         big: bool,
+        /// How far (bytes) consumed pages have been handed back.
+        released: usize,
     },
     Ascii {
         rd: BufReader<File>,
@@ -352,9 +354,34 @@ impl Body {
                     map,
                     pos: h.body_start,
                     big: enc == Encoding::BinaryBigEndian,
+                    released: 0,
                 }
             }
         })
+    }
+
+    /// Hands the pages already read back to the kernel, so resident memory
+    /// stays bounded by the chunk size, not the file size.
+    fn release_consumed(&mut self) {
+        if let Body::Binary {
+            map, pos, released, ..
+        } = self
+        {
+            let upto = *pos / 4096 * 4096;
+            if upto > *released {
+                // SAFETY: read-only, file-backed map; no slice into the
+                // released range is alive, and a later access would simply
+                // fault the pages back in from the file.
+                let _ = unsafe {
+                    map.0.unchecked_advise_range(
+                        memmap2::UncheckedAdvice::DontNeed,
+                        *released,
+                        upto - *released,
+                    )
+                };
+                *released = upto;
+            }
+        }
     }
 
     /// A human position for error messages: "line N" for ascii.
@@ -406,7 +433,7 @@ impl Body {
         row.vals.resize(n, f64::NAN);
         row.lists.resize_with(n, Vec::new);
         match self {
-            Body::Binary { map, pos, big } => {
+            Body::Binary { map, pos, big, .. } => {
                 let b = map.as_ref();
                 for (i, p) in el.props.iter().enumerate() {
                     match *p {
@@ -666,6 +693,7 @@ impl PointSource for PlySource {
             }
             self.next += 1;
         }
+        self.body.release_consumed();
         Ok(!chunk.is_empty())
     }
 }
