@@ -136,3 +136,21 @@ fn not_a_las_file() {
     std::fs::write(&p, vec![b'x'; 400]).unwrap();
     fails(&p, &["not a LAS file"]);
 }
+
+#[test]
+fn corrupt_laz_that_trips_an_assertion_inside_laz() {
+    // Flipping this byte of simple.laz makes laz 0.13 hit an internal
+    // `assert!` (out-of-range symbol); it must surface as a read error.
+    let dir = tempfile::tempdir().unwrap();
+    let mut bytes = std::fs::read(data("simple.laz")).unwrap();
+    bytes[2194] ^= 0xFF;
+    let p = dir.path().join("corrupt.laz");
+    std::fs::write(&p, &bytes).unwrap();
+    fails(
+        &p,
+        &[
+            "LAZ data is corrupt or truncated",
+            "decoder rejected the data",
+        ],
+    );
+}

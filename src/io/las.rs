@@ -203,10 +203,13 @@ fn laz_decompressor(
     };
     let laz_err =
         |e: laz::LasZipError| ReadError::header(path, format!("cannot start LAZ decoding: {e}"));
-    if let Ok(d) = ParLasZipDecompressor::selective(open()?, vlr.clone(), selection) {
+    // Reading the chunk table runs the arithmetic decoder too: guarded.
+    let (src, v) = (open()?, vlr.clone());
+    if let Ok(d) = guarded(|| ParLasZipDecompressor::selective(src, v, selection)) {
         return Ok((Box::new(d), false));
     }
-    if let Ok(d) = LasZipDecompressor::selective(open()?, vlr.clone(), selection) {
+    let (src, v) = (open()?, vlr.clone());
+    if let Ok(d) = guarded(|| LasZipDecompressor::selective(src, v, selection)) {
         return Ok((Box::new(d), false));
     }
     // No readable chunk table (typically a truncated file: the table is
@@ -214,8 +217,43 @@ fn laz_decompressor(
     // `laz` skip the table offset and start at the first chunk, so the
     // failure, if any, comes with the index of the point that could not be
     // decoded.
-    let d = LasZipDecompressor::selective(NoSeek(open()?), vlr, selection).map_err(laz_err)?;
+    let src = NoSeek(open()?);
+    let d = guarded(|| LasZipDecompressor::selective(src, vlr, selection)).map_err(laz_err)?;
     Ok((Box::new(d), true))
+}
+
+/// Runs a LAZ decoder call, turning a panic inside `laz` into an error:
+/// `laz` 0.13 asserts on some corrupt input (e.g. an out-of-range symbol)
+/// instead of returning an error, and bad input must not abort the program.
+fn guarded<T>(f: impl FnOnce() -> laz::Result<T>) -> laz::Result<T> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|payload| {
+        let msg = payload
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown".into());
+        Err(laz::LasZipError::IoError(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("decoder rejected the data ({msg})"),
+        )))
+    })
+}
+
+/// Keeps the default panic hook from printing the panics that
+/// [`LasSource`] catches inside the `laz` decoder (they become
+/// [`ReadError::LazDecode`]); every other panic is printed as before.
+/// The library never installs this itself: a binary calls it once at start.
+pub fn quiet_decoder_panics() {
+    let previous = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let in_laz = info.location().is_some_and(|l| {
+            let f = l.file().replace('\\', "/");
+            f.contains("/laz-") && f.contains("/src/")
+        });
+        if !in_laz {
+            previous(info);
+        }
+    }));
 }
 
 /// A reader that refuses to seek (see [`laz_decompressor`]).
@@ -472,14 +510,20 @@ impl LasSource {
                     promised: self.promised,
                     source,
                 };
-                if *one_by_one {
-                    for (i, rec) in buf.chunks_exact_mut(rl).enumerate() {
-                        let at = first + i as u64;
-                        dec.decompress_one(rec).map_err(|e| err(at, at + 1, e))?;
-                    }
+                let result = if *one_by_one {
+                    buf.chunks_exact_mut(rl)
+                        .enumerate()
+                        .try_for_each(|(i, rec)| {
+                            let at = first + i as u64;
+                            guarded(|| dec.decompress_one(rec)).map_err(|e| err(at, at + 1, e))
+                        })
                 } else {
-                    dec.decompress_many(buf)
-                        .map_err(|e| err(first, first + n, e))?;
+                    guarded(|| dec.decompress_many(buf)).map_err(|e| err(first, first + n, e))
+                };
+                if let Err(e) = result {
+                    // The decoder state is unusable after a failure: end here.
+                    self.next = self.promised;
+                    return Err(e);
                 }
                 self.dec.decode(buf, chunk);
             }
