@@ -512,3 +512,27 @@ mod tests {
         assert!(Config::default().with_overrides(&["patch.sigma"]).is_err());
     }
 }
+
+#[cfg(test)]
+mod preset_tests {
+    use super::*;
+
+    fn preset(name: &str) -> Config {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs").join(name);
+        Config::load(&p).unwrap_or_else(|e| panic!("{name}: {e}"))
+    }
+
+    #[test]
+    fn default_toml_is_the_default() {
+        assert_eq!(preset("default.toml"), Config::default());
+    }
+
+    #[test]
+    fn presets_load_and_differ_from_default() {
+        for name in ["architecture.toml", "airborne.toml", "archaeology.toml", "cad.toml"] {
+            assert_ne!(preset(name), Config::default(), "{name}");
+        }
+        assert_eq!(preset("airborne.toml").input.classes, vec![2, 6]);
+        assert!(!preset("cad.toml").border.enabled);
+    }
+}
