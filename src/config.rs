@@ -518,7 +518,9 @@ mod preset_tests {
     use super::*;
 
     fn preset(name: &str) -> Config {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs").join(name);
+        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("configs")
+            .join(name);
         Config::load(&p).unwrap_or_else(|e| panic!("{name}: {e}"))
     }
 
@@ -529,7 +531,12 @@ mod preset_tests {
 
     #[test]
     fn presets_load_and_differ_from_default() {
-        for name in ["architecture.toml", "airborne.toml", "archaeology.toml", "cad.toml"] {
+        for name in [
+            "architecture.toml",
+            "airborne.toml",
+            "archaeology.toml",
+            "cad.toml",
+        ] {
             assert_ne!(preset(name), Config::default(), "{name}");
         }
         assert_eq!(preset("airborne.toml").input.classes, vec![2, 6]);

@@ -16,6 +16,7 @@
 //! - [`tiling`]: scan, plan, bucket: the out-of-core split into tiles.
 //! - [`pipeline`]: stage orchestration.
 //! - [`spatial`]: k-d tree queries and PCA normals shared by the geometry stages.
+//! - [`render`]: a software rasterizer for looking at meshes and feature lines.
 //! - [`progress`]: the observer through which the library reports progress;
 //!   the library itself never prints.
 
@@ -32,6 +33,7 @@ pub mod mesh;
 pub mod patch;
 pub mod pipeline;
 pub mod progress;
+pub mod render;
 pub mod spatial;
 pub mod synth;
 pub mod tiling;
