@@ -29,6 +29,8 @@ enum Command {
     Info(cmd::info::Args),
     /// Print the effective configuration as TOML.
     Config(cmd::config::Args),
+    /// Write a synthetic ground-truth scene (mesh, sharp edges, points).
+    Gen(cmd::gen::Args),
 }
 
 fn main() -> ExitCode {
@@ -36,6 +38,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Info(a) => cmd::info::run(a, &cli.global),
         Command::Config(a) => cmd::config::run(a, &cli.global),
+        Command::Gen(a) => cmd::gen::run(a, &cli.global),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,6 +1,7 @@
 //! Subcommand glue: one file per subcommand, each with `Args` and `run`.
 
 pub mod config;
+pub mod gen;
 pub mod info;
 
 use std::path::PathBuf;
