@@ -138,11 +138,31 @@ impl MeshBuilder {
             pts.extend_from_slice(h);
         }
         let flat: Vec<[f64; 2]> = pts.iter().map(|&p| [dot(p, u), dot(p, v)]).collect();
+        // Refuse collinear or repeated consecutive ring points up front:
+        // earcut may drop them (a T-junction) or make a zero-area triangle.
+        let mut starts: Vec<usize> = vec![0];
+        starts.extend(hole_starts.iter().map(|&h| h as usize));
+        starts.push(pts.len());
+        let mut degenerate = 0;
+        for w in starts.windows(2) {
+            let ring = &flat[w[0]..w[1]];
+            let m = ring.len();
+            for i in 0..m {
+                let (a, b, c) = (ring[(i + m - 1) % m], ring[i], ring[(i + 1) % m]);
+                let e1 = [b[0] - a[0], b[1] - a[1]];
+                let e2 = [c[0] - b[0], c[1] - b[1]];
+                let cr = e1[0] * e2[1] - e1[1] * e2[0];
+                let l = e1[0].hypot(e1[1]) * e2[0].hypot(e2[1]);
+                if m < 3 || cr.abs() <= 1e-12 * l || l == 0.0 {
+                    degenerate += 1;
+                }
+            }
+        }
         let mut tris: Vec<u32> = Vec::new();
         self.earcut
             .earcut(flat.iter().copied(), &hole_starts, &mut tris);
         let expected = pts.len() + 2 * holes.len() - 2;
-        if tris.len() != 3 * expected {
+        if tris.len() != 3 * expected || degenerate > 0 {
             return Err(SynthError::Triangulation {
                 scene: self.scene,
                 vertices: pts.len(),
