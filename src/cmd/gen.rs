@@ -2,11 +2,9 @@
 //! (the judge's layout: GT mesh, sharp/border edges, points, scene.json).
 
 use std::path::PathBuf;
-use std::sync::Mutex;
 
 use anyhow::Context;
-use indicatif::{ProgressBar, ProgressStyle};
-use patchgraph::progress::{Progress, Silent};
+use patchgraph::progress::Silent;
 use patchgraph::synth::write::Mode;
 use patchgraph::synth::{
     generate, GenOptions, NoiseDir, PointFormat, Scene, SceneKind, SceneParams, TlsParams,
@@ -82,44 +80,6 @@ pub struct Args {
     pub chunk: usize,
 }
 
-/// indicatif bars for the library's progress reports.
-struct Bars(Mutex<Option<ProgressBar>>);
-
-impl Progress for Bars {
-    fn start(&self, stage: &str, total: Option<u64>) {
-        let bar = match total {
-            Some(n) => ProgressBar::new(n).with_style(
-                ProgressStyle::with_template(
-                    "{msg:>12} [{bar:40}] {human_pos}/{human_len} ({per_sec}, {eta})",
-                )
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-            ),
-            None => ProgressBar::new_spinner().with_style(
-                ProgressStyle::with_template("{msg:>12} {spinner} {human_pos} ({per_sec})")
-                    .unwrap_or_else(|_| ProgressStyle::default_spinner()),
-            ),
-        };
-        bar.set_message(stage.to_string());
-        if let Ok(mut b) = self.0.lock() {
-            *b = Some(bar);
-        }
-    }
-    fn advance(&self, n: u64) {
-        if let Ok(b) = self.0.lock() {
-            if let Some(b) = b.as_ref() {
-                b.inc(n);
-            }
-        }
-    }
-    fn finish(&self, _stage: &str) {
-        if let Ok(mut b) = self.0.lock() {
-            if let Some(b) = b.take() {
-                b.finish_and_clear();
-            }
-        }
-    }
-}
-
 fn parse_offset(s: &str) -> anyhow::Result<[f64; 3]> {
     let v: Vec<f64> = s
         .split(',')
@@ -189,7 +149,7 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let report = if global.quiet {
         generate(&scene, &opts, &args.out, &Silent)?
     } else {
-        generate(&scene, &opts, &args.out, &Bars(Mutex::new(None)))?
+        generate(&scene, &opts, &args.out, &crate::cmd::bar::Bars::new(false))?
     };
     println!("{}", serde_json::to_string(&report)?);
     Ok(())

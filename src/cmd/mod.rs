@@ -1,5 +1,6 @@
 //! Subcommand glue: one file per subcommand, each with `Args` and `run`.
 
+pub mod bar;
 pub mod config;
 pub mod gen;
 pub mod info;
