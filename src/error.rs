@@ -14,6 +14,8 @@ pub enum Error {
     Read(#[from] crate::io::ReadError),
     #[error(transparent)]
     Write(#[from] crate::io::WriteError),
+    #[error(transparent)]
+    Tiling(#[from] crate::tiling::TilingError),
     /// A plain OS error on a path outside the readers and writers (work
     /// directories, manifests).
     #[error("{path}: {source}")]
