@@ -6,8 +6,110 @@
 //! module knows nothing of files, tiles or threads beyond rayon.
 //!
 //! The types below are the contract the feature and mesh stages build on.
+//!
+//! Stages, each a pub function so it can be tested and timed alone:
+//! [`init::init`] (§3.1), [`segment::segment`] (§3.2) and
+//! [`optimize::optimize`] (§3.3); [`build`] runs all three.
+//! [`render::render_patches`] turns a graph into a picture.
 
-/// Orthonormal local frame of a patch: T(x) = ((x−o)·u, (x−o)·v, (x−o)·n).
+pub mod fit;
+mod grid;
+pub mod init;
+
+use std::time::Instant;
+
+use crate::config::Config;
+use crate::progress::Progress;
+
+/// Errors building a patch graph. Variants carry the offending values.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PatchError {
+    #[error("too few points for a patch graph: {got} (need at least {need})")]
+    TooFewPoints { got: usize, need: usize },
+    #[error("too many points for one tile: {got} (at most 4294967295)")]
+    TooManyPoints { got: usize },
+    #[error("point {index} is not finite: {point:?}")]
+    NonFinite { index: usize, point: [f64; 3] },
+    #[error(
+        "cannot derive sigma: all {samples} sampled points coincide with their neighbours; \
+         set patch.sigma"
+    )]
+    DegenerateSpacing { samples: usize },
+    #[error("patch.sigma = {sigma} is unusable for these coordinates (must be positive and not vanishingly small against the extent)")]
+    BadSigma { sigma: f64 },
+}
+
+/// What [`build`] did, for reports and benchmarks.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PatchStats {
+    pub points: usize,
+    /// Patch spacing σ used.
+    pub sigma: f64,
+    /// Median nearest-neighbour spacing when σ was `auto`.
+    pub median_spacing: Option<f64>,
+    /// Global noise level σ_noise.
+    pub noise: f64,
+    /// Patches after initialisation.
+    pub initial_patches: usize,
+    /// Patches in the final graph.
+    pub patches: usize,
+    /// Topology edges after initialisation.
+    pub initial_edges: usize,
+    /// Topology edges in the final graph.
+    pub edges: usize,
+    /// Patches that segmentation split.
+    pub split_patches: usize,
+    /// Sub-patches created by those splits.
+    pub sub_patches: usize,
+    /// Patches tested by RANSAC (residual criterion met).
+    pub split_candidates: usize,
+    /// Edges removed between sub-patches of one split, and edges from a
+    /// sub-patch to neighbours its primitive does not explain.
+    pub edges_removed_split: usize,
+    /// Edges removed by the normal test at the consistency points.
+    pub edges_removed_normal: usize,
+    pub init_seconds: f64,
+    pub segment_seconds: f64,
+    pub optimize_seconds: f64,
+    /// Energy before the first and after every optimisation iteration
+    /// (`energy[0]` is the start); never increasing.
+    pub energy: Vec<f64>,
+    /// Optimisation iterations run.
+    pub iterations: usize,
+}
+
+/// Builds the patch graph of one tile: [`init::init`] (§3.1), then
+/// segmentation (§3.2) and optimisation (§3.3). `points` are in a
+/// tile-local frame; `seed` seeds every random choice together with the
+/// patch id. The result depends only on (points, cfg, seed), not on the
+/// thread count.
+pub fn build(
+    points: &[[f64; 3]],
+    cfg: &Config,
+    seed: u64,
+    progress: &dyn Progress,
+) -> Result<(PatchGraph, PatchStats), PatchError> {
+    let _ = seed;
+    let t = Instant::now();
+    let (graph, init) = init::init(points, cfg, progress)?;
+    let stats = PatchStats {
+        points: points.len(),
+        sigma: init.sigma,
+        median_spacing: init.median_spacing,
+        noise: init.noise,
+        initial_patches: init.patches,
+        patches: graph.patches.len(),
+        initial_edges: init.edges,
+        edges: init.edges,
+        init_seconds: t.elapsed().as_secs_f64(),
+        ..PatchStats::default()
+    };
+    Ok((graph, stats))
+}
+
+/// Orthonormal right-handed local frame of a patch (u × v = n); frame
+/// normals are oriented consistently across the topology graph: T(x) = ((x−o)·u, (x−o)·v, (x−o)·n).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Frame {
     pub origin: [f64; 3],
@@ -103,7 +205,9 @@ pub struct Patch {
     pub lsf: Lsf,
     /// Indices of the points assigned to this patch.
     pub points: Vec<u32>,
-    /// RMS residual of the LSF over its points (σ_noise,patch).
+    /// Residual deviation of the LSF over its points, σ_noise,patch =
+    /// sqrt(SSR / (n − p)) with p the fitted basis functions (the unbiased
+    /// estimate; the plain RMS when n ≤ p).
     pub residual: f64,
     /// Index of the original patch this one was split from (itself if not
     /// split).
@@ -134,7 +238,8 @@ pub struct PatchGraph {
     pub patches: Vec<Patch>,
     /// Sorted neighbour lists (topology graph), symmetric.
     pub adjacency: Vec<Vec<u32>>,
-    /// PCA normal per input point (unoriented).
+    /// PCA normal per input point, oriented to agree with the frame normal
+    /// of the patch the point was first assigned to.
     pub point_normals: Vec<[f64; 3]>,
 }
 

@@ -1,0 +1,608 @@
+//! Patch graph initialisation (§3.1): patch spacing σ, patch centres, point
+//! assignment, topology graph, point normals, oriented patch frames, initial
+//! LSF fits and the global noise level σ_noise.
+//!
+//! Every step is a pure function of the point slice and the configuration:
+//! passes run in Morton order for cache locality, parallel passes collect
+//! per-item results in order, so the graph does not depend on thread count.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+use rayon::prelude::*;
+
+use super::fit::{fit_lsf, frame_from_normal, pca_frame, LsfFit};
+use super::grid::{block27, cell_map, cell_of, morton_order, CellMap};
+use super::{dot, Frame, Lsf, Patch, PatchError, PatchGraph};
+use crate::config::{Config, Length};
+use crate::progress::Progress;
+use crate::spatial::KdIndex;
+
+/// Points sampled for the automatic σ: every ⌈n / SIGMA_SAMPLES⌉-th point
+/// in input order (deterministic, and large enough that the median is
+/// stable to well under 1 %).
+pub const SIGMA_SAMPLES: usize = 20_000;
+
+/// Normals are accumulated on a grid of this fraction of σ; a point's normal
+/// is the PCA of the 3×3×3 block of cells around its own cell.
+pub const NORMAL_CELL: f64 = 0.5;
+
+/// Patches with at least this many degrees of freedom (points minus fitted
+/// basis functions) take part in the σ_noise median.
+pub const NOISE_MIN_DOF: usize = 6;
+
+/// The smallest noise level used as a denominator, as a fraction of σ:
+/// noise-free input would otherwise make every residual infinitely
+/// significant.
+pub const NOISE_FLOOR: f64 = 1e-6;
+
+/// What initialisation measured.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct InitStats {
+    pub sigma: f64,
+    /// Median nearest-neighbour spacing, when σ was derived from it.
+    pub median_spacing: Option<f64>,
+    pub patches: usize,
+    pub edges: usize,
+    pub noise: f64,
+    /// Per-patch data needed later: the fit details (params, dof).
+    pub fits: Vec<LsfFit>,
+}
+
+/// Rejects non-finite points and too-small inputs.
+pub fn check_points(points: &[[f64; 3]]) -> Result<(), PatchError> {
+    if points.len() < 3 {
+        return Err(PatchError::TooFewPoints {
+            got: points.len(),
+            need: 3,
+        });
+    }
+    if points.len() > u32::MAX as usize {
+        return Err(PatchError::TooManyPoints { got: points.len() });
+    }
+    if let Some((i, p)) = points
+        .iter()
+        .enumerate()
+        .find(|(_, p)| !p.iter().all(|c| c.is_finite()))
+    {
+        return Err(PatchError::NonFinite {
+            index: i,
+            point: *p,
+        });
+    }
+    Ok(())
+}
+
+/// Median nearest-neighbour spacing over a deterministic subsample (every
+/// ⌈n / [`SIGMA_SAMPLES`]⌉-th point). Coincident duplicates are skipped (the
+/// nearest point at a positive distance counts), so doubled scans do not
+/// drive the estimate to zero.
+pub fn median_spacing(points: &[[f64; 3]], index: &KdIndex) -> Option<f64> {
+    let step = points.len().div_ceil(SIGMA_SAMPLES).max(1);
+    let mut d: Vec<f64> = (0..points.len())
+        .step_by(step)
+        .collect::<Vec<_>>()
+        .par_iter()
+        .filter_map(|&i| {
+            index
+                .nearest_k(&points[i], 8)
+                .into_iter()
+                .map(|(_, d)| d)
+                .find(|&d| d > 0.0)
+        })
+        .collect();
+    if d.is_empty() {
+        return None;
+    }
+    let mid = d.len() / 2;
+    let (_, m, _) = d.select_nth_unstable_by(mid, f64::total_cmp);
+    Some(*m)
+}
+
+/// The patch spacing σ: the configured value, or for `auto`
+/// `sigma_factor` × the median nearest-neighbour spacing. The median
+/// spacing is a density measure that ignores outliers and holes; a patch of
+/// spacing σ then holds about 0.3·sigma_factor² points on a surface (with
+/// the default factor, over a hundred: enough for a 6-coefficient fit and a
+/// noise estimate with ~5 % sampling error per patch).
+pub fn choose_sigma(
+    points: &[[f64; 3]],
+    index: &KdIndex,
+    cfg: &Config,
+) -> Result<(f64, Option<f64>), PatchError> {
+    match cfg.patch.sigma {
+        Length::Value(s) if s.is_finite() && s > 0.0 => Ok((s, None)),
+        Length::Value(s) => Err(PatchError::BadSigma { sigma: s }),
+        Length::Auto => {
+            let m = median_spacing(points, index).ok_or(PatchError::DegenerateSpacing {
+                samples: points.len().min(SIGMA_SAMPLES),
+            })?;
+            Ok((cfg.patch.sigma_factor * m, Some(m)))
+        }
+    }
+}
+
+/// Patch centres: Poisson-disc downsampling to spacing σ in the fixed
+/// (Morton) point order. A point becomes a centre when no earlier centre
+/// lies within σ, so every point is within σ of some centre and no two
+/// centres are closer than σ. Returns point indices of the centres.
+pub fn downsample(points: &[[f64; 3]], order: &[u32], sigma: f64) -> Result<Vec<u32>, PatchError> {
+    let mut grid: CellMap<Vec<u32>> = cell_map(points.len() / 64 + 16);
+    let mut centres = Vec::new();
+    let s2 = sigma * sigma;
+    for &i in order {
+        let p = points[i as usize];
+        let c = cell_of(p, sigma).ok_or(PatchError::BadSigma { sigma })?;
+        let taken = block27(c).any(|nc| {
+            grid.get(&nc).is_some_and(|v| {
+                v.iter().any(|&j| {
+                    let q = points[j as usize];
+                    let d = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
+                    dot(d, d) < s2
+                })
+            })
+        });
+        if !taken {
+            grid.entry(c).or_default().push(i);
+            centres.push(i);
+        }
+    }
+    Ok(centres)
+}
+
+/// Assigns every point to its nearest centre: per-patch point lists, each
+/// sorted by point index.
+pub fn assign(points: &[[f64; 3]], order: &[u32], centres: &[[f64; 3]]) -> Vec<Vec<u32>> {
+    let index = KdIndex::new(centres);
+    let nearest: Vec<u32> = order
+        .par_chunks(4096)
+        .flat_map_iter(|chunk| {
+            chunk.iter().map(|&i| {
+                index
+                    .nearest(&points[i as usize])
+                    .map_or(0, |(c, _)| c as u32)
+            })
+        })
+        .collect();
+    let mut owner = vec![0u32; points.len()];
+    for (k, &i) in order.iter().enumerate() {
+        owner[i as usize] = nearest[k];
+    }
+    let mut lists = vec![Vec::new(); centres.len()];
+    for (i, &c) in owner.iter().enumerate() {
+        lists[c as usize].push(i as u32);
+    }
+    lists
+}
+
+/// Topology graph: centres closer than `radius`, as sorted symmetric
+/// neighbour lists.
+pub fn connect(centres: &[[f64; 3]], radius: f64) -> Vec<Vec<u32>> {
+    let index = KdIndex::new(centres);
+    let mut adj: Vec<Vec<u32>> = centres
+        .par_iter()
+        .enumerate()
+        .map(|(k, c)| {
+            index
+                .within(c, radius)
+                .into_iter()
+                .filter(|&(j, _)| j != k)
+                .map(|(j, _)| j as u32)
+                .collect()
+        })
+        .collect();
+    // kiddo's squared distances are symmetric, but enforce it anyway: the
+    // contract promises symmetric lists.
+    let mut extra = Vec::new();
+    for (k, l) in adj.iter().enumerate() {
+        for &j in l {
+            if adj[j as usize].binary_search(&(k as u32)).is_err() {
+                extra.push((j, k as u32));
+            }
+        }
+    }
+    for (j, k) in extra {
+        let l = &mut adj[j as usize];
+        if let Err(p) = l.binary_search(&k) {
+            l.insert(p, k);
+        }
+    }
+    adj
+}
+
+/// First and second moments of the points in one cell, about the cell's
+/// corner (so large tile coordinates cancel before squaring).
+#[derive(Clone, Copy, Default)]
+struct CellMoments {
+    n: f64,
+    s: [f64; 3],
+    m: [f64; 6],
+}
+
+/// PCA point normals over a σ-neighbourhood, approximated on a grid: cells
+/// of size h = [`NORMAL_CELL`]·σ accumulate point moments, and a point's
+/// normal is the smallest principal axis of the 3×3×3 block of cells around
+/// its own cell (a box of half-width between h and 2h, i.e. 0.5σ..σ, about
+/// the volume of the paper's σ-ball). One eigen-solve per occupied cell and
+/// O(1) work per point instead of a radius query with hundreds of
+/// neighbours: this is the stage that dominated the budget. Normals are
+/// therefore constant per cell of size σ/2, which is what "roughly
+/// approximated" (§3.1) allows. Cells whose block holds fewer than 3 points
+/// or no plane-like spread get `None`.
+pub fn grid_normals(points: &[[f64; 3]], order: &[u32], sigma: f64) -> Vec<Option<[f64; 3]>> {
+    let h = NORMAL_CELL * sigma;
+    let mut cells: CellMap<u32> = cell_map(points.len() / 16 + 16);
+    let mut moments: Vec<CellMoments> = Vec::new();
+    let mut keys: Vec<[i32; 3]> = Vec::new();
+    let mut point_cell = vec![u32::MAX; points.len()];
+    for &i in order {
+        let p = points[i as usize];
+        let Some(c) = cell_of(p, h) else { continue };
+        let id = *cells.entry(c).or_insert_with(|| {
+            moments.push(CellMoments::default());
+            keys.push(c);
+            (moments.len() - 1) as u32
+        });
+        point_cell[i as usize] = id;
+        let o = [c[0] as f64 * h, c[1] as f64 * h, c[2] as f64 * h];
+        let d = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
+        let m = &mut moments[id as usize];
+        m.n += 1.0;
+        for a in 0..3 {
+            m.s[a] += d[a];
+        }
+        m.m[0] += d[0] * d[0];
+        m.m[1] += d[0] * d[1];
+        m.m[2] += d[0] * d[2];
+        m.m[3] += d[1] * d[1];
+        m.m[4] += d[1] * d[2];
+        m.m[5] += d[2] * d[2];
+    }
+    let cell_normals: Vec<Option<[f64; 3]>> = keys
+        .par_iter()
+        .map(|&c| {
+            let mut n = 0.0;
+            let mut s = Vector3::zeros();
+            let mut mm = Matrix3::zeros();
+            for nc in block27(c) {
+                let Some(&id) = cells.get(&nc) else { continue };
+                let cm = &moments[id as usize];
+                // Shift the neighbour's moments to this cell's corner.
+                let dv = Vector3::new(
+                    (nc[0] - c[0]) as f64 * h,
+                    (nc[1] - c[1]) as f64 * h,
+                    (nc[2] - c[2]) as f64 * h,
+                );
+                let sv = Vector3::from(cm.s);
+                let m2 = Matrix3::new(
+                    cm.m[0], cm.m[1], cm.m[2], cm.m[1], cm.m[3], cm.m[4], cm.m[2], cm.m[4], cm.m[5],
+                );
+                n += cm.n;
+                s += sv + dv * cm.n;
+                mm += m2 + sv * dv.transpose() + dv * sv.transpose() + dv * dv.transpose() * cm.n;
+            }
+            if n < 3.0 {
+                return None;
+            }
+            let mean = s / n;
+            let cov = mm / n - mean * mean.transpose();
+            let eig = SymmetricEigen::new(cov);
+            let mut order = [0usize, 1, 2];
+            order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+            let (mid, big) = (eig.eigenvalues[order[1]], eig.eigenvalues[order[2]]);
+            if mid.is_nan() || mid <= 1e-12 * big.max(0.0) {
+                return None;
+            }
+            let v = eig.eigenvectors.column(order[0]);
+            Some([v[0], v[1], v[2]])
+        })
+        .collect();
+    point_cell
+        .iter()
+        .map(|&id| {
+            if id == u32::MAX {
+                None
+            } else {
+                cell_normals[id as usize]
+            }
+        })
+        .collect()
+}
+
+#[derive(PartialEq)]
+struct HeapEdge {
+    w: f64,
+    to: u32,
+    from: u32,
+}
+impl Eq for HeapEdge {}
+impl PartialOrd for HeapEdge {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for HeapEdge {
+    fn cmp(&self, o: &Self) -> Ordering {
+        // Max-heap on weight; ties go to the lower target index.
+        self.w
+            .total_cmp(&o.w)
+            .then_with(|| o.to.cmp(&self.to))
+            .then_with(|| o.from.cmp(&self.from))
+    }
+}
+
+/// Orients patch normals consistently. Per connected component of the
+/// topology graph, the orientation propagates from the lowest-index patch
+/// along a maximum spanning tree with weight |n_a·n_b| (Hoppe et al. 1992):
+/// the most parallel neighbours decide first, so orientation never has to
+/// cross a crease where it is ambiguous. Each component is then flipped as
+/// a whole so its normals point away from its centroid on average (outward
+/// for closed objects, upward-ish for terrain). Returns per patch whether
+/// its normal must be negated.
+pub fn orient(normals: &[[f64; 3]], centres: &[[f64; 3]], adj: &[Vec<u32>]) -> Vec<bool> {
+    let n = normals.len();
+    let mut flip = vec![false; n];
+    let mut seen = vec![false; n];
+    for root in 0..n {
+        if seen[root] {
+            continue;
+        }
+        let mut comp = vec![root as u32];
+        seen[root] = true;
+        let mut heap = BinaryHeap::new();
+        let push = |heap: &mut BinaryHeap<HeapEdge>, k: u32, seen: &[bool]| {
+            for &j in &adj[k as usize] {
+                if !seen[j as usize] {
+                    heap.push(HeapEdge {
+                        w: dot(normals[k as usize], normals[j as usize]).abs(),
+                        to: j,
+                        from: k,
+                    });
+                }
+            }
+        };
+        push(&mut heap, root as u32, &seen);
+        while let Some(e) = heap.pop() {
+            if seen[e.to as usize] {
+                continue;
+            }
+            seen[e.to as usize] = true;
+            let s = dot(normals[e.from as usize], normals[e.to as usize]);
+            flip[e.to as usize] = flip[e.from as usize] ^ (s < 0.0);
+            comp.push(e.to);
+            push(&mut heap, e.to, &seen);
+        }
+        let mut c = [0.0; 3];
+        for &k in &comp {
+            for i in 0..3 {
+                c[i] += centres[k as usize][i] / comp.len() as f64;
+            }
+        }
+        let mut out = 0.0;
+        for &k in &comp {
+            let k = k as usize;
+            let d = [
+                centres[k][0] - c[0],
+                centres[k][1] - c[1],
+                centres[k][2] - c[2],
+            ];
+            let s = if flip[k] { -1.0 } else { 1.0 };
+            out += s * dot(normals[k], d);
+        }
+        // A flat component has no outside: point it up (+z) instead.
+        let up: f64 = comp
+            .iter()
+            .map(|&k| {
+                let s = if flip[k as usize] { -1.0 } else { 1.0 };
+                s * normals[k as usize][2]
+            })
+            .sum();
+        let scale: f64 = comp
+            .iter()
+            .map(|&k| {
+                let k = k as usize;
+                let d = [
+                    centres[k][0] - c[0],
+                    centres[k][1] - c[1],
+                    centres[k][2] - c[2],
+                ];
+                dot(d, d).sqrt()
+            })
+            .sum::<f64>()
+            .max(f64::MIN_POSITIVE);
+        let negate = if out.abs() > 0.05 * scale {
+            out < 0.0
+        } else {
+            up < 0.0
+        };
+        if negate {
+            for &k in &comp {
+                flip[k as usize] = !flip[k as usize];
+            }
+        }
+    }
+    flip
+}
+
+/// The robust global noise level: the median of the per-patch unbiased
+/// residual deviations sqrt(SSR/(n−p)) over patches with at least
+/// [`NOISE_MIN_DOF`] degrees of freedom. The median ignores the minority of
+/// patches that straddle creases. The sample median of a χ-distributed
+/// deviation with ν dof reads low by (1 − 2/(9ν))^{3/2}; that factor is
+/// divided out with the median ν, so the estimate is unbiased for Gaussian
+/// noise along the normal even for small patches.
+pub fn estimate_noise(fits: &[LsfFit]) -> f64 {
+    let mut used: Vec<(f64, usize)> = fits
+        .iter()
+        .filter(|f| f.dof() >= NOISE_MIN_DOF)
+        .map(|f| (f.sigma(), f.dof()))
+        .collect();
+    if used.is_empty() {
+        used = fits
+            .iter()
+            .filter(|f| f.dof() > 0)
+            .map(|f| (f.sigma(), f.dof()))
+            .collect();
+    }
+    if used.is_empty() {
+        return 0.0;
+    }
+    let mid = used.len() / 2;
+    let mut s: Vec<f64> = used.iter().map(|u| u.0).collect();
+    let (_, m, _) = s.select_nth_unstable_by(mid, f64::total_cmp);
+    let m = *m;
+    let mut dofs: Vec<usize> = used.iter().map(|u| u.1).collect();
+    let (_, nu, _) = dofs.select_nth_unstable(mid);
+    let nu = *nu as f64;
+    m / (1.0 - 2.0 / (9.0 * nu)).powf(1.5)
+}
+
+/// Builds the initial patch graph (§3.1): σ, centres, assignment, topology,
+/// point normals, oriented frames, LSF fits and σ_noise. Point normals are
+/// oriented to agree with their patch's frame normal.
+pub fn init(
+    points: &[[f64; 3]],
+    cfg: &Config,
+    progress: &dyn Progress,
+) -> Result<(PatchGraph, InitStats), PatchError> {
+    check_points(points)?;
+    progress.start("patch init", None);
+    let order = morton_order(points);
+    let (sigma, spacing) = match cfg.patch.sigma {
+        Length::Value(_) => choose_sigma(points, &KdIndex::new(&[]), cfg)?,
+        Length::Auto => {
+            // The k-d tree is built over Morton-sorted points for locality.
+            let sorted: Vec<[f64; 3]> = order.iter().map(|&i| points[i as usize]).collect();
+            choose_sigma(&sorted, &KdIndex::new(&sorted), cfg)?
+        }
+    };
+    let centre_ids = downsample(points, &order, sigma)?;
+    let centres: Vec<[f64; 3]> = centre_ids.iter().map(|&i| points[i as usize]).collect();
+    let lists = assign(points, &order, &centres);
+    let adjacency = connect(&centres, cfg.patch.connect_radius * sigma);
+    let normals = grid_normals(points, &order, sigma);
+
+    // PCA frame per patch; tiny or degenerate patches borrow their
+    // neighbours' points for the frame (their own points still define the
+    // origin and the fit).
+    let frames: Vec<Frame> = (0..centres.len())
+        .into_par_iter()
+        .map(|k| {
+            let own: Vec<[f64; 3]> = lists[k].iter().map(|&i| points[i as usize]).collect();
+            let origin = centroid(&own).unwrap_or(centres[k]);
+            if own.len() >= 6 {
+                if let Some(f) = pca_frame(&own) {
+                    return f;
+                }
+            }
+            let mut pts = own.clone();
+            for &j in &adjacency[k] {
+                pts.extend(lists[j as usize].iter().map(|&i| points[i as usize]));
+            }
+            if let Some(mut f) = pca_frame(&pts) {
+                f.origin = origin;
+                return f;
+            }
+            let mut n = [0.0; 3];
+            for &i in &lists[k] {
+                if let Some(pn) = normals[i as usize] {
+                    let s = if dot(pn, n) < 0.0 { -1.0 } else { 1.0 };
+                    for a in 0..3 {
+                        n[a] += s * pn[a];
+                    }
+                }
+            }
+            if dot(n, n) == 0.0 {
+                n = [0.0, 0.0, 1.0];
+            }
+            frame_from_normal(origin, n, [1.0, 0.0, 0.0])
+        })
+        .collect();
+    let fnormals: Vec<[f64; 3]> = frames.iter().map(|f| f.n).collect();
+    let flips = orient(&fnormals, &centres, &adjacency);
+    let frames: Vec<Frame> = frames
+        .into_iter()
+        .zip(&flips)
+        .map(|(f, &fl)| {
+            if fl {
+                super::fit::flip_frame(&f, &Lsf::default()).0
+            } else {
+                f
+            }
+        })
+        .collect();
+    let fits: Vec<LsfFit> = (0..centres.len())
+        .into_par_iter()
+        .map(|k| fit_lsf(&frames[k], points, &lists[k], sigma))
+        .collect();
+    let noise = estimate_noise(&fits);
+
+    let mut owner = vec![0u32; points.len()];
+    for (k, l) in lists.iter().enumerate() {
+        for &i in l {
+            owner[i as usize] = k as u32;
+        }
+    }
+    let point_normals: Vec<[f64; 3]> = normals
+        .iter()
+        .enumerate()
+        .map(|(i, n)| {
+            let fnrm = frames[owner[i] as usize].n;
+            match n {
+                Some(n) if dot(*n, fnrm) < 0.0 => [-n[0], -n[1], -n[2]],
+                Some(n) => *n,
+                None => fnrm,
+            }
+        })
+        .collect();
+
+    let patches: Vec<Patch> = lists
+        .into_iter()
+        .enumerate()
+        .map(|(k, pts)| Patch {
+            center: centres[k],
+            frame: frames[k],
+            lsf: fits[k].lsf,
+            points: pts,
+            residual: fits[k].sigma(),
+            origin_patch: k as u32,
+            primitive: None,
+        })
+        .collect();
+    let edges = adjacency.iter().map(|l| l.len()).sum::<usize>() / 2;
+    let stats = InitStats {
+        sigma,
+        median_spacing: spacing,
+        patches: patches.len(),
+        edges,
+        noise,
+        fits,
+    };
+    progress.finish("patch init");
+    Ok((
+        PatchGraph {
+            sigma,
+            noise,
+            patches,
+            adjacency,
+            point_normals,
+        },
+        stats,
+    ))
+}
+
+pub(crate) fn centroid(pts: &[[f64; 3]]) -> Option<[f64; 3]> {
+    if pts.is_empty() {
+        return None;
+    }
+    let r = pts[0];
+    let mut s = [0.0; 3];
+    for p in pts {
+        for i in 0..3 {
+            s[i] += p[i] - r[i];
+        }
+    }
+    let n = pts.len() as f64;
+    Some([r[0] + s[0] / n, r[1] + s[1] / n, r[2] + s[2] / n])
+}

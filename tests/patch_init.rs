@@ -1,0 +1,190 @@
+//! Initialisation (§3.1) on analytic geometry: exact fits on noise-free
+//! primitives, the noise estimate on noisy smooth surfaces, graph
+//! invariants and determinism.
+
+mod patch_util;
+
+use patchgraph::config::{Config, Length};
+use patchgraph::patch::init::init;
+use patchgraph::progress::Silent;
+
+fn cfg_sigma(s: f64) -> Config {
+    let mut c = Config::default();
+    c.patch.sigma = Length::Value(s);
+    c
+}
+
+/// Worst RMS residual over patches with at least 6 points, and the LSF
+/// curvatures (f_uu + f_vv over patches, i.e. mean curvature × 2) seen.
+fn fit_quality(points: &[[f64; 3]], sigma: f64) -> (f64, usize, Vec<f64>) {
+    let (g, _) = init(points, &cfg_sigma(sigma), &Silent).unwrap();
+    let mut worst: f64 = 0.0;
+    let mut used = 0;
+    let mut curv = Vec::new();
+    for p in &g.patches {
+        if p.points.len() < 12 {
+            continue;
+        }
+        used += 1;
+        let mut ss = 0.0;
+        for &i in &p.points {
+            let l = p.frame.to_local(points[i as usize]);
+            ss += (p.lsf.eval(l[0], l[1]) - l[2]).powi(2);
+        }
+        worst = worst.max((ss / p.points.len() as f64).sqrt());
+        curv.push(2.0 * (p.lsf.c[4] + p.lsf.c[5]));
+    }
+    (worst, used, curv)
+}
+
+#[test]
+fn noise_free_plane_is_fitted_exactly() {
+    let pts = patch_util::plane(
+        20_000,
+        [0.3, -0.2, 0.1],
+        [0.8, 0.6, 0.0],
+        [0.0, 0.0, 1.0],
+        1.0,
+        0.0,
+        1,
+    );
+    let sigma = 0.08;
+    let (w, used, curv) = fit_quality(&pts, sigma);
+    assert!(used > 50, "{used}");
+    assert!(w / sigma < 1e-9, "plane residual {:e} σ", w / sigma);
+    assert!(curv.iter().all(|c| c.abs() * sigma < 1e-9));
+}
+
+// A quadratic LSF is the osculating paraboloid: on a cylinder or sphere of
+// radius r it is exact to O((σ/r)^4 r). With σ/r = 0.01 that is ~1e-11 r,
+// so "fitted to 1e-9 relative" is asserted relative to the radius, and the
+// fitted curvature must match 1/r (cylinder) or 2/r (sphere, f_uu + f_vv).
+
+#[test]
+fn noise_free_cylinder_is_fitted_to_1e9_of_its_radius() {
+    let r = 5.0;
+    let pts = patch_util::cylinder_arc(20_000, r, 1.0, 0.6, 0.0, 2);
+    let (w, used, curv) = fit_quality(&pts, 0.05);
+    assert!(used > 50, "{used}");
+    assert!(w / r < 1e-9, "cylinder residual {:e} r", w / r);
+    for c in curv {
+        assert!((c.abs() * r - 1.0).abs() < 1e-3, "curvature {c} vs 1/r");
+    }
+}
+
+#[test]
+fn noise_free_sphere_is_fitted_to_1e9_of_its_radius() {
+    let r = 5.0;
+    let pts = patch_util::sphere_cap(20_000, r, 4.8, 0.0, 3);
+    let (w, used, curv) = fit_quality(&pts, 0.05);
+    assert!(used > 50, "{used}");
+    assert!(w / r < 1e-9, "sphere residual {:e} r", w / r);
+    for c in curv {
+        assert!(
+            (c.abs() * r / 2.0 - 1.0).abs() < 1e-3,
+            "curvature {c} vs 2/r"
+        );
+    }
+}
+
+fn noise_error(pts: &[[f64; 3]], truth: f64, sigma: f64) -> f64 {
+    let (g, _) = init(pts, &cfg_sigma(sigma), &Silent).unwrap();
+    (g.noise - truth).abs() / truth
+}
+
+#[test]
+fn noise_estimate_on_a_sphere_is_within_15_percent() {
+    for (k, frac) in [0.002, 0.004, 0.008].into_iter().enumerate() {
+        let r = 1.0;
+        let diag = 2.0 * 3f64.sqrt() * r;
+        let truth = frac * diag;
+        let pts = patch_util::sphere(30_000, [0.0; 3], r, truth, 10 + k as u64);
+        let err = noise_error(&pts, truth, 0.2);
+        assert!(err < 0.15, "noise {frac}: relative error {err}");
+    }
+}
+
+#[test]
+fn noise_estimate_on_a_curved_sheet_is_within_15_percent() {
+    for (k, frac) in [0.002, 0.004, 0.008].into_iter().enumerate() {
+        let pts = patch_util::sheet(20_000, 1.0, 0.4, 0.0, 20 + k as u64);
+        let truth = frac * patch_util::diagonal(&pts);
+        let pts = patch_util::sheet(20_000, 1.0, 0.4, truth, 20 + k as u64);
+        let err = noise_error(&pts, truth, 0.1);
+        assert!(err < 0.15, "noise {frac}: relative error {err}");
+    }
+}
+
+#[test]
+fn graph_invariants_hold() {
+    let pts = patch_util::sphere(10_000, [0.0; 3], 1.0, 0.002, 5);
+    let sigma = 0.15;
+    let (g, st) = init(&pts, &cfg_sigma(sigma), &Silent).unwrap();
+    // Every point in exactly one patch.
+    let mut seen = vec![0u8; pts.len()];
+    for p in &g.patches {
+        for &i in &p.points {
+            seen[i as usize] += 1;
+        }
+    }
+    assert!(seen.iter().all(|&s| s == 1));
+    // Centres at least σ apart, edges only within 2σ, symmetric.
+    for (k, l) in g.adjacency.iter().enumerate() {
+        assert!(l.windows(2).all(|w| w[0] < w[1]));
+        for &j in l {
+            assert!(g.connected(j, k as u32));
+            let (a, b) = (g.patches[k].center, g.patches[j as usize].center);
+            let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+            assert!(d >= sigma && d <= 2.0 * sigma, "{d}");
+        }
+    }
+    assert_eq!(
+        st.edges,
+        g.adjacency.iter().map(|l| l.len()).sum::<usize>() / 2
+    );
+    // Frames oriented outward on a sphere, right-handed.
+    for p in &g.patches {
+        let c = p.center;
+        let out = p.frame.n[0] * c[0] + p.frame.n[1] * c[1] + p.frame.n[2] * c[2];
+        assert!(out > 0.9, "frame normal not outward: {out}");
+    }
+    // Point normals agree with the true normal to a few degrees.
+    let worst = pts
+        .iter()
+        .zip(&g.point_normals)
+        .map(|(p, n)| {
+            (p[0] * n[0] + p[1] * n[1] + p[2] * n[2])
+                / (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()
+        })
+        .fold(1.0f64, f64::min);
+    assert!(worst > 0.97, "worst point normal dot {worst}");
+}
+
+#[test]
+fn auto_sigma_follows_the_spacing_rule() {
+    let pts = patch_util::plane(
+        20_000,
+        [0.0; 3],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        1.0,
+        0.0,
+        7,
+    );
+    let (g, st) = init(&pts, &Config::default(), &Silent).unwrap();
+    let m = st.median_spacing.unwrap();
+    // Poisson points of density ρ: median NN distance sqrt(ln 2 / (π ρ)).
+    let expect = (2f64.ln() / (std::f64::consts::PI * 20_000.0)).sqrt();
+    assert!((m / expect - 1.0).abs() < 0.05, "{m} vs {expect}");
+    assert_eq!(g.sigma, Config::default().patch.sigma_factor * m);
+}
+
+#[test]
+fn bad_input_is_refused() {
+    assert!(init(&[[0.0; 3]; 2], &Config::default(), &Silent).is_err());
+    let mut pts = patch_util::sphere(100, [0.0; 3], 1.0, 0.0, 1);
+    pts[7][1] = f64::NAN;
+    let e = init(&pts, &Config::default(), &Silent).unwrap_err();
+    assert!(e.to_string().contains("point 7"), "{e}");
+    assert!(init(&[[1.0; 3]; 50], &Config::default(), &Silent).is_err());
+}
