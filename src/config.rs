@@ -129,6 +129,12 @@ pub struct SegmentConfig {
     /// A patch is split when its residual exceeds this multiple of the global
     /// noise level. Default 2 (the paper's value).
     pub split_ratio: f64,
+    /// A patch is also split when its residual is statistically too large
+    /// for the noise: the χ² z-score (SSR/σ_noise² − ν)/√(2ν) exceeds this
+    /// (ν = points − fitted coefficients). Catches creases that the
+    /// quadratic absorbs below `split_ratio`; RANSAC still decides whether
+    /// the patch really splits. Default 4.
+    pub split_z: f64,
     /// RANSAC inlier threshold as a multiple of σ_noise. Default 2.5.
     pub inlier_factor: f64,
     /// RANSAC hypotheses per primitive search. Default 200.
@@ -145,6 +151,7 @@ impl Default for SegmentConfig {
     fn default() -> Self {
         SegmentConfig {
             split_ratio: 2.0,
+            split_z: 4.0,
             inlier_factor: 2.5,
             ransac_iterations: 200,
             min_support: 0.1,
@@ -374,6 +381,7 @@ impl Config {
         positive("patch.connect_radius", self.patch.connect_radius)?;
         positive("segment.split_ratio", self.segment.split_ratio)?;
         positive("segment.inlier_factor", self.segment.inlier_factor)?;
+        positive("segment.split_z", self.segment.split_z)?;
         positive("feature.pair_distance", self.feature.pair_distance)?;
         positive("feature.upsample_step", self.feature.upsample_step)?;
         positive("mesh.edge_factor", self.mesh.edge_factor)?;

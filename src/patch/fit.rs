@@ -172,19 +172,32 @@ pub struct Moments {
 impl Moments {
     /// Accumulates the points `idx` of `points` in `frame`, scaled by `s`.
     pub fn new(frame: &Frame, points: &[[f64; 3]], idx: &[u32], s: f64) -> Moments {
-        let mut a = SMatrix::<f64, 6, 6>::zeros();
-        let mut r = SVector::<f64, 6>::zeros();
+        // Plain arrays in the loop: generic nalgebra arithmetic is not
+        // optimised in debug builds and this runs once per point.
+        let mut a = [[0.0f64; 6]; 6];
+        let mut r = [0.0f64; 6];
         let mut q = 0.0;
         for &i in idx {
             let l = frame.to_local(points[i as usize]);
-            let b = SVector::<f64, 6>::from(Lsf::basis(l[0] / s, l[1] / s));
-            a += b * b.transpose();
-            r += b * l[2];
+            let b = Lsf::basis(l[0] / s, l[1] / s);
+            for x in 0..6 {
+                for y in x..6 {
+                    a[x][y] += b[x] * b[y];
+                }
+                r[x] += b[x] * l[2];
+            }
             q += l[2] * l[2];
         }
+        let mut am = SMatrix::<f64, 6, 6>::zeros();
+        for x in 0..6 {
+            for y in x..6 {
+                am[(x, y)] = a[x][y];
+                am[(y, x)] = a[x][y];
+            }
+        }
         Moments {
-            a,
-            r,
+            a: am,
+            r: SVector::<f64, 6>::from(r),
             q,
             count: idx.len(),
         }

@@ -15,6 +15,8 @@
 pub mod fit;
 mod grid;
 pub mod init;
+pub mod ransac;
+pub mod segment;
 
 use std::time::Instant;
 
@@ -90,9 +92,12 @@ pub fn build(
     seed: u64,
     progress: &dyn Progress,
 ) -> Result<(PatchGraph, PatchStats), PatchError> {
-    let _ = seed;
     let t = Instant::now();
-    let (graph, init) = init::init(points, cfg, progress)?;
+    let (mut graph, init) = init::init(points, cfg, progress)?;
+    let init_seconds = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let seg = segment::segment(&mut graph, points, cfg, seed, progress);
+    let segment_seconds = t.elapsed().as_secs_f64();
     let stats = PatchStats {
         points: points.len(),
         sigma: init.sigma,
@@ -101,8 +106,14 @@ pub fn build(
         initial_patches: init.patches,
         patches: graph.patches.len(),
         initial_edges: init.edges,
-        edges: init.edges,
-        init_seconds: t.elapsed().as_secs_f64(),
+        edges: graph.adjacency.iter().map(|l| l.len()).sum::<usize>() / 2,
+        split_candidates: seg.candidates,
+        split_patches: seg.split_patches,
+        sub_patches: seg.sub_patches,
+        edges_removed_split: seg.edges_removed_split,
+        edges_removed_normal: seg.edges_removed_normal,
+        init_seconds,
+        segment_seconds,
         ..PatchStats::default()
     };
     Ok((graph, stats))
