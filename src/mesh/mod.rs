@@ -4,6 +4,8 @@
 //! The mesher talks to the surface only through [`Surface`], so it can be
 //! tested on analytic surfaces and driven by the patch graph alike.
 
+pub mod topology;
+
 use crate::geom::FeatureSet;
 
 /// A surface the mesher can walk on.
