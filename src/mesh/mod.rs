@@ -1,31 +1,42 @@
 //! Projection onto the patch graph and the feature-aware front-growing mesher
 //! (paper §3.6).
 //!
+//! Owns: the [`Surface`] abstraction the mesher walks on, its patch-graph
+//! implementation [`PatchSurface`] (the paper's projection operator), the
+//! mesher itself ([`triangulate`], see [`front`] for the algorithm and where
+//! it deviates from the paper), seed selection from a patch graph
+//! ([`seeds_from_patch_graph`]), analytic test surfaces ([`analytic`]) and the
+//! mesh topology checker ([`topology`]). It does not own the patch graph,
+//! feature detection, tiling or seams between tiles.
+//!
 //! The mesher talks to the surface only through [`Surface`], so it can be
 //! tested on analytic surfaces and driven by the patch graph alike.
 
+pub mod analytic;
+mod chains;
+pub mod front;
+mod grid;
+mod projection;
 pub mod topology;
+mod vec3;
 
-use crate::geom::FeatureSet;
+pub use front::{triangulate, MeshError, MeshOptions, MeshResult, MeshStats, VertexKind};
+pub use projection::{seeds_from_patch_graph, PatchSurface};
 
-/// A surface the mesher can walk on.
+use crate::geom::Bounds3;
+
+/// A surface the mesher can walk on. Pieces are numbered; for the patch
+/// graph a piece is a patch.
 pub trait Surface: Sync {
     /// Projects `p` onto the surface, preferring the piece `hint` (the last
     /// patch used) so the front never jumps to a near but disconnected piece.
     /// Returns (point, unit normal, piece id), or `None` if `p` is too far
-    /// from any piece.
+    /// from any piece. The normal's sign need not be consistent between
+    /// pieces: the mesher orients by its own front.
     fn project(&self, p: [f64; 3], hint: Option<u32>) -> Option<([f64; 3], [f64; 3], u32)>;
     /// True if pieces a and b are the same or topologically connected.
     fn connected(&self, a: u32, b: u32) -> bool;
-}
-
-/// What the mesher needs besides the surface.
-pub struct MeshInput<'a> {
-    pub surface: &'a dyn Surface,
-    /// Crease and border lines the mesh must carry as edge chains.
-    pub features: &'a FeatureSet,
-    /// Target edge length ρ.
-    pub edge_length: f64,
-    /// Seed points, one per connected component, on smooth parts.
-    pub seeds: Vec<[f64; 3]>,
+    /// A box holding the surface; the mesher makes no vertex farther than ρ
+    /// outside it. An empty box means no limit.
+    fn bounds(&self) -> Bounds3;
 }

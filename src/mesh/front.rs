@@ -1,0 +1,1206 @@
+//! The front-growing mesher (paper §3.6, after Schreiner et al. 2006).
+//!
+//! What it does, in order:
+//!
+//! 1. **Feature chains first.** Every crease and border polyline is resampled
+//!    at spacing ≈ ρ into mesh vertices joined by *constraint edges*
+//!    ([`super::chains`]); corners are vertices. This is the robust variant
+//!    the paper allows for: instead of snapping a moving front vertex onto a
+//!    line, the front connects to the pre-placed line vertices, so each
+//!    crease is a chain of mesh edges by construction.
+//! 2. **Growing from a smooth seed.** A seed triangle of edge ρ is placed on
+//!    a smooth part; its three edges form the front. The front is a set of
+//!    directed half-edges with prev/next links (the unmeshed side on the
+//!    left), so a vertex may appear several times (split fronts) and fronts
+//!    merge and split by relinking alone. Each front edge (a→b), taken in
+//!    FIFO order, closes an ear with a neighbour when the front angle is
+//!    small, else connects to a nearby front or feature vertex, else makes
+//!    a new vertex at the apex of a near-equilateral triangle, projected by
+//!    [`Surface::project`] with the piece of the front edge as hint (so the
+//!    front never jumps to a near but disconnected piece).
+//! 3. **Stopping at features.** A front edge whose ends are consecutive
+//!    vertices of one feature line is *frozen*: it never grows. Constraint
+//!    edges are barriers no new triangle may cross, so the front grows from
+//!    the smooth part toward the creases and stops there.
+//! 4. **Crossing creases.** When the queue is empty, each frozen crease edge
+//!    whose other side is still empty seeds that side: the apex of a
+//!    triangle on the far sheet is found by rotating around the crease and
+//!    projecting, and the triangle reuses the crease edge with the opposite
+//!    orientation. This keeps one consistent orientation across a whole
+//!    piecewise-smooth surface even when the surface's own normals are
+//!    unoriented (patch LSFs), and one seed per connected surface suffices.
+//!    Further seeds are used only for surface parts not reached this way.
+//! 5. **Closing.** Edges that fail are retried with relaxed quality bounds;
+//!    what still cannot close stays an open border of the mesh (a hole is
+//!    reported, never bridged by a blob). Watertight components are finally
+//!    oriented outward.
+//!
+//! Every triangle is accepted only if it is non-degenerate, agrees with the
+//! local front orientation, overlaps no existing face on the same sheet
+//! (2-D separating-axis test in its own plane), contains no front or feature
+//! vertex and crosses no constraint edge; and topologically only if none of
+//! its directed half-edges exists yet. The last rule alone guarantees an
+//! edge-manifold, consistently oriented mesh; the front bookkeeping makes
+//! every vertex's faces a single fan once its front gaps close.
+//!
+//! Deviations from the paper: line vertices are placed before growing
+//! (instead of attracting front vertices), crease crossing is explicit, and
+//! the front is processed breadth-first rather than by smallest angle.
+//! Everything is sequential and deterministic.
+
+use std::collections::VecDeque;
+
+use crate::geom::{Bounds3, FeatureSet, LineKind, TriMesh};
+use crate::progress::Progress;
+
+use super::chains;
+use super::grid::{key, FastMap, Grid};
+use super::vec3::*;
+use super::Surface;
+
+const NONE: u32 = u32::MAX;
+
+/// What a mesh vertex lies on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum VertexKind {
+    Smooth,
+    Crease,
+    Border,
+    Corner,
+}
+
+/// Mesher parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MeshOptions {
+    /// Target edge length ρ.
+    pub edge_length: f64,
+    /// Refuse to make more faces than this (a runaway guard for surfaces
+    /// without bounds). Default 50 M.
+    pub max_faces: usize,
+}
+
+impl MeshOptions {
+    pub fn new(edge_length: f64) -> MeshOptions {
+        MeshOptions {
+            edge_length,
+            max_faces: 50_000_000,
+        }
+    }
+}
+
+/// Counters of what happened.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct MeshStats {
+    /// Seeds that started a front.
+    pub seeds: usize,
+    /// Crease edges across which a new sheet was started.
+    pub crease_crossings: usize,
+    /// Front edges left open that are not on a border line (holes).
+    pub open_edges: usize,
+    /// Border-line edges left open (expected borders).
+    pub border_edges: usize,
+    /// Crease edges with one face only (other side never reached).
+    pub half_crease_edges: usize,
+    /// Pre-placed feature vertices that no triangle reached.
+    pub unused_feature_vertices: usize,
+}
+
+/// The mesher's output.
+#[derive(Clone, Debug)]
+pub struct MeshResult {
+    pub mesh: TriMesh,
+    /// One per mesh vertex.
+    pub kinds: Vec<VertexKind>,
+    pub stats: MeshStats,
+}
+
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum MeshError {
+    #[error("mesh edge length must be positive and finite, got {0}")]
+    EdgeLength(f64),
+    #[error("none of the {tried} seed points projects onto the surface")]
+    NoSeed { tried: usize },
+    #[error("face limit of {limit} reached; is the surface unbounded or ρ too small?")]
+    TooManyFaces { limit: usize },
+}
+
+// Quality bounds per relaxation level: a front edge that fails is retried
+// later with the next level; the last level is for closing holes.
+const LEVELS: usize = 5;
+const MIN_ANGLE_DEG: [f64; LEVELS] = [22.0, 14.0, 8.0, 3.0, 0.5];
+const EAR_DEG: [f64; LEVELS] = [80.0, 90.0, 110.0, 140.0, 181.0];
+const MAX_EDGE: [f64; LEVELS] = [1.9, 2.1, 2.4, 2.8, 3.5];
+const NREF_COS: [f64; LEVELS] = [0.6, 0.5, 0.35, 0.2, 0.05];
+/// A new vertex must be this far (× ρ) from existing ones.
+const NEW_MIN_DIST: [f64; LEVELS] = [0.55, 0.5, 0.45, 0.4, 0.35];
+/// Faces and vertices whose normals differ more than this from the new
+/// triangle are on another sheet and ignored by the overlap tests.
+const SHEET_COS: f64 = 0.3;
+
+#[derive(Clone, Copy)]
+struct Vert {
+    p: V3,
+    /// Unit normal in the mesh's orientation; zero for feature vertices,
+    /// which belong to several sheets.
+    n: V3,
+    piece: u32,
+    feat: bool,
+    nfaces: u32,
+    in_grid: bool,
+}
+
+#[derive(Clone, Copy)]
+struct Edge {
+    a: u32,
+    b: u32,
+    prev: u32,
+    next: u32,
+    alive: bool,
+    frozen: bool,
+    tries: u8,
+    /// Normal of the face this front edge belongs to.
+    n: V3,
+    piece: u32,
+}
+
+struct Mesher<'s> {
+    surf: &'s dyn Surface,
+    rho: f64,
+    bounds: Bounds3,
+    max_faces: usize,
+    verts: Vec<Vert>,
+    kind: Vec<VertexKind>,
+    faces: Vec<[u32; 3]>,
+    fnorm: Vec<V3>,
+    used: FastMap<u64, ()>,
+    edges: Vec<Edge>,
+    front: FastMap<u64, u32>,
+    out: Vec<Vec<u32>>,
+    /// Front and unconnected feature vertices.
+    vgrid: Grid,
+    /// Every vertex, for seed coverage.
+    agrid: Grid,
+    /// Faces with at least one front vertex (swept lazily).
+    fgrid: Grid,
+    fgrid_faces: Vec<u32>,
+    /// Constraint edges by midpoint.
+    cgrid: Grid,
+    cons: Vec<(u32, u32, LineKind)>,
+    cset: FastMap<u64, LineKind>,
+    queue: VecDeque<u32>,
+    frozen_crease: Vec<u32>,
+    stats: MeshStats,
+}
+
+/// Triangulates `surface` with target edge length `options.edge_length`,
+/// carrying `features` as edge chains. `seeds` are tried in order; one per
+/// connected surface part is enough (creases are crossed), further ones are
+/// skipped when already covered.
+pub fn triangulate(
+    surface: &dyn Surface,
+    features: &FeatureSet,
+    seeds: &[[f64; 3]],
+    options: &MeshOptions,
+    progress: &dyn Progress,
+) -> Result<MeshResult, MeshError> {
+    let rho = options.edge_length;
+    if !(rho > 0.0 && rho.is_finite()) {
+        return Err(MeshError::EdgeLength(rho));
+    }
+    let mut b = surface.bounds();
+    if b.is_empty() {
+        b = Bounds3 {
+            min: [f64::NEG_INFINITY; 3],
+            max: [f64::INFINITY; 3],
+        };
+    } else {
+        for i in 0..3 {
+            b.min[i] -= rho;
+            b.max[i] += rho;
+        }
+    }
+    let mut m = Mesher {
+        surf: surface,
+        rho,
+        bounds: b,
+        max_faces: options.max_faces,
+        verts: Vec::new(),
+        kind: Vec::new(),
+        faces: Vec::new(),
+        fnorm: Vec::new(),
+        used: FastMap::default(),
+        edges: Vec::new(),
+        front: FastMap::default(),
+        out: Vec::new(),
+        vgrid: Grid::new(rho),
+        agrid: Grid::new(rho),
+        fgrid: Grid::new(2.0 * rho),
+        fgrid_faces: Vec::new(),
+        cgrid: Grid::new(rho),
+        cons: Vec::new(),
+        cset: FastMap::default(),
+        queue: VecDeque::new(),
+        frozen_crease: Vec::new(),
+        stats: MeshStats::default(),
+    };
+    m.place_features(features);
+    progress.start("mesh", None);
+    let r = m.run(seeds, progress);
+    progress.finish("mesh");
+    r?;
+    Ok(m.finish())
+}
+
+impl<'s> Mesher<'s> {
+    // ---------------------------------------------------------------- setup
+
+    fn place_features(&mut self, features: &FeatureSet) {
+        let ch = chains::build(features, self.rho);
+        for fv in &ch.verts {
+            let kind = if fv.corner {
+                VertexKind::Corner
+            } else if fv.border {
+                VertexKind::Border
+            } else if fv.crease {
+                VertexKind::Crease
+            } else {
+                // An isolated corner point given without lines.
+                VertexKind::Corner
+            };
+            self.push_vertex(fv.p, [0.0; 3], NONE, true, kind);
+        }
+        for &(a, b, k) in &ch.edges {
+            self.cset.insert(key(a.min(b), a.max(b)), k);
+            self.cgrid.insert(
+                self.cons.len() as u32,
+                mid(self.verts[a as usize].p, self.verts[b as usize].p),
+            );
+            self.cons.push((a, b, k));
+        }
+    }
+
+    fn push_vertex(&mut self, p: V3, n: V3, piece: u32, feat: bool, kind: VertexKind) -> u32 {
+        let id = self.verts.len() as u32;
+        self.verts.push(Vert {
+            p,
+            n,
+            piece,
+            feat,
+            nfaces: 0,
+            in_grid: true,
+        });
+        self.kind.push(kind);
+        self.out.push(Vec::new());
+        self.vgrid.insert(id, p);
+        self.agrid.insert(id, p);
+        id
+    }
+
+    fn constraint(&self, a: u32, b: u32) -> Option<LineKind> {
+        self.cset.get(&key(a.min(b), a.max(b))).copied()
+    }
+
+    // ----------------------------------------------------------- main loop
+
+    fn run(&mut self, seeds: &[[f64; 3]], progress: &dyn Progress) -> Result<(), MeshError> {
+        let mut next_seed = 0;
+        let mut next_cross = 0;
+        let mut reported = 0;
+        loop {
+            while let Some(e) = self.queue.pop_front() {
+                let ed = self.edges[e as usize];
+                if !ed.alive || ed.frozen {
+                    continue;
+                }
+                let lvl = (ed.tries as usize).min(LEVELS - 2);
+                if !self.process(e, lvl) {
+                    let t = &mut self.edges[e as usize];
+                    t.tries += 1;
+                    if (t.tries as usize) < LEVELS - 1 {
+                        self.queue.push_back(e);
+                    }
+                }
+                if self.faces.len() > self.max_faces {
+                    return Err(MeshError::TooManyFaces {
+                        limit: self.max_faces,
+                    });
+                }
+                if self.faces.len() >= reported + 65536 {
+                    progress.advance((self.faces.len() - reported) as u64);
+                    reported = self.faces.len();
+                    self.sweep_fgrid();
+                }
+            }
+            // Crossing creases before new seeds keeps one orientation.
+            let mut crossed = false;
+            while next_cross < self.frozen_crease.len() {
+                let e = self.frozen_crease[next_cross];
+                next_cross += 1;
+                if self.edges[e as usize].alive && self.try_cross(e) {
+                    self.stats.crease_crossings += 1;
+                    crossed = true;
+                    break;
+                }
+            }
+            if crossed {
+                continue;
+            }
+            let mut seeded = false;
+            while next_seed < seeds.len() {
+                let s = seeds[next_seed];
+                next_seed += 1;
+                if self.try_seed(s) {
+                    self.stats.seeds += 1;
+                    seeded = true;
+                    break;
+                }
+            }
+            if seeded {
+                continue;
+            }
+            break;
+        }
+        if self.stats.seeds == 0 && !seeds.is_empty() {
+            return Err(MeshError::NoSeed { tried: seeds.len() });
+        }
+        self.close_holes();
+        Ok(())
+    }
+
+    /// Last resort for edges that failed every level: repeated rounds at the
+    /// loosest level until nothing changes.
+    fn close_holes(&mut self) {
+        for _round in 0..4 {
+            let open: Vec<u32> = (0..self.edges.len() as u32)
+                .filter(|&e| {
+                    let ed = &self.edges[e as usize];
+                    ed.alive && !ed.frozen
+                })
+                .collect();
+            if open.is_empty() {
+                return;
+            }
+            let mut changed = false;
+            for e in open {
+                let ed = self.edges[e as usize];
+                if ed.alive && !ed.frozen && self.process(e, LEVELS - 1) {
+                    changed = true;
+                }
+            }
+            if !changed {
+                return;
+            }
+        }
+    }
+
+    // --------------------------------------------------------- one front edge
+
+    /// Tries to close front edge `e` with one triangle. True on success.
+    fn process(&mut self, e: u32, lvl: usize) -> bool {
+        let ed = self.edges[e as usize];
+        let (a, b, n) = (ed.a, ed.b, ed.n);
+        let pa = self.verts[a as usize].p;
+        let pb = self.verts[b as usize].p;
+        let rho = self.rho;
+        let pe = self.edges[ed.prev as usize];
+        let ne = self.edges[ed.next as usize];
+        let left = pe.a;
+        let right = ne.b;
+
+        let mut tried: Vec<u32> = Vec::with_capacity(8);
+        if left == right && left != a && left != b {
+            if self.try_vertex(e, left, lvl) {
+                return true;
+            }
+            tried.push(left);
+        }
+        // Ears at small front angles.
+        let ear = EAR_DEG[lvl].to_radians();
+        let mut ears: Vec<(f64, u32)> = Vec::new();
+        if left != b && dot(pe.n, n) > 0.5 {
+            let ang = ccw_angle(sub(pb, pa), sub(self.verts[left as usize].p, pa), n);
+            if ang < ear {
+                ears.push((ang, left));
+            }
+        }
+        if right != a && dot(ne.n, n) > 0.5 {
+            let ang = ccw_angle(sub(self.verts[right as usize].p, pb), sub(pa, pb), n);
+            if ang < ear {
+                ears.push((ang, right));
+            }
+        }
+        ears.sort_by(|x, y| x.0.total_cmp(&y.0));
+        for &(_, v) in &ears {
+            if !tried.contains(&v) {
+                tried.push(v);
+                if self.try_vertex(e, v, lvl) {
+                    return true;
+                }
+            }
+        }
+
+        // Ideal apex.
+        let l = dist(pa, pb);
+        let t = scale(sub(pb, pa), 1.0 / l.max(1e-300));
+        let dir = match normalize(cross(n, t)) {
+            Some(d) => d,
+            None => return false,
+        };
+        let h = (rho * rho - 0.25 * l * l).max(0.25 * rho * rho).sqrt();
+        let m = mid(pa, pb);
+        let p0 = axpy(m, h, dir);
+
+        // Nearby candidates, nearest to the apex first; feature vertices get
+        // a bonus so the front snaps to the lines.
+        let mut near: Vec<(f64, u32)> = Vec::new();
+        let reach = 1.6 * rho;
+        self.vgrid.for_each(p0, reach, |v| {
+            if v == a || v == b {
+                return;
+            }
+            let vv = &self.verts[v as usize];
+            if !vv.feat && dot(vv.n, n) < SHEET_COS {
+                return;
+            }
+            let d = dist(vv.p, p0);
+            if d < reach && dot(sub(vv.p, m), dir) > 0.0 {
+                let score = if vv.feat { d - 0.2 * rho } else { d };
+                near.push((score, v));
+            }
+        });
+        near.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        let close = 0.55 * rho;
+        for &(s, v) in &near {
+            if s < close && !tried.contains(&v) {
+                tried.push(v);
+                if self.try_vertex(e, v, lvl) {
+                    return true;
+                }
+            }
+        }
+        if self.try_new_vertex(e, p0, lvl) {
+            return true;
+        }
+        for &(_, v) in &near {
+            if !tried.contains(&v) {
+                tried.push(v);
+                if self.try_vertex(e, v, lvl) {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    fn try_vertex(&mut self, e: u32, v: u32, lvl: usize) -> bool {
+        let ed = self.edges[e as usize];
+        let Some(occ) = self.plan(e, v) else {
+            return false;
+        };
+        let pv = self.verts[v as usize].p;
+        let Some(nt) = self.tri_ok([ed.a, ed.b, v], [self.p(ed.a), self.p(ed.b), pv], ed.n, lvl)
+        else {
+            return false;
+        };
+        let vv = self.verts[v as usize];
+        if !vv.feat && dot(vv.n, nt) < SHEET_COS {
+            return false;
+        }
+        let piece = if vv.feat { ed.piece } else { vv.piece };
+        self.apply(e, v, occ, nt, piece);
+        true
+    }
+
+    fn try_new_vertex(&mut self, e: u32, p0: V3, lvl: usize) -> bool {
+        let ed = self.edges[e as usize];
+        let Some((p, mut np, piece)) = self.surf.project(p0, Some(ed.piece)) else {
+            return false;
+        };
+        if !self.bounds.contains(p) || !p.iter().all(|x| x.is_finite()) {
+            return false;
+        }
+        if dot(np, ed.n) < 0.0 {
+            np = scale(np, -1.0);
+        }
+        if dot(np, ed.n) < NREF_COS[lvl] {
+            return false;
+        }
+        if dist(p, p0) > 0.5 * self.rho {
+            // The surface is not where the front expects it.
+            return false;
+        }
+        let Some(nt) = self.tri_ok(
+            [ed.a, ed.b, NONE],
+            [self.p(ed.a), self.p(ed.b), p],
+            ed.n,
+            lvl,
+        ) else {
+            return false;
+        };
+        let v = self.push_vertex(p, np, piece, false, VertexKind::Smooth);
+        self.apply(e, v, NONE, nt, piece);
+        true
+    }
+
+    #[inline]
+    fn p(&self, v: u32) -> V3 {
+        self.verts[v as usize].p
+    }
+
+    // ------------------------------------------------------------ topology
+
+    /// Where triangle (a, b, v) on front edge e = a→b splices into the front
+    /// at v: the out edge of v's chosen front occurrence (NONE if v is not
+    /// on the front). `None` if the triangle would break manifoldness.
+    fn plan(&self, e: u32, v: u32) -> Option<u32> {
+        let ed = &self.edges[e as usize];
+        let (a, b) = (ed.a, ed.b);
+        if v == a || v == b {
+            return None;
+        }
+        if self.used.contains_key(&key(b, v)) || self.used.contains_key(&key(v, a)) {
+            return None;
+        }
+        let vv = &self.verts[v as usize];
+        if self.out[v as usize].is_empty() {
+            // Interior vertices are never offered; a fresh one is fine.
+            return if vv.nfaces == 0 { Some(NONE) } else { None };
+        }
+        let x = self.front.get(&key(v, a)).copied();
+        let y = self.front.get(&key(b, v)).copied();
+        match (x, y) {
+            (Some(x), Some(y)) => (self.edges[x as usize].prev == y).then_some(x),
+            (Some(x), None) => Some(x),
+            (None, Some(y)) => Some(self.edges[y as usize].next),
+            (None, None) => {
+                let outs = &self.out[v as usize];
+                if outs.len() == 1 {
+                    return Some(outs[0]);
+                }
+                // Several front gaps meet at v: take the one that holds the
+                // triangle's corner.
+                let pv = vv.p;
+                let n = ed.n;
+                let da = sub(self.p(a), pv);
+                let db = sub(self.p(b), pv);
+                for &o in outs {
+                    let w = self.edges[o as usize].b;
+                    let u = self.edges[self.edges[o as usize].prev as usize].a;
+                    let dw = sub(self.p(w), pv);
+                    let du = sub(self.p(u), pv);
+                    let gap = ccw_angle(dw, du, n);
+                    let ta = ccw_angle(dw, da, n);
+                    let tb = ccw_angle(dw, db, n);
+                    if ta <= tb && tb <= gap {
+                        return Some(o);
+                    }
+                }
+                None
+            }
+        }
+    }
+
+    /// Adds triangle (a, b, v) on front edge e and relinks the front.
+    fn apply(&mut self, e: u32, v: u32, occ: u32, nt: V3, piece: u32) {
+        let ed = self.edges[e as usize];
+        let (a, b) = (ed.a, ed.b);
+        let (pe, ne) = (ed.prev, ed.next);
+        self.add_face([a, b, v], nt);
+        self.kill_edge(e);
+        let e1 = self.new_edge(a, v, nt, piece);
+        let e2 = self.new_edge(v, b, nt, piece);
+        if occ == NONE {
+            self.link(pe, e1);
+            self.link(e1, e2);
+            self.link(e2, ne);
+        } else {
+            let inn = self.edges[occ as usize].prev;
+            self.link(pe, e1);
+            self.link(e1, occ);
+            self.link(inn, e2);
+            self.link(e2, ne);
+        }
+        self.cancel_around(e1);
+        self.cancel_around(e2);
+        for x in [e1, e2] {
+            let ed = self.edges[x as usize];
+            if ed.alive {
+                if ed.frozen {
+                    if self.constraint(ed.a, ed.b) == Some(LineKind::Crease) {
+                        self.frozen_crease.push(x);
+                    }
+                } else {
+                    self.queue.push_back(x);
+                }
+            }
+        }
+        for w in [a, b, v] {
+            self.retire_if_interior(w);
+        }
+    }
+
+    fn cancel_around(&mut self, x: u32) {
+        if !self.edges[x as usize].alive {
+            return;
+        }
+        let (xa, xb) = (self.edges[x as usize].a, self.edges[x as usize].b);
+        let nx = self.edges[x as usize].next;
+        let px = self.edges[x as usize].prev;
+        let (first, second) = if self.edges[nx as usize].a == xb && self.edges[nx as usize].b == xa
+        {
+            (x, nx)
+        } else if self.edges[px as usize].a == xb && self.edges[px as usize].b == xa {
+            (px, x)
+        } else {
+            return;
+        };
+        let before = self.edges[first as usize].prev;
+        let after = self.edges[second as usize].next;
+        self.kill_edge(first);
+        self.kill_edge(second);
+        if before != second {
+            self.link(before, after);
+        }
+    }
+
+    fn link(&mut self, x: u32, y: u32) {
+        self.edges[x as usize].next = y;
+        self.edges[y as usize].prev = x;
+    }
+
+    fn new_edge(&mut self, a: u32, b: u32, n: V3, piece: u32) -> u32 {
+        let id = self.edges.len() as u32;
+        self.edges.push(Edge {
+            a,
+            b,
+            prev: NONE,
+            next: NONE,
+            alive: true,
+            frozen: self.constraint(a, b).is_some(),
+            tries: 0,
+            n,
+            piece,
+        });
+        self.front.insert(key(a, b), id);
+        self.out[a as usize].push(id);
+        if !self.verts[a as usize].in_grid {
+            // A vertex back on the front (only through crease crossing).
+            self.verts[a as usize].in_grid = true;
+            self.vgrid.insert(a, self.verts[a as usize].p);
+        }
+        id
+    }
+
+    fn kill_edge(&mut self, x: u32) {
+        let (a, b) = (self.edges[x as usize].a, self.edges[x as usize].b);
+        self.edges[x as usize].alive = false;
+        self.front.remove(&key(a, b));
+        let o = &mut self.out[a as usize];
+        if let Some(i) = o.iter().position(|&y| y == x) {
+            o.swap_remove(i);
+        }
+    }
+
+    fn add_face(&mut self, f: [u32; 3], nt: V3) {
+        let id = self.faces.len() as u32;
+        for k in 0..3 {
+            self.used.insert(key(f[k], f[(k + 1) % 3]), ());
+            self.verts[f[k] as usize].nfaces += 1;
+        }
+        let c = centroid(self.p(f[0]), self.p(f[1]), self.p(f[2]));
+        self.fgrid.insert(id, c);
+        self.fgrid_faces.push(id);
+        self.faces.push(f);
+        self.fnorm.push(nt);
+    }
+
+    fn retire_if_interior(&mut self, w: u32) {
+        let vv = &mut self.verts[w as usize];
+        if vv.in_grid && vv.nfaces > 0 && self.out[w as usize].is_empty() {
+            vv.in_grid = false;
+            let p = vv.p;
+            self.vgrid.remove(w, p);
+        }
+    }
+
+    /// Drops faces whose vertices are all interior from the overlap grid:
+    /// a new triangle can reach them only through a front face.
+    fn sweep_fgrid(&mut self) {
+        let mut keep = Vec::with_capacity(self.fgrid_faces.len() / 4);
+        for &f in &self.fgrid_faces {
+            let fv = self.faces[f as usize];
+            if fv.iter().any(|&v| self.verts[v as usize].in_grid) {
+                keep.push(f);
+            } else {
+                let c = centroid(self.p(fv[0]), self.p(fv[1]), self.p(fv[2]));
+                self.fgrid.remove(f, c);
+            }
+        }
+        self.fgrid_faces = keep;
+    }
+
+    // ------------------------------------------------------------ geometry
+
+    /// Geometric validity of triangle `ids` (NONE marks a vertex not yet
+    /// created) at positions `pos`, against reference normal `nref`.
+    /// Returns the unit triangle normal.
+    fn tri_ok(&self, ids: [u32; 3], pos: [V3; 3], nref: V3, lvl: usize) -> Option<V3> {
+        let rho = self.rho;
+        let [pa, pb, pc] = pos;
+        let nt = normalize(cross(sub(pb, pa), sub(pc, pa)))?;
+        if dot(nt, nref) < NREF_COS[lvl] {
+            return None;
+        }
+        // Shape.
+        let la = dist(pb, pc);
+        let lb = dist(pa, pc);
+        let lc = dist(pa, pb);
+        let maxe = MAX_EDGE[lvl] * rho;
+        if la > maxe || lb > maxe {
+            return None;
+        }
+        if min_angle(la, lb, lc) < MIN_ANGLE_DEG[lvl].to_radians() {
+            return None;
+        }
+        // Local frame.
+        let g = centroid(pa, pb, pc);
+        let e1 = normalize(sub(pb, pa))?;
+        let e2 = cross(nt, e1);
+        let to2 = |p: V3| -> [f64; 2] {
+            let d = sub(p, g);
+            [dot(d, e1), dot(d, e2)]
+        };
+        let t2 = [to2(pa), to2(pb), to2(pc)];
+        let r = dist(g, pa).max(dist(g, pb)).max(dist(g, pc));
+        let htol = 0.5 * rho;
+        let tol = 1e-3 * rho;
+
+        // New vertex spacing.
+        for k in 0..3 {
+            if ids[k] != NONE {
+                continue;
+            }
+            let mut bad = false;
+            let dmin = NEW_MIN_DIST[lvl] * rho;
+            self.vgrid.for_each(pos[k], dmin, |v| {
+                if bad {
+                    return;
+                }
+                let vv = &self.verts[v as usize];
+                if (vv.feat || dot(vv.n, nt) > SHEET_COS) && dist(vv.p, pos[k]) < dmin {
+                    bad = true;
+                }
+            });
+            if bad {
+                return None;
+            }
+            let cmin = 0.35 * rho;
+            self.cgrid.for_each(pos[k], cmin + rho, |c| {
+                if bad {
+                    return;
+                }
+                let (x, y, _) = self.cons[c as usize];
+                if point_segment_dist(pos[k], self.p(x), self.p(y)) < cmin {
+                    bad = true;
+                }
+            });
+            if bad {
+                return None;
+            }
+        }
+
+        // Overlap with faces on the same sheet.
+        let mut bad = false;
+        self.fgrid.for_each(g, r + 1.6 * rho, |f| {
+            if bad || dot(self.fnorm[f as usize], nt) < SHEET_COS {
+                return;
+            }
+            let fv = self.faces[f as usize];
+            let q = [self.p(fv[0]), self.p(fv[1]), self.p(fv[2])];
+            if q.iter().all(|&x| dot(sub(x, g), nt).abs() > htol) {
+                return;
+            }
+            let u2 = [to2(q[0]), to2(q[1]), to2(q[2])];
+            if tri_overlap(&t2, &u2, tol) {
+                bad = true;
+            }
+        });
+        if bad {
+            return None;
+        }
+
+        // Front and feature vertices inside.
+        let margin = 0.02 * rho;
+        self.vgrid.for_each(g, r + margin, |v| {
+            if bad || ids.contains(&v) {
+                return;
+            }
+            let vv = &self.verts[v as usize];
+            if !vv.feat && dot(vv.n, nt) < SHEET_COS {
+                return;
+            }
+            if dot(sub(vv.p, g), nt).abs() > htol {
+                return;
+            }
+            if point_in_tri(to2(vv.p), &t2, margin) {
+                bad = true;
+            }
+        });
+        if bad {
+            return None;
+        }
+
+        // Constraint edges crossed.
+        self.cgrid.for_each(g, r + rho, |c| {
+            if bad {
+                return;
+            }
+            let (x, y, _) = self.cons[c as usize];
+            let (px, py) = (self.p(x), self.p(y));
+            if dot(sub(px, g), nt).abs() > htol && dot(sub(py, g), nt).abs() > htol {
+                return;
+            }
+            let (sx, sy) = (to2(px), to2(py));
+            for k in 0..3 {
+                let (i, j) = (ids[k], ids[(k + 1) % 3]);
+                if i != NONE && (i == x || i == y) || j != NONE && (j == x || j == y) {
+                    continue;
+                }
+                if seg_cross(t2[k], t2[(k + 1) % 3], sx, sy) {
+                    bad = true;
+                    return;
+                }
+            }
+        });
+        if bad {
+            return None;
+        }
+        Some(nt)
+    }
+
+    // ---------------------------------------------------- seeds and creases
+
+    fn try_seed(&mut self, s: V3) -> bool {
+        let rho = self.rho;
+        let Some((p, n, piece)) = self.surf.project(s, None) else {
+            return false;
+        };
+        if !self.bounds.contains(p) {
+            return false;
+        }
+        // Covered already, or too near a feature to be a smooth seed?
+        let mut covered = false;
+        self.agrid.for_each(p, 1.5 * rho, |v| {
+            let vv = &self.verts[v as usize];
+            let d = dist(vv.p, p);
+            if (vv.feat && d < 1.0 * rho) || (!vv.feat && d < 1.5 * rho && dot(vv.n, n).abs() > 0.5)
+            {
+                covered = true;
+            }
+        });
+        self.cgrid.for_each(p, 2.0 * rho, |c| {
+            let (x, y, _) = self.cons[c as usize];
+            if point_segment_dist(p, self.p(x), self.p(y)) < rho {
+                covered = true;
+            }
+        });
+        if covered {
+            return false;
+        }
+        let u = any_perp(n);
+        let w = cross(n, u);
+        let r = rho / 3f64.sqrt();
+        let mut pts = [[0.0; 3]; 3];
+        let mut nrm = [[0.0; 3]; 3];
+        let mut pcs = [0u32; 3];
+        for k in 0..3 {
+            let th = k as f64 * 2.0 * std::f64::consts::PI / 3.0;
+            let q = axpy(axpy(p, r * th.cos(), u), r * th.sin(), w);
+            let Some((qp, mut qn, qpiece)) = self.surf.project(q, Some(piece)) else {
+                return false;
+            };
+            if dot(qn, n) < 0.0 {
+                qn = scale(qn, -1.0);
+            }
+            if dot(qn, n) < 0.7 || dist(qp, q) > 0.5 * rho {
+                return false;
+            }
+            pts[k] = qp;
+            nrm[k] = qn;
+            pcs[k] = qpiece;
+        }
+        let Some(nt) = self.tri_ok([NONE; 3], pts, n, 0) else {
+            return false;
+        };
+        let ids: Vec<u32> = (0..3)
+            .map(|k| self.push_vertex(pts[k], nrm[k], pcs[k], false, VertexKind::Smooth))
+            .collect();
+        self.add_face([ids[0], ids[1], ids[2]], nt);
+        let e0 = self.new_edge(ids[1], ids[0], nt, piece);
+        let e1 = self.new_edge(ids[0], ids[2], nt, piece);
+        let e2 = self.new_edge(ids[2], ids[1], nt, piece);
+        self.link(e0, e1);
+        self.link(e1, e2);
+        self.link(e2, e0);
+        self.queue.extend([e0, e1, e2]);
+        true
+    }
+
+    /// Starts the sheet on the far side of frozen crease edge e = c1→c2.
+    fn try_cross(&mut self, e: u32) -> bool {
+        let ed = self.edges[e as usize];
+        let rho = self.rho;
+        let (c1, c2) = (ed.a, ed.b);
+        let (p1, p2) = (self.p(c1), self.p(c2));
+        let l = dist(p1, p2);
+        let Some(t) = normalize(sub(p2, p1)) else {
+            return false;
+        };
+        let na = ed.n;
+        let Some(da) = normalize(cross(na, t)) else {
+            return false;
+        };
+        let m = mid(p1, p2);
+        let h = (rho * rho - 0.25 * l * l).max(0.25 * rho * rho).sqrt();
+        let mut best: Option<(f64, V3, V3, u32)> = None;
+        let mut deg = -150i32;
+        while deg <= 150 {
+            let th = (deg as f64).to_radians();
+            let dir = axpy(scale(da, th.cos()), th.sin(), na);
+            let q = axpy(m, h, dir);
+            deg += 10;
+            let Some((p, np, piece)) = self.surf.project(q, None) else {
+                continue;
+            };
+            if piece == ed.piece || self.surf.connected(piece, ed.piece) {
+                continue;
+            }
+            if dot(np, na).abs() > 12f64.to_radians().cos() {
+                continue;
+            }
+            let off = dist(p, q) / h;
+            // The far sheet must pass near q and stay on the far side.
+            if off < 0.3 && best.is_none_or(|b| off < b.0) {
+                best = Some((off, p, np, piece));
+            }
+        }
+        let Some((_, p, mut np, piece)) = best else {
+            return false;
+        };
+        let Some(nt0) = normalize(cross(sub(p2, p1), sub(p, p1))) else {
+            return false;
+        };
+        if dot(np, nt0) < 0.0 {
+            np = scale(np, -1.0);
+        }
+        if !self.bounds.contains(p) {
+            return false;
+        }
+        for lvl in 0..LEVELS - 1 {
+            if let Some(nt) = self.tri_ok([c1, c2, NONE], [p1, p2, p], np, lvl) {
+                let v = self.push_vertex(p, np, piece, false, VertexKind::Smooth);
+                self.apply(e, v, NONE, nt, piece);
+                return true;
+            }
+        }
+        false
+    }
+
+    // -------------------------------------------------------------- output
+
+    fn finish(mut self) -> MeshResult {
+        for ed in &self.edges {
+            if !ed.alive {
+                continue;
+            }
+            match self.constraint(ed.a, ed.b) {
+                Some(LineKind::Border) => self.stats.border_edges += 1,
+                Some(LineKind::Crease) => self.stats.half_crease_edges += 1,
+                None => self.stats.open_edges += 1,
+            }
+        }
+        self.orient_closed_components();
+        // Drop vertices no face uses (feature vertices never reached).
+        let mut remap = vec![NONE; self.verts.len()];
+        let mut vertices = Vec::new();
+        let mut kinds = Vec::new();
+        for (i, v) in self.verts.iter().enumerate() {
+            if v.nfaces > 0 {
+                remap[i] = vertices.len() as u32;
+                vertices.push(v.p);
+                kinds.push(self.kind[i]);
+            } else if v.feat {
+                self.stats.unused_feature_vertices += 1;
+            }
+        }
+        let faces = self
+            .faces
+            .iter()
+            .map(|f| f.map(|v| remap[v as usize]))
+            .collect();
+        MeshResult {
+            mesh: TriMesh { vertices, faces },
+            kinds,
+            stats: self.stats,
+        }
+    }
+
+    /// Flips every watertight component whose signed volume is negative, so
+    /// closed solids come out with outward normals.
+    fn orient_closed_components(&mut self) {
+        let nf = self.faces.len();
+        if nf == 0 {
+            return;
+        }
+        // Face components through shared edges.
+        let mut comp = vec![NONE; nf];
+        let mut edge_faces: FastMap<u64, u32> = FastMap::default();
+        let mut adj: Vec<[u32; 3]> = vec![[NONE; 3]; nf];
+        for (fi, f) in self.faces.iter().enumerate() {
+            for k in 0..3 {
+                let (x, y) = (f[k], f[(k + 1) % 3]);
+                if let Some(&g) = edge_faces.get(&key(y, x)) {
+                    adj[fi][k] = g;
+                    let gf = self.faces[g as usize];
+                    for j in 0..3 {
+                        if gf[j] == y && gf[(j + 1) % 3] == x {
+                            adj[g as usize][j] = fi as u32;
+                        }
+                    }
+                }
+                edge_faces.insert(key(x, y), fi as u32);
+            }
+        }
+        let mut ncomp = 0u32;
+        let mut stack = Vec::new();
+        for s in 0..nf {
+            if comp[s] != NONE {
+                continue;
+            }
+            let mut closed = true;
+            let mut vol = 0.0;
+            let mut members = Vec::new();
+            comp[s] = ncomp;
+            stack.push(s as u32);
+            let o = self.p(self.faces[s][0]);
+            while let Some(f) = stack.pop() {
+                members.push(f);
+                let fv = self.faces[f as usize];
+                let (a, b, c) = (
+                    sub(self.p(fv[0]), o),
+                    sub(self.p(fv[1]), o),
+                    sub(self.p(fv[2]), o),
+                );
+                vol += dot(a, cross(b, c));
+                for &g in &adj[f as usize] {
+                    if g == NONE {
+                        closed = false;
+                    } else if comp[g as usize] == NONE {
+                        comp[g as usize] = ncomp;
+                        stack.push(g);
+                    }
+                }
+            }
+            if closed && vol < 0.0 {
+                for f in members {
+                    let fv = &mut self.faces[f as usize];
+                    fv.swap(1, 2);
+                }
+            }
+            ncomp += 1;
+        }
+    }
+}
+
+// ---------------------------------------------------------------- helpers
+
+fn centroid(a: V3, b: V3, c: V3) -> V3 {
+    [
+        (a[0] + b[0] + c[0]) / 3.0,
+        (a[1] + b[1] + c[1]) / 3.0,
+        (a[2] + b[2] + c[2]) / 3.0,
+    ]
+}
+
+/// Counter-clockwise angle from `x` to `y` around `n`, in [0, 2π).
+fn ccw_angle(x: V3, y: V3, n: V3) -> f64 {
+    let s = dot(n, cross(x, y));
+    let c = dot(x, y) - dot(x, n) * dot(y, n);
+    let a = s.atan2(c);
+    if a < 0.0 {
+        a + 2.0 * std::f64::consts::PI
+    } else {
+        a
+    }
+}
+
+/// Smallest angle of a triangle with side lengths la, lb, lc.
+fn min_angle(la: f64, lb: f64, lc: f64) -> f64 {
+    let ang = |opp: f64, s1: f64, s2: f64| -> f64 {
+        let c = (s1 * s1 + s2 * s2 - opp * opp) / (2.0 * s1 * s2).max(1e-300);
+        c.clamp(-1.0, 1.0).acos()
+    };
+    ang(la, lb, lc).min(ang(lb, la, lc)).min(ang(lc, la, lb))
+}
+
+#[inline]
+fn orient2(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> f64 {
+    (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+}
+
+/// Proper crossing of segments [a, b] and [c, d] (touching does not count).
+fn seg_cross(a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]) -> bool {
+    let d1 = orient2(c, d, a);
+    let d2 = orient2(c, d, b);
+    let d3 = orient2(a, b, c);
+    let d4 = orient2(a, b, d);
+    ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
+        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
+}
+
+/// Does some edge line of `t` have all of `u` on its outer side (within
+/// `tol`)?
+fn separates(t: &[[f64; 2]; 3], u: &[[f64; 2]; 3], tol: f64) -> bool {
+    let s = orient2(t[0], t[1], t[2]).signum();
+    for k in 0..3 {
+        let p = t[k];
+        let q = t[(k + 1) % 3];
+        let ex = q[0] - p[0];
+        let ey = q[1] - p[1];
+        let l = (ex * ex + ey * ey).sqrt();
+        if l <= 0.0 {
+            continue;
+        }
+        // Outward normal for a counter-clockwise triangle is (ey, −ex).
+        let nx = s * ey / l;
+        let ny = -s * ex / l;
+        if u.iter()
+            .all(|w| (w[0] - p[0]) * nx + (w[1] - p[1]) * ny >= -tol)
+        {
+            return true;
+        }
+    }
+    false
+}
+
+fn tri_overlap(t: &[[f64; 2]; 3], u: &[[f64; 2]; 3], tol: f64) -> bool {
+    !(separates(t, u, tol) || separates(u, t, tol))
+}
+
+/// Is `p` inside `t` or within `margin` of its interior?
+fn point_in_tri(p: [f64; 2], t: &[[f64; 2]; 3], margin: f64) -> bool {
+    let s = orient2(t[0], t[1], t[2]).signum();
+    for k in 0..3 {
+        let a = t[k];
+        let b = t[(k + 1) % 3];
+        let l = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+        if l <= 0.0 {
+            return false;
+        }
+        if s * orient2(a, b, p) / l < -margin {
+            return false;
+        }
+    }
+    true
+}

@@ -1,0 +1,258 @@
+//! The paper's projection operator onto the patch graph (§3.6), and seed
+//! selection for the mesher.
+//!
+//! Projection of x: choose the primary patch (the hint patch, walked
+//! greedily along topology edges toward x, so it never jumps to a near but
+//! disconnected patch; the globally nearest patch only without a hint or
+//! when the walk ends far off), then blend the LSF projections of the
+//! primary and its topological neighbours with a partition of unity
+//! w = (1 − (d/R)²)⁴, d = |x − centre|, R = `radius_factor` · σ, and repeat
+//! with the blended point a few times. Neighbour normals are sign-aligned
+//! with the primary's (LSF frames are unoriented).
+
+use std::collections::VecDeque;
+
+use crate::geom::{Bounds3, FeatureSet};
+use crate::patch::PatchGraph;
+use crate::spatial::KdIndex;
+
+use super::vec3::{add, dist, dot, normalize, scale, V3};
+use super::Surface;
+
+/// [`Surface`] over a patch graph.
+pub struct PatchSurface<'a> {
+    graph: &'a PatchGraph,
+    index: KdIndex,
+    centers: Vec<V3>,
+    radius: f64,
+    max_distance: f64,
+    iterations: usize,
+    bounds: Bounds3,
+}
+
+impl<'a> PatchSurface<'a> {
+    /// Defaults: R = 1.75 σ, 3 iterations, no projection farther than 2.5 σ
+    /// from the primary patch centre.
+    pub fn new(graph: &'a PatchGraph) -> PatchSurface<'a> {
+        PatchSurface::with_params(graph, 1.75, 2.5, 3)
+    }
+
+    /// `radius_factor` and `max_distance_factor` are multiples of σ.
+    pub fn with_params(
+        graph: &'a PatchGraph,
+        radius_factor: f64,
+        max_distance_factor: f64,
+        iterations: usize,
+    ) -> PatchSurface<'a> {
+        let centers: Vec<V3> = graph.patches.iter().map(|p| p.center).collect();
+        let mut bounds = Bounds3::empty();
+        for &c in &centers {
+            bounds.extend(c);
+        }
+        if !bounds.is_empty() {
+            for i in 0..3 {
+                bounds.min[i] -= graph.sigma;
+                bounds.max[i] += graph.sigma;
+            }
+        }
+        PatchSurface {
+            graph,
+            index: KdIndex::new(&centers),
+            centers,
+            radius: radius_factor * graph.sigma,
+            max_distance: max_distance_factor * graph.sigma,
+            iterations: iterations.max(1),
+            bounds,
+        }
+    }
+
+    /// The primary patch for x: walk from the hint toward x, else nearest.
+    fn primary(&self, x: V3, hint: Option<u32>) -> Option<(u32, f64)> {
+        let nearest = self.index.nearest(&x).map(|(i, d)| (i as u32, d));
+        let Some(h) = hint.filter(|&h| (h as usize) < self.centers.len()) else {
+            return nearest;
+        };
+        let mut cur = h;
+        let mut dc = dist(x, self.centers[h as usize]);
+        // Greedy descent; bounded so a pathological graph cannot spin.
+        for _ in 0..256 {
+            let mut best = (cur, dc);
+            for &q in &self.graph.adjacency[cur as usize] {
+                let d = dist(x, self.centers[q as usize]);
+                if d < best.1 || (d == best.1 && q < best.0) {
+                    best = (q, d);
+                }
+            }
+            if best.0 == cur {
+                break;
+            }
+            (cur, dc) = best;
+        }
+        if dc <= self.radius {
+            return Some((cur, dc));
+        }
+        match nearest {
+            Some((g, dg)) if dg + 0.5 * self.graph.sigma < dc => Some((g, dg)),
+            _ => Some((cur, dc)),
+        }
+    }
+}
+
+impl Surface for PatchSurface<'_> {
+    fn project(&self, p: V3, hint: Option<u32>) -> Option<(V3, V3, u32)> {
+        let (prim, d) = self.primary(p, hint)?;
+        if d > self.max_distance || !p.iter().all(|c| c.is_finite()) {
+            return None;
+        }
+        let g = self.graph;
+        let pp = &g.patches[prim as usize];
+        let ref_n = pp.frame.n;
+        let r2 = self.radius * self.radius;
+        let mut x = p;
+        let mut n = ref_n;
+        for _ in 0..self.iterations {
+            let mut sw = 0.0;
+            let mut sx = [0.0; 3];
+            let mut sn = [0.0; 3];
+            let members = std::iter::once(prim).chain(g.adjacency[prim as usize].iter().copied());
+            for q in members {
+                let patch = &g.patches[q as usize];
+                let d2 = super::vec3::dist2(x, patch.center);
+                if d2 >= r2 {
+                    continue;
+                }
+                let t = 1.0 - d2 / r2;
+                let w = t * t * t * t;
+                let (y, mut ny) = patch.project(x);
+                if dot(ny, ref_n) < 0.0 {
+                    ny = scale(ny, -1.0);
+                }
+                sw += w;
+                sx = add(sx, scale(y, w));
+                sn = add(sn, scale(ny, w));
+            }
+            if sw <= 0.0 {
+                // x is outside every influence ball: the primary alone.
+                let (y, ny) = pp.project(x);
+                x = y;
+                n = if dot(ny, ref_n) < 0.0 {
+                    scale(ny, -1.0)
+                } else {
+                    ny
+                };
+                break;
+            }
+            x = scale(sx, 1.0 / sw);
+            n = normalize(sn).unwrap_or(ref_n);
+        }
+        if !x.iter().all(|c| c.is_finite()) {
+            return None;
+        }
+        Some((x, n, prim))
+    }
+
+    fn connected(&self, a: u32, b: u32) -> bool {
+        a == b
+            || ((a as usize) < self.graph.adjacency.len()
+                && (b as usize) < self.graph.adjacency.len()
+                && self.graph.connected(a, b))
+    }
+
+    fn bounds(&self) -> Bounds3 {
+        self.bounds
+    }
+}
+
+/// Seed points for [`super::triangulate`] from a patch graph: for every
+/// connected component of the topology graph (largest first), its patch
+/// centres that are unsplit and at least 2ρ from every feature line, best
+/// (lowest residual) first. The first seed of every component comes before
+/// any second one. Covered seeds cost the mesher one lookup each.
+pub fn seeds_from_patch_graph(
+    graph: &PatchGraph,
+    features: &FeatureSet,
+    edge_length: f64,
+) -> Vec<V3> {
+    let n = graph.patches.len();
+    // Dense samples of the feature lines for the distance test.
+    let mut fpts: Vec<V3> = Vec::new();
+    let step = edge_length.max(1e-12);
+    for l in &features.lines {
+        let k = l.points.len();
+        let segs = if l.closed { k } else { k.saturating_sub(1) };
+        for s in 0..segs {
+            let (a, b) = (l.points[s], l.points[(s + 1) % k]);
+            let m = ((dist(a, b) / step).ceil() as usize).max(1);
+            for j in 0..m {
+                let t = j as f64 / m as f64;
+                fpts.push(add(a, scale(super::vec3::sub(b, a), t)));
+            }
+        }
+        if let Some(&last) = l.points.last() {
+            fpts.push(last);
+        }
+    }
+    fpts.extend(features.corners.iter().copied());
+    let findex = KdIndex::new(&fpts);
+    let far = |c: V3| -> bool {
+        match findex.nearest(&c) {
+            Some((_, d)) => d >= 2.0 * edge_length,
+            None => true,
+        }
+    };
+
+    // Components in index order.
+    let mut comp = vec![u32::MAX; n];
+    let mut comps: Vec<Vec<u32>> = Vec::new();
+    let mut queue = VecDeque::new();
+    for s in 0..n {
+        if comp[s] != u32::MAX {
+            continue;
+        }
+        let id = comps.len() as u32;
+        let mut members = Vec::new();
+        comp[s] = id;
+        queue.push_back(s as u32);
+        while let Some(p) = queue.pop_front() {
+            members.push(p);
+            for &q in &graph.adjacency[p as usize] {
+                if comp[q as usize] == u32::MAX {
+                    comp[q as usize] = id;
+                    queue.push_back(q);
+                }
+            }
+        }
+        comps.push(members);
+    }
+    comps.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
+    let ranked: Vec<Vec<u32>> = comps
+        .iter()
+        .map(|members| {
+            let mut good: Vec<u32> = members
+                .iter()
+                .copied()
+                .filter(|&p| {
+                    let patch = &graph.patches[p as usize];
+                    patch.primitive.is_none() && far(patch.center)
+                })
+                .collect();
+            good.sort_by(|&a, &b| {
+                let (ra, rb) = (
+                    graph.patches[a as usize].residual,
+                    graph.patches[b as usize].residual,
+                );
+                ra.total_cmp(&rb).then(a.cmp(&b))
+            });
+            good
+        })
+        .collect();
+    let mut seeds: Vec<V3> = ranked
+        .iter()
+        .filter_map(|g| g.first())
+        .map(|&p| graph.patches[p as usize].center)
+        .collect();
+    for g in &ranked {
+        seeds.extend(g.iter().skip(1).map(|&p| graph.patches[p as usize].center));
+    }
+    seeds
+}
