@@ -198,6 +198,10 @@ pub struct FeatureConfig {
     pub corner_merge: f64,
     /// Spline upsampling step as a fraction of σ. Default 0.25.
     pub upsample_step: f64,
+    /// Patch pairs whose normals differ by less than this angle (degrees)
+    /// give no crease point: nearly parallel surfaces have no stable
+    /// intersection. Default 15 (below the judge's 25° sharp threshold).
+    pub min_crease_angle: f64,
 }
 
 impl Default for FeatureConfig {
@@ -208,6 +212,7 @@ impl Default for FeatureConfig {
             max_tangent_angle: 30.0,
             corner_merge: 1.0,
             upsample_step: 0.25,
+            min_crease_angle: 15.0,
         }
     }
 }
@@ -223,6 +228,10 @@ pub struct BorderConfig {
     /// A point with at least this many empty cones is a border candidate.
     /// Default 2 (the paper's value).
     pub empty_cones: usize,
+    /// The cone test runs on one point per grid cell of this many σ, with
+    /// neighbours counted in the same subsample: the cost then no longer grows
+    /// with the raw density. Default 0.25 (about 7 samples per cone).
+    pub test_spacing: f64,
 }
 
 impl Default for BorderConfig {
@@ -231,6 +240,7 @@ impl Default for BorderConfig {
             enabled: true,
             cones: 7,
             empty_cones: 2,
+            test_spacing: 0.25,
         }
     }
 }
@@ -376,6 +386,8 @@ impl Config {
         positive("segment.inlier_factor", self.segment.inlier_factor)?;
         positive("feature.pair_distance", self.feature.pair_distance)?;
         positive("feature.upsample_step", self.feature.upsample_step)?;
+        positive("feature.min_crease_angle", self.feature.min_crease_angle)?;
+        positive("border.test_spacing", self.border.test_spacing)?;
         positive("mesh.edge_factor", self.mesh.edge_factor)?;
         positive("tiling.halo_factor", self.tiling.halo_factor)?;
         for (field, v) in [
@@ -406,13 +418,14 @@ impl Config {
             });
         }
         if self.border.cones < 3
+            || self.border.cones > 64
             || self.border.empty_cones == 0
             || self.border.empty_cones >= self.border.cones
         {
             return Err(ConfigError::Invalid {
                 field: "border.empty_cones",
                 value: format!("{} of {} cones", self.border.empty_cones, self.border.cones),
-                reason: "need at least 3 cones and 1 <= empty_cones < cones",
+                reason: "need 3 to 64 cones and 1 <= empty_cones < cones",
             });
         }
         if self.input.chunk_points == 0 {

@@ -1,0 +1,249 @@
+//! Line ends: joining broken lines and merging ends into corners (§3.4).
+//!
+//! Ends closer than `corner_merge`·σ form a cluster. Two ends pointing at each
+//! other (collinear within the tangent angle) are one line broken by a gap
+//! and are joined; any other cluster of two or more ends is a corner, placed at
+//! the point nearest (least squares) to the lines through the ends along their
+//! end directions: for three creases of a box that is the box corner, and it
+//! is well posed because the directions are independent. A small pull toward
+//! the ends' centroid keeps it defined when they are not (two nearly
+//! collinear lines at an obtuse corner). Every end of a corner is then trimmed
+//! of points past the corner and snapped to it, so the lines share the exact
+//! corner coordinates.
+
+use super::lines::Traced;
+use super::vec::{add, dist, dot, normalize, scale, sub};
+
+/// Weight of the pull toward the ends' centroid relative to one line.
+const CENTROID_PULL: f64 = 0.05;
+
+/// Collinear ends join across gaps up to this many corner radii.
+const JOIN_REACH: f64 = 3.0;
+
+/// Points used to estimate an end's direction.
+const END_FIT_POINTS: usize = 4;
+
+#[derive(Clone, Copy, Debug)]
+struct End {
+    line: usize,
+    at_start: bool,
+    pos: [f64; 3],
+    /// Unit direction pointing out of the line at this end.
+    dir: [f64; 3],
+}
+
+fn ends(lines: &[Traced]) -> Vec<End> {
+    let mut out = Vec::new();
+    for (i, l) in lines.iter().enumerate() {
+        if l.closed || l.points.len() < 2 {
+            continue;
+        }
+        let n = l.points.len();
+        let k = END_FIT_POINTS.min(n - 1);
+        let s = l.points[0];
+        let e = l.points[n - 1];
+        let ds = normalize(sub(s, l.points[k])).unwrap_or([1.0, 0.0, 0.0]);
+        let de = normalize(sub(e, l.points[n - 1 - k])).unwrap_or([1.0, 0.0, 0.0]);
+        out.push(End {
+            line: i,
+            at_start: true,
+            pos: s,
+            dir: ds,
+        });
+        out.push(End {
+            line: i,
+            at_start: false,
+            pos: e,
+            dir: de,
+        });
+    }
+    out
+}
+
+fn find(parent: &mut [usize], mut i: usize) -> usize {
+    while parent[i] != i {
+        parent[i] = parent[parent[i]];
+        i = parent[i];
+    }
+    i
+}
+
+/// Clusters of end indices, each sorted, in order of their first member.
+fn clusters(ends: &[End], radius: f64) -> Vec<Vec<usize>> {
+    let mut parent: Vec<usize> = (0..ends.len()).collect();
+    for i in 0..ends.len() {
+        for j in i + 1..ends.len() {
+            if dist(ends[i].pos, ends[j].pos) <= radius {
+                let (a, b) = (find(&mut parent, i), find(&mut parent, j));
+                if a != b {
+                    parent[a.max(b)] = a.min(b);
+                }
+            }
+        }
+    }
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    let mut slot = vec![usize::MAX; ends.len()];
+    for i in 0..ends.len() {
+        let r = find(&mut parent, i);
+        if slot[r] == usize::MAX {
+            slot[r] = groups.len();
+            groups.push(Vec::new());
+        }
+        groups[slot[r]].push(i);
+    }
+    groups
+}
+
+/// Joins lines broken by gaps: two ends facing each other (outward
+/// directions opposite within the tangent angle), closer than `reach`, each
+/// lying near the other's line. Closest pair first; repeats until nothing
+/// joins.
+fn join_broken(lines: &mut Vec<Traced>, reach: f64, lateral: f64, cos_max: f64) {
+    let faces = |a: &End, b: &End| -> Option<f64> {
+        let g = sub(b.pos, a.pos);
+        let d = dist(a.pos, b.pos);
+        if d > reach || dot(a.dir, b.dir) > -cos_max {
+            return None;
+        }
+        // Each end must lie near the other's line, on its forward side.
+        for (x, y, s) in [(a, b, 1.0), (b, a, -1.0)] {
+            let gg = scale(g, s);
+            let along = dot(gg, x.dir);
+            let across = dist(gg, scale(x.dir, along));
+            if along < -lateral || across > lateral {
+                return None;
+            }
+            let _ = y;
+        }
+        Some(d)
+    };
+    loop {
+        let e = ends(lines);
+        let mut best: Option<(f64, usize, usize)> = None;
+        for i in 0..e.len() {
+            for j in i + 1..e.len() {
+                if let Some(d) = faces(&e[i], &e[j]) {
+                    if e[i].line == e[j].line && lines[e[i].line].points.len() <= 6 {
+                        continue;
+                    }
+                    if best.is_none_or(|b| d < b.0) {
+                        best = Some((d, i, j));
+                    }
+                }
+            }
+        }
+        let Some((_, i, j)) = best else { return };
+        let (a, b) = (e[i], e[j]);
+        if a.line == b.line {
+            lines[a.line].closed = true;
+            continue;
+        }
+        let mut la = lines[a.line].points.clone();
+        let mut lb = lines[b.line].points.clone();
+        // Make la end at `a` and lb start at `b`.
+        if a.at_start {
+            la.reverse();
+        }
+        if !b.at_start {
+            lb.reverse();
+        }
+        la.extend(lb);
+        let (lo, hi) = (a.line.min(b.line), a.line.max(b.line));
+        lines[lo] = Traced {
+            points: la,
+            closed: false,
+        };
+        lines.remove(hi);
+    }
+}
+
+/// Least-squares point nearest to the end lines.
+fn corner_point(es: &[End]) -> [f64; 3] {
+    let mut centroid = [0.0; 3];
+    for e in es {
+        centroid = add(centroid, e.pos);
+    }
+    centroid = scale(centroid, 1.0 / es.len() as f64);
+    let mut m = [[0.0f64; 3]; 3];
+    let mut rhs = [0.0f64; 3];
+    let w = CENTROID_PULL * es.len() as f64;
+    for i in 0..3 {
+        m[i][i] += w;
+        rhs[i] += w * centroid[i];
+    }
+    for e in es {
+        let d = e.dir;
+        for i in 0..3 {
+            for j in 0..3 {
+                let p = if i == j { 1.0 } else { 0.0 } - d[i] * d[j];
+                m[i][j] += p;
+                rhs[i] += p * e.pos[j];
+            }
+        }
+    }
+    let a = nalgebra::Matrix3::from_fn(|i, j| m[i][j]);
+    let b = nalgebra::Vector3::from(rhs);
+    match a.lu().solve(&b) {
+        Some(x) if x.iter().all(|c| c.is_finite()) => [x[0], x[1], x[2]],
+        _ => centroid,
+    }
+}
+
+/// Trims points past the corner off one end and snaps the end to it.
+fn snap(line: &mut Traced, at_start: bool, corner: [f64; 3], dir: [f64; 3], step: f64) {
+    if at_start {
+        line.points.reverse();
+    }
+    while line.points.len() > 2 {
+        let p = line.points[line.points.len() - 1];
+        let past = dot(sub(p, corner), dir) > -0.5 * step;
+        if past {
+            line.points.pop();
+        } else {
+            break;
+        }
+    }
+    line.points.push(corner);
+    if at_start {
+        line.points.reverse();
+    }
+}
+
+/// Joins broken lines, then merges end clusters into corners; returns the
+/// corners. Lines are modified in place.
+pub(crate) fn merge_corners(
+    lines: &mut Vec<Traced>,
+    radius: f64,
+    cos_max: f64,
+    step: f64,
+) -> Vec<[f64; 3]> {
+    join_broken(lines, JOIN_REACH * radius, 0.5 * radius, cos_max);
+    let e = ends(lines);
+    let mut corners = Vec::new();
+    for g in clusters(&e, radius) {
+        if g.len() < 2 {
+            continue;
+        }
+        let es: Vec<End> = g.iter().map(|&i| e[i]).collect();
+        // Both ends of one short line and nothing else: not a corner.
+        if es.len() == 2 && es[0].line == es[1].line {
+            continue;
+        }
+        let c = corner_point(&es);
+        // A corner far from its ends means the fit was degenerate.
+        let c = if es.iter().any(|x| dist(x.pos, c) > 2.0 * radius) {
+            let mut s = [0.0; 3];
+            for x in &es {
+                s = add(s, x.pos);
+            }
+            scale(s, 1.0 / es.len() as f64)
+        } else {
+            c
+        };
+        for x in &es {
+            snap(&mut lines[x.line], x.at_start, c, x.dir, step);
+        }
+        corners.push(c);
+    }
+    corners
+}

@@ -1,0 +1,163 @@
+//! Crease feature points from pairs of unconnected patches (paper §3.4).
+//!
+//! Two patches whose centres are closer than `pair_distance`·σ but that are
+//! neither connected nor share a neighbour in the topology graph sit on two
+//! sides of a crease. The crease point between them lies on both LSFs: it is
+//! found by Newton's method on the two implicit surfaces n − f(u, v) = 0,
+//! restricted to the plane through the centres' midpoint orthogonal to the
+//! crease tangent n₁ × n₂ (so the point is the one on the intersection curve
+//! nearest to the midpoint). Pairs whose surfaces are nearly parallel have no
+//! crease; points that land away from either patch's data are extrapolation
+//! artefacts and are dropped.
+
+use rayon::prelude::*;
+
+use crate::config::FeatureConfig;
+use crate::patch::{Patch, PatchGraph};
+use crate::spatial::KdIndex;
+
+use super::lines::FeaturePoint;
+use super::vec::{cross, dist, dot, norm, normalize, positive, scale, solve3};
+
+/// A crease point must lie within this many σ of some data point of each of
+/// its two patches.
+pub const SUPPORT_GAP: f64 = 0.5;
+
+/// Patches with fewer points than this have LSFs too poorly determined to
+/// intersect.
+pub const MIN_PATCH_POINTS: usize = 6;
+
+/// Newton iterations for the two-surface intersection; it converges
+/// quadratically, typically in 3 to 5.
+const NEWTON_ITERATIONS: usize = 30;
+
+/// True if the sorted lists share an element.
+fn share_element(a: &[u32], b: &[u32]) -> bool {
+    let (mut i, mut j) = (0, 0);
+    while i < a.len() && j < b.len() {
+        match a[i].cmp(&b[j]) {
+            std::cmp::Ordering::Less => i += 1,
+            std::cmp::Ordering::Greater => j += 1,
+            std::cmp::Ordering::Equal => return true,
+        }
+    }
+    false
+}
+
+/// Feature point candidates: one per qualifying patch pair, in pair order.
+pub fn crease_points(
+    graph: &PatchGraph,
+    points: &[[f64; 3]],
+    cfg: &FeatureConfig,
+) -> Vec<FeaturePoint> {
+    let sigma = graph.sigma;
+    if graph.patches.is_empty() || !positive(sigma) {
+        return Vec::new();
+    }
+    let centres: Vec<[f64; 3]> = graph.patches.iter().map(|p| p.center).collect();
+    let index = KdIndex::new(&centres);
+    let radius = cfg.pair_distance * sigma;
+    let sin_min = cfg.min_crease_angle.to_radians().sin();
+    let empty: Vec<u32> = Vec::new();
+    (0..graph.patches.len())
+        .into_par_iter()
+        .flat_map_iter(|a| {
+            let pa = &graph.patches[a];
+            let adj_a = graph.adjacency.get(a).unwrap_or(&empty);
+            let mut out = Vec::new();
+            if pa.points.len() < MIN_PATCH_POINTS {
+                return out.into_iter();
+            }
+            for (b, _) in index.within(&pa.center, radius) {
+                if b <= a {
+                    continue;
+                }
+                let pb = &graph.patches[b];
+                let adj_b = graph.adjacency.get(b).unwrap_or(&empty);
+                if pb.points.len() < MIN_PATCH_POINTS
+                    || adj_a.binary_search(&(b as u32)).is_ok()
+                    || share_element(adj_a, adj_b)
+                {
+                    continue;
+                }
+                if let Some(fp) = intersect(pa, pb, sin_min, sigma) {
+                    if near_support(pa, fp.pos, points, SUPPORT_GAP * sigma)
+                        && near_support(pb, fp.pos, points, SUPPORT_GAP * sigma)
+                    {
+                        out.push(fp);
+                    }
+                }
+            }
+            out.into_iter()
+        })
+        .collect()
+}
+
+/// True if some point of the patch lies within `r` of `x`.
+fn near_support(p: &Patch, x: [f64; 3], points: &[[f64; 3]], r: f64) -> bool {
+    let r2 = r * r;
+    p.points.iter().any(|&i| {
+        points.get(i as usize).is_some_and(|q| {
+            let d = [q[0] - x[0], q[1] - x[1], q[2] - x[2]];
+            dot(d, d) <= r2
+        })
+    })
+}
+
+/// The point on both LSFs nearest the centres' midpoint (in the plane
+/// orthogonal to the crease tangent), with tangent n₁ × n₂. `None` when the
+/// surfaces are nearly parallel or Newton does not converge.
+pub fn intersect(pa: &Patch, pb: &Patch, sin_min: f64, sigma: f64) -> Option<FeaturePoint> {
+    let m = scale(
+        [
+            pa.center[0] + pb.center[0],
+            pa.center[1] + pb.center[1],
+            pa.center[2] + pb.center[2],
+        ],
+        0.5,
+    );
+    let (_, n1) = pa.project(m);
+    let (_, n2) = pb.project(m);
+    let t = cross(n1, n2);
+    if norm(t) < sin_min {
+        return None;
+    }
+    let t = normalize(t)?;
+    let tm = dot(t, m);
+    let mut x = m;
+    let tol = 1e-9 * sigma;
+    let mut converged = false;
+    for _ in 0..NEWTON_ITERATIONS {
+        // Each LSF linearised at x is the tangent plane through its vertical
+        // projection; with the constraint plane that is a 3×3 system.
+        let (q1, n1) = pa.project(x);
+        let (q2, n2) = pb.project(x);
+        let y = solve3([n1, n2, t], [dot(n1, q1), dot(n2, q2), tm])?;
+        if !y.iter().all(|c| c.is_finite()) {
+            return None;
+        }
+        let step = dist(x, y);
+        x = y;
+        // A wild jump means the linearisation left the patches' domain.
+        if dist(x, m) > 4.0 * sigma {
+            return None;
+        }
+        if step < tol {
+            converged = true;
+            break;
+        }
+    }
+    if !converged {
+        return None;
+    }
+    let (_, n1) = pa.project(x);
+    let (_, n2) = pb.project(x);
+    let tx = cross(n1, n2);
+    if norm(tx) < sin_min {
+        return None;
+    }
+    Some(FeaturePoint {
+        pos: x,
+        tangent: normalize(tx)?,
+    })
+}
