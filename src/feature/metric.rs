@@ -132,7 +132,9 @@ mod tests {
         let gt = vec![[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]];
         let out = vec![[[0.0, 0.01, 0.0], [0.5, 0.01, 0.0]]];
         let s = feature_score(&gt, &out, 0.02, 0.001);
-        assert!((s.recall.unwrap() - 0.5).abs() < 2e-3);
+        // GT points up to x = 0.5 + √(0.02² − 0.01²) are within τ.
+        let expect = 0.5 + (0.02f64.powi(2) - 0.01f64.powi(2)).sqrt();
+        assert!((s.recall.unwrap() - expect).abs() < 2e-3);
         assert_eq!(s.precision, Some(1.0));
         let s = feature_score(&gt, &out, 0.005, 0.001);
         assert_eq!(s.recall, Some(0.0));
