@@ -769,6 +769,12 @@ fn for_rows_after_vertices(
         .iter()
         .position(|e| e.name == "vertex")
         .unwrap_or(0);
+    if h.elements[..vi].iter().any(|e| e.name == want) {
+        return Err(ReadError::header(
+            path,
+            format!("element {want} comes before vertex (not supported)"),
+        ));
+    }
     let mut row = Row::default();
     for el in &h.elements[vi + 1..] {
         if el.name != want {
@@ -960,4 +966,64 @@ pub fn chain_edges(verts: &[[f64; 3]], edges: &[(u32, u32, LineKind)]) -> Vec<Po
         });
     }
     lines
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn v(n: usize) -> Vec<[f64; 3]> {
+        (0..n).map(|i| [i as f64, 0.0, 0.0]).collect()
+    }
+
+    #[test]
+    fn chains_split_at_junctions_and_kinds_and_close_cycles() {
+        use LineKind::{Border, Crease};
+        // A T-junction at 1 (0-1-2 and 1-3), then a border triangle 4-5-6.
+        let edges = [
+            (0, 1, Crease),
+            (1, 2, Crease),
+            (3, 1, Crease),
+            (4, 5, Border),
+            (5, 6, Border),
+            (6, 4, Border),
+        ];
+        let lines = chain_edges(&v(7), &edges);
+        let ids = |l: &Polyline| l.points.iter().map(|p| p[0] as usize).collect::<Vec<_>>();
+        assert_eq!(lines.len(), 4);
+        assert_eq!(ids(&lines[0]), vec![0, 1]);
+        assert_eq!(ids(&lines[1]), vec![1, 2]);
+        assert_eq!(ids(&lines[2]), vec![3, 1]);
+        assert_eq!(ids(&lines[3]), vec![4, 5, 6]);
+        assert!(lines[3].closed && lines[3].kind == Border);
+        assert!(!lines[0].closed);
+        // A kind change splits a path even at a degree-2 vertex.
+        let lines = chain_edges(&v(3), &[(0, 1, Crease), (1, 2, Border)]);
+        assert_eq!(lines.len(), 2);
+    }
+
+    #[test]
+    fn header_parse_rejects_garbage_without_panicking() {
+        let p = Path::new("x.ply");
+        for bad in [
+            &b""[..],
+            b"ply",
+            b"ply\n",
+            b"ply\nformat ascii 1.0\nelement\nend_header\n",
+            b"ply\nformat ascii 1.0\nproperty float x\nend_header\n",
+            b"ply\nformat ascii 1.0\nelement v -3\nend_header\n",
+            b"ply\nformat ascii 1.0\nelement v 1\nproperty list float\nend_header\n",
+            b"ply\nformat ascii 1.0\n\xff\xfe\nend_header\n",
+        ] {
+            let e = PlyHeader::parse(p, bad).unwrap_err();
+            assert!(matches!(e, ReadError::BadHeader { .. }), "{e}");
+        }
+        let h = PlyHeader::parse(
+            p,
+            b"ply\nformat binary_big_endian 1.0\nobj_info x\nelement vertex 0\nproperty uint8 a\nend_header\n",
+        )
+        .unwrap();
+        assert_eq!(h.encoding, Encoding::BinaryBigEndian);
+        assert_eq!(h.elements[0].props.len(), 1);
+    }
 }
