@@ -1,18 +1,23 @@
 //! LAS and LAZ point input (LAS 1.0–1.4, point formats 0–10; COPC files
 //! are read as the plain LAZ 1.4 files they also are).
 //!
-//! The header, VLRs and EVLRs are parsed by the `las` crate (EVLRs beyond
-//! the first are read here, since `las` 0.11 keeps only the first). Points are
-//! decoded straight from the record bytes (x, y, z and classification only)
-//! instead of through `las::Point`, which is several times slower:
-//! uncompressed files from a memory map, LAZ through `las::Reader::fill_points`
-//! into one reused `PointData` slab.
+//! The header and VLRs are parsed by the `las` crate; EVLRs are read here as
+//! well, since `las` 0.11 keeps only the first. Points are decoded straight
+//! from the record bytes (x, y, z and classification only, with the same
+//! arithmetic as `las::Transform::direct`) instead of through `las::Point`,
+//! which is several times slower. Uncompressed records come from a memory
+//! map whose consumed pages are handed back as reading advances, so resident
+//! memory is bounded by the chunk size. LAZ goes through the `laz`
+//! decompressor that `las` itself uses, named directly because
+//! `las::Reader` is not `Send`; it decodes only the layers needed (LAS 1.4
+//! formats 6–10 skip GPS time, colour, intensity...), chunks in parallel
+//! when the file has a chunk table.
 //!
 //! Before any point is read the file length is checked against the header:
 //! an uncompressed file that holds fewer records than its header promises is
 //! refused with [`ReadError::Truncated`]. LAZ cannot be checked that way
 //! (the compressed size is not known ahead), so a decoding failure is
-//! reported with the range of point indices being decoded.
+//! reported with the index of the point (or range) being decoded.
 
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
