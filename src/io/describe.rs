@@ -140,17 +140,31 @@ impl FileReport {
             Some(h) => s.push_str(&format!("  points       {} (header: {h})\n", self.count)),
             None => s.push_str(&format!("  points       {}\n", self.count)),
         }
+        // Quantized formats print to their own resolution (JSON keeps the
+        // full f64 values).
+        let digits = self
+            .scale
+            .map(|sc| sc.map(|s| (-s.log10() - 1e-9).ceil().clamp(0.0, 12.0) as usize));
+        let num = |v: f64, i: usize| match digits {
+            Some(d) => format!("{v:.*}", d[i]),
+            None => format!("{v}"),
+        };
         let b3 = |b: &Bounds3| {
             format!(
                 "min {} {} {}  max {} {} {}",
-                b.min[0], b.min[1], b.min[2], b.max[0], b.max[1], b.max[2]
+                num(b.min[0], 0),
+                num(b.min[1], 1),
+                num(b.min[2], 2),
+                num(b.max[0], 0),
+                num(b.max[1], 1),
+                num(b.max[2], 2)
             )
         };
         if let Some(b) = &self.bounds {
             s.push_str(&format!("  bounds       {}\n", b3(b)));
         }
         if let Some(b) = &self.header_bounds {
-            s.push_str(&format!("  header bounds {}\n", b3(b)));
+            s.push_str(&format!("  hdr bounds   {}\n", b3(b)));
         }
         if let (Some(sc), Some(of)) = (self.scale, self.offset) {
             s.push_str(&format!(
