@@ -8,6 +8,16 @@
 //! read (VmHWM, reset before each read via /proc/self/clear_refs).
 //!
 //! Run: `cargo run --release --example bench_read [-- N]`
+//!
+//! Measured 2026-12-13 on the 2-core KVM Xeon while other jobs kept the load
+//! average at 6–12 (so wall rates are far below what the CPU time shows),
+//! 10 M points, 1 M-point chunks:
+//!
+//! | file | size | wall Mpts/s | Mpts per CPU-s | peak RSS of the read |
+//! |---|---|---|---|---|
+//! | LAS PF6 | 286 MiB | 14–30 | 56–77 | 60 MiB |
+//! | LAZ PF6 | 18 MiB | 2.7–4.8 | 8.8–10.8 | 79 MiB |
+//! | PLY double | 229 MiB | 13–28 | 40–56 | 74 MiB |
 
 use std::io::Write;
 use std::path::Path;
