@@ -16,6 +16,10 @@ pub enum Error {
     Write(#[from] crate::io::WriteError),
     #[error(transparent)]
     Tiling(#[from] crate::tiling::TilingError),
+    #[error(transparent)]
+    Patch(#[from] crate::patch::PatchError),
+    #[error(transparent)]
+    Mesh(#[from] crate::mesh::MeshError),
     /// A plain OS error on a path outside the readers and writers (work
     /// directories, manifests).
     #[error("{path}: {source}")]

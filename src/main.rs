@@ -25,6 +25,10 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Reconstruct a mesh with creases, corners and borders from point files.
+    Reconstruct(cmd::reconstruct::Args),
+    /// Draw a shaded view of a mesh and its feature lines as PNG.
+    Render(cmd::render::Args),
     /// Print format, counts, bounds, scale/offset and CRS of point files.
     Info(cmd::info::Args),
     /// Print the effective configuration as TOML.
@@ -36,6 +40,8 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Reconstruct(a) => cmd::reconstruct::run(a, &cli.global),
+        Command::Render(a) => cmd::render::run(a, &cli.global),
         Command::Info(a) => cmd::info::run(a, &cli.global),
         Command::Config(a) => cmd::config::run(a, &cli.global),
         Command::Gen(a) => cmd::gen::run(a, &cli.global),

@@ -4,6 +4,8 @@ pub mod bar;
 pub mod config;
 pub mod gen;
 pub mod info;
+pub mod reconstruct;
+pub mod render;
 
 use std::path::PathBuf;
 

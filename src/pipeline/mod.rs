@@ -1,2 +1,9 @@
-//! Stage orchestration: runs the library's stages in order, locally or as
-//! cluster jobs.
+//! Stage orchestration: runs the library's stages in order.
+//!
+//! [`local`] is the in-memory path: one point set, one patch graph, one
+//! mesh. It needs the whole input in memory and is what `reconstruct` runs
+//! when the input fits the memory budget.
+
+pub mod local;
+
+pub use local::{reconstruct_points, Reconstruction, RunReport};

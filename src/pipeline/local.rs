@@ -1,0 +1,182 @@
+//! The in-memory pipeline: points → patch graph (§3.1–3.3) → creases and
+//! borders (§3.4–3.5) → front-growing mesh (§3.6), with a report of counts
+//! and per-stage times (the paper's Table 1 columns).
+//!
+//! Owns: the choice of the local frame and the order of the stages. Holds
+//! the whole point set in memory; the out-of-core path lives in `tiling`.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::config::{Config, Length};
+use crate::geom::{Bounds3, FeatureSet, LineKind, TriMesh};
+use crate::mesh::{self, MeshOptions, PatchSurface};
+use crate::patch;
+use crate::progress::Progress;
+
+/// What a run produced, in the input's (world) coordinates.
+pub struct Reconstruction {
+    pub mesh: TriMesh,
+    pub features: FeatureSet,
+    pub report: RunReport,
+}
+
+/// Counts and timings of one run; serialised as the `--report` JSON.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct RunReport {
+    pub input_points: usize,
+    /// The world point subtracted before any geometry (tile-local frame).
+    pub origin: [f64; 3],
+    pub sigma: f64,
+    pub noise: f64,
+    pub edge_length: f64,
+    pub patches_initial: usize,
+    pub patches: usize,
+    pub patches_split: usize,
+    pub sub_patches: usize,
+    pub topology_edges: usize,
+    pub optimize_iterations: usize,
+    pub optimize_energy: Vec<f64>,
+    pub crease_lines: usize,
+    pub border_lines: usize,
+    pub corners: usize,
+    pub vertices: usize,
+    pub faces: usize,
+    pub non_manifold_edges: usize,
+    pub non_manifold_vertices: usize,
+    pub boundary_loops: usize,
+    pub components: usize,
+    pub open_front_edges: usize,
+    pub seconds: StageSeconds,
+}
+
+/// Wall-clock seconds per stage.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct StageSeconds {
+    pub read: f64,
+    pub init: f64,
+    pub segment: f64,
+    pub optimize: f64,
+    pub features: f64,
+    pub triangulate: f64,
+    pub write: f64,
+    pub total: f64,
+}
+
+/// The local frame's origin: the bounding-box centre rounded down to whole
+/// units, so local coordinates are small (f64 keeps sub-micrometre detail at
+/// UTM magnitudes anyway, but LSF fits and squared distances are better
+/// conditioned near zero) and the shift itself is exact.
+pub fn local_origin(points: &[[f64; 3]]) -> [f64; 3] {
+    let mut b = Bounds3::empty();
+    for p in points {
+        b.extend(*p);
+    }
+    if b.is_empty() {
+        return [0.0; 3];
+    }
+    let c = b.center();
+    [c[0].floor(), c[1].floor(), c[2].floor()]
+}
+
+/// Runs the whole chain on points in world coordinates.
+pub fn reconstruct_points(
+    points_world: &[[f64; 3]],
+    cfg: &Config,
+    progress: &dyn Progress,
+) -> crate::Result<Reconstruction> {
+    let t_total = Instant::now();
+    let origin = local_origin(points_world);
+    let local: Vec<[f64; 3]> = points_world
+        .iter()
+        .map(|p| [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]])
+        .collect();
+
+    let (graph, ps) = patch::build(&local, cfg, cfg.patch.seed, progress)?;
+
+    let t = Instant::now();
+    progress.start("features", None);
+    let features = crate::feature::extract(&graph, &local, &cfg.feature, &cfg.border);
+    progress.finish("features");
+    let features_s = t.elapsed().as_secs_f64();
+
+    let rho = match cfg.mesh.edge_length {
+        Length::Value(v) => v,
+        Length::Auto => cfg.mesh.edge_factor * graph.sigma,
+    };
+    let t = Instant::now();
+    let surface = PatchSurface::new(&graph);
+    let seeds = mesh::seeds_from_patch_graph(&graph, &features, rho);
+    let result = mesh::triangulate(
+        &surface,
+        &features,
+        &seeds,
+        &MeshOptions::new(rho),
+        progress,
+    )?;
+    let triangulate_s = t.elapsed().as_secs_f64();
+    let topo = mesh::topology::check(&result.mesh);
+
+    let shift = |p: [f64; 3]| [p[0] + origin[0], p[1] + origin[1], p[2] + origin[2]];
+    let mesh = TriMesh {
+        vertices: result.mesh.vertices.iter().map(|&p| shift(p)).collect(),
+        faces: result.mesh.faces,
+    };
+    let mut features = features;
+    for l in &mut features.lines {
+        for p in &mut l.points {
+            *p = shift(*p);
+        }
+    }
+    for c in &mut features.corners {
+        *c = shift(*c);
+    }
+
+    let report = RunReport {
+        input_points: points_world.len(),
+        origin,
+        sigma: ps.sigma,
+        noise: ps.noise,
+        edge_length: rho,
+        patches_initial: ps.initial_patches,
+        patches: ps.patches,
+        patches_split: ps.split_patches,
+        sub_patches: ps.sub_patches,
+        topology_edges: ps.edges,
+        optimize_iterations: ps.iterations,
+        optimize_energy: ps.energy.clone(),
+        crease_lines: features
+            .lines
+            .iter()
+            .filter(|l| l.kind == LineKind::Crease)
+            .count(),
+        border_lines: features
+            .lines
+            .iter()
+            .filter(|l| l.kind == LineKind::Border)
+            .count(),
+        corners: features.corners.len(),
+        vertices: mesh.vertices.len(),
+        faces: mesh.faces.len(),
+        non_manifold_edges: topo.non_manifold_edges,
+        non_manifold_vertices: topo.non_manifold_vertices,
+        boundary_loops: topo.boundary_loops,
+        components: topo.components,
+        open_front_edges: result.stats.open_edges,
+        seconds: StageSeconds {
+            init: ps.init_seconds,
+            segment: ps.segment_seconds,
+            optimize: ps.optimize_seconds,
+            features: features_s,
+            triangulate: triangulate_s,
+            total: t_total.elapsed().as_secs_f64(),
+            ..StageSeconds::default()
+        },
+    };
+    Ok(Reconstruction {
+        mesh,
+        features,
+        report,
+    })
+}
