@@ -64,7 +64,7 @@ fn json_is_an_array_with_one_object_per_file() {
     assert_eq!(classes[1]["name"], "ground");
     assert_eq!(classes[1]["count"], 276);
     assert_eq!(arr[1]["count"], 107);
-    assert_eq!(arr[1]["bounds"]["min"][0], 635729.26);
+    assert_eq!(arr[1]["points_bounds"]["min"][0], 635729.26);
     assert!(arr[1]["crs"].as_str().unwrap().contains("NAVD88"));
 }
 
@@ -97,6 +97,9 @@ fn ply_and_xyz_reports_count_by_reading() {
     assert_eq!(v[0]["count"], 2);
     assert!(v[0]["header_count"].is_null());
     assert_eq!(v[0]["normals"], true);
-    assert_eq!(v[0]["bounds"]["max"], serde_json::json!([2.0, 4.0, 8.0]));
+    assert_eq!(
+        v[0]["points_bounds"]["max"],
+        serde_json::json!([2.0, 4.0, 8.0])
+    );
     assert!(v[0]["classes"].is_null());
 }

@@ -26,7 +26,7 @@ pub struct ClassCount {
 #[derive(Clone, Debug, Serialize)]
 pub struct FileReport {
     pub path: String,
-    /// "LAS", "LAZ", "PLY", "XYZ".
+    /// "LAS", "LAZ", "PLY", "PCD", "XYZ".
     pub format: String,
     pub version: Option<String>,
     pub point_format: Option<u8>,
@@ -34,14 +34,19 @@ pub struct FileReport {
     pub header_count: Option<u64>,
     /// Points actually read.
     pub count: u64,
-    /// Bounds stored in the header, if any.
+    /// Bounds as stored in the header, if the format stores any (LAS/LAZ).
     pub header_bounds: Option<Bounds3>,
-    /// Bounds of the points read (`None` for no points).
-    pub bounds: Option<Bounds3>,
+    /// Bounds of the points actually read (`None` for no points). They may
+    /// differ from `header_bounds` by up to half a quantum, or more for
+    /// files whose header is wrong.
+    pub points_bounds: Option<Bounds3>,
     pub scale: Option<[f64; 3]>,
     pub offset: Option<[f64; 3]>,
     /// One-line CRS summary, e.g. "EPSG:26910 [GeoTIFF keys]".
     pub crs: Option<String>,
+    /// Points skipped as invalid (PCD: NaN coordinates of organised clouds);
+    /// `None` for formats that never skip.
+    pub skipped_invalid: Option<u64>,
     /// Whether points carry normals.
     pub normals: bool,
     /// Classification histogram (LAS/LAZ only), by code.
@@ -114,10 +119,12 @@ pub fn describe(path: &Path) -> Result<FileReport, ReadError> {
         header_count: info.count,
         count,
         header_bounds: info.bounds,
-        bounds: (count > 0).then_some(bounds),
+        points_bounds: (count > 0).then_some(bounds),
         scale: info.quantization.map(|q| q.scale),
         offset: info.quantization.map(|q| q.offset),
         crs: info.crs.as_ref().and_then(|c| c.summary()),
+        skipped_invalid: (info.format == "PCD")
+            .then(|| info.count.unwrap_or(0).saturating_sub(count)),
         normals,
         classes,
     })
@@ -147,7 +154,11 @@ impl FileReport {
             .map(|sc| sc.map(|s| (-s.log10() - 1e-9).ceil().clamp(0.0, 12.0) as usize));
         let num = |v: f64, i: usize| match digits {
             Some(d) => format!("{v:.*}", d[i]),
-            None => format!("{v}"),
+            // Unquantized (often float32) values: micrometres are plenty.
+            None => {
+                let t = format!("{v:.6}");
+                t.trim_end_matches('0').trim_end_matches('.').to_string()
+            }
         };
         let b3 = |b: &Bounds3| {
             format!(
@@ -160,11 +171,14 @@ impl FileReport {
                 num(b.max[2], 2)
             )
         };
-        if let Some(b) = &self.bounds {
-            s.push_str(&format!("  bounds       {}\n", b3(b)));
+        if let Some(b) = &self.points_bounds {
+            s.push_str(&format!("  bounds       {}  (of the points read)\n", b3(b)));
         }
         if let Some(b) = &self.header_bounds {
-            s.push_str(&format!("  hdr bounds   {}\n", b3(b)));
+            s.push_str(&format!(
+                "  hdr bounds   {}  (as stored in the header)\n",
+                b3(b)
+            ));
         }
         if let (Some(sc), Some(of)) = (self.scale, self.offset) {
             s.push_str(&format!(
@@ -176,6 +190,9 @@ impl FileReport {
             "  crs          {}\n",
             self.crs.as_deref().unwrap_or("none")
         ));
+        if let Some(k) = self.skipped_invalid.filter(|&k| k > 0) {
+            s.push_str(&format!("  skipped      {k} invalid (NaN) points\n"));
+        }
         if self.normals {
             s.push_str("  normals      yes\n");
         }

@@ -7,8 +7,8 @@
 //! Knows nothing of geometry processing.
 //!
 //! Formats: LAS 1.0–1.4 and LAZ (incl. COPC, read as plain LAZ) through the
-//! `las` crate ([`las`]), PLY point clouds and meshes ([`ply`]), XYZ/TXT/PTS
-//! text ([`xyz`]), OBJ meshes and lines ([`obj`]).
+//! `las` crate ([`las`]), PLY point clouds and meshes ([`ply`]), PCL's PCD
+//! ([`pcd`]), XYZ/TXT/PTS text ([`xyz`]), OBJ meshes and lines ([`obj`]).
 
 pub mod atomic;
 pub mod crs;
@@ -16,6 +16,7 @@ pub mod describe;
 pub mod las;
 pub mod mesh_io;
 pub mod obj;
+pub mod pcd;
 pub mod ply;
 pub mod ply_write;
 pub mod xyz;
@@ -113,7 +114,7 @@ pub enum ReadError {
     #[error("{path}: file is empty")]
     Empty { path: PathBuf },
     #[error(
-        "{path}: unknown file extension {extension:?} (expected .las, .laz, .ply, .xyz, .txt or .pts)"
+        "{path}: unknown file extension {extension:?} (expected .las, .laz, .ply, .pcd, .xyz, .txt or .pts)"
     )]
     UnknownFormat { path: PathBuf, extension: String },
     #[error("{path}: bad header: {reason}")]
@@ -229,6 +230,7 @@ pub enum PointFormat {
     Las,
     Laz,
     Ply,
+    Pcd,
     Xyz,
 }
 
@@ -244,6 +246,7 @@ impl PointFormat {
             "las" => Ok(PointFormat::Las),
             "laz" => Ok(PointFormat::Laz),
             "ply" => Ok(PointFormat::Ply),
+            "pcd" => Ok(PointFormat::Pcd),
             "xyz" | "txt" | "pts" => Ok(PointFormat::Xyz),
             _ => Err(ReadError::UnknownFormat {
                 path: path.to_path_buf(),
@@ -273,7 +276,7 @@ pub(crate) fn check_file(path: &Path) -> Result<u64, ReadError> {
 
 /// Opens a point file as a streaming [`PointSource`], choosing the reader by
 /// extension (case-insensitive): `.las`, `.laz` (and `.copc.laz`), `.ply`,
-/// `.xyz`/`.txt`/`.pts`. The header is read and checked here, so a file whose
+/// `.pcd`, `.xyz`/`.txt`/`.pts`. The header is read and checked here, so a file whose
 /// header promises more points than it holds fails at open.
 pub fn open_points(path: &Path, opts: &ReadOptions) -> Result<Box<dyn PointSource>, ReadError> {
     let format = PointFormat::from_path(path)?;
@@ -284,6 +287,7 @@ pub fn open_points(path: &Path, opts: &ReadOptions) -> Result<Box<dyn PointSourc
             no_filter(path, opts, "PLY")?;
             ply::open_ply_points(path)
         }
+        PointFormat::Pcd => Ok(Box::new(pcd::PcdSource::open(path, opts)?)),
         PointFormat::Xyz => {
             no_filter(path, opts, "XYZ")?;
             Ok(Box::new(xyz::XyzSource::open(path)?))
