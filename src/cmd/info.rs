@@ -11,7 +11,7 @@ use crate::cmd::Global;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Point files (LAS, LAZ, PLY, XYZ/TXT/PTS).
+    /// Point files (LAS, LAZ, PLY, PCD, XYZ/TXT/PTS).
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
     /// Print JSON (an array, one object per readable file) instead of text.

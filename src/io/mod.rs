@@ -219,7 +219,8 @@ pub enum WriteError {
 #[derive(Clone, Debug, Default)]
 pub struct ReadOptions {
     /// LAS classification codes to keep; empty keeps every point. Filtering
-    /// happens while decoding. Formats without classification refuse a
+    /// happens while decoding (LAS/LAZ, and PCD files with a classification
+    /// field). Formats without classification refuse a
     /// non-empty filter ([`ReadError::NoClassification`]).
     pub classes: Vec<u8>,
 }
