@@ -78,7 +78,7 @@ pub struct Args {
     #[arg(long, default_value_t = 25.0)]
     pub sharp_deg: f64,
     /// Points (uniform) or rays (tls) per streaming chunk.
-    #[arg(long, default_value_t = 1 << 20)]
+    #[arg(long, default_value_t = patchgraph::synth::write::DEFAULT_CHUNK)]
     pub chunk: usize,
 }
 

@@ -44,6 +44,14 @@ impl SampleChunk {
     pub fn is_empty(&self) -> bool {
         self.xyz.is_empty()
     }
+    pub fn clear(&mut self) {
+        self.xyz.clear();
+        self.face.clear();
+        self.intensity.clear();
+        self.source.clear();
+        self.gps_time.clear();
+        self.channel.clear();
+    }
     fn append(&mut self, o: SampleChunk) {
         self.xyz.extend(o.xyz);
         self.face.extend(o.face);
@@ -57,8 +65,17 @@ impl SampleChunk {
 /// A sampler split into chunks that can be generated independently.
 pub trait ChunkedSampler: Sync {
     fn n_chunks(&self) -> usize;
-    /// Chunk `i` (deterministic; depends only on the sampler and `i`).
-    fn chunk(&self, i: usize) -> SampleChunk;
+    /// Clears `out` and fills it with chunk `i` (deterministic: depends
+    /// only on the sampler and `i`). Reusing `out` keeps the allocator from
+    /// churning on long runs.
+    fn fill_chunk(&self, i: usize, out: &mut SampleChunk);
+
+    /// Chunk `i` in a new buffer.
+    fn chunk(&self, i: usize) -> SampleChunk {
+        let mut out = SampleChunk::default();
+        self.fill_chunk(i, &mut out);
+        out
+    }
 }
 
 /// Concatenates all chunks in memory (tests and small scenes).
@@ -140,22 +157,20 @@ impl ChunkedSampler for UniformSampler<'_> {
         self.n.div_ceil(self.chunk as u64) as usize
     }
 
-    fn chunk(&self, i: usize) -> SampleChunk {
+    fn fill_chunk(&self, i: usize, out: &mut SampleChunk) {
+        out.clear();
         let start = i as u64 * self.chunk as u64;
         let len = (self.n.saturating_sub(start)).min(self.chunk as u64) as usize;
         let mut rng = StdRng::seed_from_u64(seed_of(&[self.seed, TAG_UNIFORM, i as u64]));
         let total = self.cdf.last().copied().unwrap_or(0.0);
         if total <= 0.0 {
-            return SampleChunk::default();
+            return;
         }
-        let mut out = SampleChunk {
-            xyz: Vec::with_capacity(len),
-            face: Vec::with_capacity(len),
-            intensity: vec![30000; len],
-            source: vec![0; len],
-            gps_time: (0..len).map(|k| (start + k as u64) as f64 * 1e-6).collect(),
-            channel: vec![0; len],
-        };
+        out.intensity.resize(len, 30000);
+        out.source.resize(len, 0);
+        out.channel.resize(len, 0);
+        out.gps_time
+            .extend((0..len).map(|k| (start + k as u64) as f64 * 1e-6));
         let m = &self.scene.mesh;
         for _ in 0..len {
             let r = rng.random::<f64>() * total;
@@ -191,7 +206,6 @@ impl ChunkedSampler for UniformSampler<'_> {
             out.xyz.push(p);
             out.face.push(fi as u32);
         }
-        out
     }
 }
 
@@ -234,7 +248,7 @@ impl Default for TlsParams {
             min_cos: 0.08,
             max_range: None,
             seed: 1,
-            chunk_rays: 1 << 20,
+            chunk_rays: 1 << 18,
             pilot_rays: 60_000,
         }
     }
@@ -475,13 +489,13 @@ impl ChunkedSampler for TlsSampler<'_> {
         self.jobs.len()
     }
 
-    fn chunk(&self, i: usize) -> SampleChunk {
+    fn fill_chunk(&self, i: usize, out: &mut SampleChunk) {
+        out.clear();
         let (k, c0, c1) = self.jobs[i];
         let st = &self.meta.scanners[k];
         let mut rng = StdRng::seed_from_u64(seed_of(&[self.params.seed, TAG_TLS, i as u64]));
         let (daz, del) = (self.meta.az_step_deg, self.meta.el_step_deg);
         let half_diag = 0.5 * self.scene.diag;
-        let mut out = SampleChunk::default();
         for c in c0..c1 {
             let a = st.az_deg[0] + c as f64 * daz;
             for j in 0..st.rows {
@@ -511,7 +525,6 @@ impl ChunkedSampler for TlsSampler<'_> {
                 out.channel.push((k % 4) as u8);
             }
         }
-        out
     }
 }
 

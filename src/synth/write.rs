@@ -11,6 +11,7 @@
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -40,6 +41,10 @@ pub const WKT_EPSG_25832: &str = concat!(
 
 /// LAS coordinate resolution (1 mm), as the judge writes.
 pub const LAS_SCALE: f64 = 0.001;
+/// Points (uniform) or rays (TLS) per chunk. In flight: one chunk per
+/// worker thread, about 100 bytes per point with every format on.
+pub const DEFAULT_CHUNK: usize = 1 << 18;
+
 /// LAS point data record format 6 is 30 bytes.
 const PF6_LEN: usize = 30;
 
@@ -122,7 +127,7 @@ impl Default for GenOptions {
             noise_dir: NoiseDir::Iso,
             offset: [500_000.0, 5_400_000.0, 0.0],
             formats: PointFormat::ALL.to_vec(),
-            chunk: 1 << 20,
+            chunk: DEFAULT_CHUNK,
             classify: false,
             tls: TlsParams::default(),
             seed: 1,
@@ -387,11 +392,12 @@ enum PlySink {
     },
 }
 
-/// One chunk encoded for every requested format.
+/// One chunk encoded for every requested format. Buffers are reused from
+/// chunk to chunk.
 #[derive(Default)]
 struct Encoded {
     n: u64,
-    las: Vec<u8>,
+    las: Option<las::PointData>,
     ply: Vec<u8>,
     xyz: Vec<u8>,
 }
@@ -401,7 +407,8 @@ struct Encoded {
 struct Encoder {
     offset: [f64; 3],
     las_offset: [f64; 3],
-    las: bool,
+    /// LAS record format and transforms, when LAS or LAZ is written.
+    las: Option<(las::point::Format, las::Vector<las::Transform>)>,
     ply: bool,
     xyz: bool,
     classify: bool,
@@ -411,8 +418,6 @@ struct Encoder {
 struct PointWriters {
     enc: Encoder,
     formats: Vec<PointFormat>,
-    las_format: las::point::Format,
-    las_transforms: las::Vector<las::Transform>,
     las: Vec<LasSink>,
     ply: Option<PlySink>,
     xyz: Option<AtomicFile>,
@@ -515,14 +520,12 @@ impl PointWriters {
             enc: Encoder {
                 offset,
                 las_offset,
-                las: !las_sinks.is_empty(),
+                las: (!las_sinks.is_empty()).then_some((las_format, las_transforms)),
                 ply: ply.is_some(),
                 xyz: xyz.is_some(),
                 classify,
             },
             formats: formats.to_vec(),
-            las_format,
-            las_transforms,
             las: las_sinks,
             ply,
             xyz,
@@ -532,37 +535,42 @@ impl PointWriters {
 }
 
 impl Encoder {
-    /// Encodes a chunk for every format (pure: runs on worker threads).
-    fn encode(&self, ch: &SampleChunk, face_class: &[u8]) -> Encoded {
+    /// Encodes a chunk for every format into `e` (pure: runs on worker
+    /// threads).
+    fn encode(&self, ch: &SampleChunk, face_class: &[u8], e: &mut Encoded) {
         let n = ch.len();
-        let mut e = Encoded {
-            n: n as u64,
-            ..Encoded::default()
-        };
-        if self.las {
-            e.las.reserve(n * PF6_LEN);
-            for k in 0..n {
+        e.n = n as u64;
+        e.ply.clear();
+        e.xyz.clear();
+        if let Some((format, transforms)) = self.las {
+            let pd = e.las.get_or_insert_with(|| {
+                las::PointDataBuilder::new()
+                    .with_format(format)
+                    .with_transforms(transforms)
+                    .build()
+            });
+            let bytes = pd.resize_for(n);
+            for (k, rec) in bytes.chunks_exact_mut(PF6_LEN).enumerate() {
                 let w = world(ch.xyz[k], self.offset);
                 for a in 0..3 {
                     let q = ((w[a] - self.las_offset[a]) / LAS_SCALE).round();
                     let q = q.clamp(i32::MIN as f64, i32::MAX as f64) as i32;
-                    e.las.extend_from_slice(&q.to_le_bytes());
+                    rec[4 * a..4 * a + 4].copy_from_slice(&q.to_le_bytes());
                 }
-                e.las.extend_from_slice(&ch.intensity[k].to_le_bytes());
+                rec[12..14].copy_from_slice(&ch.intensity[k].to_le_bytes());
                 // return number 1 of 1
-                e.las.push(0x11);
+                rec[14] = 0x11;
                 // classification flags 0, scanner channel, no scan direction / edge flags
-                e.las.push((ch.channel[k] & 3) << 4);
-                let class = if self.classify {
+                rec[15] = (ch.channel[k] & 3) << 4;
+                rec[16] = if self.classify {
                     face_class.get(ch.face[k] as usize).copied().unwrap_or(1)
                 } else {
                     1
                 };
-                e.las.push(class);
-                e.las.push(0); // user data
-                e.las.extend_from_slice(&0i16.to_le_bytes()); // scan angle
-                e.las.extend_from_slice(&ch.source[k].to_le_bytes());
-                e.las.extend_from_slice(&ch.gps_time[k].to_le_bytes());
+                rec[17] = 0; // user data
+                rec[18..20].copy_from_slice(&0i16.to_le_bytes()); // scan angle
+                rec[20..22].copy_from_slice(&ch.source[k].to_le_bytes());
+                rec[22..30].copy_from_slice(&ch.gps_time[k].to_le_bytes());
             }
         }
         if self.ply {
@@ -579,7 +587,6 @@ impl Encoder {
                 push_xyz(&mut e.xyz, world(*p, self.offset));
             }
         }
-        e
     }
 }
 
@@ -592,21 +599,15 @@ impl PointWriters {
             .unwrap_or_default()
     }
 
-    fn write(&mut self, e: Encoded) -> Result<(), SynthError> {
+    fn write(&mut self, e: &Encoded) -> Result<(), SynthError> {
         if e.n == 0 {
             return Ok(());
         }
-        // One slab serves LAS and LAZ alike: the record layout is the same.
-        if !self.las.is_empty() {
-            let data = las::PointDataBuilder::new()
-                .with_format(self.las_format)
-                .with_transforms(self.las_transforms)
-                .build_from_bytes(e.las)
-                .map_err(las_err(&self.las_path(0)))?;
+        if let Some(data) = e.las.as_ref() {
             for i in 0..self.las.len() {
                 let path = self.las_path(i);
                 if let Some(w) = self.las[i].writer.as_mut() {
-                    w.write_points(&data).map_err(las_err(&path))?;
+                    w.write_points(data).map_err(las_err(&path))?;
                 }
             }
         }
@@ -668,35 +669,62 @@ impl PointWriters {
     }
 }
 
+fn take<T>(m: &Mutex<Vec<T>>) -> Option<T> {
+    m.lock().ok().and_then(|mut v| v.pop())
+}
+
+fn put<T>(m: &Mutex<Vec<T>>, x: T) {
+    if let Ok(mut v) = m.lock() {
+        v.push(x);
+    }
+}
+
 /// Generates chunks in parallel batches, encodes them and writes them in
-/// order. Progress counts points.
+/// order; batch k is written while batch k + 1 is generated, so at most two
+/// batches are in memory. Progress counts points.
 fn stream(
     sampler: &dyn ChunkedSampler,
     w: &mut PointWriters,
     face_class: &[u8],
     progress: &dyn Progress,
 ) -> Result<(), SynthError> {
-    let batch = rayon::current_num_threads().max(1) * 2;
+    let batch = rayon::current_num_threads().max(1);
     let n = sampler.n_chunks();
     let enc = w.enc;
-    let mut i = 0;
-    while i < n {
-        let end = (i + batch).min(n);
-        let enc: Vec<Encoded> = (i..end)
+    // Buffers cycle through these pools instead of being freed: glibc's
+    // growing mmap threshold would otherwise let peak RSS creep up with N.
+    let chunks: Mutex<Vec<SampleChunk>> = Mutex::new(Vec::new());
+    let encoded: Mutex<Vec<Encoded>> = Mutex::new(Vec::new());
+    let produce = |from: usize| -> Vec<Encoded> {
+        (from..(from + batch).min(n))
             .into_par_iter()
             .map(|c| {
-                let ch = sampler.chunk(c);
-                enc.encode(&ch, face_class)
+                let mut ch: SampleChunk = take(&chunks).unwrap_or_default();
+                sampler.fill_chunk(c, &mut ch);
+                let mut e: Encoded = take(&encoded).unwrap_or_default();
+                enc.encode(&ch, face_class, &mut e);
+                put(&chunks, ch);
+                e
             })
-            .collect();
-        for e in enc {
-            let k = e.n;
-            w.write(e)?;
-            progress.advance(k);
+            .collect()
+    };
+    let write_all = |w: &mut PointWriters, done: Vec<Encoded>| -> Result<(), SynthError> {
+        for e in done {
+            w.write(&e)?;
+            progress.advance(e.n);
+            put(&encoded, e);
         }
-        i = end;
+        Ok(())
+    };
+    let mut pending = produce(0);
+    let mut next = batch;
+    while next < n {
+        let (res, more) = rayon::join(|| write_all(w, pending), || produce(next));
+        res?;
+        pending = more;
+        next += batch;
     }
-    Ok(())
+    write_all(w, pending)
 }
 
 fn peak_rss_mib() -> Option<f64> {
