@@ -274,3 +274,77 @@ fn bad_arguments_are_refused_with_their_values() {
         .to_string()
         .contains("cone"));
 }
+
+#[test]
+fn outliers_are_appended_inside_the_grown_bbox() {
+    let s = Scene::build(
+        SceneKind::Cube,
+        &SceneParams {
+            rotate: false,
+            ..SceneParams::default()
+        },
+    )
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let opts = GenOptions {
+        n: 2000,
+        outliers: 0.2,
+        chunk: 700,
+        formats: vec![PointFormat::Ply],
+        offset: [0.0; 3],
+        ..GenOptions::default()
+    };
+    let rep = generate(&s, &opts, dir.path(), &Silent).unwrap();
+    assert_eq!(rep.n_points, 2400);
+    let pts = ply_points(&dir.path().join("points.ply"));
+    assert_eq!(pts.len(), 2400);
+    let half = 0.5 * s.dims["side"].as_f64().unwrap();
+    // distance to the surface of the axis-aligned cube centred at z = half
+    let dist = |p: &[f64; 3]| {
+        let q = [
+            p[0].abs() - half,
+            p[1].abs() - half,
+            (p[2] - half).abs() - half,
+        ];
+        let outside = q.iter().map(|x| x.max(0.0).powi(2)).sum::<f64>().sqrt();
+        outside + q[0].max(q[1]).max(q[2]).min(0.0).abs()
+    };
+    assert!(pts[..2000].iter().all(|p| dist(p) < 1e-12));
+    let far = pts[2000..].iter().filter(|p| dist(p) > 0.01).count();
+    assert!(far > 350, "{far}");
+    for p in &pts[2000..] {
+        for k in 0..3 {
+            let pad = 0.05 * (s.bounds.max[k] - s.bounds.min[k]);
+            assert!(p[k] >= s.bounds.min[k] - pad && p[k] <= s.bounds.max[k] + pad);
+        }
+    }
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("scene.json")).unwrap()).unwrap();
+    assert_eq!(
+        (j["n_surface_points"].as_u64(), j["n_outliers"].as_u64()),
+        (Some(2000), Some(400))
+    );
+}
+
+/// Heavy: 3 M points streamed to every format (release CI).
+#[test]
+#[ignore]
+fn three_million_points_stream_to_every_format() {
+    let s = scene(SceneKind::Terrain);
+    let dir = tempfile::tempdir().unwrap();
+    let opts = GenOptions {
+        n: 3_000_000,
+        noise_pct: 0.01,
+        ..GenOptions::default()
+    };
+    generate(&s, &opts, dir.path(), &Silent).unwrap();
+    for ext in ["las", "laz"] {
+        let r = las::Reader::from_path(dir.path().join(format!("points.{ext}"))).unwrap();
+        assert_eq!(r.header().number_of_points(), 3_000_000);
+    }
+    let bytes = std::fs::metadata(dir.path().join("points.ply"))
+        .unwrap()
+        .len();
+    let (_, start) = ply_header(&std::fs::read(dir.path().join("points.ply")).unwrap()[..400]);
+    assert_eq!(bytes, start as u64 + 3_000_000 * 24);
+}

@@ -69,6 +69,9 @@ pub struct Args {
     /// Do not apply the seeded random rotation.
     #[arg(long)]
     pub no_rotate: bool,
+    /// Add F x N uniform outliers inside the bbox (+5 %).
+    #[arg(long, default_value_t = 0.0)]
+    pub outliers: f64,
     /// Write GT labels into the LAS classification (2 ground, 6 building).
     #[arg(long)]
     pub classify: bool,
@@ -135,6 +138,7 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
         offset,
         formats,
         chunk: args.chunk.max(1),
+        outliers: args.outliers,
         classify: args.classify,
         tls: TlsParams {
             stations: args.stations,

@@ -40,8 +40,8 @@ use crate::io::WriteError;
 
 pub use gt::{chain_edges, face_normals, sharp_and_border_edges, topology, GtEdge, Topology};
 pub use sample::{
-    sample_tls, sample_uniform, ChunkedSampler, NoiseDir, SampleChunk, Station, TlsParams,
-    TlsSampler, UniformSampler,
+    collect_all, sample_tls, sample_uniform, Chained, ChunkedSampler, NoiseDir, OutlierSampler,
+    SampleChunk, Station, TlsParams, TlsSampler, UniformSampler,
 };
 pub use write::{generate, GenOptions, GenReport, PointFormat};
 
@@ -342,6 +342,12 @@ impl Scene {
             lines,
             corners: Vec::new(),
         }
+    }
+
+    /// Unit normal of every face (outward for solids; for the room, into the
+    /// room; for terrain, up).
+    pub fn face_normals(&self) -> Vec<[f64; 3]> {
+        face_normals(&self.mesh)
     }
 
     /// The topology report of the ground-truth mesh.

@@ -21,6 +21,7 @@ use crate::synth::{face_normals, seed_of, Scene, SceneKind, SynthError};
 const TAG_UNIFORM: u64 = 0x0417;
 const TAG_TLS: u64 = 0x7152;
 const TAG_STATIONS: u64 = 0x5747;
+const TAG_OUTLIERS: u64 = 0x0D71;
 
 /// A chunk of sampled points in the scene's local frame, with the LAS
 /// attributes the writers store.
@@ -524,6 +525,77 @@ impl ChunkedSampler for TlsSampler<'_> {
                 out.gps_time.push(k as f64 * 1e5 + ray * 1e-6);
                 out.channel.push((k % 4) as u8);
             }
+        }
+    }
+}
+
+/// `n` outliers uniform in the scene's bounding box grown by 5 % of its
+/// extent on each side (the judge's recipe). They carry face `u32::MAX`,
+/// class 1, source 0 and GPS times after every surface point's.
+pub struct OutlierSampler {
+    lo: P3,
+    hi: P3,
+    n: u64,
+    chunk: usize,
+    seed: u64,
+}
+
+impl OutlierSampler {
+    pub fn new(scene: &Scene, n: u64, seed: u64, chunk: usize) -> OutlierSampler {
+        let e = scene.bounds.extent();
+        let pad = [0.05 * e[0], 0.05 * e[1], 0.05 * e[2]];
+        OutlierSampler {
+            lo: sub(scene.bounds.min, pad),
+            hi: add(scene.bounds.max, pad),
+            n,
+            chunk: chunk.max(1),
+            seed,
+        }
+    }
+}
+
+impl ChunkedSampler for OutlierSampler {
+    fn n_chunks(&self) -> usize {
+        self.n.div_ceil(self.chunk as u64) as usize
+    }
+
+    fn fill_chunk(&self, i: usize, out: &mut SampleChunk) {
+        out.clear();
+        let start = i as u64 * self.chunk as u64;
+        let len = (self.n.saturating_sub(start)).min(self.chunk as u64) as usize;
+        let mut rng = StdRng::seed_from_u64(seed_of(&[self.seed, TAG_OUTLIERS, i as u64]));
+        for k in 0..len {
+            let mut p = [0.0; 3];
+            for a in 0..3 {
+                p[a] = self.lo[a] + (self.hi[a] - self.lo[a]) * rng.random::<f64>();
+            }
+            out.xyz.push(p);
+            out.face.push(u32::MAX);
+            out.intensity.push(1 + (rng.random::<u32>() % 65534) as u16);
+            out.source.push(0);
+            out.gps_time.push(1e7 + (start + k as u64) as f64 * 1e-6);
+            out.channel.push(0);
+        }
+    }
+}
+
+/// Two samplers one after the other (surface points, then outliers).
+pub struct Chained<'a> {
+    pub first: &'a dyn ChunkedSampler,
+    pub second: &'a dyn ChunkedSampler,
+}
+
+impl ChunkedSampler for Chained<'_> {
+    fn n_chunks(&self) -> usize {
+        self.first.n_chunks() + self.second.n_chunks()
+    }
+
+    fn fill_chunk(&self, i: usize, out: &mut SampleChunk) {
+        let k = self.first.n_chunks();
+        if i < k {
+            self.first.fill_chunk(i, out)
+        } else {
+            self.second.fill_chunk(i - k, out)
         }
     }
 }

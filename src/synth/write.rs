@@ -24,7 +24,8 @@ use crate::io::ply_write::{write_mesh_ply, PlyOptions};
 use crate::io::WriteError;
 use crate::progress::Progress;
 use crate::synth::sample::{
-    ChunkedSampler, NoiseDir, SampleChunk, TlsParams, TlsSampler, UniformSampler,
+    Chained, ChunkedSampler, NoiseDir, OutlierSampler, SampleChunk, TlsParams, TlsSampler,
+    UniformSampler,
 };
 use crate::synth::{chain_edges, GtEdge, Scene, SynthError};
 
@@ -107,6 +108,9 @@ pub struct GenOptions {
     pub formats: Vec<PointFormat>,
     /// Points (uniform) or rays (TLS) per chunk.
     pub chunk: usize,
+    /// Uniform outliers in the bbox (+5 %) as a fraction of the surface
+    /// points, appended after them.
+    pub outliers: f64,
     /// Write ground-truth face labels to the LAS classification (2 ground,
     /// 6 building); otherwise every point is class 1.
     pub classify: bool,
@@ -128,6 +132,7 @@ impl Default for GenOptions {
             offset: [500_000.0, 5_400_000.0, 0.0],
             formats: PointFormat::ALL.to_vec(),
             chunk: DEFAULT_CHUNK,
+            outliers: 0.0,
             classify: false,
             tls: TlsParams::default(),
             seed: 1,
@@ -798,7 +803,22 @@ pub fn generate(
             &tls
         }
     };
-    let expected = (opts.mode == Mode::Uniform).then_some(opts.n);
+    if !(opts.outliers >= 0.0 && opts.outliers <= 10.0) {
+        return Err(SynthError::InvalidParam {
+            name: "outliers",
+            value: opts.outliers.to_string(),
+            reason: "must lie in [0, 10] (a fraction of the surface points)",
+        });
+    }
+    // TLS totals are known only after the scan: its outliers are a fraction
+    // of the pilot's estimate (= n), so the count stays deterministic
+    let n_outliers = (opts.outliers * opts.n as f64).round() as u64;
+    let outliers = OutlierSampler::new(scene, n_outliers, opts.seed, opts.chunk);
+    let all = Chained {
+        first: sampler,
+        second: &outliers,
+    };
+    let expected = (opts.mode == Mode::Uniform).then_some(opts.n + n_outliers);
     let bbox = (scene.bounds.min, scene.bounds.max);
     let mut w = PointWriters::open(
         out,
@@ -809,7 +829,7 @@ pub fn generate(
         opts.classify,
     )?;
     progress.start("points", expected);
-    stream(sampler, &mut w, &scene.face_class, progress)?;
+    stream(&all, &mut w, &scene.face_class, progress)?;
     let n_points = w.n;
     let files = w.finish()?;
     progress.finish("points");
@@ -832,8 +852,8 @@ pub fn generate(
         "mode": opts.mode,
         "n_requested": opts.n,
         "n_points": n_points,
-        "n_surface_points": n_points,
-        "n_outliers": 0,
+        "n_surface_points": n_points - n_outliers,
+        "n_outliers": n_outliers,
         "noise_pct_of_diag": sigma / scene.diag * 100.0,
         "noise_sigma": sigma,
         "noise_dir": match opts.mode { Mode::Uniform => json!(opts.noise_dir), Mode::Tls => json!("range") },
