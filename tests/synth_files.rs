@@ -313,9 +313,9 @@ fn outliers_are_appended_inside_the_grown_bbox() {
     let far = pts[2000..].iter().filter(|p| dist(p) > 0.01).count();
     assert!(far > 350, "{far}");
     for p in &pts[2000..] {
-        for k in 0..3 {
+        for (k, c) in p.iter().enumerate() {
             let pad = 0.05 * (s.bounds.max[k] - s.bounds.min[k]);
-            assert!(p[k] >= s.bounds.min[k] - pad && p[k] <= s.bounds.max[k] + pad);
+            assert!(*c >= s.bounds.min[k] - pad && *c <= s.bounds.max[k] + pad);
         }
     }
     let j: serde_json::Value =
