@@ -33,6 +33,12 @@ fn uniform_gives_exactly_n_points_deterministically() {
     let a = sample_uniform(&s, 5000, 0.001, 9);
     assert_eq!(a, sample_uniform(&s, 5000, 0.001, 9));
     assert_ne!(a, sample_uniform(&s, 5000, 0.001, 10));
+    // the same stream with the faces' normals alongside
+    let (b, nb) = patchgraph::synth::sample::sample_uniform_with_normals(&s, 5000, 0.001, 9);
+    assert_eq!(a, b);
+    assert!(nb
+        .iter()
+        .all(|n| ((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]) - 1.0).abs() < 1e-12));
     // chunking does not change the stream prefix: chunk 0 of a longer run is
     // the same as a run of one chunk
     let u = UniformSampler::new(&s, 10, 0.0, NoiseDir::Iso, 4, 10);

@@ -40,8 +40,8 @@ use crate::io::WriteError;
 
 pub use gt::{chain_edges, face_normals, sharp_and_border_edges, topology, GtEdge, Topology};
 pub use sample::{
-    collect_all, sample_tls, sample_uniform, Chained, ChunkedSampler, NoiseDir, OutlierSampler,
-    SampleChunk, Station, TlsParams, TlsSampler, UniformSampler,
+    collect_all, sample_tls, sample_uniform, sample_uniform_with_normals, Chained, ChunkedSampler,
+    NoiseDir, OutlierSampler, SampleChunk, Station, TlsParams, TlsSampler, UniformSampler,
 };
 pub use write::{generate, GenOptions, GenReport, PointFormat};
 

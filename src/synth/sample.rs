@@ -216,6 +216,20 @@ pub fn sample_uniform(scene: &Scene, n: usize, sigma: f64, seed: u64) -> Vec<[f6
     collect_all(&s).xyz
 }
 
+/// `n` uniform samples with isotropic noise `sigma` and, for each, the
+/// ground-truth normal of the face it was drawn from.
+pub fn sample_uniform_with_normals(
+    scene: &Scene,
+    n: usize,
+    sigma: f64,
+    seed: u64,
+) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
+    let s = UniformSampler::new(scene, n as u64, sigma, NoiseDir::Iso, seed, 1 << 16);
+    let all = collect_all(&s);
+    let normals = all.face.iter().map(|&f| s.normals[f as usize]).collect();
+    (all.xyz, normals)
+}
+
 /// Parameters of the simulated scanner.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TlsParams {

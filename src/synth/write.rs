@@ -773,6 +773,14 @@ pub fn generate(
         });
     }
     std::fs::create_dir_all(out).map_err(io_err(out))?;
+    // scene.json marks a complete directory: drop a previous run's before
+    // anything of this run is written
+    let marker = out.join("scene.json");
+    match std::fs::remove_file(&marker) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(io_err(&marker)(e)),
+    }
 
     progress.start("ground truth", None);
     write_ground_truth(scene, out, opts.offset)?;
