@@ -39,6 +39,9 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Corrupt LAZ can trip asserts inside the decoder; the reader turns those
+    // into errors naming the file, so their panic messages are noise.
+    patchgraph::io::las::quiet_decoder_panics();
     let result = match cli.command {
         Command::Reconstruct(a) => cmd::reconstruct::run(a, &cli.global),
         Command::Render(a) => cmd::render::run(a, &cli.global),

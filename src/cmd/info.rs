@@ -20,7 +20,6 @@ pub struct Args {
 }
 
 pub fn run(args: Args, _global: &Global) -> anyhow::Result<()> {
-    patchgraph::io::las::quiet_decoder_panics();
     let mut reports = Vec::new();
     let mut errors = Vec::new();
     for f in &args.files {
