@@ -564,3 +564,29 @@ mod preset_tests {
         assert!(!preset("cad.toml").border.enabled);
     }
 }
+
+#[cfg(test)]
+mod doc_tests {
+    use super::*;
+
+    /// Every field must be documented in the README's table and listed in
+    /// configs/default.toml, so neither can drift from the code.
+    #[test]
+    fn every_field_is_documented() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+        let default = std::fs::read_to_string(root.join("configs/default.toml")).unwrap();
+        let default: toml::Table = toml::from_str(&default).unwrap();
+        let table = toml::Table::try_from(Config::default()).unwrap();
+        for (section, fields) in &table {
+            for key in fields.as_table().unwrap().keys() {
+                let dotted = format!("`{section}.{key}`");
+                assert!(readme.contains(&dotted), "README lacks {dotted}");
+                assert!(
+                    default[section].as_table().unwrap().contains_key(key),
+                    "configs/default.toml lacks {section}.{key}"
+                );
+            }
+        }
+    }
+}
