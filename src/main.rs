@@ -31,6 +31,12 @@ enum Command {
     Config(cmd::config::Args),
     /// Write a synthetic ground-truth scene (mesh, sharp edges, points).
     Gen(cmd::gen::Args),
+    /// One pass over point files: counts, bounds, quantization, CRS, density.
+    Scan(cmd::scan::Args),
+    /// Plan tiles into a work directory (manifest.json).
+    Plan(cmd::plan::Args),
+    /// Split the inputs into per-tile spill files in a planned work directory.
+    Bucket(cmd::bucket::Args),
 }
 
 fn main() -> ExitCode {
@@ -39,6 +45,9 @@ fn main() -> ExitCode {
         Command::Info(a) => cmd::info::run(a, &cli.global),
         Command::Config(a) => cmd::config::run(a, &cli.global),
         Command::Gen(a) => cmd::gen::run(a, &cli.global),
+        Command::Scan(a) => cmd::scan::run(a, &cli.global),
+        Command::Plan(a) => cmd::plan::run(a, &cli.global),
+        Command::Bucket(a) => cmd::bucket::run(a, &cli.global),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

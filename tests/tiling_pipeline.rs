@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use patchgraph::geom::Bounds3;
-use patchgraph::io::{PointChunk, PointSource, Quantization, ReadError, SourceInfo};
+use patchgraph::io::{PointChunk, PointSource, Quantization, ReadError, ReadOptions, SourceInfo};
 use patchgraph::progress::Silent;
 use patchgraph::tiling::{self, BucketOptions, PlanOptions, TileIndex, TilingError};
 use patchgraph::Config;
@@ -92,8 +92,8 @@ type Inputs = HashMap<PathBuf, Data>;
 fn opener(
     inputs: &Inputs,
     fail_after: Option<usize>,
-) -> impl Fn(&Path) -> Result<Box<dyn PointSource>, ReadError> + Sync + '_ {
-    move |p: &Path| {
+) -> impl Fn(&Path, &ReadOptions) -> Result<Box<dyn PointSource>, ReadError> + Sync + '_ {
+    move |p: &Path, _: &ReadOptions| {
         let d = inputs.get(p).ok_or_else(|| ReadError::Io {
             path: p.to_path_buf(),
             source: std::io::Error::from(std::io::ErrorKind::NotFound),
@@ -675,15 +675,20 @@ fn interrupted_bucket_leaves_nothing_finished_and_reruns_clean() {
     assert_eq!(spill_bytes(w), spill_bytes(other.path()));
     // Rerun after success: a no-op that does not even open the inputs.
     let before = spill_bytes(w);
-    let none = |p: &Path| -> Result<Box<dyn PointSource>, ReadError> { panic!("opened {p:?}") };
+    let none = |p: &Path, _: &ReadOptions| -> Result<Box<dyn PointSource>, ReadError> {
+        panic!("opened {p:?}")
+    };
     let r = tiling::bucket(w, &c, &none, &BucketOptions { workers: 1 }, &Silent).unwrap();
     assert!(r.skipped);
     assert_eq!(r.points_read, 150_000);
     assert_eq!(spill_bytes(w), before);
-    // A config whose split fields differ is refused.
+    // Bucket follows the manifest: another config does not redo the work.
     let c2 = cfg(2_000_000, 1.0);
-    let e = tiling::bucket(w, &c2, &good, &BucketOptions { workers: 1 }, &Silent).unwrap_err();
-    assert!(e.to_string().contains("rerun `patchgraph plan`"), "{e}");
+    assert!(
+        tiling::bucket(w, &c2, &none, &BucketOptions { workers: 1 }, &Silent)
+            .unwrap()
+            .skipped
+    );
 }
 
 #[test]
@@ -699,8 +704,15 @@ fn plan_reuses_fresh_scan_and_detects_changed_inputs() {
     std::fs::write(&f, b"0123456789").unwrap();
     let f = std::path::absolute(&f).unwrap();
     let inputs: Inputs = [(f.clone(), d.clone())].into();
-    let open = opener(&inputs, None);
-    let c = cfg(1000, 0.5);
+    let inner = opener(&inputs, None);
+    // Both passes read with the planned class filter.
+    let open = |p: &Path, o: &ReadOptions| {
+        assert_eq!(o.classes, [2, 6]);
+        inner(p, o)
+    };
+    let c = cfg(1000, 0.5)
+        .with_overrides(&["input.classes=[2, 6]"])
+        .unwrap();
     let work = files.path().join("work");
     // Dry run: nothing written.
     let dry = tiling::plan_work_dir(

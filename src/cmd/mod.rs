@@ -1,8 +1,11 @@
 //! Subcommand glue: one file per subcommand, each with `Args` and `run`.
 
+pub mod bucket;
 pub mod config;
 pub mod gen;
 pub mod info;
+pub mod plan;
+pub mod scan;
 
 use std::path::PathBuf;
 

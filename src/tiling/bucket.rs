@@ -20,6 +20,9 @@
 //! MiB each. Open files: one at a time (a flush opens its tile's file for
 //! append and closes it), so thousands of tiles need no raised fd limit.
 //!
+//! Bucket follows the manifest alone (inputs, class filter, tiles, zstd
+//! level); of the configuration it only takes `tiling.memory_mib`.
+//!
 //! Restart rules: everything is written under `.bucket.staging/`; at the end
 //! every file gets its trailer and is fsynced, the folder is renamed to
 //! `spill/`, and `bucket.json` is written atomically last. A run that finds
@@ -37,14 +40,12 @@ use crossbeam::channel::{bounded, Receiver, Sender};
 
 use super::consts::{BUCKET_CHUNK_POINTS, DEFAULT_BUCKET_MIB, READ_QUEUE};
 use super::index::TileIndex;
-use super::manifest::{
-    split_config_hash, BucketRecord, BucketTile, Manifest, BUCKET_FORMAT, BUCKET_VERSION,
-};
+use super::manifest::{BucketRecord, BucketTile, Manifest, BUCKET_FORMAT, BUCKET_VERSION};
 use super::scan::FileStamp;
 use super::spill::{compressor, encode_block, trailer, SpillBlock, SpillHeader};
 use super::{layout, Opener, TilingError};
 use crate::config::Config;
-use crate::io::PointChunk;
+use crate::io::{PointChunk, ReadOptions};
 use crate::progress::Progress;
 
 /// Floor of the per-tile buffer budget, so tiny budgets do not degrade
@@ -110,16 +111,6 @@ pub fn bucket(
 ) -> Result<BucketReport, TilingError> {
     let t0 = Instant::now();
     let (m, mhash) = Manifest::load(work)?;
-    let want = split_config_hash(cfg);
-    if m.config_hash != want {
-        return Err(TilingError::Stage {
-            work: work.to_path_buf(),
-            message: format!(
-                "the configuration's split fields (input.classes, patch.sigma, patch.sigma_factor, tiling.*) changed since plan ({} vs {want}); rerun `patchgraph plan`",
-                m.config_hash
-            ),
-        });
-    }
     let spill_dir = work.join(layout::SPILL_DIR);
     let staging = work.join(layout::BUCKET_STAGING);
     if let Some(rec) = BucketRecord::load(work)? {
@@ -238,9 +229,12 @@ fn run(
 
 fn read_all(m: &Manifest, open: Opener, tx: Sender<Result<Job, TilingError>>) {
     let mut seq = 0u64;
+    let ropts = ReadOptions {
+        classes: m.classes.clone(),
+    };
     for (i, input) in m.inputs.iter().enumerate() {
         let r = (|| -> Result<(), TilingError> {
-            let mut src = open(&input.path)?;
+            let mut src = open(&input.path, &ropts)?;
             let mut n = 0u64;
             loop {
                 let mut chunk = PointChunk::default();

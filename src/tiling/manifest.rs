@@ -7,7 +7,8 @@
 //!
 //! - `format` = `"patchgraph-manifest"`, `version` = 1, `created_by`.
 //! - `config_hash`: FNV-1a 64 of the fields that shape the split (see
-//!   [`split_config_hash`]); bucket refuses to run under a different one.
+//!   [`split_config_hash`]), so later stages can tell a stale plan.
+//! - `classes`: the class filter both passes read with.
 //! - `inputs`: each input's path, size and mtime, format, header and
 //!   observed counts and bounds, quantization, CRS, optional columns.
 //! - `total_points`, `bounds`: over all inputs.
@@ -87,6 +88,8 @@ pub struct Manifest {
     pub version: u32,
     pub created_by: String,
     pub config_hash: String,
+    /// The class filter both passes read with (empty: all points).
+    pub classes: Vec<u8>,
     pub inputs: Vec<InputScan>,
     pub total_points: u64,
     pub bounds: Bounds3,

@@ -38,7 +38,7 @@ pub mod spill;
 
 use std::path::{Path, PathBuf};
 
-use crate::io::{PointSource, ReadError, WriteError};
+use crate::io::{PointSource, ReadError, ReadOptions, WriteError};
 
 pub use bucket::{bucket, BucketOptions, BucketReport};
 pub use index::TileIndex;
@@ -47,9 +47,12 @@ pub use plan::{plan, plan_work_dir, PlanOptions, PlanReport, PlanSummary};
 pub use scan::{scan, DensityGrid, ScanResult};
 pub use spill::{read_tile, SpillReader, TilePoints};
 
-/// Opens one input by path. The binary passes the io module's reader; tests
-/// pass closures over in-memory sources.
-pub type Opener<'a> = &'a (dyn Fn(&Path) -> Result<Box<dyn PointSource>, ReadError> + Sync);
+/// Opens one input by path with read options (the class filter). The binary
+/// passes [`crate::io::open_points`]; tests pass closures over in-memory
+/// sources. Bucket opens the inputs with the class filter recorded in the
+/// manifest, so both passes see the same points.
+pub type Opener<'a> =
+    &'a (dyn Fn(&Path, &ReadOptions) -> Result<Box<dyn PointSource>, ReadError> + Sync);
 
 /// Tunables of the split, in one place.
 pub mod consts {

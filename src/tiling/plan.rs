@@ -45,6 +45,7 @@ use super::{layout, Opener, TilingError};
 use crate::config::{Config, Length};
 use crate::geom::Bounds3;
 use crate::io::atomic::write_atomic;
+use crate::io::ReadOptions;
 use crate::progress::Progress;
 
 /// Options of the plan stage that are not configuration.
@@ -440,6 +441,7 @@ pub fn plan(
         version: MANIFEST_VERSION,
         created_by: format!("patchgraph {}", env!("CARGO_PKG_VERSION")),
         config_hash: split_config_hash(cfg),
+        classes: cfg.input.classes.clone(),
         inputs: scan.inputs.clone(),
         total_points: scan.total_points,
         bounds,
@@ -583,8 +585,11 @@ pub fn plan_work_dir(
         Some(s) => (s, true),
         None => {
             let mut sources = Vec::with_capacity(paths.len());
+            let ropts = ReadOptions {
+                classes: cfg.input.classes.clone(),
+            };
             for p in &paths {
-                sources.push(open(p)?);
+                sources.push(open(p, &ropts)?);
             }
             let mut s = scan(&mut sources, cfg.input.chunk_points, progress)?;
             for (rec, p) in s.inputs.iter_mut().zip(&paths) {
