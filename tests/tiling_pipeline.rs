@@ -619,9 +619,29 @@ fn deterministic_across_worker_counts_and_memory_pressure() {
         std::fs::read(d1.path().join("manifest.json")).unwrap(),
         std::fs::read(d2.path().join("manifest.json")).unwrap()
     );
-    // Without memory pressure the content is the same (blocks may differ).
     let m = tiling::Manifest::load(d1.path()).unwrap().0;
     check_round_trip(d1.path(), &m, &[&d]);
+    // With a roomier budget the chunk size differs between worker counts
+    // (it is derived from both); the bytes still do not.
+    let c64 = c.with_overrides(&["tiling.memory_mib=64"]).unwrap();
+    let (d3, d4) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    for (d, w) in [(&d3, 1), (&d4, 3)] {
+        tiling::plan_work_dir(d.path(), &order, &open, &c64, &opts, &Silent).unwrap();
+        tiling::bucket(
+            d.path(),
+            &c64,
+            &open,
+            &BucketOptions { workers: w },
+            &Silent,
+        )
+        .unwrap();
+    }
+    assert_eq!(spill_bytes(d3.path()), spill_bytes(d4.path()));
+    assert_ne!(
+        spill_bytes(d3.path()),
+        spill_bytes(d1.path()),
+        "memory_mib=1 should have forced partial blocks"
+    );
 }
 
 #[test]

@@ -134,6 +134,19 @@ fn main() -> anyhow::Result<()> {
     };
     let inputs = [PathBuf::from("generated:terrain")];
 
+    // The generator's own cost, to subtract from the stage timings.
+    let t = Instant::now();
+    let mut g = Terrain::new(Path::new("generated:terrain"), points);
+    let mut c = PointChunk::default();
+    let mut sink = 0.0;
+    while g.read_chunk(&mut c, 65_536)? {
+        sink += c.xyz[0][0];
+    }
+    let t_gen = t.elapsed().as_secs_f64();
+    println!(
+        "gen:    {points} points in {t_gen:.2} s ({:.2} Mpts/s; checksum {sink:.0})",
+        points as f64 / t_gen / 1e6
+    );
     let t = Instant::now();
     let rep = tiling::plan_work_dir(
         &work,
@@ -163,11 +176,12 @@ fn main() -> anyhow::Result<()> {
     let r = tiling::bucket(&work, &cfg, &open, &BucketOptions { workers }, &Silent)?;
     let secs = t.elapsed().as_secs_f64();
     println!(
-        "bucket: {} points read, {} stored (core + halo), {:.2} s, {:.2} Mpts/s read, workers {workers}, zstd {level}",
+        "bucket: {} points read, {} stored (core + halo), {:.2} s, {:.2} Mpts/s read ({:.2} Mpts/s without the generator), workers {workers}, zstd {level}",
         r.points_read,
         r.points_written,
         secs,
-        r.points_read as f64 / secs / 1e6
+        r.points_read as f64 / secs / 1e6,
+        r.points_read as f64 / (secs - t_gen).max(1e-9) / 1e6
     );
     println!(
         "spill:  {} bytes, {:.2} B per stored point, {:.2} B per input point (raw 13 B), buffer peak {:.1} MiB of {:.1} MiB budget, tiles over budget {}",

@@ -8,16 +8,25 @@
 //! buffering, block boundaries and flushes are decided on that one thread in
 //! read order, the spill bytes do not depend on the worker count.
 //!
-//! Memory budget: `tiling.memory_mib` (or
-//! [`DEFAULT_BUCKET_MIB`](super::consts::DEFAULT_BUCKET_MIB) when 0). Per-tile
-//! buffers hold at most 3/8 of it in point data (Vec growth slack can double
-//! that, so at most 3/4 in allocations); when they would exceed it the
-//! largest buffers are flushed first (ties: lowest tile id) down to 3/4 of
-//! that share. A buffer is also flushed whenever it reaches
-//! [`BLOCK_POINTS`](super::consts::BLOCK_POINTS). The rest covers the chunks
-//! in flight: at most `READ_QUEUE + 3·workers + 2` chunks of
-//! [`BUCKET_CHUNK_POINTS`](super::consts::BUCKET_CHUNK_POINTS) points, a few
-//! MiB each. Open files: one at a time (a flush opens its tile's file for
+//! Memory budget M = `tiling.memory_mib` (or
+//! [`DEFAULT_BUCKET_MIB`](super::consts::DEFAULT_BUCKET_MIB) when 0), split
+//! in quarters:
+//!
+//! - per-tile buffers hold at most M/4 of point data (Vec growth slack can
+//!   double that: M/2 in allocations). When they would exceed it the largest
+//!   buffers are flushed first (ties: lowest tile id) until a quarter of that
+//!   share is free. A buffer is also flushed whenever it reaches
+//!   [`BLOCK_POINTS`](super::consts::BLOCK_POINTS).
+//! - chunks in flight between the threads (at most `6 + 3·workers` of them)
+//!   take M/4: the chunk size is M/4 / ((6 + 3·workers) ·
+//!   [`CHUNK_BYTES_PER_POINT`](super::consts::CHUNK_BYTES_PER_POINT)),
+//!   clamped to 4 096 ..
+//!   [`BUCKET_CHUNK_POINTS`](super::consts::BUCKET_CHUNK_POINTS).
+//! - the last quarter is for zstd contexts, the manifest and the binary.
+//!
+//! Neither the chunk size nor the worker count changes the output: every
+//! buffering decision is made per point, in read order. Open files: one at a
+//! time (a flush opens its tile's file for
 //! append and closes it), so thousands of tiles need no raised fd limit.
 //!
 //! Bucket follows the manifest alone (inputs, class filter, tiles, zstd
@@ -38,7 +47,7 @@ use std::time::Instant;
 
 use crossbeam::channel::{bounded, Receiver, Sender};
 
-use super::consts::{BUCKET_CHUNK_POINTS, DEFAULT_BUCKET_MIB, READ_QUEUE};
+use super::consts::{BUCKET_CHUNK_POINTS, CHUNK_BYTES_PER_POINT, DEFAULT_BUCKET_MIB, READ_QUEUE};
 use super::index::TileIndex;
 use super::manifest::{BucketRecord, BucketTile, Manifest, BUCKET_FORMAT, BUCKET_VERSION};
 use super::scan::FileStamp;
@@ -207,12 +216,15 @@ fn run(
     } else {
         DEFAULT_BUCKET_MIB
     };
-    let budget = ((mib << 20) * 3 / 8).max(MIN_BUFFER_BYTES);
+    let budget = ((mib << 20) / 4).max(MIN_BUFFER_BYTES);
+    let in_flight = (6 + 3 * workers) as u64;
+    let chunk_points = ((mib << 20) / 4 / (in_flight * CHUNK_BYTES_PER_POINT))
+        .clamp(4096, BUCKET_CHUNK_POINTS as u64) as usize;
     progress.start("bucket", Some(m.total_points));
     let (tx_job, rx_job) = bounded::<Result<Job, TilingError>>(READ_QUEUE);
     let (tx_out, rx_out) = bounded::<Result<Routed, TilingError>>(workers + 2);
     let out = std::thread::scope(|s| {
-        s.spawn(move || read_all(m, open, tx_job));
+        s.spawn(move || read_all(m, open, chunk_points, tx_job));
         for _ in 0..workers {
             let (rx, tx) = (rx_job.clone(), tx_out.clone());
             s.spawn(move || route_all(m, index, rx, tx));
@@ -227,7 +239,7 @@ fn run(
     out.map(|(rec, peak)| (rec, peak, budget))
 }
 
-fn read_all(m: &Manifest, open: Opener, tx: Sender<Result<Job, TilingError>>) {
+fn read_all(m: &Manifest, open: Opener, chunk_points: usize, tx: Sender<Result<Job, TilingError>>) {
     let mut seq = 0u64;
     let ropts = ReadOptions {
         classes: m.classes.clone(),
@@ -238,7 +250,7 @@ fn read_all(m: &Manifest, open: Opener, tx: Sender<Result<Job, TilingError>>) {
             let mut n = 0u64;
             loop {
                 let mut chunk = PointChunk::default();
-                if !src.read_chunk(&mut chunk, BUCKET_CHUNK_POINTS)? {
+                if !src.read_chunk(&mut chunk, chunk_points)? {
                     break;
                 }
                 n += chunk.len() as u64;

@@ -62,9 +62,13 @@ pub mod consts {
     /// Points per spill block (a block is the unit of compression and of
     /// streaming reads).
     pub const BLOCK_POINTS: usize = 65_536;
-    /// Points per chunk that bucket asks its sources for; small so that the
-    /// chunks in flight between threads stay a few MiB.
+    /// Most points per chunk that bucket asks its sources for; small so that
+    /// the chunks in flight between threads stay a few MiB (bucket shrinks
+    /// it further for small memory budgets).
     pub const BUCKET_CHUNK_POINTS: usize = 65_536;
+    /// Bytes a point costs while in flight in bucket: world xyz 24, normal
+    /// 12, class 1, quantized xyz 24, tile targets and offsets about 11.
+    pub const CHUNK_BYTES_PER_POINT: u64 = 72;
     /// Chunks queued between the reader and the routing workers.
     pub const READ_QUEUE: usize = 2;
     /// Memory budget of bucket when `tiling.memory_mib = 0`. Fixed rather

@@ -19,8 +19,11 @@
 //!   σ = `patch.sigma_factor` / √ρ, where ρ is the median over non-empty
 //!   grid cells of points per unit XY area, i.e. `sigma_factor` times the
 //!   lattice spacing of a 2-D surface seen from above with that density.
-//!   This overestimates nothing on terrain; on walls (many points per XY
-//!   area) it underestimates σ, so set `patch.sigma` for TLS interiors.
+//!   For random (Poisson) sampling that spacing is about twice the median
+//!   nearest-neighbour distance, so on terrain the halo errs on the wide
+//!   side of the tile stage's own `sigma = "auto"`; on walls (many points
+//!   per XY area) it underestimates σ, so set `patch.sigma` for TLS
+//!   interiors.
 //!   Halo width = `tiling.halo_factor` · σ.
 //! - **Quantization.** If every input has a scale/offset, the spill scale is
 //!   the finest scale per axis and the global origin the first input's
