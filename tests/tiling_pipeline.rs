@@ -184,7 +184,9 @@ fn scan_counts_bounds_and_grid() {
     assert!(s.inputs[0].crs.as_ref().unwrap().wkt.as_deref() == Some("PROJCS[\"test\"]"));
     assert!(s.inputs[0].has_classification && !s.inputs[0].has_normals);
     // Header-only fast path agrees on count; header bounds are the same here.
-    let (n, hb) = tiling::scan::scan_headers(&sources).unwrap();
+    let (n, hb) =
+        tiling::scan::scan_headers(&sources.iter().map(|s| s.info().clone()).collect::<Vec<_>>())
+            .unwrap();
     assert_eq!((n, hb), (5500, expect));
     // Every grid cell count is the number of points in it.
     let g = &s.grid;
@@ -813,4 +815,87 @@ fn plan_reuses_fresh_scan_and_detects_changed_inputs() {
     )
     .unwrap_err();
     assert!(matches!(e, TilingError::NoPoints { .. }), "{e}");
+}
+
+/// A source that counts how many sources are open at once.
+struct Tracked {
+    inner: QSource,
+    live: Arc<std::sync::atomic::AtomicUsize>,
+}
+
+impl PointSource for Tracked {
+    fn info(&self) -> &SourceInfo {
+        self.inner.info()
+    }
+    fn read_chunk(&mut self, chunk: &mut PointChunk, max: usize) -> Result<bool, ReadError> {
+        self.inner.read_chunk(chunk, max)
+    }
+}
+
+impl Drop for Tracked {
+    fn drop(&mut self) {
+        self.live.fetch_sub(1, std::sync::atomic::Ordering::SeqCst);
+    }
+}
+
+#[test]
+fn many_inputs_are_opened_one_at_a_time() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let names: Vec<PathBuf> = (0..6)
+        .map(|i| PathBuf::from(format!("mem:part{i}")))
+        .collect();
+    let inputs: Inputs = names
+        .iter()
+        .enumerate()
+        .map(|(i, n)| {
+            let d = Data {
+                ints: Arc::new(skewed(20 + i as u64, 2000, 0, 10_000)),
+                q: quant(0.01, [i as f64 * 100.0, 0.0, 0.0]),
+            };
+            (n.clone(), d)
+        })
+        .collect();
+    let live = Arc::new(AtomicUsize::new(0));
+    let most = Arc::new(AtomicUsize::new(0));
+    let open = |p: &Path, _: &ReadOptions| -> Result<Box<dyn PointSource>, ReadError> {
+        let now = live.fetch_add(1, Ordering::SeqCst) + 1;
+        most.fetch_max(now, Ordering::SeqCst);
+        let d = inputs[p].clone();
+        Ok(Box::new(Tracked {
+            inner: QSource::new(p, d, None),
+            live: live.clone(),
+        }))
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let c = cfg(3000, 0.5);
+    let rep = tiling::plan_work_dir(
+        dir.path(),
+        &names,
+        &open,
+        &c,
+        &PlanOptions::default(),
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(rep.manifest.total_points, 12_000);
+    assert_eq!(rep.manifest.inputs.len(), 6);
+    let r = tiling::bucket(
+        dir.path(),
+        &c,
+        &open,
+        &BucketOptions { workers: 2 },
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(r.points_read, 12_000);
+    assert_eq!(most.load(Ordering::SeqCst), 1);
+    assert_eq!(live.load(Ordering::SeqCst), 0);
+    let data: Vec<&Data> = names.iter().map(|n| &inputs[n]).collect();
+    check_round_trip(dir.path(), &rep.manifest, &data);
+    // Largest tile first, as recorded.
+    let rec = tiling::BucketRecord::load(dir.path()).unwrap().unwrap();
+    let order = rec.largest_first();
+    let size = |id: u32| rec.tiles[id as usize].core_points + rec.tiles[id as usize].halo_points;
+    assert_eq!(order.len(), rec.tiles.len());
+    assert!(order.windows(2).all(|w| size(w[0]) >= size(w[1])));
 }

@@ -85,12 +85,12 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let opts = ReadOptions {
         classes: cfg.input.classes.clone(),
     };
-    let mut sources = Vec::with_capacity(args.inputs.len());
-    for p in &args.inputs {
-        sources.push(open_points(p, &opts)?);
-    }
     if args.header_only {
-        let Some((n, b)) = tiling::scan::scan_headers(&sources) else {
+        let mut infos = Vec::with_capacity(args.inputs.len());
+        for p in &args.inputs {
+            infos.push(open_points(p, &opts)?.info().clone());
+        }
+        let Some((n, b)) = tiling::scan::scan_headers(&infos) else {
             anyhow::bail!("some inputs give no count or bounds in their header; run scan without --header-only");
         };
         if args.json {
@@ -107,7 +107,13 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
         return Ok(());
     }
     let prog = progress(global);
-    let s = tiling::scan(&mut sources, cfg.input.chunk_points, prog.as_ref())?;
+    let s = tiling::scan::scan_paths(
+        &args.inputs,
+        &open_points,
+        &opts,
+        cfg.input.chunk_points,
+        prog.as_ref(),
+    )?;
     let (cells, median, max) = s.grid_stats();
     if args.json {
         let mut v = serde_json::to_value(&s)?;

@@ -353,6 +353,7 @@ struct TileBuf {
 
 struct Writer<'a> {
     m: &'a Manifest,
+    staging: PathBuf,
     tiles: Vec<TileBuf>,
     zstd: zstd::bulk::Compressor<'static>,
     raw: Vec<u8>,
@@ -393,6 +394,7 @@ impl<'a> Writer<'a> {
             24 + 1 + u64::from(m.columns.classification) + if m.columns.normals { 12 } else { 0 };
         Ok(Writer {
             m,
+            staging: staging.to_path_buf(),
             tiles,
             zstd,
             raw: Vec::new(),
@@ -424,7 +426,7 @@ impl<'a> Writer<'a> {
         if !pending.is_empty() {
             // Only possible if a routing thread died without reporting.
             return Err(TilingError::Stage {
-                work: self.m.inputs[0].path.clone(),
+                work: self.staging.clone(),
                 message: format!("bucket lost chunk {next} in flight"),
             });
         }

@@ -225,6 +225,11 @@ impl Manifest {
             })
     }
 
+    /// The point-to-tile lookup for this plan.
+    pub fn index(&self) -> Result<super::TileIndex, TilingError> {
+        super::TileIndex::new(&self.tiles)
+    }
+
     /// World coordinates of a tile's origin.
     pub fn tile_origin(&self, t: &TileRecord) -> [f64; 3] {
         let q = &self.quantization;
@@ -246,6 +251,18 @@ impl BucketRecord {
         let (r, _): (BucketRecord, _) = read_json(&path)?;
         check_format(&path, &r.format, r.version, BUCKET_FORMAT, BUCKET_VERSION)?;
         Ok(Some(r))
+    }
+
+    /// Tile ids by actual size (core + halo), largest first (ties: lower id
+    /// first), so a scheduler does not start the big tile last.
+    pub fn largest_first(&self) -> Vec<u32> {
+        let mut v: Vec<(u64, u32)> = self
+            .tiles
+            .iter()
+            .map(|t| (t.core_points + t.halo_points, t.id))
+            .collect();
+        v.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+        v.into_iter().map(|(_, id)| id).collect()
     }
 
     pub fn save(&self, work: &Path) -> Result<(), TilingError> {

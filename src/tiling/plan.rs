@@ -43,7 +43,7 @@ use super::manifest::{
     split_config_hash, BucketRecord, Columns, Manifest, SpillQuantization, TileRecord,
     MANIFEST_FORMAT, MANIFEST_VERSION,
 };
-use super::scan::{scan, FileStamp, ScanResult, SCAN_FORMAT, SCAN_VERSION};
+use super::scan::{scan_paths, FileStamp, ScanResult, SCAN_FORMAT, SCAN_VERSION};
 use super::{layout, Opener, TilingError};
 use crate::config::{Config, Length};
 use crate::geom::Bounds3;
@@ -587,14 +587,10 @@ pub fn plan_work_dir(
     let (scan_result, reused) = match fresh_scan(work, &paths, &cfg.input.classes) {
         Some(s) => (s, true),
         None => {
-            let mut sources = Vec::with_capacity(paths.len());
             let ropts = ReadOptions {
                 classes: cfg.input.classes.clone(),
             };
-            for p in &paths {
-                sources.push(open(p, &ropts)?);
-            }
-            let mut s = scan(&mut sources, cfg.input.chunk_points, progress)?;
+            let mut s = scan_paths(&paths, open, &ropts, cfg.input.chunk_points, progress)?;
             for (rec, p) in s.inputs.iter_mut().zip(&paths) {
                 rec.path = p.clone();
             }

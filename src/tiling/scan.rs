@@ -20,9 +20,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::consts::GRID_MAX_CELLS;
-use super::TilingError;
+use super::{Opener, TilingError};
 use crate::geom::Bounds3;
-use crate::io::{Crs, PointChunk, PointSource, Quantization};
+use crate::io::{Crs, PointChunk, PointSource, Quantization, ReadOptions, SourceInfo};
 use crate::progress::Progress;
 
 /// Size and modification time of an input file, to detect changes between
@@ -352,23 +352,71 @@ pub fn scan(
     chunk_points: usize,
     progress: &dyn Progress,
 ) -> Result<ScanResult, TilingError> {
-    // Header bounds seed the grid's cell size when every source has them.
-    let hint = sources
-        .iter()
-        .map(|s| s.info().bounds.filter(|b| !b.is_empty()))
-        .try_fold(Bounds3::empty(), |acc, b| b.map(|b| acc.union(&b)));
-    let total_hint = sources
-        .iter()
-        .map(|s| s.info().count)
-        .try_fold(0u64, |acc, c| c.map(|c| acc + c));
-    progress.start("scan", total_hint);
-
-    let mut grid = GridBuilder::new(hint);
-    let mut inputs = Vec::with_capacity(sources.len());
-    let mut all = Bounds3::empty();
-    let mut total = 0u64;
-    let mut chunk = PointChunk::default();
+    let infos: Vec<&SourceInfo> = sources.iter().map(|s| s.info()).collect();
+    let mut sc = Scanner::new(&infos, progress);
     for src in sources.iter_mut() {
+        sc.add(src.as_mut(), chunk_points)?;
+    }
+    Ok(sc.finish())
+}
+
+/// Scans the inputs by path, holding one open at a time (thousands of input
+/// files need no raised fd limit): a first round opens each for its header
+/// only (count and bounds seed the grid and the progress total), the second
+/// reads them in order.
+pub fn scan_paths(
+    paths: &[PathBuf],
+    open: Opener,
+    opts: &ReadOptions,
+    chunk_points: usize,
+    progress: &dyn Progress,
+) -> Result<ScanResult, TilingError> {
+    let mut infos = Vec::with_capacity(paths.len());
+    for p in paths {
+        infos.push(open(p, opts)?.info().clone());
+    }
+    let refs: Vec<&SourceInfo> = infos.iter().collect();
+    let mut sc = Scanner::new(&refs, progress);
+    for p in paths {
+        let mut src = open(p, opts)?;
+        sc.add(src.as_mut(), chunk_points)?;
+    }
+    Ok(sc.finish())
+}
+
+/// The state of one scan pass.
+struct Scanner<'p> {
+    grid: GridBuilder,
+    inputs: Vec<InputScan>,
+    all: Bounds3,
+    total: u64,
+    chunk: PointChunk,
+    progress: &'p dyn Progress,
+}
+
+impl<'p> Scanner<'p> {
+    fn new(infos: &[&SourceInfo], progress: &'p dyn Progress) -> Scanner<'p> {
+        // Header bounds seed the grid's cell size when every source has them.
+        let hint = infos
+            .iter()
+            .map(|i| i.bounds.filter(|b| !b.is_empty()))
+            .try_fold(Bounds3::empty(), |acc, b| b.map(|b| acc.union(&b)));
+        let total_hint = infos
+            .iter()
+            .map(|i| i.count)
+            .try_fold(0u64, |acc, c| c.map(|c| acc + c));
+        progress.start("scan", total_hint);
+        Scanner {
+            grid: GridBuilder::new(hint),
+            inputs: Vec::with_capacity(infos.len()),
+            all: Bounds3::empty(),
+            total: 0,
+            chunk: PointChunk::default(),
+            progress,
+        }
+    }
+
+    fn add(&mut self, src: &mut dyn PointSource, chunk_points: usize) -> Result<(), TilingError> {
         let info = src.info().clone();
         let mut rec = InputScan {
             file: FileStamp::of(&info.path),
@@ -385,7 +433,8 @@ pub fn scan(
             has_classification: false,
         };
         let mut b = Bounds3::empty();
-        while src.read_chunk(&mut chunk, chunk_points.max(1))? {
+        let chunk = &mut self.chunk;
+        while src.read_chunk(chunk, chunk_points.max(1))? {
             let mut cb = Bounds3::empty();
             for (k, p) in chunk.xyz.iter().enumerate() {
                 if !p.iter().all(|v| v.is_finite()) {
@@ -399,39 +448,43 @@ pub fn scan(
                 }
                 cb.extend(*p);
             }
-            grid.add_chunk(&chunk.xyz, &cb);
+            self.grid.add_chunk(&chunk.xyz, &cb);
             b = b.union(&cb);
             rec.count += chunk.len() as u64;
             rec.has_normals |= !chunk.normals.is_empty();
             rec.has_classification |= !chunk.classification.is_empty();
-            progress.advance(chunk.len() as u64);
+            self.progress.advance(chunk.len() as u64);
         }
         if rec.count > 0 {
             rec.bounds = Some(b);
-            all = all.union(&b);
+            self.all = self.all.union(&b);
         }
-        total += rec.count;
-        inputs.push(rec);
+        self.total += rec.count;
+        self.inputs.push(rec);
+        Ok(())
     }
-    progress.finish("scan");
-    Ok(ScanResult {
-        format: SCAN_FORMAT.into(),
-        version: SCAN_VERSION,
-        inputs,
-        total_points: total,
-        bounds: (total > 0).then_some(all),
-        grid: grid.finish(),
-    })
+
+    fn finish(self) -> ScanResult {
+        self.progress.finish("scan");
+        ScanResult {
+            format: SCAN_FORMAT.into(),
+            version: SCAN_VERSION,
+            inputs: self.inputs,
+            total_points: self.total,
+            bounds: (self.total > 0).then_some(self.all),
+            grid: self.grid.finish(),
+        }
+    }
 }
 
 /// Count and bounds from the headers alone, without reading points; `None`
 /// if any source lacks a count or bounds in its header. No density grid.
-pub fn scan_headers(sources: &[Box<dyn PointSource>]) -> Option<(u64, Bounds3)> {
+pub fn scan_headers(infos: &[SourceInfo]) -> Option<(u64, Bounds3)> {
     let mut total = 0u64;
     let mut b = Bounds3::empty();
-    for s in sources {
-        total += s.info().count?;
-        b = b.union(&s.info().bounds?);
+    for i in infos {
+        total += i.count?;
+        b = b.union(&i.bounds?);
     }
     Some((total, b))
 }

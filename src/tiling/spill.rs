@@ -429,10 +429,17 @@ impl TilePoints {
 /// Path of a tile's spill file, after checking that bucket has finished for
 /// the current manifest.
 pub fn tile_path(work: &Path, tile: u32) -> Result<(Manifest, PathBuf), TilingError> {
+    let (m, _, p) = finished_tile(work, tile)?;
+    Ok((m, p))
+}
+
+/// The manifest, the bucket record and the spill path of a tile of a
+/// finished bucket pass.
+fn finished_tile(work: &Path, tile: u32) -> Result<(Manifest, BucketRecord, PathBuf), TilingError> {
     let (m, hash) = Manifest::load(work)?;
     m.tile(tile)?;
-    match BucketRecord::load(work)? {
-        Some(r) if r.manifest_hash == hash => {}
+    let rec = match BucketRecord::load(work)? {
+        Some(r) if r.manifest_hash == hash => r,
         Some(_) => {
             return Err(TilingError::Stage {
                 work: work.to_path_buf(),
@@ -445,15 +452,21 @@ pub fn tile_path(work: &Path, tile: u32) -> Result<(Manifest, PathBuf), TilingEr
                 message: "bucket has not finished: run `patchgraph bucket --work DIR`".into(),
             })
         }
-    }
+    };
     let p = work.join(layout::SPILL_DIR).join(layout::spill_name(tile));
-    Ok((m, p))
+    Ok((m, rec, p))
 }
 
 /// Reads one tile of a finished bucket pass into memory, block by block.
 pub fn read_tile(work: &Path, tile: u32) -> Result<TilePoints, TilingError> {
-    let (m, path) = tile_path(work, tile)?;
+    let (m, done, path) = finished_tile(work, tile)?;
     let rec = m.tile(tile)?;
+    // Reserve from the recorded count (capped, in case the record lies).
+    let n = done
+        .tiles
+        .get(tile as usize)
+        .map_or(0, |t| t.core_points + t.halo_points)
+        .min(1 << 28) as usize;
     let mut r = SpillReader::open(&path)?;
     let h = *r.header();
     if h.tile != tile || h.q_origin != rec.q_origin || h.scale != m.quantization.scale {
@@ -472,10 +485,10 @@ pub fn read_tile(work: &Path, tile: u32) -> Result<TilePoints, TilingError> {
         q_origin: h.q_origin,
         core: rec.core,
         halo: rec.halo,
-        points_local: Vec::new(),
-        is_core: Vec::new(),
-        classification: Vec::new(),
-        normals: Vec::new(),
+        points_local: Vec::with_capacity(n),
+        is_core: Vec::with_capacity(n),
+        classification: Vec::with_capacity(if h.classification { n } else { 0 }),
+        normals: Vec::with_capacity(if h.normals { n } else { 0 }),
     };
     let mut block = SpillBlock::default();
     while r.read_block(&mut block)? {
