@@ -369,6 +369,9 @@ fn forced_grid_and_bad_options() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("--tiles"), "{e}");
+    let cz = c.with_overrides(&["tiling.zstd_level=40"]).unwrap();
+    let e = tiling::plan(&s, &cz, &PlanOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("tiling.zstd_level = 40"), "{e}");
     // A budget the halo alone cannot meet is refused with the tile named.
     let c2 = cfg(1000, 2000.0);
     let e = tiling::plan(&s, &c2, &PlanOptions::default()).unwrap_err();

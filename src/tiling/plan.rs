@@ -362,6 +362,13 @@ pub fn plan(
             });
         }
     }
+    if !(-7..=22).contains(&cfg.tiling.zstd_level) {
+        return Err(TilingError::BadOption {
+            option: "tiling.zstd_level".into(),
+            value: cfg.tiling.zstd_level.to_string(),
+            reason: "zstd levels run from -7 (fastest) to 22".into(),
+        });
+    }
     let Some(bounds) = scan.bounds.filter(|_| scan.total_points > 0) else {
         return Err(TilingError::NoPoints {
             filtered: !cfg.input.classes.is_empty(),

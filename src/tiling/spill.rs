@@ -42,6 +42,9 @@ use crate::geom::Bounds3;
 pub const SPILL_MAGIC: &[u8; 8] = b"PGSPILL\0";
 pub const SPILL_VERSION: u16 = 1;
 pub const HEADER_LEN: usize = 88;
+/// Largest block a reader accepts (writers use at most the manifest's
+/// `block_points`, 65 536 by default).
+pub const MAX_BLOCK_POINTS: usize = 1 << 22;
 const COL_CLASS: u8 = 1;
 const COL_NORMALS: u8 = 2;
 
@@ -302,8 +305,18 @@ impl SpillReader {
             self.done = true;
             return Ok(false);
         }
+        if n > MAX_BLOCK_POINTS {
+            return Err(self.corrupt(format!("block of {n} points (at most {MAX_BLOCK_POINTS})")));
+        }
         let raw_len = self.read_u32()? as usize;
         let comp_len = self.read_u32()? as usize;
+        // zstd never expands by more than a small fraction; a larger length
+        // is corruption, and refusing it avoids a huge allocation.
+        if comp_len > raw_len + raw_len / 64 + 1024 {
+            return Err(self.corrupt(format!(
+                "block of {raw_len} bytes claims {comp_len} compressed"
+            )));
+        }
         if raw_len != self.header.raw_len(n) {
             return Err(self.corrupt(format!(
                 "block of {n} points has raw_len {raw_len}, expected {}",
