@@ -100,6 +100,21 @@ impl PointSource for Terrain {
     }
 }
 
+/// CPU seconds (user + system, all threads) of this process so far, from
+/// /proc/self/stat in USER_HZ ticks (100 per second on Linux). On a shared,
+/// loaded machine this says more than wall time.
+fn cpu_seconds() -> f64 {
+    let Ok(s) = std::fs::read_to_string("/proc/self/stat") else {
+        return 0.0;
+    };
+    // Fields after the parenthesised command name; utime and stime are the
+    // 14th and 15th fields overall.
+    let rest = s.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
+}
+
 fn vm_hwm_kib() -> Option<u64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
@@ -135,6 +150,7 @@ fn main() -> anyhow::Result<()> {
     let inputs = [PathBuf::from("generated:terrain")];
 
     // The generator's own cost, to subtract from the stage timings.
+    let c0 = cpu_seconds();
     let t = Instant::now();
     let mut g = Terrain::new(Path::new("generated:terrain"), points);
     let mut c = PointChunk::default();
@@ -143,10 +159,12 @@ fn main() -> anyhow::Result<()> {
         sink += c.xyz[0][0];
     }
     let t_gen = t.elapsed().as_secs_f64();
+    let cpu_gen = cpu_seconds() - c0;
     println!(
-        "gen:    {points} points in {t_gen:.2} s ({:.2} Mpts/s; checksum {sink:.0})",
+        "gen:    {points} points in {t_gen:.2} s wall, {cpu_gen:.2} CPU-s ({:.2} Mpts/s; checksum {sink:.0})",
         points as f64 / t_gen / 1e6
     );
+    let c0 = cpu_seconds();
     let t = Instant::now();
     let rep = tiling::plan_work_dir(
         &work,
@@ -157,11 +175,12 @@ fn main() -> anyhow::Result<()> {
         &Silent,
     )?;
     let t_plan = t.elapsed().as_secs_f64();
+    let cpu_plan = cpu_seconds() - c0;
     let s = &rep.summary;
     println!(
-        "plan:   {points} points, {:.2} s ({:.2} Mpts/s scan), {} tiles, per tile min/median/max {}/{}/{}, halo {:.3} (sigma {:.3} from {}), halo overhead {:.2} %",
+        "plan:   {points} points, {:.2} s wall, {cpu_plan:.2} CPU-s ({:.2} Mpts/CPU-s scan without the generator), {} tiles, per tile min/median/max {}/{}/{}, halo {:.3} (sigma {:.3} from {}), halo overhead {:.2} %",
         t_plan,
-        points as f64 / t_plan / 1e6,
+        points as f64 / (cpu_plan - cpu_gen).max(1e-9) / 1e6,
         s.tiles,
         s.points_min,
         s.points_median,
@@ -172,16 +191,18 @@ fn main() -> anyhow::Result<()> {
         s.halo_overhead_pct
     );
     let hwm_plan = vm_hwm_kib();
+    let c0 = cpu_seconds();
     let t = Instant::now();
     let r = tiling::bucket(&work, &cfg, &open, &BucketOptions { workers }, &Silent)?;
     let secs = t.elapsed().as_secs_f64();
+    let cpu = cpu_seconds() - c0;
     println!(
-        "bucket: {} points read, {} stored (core + halo), {:.2} s, {:.2} Mpts/s read ({:.2} Mpts/s without the generator), workers {workers}, zstd {level}",
+        "bucket: {} points read, {} stored (core + halo), {:.2} s wall ({:.2} Mpts/s), {cpu:.2} CPU-s ({:.2} Mpts/CPU-s without the generator), workers {workers}, zstd {level}",
         r.points_read,
         r.points_written,
         secs,
         r.points_read as f64 / secs / 1e6,
-        r.points_read as f64 / (secs - t_gen).max(1e-9) / 1e6
+        r.points_read as f64 / (cpu - cpu_gen).max(1e-9) / 1e6
     );
     println!(
         "spill:  {} bytes, {:.2} B per stored point, {:.2} B per input point (raw 13 B), buffer peak {:.1} MiB of {:.1} MiB budget, tiles over budget {}",
