@@ -1,15 +1,11 @@
 //! `patchgraph scan INPUT... [--json] [--header-only]`: one streaming pass
 //! over the inputs (counts, bounds, quantization, CRS, density grid). The
 //! work is `patchgraph::tiling::scan`; this file opens the inputs and prints.
-//!
-//! Also home of the indicatif progress bars the tiling subcommands share.
 
 use std::path::PathBuf;
-use std::sync::Mutex;
 
-use indicatif::{ProgressBar, ProgressStyle};
 use patchgraph::io::{open_points, ReadOptions};
-use patchgraph::progress::{Progress, Silent};
+use patchgraph::progress::Progress;
 use patchgraph::tiling;
 
 use crate::cmd::Global;
@@ -27,57 +23,9 @@ pub struct Args {
     pub header_only: bool,
 }
 
-/// indicatif bars for the library's progress reports (silent with --quiet).
-pub struct Bars(Mutex<Option<ProgressBar>>);
-
-impl Bars {
-    pub fn new() -> Bars {
-        Bars(Mutex::new(None))
-    }
-}
-
-impl Progress for Bars {
-    fn start(&self, stage: &str, total: Option<u64>) {
-        let bar = match total {
-            Some(n) => ProgressBar::new(n).with_style(
-                ProgressStyle::with_template(
-                    "{msg:>8} [{bar:40}] {human_pos}/{human_len} ({per_sec}, {eta})",
-                )
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-            ),
-            None => ProgressBar::new_spinner().with_style(
-                ProgressStyle::with_template("{msg:>8} {spinner} {human_pos} ({per_sec})")
-                    .unwrap_or_else(|_| ProgressStyle::default_spinner()),
-            ),
-        };
-        bar.set_message(stage.to_string());
-        if let Ok(mut b) = self.0.lock() {
-            *b = Some(bar);
-        }
-    }
-    fn advance(&self, n: u64) {
-        if let Ok(b) = self.0.lock() {
-            if let Some(b) = b.as_ref() {
-                b.inc(n);
-            }
-        }
-    }
-    fn finish(&self, _stage: &str) {
-        if let Ok(mut b) = self.0.lock() {
-            if let Some(b) = b.take() {
-                b.finish_and_clear();
-            }
-        }
-    }
-}
-
-/// The progress observer for `--quiet` or not.
+/// The progress observer (nothing with --quiet).
 pub fn progress(global: &Global) -> Box<dyn Progress> {
-    if global.quiet {
-        Box::new(Silent)
-    } else {
-        Box::new(Bars::new())
-    }
+    Box::new(crate::cmd::bar::Bars::new(global.quiet))
 }
 
 pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
