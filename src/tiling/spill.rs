@@ -16,8 +16,12 @@
 //! blocks, each
 //!   u32 n (> 0) points, u32 raw_len, u32 compressed_len, then one zstd frame
 //!   (with checksum) of raw_len bytes:
-//!     x, y, z      n × coord_bytes each, byte-shuffled (all first bytes,
-//!                  then all second bytes, ...): q − q_origin per axis
+//!     x, y, z      n × coord_bytes each: per axis the local integer
+//!                  l = q − q_origin, delta-coded in block order
+//!                  (d_i = l_i − l_(i−1), l_(−1) = 0, wrapping in the
+//!                  coord_bytes width), zigzagged ((d << 1) ^ (d >> bits−1)),
+//!                  little-endian, byte-shuffled (all first bytes, then all
+//!                  second bytes, ...)
 //!     flags        n × u8: bit 0 = core point (else halo); other bits 0
 //!     class        n × u8, if columns bit 0
 //!     nx, ny, nz   n × f32 each, byte-shuffled, if columns bit 1
@@ -143,6 +147,21 @@ impl SpillBlock {
     }
 }
 
+// Zigzag maps small signed deltas to small unsigned words (0, -1, 1, -2 →
+// 0, 1, 2, 3), so the shuffled high-byte planes are mostly zeros.
+fn zigzag32(d: i32) -> u32 {
+    ((d << 1) ^ (d >> 31)) as u32
+}
+fn unzigzag32(z: u32) -> i32 {
+    ((z >> 1) as i32) ^ -((z & 1) as i32)
+}
+fn zigzag64(d: i64) -> u64 {
+    ((d << 1) ^ (d >> 63)) as u64
+}
+fn unzigzag64(z: u64) -> i64 {
+    ((z >> 1) as i64) ^ -((z & 1) as i64)
+}
+
 /// Appends `vals` as byte-shuffled little-endian words of `W` bytes.
 fn shuffle_into<const W: usize>(out: &mut Vec<u8>, vals: impl Iterator<Item = [u8; W]> + Clone) {
     for k in 0..W {
@@ -173,11 +192,21 @@ pub fn encode_block(
     let n = block.len();
     raw.clear();
     for a in 0..3 {
-        let col = block.local.iter().map(move |p| p[a]);
         if h.coord_bytes == 4 {
-            shuffle_into(raw, col.map(|v| (v as i32).to_le_bytes()));
+            let col = block.local.iter().scan(0i32, move |prev, p| {
+                let v = p[a] as i32;
+                let d = v.wrapping_sub(*prev);
+                *prev = v;
+                Some(zigzag32(d).to_le_bytes())
+            });
+            shuffle_into(raw, col);
         } else {
-            shuffle_into(raw, col.map(|v| v.to_le_bytes()));
+            let col = block.local.iter().scan(0i64, move |prev, p| {
+                let d = p[a].wrapping_sub(*prev);
+                *prev = p[a];
+                Some(zigzag64(d).to_le_bytes())
+            });
+            shuffle_into(raw, col);
         }
     }
     raw.extend(block.is_core.iter().map(|&c| u8::from(c)));
@@ -349,12 +378,16 @@ impl SpillReader {
         for a in 0..3 {
             let col = &raw[a * n * cb..(a + 1) * n * cb];
             if cb == 4 {
+                let mut prev = 0i32;
                 for (p, w) in block.local.iter_mut().zip(unshuffle::<4>(col, n)) {
-                    p[a] = i64::from(i32::from_le_bytes(w));
+                    prev = prev.wrapping_add(unzigzag32(u32::from_le_bytes(w)));
+                    p[a] = i64::from(prev);
                 }
             } else {
+                let mut prev = 0i64;
                 for (p, w) in block.local.iter_mut().zip(unshuffle::<8>(col, n)) {
-                    p[a] = i64::from_le_bytes(w);
+                    prev = prev.wrapping_add(unzigzag64(u64::from_le_bytes(w)));
+                    p[a] = prev;
                 }
             }
         }
@@ -604,6 +637,34 @@ mod tests {
             }
             assert_eq!(blocks, 4);
             assert_eq!(all, pts);
+        }
+    }
+
+    #[test]
+    fn delta_coding_wraps_at_the_extremes() {
+        let dir = tempfile::tempdir().unwrap();
+        for cb in [4u8, 8] {
+            let (lo, hi) = if cb == 4 {
+                (i64::from(i32::MIN), i64::from(i32::MAX))
+            } else {
+                (i64::MIN, i64::MAX)
+            };
+            let mut b = SpillBlock::default();
+            for v in [lo, hi, lo, 0, -1, hi, hi, lo + 1, 1] {
+                b.local.push([v, -v.max(lo + 1), 0]);
+                b.is_core.push(v > 0);
+            }
+            let h = header(cb, false, false);
+            let path = dir.path().join(format!("w{cb}.pgspill"));
+            let mut f = File::create(&path).unwrap();
+            write_spill(&mut f, &h, &b, 4, 3).unwrap();
+            drop(f);
+            let mut r = SpillReader::open(&path).unwrap();
+            let (mut all, mut blk) = (Vec::new(), SpillBlock::default());
+            while r.read_block(&mut blk).unwrap() {
+                all.extend_from_slice(&blk.local);
+            }
+            assert_eq!(all, b.local, "coord_bytes {cb}");
         }
     }
 
