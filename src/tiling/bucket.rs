@@ -9,7 +9,7 @@
 //! read order, the spill bytes do not depend on the worker count.
 //!
 //! Memory budget M = `tiling.memory_mib` (or
-//! [`DEFAULT_BUCKET_MIB`](super::consts::DEFAULT_BUCKET_MIB) when 0), split
+//! [`DEFAULT_BUCKET_MIB`] when 0), split
 //! in quarters:
 //!
 //! - per-tile buffers hold at most M/4 of point data (Vec growth slack can
@@ -19,9 +19,9 @@
 //!   [`BLOCK_POINTS`](super::consts::BLOCK_POINTS).
 //! - chunks in flight between the threads (at most `6 + 3·workers` of them)
 //!   take M/4: the chunk size is M/4 / ((6 + 3·workers) ·
-//!   [`CHUNK_BYTES_PER_POINT`](super::consts::CHUNK_BYTES_PER_POINT)),
+//!   [`CHUNK_BYTES_PER_POINT`]),
 //!   clamped to 4 096 ..
-//!   [`BUCKET_CHUNK_POINTS`](super::consts::BUCKET_CHUNK_POINTS).
+//!   [`BUCKET_CHUNK_POINTS`].
 //! - the last quarter is for zstd contexts, the manifest and the binary.
 //!
 //! Neither the chunk size nor the worker count changes the output: every

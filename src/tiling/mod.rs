@@ -11,9 +11,9 @@
 //!
 //! | stage | streams? | module | writes |
 //! |---|---|---|---|
-//! | scan | one streaming pass | [`scan`] | `scan.json` (via plan) |
-//! | plan | in memory (density grid only) | [`plan`] | `manifest.json` |
-//! | bucket | one streaming pass | [`bucket`] | `spill/*.pgspill`, `bucket.json` |
+//! | scan | one streaming pass | [`mod@scan`] | `scan.json` (via plan) |
+//! | plan | in memory (density grid only) | [`mod@plan`] | `manifest.json` |
+//! | bucket | one streaming pass | [`mod@bucket`] | `spill/*.pgspill`, `bucket.json` |
 //!
 //! Work directory layout (version 1; later stages add their own folders):
 //!

@@ -32,7 +32,7 @@
 //!   `min(1e-4, 10^⌊log10(extent·1e-7)⌋)`, the origin the bounds' minimum,
 //!   and the manifest records `lossless = false`, error ≤ scale / 2.
 //! - **Memory per tile** = expected points (core + halo) ·
-//!   [`TILE_BYTES_PER_POINT`](super::consts::TILE_BYTES_PER_POINT).
+//!   [`TILE_BYTES_PER_POINT`].
 
 use std::path::{Path, PathBuf};
 

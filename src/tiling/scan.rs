@@ -2,7 +2,7 @@
 //! inputs' quantization and CRS, and a 2-D density grid of point counts.
 //!
 //! Streams: memory is the density grid (at most
-//! [`GRID_MAX_CELLS`](super::consts::GRID_MAX_CELLS)² counters) plus one
+//! [`GRID_MAX_CELLS`]² counters) plus one
 //! chunk, whatever the input size.
 //!
 //! The grid is adaptive: cells are squares of side `cell` on a lattice
