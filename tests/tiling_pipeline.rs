@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use patchgraph::geom::Bounds3;
-use patchgraph::io::{PointChunk, PointSource, Quantization, ReadError, SourceInfo};
+use patchgraph::io::{PointChunk, PointSource, Quantization, ReadError, ReadOptions, SourceInfo};
 use patchgraph::progress::Silent;
 use patchgraph::tiling::{self, BucketOptions, PlanOptions, TileIndex, TilingError};
 use patchgraph::Config;
@@ -92,8 +92,8 @@ type Inputs = HashMap<PathBuf, Data>;
 fn opener(
     inputs: &Inputs,
     fail_after: Option<usize>,
-) -> impl Fn(&Path) -> Result<Box<dyn PointSource>, ReadError> + Sync + '_ {
-    move |p: &Path| {
+) -> impl Fn(&Path, &ReadOptions) -> Result<Box<dyn PointSource>, ReadError> + Sync + '_ {
+    move |p: &Path, _: &ReadOptions| {
         let d = inputs.get(p).ok_or_else(|| ReadError::Io {
             path: p.to_path_buf(),
             source: std::io::Error::from(std::io::ErrorKind::NotFound),
@@ -184,7 +184,9 @@ fn scan_counts_bounds_and_grid() {
     assert!(s.inputs[0].crs.as_ref().unwrap().wkt.as_deref() == Some("PROJCS[\"test\"]"));
     assert!(s.inputs[0].has_classification && !s.inputs[0].has_normals);
     // Header-only fast path agrees on count; header bounds are the same here.
-    let (n, hb) = tiling::scan::scan_headers(&sources).unwrap();
+    let (n, hb) =
+        tiling::scan::scan_headers(&sources.iter().map(|s| s.info().clone()).collect::<Vec<_>>())
+            .unwrap();
     assert_eq!((n, hb), (5500, expect));
     // Every grid cell count is the number of points in it.
     let g = &s.grid;
@@ -367,6 +369,9 @@ fn forced_grid_and_bad_options() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("--tiles"), "{e}");
+    let cz = c.with_overrides(&["tiling.zstd_level=40"]).unwrap();
+    let e = tiling::plan(&s, &cz, &PlanOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("tiling.zstd_level = 40"), "{e}");
     // A budget the halo alone cannot meet is refused with the tile named.
     let c2 = cfg(1000, 2000.0);
     let e = tiling::plan(&s, &c2, &PlanOptions::default()).unwrap_err();
@@ -619,9 +624,29 @@ fn deterministic_across_worker_counts_and_memory_pressure() {
         std::fs::read(d1.path().join("manifest.json")).unwrap(),
         std::fs::read(d2.path().join("manifest.json")).unwrap()
     );
-    // Without memory pressure the content is the same (blocks may differ).
     let m = tiling::Manifest::load(d1.path()).unwrap().0;
     check_round_trip(d1.path(), &m, &[&d]);
+    // With a roomier budget the chunk size differs between worker counts
+    // (it is derived from both); the bytes still do not.
+    let c64 = c.with_overrides(&["tiling.memory_mib=64"]).unwrap();
+    let (d3, d4) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    for (d, w) in [(&d3, 1), (&d4, 3)] {
+        tiling::plan_work_dir(d.path(), &order, &open, &c64, &opts, &Silent).unwrap();
+        tiling::bucket(
+            d.path(),
+            &c64,
+            &open,
+            &BucketOptions { workers: w },
+            &Silent,
+        )
+        .unwrap();
+    }
+    assert_eq!(spill_bytes(d3.path()), spill_bytes(d4.path()));
+    assert_ne!(
+        spill_bytes(d3.path()),
+        spill_bytes(d1.path()),
+        "memory_mib=1 should have forced partial blocks"
+    );
 }
 
 #[test]
@@ -675,15 +700,20 @@ fn interrupted_bucket_leaves_nothing_finished_and_reruns_clean() {
     assert_eq!(spill_bytes(w), spill_bytes(other.path()));
     // Rerun after success: a no-op that does not even open the inputs.
     let before = spill_bytes(w);
-    let none = |p: &Path| -> Result<Box<dyn PointSource>, ReadError> { panic!("opened {p:?}") };
+    let none = |p: &Path, _: &ReadOptions| -> Result<Box<dyn PointSource>, ReadError> {
+        panic!("opened {p:?}")
+    };
     let r = tiling::bucket(w, &c, &none, &BucketOptions { workers: 1 }, &Silent).unwrap();
     assert!(r.skipped);
     assert_eq!(r.points_read, 150_000);
     assert_eq!(spill_bytes(w), before);
-    // A config whose split fields differ is refused.
+    // Bucket follows the manifest: another config does not redo the work.
     let c2 = cfg(2_000_000, 1.0);
-    let e = tiling::bucket(w, &c2, &good, &BucketOptions { workers: 1 }, &Silent).unwrap_err();
-    assert!(e.to_string().contains("rerun `patchgraph plan`"), "{e}");
+    assert!(
+        tiling::bucket(w, &c2, &none, &BucketOptions { workers: 1 }, &Silent)
+            .unwrap()
+            .skipped
+    );
 }
 
 #[test]
@@ -699,8 +729,15 @@ fn plan_reuses_fresh_scan_and_detects_changed_inputs() {
     std::fs::write(&f, b"0123456789").unwrap();
     let f = std::path::absolute(&f).unwrap();
     let inputs: Inputs = [(f.clone(), d.clone())].into();
-    let open = opener(&inputs, None);
-    let c = cfg(1000, 0.5);
+    let inner = opener(&inputs, None);
+    // Both passes read with the planned class filter.
+    let open = |p: &Path, o: &ReadOptions| {
+        assert_eq!(o.classes, [2, 6]);
+        inner(p, o)
+    };
+    let c = cfg(1000, 0.5)
+        .with_overrides(&["input.classes=[2, 6]"])
+        .unwrap();
     let work = files.path().join("work");
     // Dry run: nothing written.
     let dry = tiling::plan_work_dir(
@@ -781,4 +818,87 @@ fn plan_reuses_fresh_scan_and_detects_changed_inputs() {
     )
     .unwrap_err();
     assert!(matches!(e, TilingError::NoPoints { .. }), "{e}");
+}
+
+/// A source that counts how many sources are open at once.
+struct Tracked {
+    inner: QSource,
+    live: Arc<std::sync::atomic::AtomicUsize>,
+}
+
+impl PointSource for Tracked {
+    fn info(&self) -> &SourceInfo {
+        self.inner.info()
+    }
+    fn read_chunk(&mut self, chunk: &mut PointChunk, max: usize) -> Result<bool, ReadError> {
+        self.inner.read_chunk(chunk, max)
+    }
+}
+
+impl Drop for Tracked {
+    fn drop(&mut self) {
+        self.live.fetch_sub(1, std::sync::atomic::Ordering::SeqCst);
+    }
+}
+
+#[test]
+fn many_inputs_are_opened_one_at_a_time() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let names: Vec<PathBuf> = (0..6)
+        .map(|i| PathBuf::from(format!("mem:part{i}")))
+        .collect();
+    let inputs: Inputs = names
+        .iter()
+        .enumerate()
+        .map(|(i, n)| {
+            let d = Data {
+                ints: Arc::new(skewed(20 + i as u64, 2000, 0, 10_000)),
+                q: quant(0.01, [i as f64 * 100.0, 0.0, 0.0]),
+            };
+            (n.clone(), d)
+        })
+        .collect();
+    let live = Arc::new(AtomicUsize::new(0));
+    let most = Arc::new(AtomicUsize::new(0));
+    let open = |p: &Path, _: &ReadOptions| -> Result<Box<dyn PointSource>, ReadError> {
+        let now = live.fetch_add(1, Ordering::SeqCst) + 1;
+        most.fetch_max(now, Ordering::SeqCst);
+        let d = inputs[p].clone();
+        Ok(Box::new(Tracked {
+            inner: QSource::new(p, d, None),
+            live: live.clone(),
+        }))
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let c = cfg(3000, 0.5);
+    let rep = tiling::plan_work_dir(
+        dir.path(),
+        &names,
+        &open,
+        &c,
+        &PlanOptions::default(),
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(rep.manifest.total_points, 12_000);
+    assert_eq!(rep.manifest.inputs.len(), 6);
+    let r = tiling::bucket(
+        dir.path(),
+        &c,
+        &open,
+        &BucketOptions { workers: 2 },
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(r.points_read, 12_000);
+    assert_eq!(most.load(Ordering::SeqCst), 1);
+    assert_eq!(live.load(Ordering::SeqCst), 0);
+    let data: Vec<&Data> = names.iter().map(|n| &inputs[n]).collect();
+    check_round_trip(dir.path(), &rep.manifest, &data);
+    // Largest tile first, as recorded.
+    let rec = tiling::BucketRecord::load(dir.path()).unwrap().unwrap();
+    let order = rec.largest_first();
+    let size = |id: u32| rec.tiles[id as usize].core_points + rec.tiles[id as usize].halo_points;
+    assert_eq!(order.len(), rec.tiles.len());
+    assert!(order.windows(2).all(|w| size(w[0]) >= size(w[1])));
 }

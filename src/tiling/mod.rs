@@ -11,9 +11,9 @@
 //!
 //! | stage | streams? | module | writes |
 //! |---|---|---|---|
-//! | scan | one streaming pass | [`scan`] | `scan.json` (via plan) |
-//! | plan | in memory (density grid only) | [`plan`] | `manifest.json` |
-//! | bucket | one streaming pass | [`bucket`] | `spill/*.pgspill`, `bucket.json` |
+//! | scan | one streaming pass | [`mod@scan`] | `scan.json` (via plan) |
+//! | plan | in memory (density grid only) | [`mod@plan`] | `manifest.json` |
+//! | bucket | one streaming pass | [`mod@bucket`] | `spill/*.pgspill`, `bucket.json` |
 //!
 //! Work directory layout (version 1; later stages add their own folders):
 //!
@@ -38,7 +38,7 @@ pub mod spill;
 
 use std::path::{Path, PathBuf};
 
-use crate::io::{PointSource, ReadError, WriteError};
+use crate::io::{PointSource, ReadError, ReadOptions, WriteError};
 
 pub use bucket::{bucket, BucketOptions, BucketReport};
 pub use index::TileIndex;
@@ -47,9 +47,12 @@ pub use plan::{plan, plan_work_dir, PlanOptions, PlanReport, PlanSummary};
 pub use scan::{scan, DensityGrid, ScanResult};
 pub use spill::{read_tile, SpillReader, TilePoints};
 
-/// Opens one input by path. The binary passes the io module's reader; tests
-/// pass closures over in-memory sources.
-pub type Opener<'a> = &'a (dyn Fn(&Path) -> Result<Box<dyn PointSource>, ReadError> + Sync);
+/// Opens one input by path with read options (the class filter). The binary
+/// passes [`crate::io::open_points`]; tests pass closures over in-memory
+/// sources. Bucket opens the inputs with the class filter recorded in the
+/// manifest, so both passes see the same points.
+pub type Opener<'a> =
+    &'a (dyn Fn(&Path, &ReadOptions) -> Result<Box<dyn PointSource>, ReadError> + Sync);
 
 /// Tunables of the split, in one place.
 pub mod consts {
@@ -59,9 +62,13 @@ pub mod consts {
     /// Points per spill block (a block is the unit of compression and of
     /// streaming reads).
     pub const BLOCK_POINTS: usize = 65_536;
-    /// Points per chunk that bucket asks its sources for; small so that the
-    /// chunks in flight between threads stay a few MiB.
+    /// Most points per chunk that bucket asks its sources for; small so that
+    /// the chunks in flight between threads stay a few MiB (bucket shrinks
+    /// it further for small memory budgets).
     pub const BUCKET_CHUNK_POINTS: usize = 65_536;
+    /// Bytes a point costs while in flight in bucket: world xyz 24, normal
+    /// 12, class 1, quantized xyz 24, tile targets and offsets about 11.
+    pub const CHUNK_BYTES_PER_POINT: u64 = 72;
     /// Chunks queued between the reader and the routing workers.
     pub const READ_QUEUE: usize = 2;
     /// Memory budget of bucket when `tiling.memory_mib = 0`. Fixed rather

@@ -19,8 +19,11 @@
 //!   σ = `patch.sigma_factor` / √ρ, where ρ is the median over non-empty
 //!   grid cells of points per unit XY area, i.e. `sigma_factor` times the
 //!   lattice spacing of a 2-D surface seen from above with that density.
-//!   This overestimates nothing on terrain; on walls (many points per XY
-//!   area) it underestimates σ, so set `patch.sigma` for TLS interiors.
+//!   For random (Poisson) sampling that spacing is about twice the median
+//!   nearest-neighbour distance, so on terrain the halo errs on the wide
+//!   side of the tile stage's own `sigma = "auto"`; on walls (many points
+//!   per XY area) it underestimates σ, so set `patch.sigma` for TLS
+//!   interiors.
 //!   Halo width = `tiling.halo_factor` · σ.
 //! - **Quantization.** If every input has a scale/offset, the spill scale is
 //!   the finest scale per axis and the global origin the first input's
@@ -29,7 +32,7 @@
 //!   `min(1e-4, 10^⌊log10(extent·1e-7)⌋)`, the origin the bounds' minimum,
 //!   and the manifest records `lossless = false`, error ≤ scale / 2.
 //! - **Memory per tile** = expected points (core + halo) ·
-//!   [`TILE_BYTES_PER_POINT`](super::consts::TILE_BYTES_PER_POINT).
+//!   [`TILE_BYTES_PER_POINT`].
 
 use std::path::{Path, PathBuf};
 
@@ -40,11 +43,12 @@ use super::manifest::{
     split_config_hash, BucketRecord, Columns, Manifest, SpillQuantization, TileRecord,
     MANIFEST_FORMAT, MANIFEST_VERSION,
 };
-use super::scan::{scan, FileStamp, ScanResult, SCAN_FORMAT, SCAN_VERSION};
+use super::scan::{scan_paths, FileStamp, ScanResult, SCAN_FORMAT, SCAN_VERSION};
 use super::{layout, Opener, TilingError};
 use crate::config::{Config, Length};
 use crate::geom::Bounds3;
 use crate::io::atomic::write_atomic;
+use crate::io::ReadOptions;
 use crate::progress::Progress;
 
 /// Options of the plan stage that are not configuration.
@@ -358,6 +362,13 @@ pub fn plan(
             });
         }
     }
+    if !(-7..=22).contains(&cfg.tiling.zstd_level) {
+        return Err(TilingError::BadOption {
+            option: "tiling.zstd_level".into(),
+            value: cfg.tiling.zstd_level.to_string(),
+            reason: "zstd levels run from -7 (fastest) to 22".into(),
+        });
+    }
     let Some(bounds) = scan.bounds.filter(|_| scan.total_points > 0) else {
         return Err(TilingError::NoPoints {
             filtered: !cfg.input.classes.is_empty(),
@@ -440,6 +451,7 @@ pub fn plan(
         version: MANIFEST_VERSION,
         created_by: format!("patchgraph {}", env!("CARGO_PKG_VERSION")),
         config_hash: split_config_hash(cfg),
+        classes: cfg.input.classes.clone(),
         inputs: scan.inputs.clone(),
         total_points: scan.total_points,
         bounds,
@@ -582,11 +594,10 @@ pub fn plan_work_dir(
     let (scan_result, reused) = match fresh_scan(work, &paths, &cfg.input.classes) {
         Some(s) => (s, true),
         None => {
-            let mut sources = Vec::with_capacity(paths.len());
-            for p in &paths {
-                sources.push(open(p)?);
-            }
-            let mut s = scan(&mut sources, cfg.input.chunk_points, progress)?;
+            let ropts = ReadOptions {
+                classes: cfg.input.classes.clone(),
+            };
+            let mut s = scan_paths(&paths, open, &ropts, cfg.input.chunk_points, progress)?;
             for (rec, p) in s.inputs.iter_mut().zip(&paths) {
                 rec.path = p.clone();
             }
