@@ -15,6 +15,7 @@
 pub mod fit;
 mod grid;
 pub mod init;
+pub mod optimize;
 pub mod ransac;
 pub mod segment;
 
@@ -79,6 +80,10 @@ pub struct PatchStats {
     pub energy: Vec<f64>,
     /// Optimisation iterations run.
     pub iterations: usize,
+    /// RMS consistency gap |p_j − p_k| over the edges before and after the
+    /// optimisation.
+    pub gap_before: f64,
+    pub gap_after: f64,
 }
 
 /// Builds the patch graph of one tile: [`init::init`] (§3.1), then
@@ -98,6 +103,9 @@ pub fn build(
     let t = Instant::now();
     let seg = segment::segment(&mut graph, points, cfg, seed, progress);
     let segment_seconds = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let opt = optimize::optimize(&mut graph, points, cfg, progress);
+    let optimize_seconds = t.elapsed().as_secs_f64();
     let stats = PatchStats {
         points: points.len(),
         sigma: init.sigma,
@@ -114,7 +122,11 @@ pub fn build(
         edges_removed_normal: seg.edges_removed_normal,
         init_seconds,
         segment_seconds,
-        ..PatchStats::default()
+        optimize_seconds,
+        energy: opt.energy,
+        iterations: opt.iterations,
+        gap_before: opt.gap_before,
+        gap_after: opt.gap_after,
     };
     Ok((graph, stats))
 }

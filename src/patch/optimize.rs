@@ -1,0 +1,729 @@
+//! Global optimisation of all LSF coefficients (§3.3):
+//! E = λ_fit·E_fit + λ_cur·E_cur + λ_con·E_con, minimised by preconditioned
+//! non-linear conjugate gradients (Polak–Ribière+) with a Newton–Raphson
+//! line search. Frames, centres and the graph stay fixed.
+//!
+//! Terms, with |P| patches, D_k the points of patch k and N_k its
+//! neighbours:
+//! - E_fit = 1/|P| Σ_k 1/|D_k| Σ_j (f_k(u_j, v_j) − n_j)² / σ_noise², exactly
+//!   quadratic; evaluated from per-patch moments, so no pass over points.
+//! - E_cur = 1/|P| Σ_k λ_k σ² (f_uu² + 2 f_uv² + f_vv²). The paper's term
+//!   has units of 1/length²; the σ² makes it scale-free (curvature per
+//!   patch size), so the same weights work in millimetres and metres.
+//!   λ_k = 1 − min(1, 2|D_k|/D_avg) ([`CurvatureWeight::Paper`]): only
+//!   patches with under half the average points are penalised. The other
+//!   reading of the garbled formula, 1 − min(1, |D_k|/(2 D_avg)), penalises
+//!   an average patch with weight 1/2 and flattened a noisy sphere's
+//!   curvature by several per cent in our experiment (see the test
+//!   `curvature_weight_choice`), so it is available but not the default.
+//! - E_con = 1/|P| Σ_k 1/|N_k| Σ_{j∈N_k} (|p_j − p_k|²/σ_noise² + |n_k − n_j|²):
+//!   the midpoint of the centres projected onto LSF_k along frame k's
+//!   normal gives p_k; p_j is p_k projected onto LSF_j along frame j's
+//!   normal (the closest point to first order in the LSF slope, and exact
+//!   where the LSF is flat in its frame), so |p_j − p_k| is that height gap.
+//!   n_j is compared with the sign that made it agree with n_k before the
+//!   optimisation, so an orientation flip can never be "fixed" by bending.
+//!
+//! Variables are scaled to be dimensionless, x = (c0/σ, c1, c2, c3σ, c4σ,
+//! c5σ), and the preconditioner is the per-patch Hessian block of
+//! λ_fit·E_fit + λ_cur·E_cur (exact) plus the Gauss–Newton block of the
+//! consistency gaps (a 6×6 Cholesky per patch). Energies and
+//! gradients are evaluated per patch in parallel and summed in patch order,
+//! so the result does not depend on the thread count. Every accepted step
+//! lowers E; the loop stops when a step fails to lower it, when the relative
+//! decrease falls below `optimize.tolerance` or after `max_iterations`.
+
+use nalgebra::{SMatrix, SVector};
+use rayon::prelude::*;
+
+use super::fit::{LsfFit, Moments};
+use super::init::NOISE_FLOOR;
+use super::{dot, Frame, Lsf, PatchGraph};
+use crate::config::Config;
+use crate::progress::Progress;
+
+/// The two readings of the paper's curvature weight λ_k.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CurvatureWeight {
+    /// λ_k = 1 − min(1, 2|D_k|/D_avg) (default).
+    Paper,
+    /// λ_k = 1 − min(1, |D_k|/(2·D_avg)).
+    Half,
+}
+
+impl CurvatureWeight {
+    pub fn lambda(self, count: usize, avg: f64) -> f64 {
+        let r = count as f64 / avg.max(f64::MIN_POSITIVE);
+        match self {
+            CurvatureWeight::Paper => 1.0 - (2.0 * r).min(1.0),
+            CurvatureWeight::Half => 1.0 - (0.5 * r).min(1.0),
+        }
+    }
+}
+
+/// What the optimisation did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct OptimizeStats {
+    /// Energy at the start and after every iteration (never increasing).
+    pub energy: Vec<f64>,
+    pub iterations: usize,
+    /// RMS consistency gap |p_j − p_k| over all directed edges, before and
+    /// after.
+    pub gap_before: f64,
+    pub gap_after: f64,
+}
+
+/// One directed edge k → j with its fixed data.
+struct Edge {
+    j: u32,
+    /// Midpoint of the centres in frame k.
+    u: f64,
+    v: f64,
+    /// Sign making n_j agree with n_k at the start.
+    s: f64,
+}
+
+/// Everything the energy needs, fixed during the optimisation.
+struct Problem<'a> {
+    frames: Vec<Frame>,
+    moments: Vec<Moments>,
+    lambda_k: Vec<f64>,
+    edges: Vec<Vec<Edge>>,
+    sigma: f64,
+    noise: f64,
+    cfg: &'a Config,
+}
+
+type V6 = [f64; 6];
+
+/// One patch's energy, own gradient and gradients for its neighbours.
+type PatchTerms = (f64, V6, Vec<(u32, V6)>);
+
+/// Scaled variables ↔ coefficients: c = x ⊙ w.
+fn weights(sigma: f64) -> V6 {
+    [sigma, 1.0, 1.0, 1.0 / sigma, 1.0 / sigma, 1.0 / sigma]
+}
+
+impl Problem<'_> {
+    fn coeffs(&self, x: &[f64], k: usize) -> V6 {
+        let w = weights(self.sigma);
+        let mut c = [0.0; 6];
+        for i in 0..6 {
+            c[i] = x[6 * k + i] * w[i];
+        }
+        c
+    }
+
+    /// Energy and gradient (w.r.t. x) contributions of patch k: own
+    /// gradient and per-neighbour gradients, in edge order.
+    fn patch_terms(&self, x: &[f64], k: usize, want_grad: bool) -> PatchTerms {
+        let np = self.frames.len() as f64;
+        let cfg = &self.cfg.optimize;
+        let sigma = self.sigma;
+        let n2 = self.noise * self.noise;
+        let w = weights(sigma);
+        let mut e = 0.0;
+        let mut gk = [0.0; 6]; // gradient w.r.t. c_k (world units)
+                               // Data term in scaled coefficients cs = σ x: (csᵀ A cs − 2 csᵀ r + q).
+        let m = &self.moments[k];
+        if m.count > 0 && cfg.lambda_fit > 0.0 {
+            let xs: SVector<f64, 6> = SVector::from_fn(|i, _| sigma * x[6 * k + i]);
+            let ax = m.a * xs;
+            let val = xs.dot(&ax) - 2.0 * xs.dot(&m.r) + m.q;
+            let f = cfg.lambda_fit / (np * m.count as f64 * n2);
+            e += f * val.max(0.0);
+            if want_grad {
+                // d/dx = σ · 2(A cs − r); stored directly as x-gradient below.
+                for i in 0..6 {
+                    gk[i] += f * 2.0 * sigma * (ax[i] - m.r[i]) / w[i];
+                }
+            }
+        }
+        // Curvature term on scaled coefficients (x3 = c3σ, …).
+        let lk = self.lambda_k[k];
+        if lk > 0.0 && cfg.lambda_cur > 0.0 {
+            let f = cfg.lambda_cur * lk / np;
+            let (x3, x4, x5) = (x[6 * k + 3], x[6 * k + 4], x[6 * k + 5]);
+            e += f * (4.0 * x4 * x4 + 2.0 * x3 * x3 + 4.0 * x5 * x5);
+            if want_grad {
+                gk[3] += f * 4.0 * x3 / w[3];
+                gk[4] += f * 8.0 * x4 / w[4];
+                gk[5] += f * 8.0 * x5 / w[5];
+            }
+        }
+        let mut nb = Vec::new();
+        let edges = &self.edges[k];
+        if !edges.is_empty() && cfg.lambda_con > 0.0 {
+            let fw = cfg.lambda_con / (np * edges.len() as f64);
+            let ck = self.coeffs(x, k);
+            let fk = &self.frames[k];
+            for ed in edges {
+                let j = ed.j as usize;
+                let cj = self.coeffs(x, j);
+                let fj = &self.frames[j];
+                let t = edge_term(fk, &ck, fj, &cj, ed, n2, want_grad);
+                e += fw * t.value;
+                if want_grad {
+                    let mut gj = [0.0; 6];
+                    for i in 0..6 {
+                        gk[i] += fw * t.dk[i];
+                        gj[i] = fw * t.dj[i] * w[i];
+                    }
+                    nb.push((ed.j, gj));
+                }
+            }
+        }
+        // Convert the world-unit pieces of gk to x-gradients. The data and
+        // curvature parts were divided by w above so this one multiply
+        // treats all parts alike.
+        for i in 0..6 {
+            gk[i] *= w[i];
+        }
+        (e, gk, nb)
+    }
+
+    /// Total energy and (optionally) gradient, reduced in patch order.
+    fn eval(&self, x: &[f64], want_grad: bool) -> (f64, Vec<f64>) {
+        let parts: Vec<PatchTerms> = (0..self.frames.len())
+            .into_par_iter()
+            .map(|k| self.patch_terms(x, k, want_grad))
+            .collect();
+        let mut g = if want_grad {
+            vec![0.0; x.len()]
+        } else {
+            Vec::new()
+        };
+        let mut e = 0.0;
+        for (k, (ek, gk, nb)) in parts.into_iter().enumerate() {
+            e += ek;
+            if want_grad {
+                for i in 0..6 {
+                    g[6 * k + i] += gk[i];
+                }
+                for (j, gj) in nb {
+                    for i in 0..6 {
+                        g[6 * j as usize + i] += gj[i];
+                    }
+                }
+            }
+        }
+        (e, g)
+    }
+
+    /// Preconditioner blocks: Cholesky of the exact Hessian of the fit and
+    /// curvature terms per patch, plus the consistency term's Gauss–Newton
+    /// diagonal scale as a ridge so blocks of sparse patches stay definite.
+    fn preconditioner(&self) -> Vec<Option<nalgebra::Cholesky<f64, nalgebra::Const<6>>>> {
+        let np = self.frames.len() as f64;
+        let cfg = &self.cfg.optimize;
+        let sigma = self.sigma;
+        let n2 = self.noise * self.noise;
+        (0..self.frames.len())
+            .into_par_iter()
+            .map(|k| {
+                let m = &self.moments[k];
+                let mut h = SMatrix::<f64, 6, 6>::zeros();
+                if m.count > 0 {
+                    h += m.a * (2.0 * cfg.lambda_fit * sigma * sigma / (np * m.count as f64 * n2));
+                }
+                let f = 2.0 * cfg.lambda_cur * self.lambda_k[k] / np;
+                h[(3, 3)] += 2.0 * f;
+                h[(4, 4)] += 4.0 * f;
+                h[(5, 5)] += 4.0 * f;
+                // Consistency gaps, Gauss–Newton: each edge's gap moves with
+                // c_k through b(u, v) at the midpoint (dg/dc_k ≈ −b), once
+                // as k → j and once, mirrored, as j → k.
+                let edges = &self.edges[k];
+                if !edges.is_empty() {
+                    let w = weights(sigma);
+                    let fw = cfg.lambda_con / (np * edges.len() as f64);
+                    for ed in edges {
+                        let b = basis(ed.u, ed.v);
+                        let bx = SVector::<f64, 6>::from_fn(|i, _| b[i] * w[i]);
+                        h += bx * bx.transpose() * (2.0 * 2.0 * fw / n2);
+                    }
+                }
+                let con = 2.0 * cfg.lambda_con * sigma * sigma / (np * n2);
+                let tr = (0..6).map(|i| h[(i, i)]).sum::<f64>();
+                let ridge = 1e-6 * con + 1e-9 * tr + f64::MIN_POSITIVE;
+                for i in 0..6 {
+                    h[(i, i)] += ridge;
+                }
+                h.cholesky()
+            })
+            .collect()
+    }
+}
+
+struct EdgeTerm {
+    value: f64,
+    /// Gradient w.r.t. c_k and c_j (world units).
+    dk: V6,
+    dj: V6,
+}
+
+#[inline]
+fn basis(u: f64, v: f64) -> V6 {
+    Lsf::basis(u, v)
+}
+
+#[inline]
+fn grads(c: &V6, u: f64, v: f64) -> (f64, f64) {
+    (
+        c[1] + c[3] * v + 2.0 * c[4] * u,
+        c[2] + c[3] * u + 2.0 * c[5] * v,
+    )
+}
+
+/// Unit normal (local) and its derivative helper: returns (nl, L).
+#[inline]
+fn local_normal(fu: f64, fv: f64) -> ([f64; 3], f64) {
+    let l = (fu * fu + fv * fv + 1.0).sqrt();
+    ([-fu / l, -fv / l, 1.0 / l], l)
+}
+
+#[inline]
+fn to_world_dir(f: &Frame, l: [f64; 3]) -> [f64; 3] {
+    f.dir_to_world(l)
+}
+
+#[inline]
+fn to_frame_dir(f: &Frame, d: [f64; 3]) -> [f64; 3] {
+    [dot(d, f.u), dot(d, f.v), dot(d, f.n)]
+}
+
+/// dD/dfu and dD/dfv of D = w·nl(fu, fv) for a fixed vector w (local).
+#[inline]
+fn dnormal(wl: [f64; 3], nl: [f64; 3], l: f64) -> (f64, f64) {
+    let wn = dot(wl, nl);
+    (-(wl[0] - wn * nl[0]) / l, -(wl[1] - wn * nl[1]) / l)
+}
+
+fn edge_term(
+    fk: &Frame,
+    ck: &V6,
+    fj: &Frame,
+    cj: &V6,
+    ed: &Edge,
+    n2: f64,
+    want_grad: bool,
+) -> EdgeTerm {
+    let (u, v) = (ed.u, ed.v);
+    let b = basis(u, v);
+    let h: f64 = (0..6).map(|i| ck[i] * b[i]).sum();
+    let pk = fk.to_world([u, v, h]);
+    let q = fj.to_local(pk);
+    let bq = basis(q[0], q[1]);
+    let fjq: f64 = (0..6).map(|i| cj[i] * bq[i]).sum();
+    let g = fjq - q[2];
+    // Normals.
+    let (fuk, fvk) = grads(ck, u, v);
+    let (nlk, lk) = local_normal(fuk, fvk);
+    let nk = to_world_dir(fk, nlk);
+    let (fuj, fvj) = grads(cj, q[0], q[1]);
+    let (nlj, lj) = local_normal(fuj, fvj);
+    let nj = to_world_dir(fj, nlj);
+    let d = dot(nk, nj);
+    let value = g * g / n2 + 2.0 - 2.0 * ed.s * d;
+    let mut dk = [0.0; 6];
+    let mut dj = [0.0; 6];
+    if want_grad {
+        let au = dot(fj.u, fk.n);
+        let av = dot(fj.v, fk.n);
+        let an = dot(fj.n, fk.n);
+        // Gap: dg/dc_j = b(q); dg/dc_k = (fu_j αu + fv_j αv − αn) b.
+        let gk_coef = fuj * au + fvj * av - an;
+        let fg = 2.0 * g / n2;
+        for i in 0..6 {
+            dj[i] += fg * bq[i];
+            dk[i] += fg * gk_coef * b[i];
+        }
+        // Normal term T = −2 s D.
+        let fn_ = -2.0 * ed.s;
+        // Through n_k.
+        let (dfu, dfv) = dnormal(to_frame_dir(fk, nj), nlk, lk);
+        let dfu_dc = [0.0, 1.0, 0.0, v, 2.0 * u, 0.0];
+        let dfv_dc = [0.0, 0.0, 1.0, u, 0.0, 2.0 * v];
+        for i in 0..6 {
+            dk[i] += fn_ * (dfu * dfu_dc[i] + dfv * dfv_dc[i]);
+        }
+        // Through n_j: directly on c_j, and via q on c_k.
+        let (dfu, dfv) = dnormal(to_frame_dir(fj, nk), nlj, lj);
+        let dfu_dcj = [0.0, 1.0, 0.0, q[1], 2.0 * q[0], 0.0];
+        let dfv_dcj = [0.0, 0.0, 1.0, q[0], 0.0, 2.0 * q[1]];
+        for i in 0..6 {
+            dj[i] += fn_ * (dfu * dfu_dcj[i] + dfv * dfv_dcj[i]);
+        }
+        let via_q = dfu * (2.0 * cj[4] * au + cj[3] * av) + dfv * (cj[3] * au + 2.0 * cj[5] * av);
+        for i in 0..6 {
+            dk[i] += fn_ * via_q * b[i];
+        }
+    }
+    EdgeTerm { value, dk, dj }
+}
+
+fn build_problem<'a>(
+    graph: &PatchGraph,
+    points: &[[f64; 3]],
+    cfg: &'a Config,
+    weight: CurvatureWeight,
+) -> Problem<'a> {
+    let sigma = graph.sigma;
+    let noise = graph.noise.max(NOISE_FLOOR * sigma);
+    let frames: Vec<Frame> = graph.patches.iter().map(|p| p.frame).collect();
+    let moments: Vec<Moments> = graph
+        .patches
+        .par_iter()
+        .map(|p| Moments::new(&p.frame, points, &p.points, sigma))
+        .collect();
+    let avg = graph.patches.iter().map(|p| p.points.len()).sum::<usize>() as f64
+        / graph.patches.len().max(1) as f64;
+    let lambda_k = graph
+        .patches
+        .iter()
+        .map(|p| weight.lambda(p.points.len(), avg))
+        .collect();
+    let edges = graph
+        .adjacency
+        .iter()
+        .enumerate()
+        .map(|(k, l)| {
+            let pk = &graph.patches[k];
+            l.iter()
+                .map(|&j| {
+                    let pj = &graph.patches[j as usize];
+                    let m = [
+                        0.5 * (pk.center[0] + pj.center[0]),
+                        0.5 * (pk.center[1] + pj.center[1]),
+                        0.5 * (pk.center[2] + pj.center[2]),
+                    ];
+                    let lm = pk.frame.to_local(m);
+                    let (pp, nk) = pk.project(m);
+                    let (_, nj) = pj.project(pp);
+                    Edge {
+                        j,
+                        u: lm[0],
+                        v: lm[1],
+                        s: if dot(nk, nj) < 0.0 { -1.0 } else { 1.0 },
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    Problem {
+        frames,
+        moments,
+        lambda_k,
+        edges,
+        sigma,
+        noise,
+        cfg,
+    }
+}
+
+fn initial_x(graph: &PatchGraph) -> Vec<f64> {
+    let w = weights(graph.sigma);
+    let mut x = Vec::with_capacity(6 * graph.patches.len());
+    for p in &graph.patches {
+        for i in 0..6 {
+            x.push(p.lsf.c[i] / w[i]);
+        }
+    }
+    x
+}
+
+/// RMS consistency gap |p_j − p_k| over all directed edges of the graph.
+pub fn consistency_gap(graph: &PatchGraph) -> f64 {
+    let mut ss = 0.0;
+    let mut n = 0usize;
+    for (k, l) in graph.adjacency.iter().enumerate() {
+        let pk = &graph.patches[k];
+        for &j in l {
+            let pj = &graph.patches[j as usize];
+            let m = [
+                0.5 * (pk.center[0] + pj.center[0]),
+                0.5 * (pk.center[1] + pj.center[1]),
+                0.5 * (pk.center[2] + pj.center[2]),
+            ];
+            let (p, _) = pk.project(m);
+            let q = pj.frame.to_local(p);
+            let g = pj.lsf.eval(q[0], q[1]) - q[2];
+            ss += g * g;
+            n += 1;
+        }
+    }
+    if n == 0 {
+        0.0
+    } else {
+        (ss / n as f64).sqrt()
+    }
+}
+
+fn precondition(pc: &[Option<nalgebra::Cholesky<f64, nalgebra::Const<6>>>], g: &[f64]) -> Vec<f64> {
+    let mut z = vec![0.0; g.len()];
+    z.par_chunks_mut(6)
+        .zip(g.par_chunks(6))
+        .zip(pc.par_iter())
+        .for_each(|((z, g), c)| {
+            let gv = SVector::<f64, 6>::from_column_slice(g);
+            match c {
+                Some(ch) => {
+                    let s = ch.solve(&gv);
+                    z.copy_from_slice(s.as_slice());
+                }
+                None => z.copy_from_slice(g),
+            }
+        });
+    z
+}
+
+fn dotv(a: &[f64], b: &[f64]) -> f64 {
+    // Fixed-order sum: deterministic.
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn axpy(x: &[f64], a: f64, d: &[f64]) -> Vec<f64> {
+    x.iter().zip(d).map(|(x, d)| x + a * d).collect()
+}
+
+/// Newton–Raphson line search on φ(α) = E(x + α d), with φ'' taken from a
+/// finite difference of the directional derivative and the secant between
+/// successive iterates; safeguarded by backtracking so the returned step
+/// always lowers E. Returns (α, E, gradient) of the accepted point, or
+/// `None` if no step along d lowers E.
+fn line_search(
+    p: &Problem,
+    x: &[f64],
+    e0: f64,
+    g0: &[f64],
+    d: &[f64],
+) -> Option<(Vec<f64>, f64, Vec<f64>)> {
+    let phi0 = dotv(g0, d);
+    if phi0 >= 0.0 {
+        return None;
+    }
+    // Second derivative at 0 by a finite difference of φ'.
+    let h = 1e-4;
+    let (_, gh) = p.eval(&axpy(x, h, d), true);
+    let phih = dotv(&gh, d);
+    let curv = (phih - phi0) / h;
+    let mut alpha = if curv > 0.0 { -phi0 / curv } else { 1.0 };
+    let mut best: Option<(f64, Vec<f64>, f64, Vec<f64>)> = None;
+    let (mut a_prev, mut dphi_prev) = (0.0, phi0);
+    for _ in 0..3 {
+        if !(alpha.is_finite() && alpha > 0.0) {
+            break;
+        }
+        let xa = axpy(x, alpha, d);
+        let (ea, ga) = p.eval(&xa, true);
+        let dphi = dotv(&ga, d);
+        if ea < e0 && best.as_ref().is_none_or(|b| ea < b.2) {
+            best = Some((alpha, xa, ea, ga));
+        }
+        if dphi.abs() <= 1e-3 * phi0.abs() {
+            break;
+        }
+        // Secant (finite-difference Newton) update.
+        let denom = dphi - dphi_prev;
+        let next = if denom > 0.0 {
+            alpha - dphi * (alpha - a_prev) / denom
+        } else {
+            alpha * 2.0
+        };
+        a_prev = alpha;
+        dphi_prev = dphi;
+        alpha = next;
+    }
+    if let Some((_, xa, ea, ga)) = best {
+        return Some((xa, ea, ga));
+    }
+    // Backtracking safeguard.
+    let mut alpha = if curv > 0.0 { -phi0 / curv } else { 1.0 };
+    for _ in 0..30 {
+        alpha *= 0.5;
+        let xa = axpy(x, alpha, d);
+        let (ea, _) = p.eval(&xa, false);
+        if ea < e0 {
+            let (_, ga) = p.eval(&xa, true);
+            return Some((xa, ea, ga));
+        }
+    }
+    None
+}
+
+/// Optimises all LSFs of the graph in place (§3.3) with the default
+/// curvature weight.
+pub fn optimize(
+    graph: &mut PatchGraph,
+    points: &[[f64; 3]],
+    cfg: &Config,
+    progress: &dyn Progress,
+) -> OptimizeStats {
+    optimize_with(graph, points, cfg, CurvatureWeight::Paper, progress)
+}
+
+/// [`optimize`] with a chosen curvature weight λ_k.
+pub fn optimize_with(
+    graph: &mut PatchGraph,
+    points: &[[f64; 3]],
+    cfg: &Config,
+    weight: CurvatureWeight,
+    progress: &dyn Progress,
+) -> OptimizeStats {
+    let iters = cfg.optimize.max_iterations;
+    progress.start("patch optimize", Some(iters as u64));
+    let mut stats = OptimizeStats {
+        gap_before: consistency_gap(graph),
+        ..OptimizeStats::default()
+    };
+    if graph.patches.is_empty() {
+        progress.finish("patch optimize");
+        return stats;
+    }
+    let p = build_problem(graph, points, cfg, weight);
+    let pc = p.preconditioner();
+    let mut x = initial_x(graph);
+    let (mut e, mut g) = p.eval(&x, true);
+    stats.energy.push(e);
+    let mut z = precondition(&pc, &g);
+    let mut d: Vec<f64> = z.iter().map(|v| -v).collect();
+    let mut gz = dotv(&g, &z);
+    for _ in 0..iters {
+        let Some((xn, en, gn)) = line_search(&p, &x, e, &g, &d) else {
+            break;
+        };
+        let rel = (e - en) / e.abs().max(f64::MIN_POSITIVE);
+        x = xn;
+        e = en;
+        stats.energy.push(e);
+        stats.iterations += 1;
+        progress.advance(1);
+        let zn = precondition(&pc, &gn);
+        let gzn = dotv(&gn, &zn);
+        // Polak–Ribière+ on the preconditioned gradients.
+        let beta = ((gzn - dotv(&gn, &z)) / gz.max(f64::MIN_POSITIVE)).max(0.0);
+        d = zn.iter().zip(&d).map(|(z, d)| -z + beta * d).collect();
+        if dotv(&gn, &d) >= 0.0 {
+            d = zn.iter().map(|v| -v).collect();
+        }
+        g = gn;
+        z = zn;
+        gz = gzn;
+        if rel < cfg.optimize.tolerance {
+            break;
+        }
+    }
+    // Write back and refresh the per-patch residuals.
+    let w = weights(graph.sigma);
+    graph
+        .patches
+        .par_iter_mut()
+        .enumerate()
+        .for_each(|(k, patch)| {
+            for i in 0..6 {
+                patch.lsf.c[i] = x[6 * k + i] * w[i];
+            }
+            let mut ssr = 0.0;
+            for &i in &patch.points {
+                let l = patch.frame.to_local(points[i as usize]);
+                let r = patch.lsf.eval(l[0], l[1]) - l[2];
+                ssr += r * r;
+            }
+            let params = if patch.points.len() > 6 { 6 } else { 1 };
+            patch.residual = LsfFit {
+                lsf: patch.lsf,
+                params,
+                count: patch.points.len(),
+                ssr,
+            }
+            .sigma();
+        });
+    stats.gap_after = consistency_gap(graph);
+    progress.finish("patch optimize");
+    stats
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::patch::fit::frame_from_normal;
+
+    #[test]
+    fn edge_gradient_matches_finite_differences() {
+        let fk = frame_from_normal([0.0, 0.0, 0.0], [0.1, 0.0, 1.0], [1.0, 0.0, 0.0]);
+        let fj = frame_from_normal([0.1, 0.02, 0.01], [0.3, 0.1, 1.0], [0.0, 1.0, 0.0]);
+        let ck = [0.01, 0.1, -0.2, 0.3, 0.4, -0.5];
+        let cj = [-0.02, 0.05, 0.1, -0.3, 0.2, 0.6];
+        let ed = Edge {
+            j: 1,
+            u: 0.04,
+            v: -0.03,
+            s: 1.0,
+        };
+        let n2 = 1e-4;
+        let t = edge_term(&fk, &ck, &fj, &cj, &ed, n2, true);
+        for i in 0..6 {
+            let h = 1e-7;
+            let mut a = ck;
+            a[i] += h;
+            let mut b = ck;
+            b[i] -= h;
+            let num = (edge_term(&fk, &a, &fj, &cj, &ed, n2, false).value
+                - edge_term(&fk, &b, &fj, &cj, &ed, n2, false).value)
+                / (2.0 * h);
+            assert!(
+                (num - t.dk[i]).abs() < 1e-5 * (1.0 + num.abs()),
+                "dk[{i}]: {num} vs {}",
+                t.dk[i]
+            );
+            let mut a = cj;
+            a[i] += h;
+            let mut b = cj;
+            b[i] -= h;
+            let num = (edge_term(&fk, &ck, &fj, &a, &ed, n2, false).value
+                - edge_term(&fk, &ck, &fj, &b, &ed, n2, false).value)
+                / (2.0 * h);
+            assert!(
+                (num - t.dj[i]).abs() < 1e-5 * (1.0 + num.abs()),
+                "dj[{i}]: {num} vs {}",
+                t.dj[i]
+            );
+        }
+    }
+
+    #[test]
+    fn total_gradient_matches_finite_differences() {
+        let mut pts = Vec::new();
+        for i in 0..60 {
+            for j in 0..60 {
+                let (x, y) = (i as f64 / 59.0 - 0.5, j as f64 / 59.0 - 0.5);
+                let e = 0.002 * ((i * 7 + j * 13) as f64).sin();
+                pts.push([x, y, 0.3 * x * x + 0.1 * y * y + e]);
+            }
+        }
+        let mut cfg = Config::default();
+        cfg.patch.sigma = crate::config::Length::Value(0.15);
+        let (g, _) = crate::patch::init::init(&pts, &cfg, &crate::progress::Silent).unwrap();
+        // Make some patches sparse so the curvature term is active.
+        let p = build_problem(&g, &pts, &cfg, CurvatureWeight::Half);
+        let mut x = initial_x(&g);
+        for (i, v) in x.iter_mut().enumerate() {
+            *v += 1e-3 * ((i * 31) as f64).cos();
+        }
+        let (e0, grad) = p.eval(&x, true);
+        assert!(e0 > 0.0);
+        for i in (0..x.len()).step_by(5) {
+            let h = 1e-6;
+            let mut a = x.clone();
+            a[i] += h;
+            let mut b = x.clone();
+            b[i] -= h;
+            let num = (p.eval(&a, false).0 - p.eval(&b, false).0) / (2.0 * h);
+            assert!(
+                (num - grad[i]).abs() < 1e-4 * (1.0 + num.abs().max(grad[i].abs())),
+                "x[{i}]: {num} vs {}",
+                grad[i]
+            );
+        }
+    }
+}
