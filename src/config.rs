@@ -101,7 +101,12 @@ pub struct PatchConfig {
     /// spacing. Default `"auto"`.
     pub sigma: Length,
     /// Multiple of the median nearest-neighbour spacing used when
-    /// `sigma = "auto"`. Default 8.
+    /// `sigma = "auto"`. Default 20: a patch then holds ~0.3·20² ≈ 120
+    /// points per unit of (spacing-normalised) area, several hundred on
+    /// real scans, and σ stays ≥ 10 × σ_noise at 0.2 % noise on a 1 M-point
+    /// scene. At 8, σ was only ~4 × σ_noise there: patch PCA frames
+    /// absorbed the noise (σ_noise read 25 % low) and noisy LSFs cut a
+    /// third of all topology edges by the normal test.
     pub sigma_factor: f64,
     /// Patches are connected when their centres are closer than this many σ.
     /// Default 2 (the paper's value).
@@ -115,7 +120,7 @@ impl Default for PatchConfig {
     fn default() -> Self {
         PatchConfig {
             sigma: Length::Auto,
-            sigma_factor: 8.0,
+            sigma_factor: 20.0,
             connect_radius: 2.0,
             seed: 0,
         }

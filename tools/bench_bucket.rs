@@ -64,7 +64,10 @@ impl Terrain {
         // lines; 10 % fall in the 200 m × 200 m corner block.
         let dense = k % 10 == 9;
         let (w, t) = if dense {
-            (EXTENT_MM / 10, (k / 10) as f64 / (self.total / 10 + 1) as f64)
+            (
+                EXTENT_MM / 10,
+                (k / 10) as f64 / (self.total / 10 + 1) as f64,
+            )
         } else {
             (EXTENT_MM, k as f64 / self.total as f64)
         };
@@ -88,7 +91,9 @@ impl PointSource for Terrain {
         let end = (self.done + max.max(1) as u64).min(self.total);
         for k in self.done..end {
             let n = self.point(k);
-            chunk.xyz.push([0, 1, 2].map(|a| 0.001 * n[a] as f64 + OFFSET[a]));
+            chunk
+                .xyz
+                .push([0, 1, 2].map(|a| 0.001 * n[a] as f64 + OFFSET[a]));
         }
         self.done = end;
         Ok(!chunk.is_empty())
@@ -124,11 +129,20 @@ fn main() -> anyhow::Result<()> {
         format!("tiling.zstd_level={level}"),
         format!("tiling.memory_mib={memory}"),
     ])?;
-    let open = move |p: &Path| -> Result<Box<dyn PointSource>, ReadError> { Ok(Box::new(Terrain::new(p, points))) };
+    let open = move |p: &Path| -> Result<Box<dyn PointSource>, ReadError> {
+        Ok(Box::new(Terrain::new(p, points)))
+    };
     let inputs = [PathBuf::from("generated:terrain")];
 
     let t = Instant::now();
-    let rep = tiling::plan_work_dir(&work, &inputs, &open, &cfg, &PlanOptions::default(), &Silent)?;
+    let rep = tiling::plan_work_dir(
+        &work,
+        &inputs,
+        &open,
+        &cfg,
+        &PlanOptions::default(),
+        &Silent,
+    )?;
     let t_plan = t.elapsed().as_secs_f64();
     let s = &rep.summary;
     println!(
@@ -167,7 +181,12 @@ fn main() -> anyhow::Result<()> {
     // Read the largest tile back, as the tile stage would.
     let m = tiling::Manifest::load(&work)?.0;
     let rec = tiling::BucketRecord::load(&work)?.unwrap_or_else(|| unreachable!());
-    let big = rec.tiles.iter().max_by_key(|t| t.core_points + t.halo_points).map(|t| t.id).unwrap_or(0);
+    let big = rec
+        .tiles
+        .iter()
+        .max_by_key(|t| t.core_points + t.halo_points)
+        .map(|t| t.id)
+        .unwrap_or(0);
     let t = Instant::now();
     let tp = tiling::read_tile(&work, big)?;
     let rs = t.elapsed().as_secs_f64();

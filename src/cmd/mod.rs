@@ -4,6 +4,7 @@ pub mod bar;
 pub mod config;
 pub mod gen;
 pub mod info;
+pub mod patches;
 
 use std::path::PathBuf;
 

@@ -48,6 +48,8 @@ pub struct InitStats {
     pub noise: f64,
     /// Per-patch data needed later: the fit details (params, dof).
     pub fits: Vec<LsfFit>,
+    /// Wall-clock seconds per step, in order (for the benchmark).
+    pub phases: Vec<(&'static str, f64)>,
 }
 
 /// Rejects non-finite points and too-small inputs.
@@ -468,7 +470,14 @@ pub fn init(
 ) -> Result<(PatchGraph, InitStats), PatchError> {
     check_points(points)?;
     progress.start("patch init", None);
+    let mut phases = Vec::new();
+    let mut clock = std::time::Instant::now();
+    let mut lap = |name: &'static str| {
+        phases.push((name, clock.elapsed().as_secs_f64()));
+        clock = std::time::Instant::now();
+    };
     let order = morton_order(points);
+    lap("morton");
     let (sigma, spacing) = match cfg.patch.sigma {
         Length::Value(_) => choose_sigma(points, &KdIndex::new(&[]), cfg)?,
         Length::Auto => {
@@ -477,11 +486,16 @@ pub fn init(
             choose_sigma(&sorted, &KdIndex::new(&sorted), cfg)?
         }
     };
+    lap("sigma");
     let centre_ids = downsample(points, &order, sigma)?;
+    lap("downsample");
     let centres: Vec<[f64; 3]> = centre_ids.iter().map(|&i| points[i as usize]).collect();
     let lists = assign(points, &order, &centres);
+    lap("assign");
     let adjacency = connect(&centres, cfg.patch.connect_radius * sigma);
+    lap("connect");
     let normals = grid_normals(points, &order, sigma);
+    lap("normals");
 
     // PCA frame per patch; tiny or degenerate patches borrow their
     // neighbours' points for the frame (their own points still define the
@@ -537,6 +551,7 @@ pub fn init(
         .map(|k| fit_lsf(&frames[k], points, &lists[k], sigma))
         .collect();
     let noise = estimate_noise(&fits);
+    lap("frames+fit");
 
     let mut owner = vec![0u32; points.len()];
     for (k, l) in lists.iter().enumerate() {
@@ -571,6 +586,7 @@ pub fn init(
         })
         .collect();
     let edges = adjacency.iter().map(|l| l.len()).sum::<usize>() / 2;
+    lap("finish");
     let stats = InitStats {
         sigma,
         median_spacing: spacing,
@@ -578,6 +594,7 @@ pub fn init(
         edges,
         noise,
         fits,
+        phases,
     };
     progress.finish("patch init");
     Ok((

@@ -17,6 +17,7 @@ mod grid;
 pub mod init;
 pub mod optimize;
 pub mod ransac;
+pub mod render;
 pub mod segment;
 
 use std::time::Instant;
