@@ -5,6 +5,8 @@ pub mod config;
 pub mod gen;
 pub mod info;
 pub mod patches;
+pub mod reconstruct;
+pub mod render;
 
 use std::path::PathBuf;
 
