@@ -25,6 +25,27 @@ fn peak_rss_mib() -> Option<f64> {
     Some(kb / 1024.0)
 }
 
+/// CPU seconds (user + system) of this process so far, from
+/// /proc/self/stat (clock ticks of 1/100 s). On a shared machine wall time
+/// depends on the load; CPU time much less.
+fn cpu_seconds() -> f64 {
+    let Ok(s) = std::fs::read_to_string("/proc/self/stat") else {
+        return f64::NAN;
+    };
+    // Fields after the parenthesised command name; utime and stime are the
+    // 14th and 15th fields overall.
+    let Some(rest) = s.rsplit_once(')').map(|r| r.1) else {
+        return f64::NAN;
+    };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| {
+        f.get(i)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(f64::NAN)
+    };
+    (tick(11) + tick(12)) / 100.0
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut scene = "block".to_string();
     let mut n = 1_000_000usize;
@@ -65,8 +86,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
 
     let t0 = Instant::now();
+    let c0 = cpu_seconds();
     let (mut g, st) = init::init(&pts, &cfg, &Silent)?;
     let t_init = t0.elapsed().as_secs_f64();
+    let c_init = cpu_seconds() - c0;
     println!(
         "init      {t_init:7.3} s  sigma {:.5} (median spacing {:?})  noise {:.5}  patches {}  edges {}  ({:.2} Mpts/s)",
         st.sigma,
@@ -83,8 +106,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     println!("          init phases (s): {}", phases.join(", "));
     let t0 = Instant::now();
+    let c0 = cpu_seconds();
     let ss = segment::segment(&mut g, &pts, &cfg, seed, &Silent);
     let t_seg = t0.elapsed().as_secs_f64();
+    let c_seg = cpu_seconds() - c0;
     println!(
         "segment   {t_seg:7.3} s  candidates {}  split {}  sub-patches {}  edges removed: split {} normal {}  -> patches {}",
         ss.candidates,
@@ -95,8 +120,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         g.patches.len()
     );
     let t0 = Instant::now();
+    let c0 = cpu_seconds();
     let os = optimize::optimize(&mut g, &pts, &cfg, &Silent);
     let t_opt = t0.elapsed().as_secs_f64();
+    let c_opt = cpu_seconds() - c0;
     println!(
         "optimize  {t_opt:7.3} s  iterations {}  energy {:.5} -> {:.5}  gap {:.6} -> {:.6}",
         os.iterations,
@@ -104,6 +131,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         os.energy.last().copied().unwrap_or(0.0),
         os.gap_before,
         os.gap_after
+    );
+    println!(
+        "cpu       init {c_init:.2} s, segment {c_seg:.2} s, optimize {c_opt:.2} s, total {:.2} CPU-s",
+        c_init + c_seg + c_opt
     );
     println!(
         "total     {:7.3} s  ({:.2} Mpts/s)  peak RSS {:.0} MiB",

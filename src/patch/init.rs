@@ -136,15 +136,17 @@ pub fn downsample(points: &[[f64; 3]], order: &[u32], sigma: f64) -> Result<Vec<
     for &i in order {
         let p = points[i as usize];
         let c = cell_of(p, sigma).ok_or(PatchError::BadSigma { sigma })?;
-        let taken = block27(c).any(|nc| {
-            grid.get(&nc).is_some_and(|v| {
+        let near = |nc: &[i32; 3]| {
+            grid.get(nc).is_some_and(|v| {
                 v.iter().any(|&j| {
                     let q = points[j as usize];
                     let d = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
                     dot(d, d) < s2
                 })
             })
-        });
+        };
+        // The point's own cell first: most rejections happen there.
+        let taken = near(&c) || block27(c).any(|nc| nc != c && near(&nc));
         if !taken {
             grid.entry(c).or_default().push(i);
             centres.push(i);

@@ -233,8 +233,10 @@ pub struct Patch {
     /// sqrt(SSR / (n − p)) with p the fitted basis functions (the unbiased
     /// estimate; the plain RMS when n ≤ p).
     pub residual: f64,
-    /// Index of the original patch this one was split from (itself if not
-    /// split).
+    /// Index in the initial graph (after [`init::init`]) of the patch this
+    /// one comes from: its own initial index if it was not split, the
+    /// parent's for a sub-patch. Segmentation renumbers patches, so this is
+    /// the stable id (it also seeds the patch's RANSAC).
     pub origin_patch: u32,
     /// Set when the patch is a RANSAC sub-patch.
     pub primitive: Option<Primitive>,
