@@ -41,6 +41,8 @@ enum Command {
     Plan(cmd::plan::Args),
     /// Split the inputs into per-tile spill files in a planned work directory.
     Bucket(cmd::bucket::Args),
+    /// Build the patch graph of a point file (one tile) and write it as a coloured PLY.
+    Patches(cmd::patches::Args),
 }
 
 fn main() -> ExitCode {
@@ -57,6 +59,7 @@ fn main() -> ExitCode {
         Command::Scan(a) => cmd::scan::run(a, &cli.global),
         Command::Plan(a) => cmd::plan::run(a, &cli.global),
         Command::Bucket(a) => cmd::bucket::run(a, &cli.global),
+        Command::Patches(a) => cmd::patches::run(a, &cli.global),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -6,6 +6,7 @@ pub mod config;
 pub mod gen;
 pub mod info;
 pub mod plan;
+pub mod patches;
 pub mod reconstruct;
 pub mod render;
 pub mod scan;
