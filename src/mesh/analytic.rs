@@ -250,3 +250,106 @@ impl Surface for Cylinder {
         }
     }
 }
+
+/// Another analytic surface moved by a rotation and a shift:
+/// world = R · local + shift. Lets tests use arbitrary orientations.
+#[derive(Clone, Copy, Debug)]
+pub struct Rigid<S> {
+    pub inner: S,
+    /// Row-major rotation matrix.
+    pub rot: [[f64; 3]; 3],
+    pub shift: V3,
+}
+
+impl<S> Rigid<S> {
+    /// Rotation by Euler angles (radians) about z, then y, then x.
+    pub fn new(inner: S, angles: V3, shift: V3) -> Rigid<S> {
+        let (sx, cx) = angles[0].sin_cos();
+        let (sy, cy) = angles[1].sin_cos();
+        let (sz, cz) = angles[2].sin_cos();
+        let rx = [[1.0, 0.0, 0.0], [0.0, cx, -sx], [0.0, sx, cx]];
+        let ry = [[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]];
+        let rz = [[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]];
+        let mul = |a: [[f64; 3]; 3], b: [[f64; 3]; 3]| -> [[f64; 3]; 3] {
+            let mut m = [[0.0; 3]; 3];
+            for i in 0..3 {
+                for j in 0..3 {
+                    m[i][j] = (0..3).map(|k| a[i][k] * b[k][j]).sum();
+                }
+            }
+            m
+        };
+        Rigid {
+            inner,
+            rot: mul(rx, mul(ry, rz)),
+            shift,
+        }
+    }
+
+    fn rotate(&self, v: V3) -> V3 {
+        let r = &self.rot;
+        [
+            r[0][0] * v[0] + r[0][1] * v[1] + r[0][2] * v[2],
+            r[1][0] * v[0] + r[1][1] * v[1] + r[1][2] * v[2],
+            r[2][0] * v[0] + r[2][1] * v[1] + r[2][2] * v[2],
+        ]
+    }
+
+    /// Local point to world.
+    pub fn to_world(&self, p: V3) -> V3 {
+        add(self.rotate(p), self.shift)
+    }
+
+    /// World point to local.
+    pub fn to_local(&self, p: V3) -> V3 {
+        let d = sub(p, self.shift);
+        let r = &self.rot;
+        [
+            r[0][0] * d[0] + r[1][0] * d[1] + r[2][0] * d[2],
+            r[0][1] * d[0] + r[1][1] * d[1] + r[2][1] * d[2],
+            r[0][2] * d[0] + r[1][2] * d[1] + r[2][2] * d[2],
+        ]
+    }
+
+    /// Feature lines given in local coordinates, moved to world.
+    pub fn features(&self, local: &FeatureSet) -> FeatureSet {
+        FeatureSet {
+            lines: local
+                .lines
+                .iter()
+                .map(|l| Polyline {
+                    kind: l.kind,
+                    points: l.points.iter().map(|&p| self.to_world(p)).collect(),
+                    closed: l.closed,
+                })
+                .collect(),
+            corners: local.corners.iter().map(|&p| self.to_world(p)).collect(),
+        }
+    }
+}
+
+impl<S: Surface> Surface for Rigid<S> {
+    fn project(&self, p: V3, hint: Option<u32>) -> Option<(V3, V3, u32)> {
+        let (q, n, piece) = self.inner.project(self.to_local(p), hint)?;
+        Some((self.to_world(q), self.rotate(n), piece))
+    }
+    fn connected(&self, a: u32, b: u32) -> bool {
+        self.inner.connected(a, b)
+    }
+    fn bounds(&self) -> Bounds3 {
+        let b = self.inner.bounds();
+        let mut out = Bounds3::empty();
+        if b.is_empty() {
+            return out;
+        }
+        for i in 0..8 {
+            let c = [
+                if i & 1 == 0 { b.min[0] } else { b.max[0] },
+                if i & 2 == 0 { b.min[1] } else { b.max[1] },
+                if i & 4 == 0 { b.min[2] } else { b.max[2] },
+            ];
+            out.extend(self.to_world(c));
+        }
+        out
+    }
+}

@@ -498,6 +498,7 @@ impl<'s> Mesher<'s> {
         let Some(occ) = self.plan(e, v) else {
             return false;
         };
+
         let pv = self.verts[v as usize].p;
         let Some(nt) = self.tri_ok([ed.a, ed.b, v], [self.p(ed.a), self.p(ed.b), pv], ed.n, lvl)
         else {
@@ -746,11 +747,22 @@ impl<'s> Mesher<'s> {
     /// created) at positions `pos`, against reference normal `nref`.
     /// Returns the unit triangle normal.
     fn tri_ok(&self, ids: [u32; 3], pos: [V3; 3], nref: V3, lvl: usize) -> Option<V3> {
+        self.tri_check(ids, pos, nref, lvl).ok()
+    }
+
+    /// [`Self::tri_ok`] with the reason for a refusal.
+    fn tri_check(
+        &self,
+        ids: [u32; 3],
+        pos: [V3; 3],
+        nref: V3,
+        lvl: usize,
+    ) -> Result<V3, &'static str> {
         let rho = self.rho;
         let [pa, pb, pc] = pos;
-        let nt = normalize(cross(sub(pb, pa), sub(pc, pa)))?;
+        let nt = normalize(cross(sub(pb, pa), sub(pc, pa))).ok_or("degenerate")?;
         if dot(nt, nref) < NREF_COS[lvl] {
-            return None;
+            return Err("orientation");
         }
         // Shape.
         let la = dist(pb, pc);
@@ -758,14 +770,14 @@ impl<'s> Mesher<'s> {
         let lc = dist(pa, pb);
         let maxe = MAX_EDGE[lvl] * rho;
         if la > maxe || lb > maxe {
-            return None;
+            return Err("long edge");
         }
         if min_angle(la, lb, lc) < MIN_ANGLE_DEG[lvl].to_radians() {
-            return None;
+            return Err("small angle");
         }
         // Local frame.
         let g = centroid(pa, pb, pc);
-        let e1 = normalize(sub(pb, pa))?;
+        let e1 = normalize(sub(pb, pa)).ok_or("degenerate")?;
         let e2 = cross(nt, e1);
         let to2 = |p: V3| -> [f64; 2] {
             let d = sub(p, g);
@@ -793,7 +805,7 @@ impl<'s> Mesher<'s> {
                 }
             });
             if bad {
-                return None;
+                return Err("new vertex near vertex");
             }
             let cmin = 0.35 * rho;
             self.cgrid.for_each(pos[k], cmin + rho, |c| {
@@ -806,7 +818,7 @@ impl<'s> Mesher<'s> {
                 }
             });
             if bad {
-                return None;
+                return Err("new vertex near line");
             }
         }
 
@@ -827,7 +839,7 @@ impl<'s> Mesher<'s> {
             }
         });
         if bad {
-            return None;
+            return Err("overlap");
         }
 
         // Front and feature vertices inside.
@@ -848,10 +860,12 @@ impl<'s> Mesher<'s> {
             }
         });
         if bad {
-            return None;
+            return Err("vertex inside");
         }
 
-        // Constraint edges crossed.
+        // Constraint edges crossed. Collinear pieces of one line do not
+        // cross: the tolerance absorbs the rounding of their orientation.
+        let ctol = 1e-7 * rho;
         self.cgrid.for_each(g, r + rho, |c| {
             if bad {
                 return;
@@ -867,16 +881,16 @@ impl<'s> Mesher<'s> {
                 if i != NONE && (i == x || i == y) || j != NONE && (j == x || j == y) {
                     continue;
                 }
-                if seg_cross(t2[k], t2[(k + 1) % 3], sx, sy) {
+                if seg_cross(t2[k], t2[(k + 1) % 3], sx, sy, ctol) {
                     bad = true;
                     return;
                 }
             }
         });
         if bad {
-            return None;
+            return Err("crosses line");
         }
-        Some(nt)
+        Ok(nt)
     }
 
     // ---------------------------------------------------- seeds and creases
@@ -1149,14 +1163,21 @@ fn orient2(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> f64 {
     (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
 }
 
-/// Proper crossing of segments [a, b] and [c, d] (touching does not count).
-fn seg_cross(a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]) -> bool {
-    let d1 = orient2(c, d, a);
-    let d2 = orient2(c, d, b);
-    let d3 = orient2(a, b, c);
-    let d4 = orient2(a, b, d);
-    ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
-        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
+/// Proper crossing of segments [a, b] and [c, d]: each pair of ends lies
+/// strictly (more than `tol`) on both sides of the other's line. Touching
+/// and collinear segments do not count.
+fn seg_cross(a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2], tol: f64) -> bool {
+    let lcd = ((d[0] - c[0]).powi(2) + (d[1] - c[1]).powi(2)).sqrt();
+    let lab = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+    if lcd <= tol || lab <= tol {
+        return false;
+    }
+    let d1 = orient2(c, d, a) / lcd;
+    let d2 = orient2(c, d, b) / lcd;
+    let d3 = orient2(a, b, c) / lab;
+    let d4 = orient2(a, b, d) / lab;
+    ((d1 > tol && d2 < -tol) || (d1 < -tol && d2 > tol))
+        && ((d3 > tol && d4 < -tol) || (d3 < -tol && d4 > tol))
 }
 
 /// Does some edge line of `t` have all of `u` on its outer side (within
@@ -1188,19 +1209,23 @@ fn tri_overlap(t: &[[f64; 2]; 3], u: &[[f64; 2]; 3], tol: f64) -> bool {
     !(separates(t, u, tol) || separates(u, t, tol))
 }
 
-/// Is `p` inside `t` or within `margin` of its interior?
+/// Is `p` inside `t` or within `margin` of it?
 fn point_in_tri(p: [f64; 2], t: &[[f64; 2]; 3], margin: f64) -> bool {
     let s = orient2(t[0], t[1], t[2]).signum();
-    for k in 0..3 {
-        let a = t[k];
-        let b = t[(k + 1) % 3];
-        let l = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
-        if l <= 0.0 {
-            return false;
-        }
-        if s * orient2(a, b, p) / l < -margin {
-            return false;
-        }
+    if (0..3).all(|k| s * orient2(t[k], t[(k + 1) % 3], p) >= 0.0) {
+        return true;
     }
-    true
+    (0..3).any(|k| seg_dist2(p, t[k], t[(k + 1) % 3]) < margin * margin)
+}
+
+fn seg_dist2(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+    let l2 = ex * ex + ey * ey;
+    let t = if l2 > 0.0 {
+        (((p[0] - a[0]) * ex + (p[1] - a[1]) * ey) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let (dx, dy) = (p[0] - a[0] - t * ex, p[1] - a[1] - t * ey);
+    dx * dx + dy * dy
 }
