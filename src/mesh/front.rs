@@ -184,6 +184,10 @@ struct Mesher<'s> {
     /// Faces with at least one front vertex (swept lazily).
     fgrid: Grid,
     fgrid_faces: Vec<u32>,
+    /// Face centroids and circumradii about them, for quick rejection.
+    fcent: Vec<V3>,
+    frad: Vec<f64>,
+    max_frad: f64,
     /// Constraint edges by midpoint.
     cgrid: Grid,
     cons: Vec<(u32, u32, LineKind)>,
@@ -233,11 +237,14 @@ pub fn triangulate(
         edges: Vec::new(),
         front: FastMap::default(),
         out: Vec::new(),
-        vgrid: Grid::new(rho),
-        agrid: Grid::new(rho),
+        vgrid: Grid::new(2.0 * rho),
+        agrid: Grid::new(2.0 * rho),
         fgrid: Grid::new(2.0 * rho),
         fgrid_faces: Vec::new(),
-        cgrid: Grid::new(rho),
+        fcent: Vec::new(),
+        frad: Vec::new(),
+        max_frad: 0.0,
+        cgrid: Grid::new(2.0 * rho),
         cons: Vec::new(),
         cset: FastMap::default(),
         queue: VecDeque::new(),
@@ -326,7 +333,7 @@ impl<'s> Mesher<'s> {
                         limit: self.max_faces,
                     });
                 }
-                if self.faces.len() >= reported + 65536 {
+                if self.faces.len() >= reported + 8192 {
                     progress.advance((self.faces.len() - reported) as u64);
                     reported = self.faces.len();
                     self.sweep_fgrid();
@@ -454,7 +461,7 @@ impl<'s> Mesher<'s> {
         // Nearby candidates, nearest to the apex first; feature vertices get
         // a bonus so the front snaps to the lines.
         let mut near: Vec<(f64, u32)> = Vec::new();
-        let reach = 1.6 * rho;
+        let reach = 1.4 * rho;
         self.vgrid.for_each(p0, reach, |v| {
             if v == a || v == b {
                 return;
@@ -710,8 +717,12 @@ impl<'s> Mesher<'s> {
             self.verts[f[k] as usize].nfaces += 1;
         }
         let c = centroid(self.p(f[0]), self.p(f[1]), self.p(f[2]));
+        let rad = f.iter().map(|&v| dist(c, self.p(v))).fold(0.0, f64::max);
         self.fgrid.insert(id, c);
         self.fgrid_faces.push(id);
+        self.fcent.push(c);
+        self.frad.push(rad);
+        self.max_frad = self.max_frad.max(rad);
         self.faces.push(f);
         self.fnorm.push(nt);
     }
@@ -734,8 +745,7 @@ impl<'s> Mesher<'s> {
             if fv.iter().any(|&v| self.verts[v as usize].in_grid) {
                 keep.push(f);
             } else {
-                let c = centroid(self.p(fv[0]), self.p(fv[1]), self.p(fv[2]));
-                self.fgrid.remove(f, c);
+                self.fgrid.remove(f, self.fcent[f as usize]);
             }
         }
         self.fgrid_faces = keep;
@@ -824,8 +834,12 @@ impl<'s> Mesher<'s> {
 
         // Overlap with faces on the same sheet.
         let mut bad = false;
-        self.fgrid.for_each(g, r + 1.6 * rho, |f| {
-            if bad || dot(self.fnorm[f as usize], nt) < SHEET_COS {
+        let tol3 = r + 1e-3 * rho;
+        self.fgrid.for_each(g, r + self.max_frad, |f| {
+            if bad
+                || dist2(self.fcent[f as usize], g) > (tol3 + self.frad[f as usize]).powi(2)
+                || dot(self.fnorm[f as usize], nt) < SHEET_COS
+            {
                 return;
             }
             let fv = self.faces[f as usize];

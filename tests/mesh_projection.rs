@@ -1,0 +1,251 @@
+//! The projection operator over hand-built patch graphs (a plane, a sphere,
+//! a thin plate) and the mesher driven by it.
+
+use nalgebra::{Matrix6, Vector6};
+use patchgraph::geom::FeatureSet;
+use patchgraph::mesh::topology::check;
+use patchgraph::mesh::{seeds_from_patch_graph, triangulate, MeshOptions, PatchSurface, Surface};
+use patchgraph::patch::{Frame, Lsf, Patch, PatchGraph};
+use patchgraph::progress::Silent;
+use patchgraph::spatial::KdIndex;
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+fn norm(a: [f64; 3]) -> f64 {
+    dot(a, a).sqrt()
+}
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+fn unit(a: [f64; 3]) -> [f64; 3] {
+    let l = norm(a);
+    [a[0] / l, a[1] / l, a[2] / l]
+}
+
+/// Fibonacci points on the unit sphere.
+fn fibonacci(n: usize) -> Vec<[f64; 3]> {
+    let g = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+            let r = (1.0 - z * z).sqrt();
+            let t = g * i as f64;
+            [r * t.cos(), r * t.sin(), z]
+        })
+        .collect()
+}
+
+/// Least-squares quadratic LSF of `pts` in `frame`; (lsf, rms residual).
+fn fit(frame: &Frame, pts: &[[f64; 3]]) -> (Lsf, f64) {
+    let mut a = Matrix6::<f64>::zeros();
+    let mut b = Vector6::<f64>::zeros();
+    for &p in pts {
+        let l = frame.to_local(p);
+        let bs = Vector6::from(Lsf::basis(l[0], l[1]));
+        a += bs * bs.transpose();
+        b += bs * l[2];
+    }
+    let c = a.lu().solve(&b).expect("well-posed fit");
+    let lsf = Lsf { c: c.into() };
+    let rms = (pts
+        .iter()
+        .map(|&p| {
+            let l = frame.to_local(p);
+            (lsf.eval(l[0], l[1]) - l[2]).powi(2)
+        })
+        .sum::<f64>()
+        / pts.len() as f64)
+        .sqrt();
+    (lsf, rms)
+}
+
+/// A patch graph over `centers` with unit normals `normals`, each LSF
+/// fitted to the samples within σ, topology = centres within 2σ (and
+/// `same_sheet` agreeing).
+fn graph(
+    centers: &[[f64; 3]],
+    normals: &[[f64; 3]],
+    samples: &[[f64; 3]],
+    sigma: f64,
+    same_sheet: impl Fn(usize, usize) -> bool,
+) -> PatchGraph {
+    let sidx = KdIndex::new(samples);
+    let cidx = KdIndex::new(centers);
+    let mut patches = Vec::new();
+    for (i, (&c, &n)) in centers.iter().zip(normals).enumerate() {
+        let t = if n[0].abs() < 0.6 {
+            [1.0, 0.0, 0.0]
+        } else {
+            [0.0, 1.0, 0.0]
+        };
+        let u = unit(cross(t, n));
+        let v = cross(n, u);
+        let frame = Frame { origin: c, u, v, n };
+        let pts: Vec<[f64; 3]> = sidx
+            .within(&c, sigma)
+            .into_iter()
+            .map(|(j, _)| samples[j])
+            .filter(|&p| dot([p[0] - c[0], p[1] - c[1], p[2] - c[2]], n).abs() < 0.5 * sigma)
+            .collect();
+        assert!(pts.len() >= 12, "patch {i} has {} samples", pts.len());
+        let (lsf, residual) = fit(&frame, &pts);
+        patches.push(Patch {
+            center: c,
+            frame,
+            lsf,
+            points: Vec::new(),
+            residual,
+            origin_patch: i as u32,
+            primitive: None,
+        });
+    }
+    let adjacency = centers
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let mut a: Vec<u32> = cidx
+                .within(c, 2.0 * sigma)
+                .into_iter()
+                .map(|(j, _)| j)
+                .filter(|&j| j != i && same_sheet(i, j))
+                .map(|j| j as u32)
+                .collect();
+            a.sort_unstable();
+            a
+        })
+        .collect();
+    PatchGraph {
+        sigma,
+        noise: 0.0,
+        patches,
+        adjacency,
+        point_normals: Vec::new(),
+    }
+}
+
+fn sphere_graph() -> PatchGraph {
+    let centers = fibonacci(400);
+    // Flip every other frame: LSF frames are unoriented in the real graph.
+    let normals: Vec<[f64; 3]> = centers
+        .iter()
+        .enumerate()
+        .map(|(i, &c)| if i % 2 == 0 { c } else { [-c[0], -c[1], -c[2]] })
+        .collect();
+    let sigma = (4.0 * std::f64::consts::PI / 400.0).sqrt();
+    graph(&centers, &normals, &fibonacci(40_000), sigma, |_, _| true)
+}
+
+#[test]
+fn projection_onto_a_plane_graph_is_exact() {
+    let sigma = 0.1;
+    let mut centers = Vec::new();
+    let mut samples = Vec::new();
+    for i in 0..12 {
+        for j in 0..12 {
+            centers.push([i as f64 * sigma, j as f64 * sigma, 0.3]);
+        }
+    }
+    for i in 0..120 {
+        for j in 0..120 {
+            samples.push([i as f64 * 0.01 - 0.05, j as f64 * 0.01 - 0.05, 0.3]);
+        }
+    }
+    let normals = vec![[0.0, 0.0, 1.0]; centers.len()];
+    let g = graph(&centers, &normals, &samples, sigma, |_, _| true);
+    let s = PatchSurface::new(&g);
+    for k in 0..200 {
+        let p = [
+            0.05 + 1.0 * ((k * 37) % 101) as f64 / 101.0,
+            0.05 + 1.0 * ((k * 53) % 97) as f64 / 97.0,
+            0.3 + 0.05 * (((k * 29) % 11) as f64 / 11.0 - 0.5),
+        ];
+        let (q, n, _) = s.project(p, None).expect("near the plane");
+        assert!((q[2] - 0.3).abs() < 1e-12, "{q:?}");
+        assert!((q[0] - p[0]).abs() < 1e-12 && (q[1] - p[1]).abs() < 1e-12);
+        assert!((n[2].abs() - 1.0).abs() < 1e-12);
+    }
+    assert!(
+        s.project([0.5, 0.5, 5.0], None).is_none(),
+        "far points do not project"
+    );
+}
+
+#[test]
+fn projection_onto_a_sphere_graph_lands_on_the_sphere() {
+    let g = sphere_graph();
+    let s = PatchSurface::new(&g);
+    let mut worst = 0.0f64;
+    let mut worst_n = 0.0f64;
+    let dirs = fibonacci(997);
+    for (k, d) in dirs.iter().enumerate() {
+        let r = 1.0 + 0.04 * (((k * 7) % 13) as f64 / 13.0 - 0.5);
+        let p = [d[0] * r, d[1] * r, d[2] * r];
+        let hint = (k % 3 == 0).then_some((k % 400) as u32);
+        let (q, n, _) = s.project(p, hint).expect("near the sphere");
+        worst = worst.max((norm(q) - 1.0).abs());
+        worst_n = worst_n.max(dot(n, unit(q)).abs().clamp(-1.0, 1.0).acos().to_degrees());
+    }
+    eprintln!("sphere projection: max |r − 1| = {worst:.2e}, max normal error {worst_n:.3}°");
+    assert!(worst < 1e-4, "max radial error {worst}");
+    assert!(worst_n < 0.1, "max normal error {worst_n}°");
+}
+
+#[test]
+fn hint_keeps_projection_on_its_own_sheet() {
+    // Two parallel sheets 0.6 σ apart, not connected to each other.
+    let sigma = 0.1;
+    let mut centers = Vec::new();
+    let mut samples = Vec::new();
+    for (z, off) in [(0.0, 0.0), (0.06, 0.05)] {
+        for i in 0..10 {
+            for j in 0..10 {
+                centers.push([i as f64 * sigma + off, j as f64 * sigma + off, z]);
+            }
+        }
+        for i in 0..110 {
+            for j in 0..110 {
+                samples.push([i as f64 * 0.01 - 0.05, j as f64 * 0.01 - 0.05, z]);
+            }
+        }
+    }
+    let normals = vec![[0.0, 0.0, 1.0]; centers.len()];
+    let g = graph(&centers, &normals, &samples, sigma, |i, j| {
+        (i < 100) == (j < 100)
+    });
+    let s = PatchSurface::new(&g);
+    // Nearer the upper sheet, but hinted on the lower: stays lower.
+    let p = [0.52, 0.47, 0.045];
+    let (q, _, piece) = s.project(p, Some(0)).expect("projects");
+    assert!(q[2].abs() < 1e-12 && piece < 100, "{q:?} on patch {piece}");
+    let (q, _, piece) = s.project(p, None).expect("projects");
+    assert!(
+        (q[2] - 0.06).abs() < 1e-12 && piece >= 100,
+        "{q:?} on patch {piece}"
+    );
+}
+
+#[test]
+fn mesher_on_the_sphere_patch_graph() {
+    let g = sphere_graph();
+    let s = PatchSurface::new(&g);
+    let f = FeatureSet::default();
+    let seeds = seeds_from_patch_graph(&g, &f, 0.08);
+    assert_eq!(seeds.len(), 400);
+    let r = triangulate(&s, &f, &seeds, &MeshOptions::new(0.08), &Silent).expect("mesh");
+    let t = check(&r.mesh);
+    eprintln!("{t:?} {:?}", r.stats);
+    assert!(t.is_clean() && t.watertight, "{t:?}");
+    assert_eq!((t.euler, t.components, r.stats.seeds), (2, 1, 1));
+    let worst = r
+        .mesh
+        .vertices
+        .iter()
+        .map(|&p| (norm(p) - 1.0).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 2e-4, "max radial error {worst}");
+}
