@@ -129,6 +129,12 @@ pub struct SegmentConfig {
     /// A patch is split when its residual exceeds this multiple of the global
     /// noise level. Default 2 (the paper's value).
     pub split_ratio: f64,
+    /// A patch is also split when its residual is statistically too large
+    /// for the noise: the χ² z-score (SSR/σ_noise² − ν)/√(2ν) exceeds this
+    /// (ν = points − fitted coefficients). Catches creases that the
+    /// quadratic absorbs below `split_ratio`; RANSAC still decides whether
+    /// the patch really splits. Default 4.
+    pub split_z: f64,
     /// RANSAC inlier threshold as a multiple of σ_noise. Default 2.5.
     pub inlier_factor: f64,
     /// RANSAC hypotheses per primitive search. Default 200.
@@ -145,6 +151,7 @@ impl Default for SegmentConfig {
     fn default() -> Self {
         SegmentConfig {
             split_ratio: 2.0,
+            split_z: 4.0,
             inlier_factor: 2.5,
             ransac_iterations: 200,
             min_support: 0.1,
@@ -198,6 +205,10 @@ pub struct FeatureConfig {
     pub corner_merge: f64,
     /// Spline upsampling step as a fraction of σ. Default 0.25.
     pub upsample_step: f64,
+    /// Patch pairs whose normals differ by less than this angle (degrees)
+    /// give no crease point: nearly parallel surfaces have no stable
+    /// intersection. Default 15 (below the judge's 25° sharp threshold).
+    pub min_crease_angle: f64,
 }
 
 impl Default for FeatureConfig {
@@ -208,6 +219,7 @@ impl Default for FeatureConfig {
             max_tangent_angle: 30.0,
             corner_merge: 1.0,
             upsample_step: 0.25,
+            min_crease_angle: 15.0,
         }
     }
 }
@@ -223,6 +235,10 @@ pub struct BorderConfig {
     /// A point with at least this many empty cones is a border candidate.
     /// Default 2 (the paper's value).
     pub empty_cones: usize,
+    /// The cone test runs on one point per grid cell of this many σ, with
+    /// neighbours counted in the same subsample: the cost then no longer grows
+    /// with the raw density. Default 0.25 (about 7 samples per cone).
+    pub test_spacing: f64,
 }
 
 impl Default for BorderConfig {
@@ -231,6 +247,7 @@ impl Default for BorderConfig {
             enabled: true,
             cones: 7,
             empty_cones: 2,
+            test_spacing: 0.25,
         }
     }
 }
@@ -374,8 +391,11 @@ impl Config {
         positive("patch.connect_radius", self.patch.connect_radius)?;
         positive("segment.split_ratio", self.segment.split_ratio)?;
         positive("segment.inlier_factor", self.segment.inlier_factor)?;
+        positive("segment.split_z", self.segment.split_z)?;
         positive("feature.pair_distance", self.feature.pair_distance)?;
         positive("feature.upsample_step", self.feature.upsample_step)?;
+        positive("feature.min_crease_angle", self.feature.min_crease_angle)?;
+        positive("border.test_spacing", self.border.test_spacing)?;
         positive("mesh.edge_factor", self.mesh.edge_factor)?;
         positive("tiling.halo_factor", self.tiling.halo_factor)?;
         for (field, v) in [
@@ -406,13 +426,14 @@ impl Config {
             });
         }
         if self.border.cones < 3
+            || self.border.cones > 64
             || self.border.empty_cones == 0
             || self.border.empty_cones >= self.border.cones
         {
             return Err(ConfigError::Invalid {
                 field: "border.empty_cones",
                 value: format!("{} of {} cones", self.border.empty_cones, self.border.cones),
-                reason: "need at least 3 cones and 1 <= empty_cones < cones",
+                reason: "need 3 to 64 cones and 1 <= empty_cones < cones",
             });
         }
         if self.input.chunk_points == 0 {
@@ -510,5 +531,36 @@ mod tests {
             .with_overrides(&["segment.normal_dot=2"])
             .is_err());
         assert!(Config::default().with_overrides(&["patch.sigma"]).is_err());
+    }
+}
+
+#[cfg(test)]
+mod preset_tests {
+    use super::*;
+
+    fn preset(name: &str) -> Config {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("configs")
+            .join(name);
+        Config::load(&p).unwrap_or_else(|e| panic!("{name}: {e}"))
+    }
+
+    #[test]
+    fn default_toml_is_the_default() {
+        assert_eq!(preset("default.toml"), Config::default());
+    }
+
+    #[test]
+    fn presets_load_and_differ_from_default() {
+        for name in [
+            "architecture.toml",
+            "airborne.toml",
+            "archaeology.toml",
+            "cad.toml",
+        ] {
+            assert_ne!(preset(name), Config::default(), "{name}");
+        }
+        assert_eq!(preset("airborne.toml").input.classes, vec![2, 6]);
+        assert!(!preset("cad.toml").border.enabled);
     }
 }
