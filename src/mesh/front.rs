@@ -103,6 +103,9 @@ pub struct MeshStats {
     pub half_crease_edges: usize,
     /// Pre-placed feature vertices that no triangle reached.
     pub unused_feature_vertices: usize,
+    /// Why candidate triangles were refused in the final hole-closing
+    /// rounds: a diagnosis of what the remaining holes are made of.
+    pub final_refusals: std::collections::BTreeMap<&'static str, u64>,
 }
 
 /// The mesher's output.
@@ -137,6 +140,10 @@ const NEW_MIN_DIST: [f64; LEVELS] = [0.55, 0.5, 0.45, 0.4, 0.35];
 /// Faces and vertices whose normals differ more than this from the new
 /// triangle are on another sheet and ignored by the overlap tests.
 const SHEET_COS: f64 = 0.3;
+/// Faces of opposite orientation closer than this (× ρ) to a new triangle
+/// count as overlapping: the front folding back onto itself, not the other
+/// side of a thin wall.
+const FOLD_HEIGHT: f64 = 0.2;
 
 #[derive(Clone, Copy)]
 struct Vert {
@@ -181,9 +188,10 @@ struct Mesher<'s> {
     vgrid: Grid,
     /// Every vertex, for seed coverage.
     agrid: Grid,
-    /// Faces with at least one front vertex (swept lazily).
+    /// Every face, for the overlap tests. (Dropping interior faces is
+    /// unsafe: turning and crease crossing can reach meshed regions without
+    /// passing their front.)
     fgrid: Grid,
-    fgrid_faces: Vec<u32>,
     /// Face centroids and circumradii about them, for quick rejection.
     fcent: Vec<V3>,
     frad: Vec<f64>,
@@ -240,7 +248,6 @@ pub fn triangulate(
         vgrid: Grid::new(2.0 * rho),
         agrid: Grid::new(2.0 * rho),
         fgrid: Grid::new(2.0 * rho),
-        fgrid_faces: Vec::new(),
         fcent: Vec::new(),
         frad: Vec::new(),
         max_frad: 0.0,
@@ -336,7 +343,6 @@ impl<'s> Mesher<'s> {
                 if self.faces.len() >= reported + 8192 {
                     progress.advance((self.faces.len() - reported) as u64);
                     reported = self.faces.len();
-                    self.sweep_fgrid();
                 }
             }
             // Crossing creases before new seeds keeps one orientation.
@@ -489,6 +495,9 @@ impl<'s> Mesher<'s> {
         if self.try_new_vertex(e, p0, lvl) {
             return true;
         }
+        if lvl >= 1 && self.try_turn(e, m, dir, h, lvl) {
+            return true;
+        }
         for &(_, v) in &near {
             if !tried.contains(&v) {
                 tried.push(v);
@@ -503,13 +512,17 @@ impl<'s> Mesher<'s> {
     fn try_vertex(&mut self, e: u32, v: u32, lvl: usize) -> bool {
         let ed = self.edges[e as usize];
         let Some(occ) = self.plan(e, v) else {
+            self.refuse(lvl, "topology");
             return false;
         };
-
         let pv = self.verts[v as usize].p;
-        let Some(nt) = self.tri_ok([ed.a, ed.b, v], [self.p(ed.a), self.p(ed.b), pv], ed.n, lvl)
-        else {
-            return false;
+        let nt = match self.tri_check([ed.a, ed.b, v], [self.p(ed.a), self.p(ed.b), pv], ed.n, lvl)
+        {
+            Ok(nt) => nt,
+            Err(why) => {
+                self.refuse(lvl, why);
+                return false;
+            }
         };
         let vv = self.verts[v as usize];
         if !vv.feat && dot(vv.n, nt) < SHEET_COS {
@@ -523,32 +536,92 @@ impl<'s> Mesher<'s> {
     fn try_new_vertex(&mut self, e: u32, p0: V3, lvl: usize) -> bool {
         let ed = self.edges[e as usize];
         let Some((p, mut np, piece)) = self.surf.project(p0, Some(ed.piece)) else {
+            self.refuse(lvl, "no projection");
             return false;
         };
         if !self.bounds.contains(p) || !p.iter().all(|x| x.is_finite()) {
+            self.refuse(lvl, "out of bounds");
             return false;
         }
         if dot(np, ed.n) < 0.0 {
             np = scale(np, -1.0);
         }
         if dot(np, ed.n) < NREF_COS[lvl] {
+            self.refuse(lvl, "surface normal turns");
             return false;
         }
         if dist(p, p0) > 0.5 * self.rho {
             // The surface is not where the front expects it.
+            self.refuse(lvl, "projection far");
             return false;
         }
-        let Some(nt) = self.tri_ok(
+        let nt = match self.tri_check(
             [ed.a, ed.b, NONE],
             [self.p(ed.a), self.p(ed.b), p],
             ed.n,
             lvl,
-        ) else {
-            return false;
+        ) {
+            Ok(nt) => nt,
+            Err(why) => {
+                self.refuse(lvl, why);
+                return false;
+            }
         };
         let v = self.push_vertex(p, np, piece, false, VertexKind::Smooth);
         self.apply(e, v, NONE, nt, piece);
         true
+    }
+
+    /// Where the surface turns away from the front's tangent plane (a
+    /// rounded edge, or a crease the feature lines miss), look for the apex
+    /// by rotating it about the front edge, as for crease crossing.
+    fn try_turn(&mut self, e: u32, m: V3, dir: V3, h: f64, lvl: usize) -> bool {
+        let ed = self.edges[e as usize];
+        let n = ed.n;
+        let mut best: Option<(f64, V3, V3, u32)> = None;
+        for deg in [20i32, -20, 40, -40, 60, -60, 80, -80, 100, -100] {
+            let th = (deg as f64).to_radians();
+            let q = axpy(m, h, axpy(scale(dir, th.cos()), -th.sin(), n));
+            let Some((p, np, piece)) = self.surf.project(q, None) else {
+                continue;
+            };
+            let off = dist(p, q) / h;
+            if off < 0.3 && best.is_none_or(|b| off < b.0) {
+                best = Some((off, p, np, piece));
+            }
+        }
+        let Some((_, p, mut np, piece)) = best else {
+            self.refuse(lvl, "no turn");
+            return false;
+        };
+        let (pa, pb) = (self.p(ed.a), self.p(ed.b));
+        let Some(nt0) = normalize(cross(sub(pb, pa), sub(p, pa))) else {
+            return false;
+        };
+        // Never fold back onto the face behind the edge.
+        if dot(nt0, n) < -0.2 || !self.bounds.contains(p) {
+            self.refuse(lvl, "turn folds");
+            return false;
+        }
+        if dot(np, nt0) < 0.0 {
+            np = scale(np, -1.0);
+        }
+        let nt = match self.tri_check([ed.a, ed.b, NONE], [pa, pb, p], np, lvl) {
+            Ok(nt) => nt,
+            Err(why) => {
+                self.refuse(lvl, why);
+                return false;
+            }
+        };
+        let v = self.push_vertex(p, np, piece, false, VertexKind::Smooth);
+        self.apply(e, v, NONE, nt, piece);
+        true
+    }
+
+    fn refuse(&mut self, lvl: usize, why: &'static str) {
+        if lvl == LEVELS - 1 {
+            *self.stats.final_refusals.entry(why).or_insert(0) += 1;
+        }
     }
 
     #[inline]
@@ -719,7 +792,6 @@ impl<'s> Mesher<'s> {
         let c = centroid(self.p(f[0]), self.p(f[1]), self.p(f[2]));
         let rad = f.iter().map(|&v| dist(c, self.p(v))).fold(0.0, f64::max);
         self.fgrid.insert(id, c);
-        self.fgrid_faces.push(id);
         self.fcent.push(c);
         self.frad.push(rad);
         self.max_frad = self.max_frad.max(rad);
@@ -734,21 +806,6 @@ impl<'s> Mesher<'s> {
             let p = vv.p;
             self.vgrid.remove(w, p);
         }
-    }
-
-    /// Drops faces whose vertices are all interior from the overlap grid:
-    /// a new triangle can reach them only through a front face.
-    fn sweep_fgrid(&mut self) {
-        let mut keep = Vec::with_capacity(self.fgrid_faces.len() / 4);
-        for &f in &self.fgrid_faces {
-            let fv = self.faces[f as usize];
-            if fv.iter().any(|&v| self.verts[v as usize].in_grid) {
-                keep.push(f);
-            } else {
-                self.fgrid.remove(f, self.fcent[f as usize]);
-            }
-        }
-        self.fgrid_faces = keep;
     }
 
     // ------------------------------------------------------------ geometry
@@ -835,16 +892,22 @@ impl<'s> Mesher<'s> {
         // Overlap with faces on the same sheet.
         let mut bad = false;
         let tol3 = r + 1e-3 * rho;
+        let fold_h = FOLD_HEIGHT * rho;
         self.fgrid.for_each(g, r + self.max_frad, |f| {
-            if bad
-                || dist2(self.fcent[f as usize], g) > (tol3 + self.frad[f as usize]).powi(2)
-                || dot(self.fnorm[f as usize], nt) < SHEET_COS
-            {
+            if bad || dist2(self.fcent[f as usize], g) > (tol3 + self.frad[f as usize]).powi(2) {
+                return;
+            }
+            let c = dot(self.fnorm[f as usize], nt);
+            if c.abs() < SHEET_COS {
                 return;
             }
             let fv = self.faces[f as usize];
             let q = [self.p(fv[0]), self.p(fv[1]), self.p(fv[2])];
-            if q.iter().all(|&x| dot(sub(x, g), nt).abs() > htol) {
+            // Same orientation: the same sheet within htol. Opposite: a
+            // fold of the front onto itself if (nearly) coincident; else the
+            // other side of a thin wall.
+            let hmax = if c > 0.0 { htol } else { fold_h };
+            if q.iter().all(|&x| dot(sub(x, g), nt).abs() > hmax) {
                 return;
             }
             let u2 = [to2(q[0]), to2(q[1]), to2(q[2])];

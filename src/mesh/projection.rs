@@ -19,6 +19,11 @@ use crate::spatial::KdIndex;
 use super::vec3::{add, dist, dot, normalize, scale, V3};
 use super::Surface;
 
+/// A projected point must lie this close (× σ) to a blended patch centre.
+/// Centres are σ apart, so points of the data lie within ~0.7 σ of one;
+/// more lets fronts run on as fins past creases the lines miss.
+const SUPPORT: f64 = 0.75;
+
 /// [`Surface`] over a patch graph.
 pub struct PatchSurface<'a> {
     graph: &'a PatchGraph,
@@ -27,6 +32,7 @@ pub struct PatchSurface<'a> {
     radius: f64,
     max_distance: f64,
     iterations: usize,
+    support: f64,
     bounds: Bounds3,
 }
 
@@ -62,6 +68,7 @@ impl<'a> PatchSurface<'a> {
             radius: radius_factor * graph.sigma,
             max_distance: max_distance_factor * graph.sigma,
             iterations: iterations.max(1),
+            support: SUPPORT * graph.sigma,
             bounds,
         }
     }
@@ -146,6 +153,15 @@ impl Surface for PatchSurface<'_> {
             n = normalize(sn).unwrap_or(ref_n);
         }
         if !x.iter().all(|c| c.is_finite()) {
+            return None;
+        }
+        // Beyond the data an LSF is extrapolation: refuse points farther
+        // than `support` from every blended centre.
+        let s2 = self.support * self.support;
+        let near = std::iter::once(prim)
+            .chain(g.adjacency[prim as usize].iter().copied())
+            .any(|q| super::vec3::dist2(x, g.patches[q as usize].center) <= s2);
+        if !near {
             return None;
         }
         Some((x, n, prim))
