@@ -9,7 +9,10 @@
 //! the ends' centroid keeps it defined when they are not (two nearly
 //! collinear lines at an obtuse corner). Every end of a corner is then trimmed
 //! of points past the corner and snapped to it, so the lines share the exact
-//! corner coordinates.
+//! corner coordinates. (Intersecting the LSFs of the patches near a corner
+//! was tried and placed cube corners worse at 0.4 % noise than these line
+//! fits over the last 8 line points: the small sub-patches at a corner have
+//! the poorest fits.)
 
 use super::lines::Traced;
 use super::vec::{add, dist, dot, normalize, scale, sub};
@@ -21,7 +24,7 @@ const CENTROID_PULL: f64 = 0.05;
 const JOIN_REACH: f64 = 3.0;
 
 /// Points used to estimate an end's direction.
-const END_FIT_POINTS: usize = 4;
+const END_FIT_POINTS: usize = 8;
 
 #[derive(Clone, Copy, Debug)]
 struct End {
@@ -30,6 +33,27 @@ struct End {
     pos: [f64; 3],
     /// Unit direction pointing out of the line at this end.
     dir: [f64; 3],
+    /// A point of the line fitted to the end's last points.
+    anchor: [f64; 3],
+}
+
+/// Line fit (centroid, unit direction pointing from `pts[last]` outward) to
+/// the end points `pts`, ordered from the interior to the end.
+fn fit_end(pts: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
+    let n = pts.len();
+    let outward = normalize(sub(pts[n - 1], pts[0])).unwrap_or([1.0, 0.0, 0.0]);
+    match crate::spatial::pca(pts.iter().copied()) {
+        Some((c, _, vecs)) => {
+            let d = [vecs[(0, 2)], vecs[(1, 2)], vecs[(2, 2)]];
+            let d = if dot(d, outward) < 0.0 {
+                scale(d, -1.0)
+            } else {
+                d
+            };
+            (c, normalize(d).unwrap_or(outward))
+        }
+        None => (pts[n - 1], outward),
+    }
 }
 
 fn ends(lines: &[Traced]) -> Vec<End> {
@@ -39,22 +63,24 @@ fn ends(lines: &[Traced]) -> Vec<End> {
             continue;
         }
         let n = l.points.len();
-        let k = END_FIT_POINTS.min(n - 1);
-        let s = l.points[0];
-        let e = l.points[n - 1];
-        let ds = normalize(sub(s, l.points[k])).unwrap_or([1.0, 0.0, 0.0]);
-        let de = normalize(sub(e, l.points[n - 1 - k])).unwrap_or([1.0, 0.0, 0.0]);
+        let k = END_FIT_POINTS.min(n);
+        let mut head: Vec<[f64; 3]> = l.points[..k].to_vec();
+        head.reverse();
+        let (sa, ds) = fit_end(&head);
+        let (ea, de) = fit_end(&l.points[n - k..]);
         out.push(End {
             line: i,
             at_start: true,
-            pos: s,
+            pos: l.points[0],
             dir: ds,
+            anchor: sa,
         });
         out.push(End {
             line: i,
             at_start: false,
-            pos: e,
+            pos: l.points[n - 1],
             dir: de,
+            anchor: ea,
         });
     }
     out
@@ -177,7 +203,7 @@ fn corner_point(es: &[End]) -> [f64; 3] {
             for j in 0..3 {
                 let p = if i == j { 1.0 } else { 0.0 } - d[i] * d[j];
                 m[i][j] += p;
-                rhs[i] += p * e.pos[j];
+                rhs[i] += p * e.anchor[j];
             }
         }
     }

@@ -17,11 +17,15 @@ use crate::patch::{Patch, PatchGraph};
 use crate::spatial::KdIndex;
 
 use super::lines::FeaturePoint;
-use super::vec::{cross, dist, dot, norm, normalize, positive, scale, solve3};
+use super::vec::{add, cross, dist, dot, norm, normalize, positive, scale, solve3};
 
 /// A crease point must lie within this many σ of some data point of each of
 /// its two patches.
 pub const SUPPORT_GAP: f64 = 0.5;
+
+/// Where each pair samples its intersection curve: offsets along the
+/// crease tangent from the point nearest the midpoint, in σ.
+pub const PAIR_SAMPLE_OFFSETS: [f64; 3] = [-0.5, 0.0, 0.5];
 
 /// Patches with fewer points than this have LSFs too poorly determined to
 /// intersect.
@@ -80,7 +84,20 @@ pub fn crease_points(
                 {
                     continue;
                 }
-                if let Some(fp) = intersect(pa, pb, sin_min, sigma) {
+                let Some(mid) = intersect(pa, pb, None, sin_min, sigma) else {
+                    continue;
+                };
+                // Also sample the intersection curve on either side of the
+                // midpoint: one point per pair leaves gaps of 1–2σ along a
+                // crease where the patch centres happen to lie far from it.
+                for off in PAIR_SAMPLE_OFFSETS {
+                    let fp = if off == 0.0 {
+                        Some(mid)
+                    } else {
+                        let plane = (add(mid.pos, scale(mid.tangent, off * sigma)), mid.tangent);
+                        intersect(pa, pb, Some(plane), sin_min, sigma)
+                    };
+                    let Some(fp) = fp else { continue };
                     if near_support(pa, fp.pos, points, SUPPORT_GAP * sigma)
                         && near_support(pb, fp.pos, points, SUPPORT_GAP * sigma)
                     {
@@ -107,22 +124,29 @@ fn near_support(p: &Patch, x: [f64; 3], points: &[[f64; 3]], r: f64) -> bool {
 /// The point on both LSFs nearest the centres' midpoint (in the plane
 /// orthogonal to the crease tangent), with tangent n₁ × n₂. `None` when the
 /// surfaces are nearly parallel or Newton does not converge.
-pub fn intersect(pa: &Patch, pb: &Patch, sin_min: f64, sigma: f64) -> Option<FeaturePoint> {
-    let m = scale(
-        [
-            pa.center[0] + pb.center[0],
-            pa.center[1] + pb.center[1],
-            pa.center[2] + pb.center[2],
-        ],
-        0.5,
-    );
-    let (_, n1) = pa.project(m);
-    let (_, n2) = pb.project(m);
-    let t = cross(n1, n2);
-    if norm(t) < sin_min {
-        return None;
-    }
-    let t = normalize(t)?;
+///
+/// `plane` (a point and a unit normal) replaces the default constraint plane
+/// through the midpoint; the start point is then the plane's point.
+pub fn intersect(
+    pa: &Patch,
+    pb: &Patch,
+    plane: Option<([f64; 3], [f64; 3])>,
+    sin_min: f64,
+    sigma: f64,
+) -> Option<FeaturePoint> {
+    let mid = scale(add(pa.center, pb.center), 0.5);
+    let (m, t) = match plane {
+        Some(pl) => pl,
+        None => {
+            let (_, n1) = pa.project(mid);
+            let (_, n2) = pb.project(mid);
+            let t = cross(n1, n2);
+            if norm(t) < sin_min {
+                return None;
+            }
+            (mid, normalize(t)?)
+        }
+    };
     let tm = dot(t, m);
     let mut x = m;
     let tol = 1e-9 * sigma;

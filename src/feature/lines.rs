@@ -73,6 +73,10 @@ fn mean_pos(fp: &[FeaturePoint], ids: &[usize]) -> Option<[f64; 3]> {
 /// consumed ball around the start stops the walk about one radius short).
 const LOOP_GAP: f64 = 2.5;
 
+/// Step multiples tried in turn when the cloud ahead is empty: the last
+/// reaches 1.5 + radius/step steps past a gap.
+const GAP_STEPS: [f64; 3] = [1.0, 2.0, 3.0];
+
 /// The tracer's state: the cloud, its index and which points are consumed.
 struct Tracer<'a> {
     fp: &'a [FeaturePoint],
@@ -112,9 +116,9 @@ impl Tracer<'_> {
         let mut last_batch: Vec<usize> = init.to_vec();
         // Bounded: every step consumes at least one point.
         for _ in 0..fp.len() {
-            // Try one step, then a double step to bridge a small gap.
+            // Try one step, then longer ones to bridge a gap in the cloud.
             let mut found = None;
-            for mult in [1.0, 2.0] {
+            for mult in GAP_STEPS {
                 let pred = add(c, scale(d, mult * p.step));
                 let g = self.near(pred, d, p.radius, true);
                 if !g.is_empty() {

@@ -40,8 +40,12 @@ pub const TRACE_STEP: f64 = 0.5;
 /// feature points; parallel duplicates closer than this merge into one line.
 pub const TRACE_RADIUS: f64 = 0.6;
 
+/// Traced lines of at most this many points (4σ at the default step) are
+/// dropped when they run beside a longer line within the pair distance.
+const SHORT_LINE_POINTS: usize = 8;
+
 /// Taubin smoothing passes over traced crease points.
-pub const SMOOTH_PASSES: usize = 4;
+pub const SMOOTH_PASSES: usize = 10;
 
 /// Radius (in σ) of the ball whose feature points place a line point.
 pub const FIT_RADIUS: f64 = 1.0;
@@ -65,7 +69,10 @@ pub fn creases(graph: &PatchGraph, points: &[[f64; 3]], cfg: &FeatureConfig) -> 
         min_points: cfg.min_line_points,
     };
     let mut traced = trace(&fp, &params);
-    drop_covered(&mut traced, params.radius);
+    drop_covered(&mut traced, params.radius, usize::MAX);
+    // Short stubs beside a longer line come from pairs with poor fits; no
+    // real crease closer than the pair distance can be resolved anyway.
+    drop_covered(&mut traced, cfg.pair_distance * sigma, SHORT_LINE_POINTS);
     for t in traced.iter_mut() {
         lines::smooth(&mut t.points, t.closed, SMOOTH_PASSES);
     }
@@ -114,7 +121,8 @@ pub fn extract(
 /// Removes lines that mostly run inside the tube of a longer line (parallel
 /// duplicates the tracer's consumption did not catch, e.g. a seed that lay
 /// just outside the tube).
-fn drop_covered(lines: &mut Vec<Traced>, radius: f64) {
+/// Only lines of at most `max_points` points are candidates for removal.
+fn drop_covered(lines: &mut Vec<Traced>, radius: f64, max_points: usize) {
     let mut order: Vec<usize> = (0..lines.len()).collect();
     order.sort_by(|&a, &b| {
         lines[b]
@@ -125,6 +133,9 @@ fn drop_covered(lines: &mut Vec<Traced>, radius: f64) {
     });
     let mut keep = vec![true; lines.len()];
     for (rank, &i) in order.iter().enumerate() {
+        if lines[i].points.len() > max_points {
+            continue;
+        }
         let longer: Vec<usize> = order[..rank].iter().copied().filter(|&j| keep[j]).collect();
         let near = lines[i]
             .points
