@@ -17,7 +17,7 @@ use crate::patch::{Patch, PatchGraph};
 use crate::spatial::KdIndex;
 
 use super::lines::FeaturePoint;
-use super::vec::{add, cross, dist, dot, norm, normalize, positive, scale, solve3};
+use super::vec::{add, cross, dist, dot, norm, normalize, positive, scale, solve3, sub};
 
 /// A crease point must lie within this many σ of some data point of each of
 /// its two patches.
@@ -34,6 +34,62 @@ pub const MIN_PATCH_POINTS: usize = 6;
 /// Newton iterations for the two-surface intersection; it converges
 /// quadratically, typically in 3 to 5.
 const NEWTON_ITERATIONS: usize = 30;
+
+/// A patch whose LSF residual exceeds this multiple of the global noise
+/// level straddles a crease (the paper's split criterion); its LSF is a
+/// compromise between two surfaces and its normal is unreliable.
+pub const RESIDUAL_RATIO: f64 = 2.0;
+
+/// A patch normal at its centre.
+#[derive(Clone, Copy)]
+struct Normal([f64; 3]);
+
+impl Normal {
+    fn dot_abs(&self, o: &Normal) -> f64 {
+        dot(self.0, o.0).abs()
+    }
+}
+
+/// The surface of one patch as the intersection sees it: the full quadratic
+/// LSF, or its tangent plane at the patch centre.
+#[derive(Clone, Copy)]
+pub enum Surface<'a> {
+    Quadratic(&'a Patch),
+    Plane { point: [f64; 3], normal: [f64; 3] },
+}
+
+impl<'a> Surface<'a> {
+    /// The patch's surface, linearised at its centre if `linear`.
+    pub fn of(p: &'a Patch, linear: bool) -> Surface<'a> {
+        if linear {
+            let (point, normal) = frame_plane(p);
+            Surface::Plane { point, normal }
+        } else {
+            Surface::Quadratic(p)
+        }
+    }
+
+    /// (surface point, unit normal) for `x`, as [`Patch::project`].
+    fn project(&self, x: [f64; 3]) -> ([f64; 3], [f64; 3]) {
+        match *self {
+            Surface::Quadratic(p) => p.project(x),
+            Surface::Plane { point, normal } => {
+                let h = dot(sub(x, point), normal);
+                (sub(x, scale(normal, h)), normal)
+            }
+        }
+    }
+}
+
+/// The LSF's tangent plane at the frame origin (the centroid of the patch's
+/// points, where the fit is best determined; the patch centre may sit at the
+/// rim of its points, where a noisy quadratic's slope is not).
+pub fn frame_plane(p: &Patch) -> ([f64; 3], [f64; 3]) {
+    let f = &p.frame;
+    let point = f.to_world([0.0, 0.0, p.lsf.eval(0.0, 0.0)]);
+    let normal = f.dir_to_world(p.lsf.normal_local(0.0, 0.0));
+    (point, normal)
+}
 
 /// True if the sorted lists share an element.
 fn share_element(a: &[u32], b: &[u32]) -> bool {
@@ -62,6 +118,18 @@ pub fn crease_points(
     let index = KdIndex::new(&centres);
     let radius = cfg.pair_distance * sigma;
     let sin_min = cfg.min_crease_angle.to_radians().sin();
+    let cos_linked = cfg.linked_crease_angle.to_radians().cos();
+    let max_residual = (RESIDUAL_RATIO * graph.noise).max(1e-6 * sigma);
+    let clean: Vec<bool> = graph
+        .patches
+        .iter()
+        .map(|p| p.residual <= max_residual)
+        .collect();
+    let normals: Vec<Normal> = graph
+        .patches
+        .iter()
+        .map(|p| Normal(frame_plane(p).1))
+        .collect();
     let empty: Vec<u32> = Vec::new();
     (0..graph.patches.len())
         .into_par_iter()
@@ -78,13 +146,20 @@ pub fn crease_points(
                 }
                 let pb = &graph.patches[b];
                 let adj_b = graph.adjacency.get(b).unwrap_or(&empty);
-                if pb.points.len() < MIN_PATCH_POINTS
-                    || adj_a.binary_search(&(b as u32)).is_ok()
-                    || share_element(adj_a, adj_b)
+                if pb.points.len() < MIN_PATCH_POINTS {
+                    continue;
+                }
+                // The paper's test: no direct or two-hop connection. When
+                // segmentation left a patch straddling the crease, the two
+                // sides stay connected through it; a clear normal break
+                // between two well-fitting patches then marks the crease.
+                let linked =
+                    adj_a.binary_search(&(b as u32)).is_ok() || share_element(adj_a, adj_b);
+                if linked && !(clean[a] && clean[b] && normals[a].dot_abs(&normals[b]) < cos_linked)
                 {
                     continue;
                 }
-                let Some(mid) = intersect(pa, pb, None, sin_min, sigma) else {
+                let Some(mid) = intersect(pa, pb, cfg.linear_lsf, None, sin_min, sigma) else {
                     continue;
                 };
                 // Also sample the intersection curve on either side of the
@@ -95,7 +170,7 @@ pub fn crease_points(
                         Some(mid)
                     } else {
                         let plane = (add(mid.pos, scale(mid.tangent, off * sigma)), mid.tangent);
-                        intersect(pa, pb, Some(plane), sin_min, sigma)
+                        intersect(pa, pb, cfg.linear_lsf, Some(plane), sin_min, sigma)
                     };
                     let Some(fp) = fp else { continue };
                     if near_support(pa, fp.pos, points, SUPPORT_GAP * sigma)
@@ -130,11 +205,14 @@ fn near_support(p: &Patch, x: [f64; 3], points: &[[f64; 3]], r: f64) -> bool {
 pub fn intersect(
     pa: &Patch,
     pb: &Patch,
+    linear: bool,
     plane: Option<([f64; 3], [f64; 3])>,
     sin_min: f64,
     sigma: f64,
 ) -> Option<FeaturePoint> {
     let mid = scale(add(pa.center, pb.center), 0.5);
+    let (sa, sb) = (Surface::of(pa, linear), Surface::of(pb, linear));
+    let (pa, pb) = (&sa, &sb);
     let (m, t) = match plane {
         Some(pl) => pl,
         None => {
