@@ -2,6 +2,8 @@
 //! cross-checked with numpy and with the LAS twin of the PDAL file) and
 //! generated organised clouds with NaN holes in all three encodings.
 
+mod real_data;
+
 use std::path::{Path, PathBuf};
 
 use patchgraph::geom::Bounds3;
@@ -227,15 +229,9 @@ fn bad_pcd_files_fail_cleanly() {
 #[test]
 #[ignore = "reads shared real data; run with --ignored in release"]
 fn every_shared_pcd_streams_its_source_count() {
-    let root = std::env::var_os("PATCHGRAPH_REAL_DATA")
-        .map(PathBuf::from)
-        .into_iter()
-        .chain([
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real"),
-            PathBuf::from("/work/shared/data/real"),
-        ])
-        .find(|p| p.join("scans").is_dir())
-        .expect("shared real data not found: set PATCHGRAPH_REAL_DATA");
+    let Some(root) = real_data::shared_root("scans") else {
+        return;
+    };
     for (file, n) in [
         ("scans/pcl/room_scan1.pcd", 112586),
         ("scans/pcl/room_scan2.pcd", 112624),

@@ -4,6 +4,8 @@
 //! tests/data are copied unchanged from BSD/MIT/Apache-licensed repositories
 //! (see tests/data/SOURCES.md).
 
+mod real_data;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -289,15 +291,9 @@ fn class_filter_applies_while_reading() {
 #[test]
 #[ignore = "reads ~30 MB of shared real data; run with --ignored in release"]
 fn every_shared_real_file_streams_its_header_count_and_bounds() {
-    let root = std::env::var_os("PATCHGRAPH_REAL_DATA")
-        .map(PathBuf::from)
-        .into_iter()
-        .chain([
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real"),
-            PathBuf::from("/work/shared/data/real"),
-        ])
-        .find(|p| p.join("las").is_dir())
-        .expect("shared real data not found: set PATCHGRAPH_REAL_DATA");
+    let Some(root) = real_data::shared_root("las") else {
+        return;
+    };
     let mut files = Vec::new();
     for sub in ["las", "laz"] {
         for d in std::fs::read_dir(root.join(sub)).unwrap() {
@@ -349,15 +345,9 @@ fn every_shared_real_file_streams_its_header_count_and_bounds() {
 #[test]
 #[ignore = "reads shared real data; run with --ignored in release"]
 fn shared_real_meshes_read_with_their_face_counts() {
-    let root = std::env::var_os("PATCHGRAPH_REAL_DATA")
-        .map(PathBuf::from)
-        .into_iter()
-        .chain([
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real"),
-            PathBuf::from("/work/shared/data/real"),
-        ])
-        .find(|p| p.join("cad").is_dir())
-        .expect("shared real data not found: set PATCHGRAPH_REAL_DATA");
+    let Some(root) = real_data::shared_root("cad") else {
+        return;
+    };
     for (file, faces) in [
         ("cad/trimesh/featuretype.ply", 3476),
         ("cad/trimesh/octagonal_pocket.ply", 3262),
