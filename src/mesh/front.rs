@@ -30,10 +30,15 @@
 //!    piecewise-smooth surface even when the surface's own normals are
 //!    unoriented (patch LSFs), and one seed per connected surface suffices.
 //!    Further seeds are used only for surface parts not reached this way.
-//! 5. **Closing.** Edges that fail are retried with relaxed quality bounds;
+//! 5. **Turning.** Where the surface bends away from the front's tangent
+//!    plane (a rounded edge, or a crease the feature lines miss) the apex is
+//!    searched by rotating it about the front edge, so fronts do not stall
+//!    at gaps in the feature lines.
+//! 6. **Closing.** Edges that fail are retried with relaxed quality bounds;
 //!    what still cannot close stays an open border of the mesh (a hole is
-//!    reported, never bridged by a blob). Watertight components are finally
-//!    oriented outward.
+//!    reported, never bridged by a blob). A vertex where two holes touch is
+//!    duplicated per fan so the output stays vertex-manifold. Watertight
+//!    components are finally oriented outward.
 //!
 //! Every triangle is accepted only if it is non-degenerate, agrees with the
 //! local front orientation, overlaps no existing face on the same sheet
@@ -106,6 +111,9 @@ pub struct MeshStats {
     /// Why candidate triangles were refused in the final hole-closing
     /// rounds: a diagnosis of what the remaining holes are made of.
     pub final_refusals: std::collections::BTreeMap<&'static str, u64>,
+    /// Vertices where holes touched, duplicated to keep the mesh
+    /// vertex-manifold.
+    pub split_vertices: usize,
 }
 
 /// The mesher's output.
@@ -1111,6 +1119,7 @@ impl<'s> Mesher<'s> {
                 None => self.stats.open_edges += 1,
             }
         }
+        self.split_pinched_vertices();
         self.orient_closed_components();
         // Drop vertices no face uses (feature vertices never reached).
         let mut remap = vec![NONE; self.verts.len()];
@@ -1134,6 +1143,85 @@ impl<'s> Mesher<'s> {
             mesh: TriMesh { vertices, faces },
             kinds,
             stats: self.stats,
+        }
+    }
+
+    /// A vertex where two holes touch has two front gaps and its faces form
+    /// two fans: give each extra fan its own copy of the vertex, so the
+    /// output is vertex-manifold (the holes stay holes).
+    fn split_pinched_vertices(&mut self) {
+        // Vertex → incident faces (CSR); any vertex may be pinched: two
+        // gaps that closed separately leave two complete fans.
+        let nv = self.verts.len();
+        let mut start = vec![0u32; nv + 1];
+        for f in &self.faces {
+            for &v in f {
+                start[v as usize + 1] += 1;
+            }
+        }
+        for i in 0..nv {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut inc = vec![0u32; start[nv] as usize];
+        for (fi, f) in self.faces.iter().enumerate() {
+            for &v in f {
+                inc[fill[v as usize] as usize] = fi as u32;
+                fill[v as usize] += 1;
+            }
+        }
+        for v in 0..nv as u32 {
+            let fs: Vec<u32> =
+                inc[start[v as usize] as usize..start[v as usize + 1] as usize].to_vec();
+            if fs.len() < 2 {
+                continue;
+            }
+            // Union the faces around v through the edges they share at v.
+            let mut parent: Vec<usize> = (0..fs.len()).collect();
+            fn root(p: &mut [usize], mut x: usize) -> usize {
+                while p[x] != x {
+                    p[x] = p[p[x]];
+                    x = p[x];
+                }
+                x
+            }
+            let mut by_other: FastMap<u32, usize> = FastMap::default();
+            for (k, &fi) in fs.iter().enumerate() {
+                for &x in &self.faces[fi as usize] {
+                    if x == v {
+                        continue;
+                    }
+                    if let Some(&j) = by_other.get(&x) {
+                        let (a, b) = (root(&mut parent, k), root(&mut parent, j));
+                        if a != b {
+                            parent[a.max(b)] = a.min(b);
+                        }
+                    } else {
+                        by_other.insert(x, k);
+                    }
+                }
+            }
+            let roots: Vec<usize> = (0..fs.len())
+                .filter(|&k| root(&mut parent, k) == k)
+                .collect();
+            for &r in roots.iter().skip(1) {
+                let copy = self.verts[v as usize];
+                let id = self.verts.len() as u32;
+                self.verts.push(Vert { nfaces: 0, ..copy });
+                self.kind.push(self.kind[v as usize]);
+                for (k, &fi) in fs.iter().enumerate() {
+                    if root(&mut parent, k) == r {
+                        for x in self.faces[fi as usize].iter_mut() {
+                            if *x == v {
+                                *x = id;
+                            }
+                        }
+                        self.verts[id as usize].nfaces += 1;
+                        self.verts[v as usize].nfaces -= 1;
+                    }
+                }
+                self.stats.split_vertices += 1;
+            }
         }
     }
 
