@@ -114,6 +114,8 @@ pub struct MeshStats {
     /// Vertices where holes touched, duplicated to keep the mesh
     /// vertex-manifold.
     pub split_vertices: usize,
+    /// Small holes closed by ear clipping at the end.
+    pub filled_holes: usize,
 }
 
 /// The mesher's output.
@@ -148,6 +150,8 @@ const NEW_MIN_DIST: [f64; LEVELS] = [0.55, 0.5, 0.45, 0.4, 0.35];
 /// Faces and vertices whose normals differ more than this from the new
 /// triangle are on another sheet and ignored by the overlap tests.
 const SHEET_COS: f64 = 0.3;
+/// Holes up to this many edges are closed by ear clipping at the end.
+const SMALL_HOLE: usize = 10;
 /// Faces of opposite orientation closer than this (× ρ) to a new triangle
 /// count as overlapping: the front folding back onto itself, not the other
 /// side of a thin wall.
@@ -386,6 +390,7 @@ impl<'s> Mesher<'s> {
             return Err(MeshError::NoSeed { tried: seeds.len() });
         }
         self.close_holes();
+        self.fill_small_holes();
         Ok(())
     }
 
@@ -411,6 +416,75 @@ impl<'s> Mesher<'s> {
             }
             if !changed {
                 return;
+            }
+        }
+    }
+
+    /// Holes of at most `SMALL_HOLE` edges (none of them on a border line)
+    /// left after every level are
+    /// closed by ear clipping with topological checks and an orientation
+    /// test only: they sit where the surface bends sharply, where the
+    /// planar overlap test refuses every closing triangle.
+    fn fill_small_holes(&mut self) {
+        for start in 0..self.edges.len() as u32 {
+            let ed = self.edges[start as usize];
+            if !ed.alive || ed.frozen {
+                continue;
+            }
+            // The loop through `start`, if short and free of line edges.
+            let mut lp = vec![start];
+            let mut x = ed.next;
+            while x != start && lp.len() <= SMALL_HOLE {
+                let xe = &self.edges[x as usize];
+                // A border stays open; a crease edge with one face may close.
+                if xe.frozen && self.constraint(xe.a, xe.b) == Some(LineKind::Border) {
+                    break;
+                }
+                lp.push(x);
+                x = self.edges[x as usize].next;
+            }
+            if x != start || lp.len() > SMALL_HOLE {
+                continue;
+            }
+            let mut remaining = lp.len();
+            let mut cur = start;
+            while remaining >= 3 {
+                // Best ear over the loop: edge e = a→b with its
+                // predecessor's start v.
+                let mut best: Option<(f64, u32, u32, V3)> = None;
+                let mut y = cur;
+                for _ in 0..remaining {
+                    let e = self.edges[y as usize];
+                    let v = self.edges[e.prev as usize].a;
+                    let (pa, pb, pv) = (self.p(e.a), self.p(e.b), self.p(v));
+                    if let Some(nt) = normalize(cross(sub(pb, pa), sub(pv, pa))) {
+                        let agree = dot(nt, e.n).min(dot(nt, self.edges[e.prev as usize].n));
+                        let q = min_angle(dist(pb, pv), dist(pa, pv), dist(pa, pb));
+                        if agree > 0.0 && self.plan(y, v).is_some() && best.is_none_or(|b| q > b.0)
+                        {
+                            best = Some((q, y, v, nt));
+                        }
+                    }
+                    y = e.next;
+                }
+                let Some((_, id, v, nt)) = best else { break };
+                let Some(occ) = self.plan(id, v) else { break };
+                let piece = self.edges[id as usize].piece;
+                self.apply(id, v, occ, nt, piece);
+                if remaining == 3 {
+                    self.stats.filled_holes += 1;
+                    break;
+                }
+                remaining -= 1;
+                // Continue from the edge the ear left behind.
+                let n = self.edges.len() as u32;
+                cur = if self.edges[n as usize - 1].alive {
+                    n - 1
+                } else if self.edges[n as usize - 2].alive {
+                    n - 2
+                } else {
+                    break;
+                };
             }
         }
     }
