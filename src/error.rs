@@ -16,6 +16,12 @@ pub enum Error {
     Write(#[from] crate::io::WriteError),
     #[error(transparent)]
     Tiling(#[from] crate::tiling::TilingError),
+    #[error(transparent)]
+    Patch(#[from] crate::patch::PatchError),
+    #[error(transparent)]
+    Mesh(#[from] crate::mesh::MeshError),
+    #[error(transparent)]
+    Synth(#[from] crate::synth::SynthError),
     /// A plain OS error on a path outside the readers and writers (work
     /// directories, manifests).
     #[error("{path}: {source}")]

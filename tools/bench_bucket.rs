@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use patchgraph::geom::Bounds3;
-use patchgraph::io::{PointChunk, PointSource, Quantization, ReadError, SourceInfo};
+use patchgraph::io::{PointChunk, PointSource, Quantization, ReadError, ReadOptions, SourceInfo};
 use patchgraph::progress::Silent;
 use patchgraph::tiling::{self, BucketOptions, PlanOptions};
 use patchgraph::Config;
@@ -64,7 +64,10 @@ impl Terrain {
         // lines; 10 % fall in the 200 m × 200 m corner block.
         let dense = k % 10 == 9;
         let (w, t) = if dense {
-            (EXTENT_MM / 10, (k / 10) as f64 / (self.total / 10 + 1) as f64)
+            (
+                EXTENT_MM / 10,
+                (k / 10) as f64 / (self.total / 10 + 1) as f64,
+            )
         } else {
             (EXTENT_MM, k as f64 / self.total as f64)
         };
@@ -88,11 +91,28 @@ impl PointSource for Terrain {
         let end = (self.done + max.max(1) as u64).min(self.total);
         for k in self.done..end {
             let n = self.point(k);
-            chunk.xyz.push([0, 1, 2].map(|a| 0.001 * n[a] as f64 + OFFSET[a]));
+            chunk
+                .xyz
+                .push([0, 1, 2].map(|a| 0.001 * n[a] as f64 + OFFSET[a]));
         }
         self.done = end;
         Ok(!chunk.is_empty())
     }
+}
+
+/// CPU seconds (user + system, all threads) of this process so far, from
+/// /proc/self/stat in USER_HZ ticks (100 per second on Linux). On a shared,
+/// loaded machine this says more than wall time.
+fn cpu_seconds() -> f64 {
+    let Ok(s) = std::fs::read_to_string("/proc/self/stat") else {
+        return 0.0;
+    };
+    // Fields after the parenthesised command name; utime and stime are the
+    // 14th and 15th fields overall.
+    let rest = s.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
 }
 
 fn vm_hwm_kib() -> Option<u64> {
@@ -124,17 +144,43 @@ fn main() -> anyhow::Result<()> {
         format!("tiling.zstd_level={level}"),
         format!("tiling.memory_mib={memory}"),
     ])?;
-    let open = move |p: &Path| -> Result<Box<dyn PointSource>, ReadError> { Ok(Box::new(Terrain::new(p, points))) };
+    let open = move |p: &Path, _: &ReadOptions| -> Result<Box<dyn PointSource>, ReadError> {
+        Ok(Box::new(Terrain::new(p, points)))
+    };
     let inputs = [PathBuf::from("generated:terrain")];
 
+    // The generator's own cost, to subtract from the stage timings.
+    let c0 = cpu_seconds();
     let t = Instant::now();
-    let rep = tiling::plan_work_dir(&work, &inputs, &open, &cfg, &PlanOptions::default(), &Silent)?;
+    let mut g = Terrain::new(Path::new("generated:terrain"), points);
+    let mut c = PointChunk::default();
+    let mut sink = 0.0;
+    while g.read_chunk(&mut c, 65_536)? {
+        sink += c.xyz[0][0];
+    }
+    let t_gen = t.elapsed().as_secs_f64();
+    let cpu_gen = cpu_seconds() - c0;
+    println!(
+        "gen:    {points} points in {t_gen:.2} s wall, {cpu_gen:.2} CPU-s ({:.2} Mpts/s; checksum {sink:.0})",
+        points as f64 / t_gen / 1e6
+    );
+    let c0 = cpu_seconds();
+    let t = Instant::now();
+    let rep = tiling::plan_work_dir(
+        &work,
+        &inputs,
+        &open,
+        &cfg,
+        &PlanOptions::default(),
+        &Silent,
+    )?;
     let t_plan = t.elapsed().as_secs_f64();
+    let cpu_plan = cpu_seconds() - c0;
     let s = &rep.summary;
     println!(
-        "plan:   {points} points, {:.2} s ({:.2} Mpts/s scan), {} tiles, per tile min/median/max {}/{}/{}, halo {:.3} (sigma {:.3} from {}), halo overhead {:.2} %",
+        "plan:   {points} points, {:.2} s wall, {cpu_plan:.2} CPU-s ({:.2} Mpts/CPU-s scan without the generator), {} tiles, per tile min/median/max {}/{}/{}, halo {:.3} (sigma {:.3} from {}), halo overhead {:.2} %",
         t_plan,
-        points as f64 / t_plan / 1e6,
+        points as f64 / (cpu_plan - cpu_gen).max(1e-9) / 1e6,
         s.tiles,
         s.points_min,
         s.points_median,
@@ -145,15 +191,18 @@ fn main() -> anyhow::Result<()> {
         s.halo_overhead_pct
     );
     let hwm_plan = vm_hwm_kib();
+    let c0 = cpu_seconds();
     let t = Instant::now();
     let r = tiling::bucket(&work, &cfg, &open, &BucketOptions { workers }, &Silent)?;
     let secs = t.elapsed().as_secs_f64();
+    let cpu = cpu_seconds() - c0;
     println!(
-        "bucket: {} points read, {} stored (core + halo), {:.2} s, {:.2} Mpts/s read, workers {workers}, zstd {level}",
+        "bucket: {} points read, {} stored (core + halo), {:.2} s wall ({:.2} Mpts/s), {cpu:.2} CPU-s ({:.2} Mpts/CPU-s without the generator), workers {workers}, zstd {level}",
         r.points_read,
         r.points_written,
         secs,
-        r.points_read as f64 / secs / 1e6
+        r.points_read as f64 / secs / 1e6,
+        r.points_read as f64 / (cpu - cpu_gen).max(1e-9) / 1e6
     );
     println!(
         "spill:  {} bytes, {:.2} B per stored point, {:.2} B per input point (raw 13 B), buffer peak {:.1} MiB of {:.1} MiB budget, tiles over budget {}",
@@ -167,7 +216,12 @@ fn main() -> anyhow::Result<()> {
     // Read the largest tile back, as the tile stage would.
     let m = tiling::Manifest::load(&work)?.0;
     let rec = tiling::BucketRecord::load(&work)?.unwrap_or_else(|| unreachable!());
-    let big = rec.tiles.iter().max_by_key(|t| t.core_points + t.halo_points).map(|t| t.id).unwrap_or(0);
+    let big = rec
+        .tiles
+        .iter()
+        .max_by_key(|t| t.core_points + t.halo_points)
+        .map(|t| t.id)
+        .unwrap_or(0);
     let t = Instant::now();
     let tp = tiling::read_tile(&work, big)?;
     let rs = t.elapsed().as_secs_f64();
