@@ -30,10 +30,15 @@
 //!    piecewise-smooth surface even when the surface's own normals are
 //!    unoriented (patch LSFs), and one seed per connected surface suffices.
 //!    Further seeds are used only for surface parts not reached this way.
-//! 5. **Closing.** Edges that fail are retried with relaxed quality bounds;
+//! 5. **Turning.** Where the surface bends away from the front's tangent
+//!    plane (a rounded edge, or a crease the feature lines miss) the apex is
+//!    searched by rotating it about the front edge, so fronts do not stall
+//!    at gaps in the feature lines.
+//! 6. **Closing.** Edges that fail are retried with relaxed quality bounds;
 //!    what still cannot close stays an open border of the mesh (a hole is
-//!    reported, never bridged by a blob). Watertight components are finally
-//!    oriented outward.
+//!    reported, never bridged by a blob). A vertex where two holes touch is
+//!    duplicated per fan so the output stays vertex-manifold. Watertight
+//!    components are finally oriented outward.
 //!
 //! Every triangle is accepted only if it is non-degenerate, agrees with the
 //! local front orientation, overlaps no existing face on the same sheet
@@ -106,6 +111,11 @@ pub struct MeshStats {
     /// Why candidate triangles were refused in the final hole-closing
     /// rounds: a diagnosis of what the remaining holes are made of.
     pub final_refusals: std::collections::BTreeMap<&'static str, u64>,
+    /// Vertices where holes touched, duplicated to keep the mesh
+    /// vertex-manifold.
+    pub split_vertices: usize,
+    /// Small holes closed by ear clipping at the end.
+    pub filled_holes: usize,
 }
 
 /// The mesher's output.
@@ -140,6 +150,8 @@ const NEW_MIN_DIST: [f64; LEVELS] = [0.55, 0.5, 0.45, 0.4, 0.35];
 /// Faces and vertices whose normals differ more than this from the new
 /// triangle are on another sheet and ignored by the overlap tests.
 const SHEET_COS: f64 = 0.3;
+/// Holes up to this many edges are closed by ear clipping at the end.
+const SMALL_HOLE: usize = 10;
 /// Faces of opposite orientation closer than this (× ρ) to a new triangle
 /// count as overlapping: the front folding back onto itself, not the other
 /// side of a thin wall.
@@ -378,6 +390,7 @@ impl<'s> Mesher<'s> {
             return Err(MeshError::NoSeed { tried: seeds.len() });
         }
         self.close_holes();
+        self.fill_small_holes();
         Ok(())
     }
 
@@ -403,6 +416,75 @@ impl<'s> Mesher<'s> {
             }
             if !changed {
                 return;
+            }
+        }
+    }
+
+    /// Holes of at most `SMALL_HOLE` edges (none of them on a border line)
+    /// left after every level are
+    /// closed by ear clipping with topological checks and an orientation
+    /// test only: they sit where the surface bends sharply, where the
+    /// planar overlap test refuses every closing triangle.
+    fn fill_small_holes(&mut self) {
+        for start in 0..self.edges.len() as u32 {
+            let ed = self.edges[start as usize];
+            if !ed.alive || ed.frozen {
+                continue;
+            }
+            // The loop through `start`, if short and free of line edges.
+            let mut lp = vec![start];
+            let mut x = ed.next;
+            while x != start && lp.len() <= SMALL_HOLE {
+                let xe = &self.edges[x as usize];
+                // A border stays open; a crease edge with one face may close.
+                if xe.frozen && self.constraint(xe.a, xe.b) == Some(LineKind::Border) {
+                    break;
+                }
+                lp.push(x);
+                x = self.edges[x as usize].next;
+            }
+            if x != start || lp.len() > SMALL_HOLE {
+                continue;
+            }
+            let mut remaining = lp.len();
+            let mut cur = start;
+            while remaining >= 3 {
+                // Best ear over the loop: edge e = a→b with its
+                // predecessor's start v.
+                let mut best: Option<(f64, u32, u32, V3)> = None;
+                let mut y = cur;
+                for _ in 0..remaining {
+                    let e = self.edges[y as usize];
+                    let v = self.edges[e.prev as usize].a;
+                    let (pa, pb, pv) = (self.p(e.a), self.p(e.b), self.p(v));
+                    if let Some(nt) = normalize(cross(sub(pb, pa), sub(pv, pa))) {
+                        let agree = dot(nt, e.n).min(dot(nt, self.edges[e.prev as usize].n));
+                        let q = min_angle(dist(pb, pv), dist(pa, pv), dist(pa, pb));
+                        if agree > 0.0 && self.plan(y, v).is_some() && best.is_none_or(|b| q > b.0)
+                        {
+                            best = Some((q, y, v, nt));
+                        }
+                    }
+                    y = e.next;
+                }
+                let Some((_, id, v, nt)) = best else { break };
+                let Some(occ) = self.plan(id, v) else { break };
+                let piece = self.edges[id as usize].piece;
+                self.apply(id, v, occ, nt, piece);
+                if remaining == 3 {
+                    self.stats.filled_holes += 1;
+                    break;
+                }
+                remaining -= 1;
+                // Continue from the edge the ear left behind.
+                let n = self.edges.len() as u32;
+                cur = if self.edges[n as usize - 1].alive {
+                    n - 1
+                } else if self.edges[n as usize - 2].alive {
+                    n - 2
+                } else {
+                    break;
+                };
             }
         }
     }
@@ -1111,6 +1193,7 @@ impl<'s> Mesher<'s> {
                 None => self.stats.open_edges += 1,
             }
         }
+        self.split_pinched_vertices();
         self.orient_closed_components();
         // Drop vertices no face uses (feature vertices never reached).
         let mut remap = vec![NONE; self.verts.len()];
@@ -1134,6 +1217,85 @@ impl<'s> Mesher<'s> {
             mesh: TriMesh { vertices, faces },
             kinds,
             stats: self.stats,
+        }
+    }
+
+    /// A vertex where two holes touch has two front gaps and its faces form
+    /// two fans: give each extra fan its own copy of the vertex, so the
+    /// output is vertex-manifold (the holes stay holes).
+    fn split_pinched_vertices(&mut self) {
+        // Vertex → incident faces (CSR); any vertex may be pinched: two
+        // gaps that closed separately leave two complete fans.
+        let nv = self.verts.len();
+        let mut start = vec![0u32; nv + 1];
+        for f in &self.faces {
+            for &v in f {
+                start[v as usize + 1] += 1;
+            }
+        }
+        for i in 0..nv {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut inc = vec![0u32; start[nv] as usize];
+        for (fi, f) in self.faces.iter().enumerate() {
+            for &v in f {
+                inc[fill[v as usize] as usize] = fi as u32;
+                fill[v as usize] += 1;
+            }
+        }
+        for v in 0..nv as u32 {
+            let fs: Vec<u32> =
+                inc[start[v as usize] as usize..start[v as usize + 1] as usize].to_vec();
+            if fs.len() < 2 {
+                continue;
+            }
+            // Union the faces around v through the edges they share at v.
+            let mut parent: Vec<usize> = (0..fs.len()).collect();
+            fn root(p: &mut [usize], mut x: usize) -> usize {
+                while p[x] != x {
+                    p[x] = p[p[x]];
+                    x = p[x];
+                }
+                x
+            }
+            let mut by_other: FastMap<u32, usize> = FastMap::default();
+            for (k, &fi) in fs.iter().enumerate() {
+                for &x in &self.faces[fi as usize] {
+                    if x == v {
+                        continue;
+                    }
+                    if let Some(&j) = by_other.get(&x) {
+                        let (a, b) = (root(&mut parent, k), root(&mut parent, j));
+                        if a != b {
+                            parent[a.max(b)] = a.min(b);
+                        }
+                    } else {
+                        by_other.insert(x, k);
+                    }
+                }
+            }
+            let roots: Vec<usize> = (0..fs.len())
+                .filter(|&k| root(&mut parent, k) == k)
+                .collect();
+            for &r in roots.iter().skip(1) {
+                let copy = self.verts[v as usize];
+                let id = self.verts.len() as u32;
+                self.verts.push(Vert { nfaces: 0, ..copy });
+                self.kind.push(self.kind[v as usize]);
+                for (k, &fi) in fs.iter().enumerate() {
+                    if root(&mut parent, k) == r {
+                        for x in self.faces[fi as usize].iter_mut() {
+                            if *x == v {
+                                *x = id;
+                            }
+                        }
+                        self.verts[id as usize].nfaces += 1;
+                        self.verts[v as usize].nfaces -= 1;
+                    }
+                }
+                self.stats.split_vertices += 1;
+            }
         }
     }
 
