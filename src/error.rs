@@ -20,6 +20,8 @@ pub enum Error {
     Patch(#[from] crate::patch::PatchError),
     #[error(transparent)]
     Mesh(#[from] crate::mesh::MeshError),
+    #[error(transparent)]
+    Tiled(#[from] crate::pipeline::tiled::TiledError),
     /// A plain OS error on a path outside the readers and writers (work
     /// directories, manifests).
     #[error("{path}: {source}")]

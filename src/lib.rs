@@ -15,6 +15,7 @@
 //! - [`mesh`]: projection operator and front-growing mesher (§3.6).
 //! - [`tiling`]: scan, plan, bucket: the out-of-core split into tiles.
 //! - [`pipeline`]: stage orchestration.
+//! - [`stitch`]: tile results → one global patch graph (the tiled path).
 //! - [`spatial`]: k-d tree queries and PCA normals shared by the geometry stages.
 //! - [`render`]: a software rasterizer for looking at meshes and feature lines.
 //! - [`progress`]: the observer through which the library reports progress;
@@ -35,6 +36,7 @@ pub mod pipeline;
 pub mod progress;
 pub mod render;
 pub mod spatial;
+pub mod stitch;
 pub mod synth;
 pub mod tiling;
 

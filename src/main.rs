@@ -35,6 +35,12 @@ enum Command {
     Config(cmd::config::Args),
     /// Write a synthetic ground-truth scene (mesh, sharp edges, points).
     Gen(cmd::gen::Args),
+    /// Tile stage of the tiled pipeline: patch graph and features per tile.
+    Tile(cmd::tile::Args),
+    /// Join the tile results into one global patch graph.
+    Stitch(cmd::stitch::Args),
+    /// Mesh the stitched graph and write mesh, lines and report.
+    Merge(cmd::merge::Args),
 }
 
 fn main() -> ExitCode {
@@ -45,6 +51,9 @@ fn main() -> ExitCode {
         Command::Info(a) => cmd::info::run(a, &cli.global),
         Command::Config(a) => cmd::config::run(a, &cli.global),
         Command::Gen(a) => cmd::gen::run(a, &cli.global),
+        Command::Tile(a) => cmd::tile::run(a, &cli.global),
+        Command::Stitch(a) => cmd::stitch::run(a, &cli.global),
+        Command::Merge(a) => cmd::merge::run(a, &cli.global),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

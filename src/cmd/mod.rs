@@ -4,8 +4,11 @@ pub mod bar;
 pub mod config;
 pub mod gen;
 pub mod info;
+pub mod merge;
 pub mod reconstruct;
 pub mod render;
+pub mod stitch;
+pub mod tile;
 
 use std::path::PathBuf;
 

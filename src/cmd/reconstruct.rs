@@ -29,6 +29,107 @@ pub struct Args {
     /// LAS classes to keep, e.g. 2,6 (overrides input.classes).
     #[arg(long, value_delimiter = ',')]
     pub classes: Option<Vec<u8>>,
+    /// Run the tiled (out-of-core) pipeline on an N x M grid of tiles, e.g.
+    /// 4x4. Without it the tiled path is used only when the input exceeds
+    /// the memory budget (tiling.memory_mib).
+    #[arg(long, value_name = "NxM", value_parser = parse_tiles)]
+    pub tiles: Option<(u32, u32)>,
+    /// Work directory of the tiled path (kept, so a rerun resumes); default
+    /// OUTPUT_STEM.pgwork next to the output. Giving it selects the tiled path.
+    #[arg(long, value_name = "DIR")]
+    pub work: Option<PathBuf>,
+    /// Tile start order (results never depend on it): largest, reverse.
+    #[arg(long, hide = true, default_value = "largest")]
+    pub order: String,
+}
+
+fn parse_tiles(s: &str) -> Result<(u32, u32), String> {
+    let (a, b) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("{s}: expected NxM, e.g. 4x4"))?;
+    let n: u32 = a.trim().parse().map_err(|_| format!("{s}: expected NxM"))?;
+    let m: u32 = b.trim().parse().map_err(|_| format!("{s}: expected NxM"))?;
+    if n == 0 || m == 0 {
+        return Err(format!("{s}: needs at least one column and one row"));
+    }
+    Ok((n, m))
+}
+
+/// True if the inputs' header counts say the in-memory path would exceed
+/// the memory budget.
+fn exceeds_budget(
+    args: &Args,
+    cfg: &patchgraph::Config,
+    opts: &ReadOptions,
+) -> anyhow::Result<bool> {
+    let mut total = 0u64;
+    for path in &args.inputs {
+        let src = io::open_points(path, opts)?;
+        match src.info().count {
+            Some(c) => total += c,
+            None => return Ok(false),
+        }
+    }
+    let need = total.saturating_mul(patchgraph::tiling::consts::TILE_BYTES_PER_POINT);
+    Ok(need > patchgraph::pipeline::tiled::memory_budget(cfg))
+}
+
+fn run_tiled(
+    args: &Args,
+    cfg: &patchgraph::Config,
+    opts: &ReadOptions,
+    global: &Global,
+    progress: &dyn Progress,
+) -> anyhow::Result<()> {
+    let work = match &args.work {
+        Some(w) => w.clone(),
+        None => {
+            let stem = args
+                .output
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "out".into());
+            args.output.with_file_name(format!("{stem}.pgwork"))
+        }
+    };
+    let open = |p: &std::path::Path| io::open_points(p, opts);
+    let topts = patchgraph::pipeline::tiled::TiledOptions {
+        tiles: args.tiles,
+        order: crate::cmd::tile::parse_order(&args.order)?,
+    };
+    let t = Instant::now();
+    let rec = patchgraph::pipeline::tiled::reconstruct_tiled(
+        &args.inputs,
+        &work,
+        &open,
+        cfg,
+        &topts,
+        progress,
+    )
+    .with_context(|| {
+        format!(
+            "reconstructing {} (tiled, work dir {})",
+            args.inputs[0].display(),
+            work.display()
+        )
+    })?;
+    crate::cmd::merge::write_outputs(
+        &work,
+        cfg,
+        &rec,
+        &args.output,
+        args.features.as_deref(),
+        args.report.as_deref(),
+    )?;
+    if !global.quiet {
+        let r = &rec.report;
+        eprintln!(
+            "{} points -> {} patches (tiled, work dir {}), {} crease lines, {} border lines -> {} vertices, {} faces in {:.1} s",
+            r.input_points, r.patches, work.display(), r.crease_lines, r.border_lines, r.vertices, r.faces,
+            t.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
 }
 
 pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
@@ -44,6 +145,9 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let opts = ReadOptions {
         classes: cfg.input.classes.clone(),
     };
+    if args.tiles.is_some() || args.work.is_some() || exceeds_budget(&args, &cfg, &opts)? {
+        return run_tiled(&args, &cfg, &opts, global, progress);
+    }
     let mut points: Vec<[f64; 3]> = Vec::new();
     let mut crs_wkt: Option<String> = None;
     let mut chunk = PointChunk::default();

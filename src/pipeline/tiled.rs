@@ -1,0 +1,862 @@
+//! The tiled (out-of-core) pipeline after bucket: `tile`, then
+//! [`crate::stitch`], then the mesh of the stitched graph, and
+//! [`reconstruct_tiled`] which runs scan → plan → bucket → tile → stitch →
+//! mesh on one machine.
+//!
+//! Owns: the tile stage (one spill file → patch graph → features → tile
+//! result file), the tile result format, scheduling of tiles under the
+//! memory budget, and meshing of the stitched graph. Does not own the split
+//! into tiles ([`crate::tiling`]), the patch graph ([`crate::patch`]), the
+//! features ([`crate::feature`]) or the mesher ([`crate::mesh`]).
+//!
+//! Work directory additions (next to what [`crate::tiling`] writes):
+//!
+//! ```text
+//! DIR/tiles/tNNNNNN.pgtile   one tile result (zstd-compressed JSON, format below)
+//! DIR/stitch/graph.pgstitch  the stitched global patch graph and joined lines
+//! ```
+//!
+//! All geometry in these files is in the *work frame*: world coordinates
+//! minus [`work_frame_origin`] (the manifest bounds' centre rounded down to
+//! whole units), so every tile writes patches in one common frame and
+//! UTM-sized inputs stay small and exact to f64 rounding.
+//!
+//! A tile result holds the patches the tile *owns* (the tile whose core
+//! holds the patch centre, [`crate::tiling::TileIndex::core_tile`]), their
+//! topology edges among each other, their edges to patches the tile does not
+//! own (recorded by that patch's centre, which stitch matches to its owner),
+//! and the tile's feature lines clipped to its core, with a flag on each end
+//! that the clip cut (only such ends are joined across tiles).
+//!
+//! Meshing: the stitched graph is meshed in one process ([`mesh_stitched`]).
+//! The per-tile seam design (seam curves from the stitched patches given to
+//! both neighbours as border lines, a clipping surface per tile) is not
+//! implemented; the one-process mesh cannot crack or duplicate sheets at
+//! tile borders by construction, at the cost of holding the stitched patch
+//! graph (≈ 1 patch per 10²–10³ points, a few hundred bytes each) and the
+//! whole output mesh in memory at once. The points themselves are never
+//! held beyond one tile at a time.
+
+use std::collections::BTreeMap;
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::sync::{Condvar, Mutex};
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::config::{Config, Length};
+use crate::geom::{Bounds3, FeatureSet, LineKind, Polyline, TriMesh};
+use crate::io::atomic::AtomicFile;
+use crate::io::WriteError;
+use crate::mesh::{self, MeshOptions, PatchSurface};
+use crate::patch::{self, Frame, Lsf, Patch, PatchGraph, Primitive};
+use crate::progress::{Progress, Silent};
+use crate::tiling::{self, Manifest, TileIndex};
+
+use super::local::{Reconstruction, RunReport, StageSeconds};
+
+/// Folder of tile results inside a work directory.
+pub const TILES_DIR: &str = "tiles";
+/// Magic line of a tile result's JSON (`format` field).
+pub const TILE_FORMAT: &str = "patchgraph-tile";
+pub const TILE_VERSION: u32 = 1;
+/// zstd level of tile results and the stitched graph: they are small, so
+/// the level hardly matters for time.
+const ZSTD_LEVEL: i32 = 3;
+
+/// Errors of the tile, stitch and merge stages.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum TiledError {
+    #[error("{path}: {message}")]
+    Corrupt { path: PathBuf, message: String },
+    #[error("{work}: {message}")]
+    Stage { work: PathBuf, message: String },
+    #[error("{path}: {source}")]
+    Fs {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Path of tile `id`'s result file.
+pub fn tile_result_path(work: &Path, id: u32) -> PathBuf {
+    work.join(TILES_DIR).join(format!("t{id:06}.pgtile"))
+}
+
+/// The origin of the work frame: the manifest bounds' centre, rounded down
+/// to whole units so the shift is exact.
+pub fn work_frame_origin(m: &Manifest) -> [f64; 3] {
+    if m.bounds.is_empty() {
+        return [0.0; 3];
+    }
+    m.bounds.center().map(f64::floor)
+}
+
+/// A primitive as stored.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum PrimitiveRecord {
+    Plane,
+    Cylinder { radius: f64 },
+    Sphere { radius: f64 },
+}
+
+/// One patch in the work frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PatchRecord {
+    pub center: [f64; 3],
+    /// Frame origin, u, v, n.
+    pub frame: [[f64; 3]; 4],
+    pub lsf: [f64; 6],
+    pub residual: f64,
+    pub primitive: Option<PrimitiveRecord>,
+    /// Points assigned to the patch in its tile.
+    pub points: u32,
+}
+
+impl PatchRecord {
+    fn from_patch(p: &Patch, shift: [f64; 3]) -> PatchRecord {
+        let s = |a: [f64; 3]| [a[0] + shift[0], a[1] + shift[1], a[2] + shift[2]];
+        PatchRecord {
+            center: s(p.center),
+            frame: [s(p.frame.origin), p.frame.u, p.frame.v, p.frame.n],
+            lsf: p.lsf.c,
+            residual: p.residual,
+            primitive: p.primitive.map(|pr| match pr {
+                Primitive::Plane => PrimitiveRecord::Plane,
+                Primitive::Cylinder { radius } => PrimitiveRecord::Cylinder { radius },
+                Primitive::Sphere { radius } => PrimitiveRecord::Sphere { radius },
+            }),
+            points: p.points.len() as u32,
+        }
+    }
+
+    /// The patch (without its point list) in the work frame; `id` becomes
+    /// its `origin_patch`.
+    pub fn to_patch(&self, id: u32) -> Patch {
+        Patch {
+            center: self.center,
+            frame: Frame {
+                origin: self.frame[0],
+                u: self.frame[1],
+                v: self.frame[2],
+                n: self.frame[3],
+            },
+            lsf: Lsf { c: self.lsf },
+            points: Vec::new(),
+            residual: self.residual,
+            origin_patch: id,
+            primitive: self.primitive.map(|pr| match pr {
+                PrimitiveRecord::Plane => Primitive::Plane,
+                PrimitiveRecord::Cylinder { radius } => Primitive::Cylinder { radius },
+                PrimitiveRecord::Sphere { radius } => Primitive::Sphere { radius },
+            }),
+        }
+    }
+}
+
+/// A topology edge from an owned patch to one the tile does not own.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HaloEdge {
+    /// Index into the tile's owned patches.
+    pub owned: u32,
+    /// Centre of the other patch in the work frame, as this tile fitted it.
+    pub center: [f64; 3],
+}
+
+/// A feature line in the work frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LineRecord {
+    pub kind: LineKind,
+    pub points: Vec<[f64; 3]>,
+    pub closed: bool,
+    /// True where the clip to the tile core cut the line (start, end).
+    pub cut: [bool; 2],
+}
+
+/// Counts of one tile run.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TileStats {
+    pub points: usize,
+    pub core_points: usize,
+    /// Patches of the whole tile graph (core and halo).
+    pub patches_built: usize,
+    pub patches_split: usize,
+    pub noise: f64,
+    pub seconds: f64,
+}
+
+/// The tile result file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TileResult {
+    pub format: String,
+    pub version: u32,
+    pub tile: u32,
+    /// Hash of the manifest the tile was computed from; a result for another
+    /// plan is recomputed.
+    pub manifest_hash: String,
+    pub frame_origin: [f64; 3],
+    pub sigma: f64,
+    pub patches: Vec<PatchRecord>,
+    /// Edges among owned patches, (a, b) with a < b, sorted.
+    pub edges: Vec<[u32; 2]>,
+    pub halo_edges: Vec<HaloEdge>,
+    pub lines: Vec<LineRecord>,
+    pub corners: Vec<[f64; 3]>,
+    pub stats: TileStats,
+}
+
+/// Writes `value` as zstd-compressed JSON, atomically.
+pub(crate) fn write_zjson<T: Serialize>(path: &Path, value: &T) -> Result<(), WriteError> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(|source| WriteError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+    }
+    let json = serde_json::to_vec(value).map_err(|e| WriteError::Io {
+        path: path.to_path_buf(),
+        source: std::io::Error::other(e),
+    })?;
+    let mut f = AtomicFile::create(path)?;
+    let z = zstd::bulk::compress(&json, ZSTD_LEVEL).map_err(|e| f.err(e))?;
+    f.write_all(&z).map_err(|e| f.err(e))?;
+    f.commit()
+}
+
+/// Reads zstd-compressed JSON.
+pub(crate) fn read_zjson<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, TiledError> {
+    let file = std::fs::File::open(path).map_err(|source| TiledError::Fs {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut json = Vec::new();
+    zstd::stream::read::Decoder::new(file)
+        .and_then(|mut d| d.read_to_end(&mut json))
+        .map_err(|e| TiledError::Corrupt {
+            path: path.to_path_buf(),
+            message: format!("not a zstd stream: {e}"),
+        })?;
+    serde_json::from_slice(&json).map_err(|e| TiledError::Corrupt {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
+}
+
+/// Loads a tile result and checks its format.
+pub fn read_tile_result(path: &Path) -> Result<TileResult, TiledError> {
+    let r: TileResult = read_zjson(path)?;
+    if r.format != TILE_FORMAT || r.version != TILE_VERSION {
+        return Err(TiledError::Corrupt {
+            path: path.to_path_buf(),
+            message: format!(
+                "format {} v{} (expected {TILE_FORMAT} v{TILE_VERSION})",
+                r.format, r.version
+            ),
+        });
+    }
+    Ok(r)
+}
+
+/// The manifest, its hash, and a check that bucket finished for it.
+pub(crate) fn load_bucketed(work: &Path) -> crate::Result<(Manifest, String)> {
+    let (m, hash) = Manifest::load(work)?;
+    match tiling::BucketRecord::load(work)? {
+        Some(rec) if rec.manifest_hash == hash => Ok((m, hash)),
+        _ => Err(TiledError::Stage {
+            work: work.to_path_buf(),
+            message: "bucket has not finished for this plan: run `patchgraph bucket` first".into(),
+        }
+        .into()),
+    }
+}
+
+/// True if tile `id` has a finished result for the manifest `hash`.
+pub fn tile_done(work: &Path, id: u32, hash: &str) -> bool {
+    read_tile_result(&tile_result_path(work, id))
+        .map(|r| r.tile == id && r.manifest_hash == hash)
+        .unwrap_or(false)
+}
+
+/// Runs the tile stage for one tile and writes its result; returns it.
+pub fn run_tile(
+    work: &Path,
+    id: u32,
+    cfg: &Config,
+    progress: &dyn Progress,
+) -> crate::Result<TileResult> {
+    let (m, hash) = load_bucketed(work)?;
+    let index = TileIndex::new(&m.tiles)?;
+    let r = compute_tile(work, &m, &hash, &index, id, cfg, progress)?;
+    write_zjson(&tile_result_path(work, id), &r)?;
+    Ok(r)
+}
+
+fn compute_tile(
+    work: &Path,
+    m: &Manifest,
+    hash: &str,
+    index: &TileIndex,
+    id: u32,
+    cfg: &Config,
+    progress: &dyn Progress,
+) -> crate::Result<TileResult> {
+    let t0 = Instant::now();
+    let tp = tiling::read_tile(work, id)?;
+    let frame_origin = work_frame_origin(m);
+    let shift = [0, 1, 2].map(|a| tp.origin[a] - frame_origin[a]);
+    // Every tile uses the plan's σ so patches agree across borders.
+    let mut cfg = cfg.clone();
+    cfg.patch.sigma = Length::Value(m.sigma);
+    let core_points = tp.is_core.iter().filter(|&&c| c).count();
+    let mut out = TileResult {
+        format: TILE_FORMAT.into(),
+        version: TILE_VERSION,
+        tile: id,
+        manifest_hash: hash.to_string(),
+        frame_origin,
+        sigma: m.sigma,
+        patches: Vec::new(),
+        edges: Vec::new(),
+        halo_edges: Vec::new(),
+        lines: Vec::new(),
+        corners: Vec::new(),
+        stats: TileStats {
+            points: tp.len(),
+            core_points,
+            ..TileStats::default()
+        },
+    };
+    // A tile without core points owns nothing; one with too few points for
+    // a graph owns nothing either (its neighbours' halos cover its data).
+    if core_points == 0 {
+        out.stats.seconds = t0.elapsed().as_secs_f64();
+        return Ok(out);
+    }
+    let seed = tile_seed(cfg.patch.seed, id);
+    let (graph, ps) = match patch::build(&tp.points_local, &cfg, seed, progress) {
+        Ok(g) => g,
+        Err(patch::PatchError::TooFewPoints { .. }) => {
+            out.stats.seconds = t0.elapsed().as_secs_f64();
+            return Ok(out);
+        }
+        Err(e) => return Err(e.into()),
+    };
+    let features = crate::feature::extract(&graph, &tp.points_local, &cfg.feature, &cfg.border);
+
+    let owns = |p: [f64; 3]| index.core_tile(p[0] + tp.origin[0], p[1] + tp.origin[1]) == id;
+    let mut local_id = vec![u32::MAX; graph.patches.len()];
+    for (k, p) in graph.patches.iter().enumerate() {
+        if owns(p.center) {
+            local_id[k] = out.patches.len() as u32;
+            out.patches.push(PatchRecord::from_patch(p, shift));
+        }
+    }
+    let sh = |a: [f64; 3]| [a[0] + shift[0], a[1] + shift[1], a[2] + shift[2]];
+    for (k, nbrs) in graph.adjacency.iter().enumerate() {
+        let a = local_id[k];
+        if a == u32::MAX {
+            continue;
+        }
+        for &q in nbrs {
+            let b = local_id[q as usize];
+            if b == u32::MAX {
+                out.halo_edges.push(HaloEdge {
+                    owned: a,
+                    center: sh(graph.patches[q as usize].center),
+                });
+            } else if a < b {
+                out.edges.push([a, b]);
+            }
+        }
+    }
+    out.edges.sort_unstable();
+
+    // Features: clipped to the core in the tile frame, then shifted.
+    // Faces of the core on the plan's outer bounds do not clip: lines may
+    // run a little past the data, and nobody else owns that side.
+    let lim = |a: usize| {
+        let lo = if tp.core.min[a] <= m.bounds.min[a] {
+            f64::NEG_INFINITY
+        } else {
+            tp.core.min[a] - tp.origin[a]
+        };
+        let hi = if tp.core.max[a] >= m.bounds.max[a] {
+            f64::INFINITY
+        } else {
+            tp.core.max[a] - tp.origin[a]
+        };
+        [lo, hi]
+    };
+    let (cx, cy) = (lim(0), lim(1));
+    for l in &features.lines {
+        for mut piece in clip_polyline(l, cx, cy) {
+            for p in &mut piece.points {
+                *p = sh(*p);
+            }
+            out.lines.push(piece);
+        }
+    }
+    out.corners = features
+        .corners
+        .iter()
+        .filter(|c| owns(**c))
+        .map(|c| sh(*c))
+        .collect();
+    out.stats.patches_built = ps.patches;
+    out.stats.patches_split = ps.split_patches;
+    out.stats.noise = ps.noise;
+    out.stats.seconds = t0.elapsed().as_secs_f64();
+    Ok(out)
+}
+
+/// The seed of a tile: the configured seed mixed with the tile id, so tiles
+/// draw independent but reproducible random numbers.
+pub fn tile_seed(seed: u64, tile: u32) -> u64 {
+    let mut x = seed ^ (u64::from(tile).wrapping_mul(0x9e37_79b9_7f4a_7c15));
+    x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    x ^ (x >> 31)
+}
+
+/// Clips a polyline to the XY box [x0, x1) × [y0, y1) (Liang–Barsky per
+/// segment). Pieces that stay whole keep `closed`; each piece records which
+/// of its ends the clip cut.
+pub fn clip_polyline(l: &Polyline, x: [f64; 2], y: [f64; 2]) -> Vec<LineRecord> {
+    let pts = &l.points;
+    let n = pts.len();
+    let inside = |p: &[f64; 3]| p[0] >= x[0] && p[0] < x[1] && p[1] >= y[0] && p[1] < y[1];
+    if n == 0 {
+        return Vec::new();
+    }
+    if pts.iter().all(inside) {
+        return vec![LineRecord {
+            kind: l.kind,
+            points: pts.clone(),
+            closed: l.closed,
+            cut: [false, false],
+        }];
+    }
+    let segs = if l.closed { n } else { n - 1 };
+    let mut out: Vec<LineRecord> = Vec::new();
+    let mut cur: Option<LineRecord> = None;
+    for s in 0..segs {
+        let (a, b) = (pts[s], pts[(s + 1) % n]);
+        let Some((t0, t1)) = clip_segment(a, b, x, y) else {
+            if let Some(c) = cur.take() {
+                out.push(c);
+            }
+            continue;
+        };
+        let at = |t: f64| {
+            if t == 0.0 {
+                a
+            } else if t == 1.0 {
+                b
+            } else {
+                [0, 1, 2].map(|i| a[i] + t * (b[i] - a[i]))
+            }
+        };
+        match cur.as_mut() {
+            Some(c) if t0 == 0.0 => c.points.push(at(t1)),
+            _ => {
+                if let Some(c) = cur.take() {
+                    out.push(c);
+                }
+                cur = Some(LineRecord {
+                    kind: l.kind,
+                    points: vec![at(t0), at(t1)],
+                    closed: false,
+                    cut: [t0 > 0.0 || !inside(&a), false],
+                });
+            }
+        }
+        if t1 < 1.0 || !inside(&b) {
+            if let Some(mut c) = cur.take() {
+                c.cut[1] = true;
+                out.push(c);
+            }
+        }
+    }
+    if let Some(c) = cur.take() {
+        out.push(c);
+    }
+    // A closed line cut open: the piece running through the first point
+    // continues the last piece.
+    if l.closed && out.len() >= 2 && !out[0].cut[0] && !out[out.len() - 1].cut[1] {
+        if let Some(first) = out.first().cloned() {
+            let last = out.len() - 1;
+            out[last].points.extend_from_slice(&first.points[1..]);
+            out[last].cut[1] = first.cut[1];
+            out.remove(0);
+        }
+    }
+    out.retain(|r| r.points.len() >= 2);
+    out
+}
+
+/// Parameter interval of segment a→b inside the half-open box, or None.
+fn clip_segment(a: [f64; 3], b: [f64; 3], x: [f64; 2], y: [f64; 2]) -> Option<(f64, f64)> {
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for (axis, lim) in [(0, x), (1, y)] {
+        let d = b[axis] - a[axis];
+        for (p, q) in [(-d, a[axis] - lim[0]), (d, lim[1] - a[axis])] {
+            if p == 0.0 {
+                if q < 0.0 {
+                    return None;
+                }
+            } else {
+                let r = q / p;
+                if p < 0.0 {
+                    t0 = t0.max(r);
+                } else {
+                    t1 = t1.min(r);
+                }
+            }
+        }
+    }
+    (t0 < t1).then_some((t0, t1))
+}
+
+/// Order in which `tile --all` starts tiles. Results do not depend on it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum TileOrder {
+    /// Largest (most points with halo) first, so the long poles start early.
+    #[default]
+    LargestFirst,
+    /// The reverse of that (tests use it to show order independence).
+    Reverse,
+}
+
+/// What `tile --all` did.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct TileAllReport {
+    pub tiles: usize,
+    pub computed: Vec<u32>,
+    pub skipped: usize,
+    pub budget_bytes: u64,
+    pub seconds: f64,
+}
+
+/// Memory budget of the tile stage in bytes: `tiling.memory_mib`, or half
+/// the machine's RAM when 0 (4 GiB if that cannot be read).
+pub fn memory_budget(cfg: &Config) -> u64 {
+    if cfg.tiling.memory_mib > 0 {
+        return cfg.tiling.memory_mib << 20;
+    }
+    let total_kib = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("MemTotal:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|v| v.parse::<u64>().ok())
+        })
+        .unwrap_or(8 << 20);
+    total_kib * 1024 / 2
+}
+
+/// Runs every tile without a finished result, in parallel under the memory
+/// budget (a tile is admitted while the estimates of the tiles in flight
+/// fit; one tile always runs even if alone it exceeds the budget).
+pub fn run_all_tiles(
+    work: &Path,
+    cfg: &Config,
+    order: TileOrder,
+    progress: &dyn Progress,
+) -> crate::Result<TileAllReport> {
+    let t0 = Instant::now();
+    let (m, hash) = load_bucketed(work)?;
+    let index = TileIndex::new(&m.tiles)?;
+    let estimate = |id: u32| {
+        let t = &m.tiles[id as usize];
+        (t.expected_core + t.expected_halo) * tiling::consts::TILE_BYTES_PER_POINT
+    };
+    let mut todo: Vec<u32> = m
+        .tiles
+        .iter()
+        .map(|t| t.id)
+        .filter(|&id| !tile_done(work, id, &hash))
+        .collect();
+    todo.sort_by(|&a, &b| estimate(b).cmp(&estimate(a)).then(a.cmp(&b)));
+    if order == TileOrder::Reverse {
+        todo.reverse();
+    }
+    let budget = memory_budget(cfg);
+    let gate = Gate::new(budget);
+    progress.start("tiles", Some(todo.len() as u64));
+    let results: Vec<crate::Result<()>> = todo
+        .par_iter()
+        .map(|&id| {
+            let need = estimate(id);
+            gate.acquire(need);
+            let r = compute_tile(work, &m, &hash, &index, id, cfg, &Silent)
+                .and_then(|r| Ok(write_zjson(&tile_result_path(work, id), &r)?));
+            gate.release(need);
+            progress.advance(1);
+            r
+        })
+        .collect();
+    progress.finish("tiles");
+    for r in results {
+        r?;
+    }
+    Ok(TileAllReport {
+        tiles: m.tiles.len(),
+        skipped: m.tiles.len() - todo.len(),
+        computed: todo,
+        budget_bytes: budget,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Admission by estimated bytes.
+struct Gate {
+    budget: u64,
+    used: Mutex<u64>,
+    cv: Condvar,
+}
+
+impl Gate {
+    fn new(budget: u64) -> Gate {
+        Gate {
+            budget,
+            used: Mutex::new(0),
+            cv: Condvar::new(),
+        }
+    }
+    fn acquire(&self, need: u64) {
+        let mut used = self.used.lock().unwrap_or_else(|e| e.into_inner());
+        while *used > 0 && *used + need > self.budget {
+            used = self.cv.wait(used).unwrap_or_else(|e| e.into_inner());
+        }
+        *used += need;
+    }
+    fn release(&self, need: u64) {
+        let mut used = self.used.lock().unwrap_or_else(|e| e.into_inner());
+        *used = used.saturating_sub(need);
+        self.cv.notify_all();
+    }
+}
+
+/// The mesh of the stitched graph, in world coordinates, with its features
+/// and a report.
+pub fn mesh_stitched(
+    work: &Path,
+    cfg: &Config,
+    progress: &dyn Progress,
+) -> crate::Result<Reconstruction> {
+    let t0 = Instant::now();
+    let (m, _) = Manifest::load(work)?;
+    let st = crate::stitch::load(work)?;
+    let graph = st.to_patch_graph();
+    let features = st.features();
+    let rho = match cfg.mesh.edge_length {
+        Length::Value(v) => v,
+        Length::Auto => cfg.mesh.edge_factor * graph.sigma,
+    };
+    let t = Instant::now();
+    let surface = PatchSurface::new(&graph);
+    let seeds = mesh::seeds_from_patch_graph(&graph, &features, rho);
+    let result = mesh::triangulate(
+        &surface,
+        &features,
+        &seeds,
+        &MeshOptions::new(rho),
+        progress,
+    )?;
+    let triangulate_s = t.elapsed().as_secs_f64();
+    let topo = mesh::topology::check(&result.mesh);
+    let o = st.frame_origin;
+    let shift = |p: [f64; 3]| [p[0] + o[0], p[1] + o[1], p[2] + o[2]];
+    let mesh = TriMesh {
+        vertices: result.mesh.vertices.iter().map(|&p| shift(p)).collect(),
+        faces: result.mesh.faces,
+    };
+    let mut features = features;
+    for l in &mut features.lines {
+        for p in &mut l.points {
+            *p = shift(*p);
+        }
+    }
+    for c in &mut features.corners {
+        *c = shift(*c);
+    }
+    let count = |k: LineKind| features.lines.iter().filter(|l| l.kind == k).count();
+    let report = RunReport {
+        input_points: m.total_points as usize,
+        origin: o,
+        sigma: graph.sigma,
+        noise: graph.noise,
+        edge_length: rho,
+        patches: graph.patches.len(),
+        topology_edges: graph.adjacency.iter().map(|a| a.len()).sum::<usize>() / 2,
+        crease_lines: count(LineKind::Crease),
+        border_lines: count(LineKind::Border),
+        corners: features.corners.len(),
+        vertices: mesh.vertices.len(),
+        faces: mesh.faces.len(),
+        non_manifold_edges: topo.non_manifold_edges,
+        non_manifold_vertices: topo.non_manifold_vertices,
+        boundary_loops: topo.boundary_loops,
+        components: topo.components,
+        open_front_edges: result.stats.open_edges,
+        seconds: StageSeconds {
+            triangulate: triangulate_s,
+            total: t0.elapsed().as_secs_f64(),
+            ..StageSeconds::default()
+        },
+        ..RunReport::default()
+    };
+    Ok(Reconstruction {
+        mesh,
+        features,
+        report,
+    })
+}
+
+/// Options of [`reconstruct_tiled`].
+#[derive(Clone, Debug, Default)]
+pub struct TiledOptions {
+    /// Force an N × M grid instead of the budget-driven plan.
+    pub tiles: Option<(u32, u32)>,
+    pub order: TileOrder,
+}
+
+/// scan → plan → bucket → tile → stitch → mesh on one machine, reusing
+/// whatever finished stages the work directory already holds.
+pub fn reconstruct_tiled(
+    inputs: &[PathBuf],
+    work: &Path,
+    open: tiling::Opener,
+    cfg: &Config,
+    opts: &TiledOptions,
+    progress: &dyn Progress,
+) -> crate::Result<Reconstruction> {
+    let t0 = Instant::now();
+    let popts = tiling::PlanOptions {
+        tiles: opts.tiles,
+        ..tiling::PlanOptions::default()
+    };
+    tiling::plan_work_dir(work, inputs, open, cfg, &popts, progress)?;
+    let workers = rayon::current_num_threads().max(1);
+    tiling::bucket(
+        work,
+        cfg,
+        open,
+        &tiling::BucketOptions { workers },
+        progress,
+    )?;
+    let read_s = t0.elapsed().as_secs_f64();
+    let t = Instant::now();
+    run_all_tiles(work, cfg, opts.order, progress)?;
+    let tiles_s = t.elapsed().as_secs_f64();
+    crate::stitch::stitch(work, cfg, progress)?;
+    let mut rec = mesh_stitched(work, cfg, progress)?;
+    // Per-tile counts for the report.
+    let (m, _) = Manifest::load(work)?;
+    let mut stats: BTreeMap<u32, TileStats> = BTreeMap::new();
+    for t in &m.tiles {
+        let r = read_tile_result(&tile_result_path(work, t.id))?;
+        stats.insert(t.id, r.stats);
+    }
+    rec.report.patches_initial = stats.values().map(|s| s.patches_built).sum();
+    rec.report.patches_split = stats.values().map(|s| s.patches_split).sum();
+    rec.report.seconds.read = read_s;
+    rec.report.seconds.init = tiles_s;
+    rec.report.seconds.total = t0.elapsed().as_secs_f64();
+    Ok(rec)
+}
+
+/// Bounds of the work frame's tile cores, for tests and reports.
+pub fn core_bounds_in_frame(m: &Manifest) -> Vec<Bounds3> {
+    let o = work_frame_origin(m);
+    m.tiles
+        .iter()
+        .map(|t| Bounds3 {
+            min: [0, 1, 2].map(|a| t.core.min[a] - o[a]),
+            max: [0, 1, 2].map(|a| t.core.max[a] - o[a]),
+        })
+        .collect()
+}
+
+/// The feature set of line records (dropping the cut flags).
+pub(crate) fn lines_to_features(lines: &[LineRecord], corners: &[[f64; 3]]) -> FeatureSet {
+    FeatureSet {
+        lines: lines
+            .iter()
+            .map(|l| Polyline {
+                kind: l.kind,
+                points: l.points.clone(),
+                closed: l.closed,
+            })
+            .collect(),
+        corners: corners.to_vec(),
+    }
+}
+
+/// An empty graph with the given σ, for callers that assemble one.
+pub(crate) fn empty_graph(sigma: f64, noise: f64) -> PatchGraph {
+    PatchGraph {
+        sigma,
+        noise,
+        patches: Vec::new(),
+        adjacency: Vec::new(),
+        point_normals: Vec::new(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn line(pts: &[[f64; 2]], closed: bool) -> Polyline {
+        Polyline {
+            kind: LineKind::Crease,
+            points: pts.iter().map(|p| [p[0], p[1], 0.0]).collect(),
+            closed,
+        }
+    }
+
+    #[test]
+    fn clip_cuts_at_the_core_boundary_and_flags_cut_ends() {
+        // Runs from x = -1 to x = 3 across the box [0, 2) × [0, 2).
+        let l = line(&[[-1.0, 1.0], [0.5, 1.0], [1.5, 1.0], [3.0, 1.0]], false);
+        let r = clip_polyline(&l, [0.0, 2.0], [0.0, 2.0]);
+        assert_eq!(r.len(), 1);
+        assert_eq!(r[0].points.len(), 4);
+        assert_eq!(r[0].points[0], [0.0, 1.0, 0.0]);
+        assert_eq!(r[0].points[3], [2.0, 1.0, 0.0]);
+        assert_eq!(r[0].cut, [true, true]);
+        // Leaves and re-enters: two pieces.
+        let l = line(&[[0.5, 0.5], [0.5, 3.0], [1.5, 3.0], [1.5, 0.5]], false);
+        let r = clip_polyline(&l, [0.0, 2.0], [0.0, 2.0]);
+        assert_eq!(r.len(), 2);
+        assert_eq!(r[0].cut, [false, true]);
+        assert_eq!(r[1].cut, [true, false]);
+        assert_eq!(r[0].points[1], [0.5, 2.0, 0.0]);
+        // Wholly inside and closed stays closed.
+        let l = line(&[[0.5, 0.5], [1.0, 0.5], [1.0, 1.0]], true);
+        let r = clip_polyline(&l, [0.0, 2.0], [0.0, 2.0]);
+        assert_eq!(r.len(), 1);
+        assert!(r[0].closed);
+        // A closed square straddling x = 2 becomes one open piece, cut twice.
+        let l = line(&[[1.0, 0.5], [3.0, 0.5], [3.0, 1.5], [1.0, 1.5]], true);
+        let r = clip_polyline(&l, [0.0, 2.0], [0.0, 2.0]);
+        assert_eq!(r.len(), 1, "{r:?}");
+        assert_eq!(r[0].cut, [true, true]);
+        assert_eq!(r[0].points.first(), Some(&[2.0, 1.5, 0.0]));
+        assert_eq!(r[0].points.last(), Some(&[2.0, 0.5, 0.0]));
+    }
+
+    #[test]
+    fn tile_seeds_differ_and_repeat() {
+        assert_eq!(tile_seed(7, 3), tile_seed(7, 3));
+        assert_ne!(tile_seed(7, 3), tile_seed(7, 4));
+        assert_ne!(tile_seed(7, 3), tile_seed(8, 3));
+    }
+}

@@ -1,0 +1,492 @@
+//! Stitch: the tile results of a work directory → one global patch graph
+//! with cross-tile topology edges and joined feature lines.
+//!
+//! Owns: global patch ids, cross-tile edge matching, joining feature lines
+//! cut by tile borders, and the stitched-graph file `stitch/graph.pgstitch`
+//! (zstd-compressed JSON, work frame; see [`crate::pipeline::tiled`]). Does
+//! not own the per-tile graphs (the tile stage) or meshing.
+//!
+//! - Ids: tiles in id order, then each tile's owned patches in its order, so
+//!   the numbering depends on nothing but the results.
+//! - Cross-tile edges: a tile records each edge from an owned patch to a
+//!   patch it does not own by that patch's centre. The owner's copy of that
+//!   patch is the nearest patch of another tile within
+//!   [`MATCH_FACTOR`]·σ; the edge is kept if it passes segmentation's normal
+//!   test ([`crate::patch::segment::consistency_dot`] ≥ `segment.normal_dot`).
+//!   Either side's proposal makes the edge; the adjacency is symmetric.
+//! - Lines: ends the core clip cut are joined when they come from different
+//!   tiles, are of one kind, lie within σ of each other and their outward
+//!   tangents point against each other (within [`JOIN_MAX_ANGLE_DEG`]);
+//!   pairs are taken closest first, the two end points become their
+//!   midpoint, and chains that close become closed lines.
+//! - Re-optimisation of boundary patches against their neighbours is not
+//!   done: the optimiser (§3.3) is not in `patch::build` yet.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::Config;
+use crate::geom::FeatureSet;
+use crate::patch::segment::consistency_dot;
+use crate::patch::PatchGraph;
+use crate::pipeline::tiled::{
+    self, lines_to_features, read_tile_result, tile_result_path, LineRecord, PatchRecord,
+    TiledError,
+};
+use crate::progress::Progress;
+use crate::spatial::KdIndex;
+
+pub const STITCH_DIR: &str = "stitch";
+pub const GRAPH_FILE: &str = "graph.pgstitch";
+pub const STITCH_FORMAT: &str = "patchgraph-stitch";
+pub const STITCH_VERSION: u32 = 1;
+/// A recorded halo centre matches an owned patch within this many σ.
+pub const MATCH_FACTOR: f64 = 0.75;
+/// Cut line ends join when their tangents deviate at most this much from
+/// exactly opposite.
+pub const JOIN_MAX_ANGLE_DEG: f64 = 45.0;
+
+/// What stitch did.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StitchReport {
+    pub tiles: usize,
+    pub patches: usize,
+    pub edges_within_tiles: usize,
+    /// Halo edges recorded by all tiles.
+    pub halo_edges: usize,
+    /// Of those, with no patch of another tile within the match radius.
+    pub unmatched: usize,
+    /// Of those, matched but failing the normal test.
+    pub rejected_normal: usize,
+    /// Distinct cross-tile edges made.
+    pub cross_edges: usize,
+    pub lines_in: usize,
+    pub lines_out: usize,
+    pub joins: usize,
+    /// Always false for now (see the module doc).
+    pub reoptimised: bool,
+}
+
+/// The stitched graph as stored.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StitchedGraph {
+    pub format: String,
+    pub version: u32,
+    pub manifest_hash: String,
+    pub frame_origin: [f64; 3],
+    pub sigma: f64,
+    pub noise: f64,
+    pub patches: Vec<PatchRecord>,
+    /// Owning tile of every patch.
+    pub tile_of: Vec<u32>,
+    /// (a, b), a < b, sorted.
+    pub edges: Vec<[u32; 2]>,
+    pub lines: Vec<LineRecord>,
+    pub corners: Vec<[f64; 3]>,
+    pub report: StitchReport,
+}
+
+impl StitchedGraph {
+    /// The graph as the mesher's input (patches without point lists).
+    pub fn to_patch_graph(&self) -> PatchGraph {
+        let mut g = tiled::empty_graph(self.sigma, self.noise);
+        g.patches = self
+            .patches
+            .iter()
+            .enumerate()
+            .map(|(i, p)| p.to_patch(i as u32))
+            .collect();
+        g.adjacency = vec![Vec::new(); self.patches.len()];
+        for &[a, b] in &self.edges {
+            g.adjacency[a as usize].push(b);
+            g.adjacency[b as usize].push(a);
+        }
+        for l in &mut g.adjacency {
+            l.sort_unstable();
+        }
+        g
+    }
+
+    /// The joined feature lines and corners (work frame).
+    pub fn features(&self) -> FeatureSet {
+        lines_to_features(&self.lines, &self.corners)
+    }
+}
+
+pub fn graph_path(work: &Path) -> PathBuf {
+    work.join(STITCH_DIR).join(GRAPH_FILE)
+}
+
+/// Loads `stitch/graph.pgstitch`.
+pub fn load(work: &Path) -> Result<StitchedGraph, TiledError> {
+    let path = graph_path(work);
+    if !path.exists() {
+        return Err(TiledError::Stage {
+            work: work.to_path_buf(),
+            message: "no stitched graph: run `patchgraph stitch` first".into(),
+        });
+    }
+    let g: StitchedGraph = tiled::read_zjson(&path)?;
+    if g.format != STITCH_FORMAT || g.version != STITCH_VERSION {
+        return Err(TiledError::Corrupt {
+            path,
+            message: format!(
+                "format {} v{} (expected {STITCH_FORMAT} v{STITCH_VERSION})",
+                g.format, g.version
+            ),
+        });
+    }
+    Ok(g)
+}
+
+/// Stitches every tile result of `work` and writes the stitched graph.
+pub fn stitch(work: &Path, cfg: &Config, progress: &dyn Progress) -> crate::Result<StitchReport> {
+    let (m, hash) = tiled::load_bucketed(work)?;
+    progress.start("stitch", Some(m.tiles.len() as u64));
+    let mut results = Vec::with_capacity(m.tiles.len());
+    for t in &m.tiles {
+        let path = tile_result_path(work, t.id);
+        if !path.exists() {
+            return Err(TiledError::Stage {
+                work: work.to_path_buf(),
+                message: format!("tile {} has no result: run `patchgraph tile --all`", t.id),
+            }
+            .into());
+        }
+        let r = read_tile_result(&path)?;
+        if r.manifest_hash != hash || r.tile != t.id {
+            return Err(TiledError::Corrupt {
+                path,
+                message: "computed for another plan: rerun `patchgraph tile`".into(),
+            }
+            .into());
+        }
+        results.push(r);
+        progress.advance(1);
+    }
+    let g = stitch_results(&results, m.sigma, cfg, &hash, tiled::work_frame_origin(&m));
+    crate::pipeline::tiled::write_zjson(&graph_path(work), &g)?;
+    progress.finish("stitch");
+    Ok(g.report)
+}
+
+/// The pure part of [`stitch`]: tile results in tile order → stitched graph.
+pub fn stitch_results(
+    results: &[tiled::TileResult],
+    sigma: f64,
+    cfg: &Config,
+    manifest_hash: &str,
+    frame_origin: [f64; 3],
+) -> StitchedGraph {
+    let mut rep = StitchReport {
+        tiles: results.len(),
+        ..StitchReport::default()
+    };
+    let mut patches = Vec::new();
+    let mut tile_of = Vec::new();
+    let mut base = Vec::with_capacity(results.len());
+    for r in results {
+        base.push(patches.len() as u32);
+        patches.extend(r.patches.iter().cloned());
+        tile_of.extend(std::iter::repeat_n(r.tile, r.patches.len()));
+    }
+    let mut edges: BTreeSet<[u32; 2]> = BTreeSet::new();
+    for (r, &b0) in results.iter().zip(&base) {
+        for &[a, b] in &r.edges {
+            edges.insert([a + b0, b + b0]);
+        }
+    }
+    rep.edges_within_tiles = edges.len();
+
+    let centres: Vec<[f64; 3]> = patches.iter().map(|p| p.center).collect();
+    let index = KdIndex::new(&centres);
+    let full: Vec<_> = patches
+        .iter()
+        .enumerate()
+        .map(|(i, p)| p.to_patch(i as u32))
+        .collect();
+    let radius = MATCH_FACTOR * sigma;
+    let mut cross = 0usize;
+    for (r, &b0) in results.iter().zip(&base) {
+        for h in &r.halo_edges {
+            rep.halo_edges += 1;
+            let a = h.owned + b0;
+            let best = index
+                .within(&h.center, radius)
+                .into_iter()
+                .filter(|&(j, _)| tile_of[j] != r.tile)
+                .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
+            let Some((b, _)) = best else {
+                rep.unmatched += 1;
+                continue;
+            };
+            let b = b as u32;
+            if consistency_dot(&full[a as usize], &full[b as usize]) < cfg.segment.normal_dot {
+                rep.rejected_normal += 1;
+                continue;
+            }
+            if edges.insert([a.min(b), a.max(b)]) {
+                cross += 1;
+            }
+        }
+    }
+    rep.cross_edges = cross;
+
+    // Lines, in tile order, with the tile of each.
+    let mut lines = Vec::new();
+    let mut line_tile = Vec::new();
+    let mut corners = Vec::new();
+    for r in results {
+        lines.extend(r.lines.iter().cloned());
+        line_tile.extend(std::iter::repeat_n(r.tile, r.lines.len()));
+        corners.extend(r.corners.iter().copied());
+    }
+    rep.lines_in = lines.len();
+    let (joined, joins) = join_lines(&lines, &line_tile, sigma);
+    rep.lines_out = joined.len();
+    rep.joins = joins;
+    rep.patches = patches.len();
+
+    // Noise: the point-weighted mean of the tiles' estimates.
+    let (mut wn, mut w) = (0.0, 0.0);
+    for r in results {
+        if r.stats.core_points > 0 && r.stats.patches_built > 0 {
+            wn += r.stats.noise * r.stats.core_points as f64;
+            w += r.stats.core_points as f64;
+        }
+    }
+    StitchedGraph {
+        format: STITCH_FORMAT.into(),
+        version: STITCH_VERSION,
+        manifest_hash: manifest_hash.to_string(),
+        frame_origin,
+        sigma,
+        noise: if w > 0.0 { wn / w } else { 0.0 },
+        patches,
+        tile_of,
+        edges: edges.into_iter().collect(),
+        lines: joined,
+        corners,
+        report: rep,
+    }
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn norm(a: [f64; 3]) -> f64 {
+    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+}
+
+/// End `e` of line `e / 2` (0 start, 1 end): its point and outward
+/// tangent, taken to the first vertex at least `reach` away (the clip can
+/// leave a tiny last segment whose direction is noise).
+fn end_of(lines: &[LineRecord], e: usize, reach: f64) -> ([f64; 3], Option<[f64; 3]>) {
+    let p = &lines[e / 2].points;
+    let order: Box<dyn Iterator<Item = &[f64; 3]>> = if e.is_multiple_of(2) {
+        Box::new(p.iter())
+    } else {
+        Box::new(p.iter().rev())
+    };
+    let mut it = order;
+    let q = *it.next().unwrap_or(&[0.0; 3]);
+    let mut r = q;
+    for &x in it {
+        r = x;
+        if norm(sub(q, x)) >= reach {
+            break;
+        }
+    }
+    let d = sub(q, r);
+    let l = norm(d);
+    (q, (l > 0.0).then(|| d.map(|c| c / l)))
+}
+
+/// Joins cut ends of lines from different tiles; returns the lines and the
+/// number of joins.
+pub fn join_lines(lines: &[LineRecord], tile: &[u32], sigma: f64) -> (Vec<LineRecord>, usize) {
+    let n = lines.len();
+    let cos_max = (JOIN_MAX_ANGLE_DEG.to_radians()).cos();
+    // Cut ends of open lines.
+    let ends: Vec<usize> = (0..2 * n)
+        .filter(|&e| {
+            let l = &lines[e / 2];
+            !l.closed && l.points.len() >= 2 && l.cut[e % 2]
+        })
+        .collect();
+    let pts: Vec<[f64; 3]> = ends.iter().map(|&e| end_of(lines, e, 0.0).0).collect();
+    let index = KdIndex::new(&pts);
+    let mut cands: Vec<(f64, usize, usize)> = Vec::new();
+    for &ea in &ends {
+        let (pa, ta) = end_of(lines, ea, 0.5 * sigma);
+        for (j, d) in index.within(&pa, sigma) {
+            let eb = ends[j];
+            if eb <= ea || tile[eb / 2] == tile[ea / 2] || lines[eb / 2].kind != lines[ea / 2].kind
+            {
+                continue;
+            }
+            let (_, tb) = end_of(lines, eb, 0.5 * sigma);
+            let (Some(ta), Some(tb)) = (ta, tb) else {
+                continue;
+            };
+            let dot = ta[0] * tb[0] + ta[1] * tb[1] + ta[2] * tb[2];
+            if -dot >= cos_max {
+                cands.push((d, ea, eb));
+            }
+        }
+    }
+    cands.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
+    let mut partner = vec![usize::MAX; 2 * n];
+    let mut joins = 0;
+    for &(_, a, b) in &cands {
+        if partner[a] == usize::MAX && partner[b] == usize::MAX {
+            partner[a] = b;
+            partner[b] = a;
+            joins += 1;
+        }
+    }
+
+    let mut used = vec![false; n];
+    let mut out = Vec::new();
+    for i in 0..n {
+        if used[i] {
+            continue;
+        }
+        // Walk back from i's start to the chain's head (or detect a cycle).
+        let mut e = 2 * i;
+        let mut cycle = false;
+        for _ in 0..=n {
+            let p = partner[e];
+            if p == usize::MAX {
+                break;
+            }
+            e = p ^ 1;
+            if e / 2 == i {
+                cycle = true;
+                e = 2 * i;
+                break;
+            }
+        }
+        // Walk forward, entering each line at end `e`.
+        let head = e / 2;
+        let mut rec = LineRecord {
+            kind: lines[head].kind,
+            points: Vec::new(),
+            closed: false,
+            cut: [lines[head].cut[e % 2], false],
+        };
+        loop {
+            let l = e / 2;
+            used[l] = true;
+            let mut p = lines[l].points.clone();
+            if e % 2 == 1 {
+                p.reverse();
+            }
+            if let Some(last) = rec.points.last_mut() {
+                *last = mid(*last, p[0]);
+                rec.points.extend_from_slice(&p[1..]);
+            } else {
+                rec.points = p;
+            }
+            let exit = e ^ 1;
+            rec.cut[1] = lines[l].cut[exit % 2];
+            let q = partner[exit];
+            if q == usize::MAX {
+                break;
+            }
+            if used[q / 2] {
+                // Back at the head of a cycle: close it.
+                if cycle && q / 2 == head && rec.points.len() >= 2 {
+                    let last = rec.points.len() - 1;
+                    rec.points[0] = mid(rec.points[0], rec.points[last]);
+                    rec.points.pop();
+                    rec.closed = true;
+                    rec.cut = [false, false];
+                }
+                break;
+            }
+            e = q;
+        }
+        out.push(rec);
+    }
+    (out, joins)
+}
+
+fn mid(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [0, 1, 2].map(|i| 0.5 * (a[i] + b[i]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::LineKind;
+
+    fn rec(pts: &[[f64; 2]], cut: [bool; 2]) -> LineRecord {
+        LineRecord {
+            kind: LineKind::Crease,
+            points: pts.iter().map(|p| [p[0], p[1], 0.0]).collect(),
+            closed: false,
+            cut,
+        }
+    }
+
+    #[test]
+    fn joins_cut_lines_across_tiles_into_one() {
+        // A line along y = 1 cut at x = 2 and x = 4 into three tiles, the
+        // middle piece stored reversed; plus a piece that must not join
+        // (same tile as its neighbour end).
+        let lines = vec![
+            rec(&[[0.0, 1.0], [1.0, 1.0], [2.0, 1.0]], [false, true]),
+            rec(&[[4.0, 1.01], [3.0, 1.0], [2.0, 1.02]], [true, true]),
+            rec(&[[4.0, 1.0], [5.0, 1.0]], [true, false]),
+            rec(&[[2.0, 5.0], [1.0, 5.0]], [true, false]),
+            rec(&[[2.0, 5.0], [3.0, 5.0]], [true, false]),
+        ];
+        let tile = [0, 1, 2, 0, 0];
+        let (out, joins) = join_lines(&lines, &tile, 0.1);
+        assert_eq!(joins, 2);
+        assert_eq!(out.len(), 3);
+        let l = &out[0];
+        assert_eq!(l.points.len(), 6);
+        assert_eq!(l.points[0], [0.0, 1.0, 0.0]);
+        assert!((l.points[2][1] - 1.01).abs() < 1e-12);
+        assert!((l.points[4][1] - 1.005).abs() < 1e-12);
+        assert_eq!(l.points[3], [3.0, 1.0, 0.0]);
+        assert_eq!(l.points[5], [5.0, 1.0, 0.0]);
+        assert_eq!(l.cut, [false, false]);
+    }
+
+    #[test]
+    fn a_ring_cut_by_two_tiles_closes() {
+        let lines = vec![
+            rec(
+                &[[2.0, 0.0], [1.0, 0.0], [1.0, 1.0], [2.0, 1.0]],
+                [true, true],
+            ),
+            rec(
+                &[[2.0, 1.0], [3.0, 1.0], [3.0, 0.0], [2.0, 0.0]],
+                [true, true],
+            ),
+        ];
+        let (out, joins) = join_lines(&lines, &[0, 1], 0.1);
+        assert_eq!(joins, 2);
+        assert_eq!(out.len(), 1);
+        assert!(out[0].closed);
+        assert_eq!(out[0].points.len(), 6);
+    }
+
+    #[test]
+    fn tangents_that_do_not_continue_do_not_join() {
+        // Two cut ends meet at a right angle: not one line.
+        let lines = vec![
+            rec(&[[0.0, 0.0], [1.0, 0.0]], [false, true]),
+            rec(&[[1.0, 0.0], [1.0, 1.0]], [true, false]),
+        ];
+        let (out, joins) = join_lines(&lines, &[0, 1], 0.1);
+        assert_eq!(joins, 0);
+        assert_eq!(out.len(), 2);
+    }
+}
