@@ -1,0 +1,335 @@
+//! The tiled pipeline (plan → bucket → tile → stitch → mesh) against the
+//! in-memory one: feature lines across tile borders, mesh topology and area,
+//! determinism (threads, tile order), kill-and-resume, UTM coordinates.
+//!
+//! Library tests run in debug on a few thousand points; the CLI tests on
+//! generated scenes are `#[ignore]` (run in release: `cargo test --release
+//! --test tiled_pipeline -- --ignored`).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use patchgraph::config::Length;
+use patchgraph::geom::{LineKind, TriMesh};
+use patchgraph::io::{MemorySource, PointSource, ReadError};
+use patchgraph::mesh::topology;
+use patchgraph::pipeline::tiled::{self, TileOrder, TiledOptions};
+use patchgraph::progress::Silent;
+use patchgraph::Config;
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+
+/// A roof: two planes z = 1 − |y| meeting in a 90° ridge along x, sampled
+/// on a jittered grid over [0, 4] × [−1, 1].
+fn roof(spacing: f64, seed: u64) -> Vec<[f64; 3]> {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let (nx, ny) = ((4.0 / spacing) as i64, (2.0 / spacing) as i64);
+    let mut out = Vec::new();
+    for i in 0..nx {
+        for j in 0..ny {
+            let x = (i as f64 + rng.random_range(0.1..0.9)) * spacing;
+            let y = -1.0 + (j as f64 + rng.random_range(0.1..0.9)) * spacing;
+            out.push([x, y, 1.0 - y.abs()]);
+        }
+    }
+    out
+}
+
+fn cfg(sigma: f64) -> Config {
+    let mut c = Config::default();
+    c.patch.sigma = Length::Value(sigma);
+    c.tiling.zstd_level = 1;
+    c
+}
+
+fn run_tiled(
+    points: &[[f64; 3]],
+    work: &Path,
+    c: &Config,
+    tiles: (u32, u32),
+) -> patchgraph::pipeline::Reconstruction {
+    let pts = points.to_vec();
+    let open = move |p: &Path| -> Result<Box<dyn PointSource>, ReadError> {
+        Ok(Box::new(MemorySource::new(&p.display().to_string(), pts.clone())))
+    };
+    let inputs = [PathBuf::from("roof.mem")];
+    let opts = TiledOptions {
+        tiles: Some(tiles),
+        order: TileOrder::LargestFirst,
+    };
+    tiled::reconstruct_tiled(&inputs, work, &open, c, &opts, &Silent).unwrap()
+}
+
+fn area(m: &TriMesh) -> f64 {
+    m.faces
+        .iter()
+        .map(|f| {
+            let [a, b, c] = f.map(|i| m.vertices[i as usize]);
+            let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+            let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+            let x = [
+                u[1] * v[2] - u[2] * v[1],
+                u[2] * v[0] - u[0] * v[2],
+                u[0] * v[1] - u[1] * v[0],
+            ];
+            0.5 * (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt()
+        })
+        .sum()
+}
+
+#[test]
+fn ridge_crossing_a_tile_border_is_one_line_and_the_mesh_matches_untiled() {
+    let pts = roof(0.04, 1);
+    let sigma = 0.25;
+    let c = cfg(sigma);
+    let dir = tempfile::tempdir().unwrap();
+    let rec = run_tiled(&pts, dir.path(), &c, (2, 1));
+    let st = patchgraph::stitch::load(dir.path()).unwrap();
+    assert_eq!(st.report.tiles, 2);
+    assert!(st.report.cross_edges > 0, "{:?}", st.report);
+    assert!(st.report.joins >= 1, "{:?}", st.report);
+
+    // The tile border is at the plan's split in x (near x = 2).
+    let (m, _) = patchgraph::tiling::Manifest::load(dir.path()).unwrap();
+    let border = m.tiles[0].core.max[0].min(m.tiles[1].core.max[0]);
+    assert!((border - 2.0).abs() < 0.1, "border at x = {border}");
+    // Exactly one crease line crosses the border, and it runs along the
+    // ridge over most of the roof's length.
+    let crossing: Vec<_> = rec
+        .features
+        .lines
+        .iter()
+        .filter(|l| l.kind == LineKind::Crease)
+        .filter(|l| {
+            let lo = l.points.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min);
+            let hi = l.points.iter().map(|p| p[0]).fold(f64::NEG_INFINITY, f64::max);
+            lo < border - sigma && hi > border + sigma
+        })
+        .collect();
+    assert_eq!(crossing.len(), 1, "{:?}", rec.features.lines);
+    let l = crossing[0];
+    let len: f64 = l
+        .points
+        .windows(2)
+        .map(|w| {
+            let d = [0, 1, 2].map(|a| w[1][a] - w[0][a]);
+            (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+        })
+        .sum();
+    assert!(len > 3.0, "ridge line only {len:.3} long");
+    for p in &l.points {
+        assert!(p[1].abs() < 0.05 && (p[2] - 1.0).abs() < 0.05, "{p:?} off the ridge");
+    }
+    // No two consecutive points on the joined line are duplicates (the
+    // join made one point of the two cut ends).
+    for w in l.points.windows(2) {
+        assert!(w[0] != w[1]);
+    }
+
+    // Mesh: edge-manifold, and its area within 2 % of the in-memory mesh
+    // (the roof's true area is 4 · 2√2 ≈ 11.31).
+    let topo = topology::check(&rec.mesh);
+    assert_eq!(topo.non_manifold_edges, 0);
+    let untiled = patchgraph::pipeline::reconstruct_points(&pts, &c, &Silent).unwrap();
+    let (at, au) = (area(&rec.mesh), area(&untiled.mesh));
+    assert!((at / au - 1.0).abs() < 0.02, "tiled {at:.4} vs untiled {au:.4}");
+    assert!((at / (8.0 * 2f64.sqrt()) - 1.0).abs() < 0.05, "area {at:.4}");
+}
+
+#[test]
+fn tile_results_resume_and_do_not_depend_on_order() {
+    let pts = roof(0.04, 2);
+    let mut c = cfg(0.2);
+    c.tiling.halo_factor = 2.0;
+    let d1 = tempfile::tempdir().unwrap();
+    let d2 = tempfile::tempdir().unwrap();
+    let r1 = run_tiled(&pts, d1.path(), &c, (2, 2));
+    // Same plan, tiles run in reverse order.
+    let pts2 = pts.clone();
+    let open = move |p: &Path| -> Result<Box<dyn PointSource>, ReadError> {
+        Ok(Box::new(MemorySource::new(&p.display().to_string(), pts2.clone())))
+    };
+    let inputs = [PathBuf::from("roof.mem")];
+    let opts = TiledOptions {
+        tiles: Some((2, 2)),
+        order: TileOrder::Reverse,
+    };
+    let r2 = tiled::reconstruct_tiled(&inputs, d2.path(), &open, &c, &opts, &Silent).unwrap();
+    assert_eq!(r1.mesh, r2.mesh);
+    assert_eq!(r1.features, r2.features);
+    for id in 0..4 {
+        let a = std::fs::read(tiled::tile_result_path(d1.path(), id)).unwrap();
+        let b = std::fs::read(tiled::tile_result_path(d2.path(), id)).unwrap();
+        assert_eq!(a, b, "tile {id} result differs");
+    }
+    // A rerun skips every finished tile; a removed one is recomputed alone
+    // and comes out the same.
+    let rep = tiled::run_all_tiles(d1.path(), &c, TileOrder::LargestFirst, &Silent).unwrap();
+    assert_eq!((rep.skipped, rep.computed.len()), (4, 0));
+    let p = tiled::tile_result_path(d1.path(), 2);
+    let before = std::fs::read(&p).unwrap();
+    std::fs::remove_file(&p).unwrap();
+    let rep = tiled::run_all_tiles(d1.path(), &c, TileOrder::LargestFirst, &Silent).unwrap();
+    assert_eq!(rep.computed, vec![2]);
+    assert_eq!(std::fs::read(&p).unwrap(), before);
+    // A corrupt result is not taken for finished.
+    std::fs::write(&p, b"not zstd").unwrap();
+    let rep = tiled::run_all_tiles(d1.path(), &c, TileOrder::LargestFirst, &Silent).unwrap();
+    assert_eq!(rep.computed, vec![2]);
+    assert_eq!(std::fs::read(&p).unwrap(), before);
+}
+
+// ---- CLI tests on generated scenes (release) ----
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_patchgraph"))
+}
+
+fn ok(cmd: &mut Command) {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{cmd:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn gen(scene: &str, n: u32, dir: &Path) -> PathBuf {
+    ok(bin().args(["-q", "gen", scene, "--n", &n.to_string(), "--noise", "0.2", "--formats", "las", "--out"]).arg(dir));
+    dir.join("points.las")
+}
+
+#[test]
+#[ignore]
+fn cli_deterministic_across_threads_and_order_utm_and_crs() {
+    let d = tempfile::tempdir().unwrap();
+    let las = gen("block", 30_000, &d.path().join("scene"));
+    let run = |threads: &str, order: &str, name: &str| -> Vec<u8> {
+        let out = d.path().join(format!("{name}.ply"));
+        ok(bin()
+            .args(["-q", "--threads", threads, "--set", "patch.sigma=0.1", "reconstruct"])
+            .arg(&las)
+            .args(["--tiles", "2x2", "--order", order, "-o"])
+            .arg(&out)
+            .arg("--work")
+            .arg(d.path().join(format!("{name}.work"))));
+        std::fs::read(out).unwrap()
+    };
+    let a = run("1", "largest", "a");
+    let b = run("2", "largest", "b");
+    let c = run("2", "reverse", "c");
+    assert!(a == b, "--threads 1 and 2 differ");
+    assert!(a == c, "reverse tile order differs");
+    // UTM frame and CRS carried to the output.
+    let text = String::from_utf8_lossy(&a[..a.len().min(4096)]).into_owned();
+    assert!(text.contains("25832") || text.contains("ETRS89"), "no CRS in {text}");
+    let mesh = patchgraph::io::read_mesh(&d.path().join("a.ply")).unwrap();
+    assert!(!mesh.vertices.is_empty());
+    for v in &mesh.vertices {
+        assert!((v[0] - 500_000.0).abs() < 10.0 && (v[1] - 5_400_000.0).abs() < 10.0, "{v:?}");
+    }
+}
+
+#[test]
+#[ignore]
+fn cli_tile_all_killed_and_resumed_gives_the_same_bytes() {
+    use std::time::{Duration, Instant};
+    let d = tempfile::tempdir().unwrap();
+    let las = gen("block", 30_000, &d.path().join("scene"));
+    let sigma = ["--set", "patch.sigma=0.1"];
+    // Reference: uninterrupted.
+    let ref_out = d.path().join("ref.ply");
+    ok(bin()
+        .arg("-q")
+        .args(sigma)
+        .arg("reconstruct")
+        .arg(&las)
+        .args(["--tiles", "4x4", "-o"])
+        .arg(&ref_out)
+        .arg("--work")
+        .arg(d.path().join("ref.work")));
+    // Same plan and bucket in a second work dir (copy the spill stage).
+    let work = d.path().join("w");
+    std::fs::create_dir(&work).unwrap();
+    let src = d.path().join("ref.work");
+    for f in ["scan.json", "manifest.json", "bucket.json"] {
+        std::fs::copy(src.join(f), work.join(f)).unwrap();
+    }
+    std::fs::create_dir(work.join("spill")).unwrap();
+    for e in std::fs::read_dir(src.join("spill")).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), work.join("spill").join(e.file_name())).unwrap();
+    }
+    let mut child = bin()
+        .args(["-q", "--threads", "1"])
+        .args(sigma)
+        .args(["tile", "--all", "--work"])
+        .arg(&work)
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    let finished = |w: &Path| -> usize {
+        std::fs::read_dir(w.join("tiles"))
+            .map(|r| {
+                r.filter_map(|e| e.ok())
+                    .filter(|e| e.file_name().to_string_lossy().ends_with(".pgtile"))
+                    .count()
+            })
+            .unwrap_or(0)
+    };
+    while finished(&work) == 0 && t0.elapsed() < Duration::from_secs(300) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let done = finished(&work);
+    assert!((1..16).contains(&done), "{done} tiles finished before the kill");
+    // Every file that looks final is a complete result.
+    for e in std::fs::read_dir(work.join("tiles")).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "pgtile") {
+            tiled::read_tile_result(&p).unwrap();
+        }
+    }
+    ok(bin().arg("-q").args(sigma).args(["tile", "--all", "--work"]).arg(&work));
+    ok(bin().arg("-q").args(sigma).args(["stitch", "--work"]).arg(&work));
+    let out = d.path().join("resumed.ply");
+    ok(bin().arg("-q").args(sigma).args(["merge", "--work"]).arg(&work).arg("-o").arg(&out));
+    assert!(std::fs::read(&out).unwrap() == std::fs::read(&ref_out).unwrap());
+}
+
+#[test]
+#[ignore]
+fn cli_tiled_block_is_manifold_without_cracks_or_double_sheets() {
+    let d = tempfile::tempdir().unwrap();
+    let las = gen("block", 60_000, &d.path().join("scene"));
+    let run = |tiles: Option<&str>, name: &str| -> TriMesh {
+        let out = d.path().join(format!("{name}.ply"));
+        let mut cmd = bin();
+        cmd.args(["-q", "--set", "patch.sigma=0.07", "reconstruct"])
+            .arg(&las)
+            .arg("-o")
+            .arg(&out);
+        if let Some(t) = tiles {
+            cmd.args(["--tiles", t]);
+        }
+        ok(&mut cmd);
+        patchgraph::io::read_mesh(&out).unwrap()
+    };
+    let u = run(None, "untiled");
+    let tu = topology::check(&u);
+    for t in ["2x2", "4x4"] {
+        let m = run(Some(t), t);
+        let tm = topology::check(&m);
+        assert_eq!(tm.non_manifold_edges, 0, "{t}");
+        let (a, b) = (area(&m), area(&u));
+        assert!((a / b - 1.0).abs() < 0.02, "{t}: area {a:.4} vs untiled {b:.4}");
+        // Open boundaries no worse than untiled (cracks would add some).
+        assert!(
+            tm.boundary_edges as f64 <= 1.25 * tu.boundary_edges as f64 + 20.0,
+            "{t}: {} boundary edges vs untiled {}",
+            tm.boundary_edges,
+            tu.boundary_edges
+        );
+    }
+}
