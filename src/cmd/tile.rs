@@ -41,6 +41,7 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let bars = Bars::new(global.quiet);
     let progress: &dyn Progress = if global.quiet { &Silent } else { &bars };
     if let Some(id) = args.id {
+        let t = std::time::Instant::now();
         let r = tiled::run_tile(&args.work, id, &cfg, progress)?;
         if !global.quiet {
             eprintln!(
@@ -50,7 +51,7 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
                 r.edges.len(),
                 r.halo_edges.len(),
                 r.lines.len(),
-                r.stats.seconds
+                t.elapsed().as_secs_f64()
             );
         }
     } else {

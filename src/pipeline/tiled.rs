@@ -178,7 +178,8 @@ pub struct LineRecord {
     pub cut: [bool; 2],
 }
 
-/// Counts of one tile run.
+/// Counts of one tile run. No times: a result is a pure function of
+/// (manifest, tile id, configuration), byte for byte.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct TileStats {
     pub points: usize,
@@ -187,7 +188,6 @@ pub struct TileStats {
     pub patches_built: usize,
     pub patches_split: usize,
     pub noise: f64,
-    pub seconds: f64,
 }
 
 /// The tile result file.
@@ -305,7 +305,6 @@ fn compute_tile(
     cfg: &Config,
     progress: &dyn Progress,
 ) -> crate::Result<TileResult> {
-    let t0 = Instant::now();
     let tp = tiling::read_tile(work, id)?;
     let frame_origin = work_frame_origin(m);
     let shift = [0, 1, 2].map(|a| tp.origin[a] - frame_origin[a]);
@@ -334,14 +333,12 @@ fn compute_tile(
     // A tile without core points owns nothing; one with too few points for
     // a graph owns nothing either (its neighbours' halos cover its data).
     if core_points == 0 {
-        out.stats.seconds = t0.elapsed().as_secs_f64();
         return Ok(out);
     }
     let seed = tile_seed(cfg.patch.seed, id);
     let (graph, ps) = match patch::build(&tp.points_local, &cfg, seed, progress) {
         Ok(g) => g,
         Err(patch::PatchError::TooFewPoints { .. }) => {
-            out.stats.seconds = t0.elapsed().as_secs_f64();
             return Ok(out);
         }
         Err(e) => return Err(e.into()),
@@ -410,7 +407,6 @@ fn compute_tile(
     out.stats.patches_built = ps.patches;
     out.stats.patches_split = ps.split_patches;
     out.stats.noise = ps.noise;
-    out.stats.seconds = t0.elapsed().as_secs_f64();
     Ok(out)
 }
 
