@@ -318,7 +318,7 @@ fn cli_tile_all_killed_and_resumed_gives_the_same_bytes() {
         .args(sigma)
         .arg("reconstruct")
         .arg(&las)
-        .args(["--tiles", "4x4", "-o"])
+        .args(["--tiles", "3x3", "-o"])
         .arg(&ref_out)
         .arg("--work")
         .arg(d.path().join("ref.work")));
@@ -389,9 +389,7 @@ fn cli_tile_all_killed_and_resumed_gives_the_same_bytes() {
     assert!(std::fs::read(&out).unwrap() == std::fs::read(&ref_out).unwrap());
 }
 
-#[test]
-#[ignore]
-fn cli_tiled_block_is_manifold_without_cracks_or_double_sheets() {
+fn block_check(tiles: &str) {
     let d = tempfile::tempdir().unwrap();
     let las = gen("block", 60_000, &d.path().join("scene"));
     let run = |tiles: Option<&str>, name: &str| -> TriMesh {
@@ -409,21 +407,72 @@ fn cli_tiled_block_is_manifold_without_cracks_or_double_sheets() {
     };
     let u = run(None, "untiled");
     let tu = topology::check(&u);
-    for t in ["2x2", "4x4"] {
-        let m = run(Some(t), t);
-        let tm = topology::check(&m);
-        assert_eq!(tm.non_manifold_edges, 0, "{t}");
-        let (a, b) = (area(&m), area(&u));
-        assert!(
-            (a / b - 1.0).abs() < 0.02,
-            "{t}: area {a:.4} vs untiled {b:.4}"
-        );
-        // Open boundaries no worse than untiled (cracks would add some).
-        assert!(
-            tm.boundary_edges as f64 <= 1.25 * tu.boundary_edges as f64 + 20.0,
-            "{t}: {} boundary edges vs untiled {}",
-            tm.boundary_edges,
-            tu.boundary_edges
-        );
-    }
+    let m = run(Some(tiles), tiles);
+    let tm = topology::check(&m);
+    assert_eq!(tm.non_manifold_edges, 0, "{tiles}");
+    // Open boundaries no worse than untiled (cracks would add some).
+    assert!(
+        tm.boundary_edges as f64 <= 1.25 * tu.boundary_edges as f64 + 20.0,
+        "{tiles}: {} boundary edges vs untiled {}",
+        tm.boundary_edges,
+        tu.boundary_edges
+    );
+    let (a, b) = (area(&m), area(&u));
+    assert!(
+        (a / b - 1.0).abs() < 0.02,
+        "{tiles}: area {a:.4} vs untiled {b:.4}"
+    );
+}
+
+#[test]
+#[ignore]
+fn cli_tiled_block_4x4_is_manifold_without_cracks_or_double_sheets() {
+    block_check("4x4");
+}
+
+/// Fails at the time of writing (area 2.04 × untiled): with the 2×2 tiles'
+/// crease set the mesher lays a second sheet over most of the block; the
+/// same stitched graph meshed without feature lines, or without either of
+/// two short crease lines that lie inside one tile (not at a seam), gives
+/// the untiled area. Kept as the acceptance check for the mesher fix.
+#[test]
+#[ignore]
+fn cli_tiled_block_2x2_is_manifold_without_cracks_or_double_sheets() {
+    block_check("2x2");
+}
+
+#[test]
+fn auto_sigma_matches_the_in_memory_rule_and_resumes() {
+    let pts = roof(0.04, 3);
+    let mut c = Config::default();
+    c.tiling.zstd_level = 1;
+    let dir = tempfile::tempdir().unwrap();
+    let rec = run_tiled(&pts, dir.path(), &c, (2, 1));
+    let untiled = patchgraph::pipeline::reconstruct_points(&pts, &c, &Silent).unwrap();
+    let r = rec.report.sigma / untiled.report.sigma;
+    assert!(
+        (r - 1.0).abs() < 0.1,
+        "tiled sigma {} vs untiled {}",
+        rec.report.sigma,
+        untiled.report.sigma
+    );
+    // A rerun reuses the measured σ, so the plan and every tile are kept.
+    let before = std::fs::read(tiled::tile_result_path(dir.path(), 0)).unwrap();
+    let again = run_tiled(&pts, dir.path(), &c, (2, 1));
+    assert_eq!(again.mesh, rec.mesh);
+    let rep = tiled::run_all_tiles(
+        dir.path(),
+        &again_cfg(&c, rec.report.sigma),
+        TileOrder::LargestFirst,
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(rep.computed.len(), 0);
+    assert!(std::fs::read(tiled::tile_result_path(dir.path(), 0)).unwrap() == before);
+}
+
+fn again_cfg(c: &Config, sigma: f64) -> Config {
+    let mut c = c.clone();
+    c.patch.sigma = Length::Value(sigma);
+    c
 }
