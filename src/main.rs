@@ -35,6 +35,14 @@ enum Command {
     Config(cmd::config::Args),
     /// Write a synthetic ground-truth scene (mesh, sharp edges, points).
     Gen(cmd::gen::Args),
+    /// One pass over point files: counts, bounds, quantization, CRS, density.
+    Scan(cmd::scan::Args),
+    /// Plan tiles into a work directory (manifest.json).
+    Plan(cmd::plan::Args),
+    /// Split the inputs into per-tile spill files in a planned work directory.
+    Bucket(cmd::bucket::Args),
+    /// Build the patch graph of a point file (one tile) and write it as a coloured PLY.
+    Patches(cmd::patches::Args),
     /// Tile stage of the tiled pipeline: patch graph and features per tile.
     Tile(cmd::tile::Args),
     /// Join the tile results into one global patch graph.
@@ -45,12 +53,19 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Corrupt LAZ can trip asserts inside the decoder; the reader turns those
+    // into errors naming the file, so their panic messages are noise.
+    patchgraph::io::las::quiet_decoder_panics();
     let result = match cli.command {
         Command::Reconstruct(a) => cmd::reconstruct::run(a, &cli.global),
         Command::Render(a) => cmd::render::run(a, &cli.global),
         Command::Info(a) => cmd::info::run(a, &cli.global),
         Command::Config(a) => cmd::config::run(a, &cli.global),
         Command::Gen(a) => cmd::gen::run(a, &cli.global),
+        Command::Scan(a) => cmd::scan::run(a, &cli.global),
+        Command::Plan(a) => cmd::plan::run(a, &cli.global),
+        Command::Bucket(a) => cmd::bucket::run(a, &cli.global),
+        Command::Patches(a) => cmd::patches::run(a, &cli.global),
         Command::Tile(a) => cmd::tile::run(a, &cli.global),
         Command::Stitch(a) => cmd::stitch::run(a, &cli.global),
         Command::Merge(a) => cmd::merge::run(a, &cli.global),

@@ -77,7 +77,6 @@ fn exceeds_budget(
 fn run_tiled(
     args: &Args,
     cfg: &patchgraph::Config,
-    opts: &ReadOptions,
     global: &Global,
     progress: &dyn Progress,
 ) -> anyhow::Result<()> {
@@ -92,7 +91,6 @@ fn run_tiled(
             args.output.with_file_name(format!("{stem}.pgwork"))
         }
     };
-    let open = |p: &std::path::Path| io::open_points(p, opts);
     let topts = patchgraph::pipeline::tiled::TiledOptions {
         tiles: args.tiles,
         order: crate::cmd::tile::parse_order(&args.order)?,
@@ -101,7 +99,7 @@ fn run_tiled(
     let rec = patchgraph::pipeline::tiled::reconstruct_tiled(
         &args.inputs,
         &work,
-        &open,
+        &io::open_points,
         cfg,
         &topts,
         progress,
@@ -146,7 +144,7 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
         classes: cfg.input.classes.clone(),
     };
     if args.tiles.is_some() || args.work.is_some() || exceeds_budget(&args, &cfg, &opts)? {
-        return run_tiled(&args, &cfg, &opts, global, progress);
+        return run_tiled(&args, &cfg, global, progress);
     }
     let mut points: Vec<[f64; 3]> = Vec::new();
     let mut crs_wkt: Option<String> = None;

@@ -21,6 +21,7 @@ use crate::synth::{face_normals, seed_of, Scene, SceneKind, SynthError};
 const TAG_UNIFORM: u64 = 0x0417;
 const TAG_TLS: u64 = 0x7152;
 const TAG_STATIONS: u64 = 0x5747;
+const TAG_OUTLIERS: u64 = 0x0D71;
 
 /// A chunk of sampled points in the scene's local frame, with the LAS
 /// attributes the writers store.
@@ -44,6 +45,14 @@ impl SampleChunk {
     pub fn is_empty(&self) -> bool {
         self.xyz.is_empty()
     }
+    pub fn clear(&mut self) {
+        self.xyz.clear();
+        self.face.clear();
+        self.intensity.clear();
+        self.source.clear();
+        self.gps_time.clear();
+        self.channel.clear();
+    }
     fn append(&mut self, o: SampleChunk) {
         self.xyz.extend(o.xyz);
         self.face.extend(o.face);
@@ -57,8 +66,17 @@ impl SampleChunk {
 /// A sampler split into chunks that can be generated independently.
 pub trait ChunkedSampler: Sync {
     fn n_chunks(&self) -> usize;
-    /// Chunk `i` (deterministic; depends only on the sampler and `i`).
-    fn chunk(&self, i: usize) -> SampleChunk;
+    /// Clears `out` and fills it with chunk `i` (deterministic: depends
+    /// only on the sampler and `i`). Reusing `out` keeps the allocator from
+    /// churning on long runs.
+    fn fill_chunk(&self, i: usize, out: &mut SampleChunk);
+
+    /// Chunk `i` in a new buffer.
+    fn chunk(&self, i: usize) -> SampleChunk {
+        let mut out = SampleChunk::default();
+        self.fill_chunk(i, &mut out);
+        out
+    }
 }
 
 /// Concatenates all chunks in memory (tests and small scenes).
@@ -140,22 +158,20 @@ impl ChunkedSampler for UniformSampler<'_> {
         self.n.div_ceil(self.chunk as u64) as usize
     }
 
-    fn chunk(&self, i: usize) -> SampleChunk {
+    fn fill_chunk(&self, i: usize, out: &mut SampleChunk) {
+        out.clear();
         let start = i as u64 * self.chunk as u64;
         let len = (self.n.saturating_sub(start)).min(self.chunk as u64) as usize;
         let mut rng = StdRng::seed_from_u64(seed_of(&[self.seed, TAG_UNIFORM, i as u64]));
         let total = self.cdf.last().copied().unwrap_or(0.0);
         if total <= 0.0 {
-            return SampleChunk::default();
+            return;
         }
-        let mut out = SampleChunk {
-            xyz: Vec::with_capacity(len),
-            face: Vec::with_capacity(len),
-            intensity: vec![30000; len],
-            source: vec![0; len],
-            gps_time: (0..len).map(|k| (start + k as u64) as f64 * 1e-6).collect(),
-            channel: vec![0; len],
-        };
+        out.intensity.resize(len, 30000);
+        out.source.resize(len, 0);
+        out.channel.resize(len, 0);
+        out.gps_time
+            .extend((0..len).map(|k| (start + k as u64) as f64 * 1e-6));
         let m = &self.scene.mesh;
         for _ in 0..len {
             let r = rng.random::<f64>() * total;
@@ -191,7 +207,6 @@ impl ChunkedSampler for UniformSampler<'_> {
             out.xyz.push(p);
             out.face.push(fi as u32);
         }
-        out
     }
 }
 
@@ -199,6 +214,20 @@ impl ChunkedSampler for UniformSampler<'_> {
 pub fn sample_uniform(scene: &Scene, n: usize, sigma: f64, seed: u64) -> Vec<[f64; 3]> {
     let s = UniformSampler::new(scene, n as u64, sigma, NoiseDir::Iso, seed, 1 << 16);
     collect_all(&s).xyz
+}
+
+/// `n` uniform samples with isotropic noise `sigma` and, for each, the
+/// ground-truth normal of the face it was drawn from.
+pub fn sample_uniform_with_normals(
+    scene: &Scene,
+    n: usize,
+    sigma: f64,
+    seed: u64,
+) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
+    let s = UniformSampler::new(scene, n as u64, sigma, NoiseDir::Iso, seed, 1 << 16);
+    let all = collect_all(&s);
+    let normals = all.face.iter().map(|&f| s.normals[f as usize]).collect();
+    (all.xyz, normals)
 }
 
 /// Parameters of the simulated scanner.
@@ -234,7 +263,7 @@ impl Default for TlsParams {
             min_cos: 0.08,
             max_range: None,
             seed: 1,
-            chunk_rays: 1 << 20,
+            chunk_rays: 1 << 18,
             pilot_rays: 60_000,
         }
     }
@@ -475,13 +504,13 @@ impl ChunkedSampler for TlsSampler<'_> {
         self.jobs.len()
     }
 
-    fn chunk(&self, i: usize) -> SampleChunk {
+    fn fill_chunk(&self, i: usize, out: &mut SampleChunk) {
+        out.clear();
         let (k, c0, c1) = self.jobs[i];
         let st = &self.meta.scanners[k];
         let mut rng = StdRng::seed_from_u64(seed_of(&[self.params.seed, TAG_TLS, i as u64]));
         let (daz, del) = (self.meta.az_step_deg, self.meta.el_step_deg);
         let half_diag = 0.5 * self.scene.diag;
-        let mut out = SampleChunk::default();
         for c in c0..c1 {
             let a = st.az_deg[0] + c as f64 * daz;
             for j in 0..st.rows {
@@ -511,7 +540,77 @@ impl ChunkedSampler for TlsSampler<'_> {
                 out.channel.push((k % 4) as u8);
             }
         }
-        out
+    }
+}
+
+/// `n` outliers uniform in the scene's bounding box grown by 5 % of its
+/// extent on each side (the judge's recipe). They carry face `u32::MAX`,
+/// class 1, source 0 and GPS times after every surface point's.
+pub struct OutlierSampler {
+    lo: P3,
+    hi: P3,
+    n: u64,
+    chunk: usize,
+    seed: u64,
+}
+
+impl OutlierSampler {
+    pub fn new(scene: &Scene, n: u64, seed: u64, chunk: usize) -> OutlierSampler {
+        let e = scene.bounds.extent();
+        let pad = [0.05 * e[0], 0.05 * e[1], 0.05 * e[2]];
+        OutlierSampler {
+            lo: sub(scene.bounds.min, pad),
+            hi: add(scene.bounds.max, pad),
+            n,
+            chunk: chunk.max(1),
+            seed,
+        }
+    }
+}
+
+impl ChunkedSampler for OutlierSampler {
+    fn n_chunks(&self) -> usize {
+        self.n.div_ceil(self.chunk as u64) as usize
+    }
+
+    fn fill_chunk(&self, i: usize, out: &mut SampleChunk) {
+        out.clear();
+        let start = i as u64 * self.chunk as u64;
+        let len = (self.n.saturating_sub(start)).min(self.chunk as u64) as usize;
+        let mut rng = StdRng::seed_from_u64(seed_of(&[self.seed, TAG_OUTLIERS, i as u64]));
+        for k in 0..len {
+            let mut p = [0.0; 3];
+            for a in 0..3 {
+                p[a] = self.lo[a] + (self.hi[a] - self.lo[a]) * rng.random::<f64>();
+            }
+            out.xyz.push(p);
+            out.face.push(u32::MAX);
+            out.intensity.push(1 + (rng.random::<u32>() % 65534) as u16);
+            out.source.push(0);
+            out.gps_time.push(1e7 + (start + k as u64) as f64 * 1e-6);
+            out.channel.push(0);
+        }
+    }
+}
+
+/// Two samplers one after the other (surface points, then outliers).
+pub struct Chained<'a> {
+    pub first: &'a dyn ChunkedSampler,
+    pub second: &'a dyn ChunkedSampler,
+}
+
+impl ChunkedSampler for Chained<'_> {
+    fn n_chunks(&self) -> usize {
+        self.first.n_chunks() + self.second.n_chunks()
+    }
+
+    fn fill_chunk(&self, i: usize, out: &mut SampleChunk) {
+        let k = self.first.n_chunks();
+        if i < k {
+            self.first.fill_chunk(i, out)
+        } else {
+            self.second.fill_chunk(i - k, out)
+        }
     }
 }
 

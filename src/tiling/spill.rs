@@ -16,8 +16,12 @@
 //! blocks, each
 //!   u32 n (> 0) points, u32 raw_len, u32 compressed_len, then one zstd frame
 //!   (with checksum) of raw_len bytes:
-//!     x, y, z      n × coord_bytes each, byte-shuffled (all first bytes,
-//!                  then all second bytes, ...): q − q_origin per axis
+//!     x, y, z      n × coord_bytes each: per axis the local integer
+//!                  l = q − q_origin, delta-coded in block order
+//!                  (d_i = l_i − l_(i−1), l_(−1) = 0, wrapping in the
+//!                  coord_bytes width), zigzagged ((d << 1) ^ (d >> bits−1)),
+//!                  little-endian, byte-shuffled (all first bytes, then all
+//!                  second bytes, ...)
 //!     flags        n × u8: bit 0 = core point (else halo); other bits 0
 //!     class        n × u8, if columns bit 0
 //!     nx, ny, nz   n × f32 each, byte-shuffled, if columns bit 1
@@ -42,6 +46,9 @@ use crate::geom::Bounds3;
 pub const SPILL_MAGIC: &[u8; 8] = b"PGSPILL\0";
 pub const SPILL_VERSION: u16 = 1;
 pub const HEADER_LEN: usize = 88;
+/// Largest block a reader accepts (writers use at most the manifest's
+/// `block_points`, 65 536 by default).
+pub const MAX_BLOCK_POINTS: usize = 1 << 22;
 const COL_CLASS: u8 = 1;
 const COL_NORMALS: u8 = 2;
 
@@ -140,6 +147,21 @@ impl SpillBlock {
     }
 }
 
+// Zigzag maps small signed deltas to small unsigned words (0, -1, 1, -2 →
+// 0, 1, 2, 3), so the shuffled high-byte planes are mostly zeros.
+fn zigzag32(d: i32) -> u32 {
+    ((d << 1) ^ (d >> 31)) as u32
+}
+fn unzigzag32(z: u32) -> i32 {
+    ((z >> 1) as i32) ^ -((z & 1) as i32)
+}
+fn zigzag64(d: i64) -> u64 {
+    ((d << 1) ^ (d >> 63)) as u64
+}
+fn unzigzag64(z: u64) -> i64 {
+    ((z >> 1) as i64) ^ -((z & 1) as i64)
+}
+
 /// Appends `vals` as byte-shuffled little-endian words of `W` bytes.
 fn shuffle_into<const W: usize>(out: &mut Vec<u8>, vals: impl Iterator<Item = [u8; W]> + Clone) {
     for k in 0..W {
@@ -170,11 +192,21 @@ pub fn encode_block(
     let n = block.len();
     raw.clear();
     for a in 0..3 {
-        let col = block.local.iter().map(move |p| p[a]);
         if h.coord_bytes == 4 {
-            shuffle_into(raw, col.map(|v| (v as i32).to_le_bytes()));
+            let col = block.local.iter().scan(0i32, move |prev, p| {
+                let v = p[a] as i32;
+                let d = v.wrapping_sub(*prev);
+                *prev = v;
+                Some(zigzag32(d).to_le_bytes())
+            });
+            shuffle_into(raw, col);
         } else {
-            shuffle_into(raw, col.map(|v| v.to_le_bytes()));
+            let col = block.local.iter().scan(0i64, move |prev, p| {
+                let d = p[a].wrapping_sub(*prev);
+                *prev = p[a];
+                Some(zigzag64(d).to_le_bytes())
+            });
+            shuffle_into(raw, col);
         }
     }
     raw.extend(block.is_core.iter().map(|&c| u8::from(c)));
@@ -302,8 +334,18 @@ impl SpillReader {
             self.done = true;
             return Ok(false);
         }
+        if n > MAX_BLOCK_POINTS {
+            return Err(self.corrupt(format!("block of {n} points (at most {MAX_BLOCK_POINTS})")));
+        }
         let raw_len = self.read_u32()? as usize;
         let comp_len = self.read_u32()? as usize;
+        // zstd never expands by more than a small fraction; a larger length
+        // is corruption, and refusing it avoids a huge allocation.
+        if comp_len > raw_len + raw_len / 64 + 1024 {
+            return Err(self.corrupt(format!(
+                "block of {raw_len} bytes claims {comp_len} compressed"
+            )));
+        }
         if raw_len != self.header.raw_len(n) {
             return Err(self.corrupt(format!(
                 "block of {n} points has raw_len {raw_len}, expected {}",
@@ -336,12 +378,16 @@ impl SpillReader {
         for a in 0..3 {
             let col = &raw[a * n * cb..(a + 1) * n * cb];
             if cb == 4 {
+                let mut prev = 0i32;
                 for (p, w) in block.local.iter_mut().zip(unshuffle::<4>(col, n)) {
-                    p[a] = i64::from(i32::from_le_bytes(w));
+                    prev = prev.wrapping_add(unzigzag32(u32::from_le_bytes(w)));
+                    p[a] = i64::from(prev);
                 }
             } else {
+                let mut prev = 0i64;
                 for (p, w) in block.local.iter_mut().zip(unshuffle::<8>(col, n)) {
-                    p[a] = i64::from_le_bytes(w);
+                    prev = prev.wrapping_add(unzigzag64(u64::from_le_bytes(w)));
+                    p[a] = prev;
                 }
             }
         }
@@ -429,10 +475,17 @@ impl TilePoints {
 /// Path of a tile's spill file, after checking that bucket has finished for
 /// the current manifest.
 pub fn tile_path(work: &Path, tile: u32) -> Result<(Manifest, PathBuf), TilingError> {
+    let (m, _, p) = finished_tile(work, tile)?;
+    Ok((m, p))
+}
+
+/// The manifest, the bucket record and the spill path of a tile of a
+/// finished bucket pass.
+fn finished_tile(work: &Path, tile: u32) -> Result<(Manifest, BucketRecord, PathBuf), TilingError> {
     let (m, hash) = Manifest::load(work)?;
     m.tile(tile)?;
-    match BucketRecord::load(work)? {
-        Some(r) if r.manifest_hash == hash => {}
+    let rec = match BucketRecord::load(work)? {
+        Some(r) if r.manifest_hash == hash => r,
         Some(_) => {
             return Err(TilingError::Stage {
                 work: work.to_path_buf(),
@@ -445,15 +498,21 @@ pub fn tile_path(work: &Path, tile: u32) -> Result<(Manifest, PathBuf), TilingEr
                 message: "bucket has not finished: run `patchgraph bucket --work DIR`".into(),
             })
         }
-    }
+    };
     let p = work.join(layout::SPILL_DIR).join(layout::spill_name(tile));
-    Ok((m, p))
+    Ok((m, rec, p))
 }
 
 /// Reads one tile of a finished bucket pass into memory, block by block.
 pub fn read_tile(work: &Path, tile: u32) -> Result<TilePoints, TilingError> {
-    let (m, path) = tile_path(work, tile)?;
+    let (m, done, path) = finished_tile(work, tile)?;
     let rec = m.tile(tile)?;
+    // Reserve from the recorded count (capped, in case the record lies).
+    let n = done
+        .tiles
+        .get(tile as usize)
+        .map_or(0, |t| t.core_points + t.halo_points)
+        .min(1 << 28) as usize;
     let mut r = SpillReader::open(&path)?;
     let h = *r.header();
     if h.tile != tile || h.q_origin != rec.q_origin || h.scale != m.quantization.scale {
@@ -472,10 +531,10 @@ pub fn read_tile(work: &Path, tile: u32) -> Result<TilePoints, TilingError> {
         q_origin: h.q_origin,
         core: rec.core,
         halo: rec.halo,
-        points_local: Vec::new(),
-        is_core: Vec::new(),
-        classification: Vec::new(),
-        normals: Vec::new(),
+        points_local: Vec::with_capacity(n),
+        is_core: Vec::with_capacity(n),
+        classification: Vec::with_capacity(if h.classification { n } else { 0 }),
+        normals: Vec::with_capacity(if h.normals { n } else { 0 }),
     };
     let mut block = SpillBlock::default();
     while r.read_block(&mut block)? {
@@ -578,6 +637,34 @@ mod tests {
             }
             assert_eq!(blocks, 4);
             assert_eq!(all, pts);
+        }
+    }
+
+    #[test]
+    fn delta_coding_wraps_at_the_extremes() {
+        let dir = tempfile::tempdir().unwrap();
+        for cb in [4u8, 8] {
+            let (lo, hi) = if cb == 4 {
+                (i64::from(i32::MIN), i64::from(i32::MAX))
+            } else {
+                (i64::MIN, i64::MAX)
+            };
+            let mut b = SpillBlock::default();
+            for v in [lo, hi, lo, 0, -1, hi, hi, lo + 1, 1] {
+                b.local.push([v, -v.max(lo + 1), 0]);
+                b.is_core.push(v > 0);
+            }
+            let h = header(cb, false, false);
+            let path = dir.path().join(format!("w{cb}.pgspill"));
+            let mut f = File::create(&path).unwrap();
+            write_spill(&mut f, &h, &b, 4, 3).unwrap();
+            drop(f);
+            let mut r = SpillReader::open(&path).unwrap();
+            let (mut all, mut blk) = (Vec::new(), SpillBlock::default());
+            while r.read_block(&mut blk).unwrap() {
+                all.extend_from_slice(&blk.local);
+            }
+            assert_eq!(all, b.local, "coord_bytes {cb}");
         }
     }
 
