@@ -22,6 +22,8 @@ pub enum Error {
     Mesh(#[from] crate::mesh::MeshError),
     #[error(transparent)]
     Synth(#[from] crate::synth::SynthError),
+    #[error(transparent)]
+    Tiled(#[from] crate::pipeline::tiled::TiledError),
     /// A plain OS error on a path outside the readers and writers (work
     /// directories, manifests).
     #[error("{path}: {source}")]

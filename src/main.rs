@@ -43,6 +43,12 @@ enum Command {
     Bucket(cmd::bucket::Args),
     /// Build the patch graph of a point file (one tile) and write it as a coloured PLY.
     Patches(cmd::patches::Args),
+    /// Tile stage of the tiled pipeline: patch graph and features per tile.
+    Tile(cmd::tile::Args),
+    /// Join the tile results into one global patch graph.
+    Stitch(cmd::stitch::Args),
+    /// Mesh the stitched graph and write mesh, lines and report.
+    Merge(cmd::merge::Args),
 }
 
 fn main() -> ExitCode {
@@ -60,6 +66,9 @@ fn main() -> ExitCode {
         Command::Plan(a) => cmd::plan::run(a, &cli.global),
         Command::Bucket(a) => cmd::bucket::run(a, &cli.global),
         Command::Patches(a) => cmd::patches::run(a, &cli.global),
+        Command::Tile(a) => cmd::tile::run(a, &cli.global),
+        Command::Stitch(a) => cmd::stitch::run(a, &cli.global),
+        Command::Merge(a) => cmd::merge::run(a, &cli.global),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -5,11 +5,14 @@ pub mod bucket;
 pub mod config;
 pub mod gen;
 pub mod info;
+pub mod merge;
 pub mod patches;
 pub mod plan;
 pub mod reconstruct;
 pub mod render;
 pub mod scan;
+pub mod stitch;
+pub mod tile;
 
 use std::path::PathBuf;
 
