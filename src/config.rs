@@ -101,13 +101,16 @@ pub struct PatchConfig {
     /// spacing. Default `"auto"`.
     pub sigma: Length,
     /// Multiple of the median nearest-neighbour spacing used when
-    /// `sigma = "auto"`. Default 20: a patch then holds ~0.3·20² ≈ 120
-    /// points per unit of (spacing-normalised) area, several hundred on
-    /// real scans, and σ stays ≥ 10 × σ_noise at 0.2 % noise on a 1 M-point
-    /// scene. At 8, σ was only ~4 × σ_noise there: patch PCA frames
-    /// absorbed the noise (σ_noise read 25 % low) and noisy LSFs cut a
-    /// third of all topology edges by the normal test.
+    /// `sigma = "auto"`. Default 8.
     pub sigma_factor: f64,
+    /// With `sigma = "auto"`, σ is also at least this multiple of the noise
+    /// level, estimated beforehand by quadratic fits in a few probe
+    /// neighbourhoods. Spacing alone ignores noise: on a dense 1 M-point
+    /// part with 0.2 % noise, 8 × spacing is only ~4 × σ_noise, patch PCA
+    /// frames then absorb the noise (σ_noise read 25 % low) and noisy LSFs
+    /// cut a third of all topology edges by the normal test; at 10 × σ_noise
+    /// the graph is sound. 0 disables. Default 10.
+    pub sigma_noise_factor: f64,
     /// Patches are connected when their centres are closer than this many σ.
     /// Default 2 (the paper's value).
     pub connect_radius: f64,
@@ -120,7 +123,8 @@ impl Default for PatchConfig {
     fn default() -> Self {
         PatchConfig {
             sigma: Length::Auto,
-            sigma_factor: 20.0,
+            sigma_factor: 8.0,
+            sigma_noise_factor: 10.0,
             connect_radius: 2.0,
             seed: 0,
         }
@@ -394,6 +398,13 @@ impl Config {
         }
         positive("patch.sigma_factor", self.patch.sigma_factor)?;
         positive("patch.connect_radius", self.patch.connect_radius)?;
+        if !(self.patch.sigma_noise_factor.is_finite() && self.patch.sigma_noise_factor >= 0.0) {
+            return Err(ConfigError::Invalid {
+                field: "patch.sigma_noise_factor",
+                value: self.patch.sigma_noise_factor.to_string(),
+                reason: "must be a non-negative finite number",
+            });
+        }
         positive("segment.split_ratio", self.segment.split_ratio)?;
         positive("segment.inlier_factor", self.segment.inlier_factor)?;
         positive("segment.split_z", self.segment.split_z)?;

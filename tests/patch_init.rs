@@ -188,3 +188,53 @@ fn bad_input_is_refused() {
     assert!(e.to_string().contains("point 7"), "{e}");
     assert!(init(&[[1.0; 3]; 50], &Config::default(), &Silent).is_err());
 }
+
+#[test]
+fn auto_sigma_rises_with_the_noise() {
+    // Dense and noisy: 8 × spacing is well below 10 × the noise. The rule
+    // lifts σ to ≥ 10 × σ_noise, and the noise estimate is then unbiased.
+    let noise = 0.006;
+    let pts = patch_util::plane(
+        50_000,
+        [0.0; 3],
+        [0.6, 0.8, 0.0],
+        [0.0, 0.0, 1.0],
+        1.0,
+        noise,
+        12,
+    );
+    let (g, st) = init(&pts, &Config::default(), &Silent).unwrap();
+    let spacing = st.median_spacing.unwrap();
+    assert!(
+        8.0 * spacing < 7.0 * noise,
+        "test premise: spacing {spacing}"
+    );
+    assert!(
+        g.sigma >= 9.0 * noise,
+        "sigma {} for noise {noise}",
+        g.sigma
+    );
+    assert!(
+        g.sigma <= 14.0 * noise,
+        "sigma {} for noise {noise}",
+        g.sigma
+    );
+    assert!(
+        (g.noise / noise - 1.0).abs() < 0.1,
+        "noise {} vs {noise}",
+        g.noise
+    );
+    // Without the rule, σ is the spacing multiple and the noise reads lower.
+    let mut cfg = Config::default();
+    cfg.patch.sigma_noise_factor = 0.0;
+    let (g0, _) = init(&pts, &cfg, &Silent).unwrap();
+    assert_eq!(g0.sigma, 8.0 * spacing);
+    assert!(
+        (g.noise - noise).abs() < (g0.noise - noise).abs(),
+        "with rule {} (σ {}), without {} (σ {})",
+        g.noise,
+        g.sigma,
+        g0.noise,
+        g0.sigma
+    );
+}

@@ -46,6 +46,63 @@ fn cpu_seconds() -> f64 {
     (tick(11) + tick(12)) / 100.0
 }
 
+fn seg_dist(p: [f64; 3], s: &[[f64; 3]; 2]) -> f64 {
+    let d = [s[1][0] - s[0][0], s[1][1] - s[0][1], s[1][2] - s[0][2]];
+    let w = [p[0] - s[0][0], p[1] - s[0][1], p[2] - s[0][2]];
+    let dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    let t = if dd > 0.0 {
+        ((w[0] * d[0] + w[1] * d[1] + w[2] * d[2]) / dd).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let e = [w[0] - t * d[0], w[1] - t * d[1], w[2] - t * d[2]];
+    (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt()
+}
+
+/// Ground-truth check of segmentation: initial patches whose centre lies
+/// within 0.3σ of a sharp edge should be split (grouped by dihedral angle);
+/// patches farther than 1.5σ from every sharp edge should not.
+fn crease_report(
+    sc: &Scene,
+    g0: &patchgraph::patch::PatchGraph,
+    g: &patchgraph::patch::PatchGraph,
+) {
+    let mut parts = vec![0usize; g0.patches.len()];
+    for p in &g.patches {
+        parts[p.origin_patch as usize] += 1;
+    }
+    let buckets = [(25.0, 35.0), (35.0, 55.0), (55.0, 75.0), (75.0, 180.0)];
+    let mut on = [(0usize, 0usize); 4];
+    let (mut far, mut far_split) = (0usize, 0usize);
+    for (k, p) in g0.patches.iter().enumerate() {
+        let (d, ang) = sc
+            .sharp_edges
+            .iter()
+            .map(|e| (seg_dist(p.center, &e.seg), e.dihedral_deg))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .unwrap_or((f64::INFINITY, 0.0));
+        if d < 0.3 * g0.sigma {
+            if let Some(b) = buckets.iter().position(|&(lo, hi)| ang >= lo && ang < hi) {
+                on[b].0 += 1;
+                on[b].1 += (parts[k] > 1) as usize;
+            }
+        } else if d > 1.5 * g0.sigma {
+            far += 1;
+            far_split += (parts[k] > 1) as usize;
+        }
+    }
+    let s: Vec<String> = buckets
+        .iter()
+        .zip(on)
+        .filter(|(_, (n, _))| *n > 0)
+        .map(|((lo, hi), (n, k))| format!("{lo}-{hi}°: {k}/{n}"))
+        .collect();
+    println!(
+        "          crease patches split (centre < 0.3σ from a sharp edge): {}; far patches split: {far_split}/{far}",
+        s.join(", ")
+    );
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut scene = "block".to_string();
     let mut n = 1_000_000usize;
@@ -105,6 +162,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|(n, t)| format!("{n} {t:.3}"))
         .collect();
     println!("          init phases (s): {}", phases.join(", "));
+    let g_init = g.clone();
     let t0 = Instant::now();
     let c0 = cpu_seconds();
     let ss = segment::segment(&mut g, &pts, &cfg, seed, &Silent);
@@ -132,6 +190,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         os.gap_before,
         os.gap_after
     );
+    crease_report(&sc, &g_init, &g);
     println!(
         "cpu       init {c_init:.2} s, segment {c_seg:.2} s, optimize {c_opt:.2} s, total {:.2} CPU-s",
         c_init + c_seg + c_opt

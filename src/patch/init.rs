@@ -102,12 +102,53 @@ pub fn median_spacing(points: &[[f64; 3]], index: &KdIndex) -> Option<f64> {
     Some(*m)
 }
 
-/// The patch spacing σ: the configured value, or for `auto`
+/// Probe neighbourhoods for the noise-aware automatic σ.
+pub const NOISE_PROBES: usize = 128;
+
+/// A probe fits at most this many of its neighbours (evenly thinned).
+pub const PROBE_MAX_POINTS: usize = 1500;
+
+/// Noise level seen by quadratic fits over balls of `radius` around
+/// [`NOISE_PROBES`] points spread evenly over `points` (in their order: pass
+/// Morton-sorted points so probes spread over space). The same robust median
+/// as [`estimate_noise`]. `None` if no probe holds enough points.
+pub fn probe_noise(points: &[[f64; 3]], index: &KdIndex, radius: f64) -> Option<f64> {
+    let step = (points.len() / NOISE_PROBES).max(1);
+    let fits: Vec<LsfFit> = (step / 2..points.len())
+        .step_by(step)
+        .take(NOISE_PROBES)
+        .collect::<Vec<_>>()
+        .par_iter()
+        .filter_map(|&i| {
+            let nb = index.within(&points[i], radius);
+            if nb.len() < 4 * NOISE_MIN_DOF {
+                return None;
+            }
+            let thin = nb.len().div_ceil(PROBE_MAX_POINTS);
+            let idx: Vec<u32> = nb.iter().step_by(thin).map(|&(j, _)| j as u32).collect();
+            let own: Vec<[f64; 3]> = idx.iter().map(|&j| points[j as usize]).collect();
+            let frame = pca_frame(&own)?;
+            Some(fit_lsf(&frame, points, &idx, radius))
+        })
+        .collect();
+    if fits.is_empty() {
+        None
+    } else {
+        Some(estimate_noise(&fits))
+    }
+}
+
+/// The patch spacing σ: the configured value, or for `auto` at least
 /// `sigma_factor` × the median nearest-neighbour spacing. The median
 /// spacing is a density measure that ignores outliers and holes; a patch of
-/// spacing σ then holds about 0.3·sigma_factor² points on a surface (with
-/// the default factor, over a hundred: enough for a 6-coefficient fit and a
-/// noise estimate with ~5 % sampling error per patch).
+/// spacing σ then holds about 0.3·sigma_factor² points on a surface (~20
+/// with the default factor 8: enough for a 6-coefficient fit on clean
+/// data; on noisy scans the noise rule below raises σ, typically to a few
+/// hundred points per patch).
+///
+/// With `sigma_noise_factor` > 0, σ is then raised to at least that many
+/// times the noise seen by [`probe_noise`] at the current σ (repeated up to
+/// three times, since a too-small probe radius reads the noise low).
 pub fn choose_sigma(
     points: &[[f64; 3]],
     index: &KdIndex,
@@ -120,7 +161,21 @@ pub fn choose_sigma(
             let m = median_spacing(points, index).ok_or(PatchError::DegenerateSpacing {
                 samples: points.len().min(SIGMA_SAMPLES),
             })?;
-            Ok((cfg.patch.sigma_factor * m, Some(m)))
+            let mut sigma = cfg.patch.sigma_factor * m;
+            let k = cfg.patch.sigma_noise_factor;
+            if k > 0.0 {
+                for _ in 0..3 {
+                    let Some(noise) = probe_noise(points, index, sigma) else {
+                        break;
+                    };
+                    let want = k * noise;
+                    if want <= 1.05 * sigma {
+                        break;
+                    }
+                    sigma = want;
+                }
+            }
+            Ok((sigma, Some(m)))
         }
     }
 }

@@ -8,7 +8,11 @@
 //! noise and a useful σ is below the noise itself. So a patch is also a
 //! candidate when its residual is *statistically* too large: under pure
 //! Gaussian noise SSR/σ_noise² ~ χ²(ν), and a z-score
-//! (SSR/σ_noise² − ν)/√(2ν) above `segment.split_z` is very unlikely. A
+//! (SSR/σ_noise² − ν)/√(2ν) above `segment.split_z` is very unlikely. The
+//! same z-test is also applied to a quadratic over the patch and its
+//! neighbours in the patch's frame: at 10σ_noise patch spacing a 45° crease
+//! bends a single patch's best quadratic by only ~0.2σ_noise, but the
+//! three-times wider union by ~0.5σ_noise, over ~7 times the points. A
 //! candidate is split only if RANSAC finds at least two primitives that
 //! each own a meaningful share of its points and together explain them
 //! better than the LSF did (truncated squared loss), so false candidates on smooth surfaces stay
@@ -37,6 +41,11 @@ use crate::progress::Progress;
 
 /// A sub-patch needs at least this many of the parent's points.
 pub const MIN_SUB_POINTS: usize = 6;
+
+/// A patch whose own z-score exceeds this fraction of `split_z` (but not
+/// `split_z` itself) becomes a candidate if the quadratic over it and its
+/// neighbours has z > `split_z`.
+pub const UNION_OWN_Z: f64 = 0.25;
 
 /// Fewest points a patch needs to be tested at all.
 pub const MIN_CANDIDATE_POINTS: usize = 12;
@@ -85,17 +94,36 @@ fn splitmix(mut x: u64) -> u64 {
     x ^ (x >> 31)
 }
 
-/// True when a patch's fit says it likely straddles a crease (see the
+/// True when a patch's own fit says it likely straddles a crease (see the
 /// module doc): residual ratio above `split_ratio`, or χ² z-score above
 /// `split_z`.
 pub fn is_candidate(fit: &LsfFit, noise: f64, cfg: &Config) -> bool {
     if fit.count < MIN_CANDIDATE_POINTS || fit.dof() == 0 || noise <= 0.0 {
         return false;
     }
+    fit.sigma() / noise > cfg.segment.split_ratio || z_score(fit, noise) > cfg.segment.split_z
+}
+
+/// χ² z-score of a fit's residual against the noise level:
+/// (SSR/σ_noise² − ν)/√(2ν); ~N(0, 1) for a smooth surface with Gaussian
+/// noise. −∞ when there is nothing to test.
+pub fn z_score(fit: &LsfFit, noise: f64) -> f64 {
+    if fit.count < MIN_CANDIDATE_POINTS || fit.dof() == 0 || noise <= 0.0 {
+        return f64::NEG_INFINITY;
+    }
     let nu = fit.dof() as f64;
-    let ratio = fit.sigma() / noise;
-    let z = (fit.ssr / (noise * noise) - nu) / (2.0 * nu).sqrt();
-    ratio > cfg.segment.split_ratio || z > cfg.segment.split_z
+    (fit.ssr / (noise * noise) - nu) / (2.0 * nu).sqrt()
+}
+
+/// The patch's points and its topological neighbours' points, sorted.
+fn union_points(graph: &PatchGraph, k: usize) -> Vec<u32> {
+    let mut u: Vec<u32> = graph.patches[k].points.clone();
+    for &j in &graph.adjacency[k] {
+        u.extend_from_slice(&graph.patches[j as usize].points);
+    }
+    u.sort_unstable();
+    u.dedup();
+    u
 }
 
 /// One split: the primitives with the parent's points each owns.
@@ -113,12 +141,7 @@ fn split_patch(
     seed: u64,
 ) -> Option<Split> {
     let own = &graph.patches[k].points;
-    let mut cand: Vec<u32> = own.clone();
-    for &j in &graph.adjacency[k] {
-        cand.extend_from_slice(&graph.patches[j as usize].points);
-    }
-    cand.sort_unstable();
-    cand.dedup();
+    let cand = union_points(graph, k);
     let mut rng = patch_rng(seed, graph.patches[k].origin_patch);
     let params = RansacParams {
         min_points: params
@@ -212,15 +235,28 @@ pub fn segment(
         min_normal_dot: MIN_NORMAL_DOT,
         curved_normal_dot: CURVED_NORMAL_DOT,
     };
-    let fits: Vec<LsfFit> = graph
-        .patches
-        .par_iter()
-        .map(|p| fit_lsf(&p.frame, points, &p.points, sigma))
-        .collect();
-    let candidates: Vec<usize> = (0..n)
-        .filter(|&k| is_candidate(&fits[k], noise, cfg))
-        .collect();
     let g: &PatchGraph = graph;
+    let flags: Vec<bool> = (0..n)
+        .into_par_iter()
+        .map(|k| {
+            let p = &g.patches[k];
+            let own = fit_lsf(&p.frame, points, &p.points, sigma);
+            if is_candidate(&own, noise, cfg) {
+                return true;
+            }
+            // Weaker own evidence is confirmed at the neighbourhood scale: a
+            // crease that one patch's quadratic mostly absorbs still bends
+            // the quadratic of the union. (The union test alone also fires
+            // on every patch merely next to a crease.)
+            if z_score(&own, noise) <= UNION_OWN_Z * cfg.segment.split_z {
+                return false;
+            }
+            let union = union_points(g, k);
+            let wide = fit_lsf(&p.frame, points, &union, sigma);
+            z_score(&wide, noise) > cfg.segment.split_z
+        })
+        .collect();
+    let candidates: Vec<usize> = (0..n).filter(|&k| flags[k]).collect();
     let splits: Vec<Option<Split>> = candidates
         .par_iter()
         .map(|&k| {
