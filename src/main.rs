@@ -35,6 +35,8 @@ enum Command {
     Config(cmd::config::Args),
     /// Write a synthetic ground-truth scene (mesh, sharp edges, points).
     Gen(cmd::gen::Args),
+    /// Write (and submit) SLURM job arrays over the stage commands.
+    Slurm(cmd::slurm::Args),
 }
 
 fn main() -> ExitCode {
@@ -45,6 +47,7 @@ fn main() -> ExitCode {
         Command::Info(a) => cmd::info::run(a, &cli.global),
         Command::Config(a) => cmd::config::run(a, &cli.global),
         Command::Gen(a) => cmd::gen::run(a, &cli.global),
+        Command::Slurm(a) => cmd::slurm::run(a, &cli.global),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

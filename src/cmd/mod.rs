@@ -6,6 +6,7 @@ pub mod gen;
 pub mod info;
 pub mod reconstruct;
 pub mod render;
+pub mod slurm;
 
 use std::path::PathBuf;
 

@@ -5,5 +5,6 @@
 //! when the input fits the memory budget.
 
 pub mod local;
+pub mod slurm;
 
 pub use local::{reconstruct_points, Reconstruction, RunReport};
