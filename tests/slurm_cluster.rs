@@ -74,7 +74,19 @@ fn scripts_without_a_cluster() {
     let dir = work.join("slurm");
     // bucket is done: no bucket script; the arrays cover the 4 tiles.
     assert!(!dir.join("1-bucket.sbatch").exists());
-    for s in ["2-tile", "3-stitch", "4-mesh", "5-merge"] {
+    // The mesh array exists only if this build has a per-tile mesh stage.
+    let has_mesh = Command::new(EXE)
+        .args(["mesh", "--help"])
+        .output()
+        .unwrap()
+        .status
+        .success();
+    assert_eq!(dir.join("4-mesh.sbatch").exists(), has_mesh);
+    let mut stages = vec!["2-tile", "3-stitch", "5-merge"];
+    if has_mesh {
+        stages.insert(2, "4-mesh");
+    }
+    for s in stages {
         let p = dir.join(format!("{s}.sbatch"));
         let text = std::fs::read_to_string(&p).unwrap();
         let st = Command::new("bash").arg("-n").arg(&p).status().unwrap();
@@ -118,6 +130,7 @@ const FAKE: &str = r#"#!/bin/bash
 set -euo pipefail
 while [ $# -gt 0 ]; do case "$1" in --config|--set|--threads) shift 2;; *) break;; esac; done
 stage=$1; shift
+if [ "${1:-}" = "--help" ]; then exit 0; fi
 work=""; id=0; out=""
 while [ $# -gt 0 ]; do
   case "$1" in --work) work=$2; shift 2;; --id) id=$2; shift 2;; -o) out=$2; shift 2;;
@@ -129,7 +142,7 @@ put() { mkdir -p "$(dirname "$1")"; printf '%s\n' "$2" > "$1.tmp.$$"; mv "$1.tmp
 note() { echo "$1" >> "$work/fake-runs.log"; }
 case $stage in
   tile)
-    f="$work/tiles/$t.done"
+    f="$work/tiles/$t.pgtile"
     if [ -f "$f" ]; then note "skip tile $id"; exit 0; fi
     note "run tile $id"
     if [ "${FAKE_SLOW_TILE:-x}" = "$id" ]; then sleep 60; fi
@@ -137,16 +150,16 @@ case $stage in
     put "$f" "tile $id $(cksum < "$work/spill/$t.pgspill")" ;;
   stitch)
     note "run stitch"
-    s=""; for i in $(seq 0 $((T-1))); do s="$s$(cat "$work/tiles/$(printf 't%06d' "$i").done")/"; done
-    put "$work/stitch.json" "$s" ;;
+    s=""; for i in $(seq 0 $((T-1))); do s="$s$(cat "$work/tiles/$(printf 't%06d' "$i").pgtile")/"; done
+    put "$work/stitch/graph.pgstitch" "$s" ;;
   mesh)
-    f="$work/meshes/$t.done"
+    f="$work/meshes/$t.ply"
     if [ -f "$f" ]; then note "skip mesh $id"; exit 0; fi
     note "run mesh $id"
-    put "$f" "mesh $id of $(cat "$work/tiles/$t.done") after $(cksum < "$work/stitch.json")" ;;
+    put "$f" "mesh $id of $(cat "$work/tiles/$t.pgtile") after $(cksum < "$work/stitch/graph.pgstitch")" ;;
   merge)
     note "run merge"
-    m=""; for i in $(seq 0 $((T-1))); do m="$m$(cat "$work/meshes/$(printf 't%06d' "$i").done");"; done
+    m=""; for i in $(seq 0 $((T-1))); do m="$m$(cat "$work/meshes/$(printf 't%06d' "$i").ply");"; done
     put "$out" "$m" ;;
   *) echo "unknown stage $stage" >&2; exit 2 ;;
 esac
@@ -289,7 +302,7 @@ fn chain_cancel_and_resubmit_on_real_slurm() {
         sh(&format!("squeue -h -j {stitch} -o %T")).contains("PENDING"),
         "stitch should wait forever"
     );
-    assert!(!w2.join("tiles/t000002.done").exists());
+    assert!(!w2.join("tiles/t000002.pgtile").exists());
 
     let (ok, out, err) = patchgraph(&[
         "slurm",

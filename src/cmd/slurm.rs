@@ -163,7 +163,8 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
         work: work.clone(),
         output,
     };
-    let state = WorkState::inspect(&manifest, &hash, &markers);
+    let mesh_array = has_mesh_stage(&opts.exe);
+    let state = WorkState::inspect(&manifest, &hash, &markers, mesh_array);
     let scripts = slurm::generate(&manifest, &state, &cfg, &opts).map_err(bad_option)?;
     let dir = slurm::write_scripts(&work, &scripts)?;
 
@@ -247,6 +248,19 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     jobs.save(&work)?;
     println!("recorded in {}", JobsFile::path(&work).display());
     Ok(())
+}
+
+/// Whether the binary the jobs run has a per-tile `mesh --id` stage (then
+/// the chain gets a mesh array before merge; otherwise merge meshes the
+/// stitched graph in one job). Asked of the binary itself, so scripts
+/// always match the binary they run.
+fn has_mesh_stage(exe: &Path) -> bool {
+    Command::new(exe)
+        .args(["mesh", "--help"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
 }
 
 /// Bad option values are usage errors (exit code 2).

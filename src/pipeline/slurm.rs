@@ -21,7 +21,8 @@
 //! 1-bucket.sbatch   only while bucket is not done
 //! 2-tile.sbatch     #SBATCH --array=0-(T-1)
 //! 3-stitch.sbatch
-//! 4-mesh.sbatch     #SBATCH --array=0-(T-1)
+//! 4-mesh.sbatch     #SBATCH --array=0-(T-1); only if the binary has a
+//!                   per-tile `mesh --id` stage (else merge meshes)
 //! 5-merge.sbatch
 //! submit.sh         the sbatch/scontrol calls of the last plan, for hand use
 //! jobs.json         every job submitted for this work directory (history)
@@ -35,7 +36,9 @@
 //!   tile (`plan::summarize(..).memory_per_tile_max`, i.e. expected core +
 //!   halo points times `TILE_BYTES_PER_POINT`) times [`MEM_SAFETY`] plus
 //!   [`MEM_BASE_MIB`]. bucket: its own budget (`tiling.memory_mib`, or the
-//!   bucket default) plus the base. merge: the base plus 2 KiB per tile.
+//!   bucket default) plus the base. merge: [`MERGE_BYTES_PER_POINT`] per
+//!   input point times the safety factor, plus the base (merge holds the
+//!   output mesh).
 //! - **Time.** Points of the task divided by a planning throughput per CPU
 //!   ([`TILE_POINTS_PER_CPU_S`] for tile and mesh, [`STREAM_POINTS_PER_S`]
 //!   for bucket and merge, which stream every point), times [`TIME_SAFETY`].
@@ -59,6 +62,10 @@ pub const MIN_MEM_MIB: u64 = 512;
 pub const MEM_BASE_MIB: u64 = 256;
 /// Factor on the plan's per-tile memory estimate.
 pub const MEM_SAFETY: f64 = 1.5;
+/// Planning bytes per input point that merge holds: the output mesh
+/// (about one vertex per 4 to 8 points: position, faces, index maps) and
+/// the stitched patch graph. A planning number, not a measurement.
+pub const MERGE_BYTES_PER_POINT: u64 = 16;
 /// Shortest time limit written (minutes).
 pub const MIN_TIME_MIN: u64 = 15;
 /// Planning throughput of the tile and mesh stages, points per CPU-second.
@@ -155,19 +162,19 @@ pub struct Markers {
     pub output: PathBuf,
 }
 
-/// Folder of the tile stage's per-tile results.
+/// Folder of the tile stage's per-tile results (`tNNNNNN.pgtile`).
 pub const TILE_DIR: &str = "tiles";
-/// Folder of the mesh stage's per-tile meshes.
+/// Folder of the per-tile mesh stage's meshes (`tNNNNNN.ply`).
 pub const MESH_DIR: &str = "meshes";
-/// The stitch stage's done marker.
-pub const STITCH_DONE: &str = "stitch.json";
+/// The stitch stage's result, written last by stitch.
+pub const STITCH_DONE: &str = "stitch/graph.pgstitch";
 
 impl Markers {
     pub fn tile_done(&self, id: u32) -> PathBuf {
-        self.work.join(TILE_DIR).join(format!("t{id:06}.done"))
+        self.work.join(TILE_DIR).join(format!("t{id:06}.pgtile"))
     }
     pub fn mesh_done(&self, id: u32) -> PathBuf {
-        self.work.join(MESH_DIR).join(format!("t{id:06}.done"))
+        self.work.join(MESH_DIR).join(format!("t{id:06}.ply"))
     }
     pub fn stitch_done(&self) -> PathBuf {
         self.work.join(STITCH_DONE)
@@ -178,6 +185,9 @@ impl Markers {
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct WorkState {
     pub tiles: u32,
+    /// Whether the chain has a per-tile mesh array between stitch and
+    /// merge (else merge meshes the stitched graph itself).
+    pub mesh_array: bool,
     pub bucket_done: bool,
     pub tile_done: Vec<bool>,
     pub stitch_done: bool,
@@ -188,7 +198,12 @@ pub struct WorkState {
 impl WorkState {
     /// Looks at the work directory. Bucket counts as done only if
     /// `bucket.json` follows the current manifest.
-    pub fn inspect(manifest: &Manifest, manifest_hash: &str, markers: &Markers) -> WorkState {
+    pub fn inspect(
+        manifest: &Manifest,
+        manifest_hash: &str,
+        markers: &Markers,
+        mesh_array: bool,
+    ) -> WorkState {
         let tiles = manifest.tiles.len() as u32;
         let bucket_done = matches!(
             BucketRecord::load(&markers.work),
@@ -196,6 +211,7 @@ impl WorkState {
         );
         WorkState {
             tiles,
+            mesh_array,
             bucket_done,
             tile_done: (0..tiles).map(|i| markers.tile_done(i).is_file()).collect(),
             stitch_done: markers.stitch_done().is_file(),
@@ -204,8 +220,20 @@ impl WorkState {
         }
     }
 
-    /// Unfinished task indices of a stage (`[0]` or `[]` for single jobs).
+    /// The stages of the chain, in order.
+    pub fn stages(&self) -> Vec<Stage> {
+        Stage::ALL
+            .into_iter()
+            .filter(|s| *s != Stage::Mesh || self.mesh_array)
+            .collect()
+    }
+
+    /// Unfinished task indices of a stage (`[0]` or `[]` for single jobs;
+    /// none for a stage not in the chain).
     pub fn missing(&self, stage: Stage) -> Vec<u32> {
+        if !self.stages().contains(&stage) {
+            return Vec::new();
+        }
         let single = |done: bool| if done { vec![] } else { vec![0] };
         let per_tile = |done: &[bool]| {
             (0..self.tiles)
@@ -335,7 +363,10 @@ pub fn derived_mem_mib(stage: Stage, manifest: &Manifest, cfg: &Config) -> u64 {
             };
             budget + MEM_BASE_MIB
         }
-        Stage::Merge => MEM_BASE_MIB + (manifest.tiles.len() as u64 * 2).div_ceil(1024),
+        Stage::Merge => {
+            mib(manifest.total_points as f64 * MERGE_BYTES_PER_POINT as f64 * MEM_SAFETY)
+                + MEM_BASE_MIB
+        }
     };
     est.max(MIN_MEM_MIB)
 }
@@ -410,7 +441,7 @@ pub fn generate(
     let logs = opts.work.join(SLURM_DIR).join(LOG_DIR);
     let all = format!("0-{}", manifest.tiles.len() - 1);
     let mut out = Vec::new();
-    for stage in Stage::ALL {
+    for stage in state.stages() {
         if stage == Stage::Bucket && state.bucket_done {
             continue;
         }
@@ -593,7 +624,7 @@ pub fn resubmit_actions(
     let mut actions = Vec::new();
     let mut upstream: Vec<Dep> = Vec::new();
     let mut upstream_changed = false;
-    for stage in Stage::ALL {
+    for stage in state.stages() {
         let missing = state.missing(stage);
         let mut producers = Vec::new();
         let mut active = BTreeSet::new();
@@ -916,6 +947,7 @@ mod tests {
     fn state(tiles: u32) -> WorkState {
         WorkState {
             tiles,
+            mesh_array: true,
             bucket_done: false,
             tile_done: vec![false; tiles as usize],
             stitch_done: false,
@@ -1010,6 +1042,54 @@ mod tests {
         let a2 = initial_actions(&s2);
         assert!(matches!(&a2[0], Action::Submit { after, .. } if after.is_empty()));
         assert_eq!(a2.len(), 4);
+    }
+
+    #[test]
+    fn without_a_mesh_stage_merge_follows_stitch() {
+        let m = manifest(2, 2);
+        let mut st = state(4);
+        st.mesh_array = false;
+        let scripts = generate(&m, &st, &Config::default(), &opts(Path::new("/w"))).unwrap();
+        let names: Vec<&str> = scripts.iter().map(|s| s.file_name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "1-bucket.sbatch",
+                "2-tile.sbatch",
+                "3-stitch.sbatch",
+                "5-merge.sbatch"
+            ]
+        );
+        let sh = render_shell(&initial_actions(&scripts), Path::new("/w/slurm"));
+        assert!(
+            sh.contains("J3=$(sbatch --parsable --dependency=afterok:$J2 5-merge.sbatch)"),
+            "{sh}"
+        );
+        // Tile 1 failed: resubmit it and re-point stitch; merge keeps
+        // waiting for stitch. Mesh indices never count as missing.
+        st.bucket_done = true;
+        st.tile_done = vec![true, false, true, true];
+        assert!(st.missing(Stage::Mesh).is_empty());
+        let jf = jobs(&[
+            (Stage::Tile, "10"),
+            (Stage::Stitch, "11"),
+            (Stage::Merge, "13"),
+        ]);
+        let mut q: HashMap<String, Vec<QueuedTask>> = HashMap::new();
+        q.insert("11".into(), vec![pend(None, TaskState::Stuck)]);
+        q.insert("13".into(), vec![pend(None, TaskState::Pending)]);
+        let acts =
+            resubmit_actions(&st, &jf, &mut |j| Ok(q.get(j).cloned().unwrap_or_default())).unwrap();
+        let sh = render_shell(&acts, Path::new("/w/slurm"));
+        assert_eq!(acts.len(), 2, "{sh}");
+        assert!(
+            sh.contains("J0=$(sbatch --parsable --array=1 2-tile.sbatch)"),
+            "{sh}"
+        );
+        assert!(
+            sh.contains("scontrol update JobId=11 Dependency=afterok:$J0"),
+            "{sh}"
+        );
     }
 
     #[test]
@@ -1228,6 +1308,7 @@ mod tests {
         let work = dir.path().join("work dir");
         std::fs::create_dir_all(work.join(TILE_DIR)).unwrap();
         std::fs::create_dir_all(work.join(MESH_DIR)).unwrap();
+        std::fs::create_dir_all(work.join("stitch")).unwrap();
         let m = manifest(3, 2);
         let hash = m.save(&work).unwrap();
         let markers = Markers {
@@ -1250,12 +1331,12 @@ mod tests {
         for i in [0, 1, 2, 4] {
             std::fs::write(markers.mesh_done(i), b"x").unwrap();
         }
-        let st = WorkState::inspect(&m, &hash, &markers);
+        let st = WorkState::inspect(&m, &hash, &markers, true);
         assert!(st.bucket_done && st.stitch_done && !st.merge_done);
         assert_eq!(st.missing(Stage::Tile), Vec::<u32>::new());
         assert_eq!(st.missing(Stage::Mesh), [3, 5]);
         // A bucket.json of another manifest does not count.
-        assert!(!WorkState::inspect(&m, "fnv1a64:other", &markers).bucket_done);
+        assert!(!WorkState::inspect(&m, "fnv1a64:other", &markers, true).bucket_done);
         // Everything left the queue: mesh 3,5 then merge.
         let jf = jobs(&[
             (Stage::Tile, "10"),
