@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use patchgraph::io::{MemorySource, PointSource, ReadError};
+use patchgraph::io::{MemorySource, PointSource, ReadError, ReadOptions};
 use patchgraph::pipeline::slurm::JobsFile;
 use patchgraph::progress::Silent;
 use patchgraph::tiling::{self, BucketOptions, PlanOptions};
@@ -40,7 +40,7 @@ fn planned_work_dir(work: &Path) -> tiling::Manifest {
     let cfg = Config::default()
         .with_overrides(&["patch.sigma=0.5", "tiling.zstd_level=1"])
         .unwrap();
-    let open = |p: &Path| -> Result<Box<dyn PointSource>, ReadError> {
+    let open = |p: &Path, _: &ReadOptions| -> Result<Box<dyn PointSource>, ReadError> {
         Ok(Box::new(MemorySource::new(&p.to_string_lossy(), points())))
     };
     let opts = PlanOptions {

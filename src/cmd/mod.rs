@@ -1,11 +1,15 @@
 //! Subcommand glue: one file per subcommand, each with `Args` and `run`.
 
 pub mod bar;
+pub mod bucket;
 pub mod config;
 pub mod gen;
 pub mod info;
+pub mod patches;
+pub mod plan;
 pub mod reconstruct;
 pub mod render;
+pub mod scan;
 pub mod slurm;
 
 use std::path::PathBuf;

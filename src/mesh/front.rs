@@ -103,6 +103,9 @@ pub struct MeshStats {
     pub half_crease_edges: usize,
     /// Pre-placed feature vertices that no triangle reached.
     pub unused_feature_vertices: usize,
+    /// Why candidate triangles were refused in the final hole-closing
+    /// rounds: a diagnosis of what the remaining holes are made of.
+    pub final_refusals: std::collections::BTreeMap<&'static str, u64>,
 }
 
 /// The mesher's output.
@@ -137,6 +140,10 @@ const NEW_MIN_DIST: [f64; LEVELS] = [0.55, 0.5, 0.45, 0.4, 0.35];
 /// Faces and vertices whose normals differ more than this from the new
 /// triangle are on another sheet and ignored by the overlap tests.
 const SHEET_COS: f64 = 0.3;
+/// Faces of opposite orientation closer than this (× ρ) to a new triangle
+/// count as overlapping: the front folding back onto itself, not the other
+/// side of a thin wall.
+const FOLD_HEIGHT: f64 = 0.2;
 
 #[derive(Clone, Copy)]
 struct Vert {
@@ -181,9 +188,14 @@ struct Mesher<'s> {
     vgrid: Grid,
     /// Every vertex, for seed coverage.
     agrid: Grid,
-    /// Faces with at least one front vertex (swept lazily).
+    /// Every face, for the overlap tests. (Dropping interior faces is
+    /// unsafe: turning and crease crossing can reach meshed regions without
+    /// passing their front.)
     fgrid: Grid,
-    fgrid_faces: Vec<u32>,
+    /// Face centroids and circumradii about them, for quick rejection.
+    fcent: Vec<V3>,
+    frad: Vec<f64>,
+    max_frad: f64,
     /// Constraint edges by midpoint.
     cgrid: Grid,
     cons: Vec<(u32, u32, LineKind)>,
@@ -233,11 +245,13 @@ pub fn triangulate(
         edges: Vec::new(),
         front: FastMap::default(),
         out: Vec::new(),
-        vgrid: Grid::new(rho),
-        agrid: Grid::new(rho),
+        vgrid: Grid::new(2.0 * rho),
+        agrid: Grid::new(2.0 * rho),
         fgrid: Grid::new(2.0 * rho),
-        fgrid_faces: Vec::new(),
-        cgrid: Grid::new(rho),
+        fcent: Vec::new(),
+        frad: Vec::new(),
+        max_frad: 0.0,
+        cgrid: Grid::new(2.0 * rho),
         cons: Vec::new(),
         cset: FastMap::default(),
         queue: VecDeque::new(),
@@ -326,10 +340,9 @@ impl<'s> Mesher<'s> {
                         limit: self.max_faces,
                     });
                 }
-                if self.faces.len() >= reported + 65536 {
+                if self.faces.len() >= reported + 8192 {
                     progress.advance((self.faces.len() - reported) as u64);
                     reported = self.faces.len();
-                    self.sweep_fgrid();
                 }
             }
             // Crossing creases before new seeds keeps one orientation.
@@ -454,7 +467,7 @@ impl<'s> Mesher<'s> {
         // Nearby candidates, nearest to the apex first; feature vertices get
         // a bonus so the front snaps to the lines.
         let mut near: Vec<(f64, u32)> = Vec::new();
-        let reach = 1.6 * rho;
+        let reach = 1.4 * rho;
         self.vgrid.for_each(p0, reach, |v| {
             if v == a || v == b {
                 return;
@@ -482,6 +495,9 @@ impl<'s> Mesher<'s> {
         if self.try_new_vertex(e, p0, lvl) {
             return true;
         }
+        if lvl >= 1 && self.try_turn(e, m, dir, h, lvl) {
+            return true;
+        }
         for &(_, v) in &near {
             if !tried.contains(&v) {
                 tried.push(v);
@@ -496,12 +512,17 @@ impl<'s> Mesher<'s> {
     fn try_vertex(&mut self, e: u32, v: u32, lvl: usize) -> bool {
         let ed = self.edges[e as usize];
         let Some(occ) = self.plan(e, v) else {
+            self.refuse(lvl, "topology");
             return false;
         };
         let pv = self.verts[v as usize].p;
-        let Some(nt) = self.tri_ok([ed.a, ed.b, v], [self.p(ed.a), self.p(ed.b), pv], ed.n, lvl)
-        else {
-            return false;
+        let nt = match self.tri_check([ed.a, ed.b, v], [self.p(ed.a), self.p(ed.b), pv], ed.n, lvl)
+        {
+            Ok(nt) => nt,
+            Err(why) => {
+                self.refuse(lvl, why);
+                return false;
+            }
         };
         let vv = self.verts[v as usize];
         if !vv.feat && dot(vv.n, nt) < SHEET_COS {
@@ -515,32 +536,92 @@ impl<'s> Mesher<'s> {
     fn try_new_vertex(&mut self, e: u32, p0: V3, lvl: usize) -> bool {
         let ed = self.edges[e as usize];
         let Some((p, mut np, piece)) = self.surf.project(p0, Some(ed.piece)) else {
+            self.refuse(lvl, "no projection");
             return false;
         };
         if !self.bounds.contains(p) || !p.iter().all(|x| x.is_finite()) {
+            self.refuse(lvl, "out of bounds");
             return false;
         }
         if dot(np, ed.n) < 0.0 {
             np = scale(np, -1.0);
         }
         if dot(np, ed.n) < NREF_COS[lvl] {
+            self.refuse(lvl, "surface normal turns");
             return false;
         }
         if dist(p, p0) > 0.5 * self.rho {
             // The surface is not where the front expects it.
+            self.refuse(lvl, "projection far");
             return false;
         }
-        let Some(nt) = self.tri_ok(
+        let nt = match self.tri_check(
             [ed.a, ed.b, NONE],
             [self.p(ed.a), self.p(ed.b), p],
             ed.n,
             lvl,
-        ) else {
-            return false;
+        ) {
+            Ok(nt) => nt,
+            Err(why) => {
+                self.refuse(lvl, why);
+                return false;
+            }
         };
         let v = self.push_vertex(p, np, piece, false, VertexKind::Smooth);
         self.apply(e, v, NONE, nt, piece);
         true
+    }
+
+    /// Where the surface turns away from the front's tangent plane (a
+    /// rounded edge, or a crease the feature lines miss), look for the apex
+    /// by rotating it about the front edge, as for crease crossing.
+    fn try_turn(&mut self, e: u32, m: V3, dir: V3, h: f64, lvl: usize) -> bool {
+        let ed = self.edges[e as usize];
+        let n = ed.n;
+        let mut best: Option<(f64, V3, V3, u32)> = None;
+        for deg in [20i32, -20, 40, -40, 60, -60, 80, -80, 100, -100] {
+            let th = (deg as f64).to_radians();
+            let q = axpy(m, h, axpy(scale(dir, th.cos()), -th.sin(), n));
+            let Some((p, np, piece)) = self.surf.project(q, None) else {
+                continue;
+            };
+            let off = dist(p, q) / h;
+            if off < 0.3 && best.is_none_or(|b| off < b.0) {
+                best = Some((off, p, np, piece));
+            }
+        }
+        let Some((_, p, mut np, piece)) = best else {
+            self.refuse(lvl, "no turn");
+            return false;
+        };
+        let (pa, pb) = (self.p(ed.a), self.p(ed.b));
+        let Some(nt0) = normalize(cross(sub(pb, pa), sub(p, pa))) else {
+            return false;
+        };
+        // Never fold back onto the face behind the edge.
+        if dot(nt0, n) < -0.2 || !self.bounds.contains(p) {
+            self.refuse(lvl, "turn folds");
+            return false;
+        }
+        if dot(np, nt0) < 0.0 {
+            np = scale(np, -1.0);
+        }
+        let nt = match self.tri_check([ed.a, ed.b, NONE], [pa, pb, p], np, lvl) {
+            Ok(nt) => nt,
+            Err(why) => {
+                self.refuse(lvl, why);
+                return false;
+            }
+        };
+        let v = self.push_vertex(p, np, piece, false, VertexKind::Smooth);
+        self.apply(e, v, NONE, nt, piece);
+        true
+    }
+
+    fn refuse(&mut self, lvl: usize, why: &'static str) {
+        if lvl == LEVELS - 1 {
+            *self.stats.final_refusals.entry(why).or_insert(0) += 1;
+        }
     }
 
     #[inline]
@@ -709,8 +790,11 @@ impl<'s> Mesher<'s> {
             self.verts[f[k] as usize].nfaces += 1;
         }
         let c = centroid(self.p(f[0]), self.p(f[1]), self.p(f[2]));
+        let rad = f.iter().map(|&v| dist(c, self.p(v))).fold(0.0, f64::max);
         self.fgrid.insert(id, c);
-        self.fgrid_faces.push(id);
+        self.fcent.push(c);
+        self.frad.push(rad);
+        self.max_frad = self.max_frad.max(rad);
         self.faces.push(f);
         self.fnorm.push(nt);
     }
@@ -724,33 +808,28 @@ impl<'s> Mesher<'s> {
         }
     }
 
-    /// Drops faces whose vertices are all interior from the overlap grid:
-    /// a new triangle can reach them only through a front face.
-    fn sweep_fgrid(&mut self) {
-        let mut keep = Vec::with_capacity(self.fgrid_faces.len() / 4);
-        for &f in &self.fgrid_faces {
-            let fv = self.faces[f as usize];
-            if fv.iter().any(|&v| self.verts[v as usize].in_grid) {
-                keep.push(f);
-            } else {
-                let c = centroid(self.p(fv[0]), self.p(fv[1]), self.p(fv[2]));
-                self.fgrid.remove(f, c);
-            }
-        }
-        self.fgrid_faces = keep;
-    }
-
     // ------------------------------------------------------------ geometry
 
     /// Geometric validity of triangle `ids` (NONE marks a vertex not yet
     /// created) at positions `pos`, against reference normal `nref`.
     /// Returns the unit triangle normal.
     fn tri_ok(&self, ids: [u32; 3], pos: [V3; 3], nref: V3, lvl: usize) -> Option<V3> {
+        self.tri_check(ids, pos, nref, lvl).ok()
+    }
+
+    /// [`Self::tri_ok`] with the reason for a refusal.
+    fn tri_check(
+        &self,
+        ids: [u32; 3],
+        pos: [V3; 3],
+        nref: V3,
+        lvl: usize,
+    ) -> Result<V3, &'static str> {
         let rho = self.rho;
         let [pa, pb, pc] = pos;
-        let nt = normalize(cross(sub(pb, pa), sub(pc, pa)))?;
+        let nt = normalize(cross(sub(pb, pa), sub(pc, pa))).ok_or("degenerate")?;
         if dot(nt, nref) < NREF_COS[lvl] {
-            return None;
+            return Err("orientation");
         }
         // Shape.
         let la = dist(pb, pc);
@@ -758,14 +837,14 @@ impl<'s> Mesher<'s> {
         let lc = dist(pa, pb);
         let maxe = MAX_EDGE[lvl] * rho;
         if la > maxe || lb > maxe {
-            return None;
+            return Err("long edge");
         }
         if min_angle(la, lb, lc) < MIN_ANGLE_DEG[lvl].to_radians() {
-            return None;
+            return Err("small angle");
         }
         // Local frame.
         let g = centroid(pa, pb, pc);
-        let e1 = normalize(sub(pb, pa))?;
+        let e1 = normalize(sub(pb, pa)).ok_or("degenerate")?;
         let e2 = cross(nt, e1);
         let to2 = |p: V3| -> [f64; 2] {
             let d = sub(p, g);
@@ -793,7 +872,7 @@ impl<'s> Mesher<'s> {
                 }
             });
             if bad {
-                return None;
+                return Err("new vertex near vertex");
             }
             let cmin = 0.35 * rho;
             self.cgrid.for_each(pos[k], cmin + rho, |c| {
@@ -806,19 +885,29 @@ impl<'s> Mesher<'s> {
                 }
             });
             if bad {
-                return None;
+                return Err("new vertex near line");
             }
         }
 
         // Overlap with faces on the same sheet.
         let mut bad = false;
-        self.fgrid.for_each(g, r + 1.6 * rho, |f| {
-            if bad || dot(self.fnorm[f as usize], nt) < SHEET_COS {
+        let tol3 = r + 1e-3 * rho;
+        let fold_h = FOLD_HEIGHT * rho;
+        self.fgrid.for_each(g, r + self.max_frad, |f| {
+            if bad || dist2(self.fcent[f as usize], g) > (tol3 + self.frad[f as usize]).powi(2) {
+                return;
+            }
+            let c = dot(self.fnorm[f as usize], nt);
+            if c.abs() < SHEET_COS {
                 return;
             }
             let fv = self.faces[f as usize];
             let q = [self.p(fv[0]), self.p(fv[1]), self.p(fv[2])];
-            if q.iter().all(|&x| dot(sub(x, g), nt).abs() > htol) {
+            // Same orientation: the same sheet within htol. Opposite: a
+            // fold of the front onto itself if (nearly) coincident; else the
+            // other side of a thin wall.
+            let hmax = if c > 0.0 { htol } else { fold_h };
+            if q.iter().all(|&x| dot(sub(x, g), nt).abs() > hmax) {
                 return;
             }
             let u2 = [to2(q[0]), to2(q[1]), to2(q[2])];
@@ -827,7 +916,7 @@ impl<'s> Mesher<'s> {
             }
         });
         if bad {
-            return None;
+            return Err("overlap");
         }
 
         // Front and feature vertices inside.
@@ -848,10 +937,12 @@ impl<'s> Mesher<'s> {
             }
         });
         if bad {
-            return None;
+            return Err("vertex inside");
         }
 
-        // Constraint edges crossed.
+        // Constraint edges crossed. Collinear pieces of one line do not
+        // cross: the tolerance absorbs the rounding of their orientation.
+        let ctol = 1e-7 * rho;
         self.cgrid.for_each(g, r + rho, |c| {
             if bad {
                 return;
@@ -867,16 +958,16 @@ impl<'s> Mesher<'s> {
                 if i != NONE && (i == x || i == y) || j != NONE && (j == x || j == y) {
                     continue;
                 }
-                if seg_cross(t2[k], t2[(k + 1) % 3], sx, sy) {
+                if seg_cross(t2[k], t2[(k + 1) % 3], sx, sy, ctol) {
                     bad = true;
                     return;
                 }
             }
         });
         if bad {
-            return None;
+            return Err("crosses line");
         }
-        Some(nt)
+        Ok(nt)
     }
 
     // ---------------------------------------------------- seeds and creases
@@ -1149,14 +1240,21 @@ fn orient2(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> f64 {
     (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
 }
 
-/// Proper crossing of segments [a, b] and [c, d] (touching does not count).
-fn seg_cross(a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]) -> bool {
-    let d1 = orient2(c, d, a);
-    let d2 = orient2(c, d, b);
-    let d3 = orient2(a, b, c);
-    let d4 = orient2(a, b, d);
-    ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
-        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
+/// Proper crossing of segments [a, b] and [c, d]: each pair of ends lies
+/// strictly (more than `tol`) on both sides of the other's line. Touching
+/// and collinear segments do not count.
+fn seg_cross(a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2], tol: f64) -> bool {
+    let lcd = ((d[0] - c[0]).powi(2) + (d[1] - c[1]).powi(2)).sqrt();
+    let lab = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+    if lcd <= tol || lab <= tol {
+        return false;
+    }
+    let d1 = orient2(c, d, a) / lcd;
+    let d2 = orient2(c, d, b) / lcd;
+    let d3 = orient2(a, b, c) / lab;
+    let d4 = orient2(a, b, d) / lab;
+    ((d1 > tol && d2 < -tol) || (d1 < -tol && d2 > tol))
+        && ((d3 > tol && d4 < -tol) || (d3 < -tol && d4 > tol))
 }
 
 /// Does some edge line of `t` have all of `u` on its outer side (within
@@ -1188,19 +1286,23 @@ fn tri_overlap(t: &[[f64; 2]; 3], u: &[[f64; 2]; 3], tol: f64) -> bool {
     !(separates(t, u, tol) || separates(u, t, tol))
 }
 
-/// Is `p` inside `t` or within `margin` of its interior?
+/// Is `p` inside `t` or within `margin` of it?
 fn point_in_tri(p: [f64; 2], t: &[[f64; 2]; 3], margin: f64) -> bool {
     let s = orient2(t[0], t[1], t[2]).signum();
-    for k in 0..3 {
-        let a = t[k];
-        let b = t[(k + 1) % 3];
-        let l = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
-        if l <= 0.0 {
-            return false;
-        }
-        if s * orient2(a, b, p) / l < -margin {
-            return false;
-        }
+    if (0..3).all(|k| s * orient2(t[k], t[(k + 1) % 3], p) >= 0.0) {
+        return true;
     }
-    true
+    (0..3).any(|k| seg_dist2(p, t[k], t[(k + 1) % 3]) < margin * margin)
+}
+
+fn seg_dist2(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+    let l2 = ex * ex + ey * ey;
+    let t = if l2 > 0.0 {
+        (((p[0] - a[0]) * ex + (p[1] - a[1]) * ey) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let (dx, dy) = (p[0] - a[0] - t * ex, p[1] - a[1] - t * ey);
+    dx * dx + dy * dy
 }

@@ -15,7 +15,9 @@
 pub mod fit;
 mod grid;
 pub mod init;
+pub mod optimize;
 pub mod ransac;
+pub mod render;
 pub mod segment;
 
 use std::time::Instant;
@@ -79,6 +81,10 @@ pub struct PatchStats {
     pub energy: Vec<f64>,
     /// Optimisation iterations run.
     pub iterations: usize,
+    /// RMS consistency gap |p_j − p_k| over the edges before and after the
+    /// optimisation.
+    pub gap_before: f64,
+    pub gap_after: f64,
 }
 
 /// Builds the patch graph of one tile: [`init::init`] (§3.1), then
@@ -98,6 +104,9 @@ pub fn build(
     let t = Instant::now();
     let seg = segment::segment(&mut graph, points, cfg, seed, progress);
     let segment_seconds = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let opt = optimize::optimize(&mut graph, points, cfg, progress);
+    let optimize_seconds = t.elapsed().as_secs_f64();
     let stats = PatchStats {
         points: points.len(),
         sigma: init.sigma,
@@ -114,7 +123,11 @@ pub fn build(
         edges_removed_normal: seg.edges_removed_normal,
         init_seconds,
         segment_seconds,
-        ..PatchStats::default()
+        optimize_seconds,
+        energy: opt.energy,
+        iterations: opt.iterations,
+        gap_before: opt.gap_before,
+        gap_after: opt.gap_after,
     };
     Ok((graph, stats))
 }
@@ -220,8 +233,10 @@ pub struct Patch {
     /// sqrt(SSR / (n − p)) with p the fitted basis functions (the unbiased
     /// estimate; the plain RMS when n ≤ p).
     pub residual: f64,
-    /// Index of the original patch this one was split from (itself if not
-    /// split).
+    /// Index in the initial graph (after [`init::init`]) of the patch this
+    /// one comes from: its own initial index if it was not split, the
+    /// parent's for a sub-patch. Segmentation renumbers patches, so this is
+    /// the stable id (it also seeds the patch's RANSAC).
     pub origin_patch: u32,
     /// Set when the patch is a RANSAC sub-patch.
     pub primitive: Option<Primitive>,
