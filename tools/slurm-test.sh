@@ -11,6 +11,7 @@
 #    Needs the tile/stitch/merge stage commands in this build; without them this part is skipped, loudly.
 #
 # Prints the time of each part. Stops the daemons it started on exit (KEEP_SLURM=1 keeps them).
+# PARTS="mechanics real" (default) selects the parts; CARGO_TARGET_DIR is honoured.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT="$PWD"
@@ -33,14 +34,18 @@ bash tools/slurm-local.sh start
 [ "$already_up" = 1 ] || started=1
 echo "slurm ready after $((SECONDS - t_start)) s"
 
-echo "== slurm: chain mechanics with a stand-in stage"
-t1=$SECONDS
-PATCHGRAPH_SLURM_TEST=1 cargo test --test slurm_cluster -- --nocapture
-echo "chain mechanics: $((SECONDS - t1)) s"
+PARTS="${PARTS:-mechanics real}"
+if [[ " $PARTS " == *" mechanics "* ]]; then
+  echo "== slurm: chain mechanics with a stand-in stage"
+  t1=$SECONDS
+  PATCHGRAPH_SLURM_TEST=1 cargo test --test slurm_cluster -- --nocapture
+  echo "chain mechanics: $((SECONDS - t1)) s"
+fi
+[[ " $PARTS " == *" real "* ]] || exit 0
 
 echo "== slurm: the real stages"
 cargo build --release --bin patchgraph
-PG="$ROOT/target/release/patchgraph"
+PG="${CARGO_TARGET_DIR:-$ROOT/target}/release/patchgraph"
 missing=()
 for s in plan bucket tile stitch merge; do
   "$PG" "$s" --help >/dev/null 2>&1 || missing+=("$s")

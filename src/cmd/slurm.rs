@@ -224,25 +224,31 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
             )
         });
     }
+    // In plan order: each Submit made the next record.
+    let mut submitted = records.iter();
     for a in &actions {
-        if let Action::Repoint { stage, job_id, .. } = a {
-            println!("re-pointed {} job {job_id}", stage.name());
+        match a {
+            Action::Repoint { stage, job_id, .. } => {
+                println!("re-pointed {} job {job_id}", stage.name())
+            }
+            Action::Submit { .. } => {
+                if let Some(r) = submitted.next() {
+                    println!(
+                        "submitted {} job {}{}{}",
+                        r.stage.name(),
+                        r.job_id,
+                        r.array
+                            .as_ref()
+                            .map(|a| format!(" --array={a}"))
+                            .unwrap_or_default(),
+                        r.dependency
+                            .as_ref()
+                            .map(|d| format!(" --dependency={d}"))
+                            .unwrap_or_default()
+                    );
+                }
+            }
         }
-    }
-    for r in &records {
-        println!(
-            "submitted {} job {}{}{}",
-            r.stage.name(),
-            r.job_id,
-            r.array
-                .as_ref()
-                .map(|a| format!(" --array={a}"))
-                .unwrap_or_default(),
-            r.dependency
-                .as_ref()
-                .map(|d| format!(" --dependency={d}"))
-                .unwrap_or_default()
-        );
     }
     jobs.jobs.extend(records);
     jobs.save(&work)?;
