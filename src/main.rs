@@ -49,6 +49,8 @@ enum Command {
     Stitch(cmd::stitch::Args),
     /// Mesh the stitched graph and write mesh, lines and report.
     Merge(cmd::merge::Args),
+    /// Write (and submit) SLURM job arrays over the stage commands.
+    Slurm(cmd::slurm::Args),
 }
 
 fn main() -> ExitCode {
@@ -69,6 +71,7 @@ fn main() -> ExitCode {
         Command::Tile(a) => cmd::tile::run(a, &cli.global),
         Command::Stitch(a) => cmd::stitch::run(a, &cli.global),
         Command::Merge(a) => cmd::merge::run(a, &cli.global),
+        Command::Slurm(a) => cmd::slurm::run(a, &cli.global),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

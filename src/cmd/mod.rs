@@ -11,6 +11,7 @@ pub mod plan;
 pub mod reconstruct;
 pub mod render;
 pub mod scan;
+pub mod slurm;
 pub mod stitch;
 pub mod tile;
 

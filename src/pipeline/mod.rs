@@ -6,6 +6,7 @@
 //! path after bucket: per-tile patch graphs, stitch, mesh.
 
 pub mod local;
+pub mod slurm;
 pub mod tiled;
 
 pub use local::{reconstruct_points, Reconstruction, RunReport};
