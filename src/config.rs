@@ -196,7 +196,9 @@ pub struct FeatureConfig {
     /// Unconnected patches closer than this many σ give feature points.
     /// Default 1.5 (the paper's value).
     pub pair_distance: f64,
-    /// Lines with this many points or fewer are pruned. Default 3.
+    /// Lines with this many points or fewer are pruned (the paper's rule;
+    /// crease lines, whose traced points are σ/2 apart, apply it as a length
+    /// of at most this many σ, the paper's pair spacing). Default 3.
     pub min_line_points: usize,
     /// Tangents of consecutive line points must agree within this angle
     /// (degrees). Default 30.

@@ -1,5 +1,4 @@
 //! Benchmark driver for the feature stage (paper §3.4–3.5): creases, corners
-#![allow(clippy::needless_range_loop)]
 //! and borders of one in-memory tile built from a generated scene.
 //!
 //! ```text
@@ -13,6 +12,8 @@
 //! prints line/corner counts and the judge's feature recall and precision at
 //! τ = 0.5 % and 1 % of the diagonal (crease lines only, as the judge wants
 //! them), plus peak RSS.
+
+#![allow(clippy::needless_range_loop)]
 
 use std::time::Instant;
 
@@ -102,17 +103,19 @@ fn main() -> anyhow::Result<()> {
     );
     let t = Instant::now();
     let bl = if borders {
-        feature::borders(
-            &points,
-            &graph.point_normals,
-            graph.sigma,
-            &cfg.border,
-            &cfg.feature,
-        )
+        feature::borders_in_graph(&graph, &points, &cfg.border, &cfg.feature)
     } else {
         Vec::new()
     };
     let t_border = t.elapsed().as_secs_f64();
+    if args.iter().any(|a| a == "--dump-cands") {
+        let c = feature::border_candidates(&points, &graph.point_normals, graph.sigma, &cfg.border);
+        let txt: String = c
+            .iter()
+            .map(|c| format!("{} {} {}\n", c.pos[0], c.pos[1], c.pos[2]))
+            .collect();
+        std::fs::write("/tmp/cands.txt", txt)?;
+    }
     println!(
         "features: {} crease lines, {} corners in {:.3} s; {} border lines ({} closed) in {:.3} s; total {:.3} s on {} threads",
         fs.lines.len(),
@@ -126,6 +129,26 @@ fn main() -> anyhow::Result<()> {
     );
     let gt = scene.sharp_segments();
     if args.iter().any(|a| a == "--lines") {
+        for l in &bl {
+            let len: f64 = l
+                .points
+                .windows(2)
+                .map(|w| {
+                    ((w[0][0] - w[1][0]).powi(2)
+                        + (w[0][1] - w[1][1]).powi(2)
+                        + (w[0][2] - w[1][2]).powi(2))
+                    .sqrt()
+                })
+                .sum();
+            let (a, b) = (l.points[0], l.points[l.points.len() - 1]);
+            println!(
+                "border {} pts len {len:.2} closed {}: {:.2?} .. {:.2?}",
+                l.points.len(),
+                l.closed,
+                a,
+                b
+            );
+        }
         for l in &fs.lines {
             let d: Vec<f64> = l
                 .points

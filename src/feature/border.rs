@@ -32,6 +32,7 @@ use rayon::prelude::*;
 
 use crate::config::{BorderConfig, FeatureConfig};
 use crate::geom::{LineKind, Polyline};
+use crate::patch::PatchGraph;
 use crate::spatial::KdIndex;
 
 use super::lines::{trace, FeaturePoint, TraceParams};
@@ -79,19 +80,46 @@ pub fn border_candidates(
     sigma: f64,
     cfg: &BorderConfig,
 ) -> Vec<BorderCandidate> {
+    let all: Vec<u32> = (0..points.len() as u32).collect();
+    border_candidates_among(points, normals, sigma, cfg, &all, &all)
+}
+
+/// Border candidates among `test` (point ids), counting neighbours among
+/// `context` (point ids; must include the test points' σ-neighbourhoods).
+/// Both are grid-subsampled at `test_spacing`·σ first.
+pub fn border_candidates_among(
+    points: &[[f64; 3]],
+    normals: &[[f64; 3]],
+    sigma: f64,
+    cfg: &BorderConfig,
+    test: &[u32],
+    context: &[u32],
+) -> Vec<BorderCandidate> {
     if points.is_empty() || normals.len() != points.len() || !positive(sigma) || cfg.cones < 3 {
         return Vec::new();
     }
-    let reps = grid_subsample(points, cfg.test_spacing * sigma);
-    let rp: Vec<[f64; 3]> = reps.iter().map(|&i| points[i as usize]).collect();
+    let cell = cfg.test_spacing * sigma;
+    let thin = |ids: &[u32]| -> Vec<u32> {
+        let pts: Vec<[f64; 3]> = ids.iter().map(|&i| points[i as usize]).collect();
+        grid_subsample(&pts, cell)
+            .into_iter()
+            .map(|k| ids[k as usize])
+            .collect()
+    };
+    let ctx = thin(context);
+    let rp: Vec<[f64; 3]> = ctx.iter().map(|&i| points[i as usize]).collect();
     let index = KdIndex::new(&rp);
+    let tested: Vec<u32> = if std::ptr::eq(test, context) || test.len() == context.len() {
+        ctx.clone()
+    } else {
+        thin(test)
+    };
     let cones = cfg.cones;
     let width = std::f64::consts::TAU / cones as f64;
-    let cand: Vec<Option<BorderCandidate>> = reps
+    let cand: Vec<Option<BorderCandidate>> = tested
         .par_iter()
-        .enumerate()
-        .map(|(k, &i)| {
-            let p = rp[k];
+        .map(|&i| {
+            let p = points[i as usize];
             let n = normalize(normals[i as usize])?;
             let u = orthogonal(n);
             let v = cross(n, u);
@@ -100,9 +128,6 @@ pub fn border_candidates(
             let nb = index.within(&p, sigma);
             for &(j, _) in &nb {
                 centroid = add(centroid, rp[j]);
-                if j == k {
-                    continue;
-                }
                 let d = sub(rp[j], p);
                 let (x, y) = (dot(d, u), dot(d, v));
                 if x == 0.0 && y == 0.0 {
@@ -151,7 +176,8 @@ pub fn border_candidates(
 }
 
 /// Border polylines (kind [`LineKind::Border`]; loops marked `closed`),
-/// upsampled as Hermite splines.
+/// upsampled as Hermite splines, from points and normals alone: every point
+/// (on the test grid) is tested.
 pub fn borders(
     points: &[[f64; 3]],
     normals: &[[f64; 3]],
@@ -163,6 +189,117 @@ pub fn borders(
         return Vec::new();
     }
     let cand = border_candidates(points, normals, sigma, cfg);
+    lines_from_candidates(&cand, sigma, fcfg, &|p| p)
+}
+
+/// Border line ends closer than this many σ are joined (the tracer stops at
+/// sharp turns such as window corners, and at small gaps in the candidates).
+pub const BORDER_JOIN: f64 = 3.0;
+
+/// A patch is a border suspect when the directions to its topological
+/// neighbours, seen in its tangent plane, leave a gap wider than this
+/// (degrees). Interior patches of a σ-spaced graph connected within 2σ have
+/// neighbours all around (gaps near 60°); a border or a cut crease leaves
+/// about 180°.
+pub const SUSPECT_GAP_DEG: f64 = 120.0;
+
+/// Patches whose neighbours leave a wide angular gap (see
+/// [`SUSPECT_GAP_DEG`]) or that have fewer than 3 neighbours.
+pub fn suspect_patches(graph: &PatchGraph) -> Vec<bool> {
+    let max_gap = SUSPECT_GAP_DEG.to_radians();
+    (0..graph.patches.len())
+        .into_par_iter()
+        .map(|k| {
+            let p = &graph.patches[k];
+            let nb = graph.adjacency.get(k).map_or(&[][..], |v| &v[..]);
+            if nb.len() < 3 {
+                return true;
+            }
+            let f = &p.frame;
+            let mut ang: Vec<f64> = nb
+                .iter()
+                .filter_map(|&j| {
+                    let d = sub(graph.patches.get(j as usize)?.center, p.center);
+                    let (x, y) = (dot(d, f.u), dot(d, f.v));
+                    (x != 0.0 || y != 0.0).then(|| y.atan2(x))
+                })
+                .collect();
+            if ang.len() < 3 {
+                return true;
+            }
+            ang.sort_by(f64::total_cmp);
+            let wrap = ang[0] + std::f64::consts::TAU - ang[ang.len() - 1];
+            let gap = ang.windows(2).map(|w| w[1] - w[0]).fold(wrap, f64::max);
+            gap > max_gap
+        })
+        .collect()
+}
+
+/// Border polylines of a tile with its patch graph: only points of suspect
+/// patches (see [`suspect_patches`]) are tested, with neighbours from the
+/// patches around them, and border points are moved onto the LSF of their
+/// nearest patch. Much faster than [`borders`] on large tiles: interior
+/// patches, the vast majority, are skipped.
+pub fn borders_in_graph(
+    graph: &PatchGraph,
+    points: &[[f64; 3]],
+    cfg: &BorderConfig,
+    fcfg: &FeatureConfig,
+) -> Vec<Polyline> {
+    let sigma = graph.sigma;
+    if !cfg.enabled || graph.patches.is_empty() || graph.point_normals.len() != points.len() {
+        return Vec::new();
+    }
+    let suspect = suspect_patches(graph);
+    let centres: Vec<[f64; 3]> = graph.patches.iter().map(|p| p.center).collect();
+    let index = KdIndex::new(&centres);
+    let mut in_context = vec![false; graph.patches.len()];
+    let mut test: Vec<u32> = Vec::new();
+    for (k, p) in graph.patches.iter().enumerate() {
+        if suspect[k] {
+            test.extend_from_slice(&p.points);
+            // Neighbours of the test points lie within σ; patch points lie
+            // within about σ of their centre.
+            for (j, _) in index.within(&p.center, 3.0 * sigma) {
+                in_context[j] = true;
+            }
+        }
+    }
+    let mut context: Vec<u32> = Vec::new();
+    for (k, p) in graph.patches.iter().enumerate() {
+        if in_context[k] {
+            context.extend_from_slice(&p.points);
+        }
+    }
+    test.sort_unstable();
+    context.sort_unstable();
+    let cand = border_candidates_among(points, &graph.point_normals, sigma, cfg, &test, &context);
+    let onto_lsf = |p: [f64; 3]| -> [f64; 3] {
+        match index.nearest(&p) {
+            Some((k, _)) => {
+                let (q, _) = graph.patches[k].project(p);
+                // A far projection means the LSF is extrapolated beyond the
+                // border; keep the plane-projected point then.
+                if super::vec::dist(q, p) < 0.5 * sigma {
+                    q
+                } else {
+                    p
+                }
+            }
+            None => p,
+        }
+    };
+    lines_from_candidates(&cand, sigma, fcfg, &onto_lsf)
+}
+
+/// Traces candidates into border lines; `onto` moves line points onto the
+/// surface before the spline.
+fn lines_from_candidates(
+    cand: &[BorderCandidate],
+    sigma: f64,
+    fcfg: &FeatureConfig,
+    onto: &(dyn Fn([f64; 3]) -> [f64; 3] + Sync),
+) -> Vec<Polyline> {
     let fp: Vec<FeaturePoint> = cand
         .iter()
         .map(|c| FeaturePoint {
@@ -178,12 +315,17 @@ pub fn borders(
         follow_positions: true,
         min_points: fcfg.min_line_points,
     };
-    trace(&fp, &params)
+    let mut traced = trace(&fp, &params);
+    super::corner::join_any(&mut traced, BORDER_JOIN * sigma);
+    traced
         .into_iter()
-        .map(|t| Polyline {
-            kind: LineKind::Border,
-            points: hermite_upsample(&t.points, t.closed, fcfg.upsample_step * sigma),
-            closed: t.closed,
+        .map(|t| {
+            let knots: Vec<[f64; 3]> = t.points.iter().map(|&p| onto(p)).collect();
+            Polyline {
+                kind: LineKind::Border,
+                points: hermite_upsample(&knots, t.closed, fcfg.upsample_step * sigma),
+                closed: t.closed,
+            }
         })
         .collect()
 }

@@ -21,7 +21,7 @@ use super::vec::{add, dist, dot, normalize, scale, sub};
 const CENTROID_PULL: f64 = 0.05;
 
 /// Collinear ends join across gaps up to this many corner radii.
-const JOIN_REACH: f64 = 3.0;
+const JOIN_REACH: f64 = 5.0;
 
 /// Points used to estimate an end's direction.
 const END_FIT_POINTS: usize = 8;
@@ -183,6 +183,54 @@ fn join_broken(lines: &mut Vec<Traced>, reach: f64, lateral: f64, cos_max: f64) 
     }
 }
 
+/// Joins border lines: the closest pair of ends within `reach` is joined (or
+/// closes its line into a loop when both ends belong to one line of more
+/// than 6 points), repeatedly. Borders turn freely at the corners of a
+/// window, where the tracer stops, so unlike creases no direction test
+/// applies.
+pub(crate) fn join_any(lines: &mut Vec<Traced>, reach: f64) {
+    loop {
+        let e = ends(lines);
+        let mut best: Option<(f64, usize, usize)> = None;
+        for i in 0..e.len() {
+            for j in i + 1..e.len() {
+                let d = dist(e[i].pos, e[j].pos);
+                if d > reach || (e[i].line == e[j].line && lines[e[i].line].points.len() <= 6) {
+                    continue;
+                }
+                if best.is_none_or(|b| d < b.0) {
+                    best = Some((d, i, j));
+                }
+            }
+        }
+        let Some((_, i, j)) = best else { return };
+        let (a, b) = (e[i], e[j]);
+        if a.line == b.line {
+            lines[a.line].closed = true;
+            continue;
+        }
+        let mut la = lines[a.line].points.clone();
+        let mut lb = lines[b.line].points.clone();
+        if a.at_start {
+            la.reverse();
+        }
+        if !b.at_start {
+            lb.reverse();
+        }
+        la.extend(lb);
+        let (lo, hi) = (a.line.min(b.line), a.line.max(b.line));
+        lines[lo] = Traced {
+            points: la,
+            closed: false,
+        };
+        lines.remove(hi);
+    }
+}
+
+fn length(p: &[[f64; 3]]) -> f64 {
+    p.windows(2).map(|w| dist(w[0], w[1])).sum()
+}
+
 /// Least-squares point nearest to the end lines.
 fn corner_point(es: &[End]) -> [f64; 3] {
     let mut centroid = [0.0; 3];
@@ -235,15 +283,18 @@ fn snap(line: &mut Traced, at_start: bool, corner: [f64; 3], dir: [f64; 3], step
     }
 }
 
-/// Joins broken lines, then merges end clusters into corners; returns the
-/// corners. Lines are modified in place.
+/// Joins broken lines, prunes open lines not longer than `min_length`, then
+/// merges end clusters into corners; returns the corners. Lines are modified in place.
 pub(crate) fn merge_corners(
     lines: &mut Vec<Traced>,
     radius: f64,
     cos_max: f64,
     step: f64,
+    min_length: f64,
 ) -> Vec<[f64; 3]> {
     join_broken(lines, JOIN_REACH * radius, 0.5 * radius, cos_max);
+    // Prune after joining, so fragments of one crease count together.
+    lines.retain(|l| l.closed || length(&l.points) > min_length);
     let e = ends(lines);
     let mut corners = Vec::new();
     for g in clusters(&e, radius) {

@@ -19,7 +19,7 @@ pub mod metric;
 pub mod spline;
 mod vec;
 
-pub use border::{border_candidates, borders, BorderCandidate};
+pub use border::{border_candidates, borders, borders_in_graph, BorderCandidate};
 pub use crease::crease_points;
 pub use lines::FeaturePoint;
 pub use metric::{feature_score, polyline_segments, FeatureScore, Segment};
@@ -28,7 +28,6 @@ pub use spline::hermite_upsample;
 use crate::config::{BorderConfig, FeatureConfig};
 use crate::geom::{FeatureSet, LineKind, Polyline};
 use crate::patch::PatchGraph;
-use crate::spatial::KdIndex;
 
 use lines::{trace, TraceParams, Traced};
 use vec::point_segment_dist;
@@ -76,8 +75,16 @@ pub fn creases(graph: &PatchGraph, points: &[[f64; 3]], cfg: &FeatureConfig) -> 
     for t in traced.iter_mut() {
         lines::smooth(&mut t.points, t.closed, SMOOTH_PASSES);
     }
-    let corners =
-        corner::merge_corners(&mut traced, cfg.corner_merge * sigma, cos_max, params.step);
+    // The paper prunes lines of ≤ min_line_points feature points; its points
+    // come one per patch pair, about σ apart, while traced points are
+    // TRACE_STEP·σ apart, so the rule is applied as a length.
+    let corners = corner::merge_corners(
+        &mut traced,
+        cfg.corner_merge * sigma,
+        cos_max,
+        params.step,
+        cfg.min_line_points as f64 * sigma,
+    );
     let lines = traced
         .into_iter()
         .map(|t| Polyline {
@@ -98,23 +105,8 @@ pub fn extract(
     bcfg: &BorderConfig,
 ) -> FeatureSet {
     let mut fs = creases(graph, points, fcfg);
-    if bcfg.enabled && graph.point_normals.len() == points.len() && !graph.patches.is_empty() {
-        let centres: Vec<[f64; 3]> = graph.patches.iter().map(|p| p.center).collect();
-        let index = KdIndex::new(&centres);
-        for mut l in borders(points, &graph.point_normals, graph.sigma, bcfg, fcfg) {
-            for p in l.points.iter_mut() {
-                if let Some((k, _)) = index.nearest(p) {
-                    let (q, _) = graph.patches[k].project(*p);
-                    // A far projection means the LSF is extrapolated badly
-                    // beyond the border; keep the plane-projected point then.
-                    if vec::dist(q, *p) < 0.5 * graph.sigma {
-                        *p = q;
-                    }
-                }
-            }
-            fs.lines.push(l);
-        }
-    }
+    fs.lines
+        .extend(border::borders_in_graph(graph, points, bcfg, fcfg));
     fs
 }
 
