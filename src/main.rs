@@ -31,6 +31,8 @@ enum Command {
     Config(cmd::config::Args),
     /// Write a synthetic ground-truth scene (mesh, sharp edges, points).
     Gen(cmd::gen::Args),
+    /// Crease lines, corners and borders of a point file (PLY or OBJ lines).
+    Features(cmd::features::Args),
 }
 
 fn main() -> ExitCode {
@@ -39,6 +41,7 @@ fn main() -> ExitCode {
         Command::Info(a) => cmd::info::run(a, &cli.global),
         Command::Config(a) => cmd::config::run(a, &cli.global),
         Command::Gen(a) => cmd::gen::run(a, &cli.global),
+        Command::Features(a) => cmd::features::run(a, &cli.global),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

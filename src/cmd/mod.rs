@@ -2,6 +2,7 @@
 
 pub mod bar;
 pub mod config;
+pub mod features;
 pub mod gen;
 pub mod info;
 
