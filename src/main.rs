@@ -51,6 +51,8 @@ enum Command {
     Merge(cmd::merge::Args),
     /// Write (and submit) SLURM job arrays over the stage commands.
     Slurm(cmd::slurm::Args),
+    /// Crease lines, corners and borders of a point file (PLY or OBJ lines).
+    Features(cmd::features::Args),
 }
 
 fn main() -> ExitCode {
@@ -72,6 +74,7 @@ fn main() -> ExitCode {
         Command::Stitch(a) => cmd::stitch::run(a, &cli.global),
         Command::Merge(a) => cmd::merge::run(a, &cli.global),
         Command::Slurm(a) => cmd::slurm::run(a, &cli.global),
+        Command::Features(a) => cmd::features::run(a, &cli.global),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,6 +3,7 @@
 pub mod bar;
 pub mod bucket;
 pub mod config;
+pub mod features;
 pub mod gen;
 pub mod info;
 pub mod merge;
