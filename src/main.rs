@@ -29,20 +29,22 @@ enum Command {
     Reconstruct(cmd::reconstruct::Args),
     /// Draw a shaded view of a mesh and its feature lines as PNG.
     Render(cmd::render::Args),
+    /// Crease lines, corners and borders of a point file (PLY or OBJ lines).
+    Features(cmd::features::Args),
+    /// Build the patch graph of a point file (one tile) and write it as a coloured PLY.
+    Patches(cmd::patches::Args),
     /// Print format, counts, bounds, scale/offset and CRS of point files.
     Info(cmd::info::Args),
-    /// Print the effective configuration as TOML.
-    Config(cmd::config::Args),
     /// Write a synthetic ground-truth scene (mesh, sharp edges, points).
     Gen(cmd::gen::Args),
+    /// Print the effective configuration as TOML.
+    Config(cmd::config::Args),
     /// One pass over point files: counts, bounds, quantization, CRS, density.
     Scan(cmd::scan::Args),
     /// Plan tiles into a work directory (manifest.json).
     Plan(cmd::plan::Args),
     /// Split the inputs into per-tile spill files in a planned work directory.
     Bucket(cmd::bucket::Args),
-    /// Build the patch graph of a point file (one tile) and write it as a coloured PLY.
-    Patches(cmd::patches::Args),
     /// Tile stage of the tiled pipeline: patch graph and features per tile.
     Tile(cmd::tile::Args),
     /// Join the tile results into one global patch graph.
@@ -51,8 +53,6 @@ enum Command {
     Merge(cmd::merge::Args),
     /// Write (and submit) SLURM job arrays over the stage commands.
     Slurm(cmd::slurm::Args),
-    /// Crease lines, corners and borders of a point file (PLY or OBJ lines).
-    Features(cmd::features::Args),
 }
 
 fn main() -> ExitCode {
