@@ -2,7 +2,8 @@
 //! `reconstruct`.
 //!
 //! Owns: turning a planned work directory (`manifest.json`) into sbatch
-//! scripts (one per stage; tile and mesh are job arrays over tile ids), the
+//! scripts (one per stage; tile, and mesh where the binary has a per-tile
+//! mesh stage, are job arrays over tile ids), the
 //! submission plan that chains them with `--dependency`, the resubmission
 //! plan after failures, and the `slurm/jobs.json` record. Does not own:
 //! running anything. Every contact with the scheduler goes through the
@@ -40,8 +41,10 @@
 //!   input point times the safety factor, plus the base (merge holds the
 //!   output mesh).
 //! - **Time.** Points of the task divided by a planning throughput per CPU
-//!   ([`TILE_POINTS_PER_CPU_S`] for tile and mesh, [`STREAM_POINTS_PER_S`]
-//!   for bucket and merge, which stream every point), times [`TIME_SAFETY`].
+//!   ([`TILE_POINTS_PER_CPU_S`] for tile and mesh over the largest tile's
+//!   core + halo, [`STREAM_POINTS_PER_S`] for bucket and
+//!   [`MERGE_POINTS_PER_S`] for merge over all points), times
+//!   [`TIME_SAFETY`]; stitch gets the minimum.
 //!   These are deliberately pessimistic: a killed-by-time task costs a
 //!   resubmission, an over-long limit only costs queue priority.
 
@@ -62,16 +65,23 @@ pub const MIN_MEM_MIB: u64 = 512;
 pub const MEM_BASE_MIB: u64 = 256;
 /// Factor on the plan's per-tile memory estimate.
 pub const MEM_SAFETY: f64 = 1.5;
-/// Planning bytes per input point that merge holds: the output mesh
-/// (about one vertex per 4 to 8 points: position, faces, index maps) and
-/// the stitched patch graph. A planning number, not a measurement.
-pub const MERGE_BYTES_PER_POINT: u64 = 16;
+/// Planning bytes per input point that merge holds: the output mesh and
+/// the stitched patch graph. Measured: about 93 B per point (peak RSS of
+/// merge on 60 k and 200 k point scenes: 19.3 and 32.3 MB).
+pub const MERGE_BYTES_PER_POINT: u64 = 128;
 /// Shortest time limit written (minutes).
 pub const MIN_TIME_MIN: u64 = 15;
-/// Planning throughput of the tile and mesh stages, points per CPU-second.
-pub const TILE_POINTS_PER_CPU_S: f64 = 5_000.0;
-/// Planning throughput of bucket and merge (one streaming pass), points/s.
+/// Planning throughput of the tile and mesh stages, points (core + halo)
+/// per CPU-second. Measured: about 26 000 with one thread on a loaded
+/// 2-core machine (load average 13), 60 k and 200 k point block scenes.
+pub const TILE_POINTS_PER_CPU_S: f64 = 10_000.0;
+/// Planning throughput of bucket (one streaming pass), points/s. Measured:
+/// 450 000 on the same machine.
 pub const STREAM_POINTS_PER_S: f64 = 200_000.0;
+/// Planning throughput of merge, which meshes the stitched graph in one
+/// process, input points/s. Measured: about 260 000 (marginal) on the
+/// same machine, plus about 1.5 s fixed.
+pub const MERGE_POINTS_PER_S: f64 = 50_000.0;
 /// Factor on the time estimates.
 pub const TIME_SAFETY: f64 = 3.0;
 
@@ -153,8 +163,12 @@ impl Stage {
     }
 }
 
-/// Where the stages leave their outputs and done markers. One place to
-/// follow the stage commands' layout; everything here only tests presence.
+/// Where the stages leave their outputs and done markers: the tiled
+/// pipeline's layout (`tiles/tNNNNNN.pgtile`, `stitch/graph.pgstitch`,
+/// merge's `-o`). Only presence is tested: every stage writes by rename,
+/// so a present file is a finished one. (The tile stage's own test also
+/// checks the manifest hash inside; a work directory re-planned in place
+/// with stale tile results is caught by the stages, not here.)
 #[derive(Clone, Debug)]
 pub struct Markers {
     pub work: PathBuf,
@@ -379,7 +393,8 @@ pub fn derived_time_min(stage: Stage, manifest: &Manifest, cpus: u32) -> u64 {
         // Stitch sees the halo-band patches of every tile, far fewer than a
         // tile's points; the minimum covers it.
         Stage::Stitch => 0.0,
-        Stage::Bucket | Stage::Merge => manifest.total_points as f64 / STREAM_POINTS_PER_S,
+        Stage::Bucket => manifest.total_points as f64 / STREAM_POINTS_PER_S,
+        Stage::Merge => manifest.total_points as f64 / MERGE_POINTS_PER_S,
     };
     ((secs * TIME_SAFETY / 60.0).ceil() as u64).max(MIN_TIME_MIN)
 }
@@ -1142,8 +1157,8 @@ mod tests {
         let bytes = 10_000_000.0 * crate::tiling::consts::TILE_BYTES_PER_POINT as f64;
         let want = (bytes * MEM_SAFETY / 1048576.0).ceil() as u64 + MEM_BASE_MIB;
         assert_eq!(derived_mem_mib(Stage::Tile, &big, &cfg), want);
-        // 10 M / (5000 * 2) s * 3 = 3000 s = 50 min.
-        assert_eq!(derived_time_min(Stage::Tile, &big, 2), 50);
+        // 10 M / (10 000 * 2) s * 3 = 1500 s = 25 min.
+        assert_eq!(derived_time_min(Stage::Tile, &big, 2), 25);
         assert_eq!(format_time(50), "0-00:50:00");
         assert_eq!(format_time(1441 + 60), "1-01:01:00");
         // Given values are used verbatim, bad ones refused.
