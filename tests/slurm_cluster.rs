@@ -170,17 +170,26 @@ fn sh(cmd: &str) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
-/// Polls squeue until none of `ids` is queued.
+/// Polls squeue until none of `ids` is queued. A failing squeue (a busy
+/// slurmctld times out) is not an empty queue: only a clean empty answer,
+/// or "Invalid job id" for purged jobs, counts as gone.
 fn wait_gone(ids: &[String], limit: Duration) {
     let t0 = Instant::now();
     loop {
-        let q = sh(&format!("squeue -h -j {} 2>/dev/null", ids.join(",")));
-        if q.trim().is_empty() {
+        let out = Command::new("squeue")
+            .args(["-h", "-j", &ids.join(",")])
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        if (out.status.success() && stdout.trim().is_empty())
+            || (!out.status.success() && stderr.contains("Invalid job id"))
+        {
             return;
         }
         assert!(
             t0.elapsed() < limit,
-            "jobs still queued after {limit:?}:\n{q}"
+            "jobs still queued after {limit:?}:\n{stdout}{stderr}"
         );
         std::thread::sleep(Duration::from_millis(300));
     }
@@ -298,10 +307,11 @@ fn chain_cancel_and_resubmit_on_real_slurm() {
     wait_gone(std::slice::from_ref(&tile), limit);
     // The chain is stuck behind the cancelled task.
     let stitch = id_of(&j2, "stitch");
-    assert!(
-        sh(&format!("squeue -h -j {stitch} -o %T")).contains("PENDING"),
-        "stitch should wait forever"
-    );
+    let t0 = Instant::now();
+    while !sh(&format!("squeue -h -j {stitch} -o %T")).contains("PENDING") {
+        assert!(t0.elapsed() < limit, "stitch should wait forever");
+        std::thread::sleep(Duration::from_millis(200));
+    }
     assert!(!w2.join("tiles/t000002.pgtile").exists());
 
     let (ok, out, err) = patchgraph(&[

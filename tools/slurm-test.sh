@@ -64,10 +64,19 @@ IN="$T/scene/points.laz"
 
 # wait_chain WORK: poll squeue until every job in WORK/slurm/jobs.json has left the queue (not sbatch --wait).
 job_ids() { grep -o '"job_id": *"[0-9]*"' "$1/slurm/jobs.json" | grep -o '[0-9]*' | paste -sd, -; }
+# gone IDS: true once squeue answers cleanly with nothing (or "Invalid job id": purged). A failing squeue
+# (a busy slurmctld timing out) is not an empty queue.
+gone() {
+  local out err rc=0
+  err=$(mktemp); out=$(squeue -h -j "$1" 2>"$err") || rc=$?
+  if [ "$rc" = 0 ]; then [ -z "$out" ] && rm -f "$err" && return 0
+  elif grep -q "Invalid job id" "$err"; then rm -f "$err"; return 0; fi
+  rm -f "$err"; return 1
+}
 wait_chain() {
   local ids; ids=$(job_ids "$1")
   local t0=$SECONDS
-  while [ -n "$(squeue -h -j "$ids" 2>/dev/null)" ]; do
+  until gone "$ids"; do
     if [ $((SECONDS - t0)) -gt 900 ]; then echo "FAIL: chain still queued after 900 s" >&2; squeue >&2; return 1; fi
     sleep 0.5
   done
@@ -101,7 +110,7 @@ for _ in $(seq 1 100); do
 done
 sleep 0.3   # RUNNING shows before slurmd tracks the script; a kill in that window is lost (linuxproc)
 scancel "${TILE}_1"
-while [ -n "$(squeue -h -j "$TILE" 2>/dev/null)" ]; do sleep 0.3; done
+until gone "$TILE"; do sleep 0.3; done
 out=$("$PG" slurm --work "$W2" --resubmit-failed --submit)
 echo "$out"
 arr=$(echo "$out" | grep -o 'submitted tile job [0-9]* --array=[0-9,-]*' | sed 's/.*--array=//')

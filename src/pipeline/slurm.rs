@@ -430,9 +430,11 @@ fn stage_command(stage: Stage, opts: &SlurmOptions) -> String {
 }
 
 /// The scripts for the stages still to run: bucket only if not done, then
-/// tile (array over all tiles), stitch, mesh (array), merge. The arrays
-/// cover every tile: the stage commands skip finished tiles themselves, and
-/// `--resubmit-failed` narrows them.
+/// tile (array), stitch, mesh (array, if in the chain), merge. An array
+/// covers the tiles without a result: `0-(T-1)` on a fresh work
+/// directory, fewer on a partly finished one (finished tiles are never
+/// run again; an array stage with nothing left gets no script). stitch and
+/// merge are always written: they are cheap next to the tiles.
 pub fn generate(
     manifest: &Manifest,
     state: &WorkState,
@@ -454,10 +456,10 @@ pub fn generate(
         check_directive("--mem", m, |c| c.is_ascii_digit() || "KMGTkmgt".contains(c))?;
     }
     let logs = opts.work.join(SLURM_DIR).join(LOG_DIR);
-    let all = format!("0-{}", manifest.tiles.len() - 1);
     let mut out = Vec::new();
     for stage in state.stages() {
-        if stage == Stage::Bucket && state.bucket_done {
+        let missing = state.missing(stage);
+        if (stage == Stage::Bucket || stage.is_array()) && missing.is_empty() {
             continue;
         }
         let mem = match &opts.mem {
@@ -468,7 +470,7 @@ pub fn generate(
             Some(t) => t.clone(),
             None => format_time(derived_time_min(stage, manifest, opts.cpus)),
         };
-        let array = stage.is_array().then(|| all.clone());
+        let array = stage.is_array().then(|| array_spec(&missing));
         let log_name = if stage.is_array() {
             format!("{}_%A_%a.log", stage.name())
         } else {
@@ -511,7 +513,10 @@ pub fn generate(
     Ok(out)
 }
 
-/// Writes the scripts (atomically) into `DIR/slurm/` and creates `logs/`.
+/// Writes the scripts (atomically) into `DIR/slurm/`, removes stage
+/// scripts of an earlier call that this one does not write (so no script
+/// for finished work lies around to be submitted by hand), and creates
+/// `logs/`.
 pub fn write_scripts(work: &Path, scripts: &[JobScript]) -> Result<PathBuf, SlurmError> {
     let dir = work.join(SLURM_DIR);
     let logs = dir.join(LOG_DIR);
@@ -521,6 +526,18 @@ pub fn write_scripts(work: &Path, scripts: &[JobScript]) -> Result<PathBuf, Slur
     })?;
     for s in scripts {
         write_atomic(&dir.join(&s.file_name), s.text.as_bytes())?;
+    }
+    for stage in Stage::ALL {
+        let name = stage.script_name();
+        if scripts.iter().all(|s| s.file_name != name) {
+            let p = dir.join(&name);
+            match std::fs::remove_file(&p) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(SlurmError::Fs { path: p, source: e })
+                }
+                _ => {}
+            }
+        }
     }
     Ok(dir)
 }
@@ -1049,6 +1066,24 @@ mod tests {
         assert!(sh.contains("J0=$(sbatch --parsable 1-bucket.sbatch)"));
         assert!(sh.contains("J1=$(sbatch --parsable --dependency=afterok:$J0 2-tile.sbatch)"));
         assert!(sh.contains("J4=$(sbatch --parsable --dependency=afterok:$J3 5-merge.sbatch)"));
+        // Tiles 0, 2, 4, 5 finished: the tile array covers 1 and 3 only;
+        // all finished: no tile script at all.
+        let mut st3 = st.clone();
+        st3.tile_done = vec![true, false, true, false, true, true];
+        let s3 = generate(&m, &st3, &cfg, &opts(&work)).unwrap();
+        assert!(
+            s3[1].text.contains("#SBATCH --array=1,3\n"),
+            "{}",
+            s3[1].text
+        );
+        assert!(
+            s3[3].text.contains("#SBATCH --array=0-5\n"),
+            "mesh: all missing"
+        );
+        st3.tile_done = vec![true; 6];
+        let s3 = generate(&m, &st3, &cfg, &opts(&work)).unwrap();
+        assert!(s3.iter().all(|s| s.stage != Stage::Tile));
+        assert_eq!(s3.len(), 4);
         // Bucket done: no bucket job, tile first and without dependency.
         let mut st2 = st.clone();
         st2.bucket_done = true;
@@ -1380,10 +1415,18 @@ mod tests {
             ]
         );
         // Scripts and jobs.json land atomically in DIR/slurm.
+        std::fs::create_dir_all(work.join(SLURM_DIR)).unwrap();
+        std::fs::write(work.join(SLURM_DIR).join("2-tile.sbatch"), b"stale").unwrap();
         let scripts = generate(&m, &st, &Config::default(), &opts(&work)).unwrap();
-        assert_eq!(scripts.len(), 4);
+        let names: Vec<&str> = scripts.iter().map(|s| s.file_name.as_str()).collect();
+        assert_eq!(
+            names,
+            ["3-stitch.sbatch", "4-mesh.sbatch", "5-merge.sbatch"]
+        );
+        assert_eq!(scripts[1].array.as_deref(), Some("3,5"));
         let sd = write_scripts(&work, &scripts).unwrap();
-        assert!(sd.join("2-tile.sbatch").is_file() && sd.join(LOG_DIR).is_dir());
+        assert!(sd.join("4-mesh.sbatch").is_file() && sd.join(LOG_DIR).is_dir());
+        assert!(!sd.join("2-tile.sbatch").exists(), "stale script removed");
         jf.save(&work).unwrap();
         assert_eq!(JobsFile::load(&work).unwrap(), Some(jf.clone()));
         assert_eq!(jf.next_round(), 1);
