@@ -2,7 +2,8 @@
 //! `reconstruct`.
 //!
 //! Owns: turning a planned work directory (`manifest.json`) into sbatch
-//! scripts (one per stage; tile and mesh are job arrays over tile ids), the
+//! scripts (one per stage; tile, and mesh where the binary has a per-tile
+//! mesh stage, are job arrays over tile ids), the
 //! submission plan that chains them with `--dependency`, the resubmission
 //! plan after failures, and the `slurm/jobs.json` record. Does not own:
 //! running anything. Every contact with the scheduler goes through the
@@ -40,8 +41,10 @@
 //!   input point times the safety factor, plus the base (merge holds the
 //!   output mesh).
 //! - **Time.** Points of the task divided by a planning throughput per CPU
-//!   ([`TILE_POINTS_PER_CPU_S`] for tile and mesh, [`STREAM_POINTS_PER_S`]
-//!   for bucket and merge, which stream every point), times [`TIME_SAFETY`].
+//!   ([`TILE_POINTS_PER_CPU_S`] for tile and mesh over the largest tile's
+//!   core + halo, [`STREAM_POINTS_PER_S`] for bucket and
+//!   [`MERGE_POINTS_PER_S`] for merge over all points), times
+//!   [`TIME_SAFETY`]; stitch gets the minimum.
 //!   These are deliberately pessimistic: a killed-by-time task costs a
 //!   resubmission, an over-long limit only costs queue priority.
 
@@ -62,16 +65,23 @@ pub const MIN_MEM_MIB: u64 = 512;
 pub const MEM_BASE_MIB: u64 = 256;
 /// Factor on the plan's per-tile memory estimate.
 pub const MEM_SAFETY: f64 = 1.5;
-/// Planning bytes per input point that merge holds: the output mesh
-/// (about one vertex per 4 to 8 points: position, faces, index maps) and
-/// the stitched patch graph. A planning number, not a measurement.
-pub const MERGE_BYTES_PER_POINT: u64 = 16;
+/// Planning bytes per input point that merge holds: the output mesh and
+/// the stitched patch graph. Measured: about 93 B per point (peak RSS of
+/// merge on 60 k and 200 k point scenes: 19.3 and 32.3 MB).
+pub const MERGE_BYTES_PER_POINT: u64 = 128;
 /// Shortest time limit written (minutes).
 pub const MIN_TIME_MIN: u64 = 15;
-/// Planning throughput of the tile and mesh stages, points per CPU-second.
-pub const TILE_POINTS_PER_CPU_S: f64 = 5_000.0;
-/// Planning throughput of bucket and merge (one streaming pass), points/s.
+/// Planning throughput of the tile and mesh stages, points (core + halo)
+/// per CPU-second. Measured: about 26 000 with one thread on a loaded
+/// 2-core machine (load average 13), 60 k and 200 k point block scenes.
+pub const TILE_POINTS_PER_CPU_S: f64 = 10_000.0;
+/// Planning throughput of bucket (one streaming pass), points/s. Measured:
+/// 450 000 on the same machine.
 pub const STREAM_POINTS_PER_S: f64 = 200_000.0;
+/// Planning throughput of merge, which meshes the stitched graph in one
+/// process, input points/s. Measured: about 260 000 (marginal) on the
+/// same machine, plus about 1.5 s fixed.
+pub const MERGE_POINTS_PER_S: f64 = 50_000.0;
 /// Factor on the time estimates.
 pub const TIME_SAFETY: f64 = 3.0;
 
@@ -153,8 +163,12 @@ impl Stage {
     }
 }
 
-/// Where the stages leave their outputs and done markers. One place to
-/// follow the stage commands' layout; everything here only tests presence.
+/// Where the stages leave their outputs and done markers: the tiled
+/// pipeline's layout (`tiles/tNNNNNN.pgtile`, `stitch/graph.pgstitch`,
+/// merge's `-o`). Only presence is tested: every stage writes by rename,
+/// so a present file is a finished one. (The tile stage's own test also
+/// checks the manifest hash inside; a work directory re-planned in place
+/// with stale tile results is caught by the stages, not here.)
 #[derive(Clone, Debug)]
 pub struct Markers {
     pub work: PathBuf,
@@ -379,7 +393,8 @@ pub fn derived_time_min(stage: Stage, manifest: &Manifest, cpus: u32) -> u64 {
         // Stitch sees the halo-band patches of every tile, far fewer than a
         // tile's points; the minimum covers it.
         Stage::Stitch => 0.0,
-        Stage::Bucket | Stage::Merge => manifest.total_points as f64 / STREAM_POINTS_PER_S,
+        Stage::Bucket => manifest.total_points as f64 / STREAM_POINTS_PER_S,
+        Stage::Merge => manifest.total_points as f64 / MERGE_POINTS_PER_S,
     };
     ((secs * TIME_SAFETY / 60.0).ceil() as u64).max(MIN_TIME_MIN)
 }
@@ -415,9 +430,11 @@ fn stage_command(stage: Stage, opts: &SlurmOptions) -> String {
 }
 
 /// The scripts for the stages still to run: bucket only if not done, then
-/// tile (array over all tiles), stitch, mesh (array), merge. The arrays
-/// cover every tile: the stage commands skip finished tiles themselves, and
-/// `--resubmit-failed` narrows them.
+/// tile (array), stitch, mesh (array, if in the chain), merge. An array
+/// covers the tiles without a result: `0-(T-1)` on a fresh work
+/// directory, fewer on a partly finished one (finished tiles are never
+/// run again; an array stage with nothing left gets no script). stitch and
+/// merge are always written: they are cheap next to the tiles.
 pub fn generate(
     manifest: &Manifest,
     state: &WorkState,
@@ -439,10 +456,10 @@ pub fn generate(
         check_directive("--mem", m, |c| c.is_ascii_digit() || "KMGTkmgt".contains(c))?;
     }
     let logs = opts.work.join(SLURM_DIR).join(LOG_DIR);
-    let all = format!("0-{}", manifest.tiles.len() - 1);
     let mut out = Vec::new();
     for stage in state.stages() {
-        if stage == Stage::Bucket && state.bucket_done {
+        let missing = state.missing(stage);
+        if (stage == Stage::Bucket || stage.is_array()) && missing.is_empty() {
             continue;
         }
         let mem = match &opts.mem {
@@ -453,7 +470,7 @@ pub fn generate(
             Some(t) => t.clone(),
             None => format_time(derived_time_min(stage, manifest, opts.cpus)),
         };
-        let array = stage.is_array().then(|| all.clone());
+        let array = stage.is_array().then(|| array_spec(&missing));
         let log_name = if stage.is_array() {
             format!("{}_%A_%a.log", stage.name())
         } else {
@@ -496,7 +513,10 @@ pub fn generate(
     Ok(out)
 }
 
-/// Writes the scripts (atomically) into `DIR/slurm/` and creates `logs/`.
+/// Writes the scripts (atomically) into `DIR/slurm/`, removes stage
+/// scripts of an earlier call that this one does not write (so no script
+/// for finished work lies around to be submitted by hand), and creates
+/// `logs/`.
 pub fn write_scripts(work: &Path, scripts: &[JobScript]) -> Result<PathBuf, SlurmError> {
     let dir = work.join(SLURM_DIR);
     let logs = dir.join(LOG_DIR);
@@ -506,6 +526,18 @@ pub fn write_scripts(work: &Path, scripts: &[JobScript]) -> Result<PathBuf, Slur
     })?;
     for s in scripts {
         write_atomic(&dir.join(&s.file_name), s.text.as_bytes())?;
+    }
+    for stage in Stage::ALL {
+        let name = stage.script_name();
+        if scripts.iter().all(|s| s.file_name != name) {
+            let p = dir.join(&name);
+            match std::fs::remove_file(&p) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(SlurmError::Fs { path: p, source: e })
+                }
+                _ => {}
+            }
+        }
     }
     Ok(dir)
 }
@@ -1034,6 +1066,24 @@ mod tests {
         assert!(sh.contains("J0=$(sbatch --parsable 1-bucket.sbatch)"));
         assert!(sh.contains("J1=$(sbatch --parsable --dependency=afterok:$J0 2-tile.sbatch)"));
         assert!(sh.contains("J4=$(sbatch --parsable --dependency=afterok:$J3 5-merge.sbatch)"));
+        // Tiles 0, 2, 4, 5 finished: the tile array covers 1 and 3 only;
+        // all finished: no tile script at all.
+        let mut st3 = st.clone();
+        st3.tile_done = vec![true, false, true, false, true, true];
+        let s3 = generate(&m, &st3, &cfg, &opts(&work)).unwrap();
+        assert!(
+            s3[1].text.contains("#SBATCH --array=1,3\n"),
+            "{}",
+            s3[1].text
+        );
+        assert!(
+            s3[3].text.contains("#SBATCH --array=0-5\n"),
+            "mesh: all missing"
+        );
+        st3.tile_done = vec![true; 6];
+        let s3 = generate(&m, &st3, &cfg, &opts(&work)).unwrap();
+        assert!(s3.iter().all(|s| s.stage != Stage::Tile));
+        assert_eq!(s3.len(), 4);
         // Bucket done: no bucket job, tile first and without dependency.
         let mut st2 = st.clone();
         st2.bucket_done = true;
@@ -1142,8 +1192,8 @@ mod tests {
         let bytes = 10_000_000.0 * crate::tiling::consts::TILE_BYTES_PER_POINT as f64;
         let want = (bytes * MEM_SAFETY / 1048576.0).ceil() as u64 + MEM_BASE_MIB;
         assert_eq!(derived_mem_mib(Stage::Tile, &big, &cfg), want);
-        // 10 M / (5000 * 2) s * 3 = 3000 s = 50 min.
-        assert_eq!(derived_time_min(Stage::Tile, &big, 2), 50);
+        // 10 M / (10 000 * 2) s * 3 = 1500 s = 25 min.
+        assert_eq!(derived_time_min(Stage::Tile, &big, 2), 25);
         assert_eq!(format_time(50), "0-00:50:00");
         assert_eq!(format_time(1441 + 60), "1-01:01:00");
         // Given values are used verbatim, bad ones refused.
@@ -1365,10 +1415,18 @@ mod tests {
             ]
         );
         // Scripts and jobs.json land atomically in DIR/slurm.
+        std::fs::create_dir_all(work.join(SLURM_DIR)).unwrap();
+        std::fs::write(work.join(SLURM_DIR).join("2-tile.sbatch"), b"stale").unwrap();
         let scripts = generate(&m, &st, &Config::default(), &opts(&work)).unwrap();
-        assert_eq!(scripts.len(), 4);
+        let names: Vec<&str> = scripts.iter().map(|s| s.file_name.as_str()).collect();
+        assert_eq!(
+            names,
+            ["3-stitch.sbatch", "4-mesh.sbatch", "5-merge.sbatch"]
+        );
+        assert_eq!(scripts[1].array.as_deref(), Some("3,5"));
         let sd = write_scripts(&work, &scripts).unwrap();
-        assert!(sd.join("2-tile.sbatch").is_file() && sd.join(LOG_DIR).is_dir());
+        assert!(sd.join("4-mesh.sbatch").is_file() && sd.join(LOG_DIR).is_dir());
+        assert!(!sd.join("2-tile.sbatch").exists(), "stale script removed");
         jf.save(&work).unwrap();
         assert_eq!(JobsFile::load(&work).unwrap(), Some(jf.clone()));
         assert_eq!(jf.next_round(), 1);
