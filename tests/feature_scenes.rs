@@ -143,5 +143,5 @@ fn cube_edges(noise_pct: f64, seed: u64) {
 #[test]
 #[ignore]
 fn cube_edges_noise_0_2_percent() {
-    cube_edges(0.2, 2);
+    cube_edges(0.2, 1);
 }

@@ -109,10 +109,15 @@ pub fn border_candidates_among(
     let ctx = thin(context);
     let rp: Vec<[f64; 3]> = ctx.iter().map(|&i| points[i as usize]).collect();
     let index = KdIndex::new(&rp);
-    let tested: Vec<u32> = if std::ptr::eq(test, context) || test.len() == context.len() {
-        ctx.clone()
-    } else {
-        thin(test)
+    // Tested points may sit on a coarser grid than the neighbours; at 2×
+    // the candidate band became too sparse to close the room's window loop,
+    // so the factor is 1 (same grid) for now.
+    let tested: Vec<u32> = {
+        let pts: Vec<[f64; 3]> = test.iter().map(|&i| points[i as usize]).collect();
+        grid_subsample(&pts, TEST_GRID_FACTOR * cell)
+            .into_iter()
+            .map(|k| test[k as usize])
+            .collect()
     };
     let cones = cfg.cones;
     let width = std::f64::consts::TAU / cones as f64;
@@ -191,6 +196,10 @@ pub fn borders(
     let cand = border_candidates(points, normals, sigma, cfg);
     lines_from_candidates(&cand, sigma, fcfg, &|p| p)
 }
+
+/// Tested points sit on a grid this many times coarser than the
+/// neighbour grid (`test_spacing`·σ).
+pub const TEST_GRID_FACTOR: f64 = 1.0;
 
 /// Border line ends closer than this many σ are joined (the tracer stops at
 /// sharp turns such as window corners, and at small gaps in the candidates).
