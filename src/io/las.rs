@@ -1,18 +1,23 @@
 //! LAS and LAZ point input (LAS 1.0–1.4, point formats 0–10; COPC files
 //! are read as the plain LAZ 1.4 files they also are).
 //!
-//! The header, VLRs and EVLRs are parsed by the `las` crate (EVLRs beyond
-//! the first are read here, since `las` 0.11 keeps only the first). Points are
-//! decoded straight from the record bytes (x, y, z and classification only)
-//! instead of through `las::Point`, which is several times slower:
-//! uncompressed files from a memory map, LAZ through `las::Reader::fill_points`
-//! into one reused `PointData` slab.
+//! The header and VLRs are parsed by the `las` crate; EVLRs are read here as
+//! well, since `las` 0.11 keeps only the first. Points are decoded straight
+//! from the record bytes (x, y, z and classification only, with the same
+//! arithmetic as `las::Transform::direct`) instead of through `las::Point`,
+//! which is several times slower. Uncompressed records come from a memory
+//! map whose consumed pages are handed back as reading advances, so resident
+//! memory is bounded by the chunk size. LAZ goes through the `laz`
+//! decompressor that `las` itself uses, named directly because
+//! `las::Reader` is not `Send`; it decodes only the layers needed (LAS 1.4
+//! formats 6–10 skip GPS time, colour, intensity...), chunks in parallel
+//! when the file has a chunk table.
 //!
 //! Before any point is read the file length is checked against the header:
 //! an uncompressed file that holds fewer records than its header promises is
 //! refused with [`ReadError::Truncated`]. LAZ cannot be checked that way
 //! (the compressed size is not known ahead), so a decoding failure is
-//! reported with the range of point indices being decoded.
+//! reported with the index of the point (or range) being decoded.
 
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
@@ -203,10 +208,13 @@ fn laz_decompressor(
     };
     let laz_err =
         |e: laz::LasZipError| ReadError::header(path, format!("cannot start LAZ decoding: {e}"));
-    if let Ok(d) = ParLasZipDecompressor::selective(open()?, vlr.clone(), selection) {
+    // Reading the chunk table runs the arithmetic decoder too: guarded.
+    let (src, v) = (open()?, vlr.clone());
+    if let Ok(d) = guarded(|| ParLasZipDecompressor::selective(src, v, selection)) {
         return Ok((Box::new(d), false));
     }
-    if let Ok(d) = LasZipDecompressor::selective(open()?, vlr.clone(), selection) {
+    let (src, v) = (open()?, vlr.clone());
+    if let Ok(d) = guarded(|| LasZipDecompressor::selective(src, v, selection)) {
         return Ok((Box::new(d), false));
     }
     // No readable chunk table (typically a truncated file: the table is
@@ -214,8 +222,43 @@ fn laz_decompressor(
     // `laz` skip the table offset and start at the first chunk, so the
     // failure, if any, comes with the index of the point that could not be
     // decoded.
-    let d = LasZipDecompressor::selective(NoSeek(open()?), vlr, selection).map_err(laz_err)?;
+    let src = NoSeek(open()?);
+    let d = guarded(|| LasZipDecompressor::selective(src, vlr, selection)).map_err(laz_err)?;
     Ok((Box::new(d), true))
+}
+
+/// Runs a LAZ decoder call, turning a panic inside `laz` into an error:
+/// `laz` 0.13 asserts on some corrupt input (e.g. an out-of-range symbol)
+/// instead of returning an error, and bad input must not abort the program.
+fn guarded<T>(f: impl FnOnce() -> laz::Result<T>) -> laz::Result<T> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|payload| {
+        let msg = payload
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown".into());
+        Err(laz::LasZipError::IoError(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("decoder rejected the data ({msg})"),
+        )))
+    })
+}
+
+/// Keeps the default panic hook from printing the panics that
+/// [`LasSource`] catches inside the `laz` decoder (they become
+/// [`ReadError::LazDecode`]); every other panic is printed as before.
+/// The library never installs this itself: a binary calls it once at start.
+pub fn quiet_decoder_panics() {
+    let previous = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let in_laz = info.location().is_some_and(|l| {
+            let f = l.file().replace('\\', "/");
+            f.contains("/laz-") && f.contains("/src/")
+        });
+        if !in_laz {
+            previous(info);
+        }
+    }));
 }
 
 /// A reader that refuses to seek (see [`laz_decompressor`]).
@@ -472,14 +515,20 @@ impl LasSource {
                     promised: self.promised,
                     source,
                 };
-                if *one_by_one {
-                    for (i, rec) in buf.chunks_exact_mut(rl).enumerate() {
-                        let at = first + i as u64;
-                        dec.decompress_one(rec).map_err(|e| err(at, at + 1, e))?;
-                    }
+                let result = if *one_by_one {
+                    buf.chunks_exact_mut(rl)
+                        .enumerate()
+                        .try_for_each(|(i, rec)| {
+                            let at = first + i as u64;
+                            guarded(|| dec.decompress_one(rec)).map_err(|e| err(at, at + 1, e))
+                        })
                 } else {
-                    dec.decompress_many(buf)
-                        .map_err(|e| err(first, first + n, e))?;
+                    guarded(|| dec.decompress_many(buf)).map_err(|e| err(first, first + n, e))
+                };
+                if let Err(e) = result {
+                    // The decoder state is unusable after a failure: end here.
+                    self.next = self.promised;
+                    return Err(e);
                 }
                 self.dec.decode(buf, chunk);
             }

@@ -48,6 +48,8 @@ pub struct InitStats {
     pub noise: f64,
     /// Per-patch data needed later: the fit details (params, dof).
     pub fits: Vec<LsfFit>,
+    /// Wall-clock seconds per step, in order (for the benchmark).
+    pub phases: Vec<(&'static str, f64)>,
 }
 
 /// Rejects non-finite points and too-small inputs.
@@ -100,12 +102,53 @@ pub fn median_spacing(points: &[[f64; 3]], index: &KdIndex) -> Option<f64> {
     Some(*m)
 }
 
-/// The patch spacing σ: the configured value, or for `auto`
+/// Probe neighbourhoods for the noise-aware automatic σ.
+pub const NOISE_PROBES: usize = 128;
+
+/// A probe fits at most this many of its neighbours (evenly thinned).
+pub const PROBE_MAX_POINTS: usize = 1500;
+
+/// Noise level seen by quadratic fits over balls of `radius` around
+/// [`NOISE_PROBES`] points spread evenly over `points` (in their order: pass
+/// Morton-sorted points so probes spread over space). The same robust median
+/// as [`estimate_noise`]. `None` if no probe holds enough points.
+pub fn probe_noise(points: &[[f64; 3]], index: &KdIndex, radius: f64) -> Option<f64> {
+    let step = (points.len() / NOISE_PROBES).max(1);
+    let fits: Vec<LsfFit> = (step / 2..points.len())
+        .step_by(step)
+        .take(NOISE_PROBES)
+        .collect::<Vec<_>>()
+        .par_iter()
+        .filter_map(|&i| {
+            let nb = index.within(&points[i], radius);
+            if nb.len() < 4 * NOISE_MIN_DOF {
+                return None;
+            }
+            let thin = nb.len().div_ceil(PROBE_MAX_POINTS);
+            let idx: Vec<u32> = nb.iter().step_by(thin).map(|&(j, _)| j as u32).collect();
+            let own: Vec<[f64; 3]> = idx.iter().map(|&j| points[j as usize]).collect();
+            let frame = pca_frame(&own)?;
+            Some(fit_lsf(&frame, points, &idx, radius))
+        })
+        .collect();
+    if fits.is_empty() {
+        None
+    } else {
+        Some(estimate_noise(&fits))
+    }
+}
+
+/// The patch spacing σ: the configured value, or for `auto` at least
 /// `sigma_factor` × the median nearest-neighbour spacing. The median
 /// spacing is a density measure that ignores outliers and holes; a patch of
-/// spacing σ then holds about 0.3·sigma_factor² points on a surface (with
-/// the default factor, over a hundred: enough for a 6-coefficient fit and a
-/// noise estimate with ~5 % sampling error per patch).
+/// spacing σ then holds about 0.3·sigma_factor² points on a surface (~20
+/// with the default factor 8: enough for a 6-coefficient fit on clean
+/// data; on noisy scans the noise rule below raises σ, typically to a few
+/// hundred points per patch).
+///
+/// With `sigma_noise_factor` > 0, σ is then raised to at least that many
+/// times the noise seen by [`probe_noise`] at the current σ (repeated up to
+/// three times, since a too-small probe radius reads the noise low).
 pub fn choose_sigma(
     points: &[[f64; 3]],
     index: &KdIndex,
@@ -118,7 +161,21 @@ pub fn choose_sigma(
             let m = median_spacing(points, index).ok_or(PatchError::DegenerateSpacing {
                 samples: points.len().min(SIGMA_SAMPLES),
             })?;
-            Ok((cfg.patch.sigma_factor * m, Some(m)))
+            let mut sigma = cfg.patch.sigma_factor * m;
+            let k = cfg.patch.sigma_noise_factor;
+            if k > 0.0 {
+                for _ in 0..3 {
+                    let Some(noise) = probe_noise(points, index, sigma) else {
+                        break;
+                    };
+                    let want = k * noise;
+                    if want <= 1.05 * sigma {
+                        break;
+                    }
+                    sigma = want;
+                }
+            }
+            Ok((sigma, Some(m)))
         }
     }
 }
@@ -134,15 +191,17 @@ pub fn downsample(points: &[[f64; 3]], order: &[u32], sigma: f64) -> Result<Vec<
     for &i in order {
         let p = points[i as usize];
         let c = cell_of(p, sigma).ok_or(PatchError::BadSigma { sigma })?;
-        let taken = block27(c).any(|nc| {
-            grid.get(&nc).is_some_and(|v| {
+        let near = |nc: &[i32; 3]| {
+            grid.get(nc).is_some_and(|v| {
                 v.iter().any(|&j| {
                     let q = points[j as usize];
                     let d = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
                     dot(d, d) < s2
                 })
             })
-        });
+        };
+        // The point's own cell first: most rejections happen there.
+        let taken = near(&c) || block27(c).any(|nc| nc != c && near(&nc));
         if !taken {
             grid.entry(c).or_default().push(i);
             centres.push(i);
@@ -468,7 +527,14 @@ pub fn init(
 ) -> Result<(PatchGraph, InitStats), PatchError> {
     check_points(points)?;
     progress.start("patch init", None);
+    let mut phases = Vec::new();
+    let mut clock = std::time::Instant::now();
+    let mut lap = |name: &'static str| {
+        phases.push((name, clock.elapsed().as_secs_f64()));
+        clock = std::time::Instant::now();
+    };
     let order = morton_order(points);
+    lap("morton");
     let (sigma, spacing) = match cfg.patch.sigma {
         Length::Value(_) => choose_sigma(points, &KdIndex::new(&[]), cfg)?,
         Length::Auto => {
@@ -477,11 +543,16 @@ pub fn init(
             choose_sigma(&sorted, &KdIndex::new(&sorted), cfg)?
         }
     };
+    lap("sigma");
     let centre_ids = downsample(points, &order, sigma)?;
+    lap("downsample");
     let centres: Vec<[f64; 3]> = centre_ids.iter().map(|&i| points[i as usize]).collect();
     let lists = assign(points, &order, &centres);
+    lap("assign");
     let adjacency = connect(&centres, cfg.patch.connect_radius * sigma);
+    lap("connect");
     let normals = grid_normals(points, &order, sigma);
+    lap("normals");
 
     // PCA frame per patch; tiny or degenerate patches borrow their
     // neighbours' points for the frame (their own points still define the
@@ -537,6 +608,7 @@ pub fn init(
         .map(|k| fit_lsf(&frames[k], points, &lists[k], sigma))
         .collect();
     let noise = estimate_noise(&fits);
+    lap("frames+fit");
 
     let mut owner = vec![0u32; points.len()];
     for (k, l) in lists.iter().enumerate() {
@@ -571,6 +643,7 @@ pub fn init(
         })
         .collect();
     let edges = adjacency.iter().map(|l| l.len()).sum::<usize>() / 2;
+    lap("finish");
     let stats = InitStats {
         sigma,
         median_spacing: spacing,
@@ -578,6 +651,7 @@ pub fn init(
         edges,
         noise,
         fits,
+        phases,
     };
     progress.finish("patch init");
     Ok((

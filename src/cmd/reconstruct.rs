@@ -1,0 +1,216 @@
+//! `patchgraph reconstruct INPUT... -o MESH [--features LINES] [--report JSON]`:
+//! the whole chain on one machine. Reading and writing happen here; the
+//! geometry is `patchgraph::pipeline::reconstruct_points`.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use patchgraph::io::{self, MeshWriteOptions, PointChunk, ReadOptions};
+use patchgraph::progress::{Progress, Silent};
+
+use crate::cmd::bar::Bars;
+use crate::cmd::Global;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Point files (LAS, LAZ, PLY, XYZ); all are reconstructed together.
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// Output mesh (.ply or .obj).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Also write crease and border lines and corners (.ply or .obj).
+    #[arg(long, value_name = "LINES")]
+    pub features: Option<PathBuf>,
+    /// Write a JSON report of counts and per-stage times.
+    #[arg(long, value_name = "JSON")]
+    pub report: Option<PathBuf>,
+    /// LAS classes to keep, e.g. 2,6 (overrides input.classes).
+    #[arg(long, value_delimiter = ',')]
+    pub classes: Option<Vec<u8>>,
+    /// Run the tiled (out-of-core) pipeline on an N x M grid of tiles, e.g.
+    /// 4x4. Without it the tiled path is used only when the input exceeds
+    /// the memory budget (tiling.memory_mib).
+    #[arg(long, value_name = "NxM", value_parser = parse_tiles)]
+    pub tiles: Option<(u32, u32)>,
+    /// Work directory of the tiled path (kept, so a rerun resumes); default
+    /// OUTPUT_STEM.pgwork next to the output. Giving it selects the tiled path.
+    #[arg(long, value_name = "DIR")]
+    pub work: Option<PathBuf>,
+    /// Tile start order (results never depend on it): largest, reverse.
+    #[arg(long, hide = true, default_value = "largest")]
+    pub order: String,
+}
+
+fn parse_tiles(s: &str) -> Result<(u32, u32), String> {
+    let (a, b) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("{s}: expected NxM, e.g. 4x4"))?;
+    let n: u32 = a.trim().parse().map_err(|_| format!("{s}: expected NxM"))?;
+    let m: u32 = b.trim().parse().map_err(|_| format!("{s}: expected NxM"))?;
+    if n == 0 || m == 0 {
+        return Err(format!("{s}: needs at least one column and one row"));
+    }
+    Ok((n, m))
+}
+
+/// True if the inputs' header counts say the in-memory path would exceed
+/// the memory budget.
+fn exceeds_budget(
+    args: &Args,
+    cfg: &patchgraph::Config,
+    opts: &ReadOptions,
+) -> anyhow::Result<bool> {
+    let mut total = 0u64;
+    for path in &args.inputs {
+        let src = io::open_points(path, opts)?;
+        match src.info().count {
+            Some(c) => total += c,
+            None => return Ok(false),
+        }
+    }
+    let need = total.saturating_mul(patchgraph::tiling::consts::TILE_BYTES_PER_POINT);
+    Ok(need > patchgraph::pipeline::tiled::memory_budget(cfg))
+}
+
+fn run_tiled(
+    args: &Args,
+    cfg: &patchgraph::Config,
+    global: &Global,
+    progress: &dyn Progress,
+) -> anyhow::Result<()> {
+    let work = match &args.work {
+        Some(w) => w.clone(),
+        None => {
+            let stem = args
+                .output
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "out".into());
+            args.output.with_file_name(format!("{stem}.pgwork"))
+        }
+    };
+    let topts = patchgraph::pipeline::tiled::TiledOptions {
+        tiles: args.tiles,
+        order: crate::cmd::tile::parse_order(&args.order)?,
+    };
+    let t = Instant::now();
+    let rec = patchgraph::pipeline::tiled::reconstruct_tiled(
+        &args.inputs,
+        &work,
+        &io::open_points,
+        cfg,
+        &topts,
+        progress,
+    )
+    .with_context(|| {
+        format!(
+            "reconstructing {} (tiled, work dir {})",
+            args.inputs[0].display(),
+            work.display()
+        )
+    })?;
+    crate::cmd::merge::write_outputs(
+        &work,
+        cfg,
+        &rec,
+        &args.output,
+        args.features.as_deref(),
+        args.report.as_deref(),
+    )?;
+    if !global.quiet {
+        let r = &rec.report;
+        eprintln!(
+            "{} points -> {} patches (tiled, work dir {}), {} crease lines, {} border lines -> {} vertices, {} faces in {:.1} s",
+            r.input_points, r.patches, work.display(), r.crease_lines, r.border_lines, r.vertices, r.faces,
+            t.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}
+
+pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
+    let mut cfg = global.load_config()?;
+    if let Some(c) = &args.classes {
+        cfg.input.classes = c.clone();
+    }
+    global.init_threads()?;
+    let bars = Bars::new(global.quiet);
+    let progress: &dyn Progress = if global.quiet { &Silent } else { &bars };
+
+    let t = Instant::now();
+    let opts = ReadOptions {
+        classes: cfg.input.classes.clone(),
+    };
+    if args.tiles.is_some() || args.work.is_some() || exceeds_budget(&args, &cfg, &opts)? {
+        return run_tiled(&args, &cfg, global, progress);
+    }
+    let mut points: Vec<[f64; 3]> = Vec::new();
+    let mut crs_wkt: Option<String> = None;
+    let mut chunk = PointChunk::default();
+    for path in &args.inputs {
+        let mut src = io::open_points(path, &opts)?;
+        if crs_wkt.is_none() {
+            crs_wkt = src
+                .info()
+                .crs
+                .as_ref()
+                .and_then(|c| c.wkt.clone())
+                .filter(|w| !w.trim().is_empty());
+        }
+        progress.start("read", src.info().count);
+        while src.read_chunk(&mut chunk, cfg.input.chunk_points)? {
+            points.extend_from_slice(&chunk.xyz);
+            progress.advance(chunk.len() as u64);
+        }
+        progress.finish("read");
+    }
+    if points.is_empty() {
+        anyhow::bail!(
+            "{}: no points to reconstruct (after the class filter {:?})",
+            args.inputs[0].display(),
+            cfg.input.classes
+        );
+    }
+    let read_s = t.elapsed().as_secs_f64();
+
+    let mut rec = patchgraph::pipeline::reconstruct_points(&points, &cfg, progress)
+        .with_context(|| format!("reconstructing {}", args.inputs[0].display()))?;
+    drop(points);
+
+    let t = Instant::now();
+    let wopts = MeshWriteOptions {
+        float_origin: if cfg.mesh.double_precision {
+            None
+        } else {
+            Some(rec.report.origin)
+        },
+        crs_wkt,
+        comments: vec![format!(
+            "patchgraph {} sigma {} edge_length {}",
+            env!("CARGO_PKG_VERSION"),
+            rec.report.sigma,
+            rec.report.edge_length
+        )],
+    };
+    io::write_mesh(&args.output, &rec.mesh, &wopts)?;
+    if let Some(f) = &args.features {
+        io::write_features(f, &rec.features, &wopts)?;
+    }
+    rec.report.seconds.read = read_s;
+    rec.report.seconds.write = t.elapsed().as_secs_f64();
+    if let Some(r) = &args.report {
+        let json = serde_json::to_vec_pretty(&rec.report)?;
+        io::atomic::write_atomic(r, &json)?;
+    }
+    if !global.quiet {
+        let r = &rec.report;
+        eprintln!(
+            "{} points -> {} patches ({} split), {} crease lines, {} border lines, {} corners -> {} vertices, {} faces in {:.1} s",
+            r.input_points, r.patches, r.patches_split, r.crease_lines, r.border_lines, r.corners, r.vertices, r.faces,
+            r.seconds.total + read_s + r.seconds.write
+        );
+    }
+    Ok(())
+}
