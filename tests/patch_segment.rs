@@ -158,6 +158,7 @@ fn ransac_recovers_a_cylinder_radius_within_2_percent() {
             max_shapes: 3,
             min_normal_dot: 0.866,
             curved_normal_dot: 0.94,
+            planes_only: false,
         };
         let shapes = detect(
             &pts,

@@ -66,13 +66,14 @@ fn crease_report(
     sc: &Scene,
     g0: &patchgraph::patch::PatchGraph,
     g: &patchgraph::patch::PatchGraph,
+    cand: &[u32],
 ) {
     let mut parts = vec![0usize; g0.patches.len()];
     for p in &g.patches {
         parts[p.origin_patch as usize] += 1;
     }
     let buckets = [(25.0, 35.0), (35.0, 55.0), (55.0, 75.0), (75.0, 180.0)];
-    let mut on = [(0usize, 0usize); 4];
+    let mut on = [(0usize, 0usize, 0usize); 4];
     let (mut far, mut far_split) = (0usize, 0usize);
     for (k, p) in g0.patches.iter().enumerate() {
         let (d, ang) = sc
@@ -85,6 +86,7 @@ fn crease_report(
             if let Some(b) = buckets.iter().position(|&(lo, hi)| ang >= lo && ang < hi) {
                 on[b].0 += 1;
                 on[b].1 += (parts[k] > 1) as usize;
+                on[b].2 += cand.binary_search(&(k as u32)).is_ok() as usize;
             }
         } else if d > 1.5 * g0.sigma {
             far += 1;
@@ -94,8 +96,8 @@ fn crease_report(
     let s: Vec<String> = buckets
         .iter()
         .zip(on)
-        .filter(|(_, (n, _))| *n > 0)
-        .map(|((lo, hi), (n, k))| format!("{lo}-{hi}°: {k}/{n}"))
+        .filter(|(_, (n, _, _))| *n > 0)
+        .map(|((lo, hi), (n, k, c))| format!("{lo}-{hi}°: {k}/{n} (candidates {c})"))
         .collect();
     println!(
         "          crease patches split (centre < 0.3σ from a sharp edge): {}; far patches split: {far_split}/{far}",
@@ -190,7 +192,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         os.gap_before,
         os.gap_after
     );
-    crease_report(&sc, &g_init, &g);
+    crease_report(&sc, &g_init, &g, &ss.candidate_ids);
     println!(
         "cpu       init {c_init:.2} s, segment {c_seg:.2} s, optimize {c_opt:.2} s, total {:.2} CPU-s",
         c_init + c_seg + c_opt

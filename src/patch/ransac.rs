@@ -4,7 +4,8 @@
 //! Hypotheses: a plane from 3 points, a cylinder from 2 points and their
 //! normals (axis = n1 × n2), a sphere from 2 points and their normals (the
 //! closest point of the two normal lines). The best hypothesis is refined
-//! by least squares on its inliers (plane: PCA; sphere: algebraic fit;
+//! by least squares on its inliers (plane: PCA; sphere: algebraic fit then
+//! Gauss–Newton on the geometric distance;
 //! cylinder: axis from the inlier normals, then a geometric circle fit) and
 //! primitives are extracted greedily, largest first (inliers by distance;
 //! the refits also demand compatible point normals). A curved primitive
@@ -130,6 +131,8 @@ pub struct RansacParams {
     /// crease or corner and collect more points than any one face's plane;
     /// the face normals give it away.
     pub curved_normal_dot: f64,
+    /// Hypothesise planes only.
+    pub planes_only: bool,
 }
 
 impl Shape {
@@ -158,6 +161,21 @@ const MIN_HYPOTHESES: usize = 24;
 /// A curved primitive replaces the plane only with this many more inliers
 /// (relative).
 const OCCAM_MARGIN: f64 = 1.05;
+
+/// Total truncated squared loss Σ min(d², thr²) of `cand` against the
+/// nearest of `shapes` (every point an outlier if there are none).
+pub fn msac_loss(points: &[[f64; 3]], cand: &[u32], shapes: &[Shape], thr: f64) -> f64 {
+    let t2 = thr * thr;
+    cand.iter()
+        .map(|&i| {
+            let p = points[i as usize];
+            shapes
+                .iter()
+                .map(|s| s.distance(p).powi(2))
+                .fold(t2, f64::min)
+        })
+        .sum()
+}
 
 /// Greedy extraction over the points `cand` (indices into `points` and
 /// `normals`): returns each primitive with its inliers (among points not
@@ -219,7 +237,7 @@ fn best_shape(
     let mut best_curved: Option<(Shape, usize)> = None;
     let mut it = 0;
     while it < params.iterations.max(1) {
-        let kind = it % 3;
+        let kind = if params.planes_only { 0 } else { it % 3 };
         it += 1;
         let hyp = match kind {
             0 => {
@@ -261,7 +279,8 @@ fn best_shape(
         let w = best as f64 / sample.len() as f64;
         if it >= MIN_HYPOTHESES && w > 0.0 {
             let need = (0.01f64.ln() / (1.0 - w * w * w).max(1e-12).ln()).ceil();
-            if (it as f64) >= need * 3.0 {
+            let per_kind = if params.planes_only { 1.0 } else { 3.0 };
+            if (it as f64) >= need * per_kind {
                 break;
             }
         }
@@ -475,14 +494,37 @@ fn refine_sphere(points: &[[f64; 3]], inl: &[u32]) -> Option<Shape> {
         b += row * p.norm_squared();
     }
     let x = a.cholesky()?.solve(&b);
-    let c = Vector3::new(x[0], x[1], x[2]);
+    let mut c = Vector3::new(x[0], x[1], x[2]);
     let r2 = x[3] + c.norm_squared();
     if r2.is_nan() || r2 <= 0.0 {
         return None;
     }
+    let mut r = r2.sqrt();
+    // Gauss–Newton on the geometric distance: the algebraic fit reads the
+    // radius of a small noisy cap low (by 10-20 % at patch scale).
+    for _ in 0..10 {
+        let mut jtj = Matrix4::<f64>::zeros();
+        let mut jtr = Vector4::<f64>::zeros();
+        for &i in inl {
+            let d = Vector3::from(points[i as usize]) - r0 - c;
+            let l = d.norm().max(1e-300);
+            let j = Vector4::new(-d.x / l, -d.y / l, -d.z / l, -1.0);
+            jtj += j * j.transpose();
+            jtr += j * (l - r);
+        }
+        let step = jtj.cholesky()?.solve(&(-jtr));
+        c += Vector3::new(step[0], step[1], step[2]);
+        r += step[3];
+        if step.norm() < 1e-12 * r.abs().max(1e-300) {
+            break;
+        }
+    }
+    if !(r.is_finite() && r > 0.0) {
+        return None;
+    }
     Some(Shape::Sphere {
         center: (c + r0).into(),
-        radius: r2.sqrt(),
+        radius: r,
     })
 }
 

@@ -34,7 +34,7 @@ use rayon::prelude::*;
 
 use super::fit::{fit_lsf, frame_from_normal, LsfFit};
 use super::init::{centroid, NOISE_FLOOR};
-use super::ransac::{detect, RansacParams, Shape};
+use super::ransac::{detect, msac_loss, RansacParams, Shape};
 use super::{dot, Patch, PatchGraph};
 use crate::config::Config;
 use crate::progress::Progress;
@@ -42,10 +42,13 @@ use crate::progress::Progress;
 /// A sub-patch needs at least this many of the parent's points.
 pub const MIN_SUB_POINTS: usize = 6;
 
-/// A patch whose own z-score exceeds this fraction of `split_z` (but not
-/// `split_z` itself) becomes a candidate if the quadratic over it and its
-/// neighbours has z > `split_z`.
-pub const UNION_OWN_Z: f64 = 0.25;
+/// A patch whose own z-score exceeds this fraction of `split_z` (0: any
+/// residual above the noise level) but not `split_z` itself becomes a
+/// candidate if the quadratic over it and its neighbours has z > `split_z`.
+/// On the 500 k-point block this raised the split share of 45° crease
+/// patches from 5/17 to 9/17 and of 90° ones from 81/95 to 90/95, with no
+/// patch farther than 1.5σ from a crease split.
+pub const UNION_OWN_Z: f64 = 0.0;
 
 /// Fewest points a patch needs to be tested at all.
 pub const MIN_CANDIDATE_POINTS: usize = 12;
@@ -73,6 +76,8 @@ pub const CURVED_NORMAL_DOT: f64 = 0.94;
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SegmentStats {
     pub candidates: usize,
+    /// Indices (in the input graph) of the patches RANSAC tried to split.
+    pub candidate_ids: Vec<u32>,
     pub split_patches: usize,
     pub sub_patches: usize,
     pub edges_removed_split: usize,
@@ -149,10 +154,42 @@ fn split_patch(
             .max((cfg.segment.min_support * cand.len() as f64).ceil() as usize),
         ..*params
     };
-    let shapes: Vec<Shape> = detect(points, &graph.point_normals, &cand, &params, &mut rng)
+    let mut shapes: Vec<Shape> = detect(points, &graph.point_normals, &cand, &params, &mut rng)
         .into_iter()
         .map(|(s, _)| s)
         .collect();
+    // Greedy extraction prefers one shape covering everything: at a shallow
+    // crease a cylinder of radius ~3σ rounds the edge off within the inlier
+    // threshold and beats either face's plane. When the first primitive is
+    // curved, also try planes only and keep the explanation with the lower
+    // truncated loss over the candidate points (plus a BIC-like 6·ln(n)·σ²
+    // per primitive), which the exact planes of a crease win and a real
+    // cylinder keeps.
+    if shapes
+        .first()
+        .is_some_and(|s| !matches!(s, Shape::Plane { .. }))
+    {
+        let planes: Vec<Shape> = detect(
+            points,
+            &graph.point_normals,
+            &cand,
+            &RansacParams {
+                planes_only: true,
+                ..params
+            },
+            &mut rng,
+        )
+        .into_iter()
+        .map(|(s, _)| s)
+        .collect();
+        let pen =
+            6.0 * (cand.len() as f64).ln() * (params.threshold / cfg.segment.inlier_factor).powi(2);
+        let cost =
+            |sh: &[Shape]| msac_loss(points, &cand, sh, params.threshold) + pen * sh.len() as f64;
+        if planes.len() >= 2 && cost(&planes) < cost(&shapes) {
+            shapes = planes;
+        }
+    }
     if shapes.len() < 2 {
         return None;
     }
@@ -234,6 +271,7 @@ pub fn segment(
         max_shapes: MAX_SHAPES,
         min_normal_dot: MIN_NORMAL_DOT,
         curved_normal_dot: CURVED_NORMAL_DOT,
+        planes_only: false,
     };
     let g: &PatchGraph = graph;
     let flags: Vec<bool> = (0..n)
@@ -276,6 +314,7 @@ pub fn segment(
     let mut patches: Vec<Patch> = Vec::with_capacity(n);
     let mut stats = SegmentStats {
         candidates: candidates.len(),
+        candidate_ids: candidates.iter().map(|&k| k as u32).collect(),
         ..SegmentStats::default()
     };
     let old = std::mem::take(&mut graph.patches);
