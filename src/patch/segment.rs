@@ -26,7 +26,10 @@
 //! side of the crease. Finally every edge whose LSF normals at the
 //! consistency points (the midpoint of the centres projected onto the one
 //! LSF, then onto the other) have |n_a·n_b| < `segment.normal_dot` is
-//! removed. |dot| is used so the test does not depend on frame orientation.
+//! removed, unless the two frame normals agree to that level (a patch with
+//! few points can extrapolate its quadratic wildly to the consistency point;
+//! its PCA or primitive frame cannot). |dot| is used so the test does not
+//! depend on frame orientation.
 
 use rand::rngs::StdRng;
 use rand::SeedableRng;
@@ -397,10 +400,13 @@ pub fn segment(
     let keep: Vec<bool> = edges
         .par_iter()
         .map(|&(a, b)| {
-            consistency_dot(&patches[a as usize], &patches[b as usize]).abs()
-                >= cfg.segment.normal_dot
-                && consistency_dot(&patches[b as usize], &patches[a as usize]).abs()
-                    >= cfg.segment.normal_dot
+            let (pa, pb) = (&patches[a as usize], &patches[b as usize]);
+            let t = cfg.segment.normal_dot;
+            let lsf_ok = consistency_dot(pa, pb).abs() >= t && consistency_dot(pb, pa).abs() >= t;
+            // A patch with few points can extrapolate its quadratic wildly
+            // out to the consistency point; the frames (PCA or primitive)
+            // are robust, so an edge whose frames agree is kept.
+            lsf_ok || dot(pa.frame.n, pb.frame.n).abs() >= t
         })
         .collect();
     let mut adjacency: Vec<Vec<u32>> = vec![Vec::new(); patches.len()];
