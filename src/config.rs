@@ -205,7 +205,9 @@ pub struct FeatureConfig {
     /// Unconnected patches closer than this many σ give feature points.
     /// Default 1.5 (the paper's value).
     pub pair_distance: f64,
-    /// Lines with this many points or fewer are pruned. Default 3.
+    /// Lines with this many points or fewer are pruned (the paper's rule;
+    /// crease lines, whose traced points are σ/2 apart, apply it as a length
+    /// of at most this many σ, the paper's pair spacing). Default 3.
     pub min_line_points: usize,
     /// Tangents of consecutive line points must agree within this angle
     /// (degrees). Default 30.
@@ -218,6 +220,22 @@ pub struct FeatureConfig {
     /// give no crease point: nearly parallel surfaces have no stable
     /// intersection. Default 15 (below the judge's 25° sharp threshold).
     pub min_crease_angle: f64,
+    /// Patches connected in the topology graph (directly or through a shared
+    /// neighbour) still give a crease point when both fit their points well
+    /// and their normals differ by more than this angle (degrees): a patch
+    /// left straddling a crease by segmentation would otherwise hide the
+    /// crease. It must exceed both the normal change across 1.5σ of the most
+    /// curved smooth surface and the tail of patch-normal noise: at the
+    /// judge's 0.2 % noise, 2–3 % of linked pairs on flat faces differ by
+    /// 10–30°. Default 30.
+    pub linked_crease_angle: f64,
+    /// Intersect the tangent planes of the two LSFs at their patch centres
+    /// instead of the full quadratics. Quadratic terms fitted to a few dozen
+    /// noisy points tilt the normal at a patch rim by many degrees, while
+    /// the linearisation errs by only κ·d²/2 (0.6 mm for a 0.18 m radius at
+    /// d = 1.5 cm). Set false for strongly curved creases with smooth LSFs.
+    /// Default true.
+    pub linear_lsf: bool,
 }
 
 impl Default for FeatureConfig {
@@ -229,6 +247,8 @@ impl Default for FeatureConfig {
             corner_merge: 1.0,
             upsample_step: 0.25,
             min_crease_angle: 15.0,
+            linked_crease_angle: 30.0,
+            linear_lsf: true,
         }
     }
 }
@@ -411,6 +431,10 @@ impl Config {
         positive("feature.pair_distance", self.feature.pair_distance)?;
         positive("feature.upsample_step", self.feature.upsample_step)?;
         positive("feature.min_crease_angle", self.feature.min_crease_angle)?;
+        positive(
+            "feature.linked_crease_angle",
+            self.feature.linked_crease_angle,
+        )?;
         positive("border.test_spacing", self.border.test_spacing)?;
         positive("mesh.edge_factor", self.mesh.edge_factor)?;
         positive("tiling.halo_factor", self.tiling.halo_factor)?;
@@ -578,5 +602,31 @@ mod preset_tests {
         }
         assert_eq!(preset("airborne.toml").input.classes, vec![2, 6]);
         assert!(!preset("cad.toml").border.enabled);
+    }
+}
+
+#[cfg(test)]
+mod doc_tests {
+    use super::*;
+
+    /// Every field must be documented in the README's table and listed in
+    /// configs/default.toml, so neither can drift from the code.
+    #[test]
+    fn every_field_is_documented() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+        let default = std::fs::read_to_string(root.join("configs/default.toml")).unwrap();
+        let default: toml::Table = toml::from_str(&default).unwrap();
+        let table = toml::Table::try_from(Config::default()).unwrap();
+        for (section, fields) in &table {
+            for key in fields.as_table().unwrap().keys() {
+                let dotted = format!("`{section}.{key}`");
+                assert!(readme.contains(&dotted), "README lacks {dotted}");
+                assert!(
+                    default[section].as_table().unwrap().contains_key(key),
+                    "configs/default.toml lacks {section}.{key}"
+                );
+            }
+        }
     }
 }

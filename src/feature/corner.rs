@@ -9,7 +9,10 @@
 //! the ends' centroid keeps it defined when they are not (two nearly
 //! collinear lines at an obtuse corner). Every end of a corner is then trimmed
 //! of points past the corner and snapped to it, so the lines share the exact
-//! corner coordinates.
+//! corner coordinates. (Intersecting the LSFs of the patches near a corner
+//! was tried and placed cube corners worse at 0.4 % noise than these line
+//! fits over the last 8 line points: the small sub-patches at a corner have
+//! the poorest fits.)
 
 use super::lines::Traced;
 use super::vec::{add, dist, dot, normalize, scale, sub};
@@ -18,10 +21,10 @@ use super::vec::{add, dist, dot, normalize, scale, sub};
 const CENTROID_PULL: f64 = 0.05;
 
 /// Collinear ends join across gaps up to this many corner radii.
-const JOIN_REACH: f64 = 3.0;
+const JOIN_REACH: f64 = 5.0;
 
 /// Points used to estimate an end's direction.
-const END_FIT_POINTS: usize = 4;
+const END_FIT_POINTS: usize = 8;
 
 #[derive(Clone, Copy, Debug)]
 struct End {
@@ -30,6 +33,27 @@ struct End {
     pos: [f64; 3],
     /// Unit direction pointing out of the line at this end.
     dir: [f64; 3],
+    /// A point of the line fitted to the end's last points.
+    anchor: [f64; 3],
+}
+
+/// Line fit (centroid, unit direction pointing from `pts[last]` outward) to
+/// the end points `pts`, ordered from the interior to the end.
+fn fit_end(pts: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
+    let n = pts.len();
+    let outward = normalize(sub(pts[n - 1], pts[0])).unwrap_or([1.0, 0.0, 0.0]);
+    match crate::spatial::pca(pts.iter().copied()) {
+        Some((c, _, vecs)) => {
+            let d = [vecs[(0, 2)], vecs[(1, 2)], vecs[(2, 2)]];
+            let d = if dot(d, outward) < 0.0 {
+                scale(d, -1.0)
+            } else {
+                d
+            };
+            (c, normalize(d).unwrap_or(outward))
+        }
+        None => (pts[n - 1], outward),
+    }
 }
 
 fn ends(lines: &[Traced]) -> Vec<End> {
@@ -39,22 +63,24 @@ fn ends(lines: &[Traced]) -> Vec<End> {
             continue;
         }
         let n = l.points.len();
-        let k = END_FIT_POINTS.min(n - 1);
-        let s = l.points[0];
-        let e = l.points[n - 1];
-        let ds = normalize(sub(s, l.points[k])).unwrap_or([1.0, 0.0, 0.0]);
-        let de = normalize(sub(e, l.points[n - 1 - k])).unwrap_or([1.0, 0.0, 0.0]);
+        let k = END_FIT_POINTS.min(n);
+        let mut head: Vec<[f64; 3]> = l.points[..k].to_vec();
+        head.reverse();
+        let (sa, ds) = fit_end(&head);
+        let (ea, de) = fit_end(&l.points[n - k..]);
         out.push(End {
             line: i,
             at_start: true,
-            pos: s,
+            pos: l.points[0],
             dir: ds,
+            anchor: sa,
         });
         out.push(End {
             line: i,
             at_start: false,
-            pos: e,
+            pos: l.points[n - 1],
             dir: de,
+            anchor: ea,
         });
     }
     out
@@ -157,6 +183,54 @@ fn join_broken(lines: &mut Vec<Traced>, reach: f64, lateral: f64, cos_max: f64) 
     }
 }
 
+/// Joins border lines: the closest pair of ends within `reach` is joined (or
+/// closes its line into a loop when both ends belong to one line of more
+/// than 6 points), repeatedly. Borders turn freely at the corners of a
+/// window, where the tracer stops, so unlike creases no direction test
+/// applies.
+pub(crate) fn join_any(lines: &mut Vec<Traced>, reach: f64) {
+    loop {
+        let e = ends(lines);
+        let mut best: Option<(f64, usize, usize)> = None;
+        for i in 0..e.len() {
+            for j in i + 1..e.len() {
+                let d = dist(e[i].pos, e[j].pos);
+                if d > reach || (e[i].line == e[j].line && lines[e[i].line].points.len() <= 6) {
+                    continue;
+                }
+                if best.is_none_or(|b| d < b.0) {
+                    best = Some((d, i, j));
+                }
+            }
+        }
+        let Some((_, i, j)) = best else { return };
+        let (a, b) = (e[i], e[j]);
+        if a.line == b.line {
+            lines[a.line].closed = true;
+            continue;
+        }
+        let mut la = lines[a.line].points.clone();
+        let mut lb = lines[b.line].points.clone();
+        if a.at_start {
+            la.reverse();
+        }
+        if !b.at_start {
+            lb.reverse();
+        }
+        la.extend(lb);
+        let (lo, hi) = (a.line.min(b.line), a.line.max(b.line));
+        lines[lo] = Traced {
+            points: la,
+            closed: false,
+        };
+        lines.remove(hi);
+    }
+}
+
+fn length(p: &[[f64; 3]]) -> f64 {
+    p.windows(2).map(|w| dist(w[0], w[1])).sum()
+}
+
 /// Least-squares point nearest to the end lines.
 fn corner_point(es: &[End]) -> [f64; 3] {
     let mut centroid = [0.0; 3];
@@ -177,7 +251,7 @@ fn corner_point(es: &[End]) -> [f64; 3] {
             for j in 0..3 {
                 let p = if i == j { 1.0 } else { 0.0 } - d[i] * d[j];
                 m[i][j] += p;
-                rhs[i] += p * e.pos[j];
+                rhs[i] += p * e.anchor[j];
             }
         }
     }
@@ -209,15 +283,18 @@ fn snap(line: &mut Traced, at_start: bool, corner: [f64; 3], dir: [f64; 3], step
     }
 }
 
-/// Joins broken lines, then merges end clusters into corners; returns the
-/// corners. Lines are modified in place.
+/// Joins broken lines, prunes open lines not longer than `min_length`, then
+/// merges end clusters into corners; returns the corners. Lines are modified in place.
 pub(crate) fn merge_corners(
     lines: &mut Vec<Traced>,
     radius: f64,
     cos_max: f64,
     step: f64,
+    min_length: f64,
 ) -> Vec<[f64; 3]> {
     join_broken(lines, JOIN_REACH * radius, 0.5 * radius, cos_max);
+    // Prune after joining, so fragments of one crease count together.
+    lines.retain(|l| l.closed || length(&l.points) > min_length);
     let e = ends(lines);
     let mut corners = Vec::new();
     for g in clusters(&e, radius) {

@@ -19,7 +19,7 @@ pub mod metric;
 pub mod spline;
 mod vec;
 
-pub use border::{border_candidates, borders, BorderCandidate};
+pub use border::{border_candidates, borders, borders_in_graph, BorderCandidate};
 pub use crease::crease_points;
 pub use lines::FeaturePoint;
 pub use metric::{feature_score, polyline_segments, FeatureScore, Segment};
@@ -28,7 +28,6 @@ pub use spline::hermite_upsample;
 use crate::config::{BorderConfig, FeatureConfig};
 use crate::geom::{FeatureSet, LineKind, Polyline};
 use crate::patch::PatchGraph;
-use crate::spatial::KdIndex;
 
 use lines::{trace, TraceParams, Traced};
 use vec::point_segment_dist;
@@ -40,8 +39,12 @@ pub const TRACE_STEP: f64 = 0.5;
 /// feature points; parallel duplicates closer than this merge into one line.
 pub const TRACE_RADIUS: f64 = 0.6;
 
+/// Traced lines of at most this many points (4σ at the default step) are
+/// dropped when they run beside a longer line within the pair distance.
+const SHORT_LINE_POINTS: usize = 8;
+
 /// Taubin smoothing passes over traced crease points.
-pub const SMOOTH_PASSES: usize = 4;
+pub const SMOOTH_PASSES: usize = 10;
 
 /// Radius (in σ) of the ball whose feature points place a line point.
 pub const FIT_RADIUS: f64 = 1.0;
@@ -65,12 +68,23 @@ pub fn creases(graph: &PatchGraph, points: &[[f64; 3]], cfg: &FeatureConfig) -> 
         min_points: cfg.min_line_points,
     };
     let mut traced = trace(&fp, &params);
-    drop_covered(&mut traced, params.radius);
+    drop_covered(&mut traced, params.radius, usize::MAX);
+    // Short stubs beside a longer line come from pairs with poor fits; no
+    // real crease closer than the pair distance can be resolved anyway.
+    drop_covered(&mut traced, cfg.pair_distance * sigma, SHORT_LINE_POINTS);
     for t in traced.iter_mut() {
         lines::smooth(&mut t.points, t.closed, SMOOTH_PASSES);
     }
-    let corners =
-        corner::merge_corners(&mut traced, cfg.corner_merge * sigma, cos_max, params.step);
+    // The paper prunes lines of ≤ min_line_points feature points; its points
+    // come one per patch pair, about σ apart, while traced points are
+    // TRACE_STEP·σ apart, so the rule is applied as a length.
+    let corners = corner::merge_corners(
+        &mut traced,
+        cfg.corner_merge * sigma,
+        cos_max,
+        params.step,
+        cfg.min_line_points as f64 * sigma,
+    );
     let lines = traced
         .into_iter()
         .map(|t| Polyline {
@@ -91,30 +105,16 @@ pub fn extract(
     bcfg: &BorderConfig,
 ) -> FeatureSet {
     let mut fs = creases(graph, points, fcfg);
-    if bcfg.enabled && graph.point_normals.len() == points.len() && !graph.patches.is_empty() {
-        let centres: Vec<[f64; 3]> = graph.patches.iter().map(|p| p.center).collect();
-        let index = KdIndex::new(&centres);
-        for mut l in borders(points, &graph.point_normals, graph.sigma, bcfg, fcfg) {
-            for p in l.points.iter_mut() {
-                if let Some((k, _)) = index.nearest(p) {
-                    let (q, _) = graph.patches[k].project(*p);
-                    // A far projection means the LSF is extrapolated badly
-                    // beyond the border; keep the plane-projected point then.
-                    if vec::dist(q, *p) < 0.5 * graph.sigma {
-                        *p = q;
-                    }
-                }
-            }
-            fs.lines.push(l);
-        }
-    }
+    fs.lines
+        .extend(border::borders_in_graph(graph, points, bcfg, fcfg));
     fs
 }
 
 /// Removes lines that mostly run inside the tube of a longer line (parallel
 /// duplicates the tracer's consumption did not catch, e.g. a seed that lay
 /// just outside the tube).
-fn drop_covered(lines: &mut Vec<Traced>, radius: f64) {
+/// Only lines of at most `max_points` points are candidates for removal.
+fn drop_covered(lines: &mut Vec<Traced>, radius: f64, max_points: usize) {
     let mut order: Vec<usize> = (0..lines.len()).collect();
     order.sort_by(|&a, &b| {
         lines[b]
@@ -125,6 +125,9 @@ fn drop_covered(lines: &mut Vec<Traced>, radius: f64) {
     });
     let mut keep = vec![true; lines.len()];
     for (rank, &i) in order.iter().enumerate() {
+        if lines[i].points.len() > max_points {
+            continue;
+        }
         let longer: Vec<usize> = order[..rank].iter().copied().filter(|&j| keep[j]).collect();
         let near = lines[i]
             .points

@@ -7,7 +7,8 @@
 //!
 //! - `format` = `"patchgraph-manifest"`, `version` = 1, `created_by`.
 //! - `config_hash`: FNV-1a 64 of the fields that shape the split (see
-//!   [`split_config_hash`]); bucket refuses to run under a different one.
+//!   [`split_config_hash`]), so later stages can tell a stale plan.
+//! - `classes`: the class filter both passes read with.
 //! - `inputs`: each input's path, size and mtime, format, header and
 //!   observed counts and bounds, quantization, CRS, optional columns.
 //! - `total_points`, `bounds`: over all inputs.
@@ -87,6 +88,8 @@ pub struct Manifest {
     pub version: u32,
     pub created_by: String,
     pub config_hash: String,
+    /// The class filter both passes read with (empty: all points).
+    pub classes: Vec<u8>,
     pub inputs: Vec<InputScan>,
     pub total_points: u64,
     pub bounds: Bounds3,
@@ -222,6 +225,11 @@ impl Manifest {
             })
     }
 
+    /// The point-to-tile lookup for this plan.
+    pub fn index(&self) -> Result<super::TileIndex, TilingError> {
+        super::TileIndex::new(&self.tiles)
+    }
+
     /// World coordinates of a tile's origin.
     pub fn tile_origin(&self, t: &TileRecord) -> [f64; 3] {
         let q = &self.quantization;
@@ -243,6 +251,18 @@ impl BucketRecord {
         let (r, _): (BucketRecord, _) = read_json(&path)?;
         check_format(&path, &r.format, r.version, BUCKET_FORMAT, BUCKET_VERSION)?;
         Ok(Some(r))
+    }
+
+    /// Tile ids by actual size (core + halo), largest first (ties: lower id
+    /// first), so a scheduler does not start the big tile last.
+    pub fn largest_first(&self) -> Vec<u32> {
+        let mut v: Vec<(u64, u32)> = self
+            .tiles
+            .iter()
+            .map(|t| (t.core_points + t.halo_points, t.id))
+            .collect();
+        v.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+        v.into_iter().map(|(_, id)| id).collect()
     }
 
     pub fn save(&self, work: &Path) -> Result<(), TilingError> {
