@@ -19,8 +19,10 @@
 //!   tangents point against each other (within [`JOIN_MAX_ANGLE_DEG`]);
 //!   pairs are taken closest first, the two end points become their
 //!   midpoint, and chains that close become closed lines.
-//! - Re-optimisation of boundary patches against their neighbours is not
-//!   done: the optimiser (§3.3) is not in `patch::build` yet.
+//! - Re-optimisation of boundary patches against their neighbours across
+//!   tiles is not done: each tile runs the optimiser (§3.3) inside
+//!   `patch::build` over core + halo, so a boundary patch is optimised with
+//!   its halo neighbours, but the two tiles' copies are not reconciled.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -65,7 +67,7 @@ pub struct StitchReport {
     pub lines_in: usize,
     pub lines_out: usize,
     pub joins: usize,
-    /// Always false for now (see the module doc).
+    /// Always false: no cross-tile re-optimisation (see the module doc).
     pub reoptimised: bool,
 }
 

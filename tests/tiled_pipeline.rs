@@ -439,11 +439,9 @@ fn cli_tiled_block_4x4_is_manifold_without_cracks_or_double_sheets() {
     block_check("4x4");
 }
 
-/// Fails at the time of writing (area 2.04 × untiled): with the 2×2 tiles'
-/// crease set the mesher lays a second sheet over most of the block; the
-/// same stitched graph meshed without feature lines, or without either of
-/// two short crease lines that lie inside one tile (not at a seam), gives
-/// the untiled area. Kept as the acceptance check for the mesher fix.
+/// Before the mesher fix merged from main this failed (area 2.04 ×
+/// untiled: a second sheet over most of the block, caused by two short
+/// crease lines inside one tile, not by a seam).
 #[test]
 #[ignore]
 fn cli_tiled_block_2x2_is_manifold_without_cracks_or_double_sheets() {
