@@ -80,23 +80,28 @@ impl KdIndex {
     }
 }
 
-/// Covariance eigen-decomposition of a point set: (centroid, eigenvalues
-/// ascending, eigenvectors as columns in the same order). `None` for fewer
-/// than 3 points.
-pub fn pca(points: impl Iterator<Item = [f64; 3]>) -> Option<([f64; 3], [f64; 3], Matrix3<f64>)> {
-    let pts: Vec<Vector3<f64>> = points.map(Vector3::from).collect();
+/// Centroid and covariance eigen-decomposition (ascending) of a point set,
+/// accumulated about the first point so large offsets cancel before
+/// squaring. `None` for fewer than 3 points or non-finite input.
+pub fn pca(pts: &[[f64; 3]]) -> Option<([f64; 3], [f64; 3], Matrix3<f64>)> {
     if pts.len() < 3 {
         return None;
     }
-    let n = pts.len() as f64;
-    let c = pts.iter().sum::<Vector3<f64>>() / n;
+    let r = Vector3::from(pts[0]);
+    let mut s = Vector3::zeros();
     let mut m = Matrix3::zeros();
-    for p in &pts {
-        let d = p - c;
+    for p in pts {
+        let d = Vector3::from(*p) - r;
+        s += d;
         m += d * d.transpose();
     }
-    m /= n;
-    let eig = SymmetricEigen::new(m);
+    let n = pts.len() as f64;
+    let mean = s / n;
+    let cov = m / n - mean * mean.transpose();
+    if !cov.iter().all(|x| x.is_finite()) {
+        return None;
+    }
+    let eig = SymmetricEigen::new(cov);
     let mut order = [0usize, 1, 2];
     order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
     let vals = [
@@ -109,7 +114,7 @@ pub fn pca(points: impl Iterator<Item = [f64; 3]>) -> Option<([f64; 3], [f64; 3]
         eig.eigenvectors.column(order[1]).into_owned(),
         eig.eigenvectors.column(order[2]).into_owned(),
     ]);
-    Some((c.into(), vals, vecs))
+    Some(((r + mean).into(), vals, vecs))
 }
 
 /// PCA normal per point over the neighbours within `radius` (falling back to
@@ -124,7 +129,8 @@ pub fn pca_normals(points: &[[f64; 3]], index: &KdIndex, radius: f64) -> Vec<[f6
             if nb.len() < 3 {
                 nb = index.nearest_k(q, 8);
             }
-            match pca(nb.iter().map(|&(i, _)| points[i])) {
+            let pts: Vec<[f64; 3]> = nb.iter().map(|&(i, _)| points[i]).collect();
+            match pca(&pts) {
                 Some((_, _, vecs)) => {
                     let n = vecs.column(0);
                     let s = if n[2] < 0.0 { -1.0 } else { 1.0 };

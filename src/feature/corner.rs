@@ -42,7 +42,7 @@ struct End {
 fn fit_end(pts: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
     let n = pts.len();
     let outward = normalize(sub(pts[n - 1], pts[0])).unwrap_or([1.0, 0.0, 0.0]);
-    match crate::spatial::pca(pts.iter().copied()) {
+    match crate::spatial::pca(pts) {
         Some((c, _, vecs)) => {
             let d = [vecs[(0, 2)], vecs[(1, 2)], vecs[(2, 2)]];
             let d = if dot(d, outward) < 0.0 {

@@ -4,7 +4,7 @@
 //! Owns the 6×6 normal equations and their fallbacks. Knows nothing of the
 //! graph; callers pass the points of one patch.
 
-use nalgebra::{Matrix3, SMatrix, SVector, SymmetricEigen, Vector3};
+use nalgebra::{SMatrix, SVector, SymmetricEigen, Vector3};
 
 use super::{Frame, Lsf};
 
@@ -48,43 +48,6 @@ impl LsfFit {
     }
 }
 
-/// Centroid and covariance eigen-decomposition (ascending) of a point set,
-/// accumulated about the first point so large offsets cancel before
-/// squaring. `None` for fewer than 3 points or non-finite input.
-pub fn pca_of(pts: &[[f64; 3]]) -> Option<([f64; 3], [f64; 3], Matrix3<f64>)> {
-    if pts.len() < 3 {
-        return None;
-    }
-    let r = Vector3::from(pts[0]);
-    let mut s = Vector3::zeros();
-    let mut m = Matrix3::zeros();
-    for p in pts {
-        let d = Vector3::from(*p) - r;
-        s += d;
-        m += d * d.transpose();
-    }
-    let n = pts.len() as f64;
-    let mean = s / n;
-    let cov = m / n - mean * mean.transpose();
-    if !cov.iter().all(|x| x.is_finite()) {
-        return None;
-    }
-    let eig = SymmetricEigen::new(cov);
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
-    let vals = [
-        eig.eigenvalues[order[0]],
-        eig.eigenvalues[order[1]],
-        eig.eigenvalues[order[2]],
-    ];
-    let vecs = Matrix3::from_columns(&[
-        eig.eigenvectors.column(order[0]).into_owned(),
-        eig.eigenvectors.column(order[1]).into_owned(),
-        eig.eigenvectors.column(order[2]).into_owned(),
-    ]);
-    Some(((r + mean).into(), vals, vecs))
-}
-
 /// A right-handed frame at `origin` with normal `n` (need not be unit) and
 /// first tangent as close as possible to `hint`.
 pub fn frame_from_normal(origin: [f64; 3], n: [f64; 3], hint: [f64; 3]) -> Frame {
@@ -119,7 +82,7 @@ pub fn frame_from_normal(origin: [f64; 3], n: [f64; 3], hint: [f64; 3]) -> Frame
 /// of n is arbitrary here; the graph orients frames afterwards. `None` when
 /// the points do not span a plane (fewer than 3, or collinear).
 pub fn pca_frame(pts: &[[f64; 3]]) -> Option<Frame> {
-    let (c, vals, vecs) = pca_of(pts)?;
+    let (c, vals, vecs) = crate::spatial::pca(pts)?;
     if vals[1].is_nan() || vals[1] <= 0.0 || vals[1] <= 1e-12 * vals[2] {
         return None;
     }

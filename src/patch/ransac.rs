@@ -16,8 +16,8 @@ use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
 use rand::rngs::StdRng;
 use rand::RngExt;
 
-use super::fit::pca_of;
 use super::Primitive;
+use crate::spatial::pca;
 
 /// A detected primitive.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -473,7 +473,7 @@ fn refine(
 
 fn refine_plane(points: &[[f64; 3]], inl: &[u32]) -> Option<Shape> {
     let pts: Vec<[f64; 3]> = inl.iter().map(|&i| points[i as usize]).collect();
-    let (c, _, vecs) = pca_of(&pts)?;
+    let (c, _, vecs) = pca(&pts)?;
     let n = vecs.column(0);
     Some(Shape::Plane {
         point: c,

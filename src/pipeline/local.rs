@@ -11,8 +11,9 @@ use serde::Serialize;
 
 use crate::config::{Config, Length};
 use crate::geom::{Bounds3, FeatureSet, LineKind, TriMesh};
-use crate::mesh::{self, MeshOptions, PatchSurface};
-use crate::patch;
+use crate::mesh::topology::TopologyReport;
+use crate::mesh::{self, MeshOptions, MeshStats, PatchSurface};
+use crate::patch::{self, PatchGraph};
 use crate::progress::Progress;
 
 /// What a run produced, in the input's (world) coordinates.
@@ -101,44 +102,15 @@ pub fn reconstruct_points(
     progress.finish("features");
     let features_s = t.elapsed().as_secs_f64();
 
-    let rho = match cfg.mesh.edge_length {
-        Length::Value(v) => v,
-        Length::Auto => cfg.mesh.edge_factor * graph.sigma,
-    };
-    let t = Instant::now();
-    let surface = PatchSurface::new(&graph);
-    let seeds = mesh::seeds_from_patch_graph(&graph, &features, rho);
-    let result = mesh::triangulate(
-        &surface,
-        &features,
-        &seeds,
-        &MeshOptions::new(rho),
-        progress,
-    )?;
-    let triangulate_s = t.elapsed().as_secs_f64();
-    let topo = mesh::topology::check(&result.mesh);
-
-    let shift = |p: [f64; 3]| [p[0] + origin[0], p[1] + origin[1], p[2] + origin[2]];
-    let mesh = TriMesh {
-        vertices: result.mesh.vertices.iter().map(|&p| shift(p)).collect(),
-        faces: result.mesh.faces,
-    };
-    let mut features = features;
-    for l in &mut features.lines {
-        for p in &mut l.points {
-            *p = shift(*p);
-        }
-    }
-    for c in &mut features.corners {
-        *c = shift(*c);
-    }
+    let m = mesh_graph(&graph, features, origin, cfg, progress)?;
+    let (mesh, features, topo) = (m.mesh, m.features, m.topology);
 
     let report = RunReport {
         input_points: points_world.len(),
         origin,
         sigma: ps.sigma,
         noise: ps.noise,
-        edge_length: rho,
+        edge_length: m.edge_length,
         patches_initial: ps.initial_patches,
         patches: ps.patches,
         patches_split: ps.split_patches,
@@ -163,13 +135,13 @@ pub fn reconstruct_points(
         non_manifold_vertices: topo.non_manifold_vertices,
         boundary_loops: topo.boundary_loops,
         components: topo.components,
-        open_front_edges: result.stats.open_edges,
+        open_front_edges: m.stats.open_edges,
         seconds: StageSeconds {
             init: ps.init_seconds,
             segment: ps.segment_seconds,
             optimize: ps.optimize_seconds,
             features: features_s,
-            triangulate: triangulate_s,
+            triangulate: m.seconds,
             total: t_total.elapsed().as_secs_f64(),
             ..StageSeconds::default()
         },
@@ -178,5 +150,66 @@ pub fn reconstruct_points(
         mesh,
         features,
         report,
+    })
+}
+
+/// A meshed patch graph in world coordinates.
+pub struct MeshedGraph {
+    pub mesh: TriMesh,
+    pub features: FeatureSet,
+    pub topology: TopologyReport,
+    pub stats: MeshStats,
+    pub edge_length: f64,
+    /// Seconds spent triangulating.
+    pub seconds: f64,
+}
+
+/// Triangulates `graph` (in a local frame) carrying `features` (same frame),
+/// then shifts mesh and features by `origin` into world coordinates. Shared
+/// by the in-memory and the tiled paths so both mesh the same way.
+pub fn mesh_graph(
+    graph: &PatchGraph,
+    features: FeatureSet,
+    origin: [f64; 3],
+    cfg: &Config,
+    progress: &dyn Progress,
+) -> crate::Result<MeshedGraph> {
+    let rho = match cfg.mesh.edge_length {
+        Length::Value(v) => v,
+        Length::Auto => cfg.mesh.edge_factor * graph.sigma,
+    };
+    let t = Instant::now();
+    let surface = PatchSurface::new(graph);
+    let seeds = mesh::seeds_from_patch_graph(graph, &features, rho);
+    let result = mesh::triangulate(
+        &surface,
+        &features,
+        &seeds,
+        &MeshOptions::new(rho),
+        progress,
+    )?;
+    let seconds = t.elapsed().as_secs_f64();
+    let topology = mesh::topology::check(&result.mesh);
+    let shift = |p: [f64; 3]| [p[0] + origin[0], p[1] + origin[1], p[2] + origin[2]];
+    let mesh = TriMesh {
+        vertices: result.mesh.vertices.iter().map(|&p| shift(p)).collect(),
+        faces: result.mesh.faces,
+    };
+    let mut features = features;
+    for l in &mut features.lines {
+        for p in &mut l.points {
+            *p = shift(*p);
+        }
+    }
+    for c in &mut features.corners {
+        *c = shift(*c);
+    }
+    Ok(MeshedGraph {
+        mesh,
+        features,
+        topology,
+        stats: result.stats,
+        edge_length: rho,
+        seconds,
     })
 }

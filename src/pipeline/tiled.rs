@@ -48,10 +48,9 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{Config, Length};
-use crate::geom::{Bounds3, FeatureSet, LineKind, Polyline, TriMesh};
+use crate::geom::{Bounds3, FeatureSet, LineKind, Polyline};
 use crate::io::atomic::AtomicFile;
 use crate::io::WriteError;
-use crate::mesh::{self, MeshOptions, PatchSurface};
 use crate::patch::{self, Frame, Lsf, Patch, PatchGraph, Primitive};
 use crate::progress::{Progress, Silent};
 use crate::tiling::{self, Manifest, TileIndex};
@@ -652,44 +651,16 @@ pub fn mesh_stitched(
     let st = crate::stitch::load(work)?;
     let graph = st.to_patch_graph();
     let features = st.features();
-    let rho = match cfg.mesh.edge_length {
-        Length::Value(v) => v,
-        Length::Auto => cfg.mesh.edge_factor * graph.sigma,
-    };
-    let t = Instant::now();
-    let surface = PatchSurface::new(&graph);
-    let seeds = mesh::seeds_from_patch_graph(&graph, &features, rho);
-    let result = mesh::triangulate(
-        &surface,
-        &features,
-        &seeds,
-        &MeshOptions::new(rho),
-        progress,
-    )?;
-    let triangulate_s = t.elapsed().as_secs_f64();
-    let topo = mesh::topology::check(&result.mesh);
     let o = st.frame_origin;
-    let shift = |p: [f64; 3]| [p[0] + o[0], p[1] + o[1], p[2] + o[2]];
-    let mesh = TriMesh {
-        vertices: result.mesh.vertices.iter().map(|&p| shift(p)).collect(),
-        faces: result.mesh.faces,
-    };
-    let mut features = features;
-    for l in &mut features.lines {
-        for p in &mut l.points {
-            *p = shift(*p);
-        }
-    }
-    for c in &mut features.corners {
-        *c = shift(*c);
-    }
+    let mg = super::local::mesh_graph(&graph, features, o, cfg, progress)?;
+    let (mesh, features, topo) = (mg.mesh, mg.features, mg.topology);
     let count = |k: LineKind| features.lines.iter().filter(|l| l.kind == k).count();
     let report = RunReport {
         input_points: m.total_points as usize,
         origin: o,
         sigma: graph.sigma,
         noise: graph.noise,
-        edge_length: rho,
+        edge_length: mg.edge_length,
         patches: graph.patches.len(),
         topology_edges: graph.adjacency.iter().map(|a| a.len()).sum::<usize>() / 2,
         crease_lines: count(LineKind::Crease),
@@ -701,9 +672,9 @@ pub fn mesh_stitched(
         non_manifold_vertices: topo.non_manifold_vertices,
         boundary_loops: topo.boundary_loops,
         components: topo.components,
-        open_front_edges: result.stats.open_edges,
+        open_front_edges: mg.stats.open_edges,
         seconds: StageSeconds {
-            triangulate: triangulate_s,
+            triangulate: mg.seconds,
             total: t0.elapsed().as_secs_f64(),
             ..StageSeconds::default()
         },

@@ -199,7 +199,8 @@ pub fn oracle_graph(scene: &Scene, sigma: f64, with_normals: bool) -> PatchGraph
         if ids.len() < 8 {
             continue;
         }
-        let (c, _, vecs) = pca(ids.iter().map(|&i| pts[i as usize])).unwrap();
+        let sel: Vec<[f64; 3]> = ids.iter().map(|&i| pts[i as usize]).collect();
+        let (c, _, vecs) = pca(&sel).unwrap();
         let col = |k: usize| [vecs[(0, k)], vecs[(1, k)], vecs[(2, k)]];
         let n = col(0);
         let u = col(2);
