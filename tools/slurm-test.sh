@@ -61,6 +61,11 @@ T=$(mktemp -d /tmp/pg-slurm.XXXXXX)
 chmod 755 "$T"
 "$PG" -q gen block --n 60000 --noise 0.2 --out "$T/scene" --formats laz >/dev/null
 IN="$T/scene/points.laz"
+# One explicit sigma for every run: with sigma = "auto", `plan` derives sigma
+# from its density grid while `reconstruct --tiles` re-probes it on the
+# largest tile (the in-memory rule), so the two would plan different tiles.
+# The test compares SLURM against a local run of the same configuration.
+SET=(--set patch.sigma=0.07)
 
 # wait_chain WORK: poll squeue until every job in WORK/slurm/jobs.json has left the queue (not sbatch --wait).
 job_ids() { grep -o '"job_id": *"[0-9]*"' "$1/slurm/jobs.json" | grep -o '[0-9]*' | paste -sd, -; }
@@ -85,14 +90,14 @@ show_logs() { for f in "$1"/slurm/logs/*.log; do echo "--- $f"; tail -n 5 "$f"; 
 
 echo "-- local reference: reconstruct --tiles 2x2"
 t2=$SECONDS
-"$PG" -q reconstruct "$IN" --tiles 2x2 --work "$T/local.pgwork" -o "$T/local.ply"
+"$PG" -q "${SET[@]}" reconstruct "$IN" --tiles 2x2 --work "$T/local.pgwork" -o "$T/local.ply"
 echo "local reconstruct: $((SECONDS - t2)) s"
 
 echo "-- clean chain under SLURM"
 t3=$SECONDS
 W1="$T/work one"
-"$PG" -q plan "$IN" --work "$W1" --tiles 2x2
-"$PG" slurm --work "$W1" --submit
+"$PG" -q "${SET[@]}" plan "$IN" --work "$W1" --tiles 2x2
+"$PG" "${SET[@]}" slurm --work "$W1" --submit
 wait_chain "$W1"
 if ! cmp "$W1/mesh.ply" "$T/local.ply"; then show_logs "$W1"; echo "FAIL: SLURM mesh differs from local" >&2; exit 1; fi
 echo "clean SLURM chain: $((SECONDS - t3)) s, mesh identical to local ($(stat -c %s "$T/local.ply") bytes)"
@@ -100,8 +105,8 @@ echo "clean SLURM chain: $((SECONDS - t3)) s, mesh identical to local ($(stat -c
 echo "-- chain with a cancelled tile task, then --resubmit-failed"
 t4=$SECONDS
 W2="$T/work two"
-"$PG" -q plan "$IN" --work "$W2" --tiles 2x2
-"$PG" slurm --work "$W2" --submit
+"$PG" -q "${SET[@]}" plan "$IN" --work "$W2" --tiles 2x2
+"$PG" "${SET[@]}" slurm --work "$W2" --submit
 TILE=$(grep -B1 -A3 '"stage": *"tile"' "$W2/slurm/jobs.json" | grep -o '"job_id": *"[0-9]*"' | grep -o '[0-9]*' | head -1)
 # Task 3 is cancelled as soon as it exists (pending or running: 2 CPUs, 4 tasks); task 1 once it runs.
 scancel "${TILE}_3"
@@ -111,7 +116,7 @@ done
 sleep 0.3   # RUNNING shows before slurmd tracks the script; a kill in that window is lost (linuxproc)
 scancel "${TILE}_1"
 until gone "$TILE"; do sleep 0.3; done
-out=$("$PG" slurm --work "$W2" --resubmit-failed --submit)
+out=$("$PG" "${SET[@]}" slurm --work "$W2" --resubmit-failed --submit)
 echo "$out"
 arr=$(echo "$out" | grep -o 'submitted tile job [0-9]* --array=[0-9,-]*' | sed 's/.*--array=//')
 case "$arr" in
