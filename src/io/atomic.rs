@@ -16,6 +16,10 @@ pub struct AtomicFile {
     path: PathBuf,
     tmp: PathBuf,
     out: Option<BufWriter<File>>,
+    /// Set once the rename succeeded; until then dropping removes the
+    /// temporary, also after a failed commit (a full disk fails the final
+    /// flush, and that must not leave the temporary behind).
+    renamed: bool,
 }
 
 impl AtomicFile {
@@ -35,6 +39,7 @@ impl AtomicFile {
             path: path.to_path_buf(),
             tmp,
             out: Some(BufWriter::with_capacity(1 << 20, file)),
+            renamed: false,
         })
     }
 
@@ -58,6 +63,7 @@ impl AtomicFile {
         file.sync_all().map_err(|e| self.err(e))?;
         drop(file);
         std::fs::rename(&self.tmp, &self.path).map_err(|e| self.err(e))?;
+        self.renamed = true;
         Ok(())
     }
 }
@@ -85,8 +91,13 @@ impl Write for AtomicFile {
 
 impl Drop for AtomicFile {
     fn drop(&mut self) {
-        if self.out.is_some() {
-            self.out = None;
+        if !self.renamed {
+            // Drop the writer without its flush-on-drop: the bytes are being
+            // discarded, and on a full disk the flush would only fail again.
+            if let Some(w) = self.out.take() {
+                let (file, _) = w.into_parts();
+                drop(file);
+            }
             let _ = std::fs::remove_file(&self.tmp);
         }
     }
