@@ -168,15 +168,17 @@ pub fn stitch(work: &Path, cfg: &Config, progress: &dyn Progress) -> crate::Resu
         results.push(r);
         progress.advance(1);
     }
-    let g = stitch_results(&results, m.sigma, cfg, &hash, tiled::work_frame_origin(&m));
+    let g = stitch_results(results, m.sigma, cfg, &hash, tiled::work_frame_origin(&m));
     crate::pipeline::tiled::write_zjson(&graph_path(work), &g)?;
     progress.finish("stitch");
     Ok(g.report)
 }
 
 /// The pure part of [`stitch`]: tile results in tile order → stitched graph.
+/// Takes the results by value and moves their patches out, so the patches
+/// are held once (at 100 M points there are millions).
 pub fn stitch_results(
-    results: &[tiled::TileResult],
+    mut results: Vec<tiled::TileResult>,
     sigma: f64,
     cfg: &Config,
     manifest_hash: &str,
@@ -189,10 +191,10 @@ pub fn stitch_results(
     let mut patches = Vec::new();
     let mut tile_of = Vec::new();
     let mut base = Vec::with_capacity(results.len());
-    for r in results {
+    for r in &mut results {
         base.push(patches.len() as u32);
-        patches.extend(r.patches.iter().cloned());
         tile_of.extend(std::iter::repeat_n(r.tile, r.patches.len()));
+        patches.append(&mut r.patches);
     }
     let mut edges: BTreeSet<[u32; 2]> = BTreeSet::new();
     for (r, &b0) in results.iter().zip(&base) {
@@ -204,11 +206,6 @@ pub fn stitch_results(
 
     let centres: Vec<[f64; 3]> = patches.iter().map(|p| p.center).collect();
     let index = KdIndex::new(&centres);
-    let full: Vec<_> = patches
-        .iter()
-        .enumerate()
-        .map(|(i, p)| p.to_patch(i as u32))
-        .collect();
     let radius = MATCH_FACTOR * sigma;
     let mut cross = 0usize;
     for (r, &b0) in results.iter().zip(&base) {
@@ -225,7 +222,11 @@ pub fn stitch_results(
                 continue;
             };
             let b = b as u32;
-            if consistency_dot(&full[a as usize], &full[b as usize]) < cfg.segment.normal_dot {
+            let (pa, pb) = (
+                patches[a as usize].to_patch(a),
+                patches[b as usize].to_patch(b),
+            );
+            if consistency_dot(&pa, &pb) < cfg.segment.normal_dot {
                 rep.rejected_normal += 1;
                 continue;
             }
@@ -240,10 +241,10 @@ pub fn stitch_results(
     let mut lines = Vec::new();
     let mut line_tile = Vec::new();
     let mut corners = Vec::new();
-    for r in results {
-        lines.extend(r.lines.iter().cloned());
+    for r in &mut results {
         line_tile.extend(std::iter::repeat_n(r.tile, r.lines.len()));
-        corners.extend(r.corners.iter().copied());
+        lines.append(&mut r.lines);
+        corners.append(&mut r.corners);
     }
     rep.lines_in = lines.len();
     let (joined, joins) = join_lines(&lines, &line_tile, sigma);
@@ -253,7 +254,7 @@ pub fn stitch_results(
 
     // Noise: the point-weighted mean of the tiles' estimates.
     let (mut wn, mut w) = (0.0, 0.0);
-    for r in results {
+    for r in &results {
         if r.stats.core_points > 0 && r.stats.patches_built > 0 {
             wn += r.stats.noise * r.stats.core_points as f64;
             w += r.stats.core_points as f64;

@@ -39,7 +39,7 @@
 //! held beyond one tile at a time.
 
 use std::collections::BTreeMap;
-use std::io::{Read, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::{Condvar, Mutex};
 use std::time::Instant;
@@ -210,7 +210,9 @@ pub struct TileResult {
     pub stats: TileStats,
 }
 
-/// Writes `value` as zstd-compressed JSON, atomically.
+/// Writes `value` as zstd-compressed JSON, atomically. Streams: the JSON
+/// text goes through the encoder into the file, never whole into memory
+/// (a stitched graph's text is several times its in-memory size).
 pub(crate) fn write_zjson<T: Serialize>(path: &Path, value: &T) -> Result<(), WriteError> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(|source| WriteError::Io {
@@ -218,32 +220,39 @@ pub(crate) fn write_zjson<T: Serialize>(path: &Path, value: &T) -> Result<(), Wr
             source,
         })?;
     }
-    let json = serde_json::to_vec(value).map_err(|e| WriteError::Io {
+    let f = AtomicFile::create(path)?;
+    let err = |e: std::io::Error| WriteError::Io {
         path: path.to_path_buf(),
-        source: std::io::Error::other(e),
-    })?;
-    let mut f = AtomicFile::create(path)?;
-    let z = zstd::bulk::compress(&json, ZSTD_LEVEL).map_err(|e| f.err(e))?;
-    f.write_all(&z).map_err(|e| f.err(e))?;
+        source: e,
+    };
+    let mut z = zstd::stream::write::Encoder::new(f, ZSTD_LEVEL).map_err(err)?;
+    let mut w = std::io::BufWriter::with_capacity(1 << 16, &mut z);
+    serde_json::to_writer(&mut w, value).map_err(|e| err(e.into()))?;
+    w.flush().map_err(err)?;
+    drop(w);
+    let f = z.finish().map_err(err)?;
     f.commit()
 }
 
-/// Reads zstd-compressed JSON.
+/// Reads zstd-compressed JSON, streaming (no whole-text buffer).
 pub(crate) fn read_zjson<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, TiledError> {
     let file = std::fs::File::open(path).map_err(|source| TiledError::Fs {
         path: path.to_path_buf(),
         source,
     })?;
-    let mut json = Vec::new();
-    zstd::stream::read::Decoder::new(file)
-        .and_then(|mut d| d.read_to_end(&mut json))
-        .map_err(|e| TiledError::Corrupt {
-            path: path.to_path_buf(),
-            message: format!("not a zstd stream: {e}"),
-        })?;
-    serde_json::from_slice(&json).map_err(|e| TiledError::Corrupt {
+    let d = zstd::stream::read::Decoder::new(file).map_err(|e| TiledError::Corrupt {
         path: path.to_path_buf(),
-        message: e.to_string(),
+        message: format!("not a zstd stream: {e}"),
+    })?;
+    serde_json::from_reader(std::io::BufReader::with_capacity(1 << 16, d)).map_err(|e| {
+        TiledError::Corrupt {
+            path: path.to_path_buf(),
+            message: if e.is_io() {
+                format!("not a zstd stream: {e}")
+            } else {
+                e.to_string()
+            },
+        }
     })
 }
 
