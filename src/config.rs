@@ -32,6 +32,37 @@ pub enum ConfigError {
     },
 }
 
+/// A memory size as given on the command line (`--memory 2G`): a number
+/// with an optional unit K, M, G or T (also KiB, MiB, GiB, TiB, or with B;
+/// all binary), no unit meaning MiB. Returns MiB, at least 1.
+pub fn parse_memory_mib(text: &str) -> Result<u64, ConfigError> {
+    let invalid = |reason| ConfigError::Invalid {
+        field: "--memory",
+        value: text.to_string(),
+        reason,
+    };
+    let t = text.trim();
+    let split = t
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .unwrap_or(t.len());
+    let (num, unit) = t.split_at(split);
+    let value: f64 = num
+        .parse()
+        .map_err(|_| invalid("expected a size such as 2G, 1500M or 512MiB"))?;
+    let mib_per_unit = match unit.trim().to_ascii_uppercase().as_str() {
+        "" | "M" | "MB" | "MIB" => 1.0,
+        "K" | "KB" | "KIB" => 1.0 / 1024.0,
+        "G" | "GB" | "GIB" => 1024.0,
+        "T" | "TB" | "TIB" => 1024.0 * 1024.0,
+        _ => return Err(invalid("unknown unit (use K, M, G or T)")),
+    };
+    let mib = value * mib_per_unit;
+    if !mib.is_finite() || mib < 1.0 {
+        return Err(invalid("must be at least 1 MiB"));
+    }
+    Ok(mib.round() as u64)
+}
+
 /// A length that is either derived from the data (`"auto"`) or given in
 /// input units (metres for survey data).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
@@ -519,6 +550,19 @@ fn span_hint(text: &str, span: Option<std::ops::Range<usize>>) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn memory_sizes_parse_with_binary_units() {
+        assert_eq!(parse_memory_mib("2G").unwrap(), 2048);
+        assert_eq!(parse_memory_mib("1.5GiB").unwrap(), 1536);
+        assert_eq!(parse_memory_mib("1500").unwrap(), 1500);
+        assert_eq!(parse_memory_mib("512MiB").unwrap(), 512);
+        assert_eq!(parse_memory_mib("4194304K").unwrap(), 4096);
+        for bad in ["", "G", "2X", "0.1K", "-1G"] {
+            let e = parse_memory_mib(bad).unwrap_err().to_string();
+            assert!(e.starts_with("--memory"), "{bad}: {e}");
+        }
+    }
 
     #[test]
     fn defaults_round_trip_through_toml() {

@@ -36,6 +36,11 @@ pub struct Global {
     /// Print no progress.
     #[arg(long, short, global = true)]
     pub quiet: bool,
+    /// Memory budget, e.g. 2G or 1500M (sets tiling.memory_mib; default: half
+    /// the machine's RAM). `reconstruct` tiles the input when the in-memory
+    /// path would exceed it; `bucket` and `tile --all` stay within it.
+    #[arg(long, global = true, value_name = "SIZE")]
+    pub memory: Option<String>,
 }
 
 impl Global {
@@ -45,7 +50,12 @@ impl Global {
             Some(p) => Config::load(p).map_err(UsageError::from)?,
             None => Config::default(),
         };
-        Ok(base.with_overrides(&self.set).map_err(UsageError::from)?)
+        let mut cfg = base.with_overrides(&self.set).map_err(UsageError::from)?;
+        if let Some(m) = &self.memory {
+            cfg.tiling.memory_mib =
+                patchgraph::config::parse_memory_mib(m).map_err(UsageError::from)?;
+        }
+        Ok(cfg)
     }
 
     /// Sets the global rayon pool size once.

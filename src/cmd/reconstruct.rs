@@ -70,7 +70,7 @@ fn exceeds_budget(
             None => return Ok(false),
         }
     }
-    let need = total.saturating_mul(patchgraph::tiling::consts::TILE_BYTES_PER_POINT);
+    let need = total.saturating_mul(patchgraph::pipeline::local::IN_MEMORY_BYTES_PER_POINT);
     Ok(need > patchgraph::pipeline::tiled::memory_budget(cfg))
 }
 

@@ -16,6 +16,13 @@ use crate::mesh::{self, MeshOptions, MeshStats, PatchSurface};
 use crate::patch::{self, PatchGraph};
 use crate::progress::Progress;
 
+/// Planning bytes per input point of the whole in-memory path (points,
+/// normals, k-d tree, patch graph, mesher state and the output mesh), used
+/// to decide when `reconstruct` must tile. Measured: 464 B per point peak
+/// (10 M-point terrain LAZ, 4.6 GB, 8.65 M faces: the densest mesh the
+/// defaults make).
+pub const IN_MEMORY_BYTES_PER_POINT: u64 = 480;
+
 /// What a run produced, in the input's (world) coordinates.
 pub struct Reconstruction {
     pub mesh: TriMesh,

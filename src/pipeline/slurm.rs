@@ -66,9 +66,12 @@ pub const MEM_BASE_MIB: u64 = 256;
 /// Factor on the plan's per-tile memory estimate.
 pub const MEM_SAFETY: f64 = 1.5;
 /// Planning bytes per input point that merge holds: the output mesh and
-/// the stitched patch graph. Measured: about 93 B per point (peak RSS of
-/// merge on 60 k and 200 k point scenes: 19.3 and 32.3 MB).
-pub const MERGE_BYTES_PER_POINT: u64 = 128;
+/// the stitched patch graph. It scales with the faces made per point, which
+/// is highest on clean dense terrain: measured 405 B per point there (10 M
+/// points, 8.7 M faces, 4.05 GB peak for `reconstruct --tiles 4x4`), against
+/// 93 B on the noisy 60 k and 200 k point test scenes. The worst case is
+/// planned for, since an under-request gets the task killed.
+pub const MERGE_BYTES_PER_POINT: u64 = 420;
 /// Shortest time limit written (minutes).
 pub const MIN_TIME_MIN: u64 = 15;
 /// Planning throughput of the tile and mesh stages, points (core + halo)
