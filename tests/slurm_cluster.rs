@@ -46,6 +46,7 @@ fn planned_work_dir(work: &Path) -> tiling::Manifest {
     let opts = PlanOptions {
         tiles: Some((2, 2)),
         dry_run: false,
+        ..PlanOptions::default()
     };
     let rep = tiling::plan_work_dir(work, &[PathBuf::from("cloud")], &open, &cfg, &opts, &Silent)
         .unwrap();

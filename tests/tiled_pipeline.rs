@@ -472,19 +472,7 @@ fn auto_sigma_matches_the_in_memory_rule_and_resumes() {
     let before = std::fs::read(tiled::tile_result_path(dir.path(), 0)).unwrap();
     let again = run_tiled(&pts, dir.path(), &c, (2, 1));
     assert_eq!(again.mesh, rec.mesh);
-    let rep = tiled::run_all_tiles(
-        dir.path(),
-        &again_cfg(&c, rec.report.sigma),
-        TileOrder::LargestFirst,
-        &Silent,
-    )
-    .unwrap();
+    let rep = tiled::run_all_tiles(dir.path(), &c, TileOrder::LargestFirst, &Silent).unwrap();
     assert_eq!(rep.computed.len(), 0);
     assert!(std::fs::read(tiled::tile_result_path(dir.path(), 0)).unwrap() == before);
-}
-
-fn again_cfg(c: &Config, sigma: f64) -> Config {
-    let mut c = c.clone();
-    c.patch.sigma = Length::Value(sigma);
-    c
 }

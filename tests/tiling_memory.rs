@@ -107,6 +107,7 @@ fn bucket_holds_its_memory_budget_on_coincident_points() {
     let opts = PlanOptions {
         tiles: Some((8, 8)),
         dry_run: false,
+        ..PlanOptions::default()
     };
     let rep = tiling::plan_work_dir(dir.path(), &inputs, &open, &cfg, &opts, &Silent).unwrap();
     assert_eq!(rep.summary.over_budget, 1);

@@ -330,6 +330,7 @@ fn forced_grid_and_bad_options() {
     let opts = PlanOptions {
         tiles: Some((2, 2)),
         dry_run: true,
+        ..PlanOptions::default()
     };
     let (m, sum) = tiling::plan(&s, &c, &opts).unwrap();
     assert_eq!((m.tiles.len(), m.layout.as_str()), (4, "regular 2x2"));
@@ -354,6 +355,7 @@ fn forced_grid_and_bad_options() {
         &PlanOptions {
             tiles: Some((400, 1)),
             dry_run: true,
+            ..PlanOptions::default()
         },
     )
     .unwrap_err();
@@ -365,6 +367,7 @@ fn forced_grid_and_bad_options() {
         &PlanOptions {
             tiles: Some((0, 3)),
             dry_run: true,
+            ..PlanOptions::default()
         },
     )
     .unwrap_err();
@@ -542,6 +545,7 @@ fn utm_coordinates_round_trip_exactly() {
         PlanOptions {
             tiles: Some((3, 2)),
             dry_run: false,
+            ..PlanOptions::default()
         },
         1,
     );
@@ -597,6 +601,7 @@ fn deterministic_across_worker_counts_and_memory_pressure() {
     let opts = PlanOptions {
         tiles: Some((4, 4)),
         dry_run: false,
+        ..PlanOptions::default()
     };
     let (d1, d2) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let open = opener(&inputs, None);
@@ -661,6 +666,7 @@ fn interrupted_bucket_leaves_nothing_finished_and_reruns_clean() {
     let opts = PlanOptions {
         tiles: Some((3, 3)),
         dry_run: false,
+        ..PlanOptions::default()
     };
     let dir = tempfile::tempdir().unwrap();
     let w = dir.path();
@@ -748,6 +754,7 @@ fn plan_reuses_fresh_scan_and_detects_changed_inputs() {
         &PlanOptions {
             tiles: None,
             dry_run: true,
+            ..PlanOptions::default()
         },
         &Silent,
     )
@@ -789,6 +796,7 @@ fn plan_reuses_fresh_scan_and_detects_changed_inputs() {
         &PlanOptions {
             tiles: Some((2, 1)),
             dry_run: false,
+            ..PlanOptions::default()
         },
         &Silent,
     )

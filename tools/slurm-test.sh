@@ -61,11 +61,10 @@ T=$(mktemp -d /tmp/pg-slurm.XXXXXX)
 chmod 755 "$T"
 "$PG" -q gen block --n 60000 --noise 0.2 --out "$T/scene" --formats laz >/dev/null
 IN="$T/scene/points.laz"
-# One explicit sigma for every run: with sigma = "auto", `plan` derives sigma
-# from its density grid while `reconstruct --tiles` re-probes it on the
-# largest tile (the in-memory rule), so the two would plan different tiles.
-# The test compares SLURM against a local run of the same configuration.
-SET=(--set patch.sigma=0.07)
+# The default configuration (sigma = "auto"): `plan` measures sigma the way
+# `reconstruct --tiles` does, so the SLURM chain and the local run must give
+# the same bytes without any override. Extra --set options go here.
+SET=()
 
 # wait_chain WORK: poll squeue until every job in WORK/slurm/jobs.json has left the queue (not sbatch --wait).
 job_ids() { grep -o '"job_id": *"[0-9]*"' "$1/slurm/jobs.json" | grep -o '[0-9]*' | paste -sd, -; }

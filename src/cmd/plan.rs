@@ -48,6 +48,7 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let opts = PlanOptions {
         tiles: args.tiles,
         dry_run: args.dry_run,
+        ..PlanOptions::default()
     };
     let prog = progress(global);
     let rep = tiling::plan_work_dir(

@@ -957,6 +957,7 @@ mod tests {
         let opts = PlanOptions {
             tiles: Some((cols, rows)),
             dry_run: false,
+            ..PlanOptions::default()
         };
         crate::tiling::plan::plan(&s, &cfg, &opts).unwrap().0
     }

@@ -13,7 +13,6 @@
 //!
 //! ```text
 //! DIR/tiles/tNNNNNN.pgtile   one tile result (zstd-compressed JSON, format below)
-//! DIR/tiles/sigma.json      σ measured by `reconstruct` for patch.sigma = auto
 //! DIR/stitch/graph.pgstitch  the stitched global patch graph and joined lines
 //! ```
 //!
@@ -721,38 +720,6 @@ pub fn reconstruct_tiled(
     };
     let workers = rayon::current_num_threads().max(1);
     let bopts = tiling::BucketOptions { workers };
-    let mut cfg = cfg.clone();
-    if cfg.patch.sigma == Length::Auto {
-        let sigma_path = work.join(TILES_DIR).join(SIGMA_FILE);
-        let names: Vec<String> = inputs.iter().map(|p| p.display().to_string()).collect();
-        let known = read_json_opt::<SigmaRecord>(&sigma_path).filter(|r| r.inputs == names);
-        let sigma = match known {
-            Some(r) => r.sigma,
-            None => {
-                // Plan with the density rule, then measure σ the way the
-                // in-memory path does on the largest tile (all its points:
-                // a spatially coherent full-density sample).
-                tiling::plan_work_dir(work, inputs, open, &cfg, &popts, progress)?;
-                tiling::bucket(work, &cfg, open, &bopts, progress)?;
-                let (m, _) = Manifest::load(work)?;
-                let sigma = probe_sigma(work, &m, &cfg)?.unwrap_or(m.sigma);
-                let rec = SigmaRecord {
-                    inputs: names,
-                    sigma,
-                    plan_sigma: m.sigma,
-                };
-                let bytes = serde_json::to_vec_pretty(&rec).unwrap_or_default();
-                std::fs::create_dir_all(work.join(TILES_DIR)).map_err(|source| TiledError::Fs {
-                    path: work.join(TILES_DIR),
-                    source,
-                })?;
-                crate::io::atomic::write_atomic(&sigma_path, &bytes)?;
-                sigma
-            }
-        };
-        cfg.patch.sigma = Length::Value(sigma);
-    }
-    let cfg = &cfg;
     tiling::plan_work_dir(work, inputs, open, cfg, &popts, progress)?;
     tiling::bucket(work, cfg, open, &bopts, progress)?;
     let read_s = t0.elapsed().as_secs_f64();
@@ -774,45 +741,6 @@ pub fn reconstruct_tiled(
     rec.report.seconds.init = tiles_s;
     rec.report.seconds.total = t0.elapsed().as_secs_f64();
     Ok(rec)
-}
-
-/// `tiles/sigma.json`: the σ that [`reconstruct_tiled`] measured for
-/// `patch.sigma = "auto"`, so a rerun plans the same tiles and resumes.
-pub const SIGMA_FILE: &str = "sigma.json";
-
-#[derive(Clone, Debug, Serialize, Deserialize)]
-struct SigmaRecord {
-    inputs: Vec<String>,
-    sigma: f64,
-    /// What the plan's density rule gave, for the record.
-    plan_sigma: f64,
-}
-
-fn read_json_opt<T: for<'de> Deserialize<'de>>(path: &Path) -> Option<T> {
-    serde_json::from_slice(&std::fs::read(path).ok()?).ok()
-}
-
-/// σ by the in-memory rule (`patch.sigma_factor` × median nearest-neighbour
-/// spacing) over the points of the plan's largest tile. The plan's own rule
-/// works from the 2-D density grid, which counts walls and overhangs as
-/// denser ground and so comes out smaller (about half on the synthetic
-/// block); tiled and untiled runs should fit patches of the same size.
-pub fn probe_sigma(work: &Path, m: &Manifest, cfg: &Config) -> crate::Result<Option<f64>> {
-    let Some(t) = m
-        .tiles
-        .iter()
-        .max_by(|a, b| a.expected_core.cmp(&b.expected_core).then(b.id.cmp(&a.id)))
-    else {
-        return Ok(None);
-    };
-    let tp = tiling::read_tile(work, t.id)?;
-    if tp.points_local.len() < 16 {
-        return Ok(None);
-    }
-    let index = crate::spatial::KdIndex::new(&tp.points_local);
-    Ok(patch::init::choose_sigma(&tp.points_local, &index, cfg)
-        .ok()
-        .map(|(s, _)| s))
 }
 
 /// Bounds of the work frame's tile cores, for tests and reports.

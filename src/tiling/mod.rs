@@ -33,6 +33,7 @@ pub mod bucket;
 pub mod index;
 pub mod manifest;
 pub mod plan;
+pub mod probe;
 pub mod scan;
 pub mod spill;
 

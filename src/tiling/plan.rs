@@ -16,14 +16,15 @@
 //!   `--tiles NxM` the rectangle is cut into N columns and M rows instead,
 //!   and a tile side of at most twice the halo is refused.
 //! - **σ and halo.** σ = `patch.sigma` if it is a value; otherwise
-//!   σ = `patch.sigma_factor` / √ρ, where ρ is the median over non-empty
-//!   grid cells of points per unit XY area, i.e. `sigma_factor` times the
-//!   lattice spacing of a 2-D surface seen from above with that density.
-//!   For random (Poisson) sampling that spacing is about twice the median
-//!   nearest-neighbour distance, so on terrain the halo errs on the wide
-//!   side of the tile stage's own `sigma = "auto"`; on walls (many points
-//!   per XY area) it underestimates σ, so set `patch.sigma` for TLS
-//!   interiors.
+//!   [`plan_work_dir`] measures it with the in-memory rule on a window of
+//!   full-density points ([`super::probe`]), so `plan`, `reconstruct
+//!   --tiles` and the untiled `reconstruct` fit patches of one size. Only
+//!   if that window holds too few points (or for [`plan`] called without a
+//!   probe) σ = `patch.sigma_factor` / √ρ, where ρ is the median over
+//!   non-empty grid cells of points per unit XY area: `sigma_factor` times
+//!   the lattice spacing of a surface seen from above with that density
+//!   (it reads walls as denser ground, so it is smaller than the probe on
+//!   buildings).
 //!   Halo width = `tiling.halo_factor` · σ.
 //! - **Quantization.** If every input has a scale/offset, the spill scale is
 //!   the finest scale per axis and the global origin the first input's
@@ -58,6 +59,10 @@ pub struct PlanOptions {
     pub tiles: Option<(u32, u32)>,
     /// Compute and report, write nothing.
     pub dry_run: bool,
+    /// σ measured by [`super::probe`] for `patch.sigma = "auto"`;
+    /// [`plan_work_dir`] fills it in, [`plan`] falls back to the density
+    /// rule without it.
+    pub sigma_probe: Option<f64>,
 }
 
 /// What plan reports before any heavy work.
@@ -197,9 +202,16 @@ pub fn choose_quantization(
 
 /// σ for the halo: the configured value, or estimated from the density grid
 /// (see the module doc). Returns (σ, source).
-pub fn choose_sigma(scan: &ScanResult, cfg: &Config) -> (f64, &'static str) {
+pub fn choose_sigma(
+    scan: &ScanResult,
+    cfg: &Config,
+    probe: Option<f64>,
+) -> (f64, &'static str) {
     if let Length::Value(s) = cfg.patch.sigma {
         return (s, "config");
+    }
+    if let Some(s) = probe.filter(|s| s.is_finite() && *s > 0.0) {
+        return (s, "probe");
     }
     let area = scan.grid.cell * scan.grid.cell;
     let mut dens: Vec<f64> = scan
@@ -374,7 +386,7 @@ pub fn plan(
             filtered: !cfg.input.classes.is_empty(),
         });
     };
-    let (sigma, sigma_source) = choose_sigma(scan, cfg);
+    let (sigma, sigma_source) = choose_sigma(scan, cfg, opts.sigma_probe);
     let halo = cfg.tiling.halo_factor * sigma;
     if !(halo.is_finite() && halo > 0.0) {
         return Err(TilingError::BadOption {
@@ -604,6 +616,21 @@ pub fn plan_work_dir(
             (s, false)
         }
     };
+    let mut opts = opts.clone();
+    if cfg.patch.sigma == Length::Auto && opts.sigma_probe.is_none() {
+        let ropts = ReadOptions {
+            classes: cfg.input.classes.clone(),
+        };
+        opts.sigma_probe = super::probe::probe_sigma(
+            &paths,
+            open,
+            &ropts,
+            &scan_result.grid,
+            cfg,
+            progress,
+        )?;
+    }
+    let opts = &opts;
     let (manifest, summary) = plan(&scan_result, cfg, opts)?;
     let mut wrote = false;
     if !opts.dry_run {
