@@ -168,10 +168,10 @@ impl Stage {
 
 /// Where the stages leave their outputs and done markers: the tiled
 /// pipeline's layout (`tiles/tNNNNNN.pgtile`, `stitch/graph.pgstitch`,
-/// merge's `-o`). Only presence is tested: every stage writes by rename,
-/// so a present file is a finished one. (The tile stage's own test also
-/// checks the manifest hash inside; a work directory re-planned in place
-/// with stale tile results is caught by the stages, not here.)
+/// merge's `-o`). Every stage writes by rename, so a present file is a
+/// finished one; tile results must also carry the current manifest's hash
+/// ([`crate::pipeline::tiled::tile_done`]), so a work directory re-planned
+/// in place reruns its stale tiles.
 #[derive(Clone, Debug)]
 pub struct Markers {
     pub work: PathBuf,
@@ -230,7 +230,9 @@ impl WorkState {
             tiles,
             mesh_array,
             bucket_done,
-            tile_done: (0..tiles).map(|i| markers.tile_done(i).is_file()).collect(),
+            tile_done: (0..tiles)
+                .map(|i| crate::pipeline::tiled::tile_done(&markers.work, i, manifest_hash))
+                .collect(),
             stitch_done: markers.stitch_done().is_file(),
             mesh_done: (0..tiles).map(|i| markers.mesh_done(i).is_file()).collect(),
             merge_done: markers.output.is_file(),
@@ -1378,8 +1380,23 @@ mod tests {
         }
         .save(&work)
         .unwrap();
+        // Tile results are checked by their leading fields: five of this
+        // plan, one (tile 5) left over from another plan.
+        let result_head = |i: u32, h: &str| {
+            let head = format!(
+                "{{\"format\":\"{}\",\"version\":{},\"tile\":{i},\"manifest_hash\":\"{h}\"}}",
+                crate::pipeline::tiled::TILE_FORMAT,
+                crate::pipeline::tiled::TILE_VERSION
+            );
+            zstd::encode_all(head.as_bytes(), 1).unwrap()
+        };
         for i in 0..6 {
-            std::fs::write(markers.tile_done(i), b"x").unwrap();
+            let h = if i == 5 {
+                "fnv1a64:stale"
+            } else {
+                hash.as_str()
+            };
+            std::fs::write(markers.tile_done(i), result_head(i, h)).unwrap();
         }
         std::fs::write(markers.stitch_done(), b"x").unwrap();
         for i in [0, 1, 2, 4] {
@@ -1387,6 +1404,9 @@ mod tests {
         }
         let st = WorkState::inspect(&m, &hash, &markers, true);
         assert!(st.bucket_done && st.stitch_done && !st.merge_done);
+        assert_eq!(st.missing(Stage::Tile), [5]);
+        std::fs::write(markers.tile_done(5), result_head(5, &hash)).unwrap();
+        let st = WorkState::inspect(&m, &hash, &markers, true);
         assert_eq!(st.missing(Stage::Tile), Vec::<u32>::new());
         assert_eq!(st.missing(Stage::Mesh), [3, 5]);
         // A bucket.json of another manifest does not count.

@@ -38,7 +38,7 @@
 //! held beyond one tile at a time.
 
 use std::collections::BTreeMap;
-use std::io::Write;
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::{Condvar, Mutex};
 use std::time::Instant;
@@ -285,9 +285,30 @@ pub(crate) fn load_bucketed(work: &Path) -> crate::Result<(Manifest, String)> {
 
 /// True if tile `id` has a finished result for the manifest `hash`.
 pub fn tile_done(work: &Path, id: u32, hash: &str) -> bool {
-    read_tile_result(&tile_result_path(work, id))
-        .map(|r| r.tile == id && r.manifest_hash == hash)
-        .unwrap_or(false)
+    zjson_head(&tile_result_path(work, id)).is_some_and(|head| {
+        head.contains(&format!("\"format\":\"{TILE_FORMAT}\",\"version\":{TILE_VERSION},\"tile\":{id},\"manifest_hash\":\"{hash}\""))
+    })
+}
+
+/// The first few KiB of a zstd JSON file's text: enough for the leading
+/// fields (`format`, `version`, `tile`, `manifest_hash`, which
+/// [`TileResult`] serialises first), so done checks over thousands of
+/// tiles do not decode whole results. The file is complete whenever it
+/// exists (written by rename), so the head decides.
+fn zjson_head(path: &Path) -> Option<String> {
+    let file = std::fs::File::open(path).ok()?;
+    let mut d = zstd::stream::read::Decoder::new(file).ok()?;
+    let mut buf = vec![0u8; 4096];
+    let mut n = 0;
+    while n < buf.len() {
+        match d.read(&mut buf[n..]) {
+            Ok(0) => break,
+            Ok(k) => n += k,
+            Err(_) => return None,
+        }
+    }
+    buf.truncate(n);
+    Some(String::from_utf8_lossy(&buf).into_owned())
 }
 
 /// Runs the tile stage for one tile and writes its result; returns it.

@@ -202,11 +202,7 @@ pub fn choose_quantization(
 
 /// σ for the halo: the configured value, or estimated from the density grid
 /// (see the module doc). Returns (σ, source).
-pub fn choose_sigma(
-    scan: &ScanResult,
-    cfg: &Config,
-    probe: Option<f64>,
-) -> (f64, &'static str) {
+pub fn choose_sigma(scan: &ScanResult, cfg: &Config, probe: Option<f64>) -> (f64, &'static str) {
     if let Length::Value(s) = cfg.patch.sigma {
         return (s, "config");
     }
@@ -621,14 +617,8 @@ pub fn plan_work_dir(
         let ropts = ReadOptions {
             classes: cfg.input.classes.clone(),
         };
-        opts.sigma_probe = super::probe::probe_sigma(
-            &paths,
-            open,
-            &ropts,
-            &scan_result.grid,
-            cfg,
-            progress,
-        )?;
+        opts.sigma_probe =
+            super::probe::probe_sigma(&paths, open, &ropts, &scan_result.grid, cfg, progress)?;
     }
     let opts = &opts;
     let (manifest, summary) = plan(&scan_result, cfg, opts)?;
