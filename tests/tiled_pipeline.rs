@@ -237,6 +237,17 @@ fn tile_results_resume_and_do_not_depend_on_order() {
     let rep = tiled::run_all_tiles(d1.path(), &c, TileOrder::LargestFirst, &Silent).unwrap();
     assert_eq!(rep.computed, vec![2]);
     assert!(std::fs::read(&p).unwrap() == before);
+    // Other feature settings make every result stale; mesh settings (a
+    // later stage's) do not.
+    let mut mesh_only = c.clone();
+    mesh_only.mesh.edge_factor *= 2.0;
+    let rep =
+        tiled::run_all_tiles(d1.path(), &mesh_only, TileOrder::LargestFirst, &Silent).unwrap();
+    assert_eq!(rep.computed.len(), 0);
+    let mut other = c.clone();
+    other.segment.normal_dot = 0.5;
+    let rep = tiled::run_all_tiles(d1.path(), &other, TileOrder::LargestFirst, &Silent).unwrap();
+    assert_eq!(rep.computed.len(), 4);
 }
 
 // ---- CLI tests on generated scenes (release) ----

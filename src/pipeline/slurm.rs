@@ -218,9 +218,11 @@ impl WorkState {
     pub fn inspect(
         manifest: &Manifest,
         manifest_hash: &str,
+        cfg: &Config,
         markers: &Markers,
         mesh_array: bool,
     ) -> WorkState {
+        let config_hash = crate::pipeline::tiled::tile_config_hash(cfg, manifest);
         let tiles = manifest.tiles.len() as u32;
         let bucket_done = matches!(
             BucketRecord::load(&markers.work),
@@ -231,7 +233,9 @@ impl WorkState {
             mesh_array,
             bucket_done,
             tile_done: (0..tiles)
-                .map(|i| crate::pipeline::tiled::tile_done(&markers.work, i, manifest_hash))
+                .map(|i| {
+                    crate::pipeline::tiled::tile_done(&markers.work, i, manifest_hash, &config_hash)
+                })
                 .collect(),
             stitch_done: markers.stitch_done().is_file(),
             mesh_done: (0..tiles).map(|i| markers.mesh_done(i).is_file()).collect(),
@@ -1382,9 +1386,11 @@ mod tests {
         .unwrap();
         // Tile results are checked by their leading fields: five of this
         // plan, one (tile 5) left over from another plan.
+        let config_hash = crate::pipeline::tiled::tile_config_hash(&Config::default(), &m);
         let result_head = |i: u32, h: &str| {
             let head = format!(
-                "{{\"format\":\"{}\",\"version\":{},\"tile\":{i},\"manifest_hash\":\"{h}\"}}",
+                "{{\"format\":\"{}\",\"version\":{},\"tile\":{i},\"manifest_hash\":\"{h}\",\
+                 \"config_hash\":\"{config_hash}\"}}",
                 crate::pipeline::tiled::TILE_FORMAT,
                 crate::pipeline::tiled::TILE_VERSION
             );
@@ -1402,15 +1408,18 @@ mod tests {
         for i in [0, 1, 2, 4] {
             std::fs::write(markers.mesh_done(i), b"x").unwrap();
         }
-        let st = WorkState::inspect(&m, &hash, &markers, true);
+        let st = WorkState::inspect(&m, &hash, &Config::default(), &markers, true);
         assert!(st.bucket_done && st.stitch_done && !st.merge_done);
         assert_eq!(st.missing(Stage::Tile), [5]);
         std::fs::write(markers.tile_done(5), result_head(5, &hash)).unwrap();
-        let st = WorkState::inspect(&m, &hash, &markers, true);
+        let st = WorkState::inspect(&m, &hash, &Config::default(), &markers, true);
         assert_eq!(st.missing(Stage::Tile), Vec::<u32>::new());
         assert_eq!(st.missing(Stage::Mesh), [3, 5]);
         // A bucket.json of another manifest does not count.
-        assert!(!WorkState::inspect(&m, "fnv1a64:other", &markers, true).bucket_done);
+        assert!(
+            !WorkState::inspect(&m, "fnv1a64:other", &Config::default(), &markers, true)
+                .bucket_done
+        );
         // Everything left the queue: mesh 3,5 then merge.
         let jf = jobs(&[
             (Stage::Tile, "10"),

@@ -60,7 +60,7 @@ use super::local::{Reconstruction, RunReport, StageSeconds};
 pub const TILES_DIR: &str = "tiles";
 /// Magic line of a tile result's JSON (`format` field).
 pub const TILE_FORMAT: &str = "patchgraph-tile";
-pub const TILE_VERSION: u32 = 1;
+pub const TILE_VERSION: u32 = 2;
 /// zstd level of tile results and the stitched graph: they are small, so
 /// the level hardly matters for time.
 const ZSTD_LEVEL: i32 = 3;
@@ -198,6 +198,10 @@ pub struct TileResult {
     /// Hash of the manifest the tile was computed from; a result for another
     /// plan is recomputed.
     pub manifest_hash: String,
+    /// [`tile_config_hash`] of the configuration the tile ran with; a
+    /// result of other patch, segment, optimize, feature or border settings
+    /// is recomputed.
+    pub config_hash: String,
     pub frame_origin: [f64; 3],
     pub sigma: f64,
     pub patches: Vec<PatchRecord>,
@@ -284,10 +288,31 @@ pub(crate) fn load_bucketed(work: &Path) -> crate::Result<(Manifest, String)> {
 }
 
 /// True if tile `id` has a finished result for the manifest `hash`.
-pub fn tile_done(work: &Path, id: u32, hash: &str) -> bool {
+pub fn tile_done(work: &Path, id: u32, hash: &str, config_hash: &str) -> bool {
     zjson_head(&tile_result_path(work, id)).is_some_and(|head| {
-        head.contains(&format!("\"format\":\"{TILE_FORMAT}\",\"version\":{TILE_VERSION},\"tile\":{id},\"manifest_hash\":\"{hash}\""))
+        head.contains(&format!(
+            "\"format\":\"{TILE_FORMAT}\",\"version\":{TILE_VERSION},\"tile\":{id},\
+             \"manifest_hash\":\"{hash}\",\"config_hash\":\"{config_hash}\""
+        ))
     })
+}
+
+/// Hash of every configuration field that shapes a tile result: the patch,
+/// segment, optimize, feature and border sections, with σ as the plan fixed
+/// it. Input, mesh and tiling settings do not enter (they are the plan's,
+/// or later stages').
+pub fn tile_config_hash(cfg: &Config, m: &Manifest) -> String {
+    let mut patch = cfg.patch.clone();
+    patch.sigma = Length::Value(m.sigma);
+    let text = serde_json::to_string(&(
+        &patch,
+        &cfg.segment,
+        &cfg.optimize,
+        &cfg.feature,
+        &cfg.border,
+    ))
+    .unwrap_or_default();
+    format!("fnv1a64:{:016x}", crate::tiling::fnv1a64(text.as_bytes()))
 }
 
 /// The first few KiB of a zstd JSON file's text: enough for the leading
@@ -346,6 +371,7 @@ fn compute_tile(
         version: TILE_VERSION,
         tile: id,
         manifest_hash: hash.to_string(),
+        config_hash: tile_config_hash(&cfg, m),
         frame_origin,
         sigma: m.sigma,
         patches: Vec::new(),
@@ -596,6 +622,7 @@ pub fn run_all_tiles(
 ) -> crate::Result<TileAllReport> {
     let t0 = Instant::now();
     let (m, hash) = load_bucketed(work)?;
+    let config_hash = tile_config_hash(cfg, &m);
     let index = TileIndex::new(&m.tiles)?;
     let estimate = |id: u32| {
         let t = &m.tiles[id as usize];
@@ -605,7 +632,7 @@ pub fn run_all_tiles(
         .tiles
         .iter()
         .map(|t| t.id)
-        .filter(|&id| !tile_done(work, id, &hash))
+        .filter(|&id| !tile_done(work, id, &hash, &config_hash))
         .collect();
     todo.sort_by(|&a, &b| estimate(b).cmp(&estimate(a)).then(a.cmp(&b)));
     if order == TileOrder::Reverse {

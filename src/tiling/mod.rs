@@ -175,7 +175,7 @@ impl TilingError {
 
 /// FNV-1a, 64 bit: a stable hash for change detection (config, manifest).
 /// Not cryptographic; stable across Rust versions, unlike `DefaultHasher`.
-pub(crate) fn fnv1a64(bytes: &[u8]) -> u64 {
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for &b in bytes {
         h ^= u64::from(b);
