@@ -4,6 +4,7 @@
 //! ```text
 //! cargo run --release --example bench_features -- [--scene block] [--points 1000000]
 //!     [--noise 0.2] [--seed 1] [--sigma S] [--no-borders] [--set key=value]...
+//!     [--input DIR/points.laz] [--lines] [--gaps] [--diagnose]
 //! ```
 //!
 //! Samples the scene uniformly (noise in % of the bbox diagonal, as the
@@ -51,22 +52,41 @@ fn main() -> anyhow::Result<()> {
     let sigma: f64 = arg(&args, "--sigma", 0.0);
     let borders = !args.iter().any(|a| a == "--no-borders");
 
-    let kind: SceneKind = scene_name.parse()?;
-    let scene = Scene::build(
-        kind,
-        &SceneParams {
-            seed,
-            ..SceneParams::default()
-        },
-    )?;
-    let t = Instant::now();
-    let points = sample_uniform(&scene, n as usize, noise / 100.0 * scene.diag, seed);
-    println!(
-        "scene {scene_name}: {} points, noise {noise} % of diag {:.3} m, sampled in {:.2} s",
-        points.len(),
-        scene.diag,
-        t.elapsed().as_secs_f64()
-    );
+    // `--input FILE` benchmarks a point file instead (for a judge scene
+    // directory written by gen.py: its sharp edges are the ground truth).
+    let input: Option<String> = args
+        .iter()
+        .position(|a| a == "--input")
+        .and_then(|i| args.get(i + 1).cloned());
+    let (points, gt, gt_border) = match &input {
+        Some(path) => load_input(path)?,
+        None => {
+            let kind: SceneKind = scene_name.parse()?;
+            let scene = Scene::build(
+                kind,
+                &SceneParams {
+                    seed,
+                    ..SceneParams::default()
+                },
+            )?;
+            let t = Instant::now();
+            let points = sample_uniform(&scene, n as usize, noise / 100.0 * scene.diag, seed);
+            println!(
+                "scene {scene_name}: {} points, noise {noise} % of diag {:.3} m, sampled in {:.2} s",
+                points.len(),
+                scene.diag,
+                t.elapsed().as_secs_f64()
+            );
+            (points, scene.sharp_segments(), scene.border_segments())
+        }
+    };
+    let diag = {
+        let mut b = patchgraph::geom::Bounds3::empty();
+        for p in &points {
+            b.extend(*p);
+        }
+        b.diagonal()
+    };
     let sets: Vec<String> = args
         .windows(2)
         .filter(|w| w[0] == "--set")
@@ -87,7 +107,7 @@ fn main() -> anyhow::Result<()> {
     );
 
     if args.iter().any(|a| a == "--diagnose") {
-        diagnose(&graph, &points, &scene, &cfg);
+        diagnose(&graph, &gt, &cfg);
     }
     let t = Instant::now();
     let fs = feature::creases(&graph, &points, &cfg.feature);
@@ -127,7 +147,6 @@ fn main() -> anyhow::Result<()> {
         t_crease + t_border,
         rayon::current_num_threads()
     );
-    let gt = scene.sharp_segments();
     if args.iter().any(|a| a == "--lines") {
         for l in &bl {
             let len: f64 = l
@@ -180,8 +199,11 @@ fn main() -> anyhow::Result<()> {
         }
     }
     let out = polyline_segments(fs.lines.iter().filter(|l| l.kind == LineKind::Crease));
+    if args.iter().any(|a| a == "--gaps") {
+        gaps(&graph, &points, &gt, &out, 0.005 * diag, &cfg);
+    }
     for tau in [0.5, 1.0] {
-        let s = feature_score(&gt, &out, tau / 100.0 * scene.diag, 0.0005 * scene.diag);
+        let s = feature_score(&gt, &out, tau / 100.0 * diag, 0.0005 * diag);
         println!(
             "tau {tau} %: feature recall {:.3}, precision {:.3} (GT length {:.3} m, output {:.3} m)",
             s.recall.unwrap_or(f64::NAN),
@@ -190,13 +212,12 @@ fn main() -> anyhow::Result<()> {
             s.out_length
         );
     }
-    if !scene.border_edges.is_empty() {
-        let gtb = scene.border_segments();
+    if !gt_border.is_empty() {
         let s = feature_score(
-            &gtb,
+            &gt_border,
             &polyline_segments(bl.iter()),
-            0.01 * scene.diag,
-            0.0005 * scene.diag,
+            0.01 * diag,
+            0.0005 * diag,
         );
         println!(
             "borders at tau 1 %: recall {:.3}, precision {:.3}",
@@ -209,14 +230,8 @@ fn main() -> anyhow::Result<()> {
 }
 
 /// Why patch pairs near the true creases do or do not give feature points.
-fn diagnose(
-    graph: &patchgraph::patch::PatchGraph,
-    points: &[[f64; 3]],
-    scene: &Scene,
-    cfg: &Config,
-) {
+fn diagnose(graph: &patchgraph::patch::PatchGraph, segs: &[[[f64; 3]; 2]], cfg: &Config) {
     use patchgraph::feature::metric::hausdorff_to_segment;
-    let segs = scene.sharp_segments();
     let near_crease = |p: [f64; 3]| {
         segs.iter()
             .map(|s| hausdorff_to_segment(&[p], s[0], s[1]))
@@ -343,5 +358,165 @@ fn diagnose(
     for (k, v) in far {
         println!("  {k}: {v}");
     }
-    let _ = points;
+}
+
+type Segments = Vec<[[f64; 3]; 2]>;
+
+/// Points of a file in the frame of its judge scene (`scene.json` offset
+/// next to it, else the floor of the first point), with the scene's sharp
+/// and border edges when `gt_sharp_edges.txt` / `gt_boundary_edges.txt` sit
+/// beside it.
+fn load_input(path: &str) -> anyhow::Result<(Vec<[f64; 3]>, Segments, Segments)> {
+    use patchgraph::io::{open_points, PointChunk, ReadOptions};
+    let path = std::path::Path::new(path);
+    let dir = path.parent().unwrap_or(std::path::Path::new("."));
+    let mut src = open_points(path, &ReadOptions::default())?;
+    let mut chunk = PointChunk::default();
+    let mut world = Vec::new();
+    while src.read_chunk(&mut chunk, 1 << 20)? {
+        world.extend_from_slice(&chunk.xyz);
+    }
+    let offset = std::fs::read_to_string(dir.join("scene.json"))
+        .ok()
+        .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
+        .and_then(|j| {
+            let o = j.get("offset")?.as_array()?.clone();
+            Some([
+                o.first()?.as_f64()?,
+                o.get(1)?.as_f64()?,
+                o.get(2)?.as_f64()?,
+            ])
+        })
+        .or_else(|| world.first().map(|p: &[f64; 3]| p.map(f64::floor)))
+        .unwrap_or([0.0; 3]);
+    let shift = |p: [f64; 3]| [p[0] - offset[0], p[1] - offset[1], p[2] - offset[2]];
+    let points: Vec<[f64; 3]> = world.into_iter().map(shift).collect();
+    let edges = |name: &str| -> Segments {
+        std::fs::read_to_string(dir.join(name))
+            .unwrap_or_default()
+            .lines()
+            .filter_map(|l| {
+                let v: Vec<f64> = l
+                    .split_whitespace()
+                    .filter_map(|t| t.parse().ok())
+                    .collect();
+                (v.len() >= 6).then(|| [shift([v[0], v[1], v[2]]), shift([v[3], v[4], v[5]])])
+            })
+            .collect()
+    };
+    println!(
+        "input {}: {} points, offset {offset:?}",
+        path.display(),
+        points.len()
+    );
+    Ok((
+        points,
+        edges("gt_sharp_edges.txt"),
+        edges("gt_boundary_edges.txt"),
+    ))
+}
+
+/// Ground-truth crease stretches no output line covers, with the crease
+/// feature points found near each: tells a pair failure (none) from a
+/// tracing failure (some).
+fn gaps(
+    graph: &patchgraph::patch::PatchGraph,
+    points: &[[f64; 3]],
+    gt: &[[[f64; 3]; 2]],
+    out: &[[[f64; 3]; 2]],
+    tau: f64,
+    cfg: &Config,
+) {
+    use patchgraph::feature::metric::hausdorff_to_segment;
+    let fp = feature::crease_points(graph, points, &cfg.feature);
+    let sigma = graph.sigma;
+    let step = 0.5 * sigma;
+    let centres: Vec<[f64; 3]> = graph.patches.iter().map(|p| p.center).collect();
+    let index = patchgraph::spatial::KdIndex::new(&centres);
+    let max_res = 2.0 * graph.noise;
+    let explain = |m: [f64; 3]| {
+        let near = index.within(&m, 1.5 * sigma);
+        for &(a, _) in &near {
+            let pa = &graph.patches[a];
+            let (_, na) = feature::crease::frame_plane(pa);
+            println!(
+                "    patch {a}: {} pts, residual {:.2e} (2 noise {:.2e}), prim {:?}, n {:.2?}, adj {:?}",
+                pa.points.len(),
+                pa.residual,
+                max_res,
+                pa.primitive.is_some(),
+                na,
+                graph.adjacency[a]
+            );
+        }
+        for &(a, _) in &near {
+            for &(b, _) in &near {
+                if b <= a {
+                    continue;
+                }
+                let (pa, pb) = (&graph.patches[a], &graph.patches[b]);
+                let linked = graph.connected(a as u32, b as u32)
+                    || graph.adjacency[b]
+                        .iter()
+                        .any(|x| graph.adjacency[a].binary_search(x).is_ok());
+                let r = feature::crease::intersect(pa, pb, true, None, 0.26, sigma);
+                println!(
+                    "    pair {a}-{b}: linked {linked}, intersect {:?}",
+                    r.map(|f| f.pos)
+                );
+            }
+        }
+    };
+    let mut run: Option<([f64; 3], usize, usize, f64)> = None;
+    let flush = |r: &mut Option<([f64; 3], usize, usize, f64)>, end: [f64; 3]| {
+        if let Some((a, nfp, n, len)) = r.take() {
+            let to_end = |q: [f64; 3]| {
+                gt.iter()
+                    .flat_map(|s| s.iter())
+                    .map(|e| hausdorff_to_segment(&[q], *e, *e))
+                    .fold(f64::INFINITY, f64::min)
+            };
+            println!(
+                "gap {:.3?} .. {:.3?} ({:.3}, {:.3} m from a GT vertex): {:.3} m, {} feature points within sigma over {} samples",
+                a,
+                end,
+                to_end(a),
+                to_end(end),
+                len,
+                nfp,
+                n
+            );
+            if nfp < n {
+                explain(end);
+            }
+        }
+    };
+    let mut last = [0.0; 3];
+    for s in gt {
+        let d = [s[1][0] - s[0][0], s[1][1] - s[0][1], s[1][2] - s[0][2]];
+        let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let k = ((len / step).ceil() as usize).max(1);
+        for j in 0..k {
+            let t = (j as f64 + 0.5) / k as f64;
+            let p = [s[0][0] + t * d[0], s[0][1] + t * d[1], s[0][2] + t * d[2]];
+            let covered = out
+                .iter()
+                .any(|o| hausdorff_to_segment(&[p], o[0], o[1]) <= tau);
+            if covered {
+                flush(&mut run, p);
+            } else {
+                let nfp = fp
+                    .iter()
+                    .filter(|f| hausdorff_to_segment(&[f.pos], p, p) <= sigma)
+                    .count();
+                let r = run.get_or_insert((p, 0, 0, 0.0));
+                r.1 += nfp;
+                r.2 += 1;
+                r.3 += len / k as f64;
+            }
+            last = p;
+        }
+    }
+    // Stretches run on across consecutive GT segments (a chained crease).
+    flush(&mut run, last);
 }

@@ -125,33 +125,55 @@ fn clusters(ends: &[End], radius: f64) -> Vec<Vec<usize>> {
 /// lying near the other's line. Closest pair first; repeats until nothing
 /// joins.
 fn join_broken(lines: &mut Vec<Traced>, reach: f64, lateral: f64, cos_max: f64) {
-    let faces = |a: &End, b: &End| -> Option<f64> {
+    join_closest(lines, |a, b| {
         let g = sub(b.pos, a.pos);
         let d = dist(a.pos, b.pos);
         if d > reach || dot(a.dir, b.dir) > -cos_max {
             return None;
         }
         // Each end must lie near the other's line, on its forward side.
-        for (x, y, s) in [(a, b, 1.0), (b, a, -1.0)] {
+        for (x, s) in [(a, 1.0), (b, -1.0)] {
             let gg = scale(g, s);
             let along = dot(gg, x.dir);
             let across = dist(gg, scale(x.dir, along));
             if along < -lateral || across > lateral {
                 return None;
             }
-            let _ = y;
         }
         Some(d)
-    };
+    });
+}
+
+/// Joins border lines: the closest pair of ends within `reach` is joined (or
+/// closes its line into a loop when both ends belong to one line of more
+/// than 6 points), repeatedly. Borders turn freely at the corners of a
+/// window, where the tracer stops, so unlike creases no direction test
+/// applies.
+pub(crate) fn join_any(lines: &mut Vec<Traced>, reach: f64) {
+    join_closest(lines, |a, b| {
+        let d = dist(a.pos, b.pos);
+        (d <= reach).then_some(d)
+    });
+}
+
+/// A line must have more than this many points to be closed into a loop by
+/// joining its own two ends.
+const MIN_LOOP_POINTS: usize = 6;
+
+/// Repeatedly joins the pair of ends with the smallest `cost` (`None`: the
+/// pair may not join): two lines become one, or both ends of one line of
+/// more than [`MIN_LOOP_POINTS`] points close it into a loop. Ties go to the
+/// first pair in end order, so the result is deterministic.
+fn join_closest(lines: &mut Vec<Traced>, cost: impl Fn(&End, &End) -> Option<f64>) {
     loop {
         let e = ends(lines);
         let mut best: Option<(f64, usize, usize)> = None;
         for i in 0..e.len() {
             for j in i + 1..e.len() {
-                if let Some(d) = faces(&e[i], &e[j]) {
-                    if e[i].line == e[j].line && lines[e[i].line].points.len() <= 6 {
-                        continue;
-                    }
+                if e[i].line == e[j].line && lines[e[i].line].points.len() <= MIN_LOOP_POINTS {
+                    continue;
+                }
+                if let Some(d) = cost(&e[i], &e[j]) {
                     if best.is_none_or(|b| d < b.0) {
                         best = Some((d, i, j));
                     }
@@ -164,53 +186,9 @@ fn join_broken(lines: &mut Vec<Traced>, reach: f64, lateral: f64, cos_max: f64) 
             lines[a.line].closed = true;
             continue;
         }
-        let mut la = lines[a.line].points.clone();
-        let mut lb = lines[b.line].points.clone();
+        let mut la = std::mem::take(&mut lines[a.line].points);
+        let mut lb = std::mem::take(&mut lines[b.line].points);
         // Make la end at `a` and lb start at `b`.
-        if a.at_start {
-            la.reverse();
-        }
-        if !b.at_start {
-            lb.reverse();
-        }
-        la.extend(lb);
-        let (lo, hi) = (a.line.min(b.line), a.line.max(b.line));
-        lines[lo] = Traced {
-            points: la,
-            closed: false,
-        };
-        lines.remove(hi);
-    }
-}
-
-/// Joins border lines: the closest pair of ends within `reach` is joined (or
-/// closes its line into a loop when both ends belong to one line of more
-/// than 6 points), repeatedly. Borders turn freely at the corners of a
-/// window, where the tracer stops, so unlike creases no direction test
-/// applies.
-pub(crate) fn join_any(lines: &mut Vec<Traced>, reach: f64) {
-    loop {
-        let e = ends(lines);
-        let mut best: Option<(f64, usize, usize)> = None;
-        for i in 0..e.len() {
-            for j in i + 1..e.len() {
-                let d = dist(e[i].pos, e[j].pos);
-                if d > reach || (e[i].line == e[j].line && lines[e[i].line].points.len() <= 6) {
-                    continue;
-                }
-                if best.is_none_or(|b| d < b.0) {
-                    best = Some((d, i, j));
-                }
-            }
-        }
-        let Some((_, i, j)) = best else { return };
-        let (a, b) = (e[i], e[j]);
-        if a.line == b.line {
-            lines[a.line].closed = true;
-            continue;
-        }
-        let mut la = lines[a.line].points.clone();
-        let mut lb = lines[b.line].points.clone();
         if a.at_start {
             la.reverse();
         }

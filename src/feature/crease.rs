@@ -40,6 +40,16 @@ const NEWTON_ITERATIONS: usize = 30;
 /// compromise between two surfaces and its normal is unreliable.
 pub const RESIDUAL_RATIO: f64 = 2.0;
 
+/// A patch whose residual stays below this fraction of σ fits its points
+/// well whatever the noise estimate says. On noise-free or finely quantised
+/// input σ_noise is near zero, and the ratio test alone would call every
+/// patch with a trace of curvature or quantisation unclean (at 0 % noise that
+/// rejected every linked pair at the cube's edges and broke them into
+/// pieces). A patch straddling a crease of angle θ through its middle has a
+/// residual of roughly θ·σ/8, so the floor still flags straddlers of
+/// creases steeper than about 5°.
+pub const RESIDUAL_FLOOR: f64 = 0.1;
+
 /// A linked pair's normals must differ by this many standard errors of
 /// their difference (besides `linked_crease_angle`): with noise at a quarter
 /// of σ (1 M points at the judge's 0.2 %), a fixed angle alone lets noise
@@ -147,7 +157,7 @@ pub fn crease_points(
     let radius = cfg.pair_distance * sigma;
     let sin_min = cfg.min_crease_angle.to_radians().sin();
     let cos_linked = cfg.linked_crease_angle.to_radians().cos();
-    let max_residual = (RESIDUAL_RATIO * graph.noise).max(1e-6 * sigma);
+    let max_residual = (RESIDUAL_RATIO * graph.noise).max(RESIDUAL_FLOOR * sigma);
     let clean: Vec<bool> = graph
         .patches
         .iter()
