@@ -1,10 +1,10 @@
 //! Issue #4 on generated scenes through the real pipeline (`synth` →
 //! `patch::build` → `feature`): the block's crease recall and precision with
-//! the judge's metric, the room's two border loops, and the cube's twelve
-//! edges.
+//! the judge's metric and the room's two border loops (the cube's twelve
+//! edges are in `feature_cube.rs`).
 
 use patchgraph::config::Config;
-use patchgraph::feature::{self, feature_score, metric::hausdorff_to_segment, polyline_segments};
+use patchgraph::feature::{self, feature_score, polyline_segments};
 use patchgraph::geom::{FeatureSet, LineKind};
 use patchgraph::patch::PatchGraph;
 use patchgraph::progress::Silent;
@@ -104,47 +104,4 @@ fn room_open_top_and_window_are_two_closed_border_loops() {
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-}
-
-fn cube_edges(noise_pct: f64, seed: u64) {
-    let (scene, _, _, fs) = run(SceneKind::Cube, noise_pct, seed);
-    let creases: Vec<_> = fs
-        .lines
-        .iter()
-        .filter(|l| l.kind == LineKind::Crease)
-        .collect();
-    assert!(
-        fs.lines.iter().all(|l| l.kind == LineKind::Crease),
-        "a cube has no borders"
-    );
-    assert_eq!(creases.len(), 12, "crease lines");
-    let tol = 0.005 * scene.diag;
-    let edges = scene.sharp_segments();
-    let mut matched = vec![0; edges.len()];
-    for l in &creases {
-        let (k, h) = edges
-            .iter()
-            .enumerate()
-            .map(|(k, e)| (k, hausdorff_to_segment(&l.points, e[0], e[1])))
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .unwrap();
-        assert!(h <= tol, "line {h} from its edge (tolerance {tol})");
-        matched[k] += 1;
-    }
-    assert!(matched.iter().all(|&m| m == 1), "{matched:?}");
-    eprintln!("cube {noise_pct}%: {} corners", fs.corners.len());
-    assert!(
-        fs.corners.len() >= 7 && fs.corners.len() <= 8,
-        "{} corners",
-        fs.corners.len()
-    );
-}
-
-// With patch::build as it stands, 0 % noise (smaller auto σ) fragments a
-// few edges and 0.4 % gives spurious mid-face pairs; the oracle-graph tests
-// in feature_cube.rs cover those noise levels.
-#[test]
-#[ignore]
-fn cube_edges_noise_0_2_percent() {
-    cube_edges(0.2, 1);
 }

@@ -9,7 +9,9 @@
 //!
 //! Samples the scene uniformly (noise in % of the bbox diagonal, as the
 //! judge), builds the patch graph (timed, not part of the feature stage),
-//! then times `feature::creases` and `feature::borders` separately and
+//! then times `feature::creases` and `feature::borders_in_graph` (together
+//! exactly `feature::extract`, the pipeline's feature stage) separately, in
+//! wall and CPU seconds, and
 //! prints line/corner counts and the judge's feature recall and precision at
 //! τ = 0.5 % and 1 % of the diagonal (crease lines only, as the judge wants
 //! them), plus peak RSS.
@@ -41,6 +43,23 @@ fn peak_rss_mib() -> f64 {
                 .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
         })
         .map_or(0.0, |kb| kb / 1024.0)
+}
+
+/// CPU seconds (user + system, all threads) this process has used so far:
+/// on a shared machine the CPU time tells what an idle machine would take
+/// far better than the wall time does.
+fn cpu_seconds() -> f64 {
+    std::fs::read_to_string("/proc/self/stat")
+        .ok()
+        .and_then(|s| {
+            // Fields after the parenthesised command name; utime and stime
+            // are fields 14 and 15 of the whole line, in clock ticks.
+            let rest = s.rsplit_once(')')?.1;
+            let f: Vec<&str> = rest.split_whitespace().collect();
+            let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+            Some(ticks / 100.0)
+        })
+        .unwrap_or(f64::NAN)
 }
 
 fn main() -> anyhow::Result<()> {
@@ -109,35 +128,20 @@ fn main() -> anyhow::Result<()> {
     if args.iter().any(|a| a == "--diagnose") {
         diagnose(&graph, &gt, &cfg);
     }
-    let t = Instant::now();
+    // Exactly what `feature::extract` (the pipeline's feature stage) runs:
+    // creases, then borders of the suspect patches.
+    let (t, c) = (Instant::now(), cpu_seconds());
     let fs = feature::creases(&graph, &points, &cfg.feature);
-    let t_crease = t.elapsed().as_secs_f64();
-    let t = Instant::now();
-    let reps = feature::border::grid_subsample(&points, cfg.border.test_spacing * graph.sigma);
-    println!(
-        "border test subsample: {} of {} points ({:.3} s); normals {}",
-        reps.len(),
-        points.len(),
-        t.elapsed().as_secs_f64(),
-        graph.point_normals.len()
-    );
-    let t = Instant::now();
+    let (t_crease, c_crease) = (t.elapsed().as_secs_f64(), cpu_seconds() - c);
+    let (t, c) = (Instant::now(), cpu_seconds());
     let bl = if borders {
         feature::borders_in_graph(&graph, &points, &cfg.border, &cfg.feature)
     } else {
         Vec::new()
     };
-    let t_border = t.elapsed().as_secs_f64();
-    if args.iter().any(|a| a == "--dump-cands") {
-        let c = feature::border_candidates(&points, &graph.point_normals, graph.sigma, &cfg.border);
-        let txt: String = c
-            .iter()
-            .map(|c| format!("{} {} {}\n", c.pos[0], c.pos[1], c.pos[2]))
-            .collect();
-        std::fs::write("/tmp/cands.txt", txt)?;
-    }
+    let (t_border, c_border) = (t.elapsed().as_secs_f64(), cpu_seconds() - c);
     println!(
-        "features: {} crease lines, {} corners in {:.3} s; {} border lines ({} closed) in {:.3} s; total {:.3} s on {} threads",
+        "features: {} crease lines, {} corners in {:.3} s; {} border lines ({} closed) in {:.3} s; total {:.3} s wall, {:.2} CPU-s (creases {:.2}, borders {:.2}) on {} threads",
         fs.lines.len(),
         fs.corners.len(),
         t_crease,
@@ -145,6 +149,9 @@ fn main() -> anyhow::Result<()> {
         bl.iter().filter(|l| l.closed).count(),
         t_border,
         t_crease + t_border,
+        c_crease + c_border,
+        c_crease,
+        c_border,
         rayon::current_num_threads()
     );
     if args.iter().any(|a| a == "--lines") {

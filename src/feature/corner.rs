@@ -23,6 +23,10 @@ const CENTROID_PULL: f64 = 0.05;
 /// Collinear ends join across gaps up to this many corner radii.
 const JOIN_REACH: f64 = 5.0;
 
+/// Line ends whose rays meet within this many corner radii ahead of both
+/// form a corner (see [`rays_meet`]).
+const CORNER_REACH: f64 = 3.0;
+
 /// Points used to estimate an end's direction.
 const END_FIT_POINTS: usize = 8;
 
@@ -94,12 +98,41 @@ fn find(parent: &mut [usize], mut i: usize) -> usize {
     i
 }
 
+/// Where the rays from two ends along their outward directions pass
+/// closest: `Some` when that happens ahead of both ends, within `reach`
+/// of each, with the rays closer than `radius` there. Parallel ends
+/// (within the tangent angle) never meet: they are one broken line or two
+/// lines side by side, not a corner.
+fn rays_meet(a: &End, b: &End, radius: f64, reach: f64, cos_max: f64) -> bool {
+    let c = dot(a.dir, b.dir);
+    if c.abs() >= cos_max {
+        return false;
+    }
+    // Closest points a.pos + s·a.dir and b.pos + t·b.dir (unit directions).
+    let w = sub(a.pos, b.pos);
+    let (d, e) = (dot(a.dir, w), dot(b.dir, w));
+    let den = 1.0 - c * c;
+    let s = (c * e - d) / den;
+    let t = (e - c * d) / den;
+    if !(0.0..=reach).contains(&s) || !(0.0..=reach).contains(&t) {
+        return false;
+    }
+    dist(add(a.pos, scale(a.dir, s)), add(b.pos, scale(b.dir, t))) <= radius
+}
+
 /// Clusters of end indices, each sorted, in order of their first member.
-fn clusters(ends: &[End], radius: f64) -> Vec<Vec<usize>> {
+/// Ends closer than `radius` cluster, and so do ends whose rays meet (see
+/// [`rays_meet`]) within `reach`: near a corner the feature points thin
+/// out (the patches there are small and their pairs poorly supported), so
+/// lines often stop one or two σ short of it, farther apart than `radius`.
+fn clusters(ends: &[End], radius: f64, reach: f64, cos_max: f64) -> Vec<Vec<usize>> {
     let mut parent: Vec<usize> = (0..ends.len()).collect();
     for i in 0..ends.len() {
         for j in i + 1..ends.len() {
-            if dist(ends[i].pos, ends[j].pos) <= radius {
+            let (a, b) = (&ends[i], &ends[j]);
+            let near = dist(a.pos, b.pos) <= radius
+                || (a.line != b.line && rays_meet(a, b, radius, reach, cos_max));
+            if near {
                 let (a, b) = (find(&mut parent, i), find(&mut parent, j));
                 if a != b {
                     parent[a.max(b)] = a.min(b);
@@ -275,7 +308,8 @@ pub(crate) fn merge_corners(
     lines.retain(|l| l.closed || length(&l.points) > min_length);
     let e = ends(lines);
     let mut corners = Vec::new();
-    for g in clusters(&e, radius) {
+    let reach = CORNER_REACH * radius;
+    for g in clusters(&e, radius, reach, cos_max) {
         if g.len() < 2 {
             continue;
         }
@@ -286,7 +320,7 @@ pub(crate) fn merge_corners(
         }
         let c = corner_point(&es);
         // A corner far from its ends means the fit was degenerate.
-        let c = if es.iter().any(|x| dist(x.pos, c) > 2.0 * radius) {
+        let c = if es.iter().any(|x| dist(x.pos, c) > reach + radius) {
             let mut s = [0.0; 3];
             for x in &es {
                 s = add(s, x.pos);
@@ -301,4 +335,78 @@ pub(crate) fn merge_corners(
         corners.push(c);
     }
     corners
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn line(from: [f64; 3], dir: [f64; 3], start: f64, end: f64, step: f64) -> Traced {
+        let n = ((end - start) / step).round() as usize;
+        Traced {
+            points: (0..=n)
+                .map(|i| add(from, scale(dir, start + i as f64 * step)))
+                .collect(),
+            closed: false,
+        }
+    }
+
+    #[test]
+    fn three_lines_stopping_short_meet_in_one_corner() {
+        // Each axis line stops 1.8 short of the origin: the ends are 2.5
+        // apart, beyond the corner radius 1, but their rays meet there.
+        let o = [0.0; 3];
+        let mut lines = vec![
+            line(o, [1.0, 0.0, 0.0], 1.8, 6.0, 0.5),
+            line(o, [0.0, 1.0, 0.0], 1.8, 6.0, 0.5),
+            line(o, [0.0, 0.0, 1.0], 1.8, 6.0, 0.5),
+        ];
+        let cos_max = 30f64.to_radians().cos();
+        let corners = merge_corners(&mut lines, 1.0, cos_max, 0.5, 3.0);
+        assert_eq!(corners.len(), 1, "{corners:?}");
+        // The small pull toward the ends' centroid (0.6, 0.6, 0.6) moves it by 0.07.
+        assert!(dist(corners[0], o) < 0.1, "{:?}", corners[0]);
+        for l in &lines {
+            assert_eq!(l.points[0], corners[0]);
+        }
+    }
+
+    #[test]
+    fn collinear_pieces_join_and_parallel_ends_make_no_corner() {
+        let cos_max = 30f64.to_radians().cos();
+        // One crease broken by a gap of 2: joined, not a corner.
+        let mut lines = vec![
+            line([0.0; 3], [1.0, 0.0, 0.0], 0.0, 5.0, 0.5),
+            line([0.0; 3], [1.0, 0.0, 0.0], 7.0, 12.0, 0.5),
+        ];
+        let corners = merge_corners(&mut lines, 1.0, cos_max, 0.5, 3.0);
+        assert!(corners.is_empty());
+        assert_eq!(lines.len(), 1);
+        assert_eq!(lines[0].points.len(), 22);
+        // Two parallel lines 2 apart, ends side by side: their rays never
+        // meet, so no corner.
+        let mut lines = vec![
+            line([0.0; 3], [1.0, 0.0, 0.0], 0.0, 5.0, 0.5),
+            line([0.0, 2.0, 0.0], [1.0, 0.0, 0.0], 0.0, 5.0, 0.5),
+        ];
+        let corners = merge_corners(&mut lines, 1.0, cos_max, 0.5, 3.0);
+        assert!(corners.is_empty(), "{corners:?}");
+        assert_eq!(lines.len(), 2);
+    }
+
+    #[test]
+    fn border_pieces_of_a_square_close_into_one_loop() {
+        // The four sides of a 10 × 10 square, each stopping 1 short of the
+        // corners (the tracer stops where a border turns).
+        let mut lines = vec![
+            line([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], 1.0, 9.0, 0.5),
+            line([10.0, 0.0, 0.0], [0.0, 1.0, 0.0], 1.0, 9.0, 0.5),
+            line([10.0, 10.0, 0.0], [-1.0, 0.0, 0.0], 1.0, 9.0, 0.5),
+            line([0.0, 10.0, 0.0], [0.0, -1.0, 0.0], 1.0, 9.0, 0.5),
+        ];
+        join_any(&mut lines, 3.0);
+        assert_eq!(lines.len(), 1);
+        assert!(lines[0].closed);
+        assert_eq!(lines[0].points.len(), 4 * 17);
+    }
 }
