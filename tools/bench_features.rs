@@ -125,6 +125,9 @@ fn main() -> anyhow::Result<()> {
         t.elapsed().as_secs_f64()
     );
 
+    if args.iter().any(|a| a == "--linked") {
+        linked_pairs(&graph, &points, &gt, 0.005 * diag, &cfg);
+    }
     if args.iter().any(|a| a == "--diagnose") {
         diagnose(&graph, &gt, &cfg);
     }
@@ -195,11 +198,16 @@ fn main() -> anyhow::Result<()> {
                     .sqrt()
                 })
                 .sum();
+            let (a, b) = (l.points[0], l.points[l.points.len() - 1]);
+            let gap =
+                ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
             println!(
-                "line {} pts len {:.3} closed {}: dist to GT mean {:.4} max {:.4}",
+                "line {} pts len {:.3} closed {} ends {:.3?} .. {:.3?} ({gap:.3} apart): dist to GT mean {:.4} max {:.4}",
                 l.points.len(),
                 len,
                 l.closed,
+                a,
+                b,
                 d.iter().sum::<f64>() / d.len() as f64,
                 d.iter().fold(0.0f64, |a, &b| a.max(b))
             );
@@ -526,4 +534,84 @@ fn gaps(
     }
     // Stretches run on across consecutive GT segments (a chained crease).
     flush(&mut run, last);
+}
+
+/// Linked pairs (connected directly or through a shared neighbour) whose
+/// centre normals differ by 10–40°: the angle between their centre normals
+/// and between their LSF normals at the midpoint, for pairs whose
+/// intersection lies on a true crease (NEAR) and elsewhere (FAR).
+fn linked_pairs(
+    graph: &patchgraph::patch::PatchGraph,
+    points: &[[f64; 3]],
+    gt: &[[[f64; 3]; 2]],
+    tau: f64,
+    cfg: &Config,
+) {
+    use patchgraph::feature::metric::hausdorff_to_segment;
+    let _ = points;
+    let sigma = graph.sigma;
+    let centres: Vec<[f64; 3]> = graph.patches.iter().map(|p| p.center).collect();
+    let index = patchgraph::spatial::KdIndex::new(&centres);
+    let ang = |a: [f64; 3], b: [f64; 3]| {
+        (a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
+            .abs()
+            .min(1.0)
+            .acos()
+            .to_degrees()
+    };
+    let mut hist = std::collections::BTreeMap::<String, usize>::new();
+    for a in 0..graph.patches.len() {
+        for (b, _) in index.within(&centres[a], cfg.feature.pair_distance * sigma) {
+            if b <= a {
+                continue;
+            }
+            let linked = graph.connected(a as u32, b as u32)
+                || graph.adjacency[b]
+                    .iter()
+                    .any(|x| graph.adjacency[a].binary_search(x).is_ok());
+            if !linked {
+                continue;
+            }
+            let (pa, pb) = (&graph.patches[a], &graph.patches[b]);
+            let (_, na) = feature::crease::frame_plane(pa);
+            let (_, nb) = feature::crease::frame_plane(pb);
+            let ac = ang(na, nb);
+            if !(10.0..40.0).contains(&ac) {
+                continue;
+            }
+            let mid = [
+                0.5 * (pa.center[0] + pb.center[0]),
+                0.5 * (pa.center[1] + pb.center[1]),
+                0.5 * (pa.center[2] + pb.center[2]),
+            ];
+            let (_, ma) = pa.project(mid);
+            let (_, mb) = pb.project(mid);
+            let am = ang(ma, mb);
+            let Some(fp) = feature::crease::intersect(pa, pb, true, None, 0.26, sigma) else {
+                continue;
+            };
+            let d = gt
+                .iter()
+                .map(|s| hausdorff_to_segment(&[fp.pos], s[0], s[1]))
+                .fold(f64::INFINITY, f64::min);
+            let key = format!(
+                "{} centre {:>2}-{:>2} mid {:>2}-{:>2}",
+                if d <= tau {
+                    "NEAR"
+                } else if d <= 3.0 * sigma {
+                    "MISS"
+                } else {
+                    "FAR "
+                },
+                (ac / 5.0).floor() * 5.0,
+                (ac / 5.0).floor() * 5.0 + 5.0,
+                (am / 5.0).floor() * 5.0,
+                (am / 5.0).floor() * 5.0 + 5.0
+            );
+            *hist.entry(key).or_default() += 1;
+        }
+    }
+    for (k, v) in hist {
+        println!("  {k}: {v}");
+    }
 }
