@@ -13,7 +13,7 @@
 use rayon::prelude::*;
 
 use crate::config::FeatureConfig;
-use crate::patch::{Patch, PatchGraph, Primitive};
+use crate::patch::{Patch, PatchGraph};
 use crate::spatial::KdIndex;
 
 use super::lines::FeaturePoint;
@@ -97,17 +97,9 @@ pub enum Surface<'a> {
 }
 
 impl<'a> Surface<'a> {
-    /// The patch's surface, linearised at its centre if `linear`, unless
-    /// segmentation found it to be part of a cylinder or a sphere: there
-    /// the curvature is real, not fitted noise, and the tangent plane errs
-    /// by κ·d²/2 at a distance d from the centre (1.4 cm on the block's
-    /// 0.18 m drill hole at d = σ, most of the judge's 0.5 % tolerance).
+    /// The patch's surface, linearised at its centre if `linear`.
     pub fn of(p: &'a Patch, linear: bool) -> Surface<'a> {
-        let curved = matches!(
-            p.primitive,
-            Some(Primitive::Cylinder { .. } | Primitive::Sphere { .. })
-        );
-        if linear && !curved {
+        if linear {
             let (point, normal) = frame_plane(p);
             Surface::Plane { point, normal }
         } else {
