@@ -12,7 +12,7 @@
 //! must beat the best plane by a margin (Occam): over a patch a large
 //! sphere or cylinder can always imitate a plane.
 
-use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector2, Vector3};
 use rand::rngs::StdRng;
 use rand::RngExt;
 
@@ -482,46 +482,13 @@ fn refine_plane(points: &[[f64; 3]], inl: &[u32]) -> Option<Shape> {
 }
 
 fn refine_sphere(points: &[[f64; 3]], inl: &[u32]) -> Option<Shape> {
-    // |p − c|² = r² is linear in (c, r² − |c|²) for points relative to a
-    // reference (their first point) for conditioning.
+    // Relative to a reference (the first inlier) for conditioning.
     let r0 = Vector3::from(points[inl[0] as usize]);
-    let mut a = Matrix4::<f64>::zeros();
-    let mut b = Vector4::<f64>::zeros();
-    for &i in inl {
-        let p = Vector3::from(points[i as usize]) - r0;
-        let row = Vector4::new(2.0 * p.x, 2.0 * p.y, 2.0 * p.z, 1.0);
-        a += row * row.transpose();
-        b += row * p.norm_squared();
-    }
-    let x = a.cholesky()?.solve(&b);
-    let mut c = Vector3::new(x[0], x[1], x[2]);
-    let r2 = x[3] + c.norm_squared();
-    if r2.is_nan() || r2 <= 0.0 {
-        return None;
-    }
-    let mut r = r2.sqrt();
-    // Gauss–Newton on the geometric distance: the algebraic fit reads the
-    // radius of a small noisy cap low (by 10-20 % at patch scale).
-    for _ in 0..10 {
-        let mut jtj = Matrix4::<f64>::zeros();
-        let mut jtr = Vector4::<f64>::zeros();
-        for &i in inl {
-            let d = Vector3::from(points[i as usize]) - r0 - c;
-            let l = d.norm().max(1e-300);
-            let j = Vector4::new(-d.x / l, -d.y / l, -d.z / l, -1.0);
-            jtj += j * j.transpose();
-            jtr += j * (l - r);
-        }
-        let step = jtj.cholesky()?.solve(&(-jtr));
-        c += Vector3::new(step[0], step[1], step[2]);
-        r += step[3];
-        if step.norm() < 1e-12 * r.abs().max(1e-300) {
-            break;
-        }
-    }
-    if !(r.is_finite() && r > 0.0) {
-        return None;
-    }
+    let q: Vec<Vector3<f64>> = inl
+        .iter()
+        .map(|&i| Vector3::from(points[i as usize]) - r0)
+        .collect();
+    let (c, r) = fit_ball::<3, 4>(&q)?;
     Some(Shape::Sphere {
         center: (c + r0).into(),
         radius: r,
@@ -557,61 +524,60 @@ fn refine_cylinder(
     let e1 = (e1 - a * a.dot(&e1)).normalize();
     let e2 = a.cross(&e1);
     let r0 = Vector3::from(points[inl[0] as usize]);
-    let q: Vec<(f64, f64)> = inl
+    let q: Vec<Vector2<f64>> = inl
         .iter()
         .map(|&i| {
             let d = Vector3::from(points[i as usize]) - r0;
-            (d.dot(&e1), d.dot(&e2))
+            Vector2::new(d.dot(&e1), d.dot(&e2))
         })
         .collect();
-    let (cx, cy, r) = fit_circle(&q)?;
+    let (c, r) = fit_ball::<2, 3>(&q)?;
     Some(Shape::Cylinder {
-        point: (r0 + e1 * cx + e2 * cy).into(),
+        point: (r0 + e1 * c.x + e2 * c.y).into(),
         axis: a.into(),
         radius: r,
     })
 }
 
-/// Circle through 2-D points: algebraic (Kåsa) start, then Gauss–Newton on
-/// the geometric distance, which removes Kåsa's bias toward small radii on
-/// short noisy arcs.
-fn fit_circle(q: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
-    let mut a = Matrix3::<f64>::zeros();
-    let mut b = Vector3::<f64>::zeros();
-    for &(x, y) in q {
-        let row = Vector3::new(2.0 * x, 2.0 * y, 1.0);
+/// Circle (D = 2) or sphere (D = 3) through points, N = D + 1: the
+/// algebraic (Kåsa) fit, |p − c|² = r² being linear in (c, r² − |c|²),
+/// then Gauss–Newton on the geometric distance, which removes Kåsa's bias
+/// toward small radii on short noisy arcs and small caps (10–20 % at patch
+/// scale). Points should be centred near the data for conditioning.
+fn fit_ball<const D: usize, const N: usize>(
+    q: &[SVector<f64, D>],
+) -> Option<(SVector<f64, D>, f64)> {
+    debug_assert_eq!(N, D + 1);
+    let mut a = SMatrix::<f64, N, N>::zeros();
+    let mut b = SVector::<f64, N>::zeros();
+    for p in q {
+        let row = SVector::<f64, N>::from_fn(|k, _| if k < D { 2.0 * p[k] } else { 1.0 });
         a += row * row.transpose();
-        b += row * (x * x + y * y);
+        b += row * p.norm_squared();
     }
-    let s = a.cholesky()?.solve(&b);
-    let (mut cx, mut cy) = (s[0], s[1]);
-    let r2 = s[2] + cx * cx + cy * cy;
+    let x = a.cholesky()?.solve(&b);
+    let mut c = SVector::<f64, D>::from_fn(|k, _| x[k]);
+    let r2 = x[D] + c.norm_squared();
     if r2.is_nan() || r2 <= 0.0 {
         return None;
     }
     let mut r = r2.sqrt();
     for _ in 0..10 {
-        let mut jtj = Matrix3::<f64>::zeros();
-        let mut jtr = Vector3::<f64>::zeros();
-        for &(x, y) in q {
-            let (dx, dy) = (x - cx, y - cy);
-            let d = (dx * dx + dy * dy).sqrt().max(1e-300);
-            let res = d - r;
-            let j = Vector3::new(-dx / d, -dy / d, -1.0);
+        let mut jtj = SMatrix::<f64, N, N>::zeros();
+        let mut jtr = SVector::<f64, N>::zeros();
+        for p in q {
+            let d = p - c;
+            let l = d.norm().max(1e-300);
+            let j = SVector::<f64, N>::from_fn(|k, _| if k < D { -d[k] / l } else { -1.0 });
             jtj += j * j.transpose();
-            jtr += j * res;
+            jtr += j * (l - r);
         }
         let step = jtj.cholesky()?.solve(&(-jtr));
-        cx += step[0];
-        cy += step[1];
-        r += step[2];
+        c += SVector::<f64, D>::from_fn(|k, _| step[k]);
+        r += step[D];
         if step.norm() < 1e-12 * r.abs().max(1e-300) {
             break;
         }
     }
-    if r.is_finite() && r > 0.0 {
-        Some((cx, cy, r))
-    } else {
-        None
-    }
+    (r.is_finite() && r > 0.0).then_some((c, r))
 }
