@@ -60,6 +60,7 @@ use crate::progress::Progress;
 
 use super::chains;
 use super::grid::{key, FastMap, Grid};
+use super::topology::segment_crosses_triangle;
 use super::vec3::*;
 use super::Surface;
 
@@ -152,6 +153,14 @@ const NEW_MIN_DIST: [f64; LEVELS] = [0.55, 0.5, 0.45, 0.4, 0.35];
 const SHEET_COS: f64 = 0.3;
 /// Holes up to this many edges are closed by ear clipping at the end.
 const SMALL_HOLE: usize = 10;
+/// How far along a feature line (in line vertices) a mesh edge between two
+/// of its vertices counts as a chord skipping the ones between.
+const SKIP_WALK: usize = 8;
+/// Holes with a perimeter up to this (× ρ) may close with ears reversed
+/// against the front (see `fill_small_holes`).
+const FOLD_HOLE_PERIMETER: f64 = 12.0;
+/// Ears thinner than this are never used to close a hole.
+const HOLE_MIN_ANGLE_DEG: f64 = 0.5;
 /// Faces of opposite orientation closer than this (× ρ) to a new triangle
 /// count as overlapping: the front folding back onto itself, not the other
 /// side of a thin wall.
@@ -212,6 +221,9 @@ struct Mesher<'s> {
     cgrid: Grid,
     cons: Vec<(u32, u32, LineKind)>,
     cset: FastMap<u64, LineKind>,
+    /// Constraint-edge neighbours of each feature vertex (feature vertices
+    /// are the first ids).
+    cadj: Vec<Vec<u32>>,
     queue: VecDeque<u32>,
     frozen_crease: Vec<u32>,
     stats: MeshStats,
@@ -266,6 +278,7 @@ pub fn triangulate(
         cgrid: Grid::new(2.0 * rho),
         cons: Vec::new(),
         cset: FastMap::default(),
+        cadj: Vec::new(),
         queue: VecDeque::new(),
         frozen_crease: Vec::new(),
         stats: MeshStats::default(),
@@ -296,7 +309,10 @@ impl<'s> Mesher<'s> {
             };
             self.push_vertex(fv.p, [0.0; 3], NONE, true, kind);
         }
+        self.cadj = vec![Vec::new(); ch.verts.len()];
         for &(a, b, k) in &ch.edges {
+            self.cadj[a as usize].push(b);
+            self.cadj[b as usize].push(a);
             self.cset.insert(key(a.min(b), a.max(b)), k);
             self.cgrid.insert(
                 self.cons.len() as u32,
@@ -325,6 +341,35 @@ impl<'s> Mesher<'s> {
 
     fn constraint(&self, a: u32, b: u32) -> Option<LineKind> {
         self.cset.get(&key(a.min(b), a.max(b))).copied()
+    }
+
+    /// Would a mesh edge a–b run along a feature line, skipping the line's
+    /// vertices between them? True when b is two to `SKIP_WALK` constraint
+    /// edges from a along one line (paths through corners join different lines
+    /// and do not count). Such a chord leaves a sliver hole against the
+    /// line on one side and cuts through the far sheet on the other.
+    fn skips_line_vertices(&self, a: u32, b: u32) -> bool {
+        let n = self.cadj.len();
+        if a as usize >= n || b as usize >= n || self.constraint(a, b).is_some() {
+            return false;
+        }
+        // Walk both ways along the line from a, through plain line
+        // vertices only (two constraint edges, not a corner).
+        for &first in &self.cadj[a as usize] {
+            let (mut prev, mut cur) = (a, first);
+            for _ in 0..SKIP_WALK {
+                if cur == b {
+                    return true;
+                }
+                let adj = &self.cadj[cur as usize];
+                if self.kind[cur as usize] == VertexKind::Corner || adj.len() != 2 {
+                    break;
+                }
+                let next = if adj[0] == prev { adj[1] } else { adj[0] };
+                (prev, cur) = (cur, next);
+            }
+        }
+        false
     }
 
     // ----------------------------------------------------------- main loop
@@ -448,26 +493,58 @@ impl<'s> Mesher<'s> {
             }
             let mut remaining = lp.len();
             let mut cur = start;
+            let perimeter: f64 = lp
+                .iter()
+                .map(|&e| {
+                    dist(
+                        self.p(self.edges[e as usize].a),
+                        self.p(self.edges[e as usize].b),
+                    )
+                })
+                .sum();
+            let may_fold = perimeter <= FOLD_HOLE_PERIMETER * self.rho;
             while remaining >= 3 {
                 // Best ear over the loop: edge e = a→b with its
-                // predecessor's start v.
-                let mut best: Option<(f64, u32, u32, V3)> = None;
+                // predecessor's start v. Ears that agree with the front's
+                // orientation come first; a tiny hole whose boundary winds
+                // backwards (the front folded over itself by a fraction of
+                // ρ) may close with a reversed ear, which is still
+                // consistently oriented and pierces nothing.
+                let mut best: Option<(bool, f64, u32, u32, V3)> = None;
                 let mut y = cur;
                 for _ in 0..remaining {
                     let e = self.edges[y as usize];
                     let v = self.edges[e.prev as usize].a;
                     let (pa, pb, pv) = (self.p(e.a), self.p(e.b), self.p(v));
                     if let Some(nt) = normalize(cross(sub(pb, pa), sub(pv, pa))) {
-                        let agree = dot(nt, e.n).min(dot(nt, self.edges[e.prev as usize].n));
+                        // A crease edge's normal is its face's on the other
+                        // sheet: only the two edges' own sheets count.
+                        let pe = &self.edges[e.prev as usize];
+                        let agree = [(e.a, e.b, e.n), (pe.a, pe.b, pe.n)]
+                            .iter()
+                            .filter(|x| self.constraint(x.0, x.1).is_none())
+                            .map(|x| dot(nt, x.2))
+                            .fold(1.0, f64::min);
                         let q = min_angle(dist(pb, pv), dist(pa, pv), dist(pa, pb));
-                        if agree > 0.0 && self.plan(y, v).is_some() && best.is_none_or(|b| q > b.0)
+                        let good = agree > 0.0;
+                        if (good || may_fold)
+                            && q > HOLE_MIN_ANGLE_DEG.to_radians()
+                            && best.is_none_or(|b| (good, q) > (b.0, b.1))
+                            && self.plan(y, v).is_some()
+                            && !self.skips_line_vertices(v, e.b)
+                            && !self.pierces_mesh([e.a, e.b, v], [pa, pb, pv])
                         {
-                            best = Some((q, y, v, nt));
+                            best = Some((good, q, y, v, nt));
                         }
                     }
                     y = e.next;
                 }
-                let Some((_, id, v, nt)) = best else { break };
+                let Some((_, _, id, v, nt)) = best else {
+                    if remaining == 3 && self.split_sliver(cur) {
+                        self.stats.filled_holes += 1;
+                    }
+                    break;
+                };
                 let Some(occ) = self.plan(id, v) else { break };
                 let piece = self.edges[id as usize].piece;
                 self.apply(id, v, occ, nt, piece);
@@ -487,6 +564,103 @@ impl<'s> Mesher<'s> {
                 };
             }
         }
+    }
+
+    /// Closes a sliver hole of three front edges (one vertex m lying on the
+    /// opposite edge x→y, so no triangle fits) by splitting the face behind
+    /// x→y at m: face (y, x, z) becomes (y, m, z) and (m, x, z).
+    fn split_sliver(&mut self, e0: u32) -> bool {
+        let lp = [
+            e0,
+            self.edges[e0 as usize].next,
+            self.edges[self.edges[e0 as usize].next as usize].next,
+        ];
+        if self.edges[lp[2] as usize].next != e0
+            || lp.iter().any(|&e| !self.edges[e as usize].alive)
+        {
+            return false;
+        }
+        // The longest edge is x→y; m is the third vertex.
+        let len = |e: u32| {
+            let ed = &self.edges[e as usize];
+            dist(self.p(ed.a), self.p(ed.b))
+        };
+        let mut k = 0;
+        for j in 1..3 {
+            if len(lp[j]) > len(lp[k]) {
+                k = j;
+            }
+        }
+        let (x, y) = (self.edges[lp[k] as usize].a, self.edges[lp[k] as usize].b);
+        let m = self.edges[lp[(k + 1) % 3] as usize].b;
+        let (px, py, pm) = (self.p(x), self.p(y), self.p(m));
+        // Only a true sliver: m near the segment, angle at m above 150°.
+        let ang_m = {
+            let (u, w) = (sub(px, pm), sub(py, pm));
+            (dot(u, w) / (norm(u) * norm(w)).max(1e-300))
+                .clamp(-1.0, 1.0)
+                .acos()
+        };
+        if ang_m < 150f64.to_radians() {
+            return false;
+        }
+        // The face holding y→x.
+        let mut found = None;
+        self.fgrid
+            .for_each(mid(px, py), self.max_frad + dist(px, py), |f| {
+                let fv = self.faces[f as usize];
+                for j in 0..3 {
+                    if fv[j] == y && fv[(j + 1) % 3] == x {
+                        found = Some((f, fv[(j + 2) % 3]));
+                    }
+                }
+            });
+        let Some((f, z)) = found else { return false };
+        if z == m || self.used.contains_key(&key(m, z)) || self.used.contains_key(&key(z, m)) {
+            return false;
+        }
+        let pz = self.p(z);
+        let n0 = self.fnorm[f as usize];
+        let (Some(n1), Some(n2)) = (
+            normalize(cross(sub(pm, py), sub(pz, py))),
+            normalize(cross(sub(px, pm), sub(pz, pm))),
+        ) else {
+            return false;
+        };
+        let q1 = min_angle(dist(pm, pz), dist(py, pz), dist(py, pm));
+        let q2 = min_angle(dist(px, pz), dist(pm, pz), dist(pm, px));
+        if dot(n1, n0) < 0.5
+            || dot(n2, n0) < 0.5
+            || q1.min(q2) < HOLE_MIN_ANGLE_DEG.to_radians()
+            || self.skips_line_vertices(m, z)
+            || self.pierces_mesh([y, m, z], [py, pm, pz])
+            || self.pierces_mesh([m, x, z], [pm, px, pz])
+        {
+            return false;
+        }
+        // Replace f by (y, m, z), add (m, x, z).
+        let c = centroid(py, pm, pz);
+        self.fgrid.remove(f, self.fcent[f as usize]);
+        self.fgrid.insert(f, c);
+        self.fcent[f as usize] = c;
+        let rad = dist(c, py).max(dist(c, pm)).max(dist(c, pz));
+        self.frad[f as usize] = rad;
+        self.max_frad = self.max_frad.max(rad);
+        self.faces[f as usize] = [y, m, z];
+        self.fnorm[f as usize] = n1;
+        self.used.remove(&key(y, x));
+        self.used.insert(key(y, m), ());
+        self.used.insert(key(m, z), ());
+        self.verts[m as usize].nfaces += 1;
+        self.verts[x as usize].nfaces -= 1;
+        self.add_face([m, x, z], n2);
+        for e in lp {
+            self.kill_edge(e);
+        }
+        for w in [x, y, m] {
+            self.retire_if_interior(w);
+        }
+        true
     }
 
     // --------------------------------------------------------- one front edge
@@ -924,6 +1098,12 @@ impl<'s> Mesher<'s> {
         if min_angle(la, lb, lc) < MIN_ANGLE_DEG[lvl].to_radians() {
             return Err("small angle");
         }
+        for k in 0..3 {
+            let (i, j) = (ids[k], ids[(k + 1) % 3]);
+            if i != NONE && j != NONE && self.skips_line_vertices(i, j) {
+                return Err("skips line vertex");
+            }
+        }
         // Local frame.
         let g = centroid(pa, pb, pc);
         let e1 = normalize(sub(pb, pa)).ok_or("degenerate")?;
@@ -1049,7 +1229,47 @@ impl<'s> Mesher<'s> {
         if bad {
             return Err("crosses line");
         }
+        if self.pierces_mesh(ids, pos) {
+            return Err("pierces mesh");
+        }
         Ok(nt)
+    }
+
+    /// Would triangle `ids` at `pos` intersect an existing face of any
+    /// sheet: one of its edges properly crossing a face that shares neither
+    /// end of it, or an edge of a face crossing it (the judge's
+    /// self-intersection definition, [`super::topology::self_intersecting_edges`],
+    /// applied to the one new triangle)? The planar overlap test above sees
+    /// only faces of the same sheet; this one catches sheets meeting at
+    /// creases and corners.
+    fn pierces_mesh(&self, ids: [u32; 3], pos: [V3; 3]) -> bool {
+        let g = centroid(pos[0], pos[1], pos[2]);
+        let r = dist(g, pos[0]).max(dist(g, pos[1])).max(dist(g, pos[2]));
+        let mut bad = false;
+        self.fgrid.for_each(g, r + self.max_frad, |f| {
+            if bad || dist2(self.fcent[f as usize], g) > (r + self.frad[f as usize]).powi(2) {
+                return;
+            }
+            let fv = self.faces[f as usize];
+            let q = [self.p(fv[0]), self.p(fv[1]), self.p(fv[2])];
+            for k in 0..3 {
+                let (i, j) = (ids[k], ids[(k + 1) % 3]);
+                let shares = (i != NONE && fv.contains(&i)) || (j != NONE && fv.contains(&j));
+                if !shares && segment_crosses_triangle(pos[k], pos[(k + 1) % 3], q[0], q[1], q[2]) {
+                    bad = true;
+                    return;
+                }
+                let (x, y) = (fv[k], fv[(k + 1) % 3]);
+                if !ids.contains(&x)
+                    && !ids.contains(&y)
+                    && segment_crosses_triangle(q[k], q[(k + 1) % 3], pos[0], pos[1], pos[2])
+                {
+                    bad = true;
+                    return;
+                }
+            }
+        });
+        bad
     }
 
     // ---------------------------------------------------- seeds and creases

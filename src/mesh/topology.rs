@@ -1,13 +1,19 @@
 //! Combinatorial checks of a triangle mesh: manifoldness, orientation,
-//! borders, components and the Euler characteristic.
+//! borders, components and the Euler characteristic, plus one geometric
+//! check, self-intersections.
 //!
-//! Owns: [`check`] and its [`TopologyReport`]. The definitions follow the
-//! independent judge (`shared/eval/score.py`) so that a mesh that passes here
-//! scores the same there: connectivity is taken as written (no merging of
-//! coincident vertices), components are counted over referenced vertices
-//! only. It does not own any repair; that is the mesher's job.
+//! Owns: [`check`] and its [`TopologyReport`], and [`self_intersecting_edges`].
+//! The definitions follow the independent judge (`shared/eval/score.py`) so
+//! that a mesh that passes here scores the same there: connectivity is taken
+//! as written (no merging of coincident vertices), components are counted
+//! over referenced vertices only, and a self-intersection is an edge that
+//! properly crosses the interior of a face sharing no vertex with it (the
+//! judge samples first hits along each edge; this test is exhaustive, so it
+//! never counts fewer). It does not own any repair; that is the mesher's job.
 
 use std::collections::HashMap;
+
+use rayon::prelude::*;
 
 use crate::geom::TriMesh;
 
@@ -41,6 +47,9 @@ pub struct TopologyReport {
     pub euler: i64,
     /// No boundary edges and no non-manifold edges.
     pub watertight: bool,
+    /// Edges that properly cross the interior of a face sharing neither of
+    /// their ends (see [`self_intersecting_edges`]).
+    pub self_intersecting_edges: usize,
 }
 
 impl TopologyReport {
@@ -179,7 +188,238 @@ pub fn check(mesh: &TriMesh) -> TopologyReport {
     r.non_manifold_vertices = count_non_manifold_vertices(mesh, &valid);
     r.euler = r.referenced_vertices as i64 - r.edges as i64 + r.faces as i64;
     r.watertight = r.boundary_edges == 0 && r.non_manifold_edges == 0;
+    let mut edge_list: Vec<(u32, u32)> = edges.into_keys().collect();
+    edge_list.sort_unstable();
+    r.self_intersecting_edges = crossing_edges(mesh, &valid, &edge_list).len();
     r
+}
+
+/// The unique edges (a < b, sorted) of `mesh` that properly cross the interior of a
+/// face sharing no vertex with them: the ends lie strictly on opposite sides
+/// of the face's plane (by more than 1e-7 of the larger of edge and face
+/// size, so coplanar and touching configurations do not count) and the
+/// crossing point lies strictly inside the face. The same test as the
+/// judge's float64 confirmation, applied to every edge/face pair whose
+/// boxes meet.
+pub fn self_intersecting_edges(mesh: &TriMesh) -> Vec<(u32, u32)> {
+    let nv = mesh.vertices.len();
+    let valid: Vec<bool> = mesh
+        .faces
+        .iter()
+        .map(|f| f.iter().all(|&i| (i as usize) < nv))
+        .collect();
+    let mut edges: Vec<(u32, u32)> = Vec::with_capacity(mesh.faces.len() * 3);
+    for (f, ok) in mesh.faces.iter().zip(&valid) {
+        if *ok {
+            for k in 0..3 {
+                let (x, y) = (f[k], f[(k + 1) % 3]);
+                if x != y {
+                    edges.push((x.min(y), x.max(y)));
+                }
+            }
+        }
+    }
+    edges.sort_unstable();
+    edges.dedup();
+    crossing_edges(mesh, &valid, &edges)
+}
+
+/// A uniform grid of face boxes; faces spanning too many cells are kept in
+/// a list tested against every edge.
+struct FaceGrid {
+    inv: f64,
+    origin: [f64; 3],
+    cells: HashMap<(i64, i64, i64), Vec<u32>>,
+    big: Vec<u32>,
+}
+
+/// A face whose box covers more cells than this goes to the `big` list.
+const MAX_FACE_CELLS: i64 = 512;
+
+impl FaceGrid {
+    fn cell(&self, p: [f64; 3]) -> [i64; 3] {
+        [0, 1, 2].map(|i| ((p[i] - self.origin[i]) * self.inv).floor() as i64)
+    }
+
+    fn range(&self, lo: [f64; 3], hi: [f64; 3]) -> ([i64; 3], [i64; 3]) {
+        (self.cell(lo), self.cell(hi))
+    }
+}
+
+fn box_of(ps: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in ps {
+        for i in 0..3 {
+            lo[i] = lo[i].min(p[i]);
+            hi[i] = hi[i].max(p[i]);
+        }
+    }
+    (lo, hi)
+}
+
+fn finite(p: &[f64; 3]) -> bool {
+    p.iter().all(|x| x.is_finite())
+}
+
+fn crossing_edges(mesh: &TriMesh, valid: &[bool], edges: &[(u32, u32)]) -> Vec<(u32, u32)> {
+    let v = &mesh.vertices;
+    let usable = |f: &[u32; 3], ok: bool| ok && f.iter().all(|&i| finite(&v[i as usize]));
+    // Cell size: twice the mean edge length.
+    let mut total = 0.0;
+    let mut count = 0usize;
+    for &(a, b) in edges {
+        let (p, q) = (v[a as usize], v[b as usize]);
+        if finite(&p) && finite(&q) {
+            total += dist3(p, q);
+            count += 1;
+        }
+    }
+    if count == 0 || mesh.faces.is_empty() {
+        return Vec::new();
+    }
+    let cell = 2.0 * total / count as f64;
+    if !(cell > 0.0 && cell.is_finite()) {
+        return Vec::new();
+    }
+    let mut bounds = crate::geom::Bounds3::empty();
+    for p in v.iter().filter(|p| finite(p)) {
+        bounds.extend(*p);
+    }
+    let mut grid = FaceGrid {
+        inv: 1.0 / cell,
+        origin: bounds.min,
+        cells: HashMap::new(),
+        big: Vec::new(),
+    };
+    for (fi, (f, &ok)) in mesh.faces.iter().zip(valid).enumerate() {
+        if !usable(f, ok) {
+            continue;
+        }
+        let (lo, hi) = box_of(&f.map(|i| v[i as usize]));
+        let (a, b) = grid.range(lo, hi);
+        let n = (0..3).map(|i| b[i] - a[i] + 1).product::<i64>();
+        if n > MAX_FACE_CELLS {
+            grid.big.push(fi as u32);
+            continue;
+        }
+        for i in a[0]..=b[0] {
+            for j in a[1]..=b[1] {
+                for k in a[2]..=b[2] {
+                    grid.cells.entry((i, j, k)).or_default().push(fi as u32);
+                }
+            }
+        }
+    }
+    edges
+        .par_chunks(4096)
+        .map(|chunk| {
+            let mut cand: Vec<u32> = Vec::new();
+            let mut found: Vec<(u32, u32)> = Vec::new();
+            for &(ea, eb) in chunk {
+                let (p, q) = (v[ea as usize], v[eb as usize]);
+                if !(finite(&p) && finite(&q)) || p == q {
+                    continue;
+                }
+                let (lo, hi) = box_of(&[p, q]);
+                let (a, b) = grid.range(lo, hi);
+                cand.clear();
+                let cells = (0..3).map(|i| b[i] - a[i] + 1).product::<i64>();
+                if cells <= MAX_FACE_CELLS {
+                    for i in a[0]..=b[0] {
+                        for j in a[1]..=b[1] {
+                            for k in a[2]..=b[2] {
+                                if let Some(fs) = grid.cells.get(&(i, j, k)) {
+                                    cand.extend_from_slice(fs);
+                                }
+                            }
+                        }
+                    }
+                } else {
+                    // A very long edge: test every face.
+                    cand.extend(
+                        (0..mesh.faces.len() as u32)
+                            .filter(|&fi| usable(&mesh.faces[fi as usize], valid[fi as usize])),
+                    );
+                }
+                cand.extend_from_slice(&grid.big);
+                cand.sort_unstable();
+                cand.dedup();
+                let hit = cand.iter().any(|&fi| {
+                    let f = mesh.faces[fi as usize];
+                    if f.contains(&ea) || f.contains(&eb) {
+                        return false;
+                    }
+                    let [x, y, z] = f.map(|i| v[i as usize]);
+                    let (flo, fhi) = box_of(&[x, y, z]);
+                    if (0..3).any(|i| fhi[i] < lo[i] || flo[i] > hi[i]) {
+                        return false;
+                    }
+                    segment_crosses_triangle(p, q, x, y, z)
+                });
+                if hit {
+                    found.push((ea, eb));
+                }
+            }
+            found
+        })
+        .flatten()
+        .collect()
+}
+
+fn dist3(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// Does segment p→q properly cross the interior of triangle (a, b, c)? The
+/// judge's float64 test (`segment_triangle_hit64`): strict sides beyond
+/// 1e-7 × size, barycentric coordinates above 1e-9.
+pub(crate) fn segment_crosses_triangle(
+    p: [f64; 3],
+    q: [f64; 3],
+    a: [f64; 3],
+    b: [f64; 3],
+    c: [f64; 3],
+) -> bool {
+    let sub = |x: [f64; 3], y: [f64; 3]| [x[0] - y[0], x[1] - y[1], x[2] - y[2]];
+    let dot = |x: [f64; 3], y: [f64; 3]| x[0] * y[0] + x[1] * y[1] + x[2] * y[2];
+    let (ab, ac) = (sub(b, a), sub(c, a));
+    let n = [
+        ab[1] * ac[2] - ab[2] * ac[1],
+        ab[2] * ac[0] - ab[0] * ac[2],
+        ab[0] * ac[1] - ab[1] * ac[0],
+    ];
+    let ln = dot(n, n).sqrt();
+    let l = dist3(p, q);
+    let size = l.max(dot(ab, ab).sqrt()).max(dot(ac, ac).sqrt());
+    if ln <= 1e-14 * size * size {
+        return false;
+    }
+    let nu = [n[0] / ln, n[1] / ln, n[2] / ln];
+    let s0 = dot(sub(p, a), nu);
+    let s1 = dot(sub(q, a), nu);
+    let tol = 1e-7 * size;
+    if !(s0 * s1 < 0.0 && s0.abs() > tol && s1.abs() > tol) {
+        return false;
+    }
+    let t = s0 / (s0 - s1);
+    let x = [
+        p[0] + t * (q[0] - p[0]),
+        p[1] + t * (q[1] - p[1]),
+        p[2] + t * (q[2] - p[2]),
+    ];
+    let v2 = sub(x, a);
+    let (d00, d01, d11) = (dot(ab, ab), dot(ab, ac), dot(ac, ac));
+    let (d20, d21) = (dot(v2, ab), dot(v2, ac));
+    let den = d00 * d11 - d01 * d01;
+    if den == 0.0 {
+        return false;
+    }
+    let bv = (d11 * d20 - d01 * d21) / den;
+    let bw = (d00 * d21 - d01 * d20) / den;
+    let bu = 1.0 - bv - bw;
+    let eps = 1e-9;
+    bu > eps && bv > eps && bw > eps
 }
 
 /// A vertex is manifold when its incident faces, linked through the edges
@@ -328,6 +568,47 @@ mod tests {
         let r = check(&t);
         assert_eq!(r.non_manifold_edges, 1);
         assert!(!r.watertight);
+    }
+
+    #[test]
+    fn crossing_edges_counted() {
+        // A closed tetrahedron has none.
+        assert_eq!(check(&tetra()).self_intersecting_edges, 0);
+        // Two triangles piercing each other: the vertical edge 3–4 passes
+        // through the first, the first's edge 1–2 through the second; edge
+        // 0–2 only touches the second's plane at vertex 0.
+        let m = TriMesh {
+            vertices: vec![
+                [0.0, 0.0, 0.0],
+                [2.0, 0.0, 0.0],
+                [0.0, 2.0, 0.0],
+                [0.4, 0.4, -1.0],
+                [0.4, 0.4, 1.0],
+                [3.0, 3.0, 0.5],
+            ],
+            faces: vec![[0, 1, 2], [3, 4, 5]],
+        };
+        let r = check(&m);
+        assert_eq!(r.self_intersecting_edges, 2, "{r:?}");
+        assert_eq!(self_intersecting_edges(&m), vec![(1, 2), (3, 4)]);
+        // Lift the second triangle clear of the first: none.
+        let mut up = m.clone();
+        for p in &mut up.vertices[3..] {
+            p[2] += 1.5;
+        }
+        assert!(self_intersecting_edges(&up).is_empty());
+        // Touching at a shared vertex or lying in one plane does not count.
+        let fan = TriMesh {
+            vertices: vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [0.2, 0.2, 0.0],
+                [1.0, 1.0, 0.0],
+            ],
+            faces: vec![[0, 1, 2], [3, 1, 4]],
+        };
+        assert!(self_intersecting_edges(&fan).is_empty());
     }
 
     #[test]

@@ -1,0 +1,196 @@
+//! Where the mesher leaves holes and self-intersections: runs the in-memory
+//! pipeline's stages on one point file (any format `reconstruct` reads,
+//! world coordinates), then lists every boundary loop (edge count, world
+//! centre, what its vertices are) and the mesher's counters. Writes
+//! `OUT/mesh.ply` and `OUT/lines.ply` (world frame) for the judge.
+//!
+//! `cargo run --release --example mesh_holes -- POINTS OUT [--set key=value]...`
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use patchgraph::config::{Config, Length};
+use patchgraph::geom::{FeatureSet, TriMesh};
+use patchgraph::io::mesh_io::{write_features, write_mesh, MeshWriteOptions};
+use patchgraph::io::{open_points, PointChunk, ReadOptions};
+use patchgraph::mesh::topology::check;
+use patchgraph::mesh::{seeds_from_patch_graph, triangulate, MeshOptions, PatchSurface};
+use patchgraph::progress::Silent;
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.len() < 2 {
+        anyhow::bail!("usage: POINTS OUT [--set key=value]...");
+    }
+    let input = PathBuf::from(&args[0]);
+    let out = PathBuf::from(&args[1]);
+    let sets: Vec<&String> = args[2..].iter().filter(|a| *a != "--set").collect();
+    let cfg = Config::default().with_overrides(&sets)?;
+    std::fs::create_dir_all(&out)?;
+
+    let mut src = open_points(&input, &ReadOptions::default())?;
+    let mut chunk = PointChunk::default();
+    let mut world: Vec<[f64; 3]> = Vec::new();
+    while src.read_chunk(&mut chunk, 1 << 20)? {
+        world.extend_from_slice(&chunk.xyz);
+    }
+    let origin = patchgraph::pipeline::local::local_origin(&world);
+    let local: Vec<[f64; 3]> = world
+        .iter()
+        .map(|p| [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]])
+        .collect();
+    drop(world);
+
+    let t = Instant::now();
+    let (graph, _) = patchgraph::patch::build(&local, &cfg, cfg.patch.seed, &Silent)?;
+    let features = patchgraph::feature::extract(&graph, &local, &cfg.feature, &cfg.border);
+    let t_graph = t.elapsed().as_secs_f64();
+    let rho = match cfg.mesh.edge_length {
+        Length::Value(v) => v,
+        Length::Auto => cfg.mesh.edge_factor * graph.sigma,
+    };
+    let t = Instant::now();
+    let surface = PatchSurface::new(&graph);
+    let seeds = seeds_from_patch_graph(&graph, &features, rho);
+    let r = triangulate(&surface, &features, &seeds, &MeshOptions::new(rho), &Silent)?;
+    let t_mesh = t.elapsed().as_secs_f64();
+    let topo = check(&r.mesh);
+    println!(
+        "{} points, sigma {:.5}, rho {rho:.5}, {} patches, {} lines, {} corners; graph+features {t_graph:.2} s, mesh {t_mesh:.2} s",
+        local.len(),
+        graph.sigma,
+        graph.patches.len(),
+        features.lines.len(),
+        features.corners.len()
+    );
+    println!("{topo:?}");
+    println!("{:?}", r.stats);
+
+    // Boundary loops.
+    let mut count: BTreeMap<(u32, u32), u32> = BTreeMap::new();
+    for f in &r.mesh.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            *count.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+        }
+    }
+    let nv = r.mesh.vertices.len();
+    let mut parent: Vec<usize> = (0..nv).collect();
+    fn root(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    let bedges: Vec<(u32, u32)> = count
+        .iter()
+        .filter(|(_, &c)| c == 1)
+        .map(|(&e, _)| e)
+        .collect();
+    for &(a, b) in &bedges {
+        let (x, y) = (root(&mut parent, a as usize), root(&mut parent, b as usize));
+        if x != y {
+            parent[x.max(y)] = x.min(y);
+        }
+    }
+    let mut loops: BTreeMap<usize, Vec<(u32, u32)>> = BTreeMap::new();
+    for &(a, b) in &bedges {
+        let r0 = root(&mut parent, a as usize);
+        loops.entry(r0).or_default().push((a, b));
+    }
+    for (i, es) in loops.values().enumerate() {
+        let mut c = [0.0; 3];
+        let mut kinds: BTreeMap<String, usize> = BTreeMap::new();
+        let mut vs: Vec<u32> = es.iter().flat_map(|&(a, b)| [a, b]).collect();
+        vs.sort_unstable();
+        vs.dedup();
+        for &v in &vs {
+            let p = r.mesh.vertices[v as usize];
+            for k in 0..3 {
+                c[k] += p[k] / vs.len() as f64;
+            }
+            *kinds
+                .entry(format!("{:?}", r.kinds[v as usize]))
+                .or_insert(0) += 1;
+        }
+        let len: f64 = es
+            .iter()
+            .map(|&(a, b)| dist(r.mesh.vertices[a as usize], r.mesh.vertices[b as usize]))
+            .sum();
+        let near_corner = features
+            .corners
+            .iter()
+            .map(|&q| dist(q, c))
+            .fold(f64::INFINITY, f64::min);
+        if es.len() <= 6 {
+            for &(a, b) in es {
+                let (pa, pb) = (r.mesh.vertices[a as usize], r.mesh.vertices[b as usize]);
+                println!(
+                    "    {a}({:?}) - {b}({:?}) len {:.2} rho",
+                    r.kinds[a as usize],
+                    r.kinds[b as usize],
+                    dist(pa, pb) / rho
+                );
+            }
+        }
+        println!(
+            "loop {i}: {} edges, length {:.2} rho, local centre [{:.3}, {:.3}, {:.3}], nearest corner {:.2} rho, kinds {kinds:?}",
+            es.len(),
+            len / rho,
+            c[0],
+            c[1],
+            c[2],
+            near_corner / rho
+        );
+    }
+
+    let si = patchgraph::mesh::topology::self_intersecting_edges(&r.mesh);
+    let mut by_kind: BTreeMap<String, usize> = BTreeMap::new();
+    for &(a, b) in &si {
+        let mut k = [
+            format!("{:?}", r.kinds[a as usize]),
+            format!("{:?}", r.kinds[b as usize]),
+        ];
+        k.sort();
+        let p = r.mesh.vertices[a as usize];
+        let dc = features
+            .corners
+            .iter()
+            .map(|&q| dist(q, p))
+            .fold(f64::INFINITY, f64::min);
+        let near = if dc < 4.0 * rho {
+            "near corner"
+        } else {
+            "away"
+        };
+        *by_kind
+            .entry(format!("{}-{} {near}", k[0], k[1]))
+            .or_insert(0) += 1;
+    }
+    println!("self-intersecting edges {}: {by_kind:?}", si.len());
+
+    let shift = |p: [f64; 3]| [p[0] + origin[0], p[1] + origin[1], p[2] + origin[2]];
+    let mesh = TriMesh {
+        vertices: r.mesh.vertices.iter().map(|&p| shift(p)).collect(),
+        faces: r.mesh.faces.clone(),
+    };
+    let mut fw: FeatureSet = features.clone();
+    for l in &mut fw.lines {
+        for p in &mut l.points {
+            *p = shift(*p);
+        }
+    }
+    for q in &mut fw.corners {
+        *q = shift(*q);
+    }
+    let opts = MeshWriteOptions::default();
+    write_mesh(&out.join("mesh.ply"), &mesh, &opts)?;
+    write_features(&out.join("lines.ply"), &fw, &opts)?;
+    Ok(())
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
