@@ -152,7 +152,7 @@ const NEW_MIN_DIST: [f64; LEVELS] = [0.55, 0.5, 0.45, 0.4, 0.35];
 /// triangle are on another sheet and ignored by the overlap tests.
 const SHEET_COS: f64 = 0.3;
 /// Holes up to this many edges are closed by ear clipping at the end.
-const SMALL_HOLE: usize = 10;
+const SMALL_HOLE: usize = 16;
 /// How far along a feature line (in line vertices) a mesh edge between two
 /// of its vertices counts as a chord skipping the ones between.
 const SKIP_WALK: usize = 8;
