@@ -23,6 +23,7 @@ fn cube_point_cloud_meshes_to_a_clean_surface() {
     eprintln!("{t:?} {:?}", r.stats);
     assert!(t.is_clean(), "{t:?}");
     assert_eq!(t.components, 1);
+    assert_eq!(t.self_intersecting_edges, 0, "{t:?}");
     // Area within 3 % of the cube's: no double layers, no large holes.
     let area: f64 = r
         .mesh

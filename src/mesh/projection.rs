@@ -182,7 +182,8 @@ impl Surface for PatchSurface<'_> {
 /// Seed points for [`super::triangulate`] from a patch graph: for every
 /// connected component of the topology graph (largest first), its patch
 /// centres that are unsplit and at least 2ρ from every feature line, best
-/// (lowest residual) first. The first seed of every component comes before
+/// (lowest residual) first; a component without such a centre offers all
+/// of its centres, farthest from the lines first. The first seed of every component comes before
 /// any second one. Covered seeds cost the mesher one lookup each.
 pub fn seeds_from_patch_graph(
     graph: &PatchGraph,
@@ -210,12 +211,13 @@ pub fn seeds_from_patch_graph(
     }
     fpts.extend(features.corners.iter().copied());
     let findex = KdIndex::new(&fpts);
-    let far = |c: V3| -> bool {
+    let feature_distance = |c: V3| -> f64 {
         match findex.nearest(&c) {
-            Some((_, d)) => d >= 2.0 * edge_length,
-            None => true,
+            Some((_, d)) => d,
+            None => f64::INFINITY,
         }
     };
+    let far = |c: V3| -> bool { feature_distance(c) >= 2.0 * edge_length };
 
     // Components in index order.
     let mut comp = vec![u32::MAX; n];
@@ -259,6 +261,19 @@ pub fn seeds_from_patch_graph(
                 );
                 ra.total_cmp(&rb).then(a.cmp(&b))
             });
+            if good.is_empty() {
+                // A small or narrow component lies wholly within 2ρ of
+                // its lines: its patch centres farthest from them instead,
+                // so it is not silently left unmeshed.
+                good = members.clone();
+                let d: Vec<f64> = good
+                    .iter()
+                    .map(|&p| feature_distance(graph.patches[p as usize].center))
+                    .collect();
+                let mut order: Vec<usize> = (0..good.len()).collect();
+                order.sort_by(|&i, &j| d[j].total_cmp(&d[i]).then(good[i].cmp(&good[j])));
+                good = order.into_iter().map(|i| good[i]).collect();
+            }
             good
         })
         .collect();

@@ -1,0 +1,132 @@
+//! The mesher on the project's generated scenes through the real pipeline
+//! (`synth` → `patch::build` → `feature::extract` → `pipeline::local::mesh_graph`),
+//! issue #5 item 4: closed solids come out clean and free of
+//! self-intersections with at most a few small holes (the sphere, without
+//! features, watertight); the open room keeps its open top and window as
+//! mesh borders.
+//!
+//! Each scene builds a 200 000-point patch graph: seconds in release,
+//! minutes in debug, hence ignored (CI runs ignored tests in release). The
+//! debug-fast check is `tests/mesh_pipeline.rs` (a 40 000-point cube).
+
+use patchgraph::config::Config;
+use patchgraph::feature::feature_score;
+use patchgraph::geom::TriMesh;
+use patchgraph::mesh::topology::TopologyReport;
+use patchgraph::pipeline::local::{mesh_graph, MeshedGraph};
+use patchgraph::progress::Silent;
+use patchgraph::synth::{sample_uniform, Scene, SceneKind, SceneParams};
+
+/// The judge's uniform sampling: 200 000 points, noise in % of the diagonal.
+fn mesh_scene(kind: SceneKind, noise_pct: f64) -> (Scene, MeshedGraph) {
+    let scene = Scene::build(kind, &SceneParams::default()).expect("scene");
+    let points = sample_uniform(&scene, 200_000, noise_pct / 100.0 * scene.diag, 1);
+    let cfg = Config::default();
+    let (graph, _) =
+        patchgraph::patch::build(&points, &cfg, cfg.patch.seed, &Silent).expect("patch graph");
+    let features = patchgraph::feature::extract(&graph, &points, &cfg.feature, &cfg.border);
+    let m = mesh_graph(&graph, features, [0.0; 3], &cfg, &Silent).expect("mesh");
+    (scene, m)
+}
+
+/// Boundary edges of the mesh as segments.
+fn boundary_segments(mesh: &TriMesh) -> Vec<[[f64; 3]; 2]> {
+    let mut count: std::collections::HashMap<(u32, u32), u32> = Default::default();
+    for f in &mesh.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            *count.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+        }
+    }
+    let mut out: Vec<[[f64; 3]; 2]> = count
+        .into_iter()
+        .filter(|&(_, c)| c == 1)
+        .map(|((a, b), _)| [mesh.vertices[a as usize], mesh.vertices[b as usize]])
+        .collect();
+    out.sort_by(|x, y| x[0].partial_cmp(&y[0]).unwrap_or(std::cmp::Ordering::Equal));
+    out
+}
+
+fn report(name: &str, t: &TopologyReport, m: &MeshedGraph) {
+    eprintln!(
+        "{name}: {} faces, {} boundary edges in {} loops, {} self-intersecting edges, {} components, filled holes {}, split vertices {}",
+        t.faces,
+        t.boundary_edges,
+        t.boundary_loops,
+        t.self_intersecting_edges,
+        t.components,
+        m.stats.filled_holes,
+        m.stats.split_vertices
+    );
+}
+
+/// Clean, one piece, no self-intersections, and holes (if any) bounded:
+/// `max_open` is the largest allowed share of boundary edges, from the
+/// measured values with about twice their size as headroom.
+fn assert_closed(kind: SceneKind, name: &str, max_open: f64) -> TopologyReport {
+    let (_, m) = mesh_scene(kind, 0.2);
+    let t = m.topology.clone();
+    report(name, &t, &m);
+    assert!(t.is_clean(), "{name}: {t:?}");
+    assert_eq!(t.self_intersecting_edges, 0, "{name}: {t:?}");
+    assert_eq!(t.components, 1, "{name}: {t:?}");
+    let open = t.boundary_edges as f64 / t.edges as f64;
+    assert!(
+        open <= max_open,
+        "{name}: open edge share {open:.5} > {max_open}: {t:?}"
+    );
+    t
+}
+
+#[test]
+#[ignore]
+fn sphere_at_0_2_percent_is_watertight_genus_0() {
+    let t = assert_closed(SceneKind::Sphere, "sphere", 0.0);
+    assert!(t.watertight, "{t:?}");
+    assert_eq!(t.genus(), Some(0));
+}
+
+#[test]
+#[ignore]
+fn cube_at_0_2_percent_is_watertight_without_self_intersections() {
+    let t = assert_closed(SceneKind::Cube, "cube", 0.0);
+    assert!(t.watertight, "{t:?}");
+    assert_eq!(t.genus(), Some(0));
+}
+
+// Measured at 0.2 % noise with the default scene parameters: block 15
+// boundary edges of about 58 000 (2 small holes), stairs 1169 of about
+// 75 000 (12 holes along its concave tread/riser creases). Known defect:
+// not every closed solid with creases is watertight yet.
+#[test]
+#[ignore]
+fn block_at_0_2_percent_has_no_self_intersections_and_few_small_holes() {
+    assert_closed(SceneKind::Block, "block", 0.0006);
+}
+
+#[test]
+#[ignore]
+fn stairs_at_0_2_percent_have_no_self_intersections() {
+    assert_closed(SceneKind::Stairs, "stairs", 0.03);
+}
+
+/// The room's open top and window stay open: its ground-truth border is
+/// followed by mesh boundary edges (recall at τ = 0.5 % of the diagonal,
+/// the judge's feature metric), and no self-intersections.
+#[test]
+#[ignore]
+fn room_keeps_open_top_and_window_as_mesh_borders() {
+    let (scene, m) = mesh_scene(SceneKind::Room, 0.2);
+    let t = m.topology.clone();
+    report("room", &t, &m);
+    assert!(t.is_clean(), "{t:?}");
+    assert_eq!(t.self_intersecting_edges, 0, "{t:?}");
+    assert!(t.boundary_loops >= 2, "{t:?}");
+    assert!(m.stats.border_edges > 0, "{:?}", m.stats);
+    let gt = scene.border_segments();
+    let out = boundary_segments(&m.mesh);
+    let s = feature_score(&gt, &out, 0.005 * scene.diag, 0.0005 * scene.diag);
+    let recall = s.recall.unwrap_or(0.0);
+    eprintln!("room: GT border recall by mesh boundary edges {recall:.3}");
+    assert!(recall >= 0.9, "border recall {recall}");
+}
