@@ -66,9 +66,12 @@ pub const MEM_BASE_MIB: u64 = 256;
 /// Factor on the plan's per-tile memory estimate.
 pub const MEM_SAFETY: f64 = 1.5;
 /// Planning bytes per input point that merge holds: the output mesh and
-/// the stitched patch graph. Measured: about 93 B per point (peak RSS of
-/// merge on 60 k and 200 k point scenes: 19.3 and 32.3 MB).
-pub const MERGE_BYTES_PER_POINT: u64 = 128;
+/// the stitched patch graph. It scales with the faces made per point, which
+/// is highest on clean dense terrain: measured 405 B per point there (10 M
+/// points, 8.7 M faces, 4.05 GB peak for `reconstruct --tiles 4x4`), against
+/// 93 B on the noisy 60 k and 200 k point test scenes. The worst case is
+/// planned for, since an under-request gets the task killed.
+pub const MERGE_BYTES_PER_POINT: u64 = 420;
 /// Shortest time limit written (minutes).
 pub const MIN_TIME_MIN: u64 = 15;
 /// Planning throughput of the tile and mesh stages, points (core + halo)
@@ -165,10 +168,10 @@ impl Stage {
 
 /// Where the stages leave their outputs and done markers: the tiled
 /// pipeline's layout (`tiles/tNNNNNN.pgtile`, `stitch/graph.pgstitch`,
-/// merge's `-o`). Only presence is tested: every stage writes by rename,
-/// so a present file is a finished one. (The tile stage's own test also
-/// checks the manifest hash inside; a work directory re-planned in place
-/// with stale tile results is caught by the stages, not here.)
+/// merge's `-o`). Every stage writes by rename, so a present file is a
+/// finished one; tile results must also carry the current manifest's hash
+/// ([`crate::pipeline::tiled::tile_done`]), so a work directory re-planned
+/// in place reruns its stale tiles.
 #[derive(Clone, Debug)]
 pub struct Markers {
     pub work: PathBuf,
@@ -215,9 +218,11 @@ impl WorkState {
     pub fn inspect(
         manifest: &Manifest,
         manifest_hash: &str,
+        cfg: &Config,
         markers: &Markers,
         mesh_array: bool,
     ) -> WorkState {
+        let config_hash = crate::pipeline::tiled::tile_config_hash(cfg, manifest);
         let tiles = manifest.tiles.len() as u32;
         let bucket_done = matches!(
             BucketRecord::load(&markers.work),
@@ -227,7 +232,11 @@ impl WorkState {
             tiles,
             mesh_array,
             bucket_done,
-            tile_done: (0..tiles).map(|i| markers.tile_done(i).is_file()).collect(),
+            tile_done: (0..tiles)
+                .map(|i| {
+                    crate::pipeline::tiled::tile_done(&markers.work, i, manifest_hash, &config_hash)
+                })
+                .collect(),
             stitch_done: markers.stitch_done().is_file(),
             mesh_done: (0..tiles).map(|i| markers.mesh_done(i).is_file()).collect(),
             merge_done: markers.output.is_file(),
@@ -954,6 +963,7 @@ mod tests {
         let opts = PlanOptions {
             tiles: Some((cols, rows)),
             dry_run: false,
+            ..PlanOptions::default()
         };
         crate::tiling::plan::plan(&s, &cfg, &opts).unwrap().0
     }
@@ -1374,19 +1384,42 @@ mod tests {
         }
         .save(&work)
         .unwrap();
+        // Tile results are checked by their leading fields: five of this
+        // plan, one (tile 5) left over from another plan.
+        let config_hash = crate::pipeline::tiled::tile_config_hash(&Config::default(), &m);
+        let result_head = |i: u32, h: &str| {
+            let head = format!(
+                "{{\"format\":\"{}\",\"version\":{},\"tile\":{i},\"manifest_hash\":\"{h}\",\
+                 \"config_hash\":\"{config_hash}\"}}",
+                crate::pipeline::tiled::TILE_FORMAT,
+                crate::pipeline::tiled::TILE_VERSION
+            );
+            zstd::encode_all(head.as_bytes(), 1).unwrap()
+        };
         for i in 0..6 {
-            std::fs::write(markers.tile_done(i), b"x").unwrap();
+            let h = if i == 5 {
+                "fnv1a64:stale"
+            } else {
+                hash.as_str()
+            };
+            std::fs::write(markers.tile_done(i), result_head(i, h)).unwrap();
         }
         std::fs::write(markers.stitch_done(), b"x").unwrap();
         for i in [0, 1, 2, 4] {
             std::fs::write(markers.mesh_done(i), b"x").unwrap();
         }
-        let st = WorkState::inspect(&m, &hash, &markers, true);
+        let st = WorkState::inspect(&m, &hash, &Config::default(), &markers, true);
         assert!(st.bucket_done && st.stitch_done && !st.merge_done);
+        assert_eq!(st.missing(Stage::Tile), [5]);
+        std::fs::write(markers.tile_done(5), result_head(5, &hash)).unwrap();
+        let st = WorkState::inspect(&m, &hash, &Config::default(), &markers, true);
         assert_eq!(st.missing(Stage::Tile), Vec::<u32>::new());
         assert_eq!(st.missing(Stage::Mesh), [3, 5]);
         // A bucket.json of another manifest does not count.
-        assert!(!WorkState::inspect(&m, "fnv1a64:other", &markers, true).bucket_done);
+        assert!(
+            !WorkState::inspect(&m, "fnv1a64:other", &Config::default(), &markers, true)
+                .bucket_done
+        );
         // Everything left the queue: mesh 3,5 then merge.
         let jf = jobs(&[
             (Stage::Tile, "10"),

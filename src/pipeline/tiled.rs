@@ -13,7 +13,6 @@
 //!
 //! ```text
 //! DIR/tiles/tNNNNNN.pgtile   one tile result (zstd-compressed JSON, format below)
-//! DIR/tiles/sigma.json      σ measured by `reconstruct` for patch.sigma = auto
 //! DIR/stitch/graph.pgstitch  the stitched global patch graph and joined lines
 //! ```
 //!
@@ -61,7 +60,7 @@ use super::local::{Reconstruction, RunReport, StageSeconds};
 pub const TILES_DIR: &str = "tiles";
 /// Magic line of a tile result's JSON (`format` field).
 pub const TILE_FORMAT: &str = "patchgraph-tile";
-pub const TILE_VERSION: u32 = 1;
+pub const TILE_VERSION: u32 = 2;
 /// zstd level of tile results and the stitched graph: they are small, so
 /// the level hardly matters for time.
 const ZSTD_LEVEL: i32 = 3;
@@ -199,6 +198,10 @@ pub struct TileResult {
     /// Hash of the manifest the tile was computed from; a result for another
     /// plan is recomputed.
     pub manifest_hash: String,
+    /// [`tile_config_hash`] of the configuration the tile ran with; a
+    /// result of other patch, segment, optimize, feature or border settings
+    /// is recomputed.
+    pub config_hash: String,
     pub frame_origin: [f64; 3],
     pub sigma: f64,
     pub patches: Vec<PatchRecord>,
@@ -210,7 +213,9 @@ pub struct TileResult {
     pub stats: TileStats,
 }
 
-/// Writes `value` as zstd-compressed JSON, atomically.
+/// Writes `value` as zstd-compressed JSON, atomically. Streams: the JSON
+/// text goes through the encoder into the file, never whole into memory
+/// (a stitched graph's text is several times its in-memory size).
 pub(crate) fn write_zjson<T: Serialize>(path: &Path, value: &T) -> Result<(), WriteError> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(|source| WriteError::Io {
@@ -218,32 +223,39 @@ pub(crate) fn write_zjson<T: Serialize>(path: &Path, value: &T) -> Result<(), Wr
             source,
         })?;
     }
-    let json = serde_json::to_vec(value).map_err(|e| WriteError::Io {
+    let f = AtomicFile::create(path)?;
+    let err = |e: std::io::Error| WriteError::Io {
         path: path.to_path_buf(),
-        source: std::io::Error::other(e),
-    })?;
-    let mut f = AtomicFile::create(path)?;
-    let z = zstd::bulk::compress(&json, ZSTD_LEVEL).map_err(|e| f.err(e))?;
-    f.write_all(&z).map_err(|e| f.err(e))?;
+        source: e,
+    };
+    let mut z = zstd::stream::write::Encoder::new(f, ZSTD_LEVEL).map_err(err)?;
+    let mut w = std::io::BufWriter::with_capacity(1 << 16, &mut z);
+    serde_json::to_writer(&mut w, value).map_err(|e| err(e.into()))?;
+    w.flush().map_err(err)?;
+    drop(w);
+    let f = z.finish().map_err(err)?;
     f.commit()
 }
 
-/// Reads zstd-compressed JSON.
+/// Reads zstd-compressed JSON, streaming (no whole-text buffer).
 pub(crate) fn read_zjson<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, TiledError> {
     let file = std::fs::File::open(path).map_err(|source| TiledError::Fs {
         path: path.to_path_buf(),
         source,
     })?;
-    let mut json = Vec::new();
-    zstd::stream::read::Decoder::new(file)
-        .and_then(|mut d| d.read_to_end(&mut json))
-        .map_err(|e| TiledError::Corrupt {
-            path: path.to_path_buf(),
-            message: format!("not a zstd stream: {e}"),
-        })?;
-    serde_json::from_slice(&json).map_err(|e| TiledError::Corrupt {
+    let d = zstd::stream::read::Decoder::new(file).map_err(|e| TiledError::Corrupt {
         path: path.to_path_buf(),
-        message: e.to_string(),
+        message: format!("not a zstd stream: {e}"),
+    })?;
+    serde_json::from_reader(std::io::BufReader::with_capacity(1 << 16, d)).map_err(|e| {
+        TiledError::Corrupt {
+            path: path.to_path_buf(),
+            message: if e.is_io() {
+                format!("not a zstd stream: {e}")
+            } else {
+                e.to_string()
+            },
+        }
     })
 }
 
@@ -276,10 +288,52 @@ pub(crate) fn load_bucketed(work: &Path) -> crate::Result<(Manifest, String)> {
 }
 
 /// True if tile `id` has a finished result for the manifest `hash`.
-pub fn tile_done(work: &Path, id: u32, hash: &str) -> bool {
-    read_tile_result(&tile_result_path(work, id))
-        .map(|r| r.tile == id && r.manifest_hash == hash)
-        .unwrap_or(false)
+pub fn tile_done(work: &Path, id: u32, hash: &str, config_hash: &str) -> bool {
+    zjson_head(&tile_result_path(work, id)).is_some_and(|head| {
+        head.contains(&format!(
+            "\"format\":\"{TILE_FORMAT}\",\"version\":{TILE_VERSION},\"tile\":{id},\
+             \"manifest_hash\":\"{hash}\",\"config_hash\":\"{config_hash}\""
+        ))
+    })
+}
+
+/// Hash of every configuration field that shapes a tile result: the patch,
+/// segment, optimize, feature and border sections, with σ as the plan fixed
+/// it. Input, mesh and tiling settings do not enter (they are the plan's,
+/// or later stages').
+pub fn tile_config_hash(cfg: &Config, m: &Manifest) -> String {
+    let mut patch = cfg.patch.clone();
+    patch.sigma = Length::Value(m.sigma);
+    let text = serde_json::to_string(&(
+        &patch,
+        &cfg.segment,
+        &cfg.optimize,
+        &cfg.feature,
+        &cfg.border,
+    ))
+    .unwrap_or_default();
+    format!("fnv1a64:{:016x}", crate::tiling::fnv1a64(text.as_bytes()))
+}
+
+/// The first few KiB of a zstd JSON file's text: enough for the leading
+/// fields (`format`, `version`, `tile`, `manifest_hash`, which
+/// [`TileResult`] serialises first), so done checks over thousands of
+/// tiles do not decode whole results. The file is complete whenever it
+/// exists (written by rename), so the head decides.
+fn zjson_head(path: &Path) -> Option<String> {
+    let file = std::fs::File::open(path).ok()?;
+    let mut d = zstd::stream::read::Decoder::new(file).ok()?;
+    let mut buf = vec![0u8; 4096];
+    let mut n = 0;
+    while n < buf.len() {
+        match d.read(&mut buf[n..]) {
+            Ok(0) => break,
+            Ok(k) => n += k,
+            Err(_) => return None,
+        }
+    }
+    buf.truncate(n);
+    Some(String::from_utf8_lossy(&buf).into_owned())
 }
 
 /// Runs the tile stage for one tile and writes its result; returns it.
@@ -317,6 +371,7 @@ fn compute_tile(
         version: TILE_VERSION,
         tile: id,
         manifest_hash: hash.to_string(),
+        config_hash: tile_config_hash(&cfg, m),
         frame_origin,
         sigma: m.sigma,
         patches: Vec::new(),
@@ -567,6 +622,7 @@ pub fn run_all_tiles(
 ) -> crate::Result<TileAllReport> {
     let t0 = Instant::now();
     let (m, hash) = load_bucketed(work)?;
+    let config_hash = tile_config_hash(cfg, &m);
     let index = TileIndex::new(&m.tiles)?;
     let estimate = |id: u32| {
         let t = &m.tiles[id as usize];
@@ -576,7 +632,7 @@ pub fn run_all_tiles(
         .tiles
         .iter()
         .map(|t| t.id)
-        .filter(|&id| !tile_done(work, id, &hash))
+        .filter(|&id| !tile_done(work, id, &hash, &config_hash))
         .collect();
     todo.sort_by(|&a, &b| estimate(b).cmp(&estimate(a)).then(a.cmp(&b)));
     if order == TileOrder::Reverse {
@@ -712,38 +768,6 @@ pub fn reconstruct_tiled(
     };
     let workers = rayon::current_num_threads().max(1);
     let bopts = tiling::BucketOptions { workers };
-    let mut cfg = cfg.clone();
-    if cfg.patch.sigma == Length::Auto {
-        let sigma_path = work.join(TILES_DIR).join(SIGMA_FILE);
-        let names: Vec<String> = inputs.iter().map(|p| p.display().to_string()).collect();
-        let known = read_json_opt::<SigmaRecord>(&sigma_path).filter(|r| r.inputs == names);
-        let sigma = match known {
-            Some(r) => r.sigma,
-            None => {
-                // Plan with the density rule, then measure σ the way the
-                // in-memory path does on the largest tile (all its points:
-                // a spatially coherent full-density sample).
-                tiling::plan_work_dir(work, inputs, open, &cfg, &popts, progress)?;
-                tiling::bucket(work, &cfg, open, &bopts, progress)?;
-                let (m, _) = Manifest::load(work)?;
-                let sigma = probe_sigma(work, &m, &cfg)?.unwrap_or(m.sigma);
-                let rec = SigmaRecord {
-                    inputs: names,
-                    sigma,
-                    plan_sigma: m.sigma,
-                };
-                let bytes = serde_json::to_vec_pretty(&rec).unwrap_or_default();
-                std::fs::create_dir_all(work.join(TILES_DIR)).map_err(|source| TiledError::Fs {
-                    path: work.join(TILES_DIR),
-                    source,
-                })?;
-                crate::io::atomic::write_atomic(&sigma_path, &bytes)?;
-                sigma
-            }
-        };
-        cfg.patch.sigma = Length::Value(sigma);
-    }
-    let cfg = &cfg;
     tiling::plan_work_dir(work, inputs, open, cfg, &popts, progress)?;
     tiling::bucket(work, cfg, open, &bopts, progress)?;
     let read_s = t0.elapsed().as_secs_f64();
@@ -765,45 +789,6 @@ pub fn reconstruct_tiled(
     rec.report.seconds.init = tiles_s;
     rec.report.seconds.total = t0.elapsed().as_secs_f64();
     Ok(rec)
-}
-
-/// `tiles/sigma.json`: the σ that [`reconstruct_tiled`] measured for
-/// `patch.sigma = "auto"`, so a rerun plans the same tiles and resumes.
-pub const SIGMA_FILE: &str = "sigma.json";
-
-#[derive(Clone, Debug, Serialize, Deserialize)]
-struct SigmaRecord {
-    inputs: Vec<String>,
-    sigma: f64,
-    /// What the plan's density rule gave, for the record.
-    plan_sigma: f64,
-}
-
-fn read_json_opt<T: for<'de> Deserialize<'de>>(path: &Path) -> Option<T> {
-    serde_json::from_slice(&std::fs::read(path).ok()?).ok()
-}
-
-/// σ by the in-memory rule (`patch.sigma_factor` × median nearest-neighbour
-/// spacing) over the points of the plan's largest tile. The plan's own rule
-/// works from the 2-D density grid, which counts walls and overhangs as
-/// denser ground and so comes out smaller (about half on the synthetic
-/// block); tiled and untiled runs should fit patches of the same size.
-pub fn probe_sigma(work: &Path, m: &Manifest, cfg: &Config) -> crate::Result<Option<f64>> {
-    let Some(t) = m
-        .tiles
-        .iter()
-        .max_by(|a, b| a.expected_core.cmp(&b.expected_core).then(b.id.cmp(&a.id)))
-    else {
-        return Ok(None);
-    };
-    let tp = tiling::read_tile(work, t.id)?;
-    if tp.points_local.len() < 16 {
-        return Ok(None);
-    }
-    let index = crate::spatial::KdIndex::new(&tp.points_local);
-    Ok(patch::init::choose_sigma(&tp.points_local, &index, cfg)
-        .ok()
-        .map(|(s, _)| s))
 }
 
 /// Bounds of the work frame's tile cores, for tests and reports.
