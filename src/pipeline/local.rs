@@ -53,6 +53,8 @@ pub struct RunReport {
     pub faces: usize,
     pub non_manifold_edges: usize,
     pub non_manifold_vertices: usize,
+    /// Edges that pierce a face they do not belong to (the judge's test).
+    pub self_intersecting_edges: usize,
     pub boundary_loops: usize,
     pub components: usize,
     pub open_front_edges: usize,
@@ -140,6 +142,7 @@ pub fn reconstruct_points(
         faces: mesh.faces.len(),
         non_manifold_edges: topo.non_manifold_edges,
         non_manifold_vertices: topo.non_manifold_vertices,
+        self_intersecting_edges: topo.self_intersecting_edges,
         boundary_loops: topo.boundary_loops,
         components: topo.components,
         open_front_edges: m.stats.open_edges,
