@@ -49,7 +49,9 @@ enum Command {
     Tile(cmd::tile::Args),
     /// Join the tile results into one global patch graph.
     Stitch(cmd::stitch::Args),
-    /// Mesh the stitched graph and write mesh, lines and report.
+    /// Mesh each tile's core up to the seam curves shared with its neighbours.
+    Mesh(cmd::mesh::Args),
+    /// Weld the tile meshes and write mesh, lines and report.
     Merge(cmd::merge::Args),
     /// Write (and submit) SLURM job arrays over the stage commands.
     Slurm(cmd::slurm::Args),
@@ -72,6 +74,7 @@ fn main() -> ExitCode {
         Command::Patches(a) => cmd::patches::run(a, &cli.global),
         Command::Tile(a) => cmd::tile::run(a, &cli.global),
         Command::Stitch(a) => cmd::stitch::run(a, &cli.global),
+        Command::Mesh(a) => cmd::mesh::run(a, &cli.global),
         Command::Merge(a) => cmd::merge::run(a, &cli.global),
         Command::Slurm(a) => cmd::slurm::run(a, &cli.global),
         Command::Features(a) => cmd::features::run(a, &cli.global),

@@ -1,6 +1,7 @@
 //! `patchgraph merge --work DIR -o MESH [--features LINES] [--report JSON]`:
-//! meshes the stitched graph and writes the mesh, lines and report in the
-//! input's coordinates with its CRS. The work is `pipeline::tiled`.
+//! welds the tile meshes (after `patchgraph mesh --all`) and writes the
+//! mesh, lines and report in the input's coordinates with its CRS. The work
+//! is `pipeline::tiled_mesh`.
 
 use std::path::{Path, PathBuf};
 
@@ -15,7 +16,7 @@ use crate::cmd::Global;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Work directory (after `patchgraph stitch`).
+    /// Work directory (after `patchgraph mesh --all`).
     #[arg(long)]
     pub work: PathBuf,
     /// Output mesh (.ply or .obj).
@@ -79,7 +80,7 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     global.init_threads()?;
     let bars = Bars::new(global.quiet);
     let progress: &dyn Progress = if global.quiet { &Silent } else { &bars };
-    let rec = patchgraph::pipeline::tiled::mesh_stitched(&args.work, &cfg, progress)?;
+    let (rec, _) = patchgraph::pipeline::tiled_mesh::merge_meshes(&args.work, &cfg, progress)?;
     write_outputs(
         &args.work,
         &cfg,

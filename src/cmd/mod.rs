@@ -7,6 +7,7 @@ pub mod features;
 pub mod gen;
 pub mod info;
 pub mod merge;
+pub mod mesh;
 pub mod patches;
 pub mod plan;
 pub mod reconstruct;

@@ -82,6 +82,11 @@ pub struct MeshOptions {
     /// Refuse to make more faces than this (a runaway guard for surfaces
     /// without bounds). Default 50 M.
     pub max_faces: usize,
+    /// No new vertex outside this box and no triangle whose centroid is not
+    /// strictly inside it (a tile's core when meshing tile by tile, so a
+    /// triangle lying in a seam plane belongs to neither side; pre-placed
+    /// feature vertices are not affected). Default none.
+    pub clip: Option<Bounds3>,
 }
 
 impl MeshOptions {
@@ -89,6 +94,7 @@ impl MeshOptions {
         MeshOptions {
             edge_length,
             max_faces: 50_000_000,
+            clip: None,
         }
     }
 }
@@ -187,6 +193,7 @@ struct Mesher<'s> {
     surf: &'s dyn Surface,
     rho: f64,
     bounds: Bounds3,
+    clip: Option<Bounds3>,
     max_faces: usize,
     verts: Vec<Vert>,
     kind: Vec<VertexKind>,
@@ -244,10 +251,17 @@ pub fn triangulate(
             b.max[i] += rho;
         }
     }
+    if let Some(c) = &options.clip {
+        for i in 0..3 {
+            b.min[i] = b.min[i].max(c.min[i]);
+            b.max[i] = b.max[i].min(c.max[i]);
+        }
+    }
     let mut m = Mesher {
         surf: surface,
         rho,
         bounds: b,
+        clip: options.clip,
         max_faces: options.max_faces,
         verts: Vec::new(),
         kind: Vec::new(),
@@ -926,6 +940,11 @@ impl<'s> Mesher<'s> {
         }
         // Local frame.
         let g = centroid(pa, pb, pc);
+        if let Some(c) = &self.clip {
+            if !(0..3).all(|i| g[i] > c.min[i] && g[i] < c.max[i]) {
+                return Err("outside clip");
+            }
+        }
         let e1 = normalize(sub(pb, pa)).ok_or("degenerate")?;
         let e2 = cross(nt, e1);
         let to2 = |p: V3| -> [f64; 2] {

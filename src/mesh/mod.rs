@@ -17,6 +17,7 @@ mod chains;
 pub mod front;
 mod grid;
 mod projection;
+pub mod seam;
 pub mod topology;
 mod vec3;
 

@@ -8,5 +8,6 @@
 pub mod local;
 pub mod slurm;
 pub mod tiled;
+pub mod tiled_mesh;
 
 pub use local::{reconstruct_points, Reconstruction, RunReport};

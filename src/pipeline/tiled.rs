@@ -751,7 +751,10 @@ pub fn reconstruct_tiled(
     run_all_tiles(work, cfg, opts.order, progress)?;
     let tiles_s = t.elapsed().as_secs_f64();
     crate::stitch::stitch(work, cfg, progress)?;
-    let mut rec = mesh_stitched(work, cfg, progress)?;
+    let t = Instant::now();
+    super::tiled_mesh::run_all_meshes(work, cfg, opts.order, progress)?;
+    let (mut rec, _) = super::tiled_mesh::merge_meshes(work, cfg, progress)?;
+    rec.report.seconds.triangulate = t.elapsed().as_secs_f64();
     // Per-tile counts for the report.
     let (m, _) = Manifest::load(work)?;
     let mut stats: BTreeMap<u32, TileStats> = BTreeMap::new();

@@ -1,0 +1,62 @@
+//! `patchgraph mesh --work DIR (--id N | --all)`: the mesh stage (each
+//! tile's core meshed up to the shared seam curves). The work is
+//! `pipeline::tiled_mesh`.
+
+use std::path::PathBuf;
+
+use patchgraph::pipeline::tiled_mesh;
+use patchgraph::progress::{Progress, Silent};
+
+use crate::cmd::bar::Bars;
+use crate::cmd::Global;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Work directory (after `patchgraph stitch`).
+    #[arg(long)]
+    pub work: PathBuf,
+    /// Mesh one tile (a cluster job array's task id).
+    #[arg(long, conflicts_with = "all", required_unless_present = "all")]
+    pub id: Option<u32>,
+    /// Mesh every tile without a finished mesh, in parallel.
+    #[arg(long)]
+    pub all: bool,
+    /// Start order for --all (results never depend on it): largest, reverse.
+    #[arg(long, hide = true, default_value = "largest")]
+    pub order: String,
+}
+
+pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
+    let cfg = global.load_config()?;
+    global.init_threads()?;
+    let bars = Bars::new(global.quiet);
+    let progress: &dyn Progress = if global.quiet { &Silent } else { &bars };
+    if let Some(id) = args.id {
+        let t = std::time::Instant::now();
+        let r = tiled_mesh::run_tile_mesh(&args.work, id, &cfg, progress)?;
+        if !global.quiet {
+            eprintln!(
+                "tile {id}: {} patches, {} seam vertices -> {} vertices, {} faces ({} open front edges) in {:.1} s",
+                r.stats.patches,
+                r.stats.seam_vertices_given,
+                r.vertices.len(),
+                r.faces.len(),
+                r.stats.open_edges,
+                t.elapsed().as_secs_f64()
+            );
+        }
+    } else {
+        let order = crate::cmd::tile::parse_order(&args.order)?;
+        let r = tiled_mesh::run_all_meshes(&args.work, &cfg, order, progress)?;
+        if !global.quiet {
+            eprintln!(
+                "{} tiles: {} meshed, {} already done, {:.1} s",
+                r.tiles,
+                r.computed.len(),
+                r.skipped,
+                r.seconds
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,906 @@
+//! Seam curves between tile cores: where the surface crosses the vertical
+//! planes that separate the cores of a tiling, sampled at ≈ ρ, computed once
+//! from the whole (stitched) patch graph so that both neighbours of a seam
+//! mesh up to the very same vertices.
+//!
+//! Owns: the seams of a set of axis-aligned cores ([`seams_of`]), the
+//! junction points where seams meet (tile corners: the vertical line through
+//! the corner ∩ surface), splitting feature lines where they cross a seam
+//! ([`split_lines`]), and tracing the curves ([`trace_seams`]). Pure
+//! geometry: it knows nothing of files, tiles on disk or threads (the
+//! `mesh`/`merge` stages live in [`crate::pipeline::tiled`]).
+//!
+//! How a curve is made:
+//!
+//! - A point on a seam is a point on the surface (the projection operator
+//!   [`PatchSurface`]) whose coordinate `axis` is exactly `at`: from a guess
+//!   on the plane, project onto the surface, then slide within the tangent
+//!   plane back onto the seam plane; repeat until the step vanishes. The
+//!   coordinate `axis` is then set to `at` bit for bit, so both sides agree
+//!   on which side of the plane every seam vertex lies.
+//! - Seeds are the patches whose centres lie within σ of the plane; a curve
+//!   is traced from a seed in both directions with steps of ρ along the
+//!   intersection's tangent (plane normal × surface normal), projecting
+//!   without a patch hint so the curve turns across creases.
+//! - A curve ends where the surface ends (projection fails or lands far
+//!   from the step), where the surface turns parallel to the plane (the
+//!   slide is ill-conditioned: |n·axis| > [`MAX_NORMAL_ALONG`]), where it
+//!   closes on itself, or where it leaves the seam's range; there it ends at
+//!   the junction point of that end when one lies within ρ.
+//! - Crease and border lines crossing a seam give *crossing* points (the
+//!   line's segment ∩ plane, again with `axis` set exactly); each is
+//!   inserted into the nearest curve within 0.75 ρ (curve vertices within
+//!   0.45 ρ of it are dropped), and the line is split there so each piece
+//!   lies in one core and both pieces share the point bit for bit.
+//! - Finally, vertices of different curves closer than 0.35 ρ to each other
+//!   (the mesher's feature-vertex snap radius is 0.3 ρ) are thinned, so the
+//!   mesher never merges two seam vertices in one tile but not in another.
+//!
+//! Not done: moving a seam plane to where the surface crosses it most
+//! transversally. A wall within a few centimetres of a seam plane and
+//! parallel to it leaves the curve running beside the wall's foot, and the
+//! meshes on both sides make thin triangles there.
+
+use crate::geom::{Bounds3, LineKind, Polyline};
+use crate::patch::PatchGraph;
+
+use super::grid::Grid;
+use super::projection::PatchSurface;
+use super::vec3::{cross, dist, normalize, sub, V3};
+use super::Surface;
+
+/// The slide back onto the seam plane is refused where the surface normal's
+/// component along the plane normal exceeds this (the surface is within
+/// ~18° of parallel to the plane).
+pub const MAX_NORMAL_ALONG: f64 = 0.95;
+
+/// A piece of a vertical plane `x[axis] = at` separating two tile cores,
+/// limited to `lo ≤ x[1 - axis] ≤ hi`. `tiles[0]` lies on the low side.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Seam {
+    pub axis: u8,
+    pub at: f64,
+    pub lo: f64,
+    pub hi: f64,
+    pub tiles: [u32; 2],
+}
+
+/// A seam curve: vertices in order along the curve, spacing ≈ ρ.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SeamCurve {
+    pub seam: u32,
+    pub points: Vec<[f64; 3]>,
+    pub closed: bool,
+}
+
+/// Where a feature line crosses a seam.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Crossing {
+    pub seam: u32,
+    pub point: [f64; 3],
+    pub kind: LineKind,
+}
+
+/// Counts of a trace.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SeamStats {
+    pub seams: usize,
+    pub junctions: usize,
+    pub curves: usize,
+    pub vertices: usize,
+    pub crossings: usize,
+    /// Crossings that found no curve within 0.75 ρ (kept as lone vertices).
+    pub crossings_off_curve: usize,
+    /// Curve ends that left the seam's range with no junction point near.
+    pub ends_without_junction: usize,
+    /// Curve vertices dropped for being too close to another curve's.
+    pub thinned: usize,
+    /// Why traces stopped (other than closing or leaving the range):
+    /// "no projection", "parallel to the plane" (ill-conditioned), "no
+    /// convergence", "jump" (the surface is not where the step expects
+    /// it), "stuck", "met another curve" (ends on its vertex).
+    pub stops: std::collections::BTreeMap<String, usize>,
+}
+
+/// The seam curves of a tiling.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SeamSet {
+    pub curves: Vec<SeamCurve>,
+    /// Junction points (tile corner verticals ∩ surface).
+    pub junctions: Vec<[f64; 3]>,
+    pub stats: SeamStats,
+}
+
+/// The seams between `cores` (XY boxes; index = tile id). A core face that
+/// lies on no other core is an outer face and makes no seam.
+pub fn seams_of(cores: &[Bounds3]) -> Vec<Seam> {
+    let mut out = Vec::new();
+    for i in 0..cores.len() {
+        for j in 0..cores.len() {
+            if i == j {
+                continue;
+            }
+            let (a, b) = (&cores[i], &cores[j]);
+            for axis in 0..2 {
+                let o = 1 - axis;
+                if a.max[axis] != b.min[axis] {
+                    continue;
+                }
+                let lo = a.min[o].max(b.min[o]);
+                let hi = a.max[o].min(b.max[o]);
+                if hi > lo {
+                    out.push(Seam {
+                        axis: axis as u8,
+                        at: a.max[axis],
+                        lo,
+                        hi,
+                        tiles: [i as u32, j as u32],
+                    });
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Splits every line where it crosses a seam. The crossing point is on the
+/// segment with coordinate `axis` set exactly to the plane, and it ends one
+/// piece and starts the next. A closed line with crossings becomes open
+/// pieces.
+pub fn split_lines(lines: &[Polyline], seams: &[Seam]) -> (Vec<Polyline>, Vec<Crossing>) {
+    let mut out = Vec::new();
+    let mut crossings = Vec::new();
+    for l in lines {
+        let n = l.points.len();
+        if n < 2 {
+            continue;
+        }
+        let segs = if l.closed { n } else { n - 1 };
+        // Points with split marks: (point, is_split).
+        let mut seq: Vec<([f64; 3], bool)> = Vec::with_capacity(n + 4);
+        // A point equal to the last one only adds its split mark (a vertex
+        // exactly on a plane, as the tile clip leaves them, is the crossing).
+        let push = |seq: &mut Vec<([f64; 3], bool)>, p: [f64; 3], split: bool| match seq.last_mut()
+        {
+            Some(last) if last.0 == p => last.1 |= split,
+            _ => seq.push((p, split)),
+        };
+        for s in 0..segs {
+            let (p, q) = (l.points[s], l.points[(s + 1) % n]);
+            push(&mut seq, p, false);
+            let mut cuts: Vec<(f64, [f64; 3], u32)> = Vec::new();
+            for (k, sm) in seams.iter().enumerate() {
+                let a = sm.axis as usize;
+                let (dp, dq) = (p[a] - sm.at, q[a] - sm.at);
+                // Sides as the cores split: x ≥ at is the high side.
+                if (dp >= 0.0) == (dq >= 0.0) {
+                    continue;
+                }
+                let t = dp / (dp - dq);
+                let mut x = if dq == 0.0 {
+                    q
+                } else {
+                    [0, 1, 2].map(|i| p[i] + t * (q[i] - p[i]))
+                };
+                x[a] = sm.at;
+                let o = 1 - a;
+                if x[o] >= sm.lo && x[o] < sm.hi {
+                    cuts.push((t, x, k as u32));
+                }
+            }
+            cuts.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.2.cmp(&y.2)));
+            for (_, x, k) in cuts {
+                push(&mut seq, x, true);
+                crossings.push(Crossing {
+                    seam: k,
+                    point: x,
+                    kind: l.kind,
+                });
+            }
+        }
+        if !l.closed {
+            push(&mut seq, l.points[n - 1], false);
+        } else if seq.len() >= 2 && seq[0].0 == seq[seq.len() - 1].0 {
+            let last = seq.pop().map(|x| x.1).unwrap_or(false);
+            seq[0].1 |= last;
+        }
+        let Some(first_split) = seq.iter().position(|s| s.1) else {
+            out.push(l.clone());
+            continue;
+        };
+        // Closed: start at the first split and run around back to it.
+        let order: Vec<([f64; 3], bool)> = if l.closed {
+            let m = seq.len();
+            (0..=m).map(|k| seq[(first_split + k) % m]).collect()
+        } else {
+            seq
+        };
+        let mut cur: Vec<[f64; 3]> = Vec::new();
+        for (p, split) in order {
+            cur.push(p);
+            if split && cur.len() >= 2 {
+                out.push(Polyline {
+                    kind: l.kind,
+                    points: std::mem::take(&mut cur),
+                    closed: false,
+                });
+                cur.push(p);
+            }
+        }
+        if cur.len() >= 2 {
+            out.push(Polyline {
+                kind: l.kind,
+                points: cur,
+                closed: false,
+            });
+        }
+    }
+    (out, crossings)
+}
+
+/// Traces the seam curves of `seams` on `graph` (same frame) at spacing
+/// `rho`, with the feature `crossings` inserted as shared vertices.
+pub fn trace_seams(
+    graph: &PatchGraph,
+    seams: &[Seam],
+    crossings: &[Crossing],
+    rho: f64,
+) -> SeamSet {
+    let surf = PatchSurface::new(graph);
+    let sigma = graph.sigma;
+    let mut set = SeamSet {
+        stats: SeamStats {
+            seams: seams.len(),
+            crossings: crossings.len(),
+            ..SeamStats::default()
+        },
+        ..SeamSet::default()
+    };
+    // Junctions: distinct seam end points in XY, each with the z of every
+    // sheet the vertical line through it meets.
+    let mut ends: Vec<[f64; 2]> = Vec::new();
+    for s in seams {
+        let a = s.axis as usize;
+        for v in [s.lo, s.hi] {
+            let mut e = [0.0; 2];
+            e[a] = s.at;
+            e[1 - a] = v;
+            if !ends.iter().any(|x| x[0] == e[0] && x[1] == e[1]) {
+                ends.push(e);
+            }
+        }
+    }
+    let mut junctions: Vec<Vec<V3>> = Vec::with_capacity(ends.len());
+    for e in &ends {
+        let js = junction_points(&surf, graph, *e, rho, sigma);
+        set.junctions.extend(js.iter().copied());
+        junctions.push(js);
+    }
+    set.stats.junctions = set.junctions.len();
+    let junctions_at = |x: f64, y: f64| -> &[V3] {
+        ends.iter()
+            .position(|e| e[0] == x && e[1] == y)
+            .map(|i| junctions[i].as_slice())
+            .unwrap_or(&[])
+    };
+
+    for (k, sm) in seams.iter().enumerate() {
+        let a = sm.axis as usize;
+        let o = 1 - a;
+        let mut covered = Grid::new(rho);
+        let mut curves: Vec<SeamCurve> = Vec::new();
+        let mut seeds: Vec<u32> = (0..graph.patches.len() as u32)
+            .filter(|&i| {
+                let c = graph.patches[i as usize].center;
+                (c[a] - sm.at).abs() < sigma && c[o] >= sm.lo && c[o] <= sm.hi
+            })
+            .collect();
+        seeds.sort_unstable();
+        let mut all_pts: Vec<V3> = Vec::new();
+        let here: Vec<V3> = crossings
+            .iter()
+            .filter(|c| c.seam == k as u32)
+            .map(|c| c.point)
+            .collect();
+        for s in seeds {
+            let c = graph.patches[s as usize].center;
+            let Some((p, _, piece)) = onto_seam(&surf, c, a, sm.at, rho, Some(s)) else {
+                continue;
+            };
+            if p[o] < sm.lo || p[o] > sm.hi {
+                continue;
+            }
+            let mut near = false;
+            covered.for_each(p, rho, |v| {
+                near |= dist(all_pts[v as usize], p) < rho;
+            });
+            if near {
+                continue;
+            }
+            let known = Known {
+                grid: &covered,
+                pts: &all_pts,
+            };
+            let (fwd, fend) =
+                trace_one(&surf, p, piece, 1.0, sm, rho, &known, &here, &mut set.stats);
+            let closed = matches!(fend, End::Closed);
+            let mut pts: Vec<V3>;
+            let exit = |e: &End| match e {
+                End::Exit(x, lim) => Some((*x, *lim)),
+                _ => None,
+            };
+            let mut exits = [None, exit(&fend)];
+            if closed {
+                pts = fwd;
+            } else {
+                let (bwd, bend) = trace_one(
+                    &surf,
+                    p,
+                    piece,
+                    -1.0,
+                    sm,
+                    rho,
+                    &known,
+                    &here,
+                    &mut set.stats,
+                );
+                exits[0] = exit(&bend);
+                pts = bwd.into_iter().rev().collect();
+                // Both traces start at the same (possibly snapped) seed.
+                pts.extend_from_slice(&fwd[1..]);
+            }
+            // Ends leaving the range end at a junction of that side.
+            for (side, exit) in exits.iter().enumerate() {
+                let Some((x, lim)) = *exit else { continue };
+                let mut xy = [0.0; 2];
+                xy[a] = sm.at;
+                xy[o] = lim;
+                let best = junctions_at(xy[0], xy[1])
+                    .iter()
+                    .copied()
+                    .filter(|j| dist(*j, x) < rho)
+                    .min_by(|p, q| dist(*p, x).total_cmp(&dist(*q, x)));
+                match best {
+                    Some(j) => {
+                        // Drop curve vertices crowding the junction.
+                        if side == 0 {
+                            while pts.len() > 1 && dist(pts[0], j) < 0.45 * rho {
+                                pts.remove(0);
+                            }
+                            pts.insert(0, j);
+                        } else {
+                            while pts.len() > 1 && dist(pts[pts.len() - 1], j) < 0.45 * rho {
+                                pts.pop();
+                            }
+                            pts.push(j);
+                        }
+                    }
+                    None => set.stats.ends_without_junction += 1,
+                }
+            }
+            if pts.len() < 2 {
+                continue;
+            }
+            for &q in &pts {
+                covered.insert(all_pts.len() as u32, q);
+                all_pts.push(q);
+            }
+            curves.push(SeamCurve {
+                seam: k as u32,
+                points: pts,
+                closed,
+            });
+        }
+        // Feature crossings of this seam.
+        for c in crossings.iter().filter(|c| c.seam == k as u32) {
+            if !insert_crossing(&mut curves, c.point, rho) {
+                set.stats.crossings_off_curve += 1;
+                curves.push(SeamCurve {
+                    seam: k as u32,
+                    points: vec![c.point],
+                    closed: false,
+                });
+            }
+        }
+        set.curves.extend(curves);
+    }
+    set.stats.thinned = thin(&mut set.curves, &set.junctions, crossings, rho);
+    set.curves.retain(|c| !c.points.is_empty());
+    for c in &mut set.curves {
+        subdivide(c, rho);
+    }
+    set.stats.curves = set.curves.len();
+    set.stats.vertices = set.curves.iter().map(|c| c.points.len()).sum();
+    set
+}
+
+/// A point of the surface on the plane `x[axis] = at` near `guess`, with
+/// the surface normal there.
+fn onto_seam(
+    surf: &PatchSurface,
+    guess: V3,
+    axis: usize,
+    at: f64,
+    rho: f64,
+    hint: Option<u32>,
+) -> Option<(V3, V3, u32)> {
+    onto_seam_why(surf, guess, axis, at, rho, hint).ok()
+}
+
+/// [`onto_seam`] with the reason for a failure.
+fn onto_seam_why(
+    surf: &PatchSurface,
+    guess: V3,
+    axis: usize,
+    at: f64,
+    rho: f64,
+    hint: Option<u32>,
+) -> Result<(V3, V3, u32), &'static str> {
+    let mut piece = hint.unwrap_or(u32::MAX);
+    let mut x = guess;
+    x[axis] = at;
+    let mut normal = [0.0; 3];
+    let mut converged = false;
+    for _ in 0..16 {
+        let (p, n, pc) = surf
+            .project(x, hint.map(|_| piece))
+            .ok_or("no projection")?;
+        piece = pc;
+        let along = n[axis];
+        if along.abs() > MAX_NORMAL_ALONG {
+            return Err("parallel to the plane");
+        }
+        // Slide within the tangent plane along the plane normal's
+        // tangential part until x[axis] = at.
+        let dd = 1.0 - along * along;
+        let s = (at - p[axis]) / dd;
+        let mut d = [0.0; 3];
+        for i in 0..3 {
+            let e = if i == axis { 1.0 } else { 0.0 };
+            d[i] = e - n[i] * along;
+        }
+        let mut y = [0, 1, 2].map(|i| p[i] + s * d[i]);
+        y[axis] = at;
+        let step = dist(y, x);
+        x = y;
+        normal = n;
+        if step < 1e-9 * rho {
+            converged = true;
+            break;
+        }
+    }
+    if !converged {
+        // The blended projection is not exactly idempotent and the nearest
+        // patch may alternate: accept a point within 2 % of ρ of the
+        // surface (the mesher's own projections are no closer).
+        let (p, n, pc) = surf
+            .project(x, hint.map(|_| piece))
+            .ok_or("no projection")?;
+        piece = pc;
+        if dist(p, x) > 0.02 * rho {
+            return Err("no convergence");
+        }
+        normal = n;
+    }
+    if x.iter().all(|c| c.is_finite()) {
+        Ok((x, normal, piece))
+    } else {
+        Err("no convergence")
+    }
+}
+
+/// The vertices of the curves traced so far on one seam.
+struct Known<'a> {
+    grid: &'a Grid,
+    pts: &'a [V3],
+}
+
+impl Known<'_> {
+    /// The nearest known vertex within `r` of `p`.
+    fn near(&self, p: V3, r: f64) -> Option<V3> {
+        let mut best: Option<(f64, u32)> = None;
+        self.grid.for_each(p, r, |v| {
+            let d = dist(self.pts[v as usize], p);
+            if d < r && best.is_none_or(|b| d < b.0 || (d == b.0 && v < b.1)) {
+                best = Some((d, v));
+            }
+        });
+        best.map(|(_, v)| self.pts[v as usize])
+    }
+}
+
+/// How a trace ended.
+enum End {
+    /// Left the seam's range at the interpolated point, at range limit.
+    Exit(V3, f64),
+    /// Closed on its start.
+    Closed,
+    /// Anything else (the last point is the end).
+    Open,
+}
+
+/// Traces from `p0` (on patch `piece`) in direction `sign` along the seam,
+/// following the patch topology from piece to piece (so it never jumps to
+/// another sheet across a crease) and ending exactly on a feature crossing
+/// it reaches. Returns the points, starting with `p0`, and how it ended.
+#[allow(clippy::too_many_arguments)]
+fn trace_one(
+    surf: &PatchSurface,
+    p0: V3,
+    piece0: u32,
+    sign: f64,
+    sm: &Seam,
+    rho: f64,
+    known: &Known,
+    crossings: &[V3],
+    stats: &mut SeamStats,
+) -> (Vec<V3>, End) {
+    let mut stop = |why: &str| *stats.stops.entry(why.to_string()).or_insert(0) += 1;
+    let a = sm.axis as usize;
+    let o = 1 - a;
+    let mut e = [0.0; 3];
+    e[a] = 1.0;
+    let mut pts = vec![p0];
+    let mut prev_t: Option<V3> = None;
+    let mut p = p0;
+    let mut piece = piece0;
+    // A seed next to a crossing starts there.
+    if let Some(&c) = crossings.iter().find(|c| dist(**c, p0) < 0.45 * rho) {
+        pts[0] = c;
+    }
+    let max_steps = 1_000_000usize;
+    for _ in 0..max_steps {
+        let Some((_, n, _)) = surf.project(p, Some(piece)) else {
+            stop("no projection");
+            break;
+        };
+        let Some(mut t) = normalize(cross(e, n)) else {
+            stop("parallel to the plane");
+            break;
+        };
+        match prev_t {
+            Some(pt) => {
+                if super::vec3::dot(t, pt) < 0.0 {
+                    t = t.map(|c| -c);
+                }
+            }
+            None => t = t.map(|c| c * sign),
+        }
+        // A step of ρ; where the projection finds no patch near (a gap
+        // between patch centres, often along a tile border) longer steps
+        // bridge it, as the mesher's relaxed levels bridge it with longer
+        // edges ([`subdivide`] splits them again).
+        let mut found = None;
+        let mut why = "";
+        for f in [1.0, 1.5, 2.0, 2.5, 3.0] {
+            let q = [0, 1, 2].map(|i| p[i] + f * rho * t[i]);
+            match onto_seam_why(surf, q, a, sm.at, rho, Some(piece)) {
+                Ok((np, _, pc)) => {
+                    found = Some((q, np, pc, f));
+                    break;
+                }
+                Err(w) => {
+                    why = w;
+                    if w == "parallel to the plane" {
+                        break;
+                    }
+                }
+            }
+        }
+        let Some((q, np, pc, f)) = found else {
+            stop(why);
+            break;
+        };
+        if dist(np, q) > 0.5 * f * rho {
+            stop("jump");
+            break;
+        }
+        if dist(np, p) < 0.5 * rho {
+            stop("stuck");
+            break;
+        }
+        // A feature crossing on the way ends the curve there exactly.
+        let hit = crossings
+            .iter()
+            .copied()
+            .filter(|&c| c != pts[0] && super::vec3::point_segment_dist(c, p, np) < 0.6 * rho)
+            .min_by(|x, y| dist(*x, p).total_cmp(&dist(*y, p)));
+        if let Some(c) = hit {
+            while pts.len() > 1 && dist(pts[pts.len() - 1], c) < 0.45 * rho {
+                pts.pop();
+            }
+            pts.push(c);
+            stop("feature crossing");
+            return (pts, End::Open);
+        }
+        if np[o] < sm.lo || np[o] > sm.hi {
+            let lim = if np[o] < sm.lo { sm.lo } else { sm.hi };
+            let f = (lim - p[o]) / (np[o] - p[o]);
+            let x = [0, 1, 2].map(|i| p[i] + f * (np[i] - p[i]));
+            return (pts, End::Exit(x, lim));
+        }
+        if pts.len() >= 3 && dist(np, pts[0]) < 0.75 * rho {
+            return (pts, End::Closed);
+        }
+        // Reaching a curve traced before: the same curve (a plane meets a
+        // surface in disjoint curves), so end on its vertex.
+        if let Some(q) = known.near(np, 0.75 * rho) {
+            if q != p {
+                pts.push(q);
+            }
+            stop("met another curve");
+            return (pts, End::Open);
+        }
+        prev_t = normalize(sub(np, p));
+        pts.push(np);
+        p = np;
+        piece = pc;
+    }
+    (pts, End::Open)
+}
+
+/// The points where the vertical line through `xy` meets the surface.
+fn junction_points(
+    surf: &PatchSurface,
+    graph: &PatchGraph,
+    xy: [f64; 2],
+    rho: f64,
+    sigma: f64,
+) -> Vec<V3> {
+    let mut found: Vec<V3> = Vec::new();
+    for patch in &graph.patches {
+        let c = patch.center;
+        let d = ((c[0] - xy[0]).powi(2) + (c[1] - xy[1]).powi(2)).sqrt();
+        if d > 1.5 * sigma {
+            continue;
+        }
+        let mut x = [xy[0], xy[1], c[2]];
+        let mut ok = false;
+        for _ in 0..16 {
+            let Some((p, n, _)) = surf.project(x, None) else {
+                break;
+            };
+            if n[2].abs() < 0.2 {
+                break;
+            }
+            let z = p[2] - (n[0] * (xy[0] - p[0]) + n[1] * (xy[1] - p[1])) / n[2];
+            let step = (z - x[2]).abs();
+            x[2] = z;
+            if step < 1e-9 * rho {
+                ok = true;
+                break;
+            }
+        }
+        if ok && x[2].is_finite() {
+            found.push(x);
+        }
+    }
+    found.sort_by(|p, q| p[2].total_cmp(&q[2]));
+    let mut out: Vec<V3> = Vec::new();
+    for p in found {
+        if out.last().is_none_or(|q| (p[2] - q[2]).abs() > 0.5 * rho) {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// Inserts `x` into the nearest curve within 0.75 ρ, dropping that curve's
+/// vertices within 0.45 ρ of it. False if no curve is near.
+fn insert_crossing(curves: &mut [SeamCurve], x: V3, rho: f64) -> bool {
+    if curves.iter().any(|c| c.points.contains(&x)) {
+        return true;
+    }
+    let mut best: Option<(f64, usize, usize)> = None;
+    for (ci, c) in curves.iter().enumerate() {
+        let n = c.points.len();
+        let segs = if c.closed { n } else { n.saturating_sub(1) };
+        for s in 0..segs {
+            let d = super::vec3::point_segment_dist(x, c.points[s], c.points[(s + 1) % n]);
+            if d < 0.75 * rho && best.is_none_or(|b| d < b.0) {
+                best = Some((d, ci, s));
+            }
+        }
+        if n == 1 {
+            let d = dist(x, c.points[0]);
+            if d < 0.75 * rho && best.is_none_or(|b| d < b.0) {
+                best = Some((d, ci, 0));
+            }
+        }
+    }
+    let Some((_, ci, s)) = best else {
+        return false;
+    };
+    let c = &mut curves[ci];
+    let n = c.points.len();
+    // Beyond an open end it extends the curve; else it goes between.
+    let beyond = |a: V3, b: V3| {
+        let d = sub(b, a);
+        super::vec3::dot(sub(x, a), d) < 0.0
+    };
+    if n == 1 || (!c.closed && s == 0 && beyond(c.points[0], c.points[1])) {
+        c.points.insert(0, x);
+    } else if !c.closed && s + 2 == n && beyond(c.points[n - 1], c.points[n - 2]) {
+        c.points.push(x);
+    } else {
+        c.points.insert(s + 1, x);
+    }
+    // Drop crowding neighbours (never the crossing itself, never a curve's
+    // open end unless another vertex takes its place).
+    let mut i = 0;
+    while i < c.points.len() {
+        let p = c.points[i];
+        let is_end = !c.closed && (i == 0 || i == c.points.len() - 1);
+        if p != x && !is_end && dist(p, x) < 0.45 * rho {
+            c.points.remove(i);
+        } else {
+            i += 1;
+        }
+    }
+    true
+}
+
+/// Splits segments longer than 1.4 ρ evenly, so the mesher takes every
+/// segment as it is (it resamples a run of length L into round(L / ρ)
+/// pieces, and the new vertices must be seam vertices both sides know).
+fn subdivide(c: &mut SeamCurve, rho: f64) {
+    let n = c.points.len();
+    if n < 2 {
+        return;
+    }
+    let segs = if c.closed { n } else { n - 1 };
+    let mut out = Vec::with_capacity(n);
+    for s in 0..segs {
+        let (p, q) = (c.points[s], c.points[(s + 1) % n]);
+        out.push(p);
+        let l = dist(p, q);
+        if l > 1.4 * rho {
+            let k = (l / rho).ceil() as usize;
+            for j in 1..k {
+                let t = j as f64 / k as f64;
+                out.push([0, 1, 2].map(|i| p[i] + t * (q[i] - p[i])));
+            }
+        }
+    }
+    if !c.closed {
+        out.push(c.points[n - 1]);
+    }
+    c.points = out;
+}
+
+/// Drops curve vertices within 0.35 ρ of an earlier vertex of another curve
+/// (or a non-neighbour of the same curve) unless bit-identical (shared
+/// junctions and crossings). Returns how many were dropped.
+fn thin(curves: &mut [SeamCurve], junctions: &[V3], crossings: &[Crossing], rho: f64) -> usize {
+    let r = 0.35 * rho;
+    let keep_exact = |p: V3| junctions.contains(&p) || crossings.iter().any(|c| c.point == p);
+    let mut grid = Grid::new(rho);
+    let mut pts: Vec<V3> = Vec::new();
+    let mut owner: Vec<(usize, usize)> = Vec::new();
+    let mut dropped = 0;
+    for ci in 0..curves.len() {
+        let mut kept: Vec<V3> = Vec::with_capacity(curves[ci].points.len());
+        for &p in &curves[ci].points {
+            let exact = keep_exact(p);
+            let mut clash = false;
+            if !exact {
+                grid.for_each(p, r, |v| {
+                    let (oc, _) = owner[v as usize];
+                    let q = pts[v as usize];
+                    if q != p && dist(q, p) < r && oc != ci {
+                        clash = true;
+                    }
+                });
+            }
+            if clash {
+                dropped += 1;
+                continue;
+            }
+            kept.push(p);
+        }
+        for (k, &p) in kept.iter().enumerate() {
+            grid.insert(pts.len() as u32, p);
+            pts.push(p);
+            owner.push((ci, k));
+        }
+        curves[ci].points = kept;
+    }
+    dropped
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn b(x0: f64, y0: f64, x1: f64, y1: f64) -> Bounds3 {
+        Bounds3 {
+            min: [x0, y0, 0.0],
+            max: [x1, y1, 1.0],
+        }
+    }
+
+    #[test]
+    fn seams_of_a_2x2_grid_and_a_t_junction() {
+        let cores = [
+            b(0.0, 0.0, 1.0, 1.0),
+            b(1.0, 0.0, 2.0, 1.0),
+            b(0.0, 1.0, 1.0, 2.0),
+            b(1.0, 1.0, 2.0, 2.0),
+        ];
+        let s = seams_of(&cores);
+        assert_eq!(s.len(), 4);
+        assert!(s.contains(&Seam {
+            axis: 0,
+            at: 1.0,
+            lo: 0.0,
+            hi: 1.0,
+            tiles: [0, 1]
+        }));
+        assert!(s.contains(&Seam {
+            axis: 1,
+            at: 1.0,
+            lo: 1.0,
+            hi: 2.0,
+            tiles: [1, 3]
+        }));
+        // Left tile spanning both rows: two seams on x = 1.
+        let cores = [
+            b(0.0, 0.0, 1.0, 2.0),
+            b(1.0, 0.0, 2.0, 1.0),
+            b(1.0, 1.0, 2.0, 2.0),
+        ];
+        let s = seams_of(&cores);
+        assert_eq!(s.len(), 3, "{s:?}");
+        assert!(s.iter().any(|x| x.axis == 1 && x.lo == 1.0 && x.hi == 2.0));
+    }
+
+    #[test]
+    fn lines_split_at_seams_share_the_crossing_bit_for_bit() {
+        let seams = [Seam {
+            axis: 0,
+            at: 1.0,
+            lo: 0.0,
+            hi: 2.0,
+            tiles: [0, 1],
+        }];
+        let l = Polyline {
+            kind: LineKind::Crease,
+            points: vec![[0.3, 0.5, 0.1], [0.9, 0.6, 0.2], [1.7, 0.7, 0.3]],
+            closed: false,
+        };
+        let (out, cr) = split_lines(&[l], &seams);
+        assert_eq!(out.len(), 2);
+        assert_eq!(cr.len(), 1);
+        let x = cr[0].point;
+        assert_eq!(x[0], 1.0);
+        assert!((x[1] - 0.6125).abs() < 1e-12);
+        assert_eq!(out[0].points.last(), Some(&x));
+        assert_eq!(out[1].points.first(), Some(&x));
+        assert_eq!(out[0].points.len(), 3);
+        assert_eq!(out[1].points.len(), 2);
+        // A closed square across the seam: two open pieces.
+        let sq = Polyline {
+            kind: LineKind::Border,
+            points: vec![
+                [0.5, 0.5, 0.0],
+                [1.5, 0.5, 0.0],
+                [1.5, 1.5, 0.0],
+                [0.5, 1.5, 0.0],
+            ],
+            closed: true,
+        };
+        let (out, cr) = split_lines(&[sq], &seams);
+        assert_eq!((out.len(), cr.len()), (2, 2));
+        assert!(out.iter().all(|l| !l.closed && l.points.len() == 4));
+        assert_eq!(out[0].points[0], out[1].points[3]);
+        assert_eq!(out[0].points[3], out[1].points[0]);
+        // Outside the seam's range: no split.
+        let far = Polyline {
+            kind: LineKind::Crease,
+            points: vec![[0.5, 3.0, 0.0], [1.5, 3.0, 0.0]],
+            closed: false,
+        };
+        let (out, cr) = split_lines(&[far], &seams);
+        assert_eq!((out.len(), cr.len()), (1, 0));
+    }
+}

@@ -1,0 +1,816 @@
+//! The `mesh` and `merge` stages of the tiled pipeline: every tile's core is
+//! triangulated on its own, up to seam curves shared with its neighbours,
+//! and `merge` welds the tile meshes into one.
+//!
+//! Owns: the seam file (seam curves, feature lines split at seams, each
+//! piece with its owning tile), the per-tile mesh files, their done-check,
+//! and the weld. Does not own the seam geometry ([`crate::mesh::seam`]),
+//! the mesher ([`crate::mesh::triangulate`]) or the stitched graph
+//! ([`crate::stitch`]).
+//!
+//! Work directory additions:
+//!
+//! ```text
+//! DIR/mesh/seams.pgseam     seam curves and split feature lines (zstd JSON, work frame)
+//! DIR/mesh/tNNNNNN.pgmesh   one tile's mesh (zstd JSON, work frame)
+//! ```
+//!
+//! - **Seams, once.** [`prepare_seams`] computes the seam curves from the
+//!   whole stitched graph (a pure function of it, the plan's cores and the
+//!   `mesh` configuration) and writes them atomically; every tile job reads
+//!   the same file, so both neighbours of a seam place its vertices with the
+//!   same f64 bits. Several jobs racing to prepare it write identical bytes.
+//! - **A tile's mesh.** The tile's patches (centres within its core plus a
+//!   margin of [`MARGIN_SIGMA`] σ + 2 ρ), its feature pieces, and its seam
+//!   curves as *border* lines whose every vertex is also given as a corner
+//!   (so the mesher keeps them exactly, unresampled); seeds only inside the
+//!   core; no new vertex outside the core ([`MeshOptions::clip`]; faces of
+//!   the plan's outer bounds do not clip). The file records which vertices
+//!   are seam vertices.
+//! - **Merge.** Tile meshes are read in tile order; a seam vertex is welded
+//!   to the seam vertex of an earlier tile with the same bits (the first
+//!   copy per tile: a vertex the mesher duplicated where two holes touch
+//!   keeps its second copy apart). Orientation is propagated face to face
+//!   across the whole welded mesh (flipping tiles whose front grew the other
+//!   way), closed components are turned outward, and the result is shifted
+//!   to world coordinates. The output is a function of the files alone: the
+//!   same bytes for any thread count and tile order.
+//!
+//! The one-process mesh of the whole stitched graph
+//! ([`super::tiled::mesh_stitched`]) is kept as a reference for tests and
+//! is not used by `reconstruct` or `merge`.
+
+use std::collections::{HashMap, HashSet};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::config::{Config, Length};
+use crate::geom::{Bounds3, FeatureSet, LineKind, Polyline, TriMesh};
+use crate::mesh::seam::{self, Seam, SeamSet};
+use crate::mesh::{self, MeshError, MeshOptions, PatchSurface};
+use crate::patch::PatchGraph;
+use crate::progress::{Progress, Silent};
+use crate::stitch::{self, StitchedGraph};
+use crate::tiling::{Manifest, TileIndex};
+
+use super::local::{Reconstruction, RunReport, StageSeconds};
+use super::tiled::{self, read_zjson, write_zjson, TileOrder, TiledError};
+
+/// Folder of the mesh stage inside a work directory.
+pub const MESH_DIR: &str = "mesh";
+pub const SEAMS_FILE: &str = "seams.pgseam";
+pub const SEAMS_FORMAT: &str = "patchgraph-seams";
+pub const SEAMS_VERSION: u32 = 1;
+pub const MESH_FORMAT: &str = "patchgraph-tile-mesh";
+pub const MESH_VERSION: u32 = 1;
+/// A tile meshes over the patches with centres within this many σ (plus
+/// 2 ρ) of its core: the projection near the core then sees every patch it
+/// would see in the whole graph (blend radius 1.75 σ, reach 2.5 σ).
+pub const MARGIN_SIGMA: f64 = 3.0;
+
+/// A feature line piece with the tile whose core holds it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OwnedLine {
+    pub tile: u32,
+    pub kind: LineKind,
+    pub points: Vec<[f64; 3]>,
+    pub closed: bool,
+}
+
+/// `mesh/seams.pgseam`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SeamsRecord {
+    pub format: String,
+    pub version: u32,
+    /// Hash of the stitched graph file the seams were computed from.
+    pub stitch_hash: String,
+    /// Hash of the `mesh` configuration section.
+    pub config_hash: String,
+    pub edge_length: f64,
+    pub seams: Vec<Seam>,
+    pub set: SeamSet,
+    /// The stitched lines split at the seams, each piece with its tile.
+    pub lines: Vec<OwnedLine>,
+    /// The stitched corners with their tiles.
+    pub corners: Vec<(u32, [f64; 3])>,
+}
+
+/// Counts of one tile's mesh.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TileMeshStats {
+    pub patches: usize,
+    pub seam_vertices_given: usize,
+    pub seam_vertices_used: usize,
+    pub seeds: usize,
+    pub open_edges: usize,
+    pub border_edges: usize,
+    /// Faces dropped on the far side of a seam edge (see
+    /// `drop_far_side_faces`).
+    pub dropped_faces: usize,
+}
+
+/// `mesh/tNNNNNN.pgmesh`: one tile's mesh in the work frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TileMesh {
+    pub format: String,
+    pub version: u32,
+    pub tile: u32,
+    /// Hash of the seam file the mesh was made with ([`seams_key`]).
+    pub seams_key: String,
+    pub vertices: Vec<[f64; 3]>,
+    pub faces: Vec<[u32; 3]>,
+    /// Indices of the seam vertices, ascending.
+    pub seam: Vec<u32>,
+    pub stats: TileMeshStats,
+}
+
+pub fn seams_path(work: &Path) -> PathBuf {
+    work.join(MESH_DIR).join(SEAMS_FILE)
+}
+
+pub fn tile_mesh_path(work: &Path, id: u32) -> PathBuf {
+    work.join(MESH_DIR).join(format!("t{id:06}.pgmesh"))
+}
+
+fn fnv_hex(bytes: &[u8]) -> String {
+    format!("fnv1a64:{:016x}", crate::tiling::fnv1a64(bytes))
+}
+
+fn read_bytes(path: &Path) -> Result<Vec<u8>, TiledError> {
+    std::fs::read(path).map_err(|source| TiledError::Fs {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// The mesh edge length ρ for the stitched σ (as the in-memory path).
+pub fn edge_length(cfg: &Config, sigma: f64) -> f64 {
+    match cfg.mesh.edge_length {
+        Length::Value(v) => v,
+        Length::Auto => cfg.mesh.edge_factor * sigma,
+    }
+}
+
+fn config_hash(cfg: &Config) -> String {
+    fnv_hex(&serde_json::to_vec(&cfg.mesh).unwrap_or_default())
+}
+
+/// The key a finished tile mesh must carry: the hash of the seam file.
+pub fn seams_key(work: &Path) -> Result<String, TiledError> {
+    Ok(fnv_hex(&read_bytes(&seams_path(work))?))
+}
+
+/// True if tile `id` has a finished mesh made with the seam file of `key`.
+pub fn mesh_done(work: &Path, id: u32, key: &str) -> bool {
+    read_tile_mesh(&tile_mesh_path(work, id))
+        .map(|r| r.tile == id && r.seams_key == key)
+        .unwrap_or(false)
+}
+
+pub fn read_tile_mesh(path: &Path) -> Result<TileMesh, TiledError> {
+    let r: TileMesh = read_zjson(path)?;
+    if r.format != MESH_FORMAT || r.version != MESH_VERSION {
+        return Err(TiledError::Corrupt {
+            path: path.to_path_buf(),
+            message: format!(
+                "format {} v{} (expected {MESH_FORMAT} v{MESH_VERSION})",
+                r.format, r.version
+            ),
+        });
+    }
+    Ok(r)
+}
+
+fn read_seams(path: &Path) -> Result<SeamsRecord, TiledError> {
+    let r: SeamsRecord = read_zjson(path)?;
+    if r.format != SEAMS_FORMAT || r.version != SEAMS_VERSION {
+        return Err(TiledError::Corrupt {
+            path: path.to_path_buf(),
+            message: format!(
+                "format {} v{} (expected {SEAMS_FORMAT} v{SEAMS_VERSION})",
+                r.format, r.version
+            ),
+        });
+    }
+    Ok(r)
+}
+
+/// The seam file for the current stitched graph and configuration:
+/// computed and written unless an up-to-date one exists. Returns it with
+/// its key ([`seams_key`]).
+pub fn prepare_seams(work: &Path, cfg: &Config) -> crate::Result<(SeamsRecord, String)> {
+    let graph_bytes = read_bytes(&stitch::graph_path(work))?;
+    let stitch_hash = fnv_hex(&graph_bytes);
+    drop(graph_bytes);
+    let chash = config_hash(cfg);
+    let path = seams_path(work);
+    if let Ok(r) = read_seams(&path) {
+        if r.stitch_hash == stitch_hash && r.config_hash == chash {
+            return Ok((r, seams_key(work)?));
+        }
+    }
+    let (m, _) = Manifest::load(work)?;
+    let st = stitch::load(work)?;
+    let rec = compute_seams(&m, &st, cfg, stitch_hash, chash)?;
+    write_zjson(&path, &rec)?;
+    Ok((rec, seams_key(work)?))
+}
+
+fn compute_seams(
+    m: &Manifest,
+    st: &StitchedGraph,
+    cfg: &Config,
+    stitch_hash: String,
+    config_hash: String,
+) -> crate::Result<SeamsRecord> {
+    let graph = st.to_patch_graph();
+    let rho = edge_length(cfg, st.sigma);
+    let cores = tiled::core_bounds_in_frame(m);
+    let seams = seam::seams_of(&cores);
+    let features = st.features();
+    let (pieces, crossings) = seam::split_lines(&features.lines, &seams);
+    let set = seam::trace_seams(&graph, &seams, &crossings, rho);
+    let index = TileIndex::new(&m.tiles)?;
+    let o = st.frame_origin;
+    let owner = |p: [f64; 3]| index.core_tile(p[0] + o[0], p[1] + o[1]);
+    let lines = pieces
+        .into_iter()
+        .map(|l| {
+            let k = (l.points.len() - 1) / 2;
+            let (a, b) = (l.points[k], l.points[(k + 1) % l.points.len()]);
+            OwnedLine {
+                tile: owner([0, 1, 2].map(|i| 0.5 * (a[i] + b[i]))),
+                kind: l.kind,
+                points: l.points,
+                closed: l.closed,
+            }
+        })
+        .collect();
+    let corners = features.corners.iter().map(|&c| (owner(c), c)).collect();
+    Ok(SeamsRecord {
+        format: SEAMS_FORMAT.into(),
+        version: SEAMS_VERSION,
+        stitch_hash,
+        config_hash,
+        edge_length: rho,
+        seams,
+        set,
+        lines,
+        corners,
+    })
+}
+
+/// Tile `id`'s core in the work frame as a clip box: faces on the plan's
+/// outer bounds are open (nobody else meshes beyond them), z is open.
+fn clip_box(m: &Manifest, id: u32) -> Result<(Bounds3, Bounds3), TiledError> {
+    let cores = tiled::core_bounds_in_frame(m);
+    let core = *cores.get(id as usize).ok_or_else(|| TiledError::Stage {
+        work: PathBuf::new(),
+        message: format!("tile {id} is not in the plan ({} tiles)", cores.len()),
+    })?;
+    let t = &m.tiles[id as usize];
+    let mut clip = core;
+    for a in 0..2 {
+        if t.core.min[a] <= m.bounds.min[a] {
+            clip.min[a] = f64::NEG_INFINITY;
+        }
+        if t.core.max[a] >= m.bounds.max[a] {
+            clip.max[a] = f64::INFINITY;
+        }
+    }
+    clip.min[2] = f64::NEG_INFINITY;
+    clip.max[2] = f64::INFINITY;
+    Ok((core, clip))
+}
+
+/// Meshes tile `id` from the stitched graph and the seam file.
+pub fn compute_tile_mesh(
+    m: &Manifest,
+    st: &StitchedGraph,
+    seams: &SeamsRecord,
+    key: &str,
+    id: u32,
+    progress: &dyn Progress,
+) -> crate::Result<TileMesh> {
+    let (core, clip) = clip_box(m, id)?;
+    let rho = seams.edge_length;
+    let sigma = st.sigma;
+    let margin = MARGIN_SIGMA * sigma + 2.0 * rho;
+    let inside = |p: [f64; 3], grow: f64| {
+        (0..2).all(|a| p[a] >= clip.min[a] - grow && p[a] <= clip.max[a] + grow)
+    };
+    // The tile's patches, renumbered in stitched order.
+    let mut local = vec![u32::MAX; st.patches.len()];
+    let mut graph: PatchGraph = tiled::empty_graph(st.sigma, st.noise);
+    for (i, p) in st.patches.iter().enumerate() {
+        if inside(p.center, margin) {
+            local[i] = graph.patches.len() as u32;
+            graph.patches.push(p.to_patch(i as u32));
+        }
+    }
+    graph.adjacency = vec![Vec::new(); graph.patches.len()];
+    for &[a, b] in &st.edges {
+        let (la, lb) = (local[a as usize], local[b as usize]);
+        if la != u32::MAX && lb != u32::MAX {
+            graph.adjacency[la as usize].push(lb);
+            graph.adjacency[lb as usize].push(la);
+        }
+    }
+    for l in &mut graph.adjacency {
+        l.sort_unstable();
+    }
+    drop(local);
+
+    // Features: seam vertices first (as corners, so the mesher keeps them
+    // exactly and snaps nearby line ends onto them), then the tile's own.
+    let mine: Vec<&seam::SeamCurve> = seams
+        .set
+        .curves
+        .iter()
+        .filter(|c| seams.seams[c.seam as usize].tiles.contains(&id))
+        .collect();
+    let mut features = FeatureSet::default();
+    let mut seam_bits: HashSet<[u64; 3]> = HashSet::new();
+    for c in &mine {
+        for &p in &c.points {
+            if seam_bits.insert(p.map(f64::to_bits)) {
+                features.corners.push(p);
+            }
+        }
+        if c.points.len() >= 2 {
+            features.lines.push(Polyline {
+                kind: LineKind::Border,
+                points: c.points.clone(),
+                closed: c.closed && c.points.len() >= 3,
+            });
+        }
+    }
+    let seam_given = features.corners.len();
+    for l in seams.lines.iter().filter(|l| l.tile == id) {
+        features.lines.push(Polyline {
+            kind: l.kind,
+            points: l.points.clone(),
+            closed: l.closed,
+        });
+    }
+    features.corners.extend(
+        seams
+            .corners
+            .iter()
+            .filter(|(t, _)| *t == id)
+            .map(|(_, c)| *c),
+    );
+
+    let mut out = TileMesh {
+        format: MESH_FORMAT.into(),
+        version: MESH_VERSION,
+        tile: id,
+        seams_key: key.to_string(),
+        vertices: Vec::new(),
+        faces: Vec::new(),
+        seam: Vec::new(),
+        stats: TileMeshStats {
+            patches: graph.patches.len(),
+            seam_vertices_given: seam_given,
+            ..TileMeshStats::default()
+        },
+    };
+    if graph.patches.is_empty() {
+        return Ok(out);
+    }
+    // Seeds well inside the core (a seed triangle reaches ρ/√3 around it).
+    let seeds: Vec<[f64; 3]> = mesh::seeds_from_patch_graph(&graph, &features, rho)
+        .into_iter()
+        .filter(|p| (0..2).all(|a| p[a] >= core.min[a] + rho && p[a] <= core.max[a] - rho))
+        .collect();
+    let surface = PatchSurface::new(&graph);
+    let mut opts = MeshOptions::new(rho);
+    opts.clip = Some(clip);
+    let result = match mesh::triangulate(&surface, &features, &seeds, &opts, progress) {
+        Ok(r) => r,
+        // Nothing of the surface in this core.
+        Err(MeshError::NoSeed { .. }) => return Ok(out),
+        Err(e) => return Err(e.into()),
+    };
+    out.stats.seeds = result.stats.seeds;
+    out.stats.open_edges = result.stats.open_edges;
+    out.stats.border_edges = result.stats.border_edges;
+    let mut tm = result.mesh;
+    out.stats.dropped_faces = drop_far_side_faces(&mut tm, &mine, &seams.seams);
+    let mut first: HashSet<[u64; 3]> = HashSet::new();
+    for (i, p) in tm.vertices.iter().enumerate() {
+        let b = p.map(f64::to_bits);
+        if seam_bits.contains(&b) && first.insert(b) {
+            out.seam.push(i as u32);
+        }
+    }
+    out.stats.seam_vertices_used = out.seam.len();
+    out.vertices = tm.vertices;
+    out.faces = tm.faces;
+    Ok(out)
+}
+
+/// Where the surface grazes a seam plane it can fold back to the same side
+/// on both sides of the seam curve, and the tile then meshes both sides of
+/// a seam edge; with the neighbour's face that edge would have three. Of
+/// the faces on one seam edge only the one reaching farthest into the core
+/// is kept (the dropped ones leave a small hole where the fold is). Unused
+/// vertices are removed. Returns the number of faces dropped.
+fn drop_far_side_faces(m: &mut TriMesh, curves: &[&seam::SeamCurve], seams: &[Seam]) -> usize {
+    let mut index: HashMap<[u64; 3], u32> = HashMap::new();
+    for (i, p) in m.vertices.iter().enumerate() {
+        index.entry(p.map(f64::to_bits)).or_insert(i as u32);
+    }
+    let ekey = |a: u32, b: u32| ((a.min(b) as u64) << 32) | a.max(b) as u64;
+    // Seam edge → (axis, plane).
+    let mut seam_edges: HashMap<u64, (usize, f64)> = HashMap::new();
+    for c in curves {
+        let sm = &seams[c.seam as usize];
+        let n = c.points.len();
+        let segs = if c.closed { n } else { n.saturating_sub(1) };
+        for s in 0..segs {
+            let (p, q) = (c.points[s], c.points[(s + 1) % n]);
+            if let (Some(&a), Some(&b)) = (
+                index.get(&p.map(f64::to_bits)),
+                index.get(&q.map(f64::to_bits)),
+            ) {
+                seam_edges.insert(ekey(a, b), (sm.axis as usize, sm.at));
+            }
+        }
+    }
+    // Faces per seam edge, in face order.
+    let mut on_edge: HashMap<u64, Vec<u32>> = HashMap::new();
+    for (fi, f) in m.faces.iter().enumerate() {
+        for k in 0..3 {
+            let e = ekey(f[k], f[(k + 1) % 3]);
+            if seam_edges.contains_key(&e) {
+                on_edge.entry(e).or_default().push(fi as u32);
+            }
+        }
+    }
+    let mut drop = vec![false; m.faces.len()];
+    let mut keys: Vec<u64> = on_edge.keys().copied().collect();
+    keys.sort_unstable();
+    for e in keys {
+        let fs = &on_edge[&e];
+        if fs.len() < 2 {
+            continue;
+        }
+        let (axis, at) = seam_edges[&e];
+        let (a, b) = ((e >> 32) as u32, e as u32);
+        let reach = |fi: u32| {
+            let f = m.faces[fi as usize];
+            let apex = f.iter().copied().find(|&v| v != a && v != b).unwrap_or(a);
+            (m.vertices[apex as usize][axis] - at).abs()
+        };
+        let keep = fs
+            .iter()
+            .copied()
+            .max_by(|&x, &y| reach(x).total_cmp(&reach(y)).then(y.cmp(&x)))
+            .unwrap_or(fs[0]);
+        for &fi in fs {
+            if fi != keep {
+                drop[fi as usize] = true;
+            }
+        }
+    }
+    let dropped = drop.iter().filter(|&&d| d).count();
+    if dropped == 0 {
+        return 0;
+    }
+    let faces: Vec<[u32; 3]> = m
+        .faces
+        .iter()
+        .zip(&drop)
+        .filter(|(_, &d)| !d)
+        .map(|(f, _)| *f)
+        .collect();
+    let mut remap = vec![u32::MAX; m.vertices.len()];
+    let mut vertices = Vec::new();
+    for f in &faces {
+        for &v in f {
+            if remap[v as usize] == u32::MAX {
+                remap[v as usize] = 0;
+            }
+        }
+    }
+    for (i, p) in m.vertices.iter().enumerate() {
+        if remap[i] != u32::MAX {
+            remap[i] = vertices.len() as u32;
+            vertices.push(*p);
+        }
+    }
+    m.faces = faces
+        .into_iter()
+        .map(|f| f.map(|v| remap[v as usize]))
+        .collect();
+    m.vertices = vertices;
+    dropped
+}
+
+/// Runs the mesh stage for one tile and writes its mesh; returns it.
+pub fn run_tile_mesh(
+    work: &Path,
+    id: u32,
+    cfg: &Config,
+    progress: &dyn Progress,
+) -> crate::Result<TileMesh> {
+    let (m, _) = Manifest::load(work)?;
+    let (seams, key) = prepare_seams(work, cfg)?;
+    let st = stitch::load(work)?;
+    let r = compute_tile_mesh(&m, &st, &seams, &key, id, progress)?;
+    write_zjson(&tile_mesh_path(work, id), &r)?;
+    Ok(r)
+}
+
+/// What `mesh --all` did.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct MeshAllReport {
+    pub tiles: usize,
+    pub computed: Vec<u32>,
+    pub skipped: usize,
+    pub seconds: f64,
+}
+
+/// Meshes every tile without a finished mesh, in parallel, largest first.
+pub fn run_all_meshes(
+    work: &Path,
+    cfg: &Config,
+    order: TileOrder,
+    progress: &dyn Progress,
+) -> crate::Result<MeshAllReport> {
+    let t0 = Instant::now();
+    let (m, _) = Manifest::load(work)?;
+    let (seams, key) = prepare_seams(work, cfg)?;
+    let mut todo: Vec<u32> = m
+        .tiles
+        .iter()
+        .map(|t| t.id)
+        .filter(|&id| !mesh_done(work, id, &key))
+        .collect();
+    let size = |id: u32| {
+        let t = &m.tiles[id as usize];
+        t.expected_core
+    };
+    todo.sort_by(|&a, &b| size(b).cmp(&size(a)).then(a.cmp(&b)));
+    if order == TileOrder::Reverse {
+        todo.reverse();
+    }
+    if !todo.is_empty() {
+        let st = stitch::load(work)?;
+        progress.start("mesh tiles", Some(todo.len() as u64));
+        let results: Vec<crate::Result<()>> = todo
+            .par_iter()
+            .map(|&id| {
+                let r = compute_tile_mesh(&m, &st, &seams, &key, id, &Silent)
+                    .and_then(|r| Ok(write_zjson(&tile_mesh_path(work, id), &r)?));
+                progress.advance(1);
+                r
+            })
+            .collect();
+        progress.finish("mesh tiles");
+        for r in results {
+            r?;
+        }
+    }
+    Ok(MeshAllReport {
+        tiles: m.tiles.len(),
+        skipped: m.tiles.len() - todo.len(),
+        computed: todo,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Counts of the weld.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct WeldReport {
+    pub tiles: usize,
+    /// Seam vertices welded to another tile's copy.
+    pub welded_vertices: usize,
+    /// Faces flipped to agree with their neighbours.
+    pub flipped_faces: usize,
+    /// Edges whose two faces disagree after propagation (a Möbius-like
+    /// weld; zero on sound input).
+    pub orientation_conflicts: usize,
+    pub closed_components_flipped: usize,
+}
+
+/// Welds the tile meshes of `work` into one mesh in world coordinates, with
+/// the stitched features and a report.
+pub fn merge_meshes(
+    work: &Path,
+    cfg: &Config,
+    progress: &dyn Progress,
+) -> crate::Result<(Reconstruction, WeldReport)> {
+    let t0 = Instant::now();
+    let (m, _) = Manifest::load(work)?;
+    let key = seams_key(work).map_err(|_| TiledError::Stage {
+        work: work.to_path_buf(),
+        message: "no seam file: run `patchgraph mesh --all` first".into(),
+    })?;
+    let st = stitch::load(work)?;
+    progress.start("merge", Some(m.tiles.len() as u64));
+    let mut wr = WeldReport {
+        tiles: m.tiles.len(),
+        ..WeldReport::default()
+    };
+    let mut vertices: Vec<[f64; 3]> = Vec::new();
+    let mut faces: Vec<[u32; 3]> = Vec::new();
+    let mut welded: HashMap<[u64; 3], u32> = HashMap::new();
+    let mut open_edges = 0usize;
+    for t in &m.tiles {
+        let path = tile_mesh_path(work, t.id);
+        let tm = read_tile_mesh(&path).map_err(|e| match e {
+            TiledError::Fs { .. } => TiledError::Stage {
+                work: work.to_path_buf(),
+                message: format!("tile {} has no mesh: run `patchgraph mesh --all`", t.id),
+            },
+            e => e,
+        })?;
+        if tm.tile != t.id || tm.seams_key != key {
+            return Err(TiledError::Corrupt {
+                path,
+                message: "meshed with other seams: rerun `patchgraph mesh`".into(),
+            }
+            .into());
+        }
+        open_edges += tm.stats.open_edges;
+        let mut map: Vec<u32> = vec![u32::MAX; tm.vertices.len()];
+        for &s in &tm.seam {
+            let Some(&p) = tm.vertices.get(s as usize) else {
+                return Err(TiledError::Corrupt {
+                    path,
+                    message: format!("seam vertex {s} out of range"),
+                }
+                .into());
+            };
+            let b = p.map(f64::to_bits);
+            if let Some(&g) = welded.get(&b) {
+                map[s as usize] = g;
+                wr.welded_vertices += 1;
+            }
+        }
+        for (i, p) in tm.vertices.iter().enumerate() {
+            if map[i] == u32::MAX {
+                map[i] = vertices.len() as u32;
+                vertices.push(*p);
+            }
+        }
+        for &s in &tm.seam {
+            let b = tm.vertices[s as usize].map(f64::to_bits);
+            welded.entry(b).or_insert(map[s as usize]);
+        }
+        for f in &tm.faces {
+            let g = f.map(|v| map.get(v as usize).copied().unwrap_or(u32::MAX));
+            if g.contains(&u32::MAX) {
+                return Err(TiledError::Corrupt {
+                    path,
+                    message: format!("face {f:?} out of range"),
+                }
+                .into());
+            }
+            faces.push(g);
+        }
+        progress.advance(1);
+    }
+    drop(welded);
+    orient(&vertices, &mut faces, &mut wr);
+    progress.finish("merge");
+
+    let o = st.frame_origin;
+    let shift = |p: [f64; 3]| [p[0] + o[0], p[1] + o[1], p[2] + o[2]];
+    let mesh = TriMesh {
+        vertices: vertices.iter().map(|&p| shift(p)).collect(),
+        faces,
+    };
+    let mut features = st.features();
+    for l in &mut features.lines {
+        for p in &mut l.points {
+            *p = shift(*p);
+        }
+    }
+    for c in &mut features.corners {
+        *c = shift(*c);
+    }
+    let topo = mesh::topology::check(&mesh);
+    let count = |k: LineKind| features.lines.iter().filter(|l| l.kind == k).count();
+    let report = RunReport {
+        input_points: m.total_points as usize,
+        origin: o,
+        sigma: st.sigma,
+        noise: st.noise,
+        edge_length: edge_length(cfg, st.sigma),
+        patches: st.patches.len(),
+        topology_edges: st.edges.len(),
+        crease_lines: count(LineKind::Crease),
+        border_lines: count(LineKind::Border),
+        corners: features.corners.len(),
+        vertices: mesh.vertices.len(),
+        faces: mesh.faces.len(),
+        non_manifold_edges: topo.non_manifold_edges,
+        non_manifold_vertices: topo.non_manifold_vertices,
+        boundary_loops: topo.boundary_loops,
+        components: topo.components,
+        open_front_edges: open_edges,
+        seconds: StageSeconds {
+            total: t0.elapsed().as_secs_f64(),
+            ..StageSeconds::default()
+        },
+        ..RunReport::default()
+    };
+    Ok((
+        Reconstruction {
+            mesh,
+            features,
+            report,
+        },
+        wr,
+    ))
+}
+
+/// Makes orientation consistent across edges shared by two faces (breadth
+/// first from the lowest unvisited face), then flips every closed component
+/// with negative signed volume.
+fn orient(vertices: &[[f64; 3]], faces: &mut [[u32; 3]], wr: &mut WeldReport) {
+    let nf = faces.len();
+    let ekey = |a: u32, b: u32| ((a.min(b) as u64) << 32) | a.max(b) as u64;
+    let mut by_edge: HashMap<u64, Vec<u32>> = HashMap::with_capacity(nf * 3 / 2);
+    for (fi, f) in faces.iter().enumerate() {
+        for k in 0..3 {
+            by_edge
+                .entry(ekey(f[k], f[(k + 1) % 3]))
+                .or_default()
+                .push(fi as u32);
+        }
+    }
+    let has = |f: &[u32; 3], a: u32, b: u32| (0..3).any(|k| f[k] == a && f[(k + 1) % 3] == b);
+    let mut seen = vec![false; nf];
+    let mut queue = std::collections::VecDeque::new();
+    for s in 0..nf {
+        if seen[s] {
+            continue;
+        }
+        seen[s] = true;
+        queue.push_back(s as u32);
+        let mut members = Vec::new();
+        let mut closed = true;
+        while let Some(f) = queue.pop_front() {
+            members.push(f);
+            let fv = faces[f as usize];
+            for k in 0..3 {
+                let (a, b) = (fv[k], fv[(k + 1) % 3]);
+                let Some(nb) = by_edge.get(&ekey(a, b)) else {
+                    continue;
+                };
+                if nb.len() != 2 {
+                    closed = false;
+                    continue;
+                }
+                let g = if nb[0] == f { nb[1] } else { nb[0] };
+                if seen[g as usize] {
+                    continue;
+                }
+                seen[g as usize] = true;
+                // Consistent neighbours use the shared edge the other way.
+                if has(&faces[g as usize], a, b) {
+                    faces[g as usize].swap(1, 2);
+                    wr.flipped_faces += 1;
+                }
+                queue.push_back(g);
+            }
+        }
+        let mut conflicts = 0;
+        let mut vol = 0.0;
+        let o = vertices[faces[s][0] as usize];
+        for &f in &members {
+            let fv = faces[f as usize];
+            let [a, b, c] = fv.map(|v| {
+                let p = vertices[v as usize];
+                [p[0] - o[0], p[1] - o[1], p[2] - o[2]]
+            });
+            vol += a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+                + a[2] * (b[0] * c[1] - b[1] * c[0]);
+            for k in 0..3 {
+                let (x, y) = (fv[k], fv[(k + 1) % 3]);
+                if let Some(nb) = by_edge.get(&ekey(x, y)) {
+                    if nb.len() == 2 {
+                        let g = if nb[0] == f { nb[1] } else { nb[0] };
+                        if g > f && has(&faces[g as usize], x, y) {
+                            conflicts += 1;
+                        }
+                    }
+                }
+            }
+        }
+        wr.orientation_conflicts += conflicts;
+        if closed && conflicts == 0 && vol < 0.0 {
+            for &f in &members {
+                faces[f as usize].swap(1, 2);
+            }
+            wr.closed_components_flipped += 1;
+        }
+    }
+}
