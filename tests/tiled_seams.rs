@@ -63,107 +63,226 @@ fn run_tiled(
     tiled::reconstruct_tiled(&inputs, work, &open, c, &opts, &Silent).unwrap()
 }
 
-/// Edges with more than two faces, with their ends.
-fn non_manifold(m: &TriMesh) -> Vec<([f64; 3], [f64; 3], usize)> {
-    let mut count: HashMap<(u32, u32), usize> = HashMap::new();
-    for f in &m.faces {
-        for k in 0..3 {
-            let (a, b) = (f[k], f[(k + 1) % 3]);
-            *count.entry((a.min(b), a.max(b))).or_default() += 1;
+/// Pairs of distinct vertices closer than 1e-9.
+fn near_duplicates(m: &TriMesh) -> usize {
+    let mut v: Vec<[f64; 3]> = m.vertices.clone();
+    v.sort_by(|a, b| a[0].total_cmp(&b[0]));
+    let mut n = 0;
+    for i in 0..v.len() {
+        let mut j = i + 1;
+        while j < v.len() && v[j][0] - v[i][0] < 1e-9 {
+            let d = ((v[j][0] - v[i][0]).powi(2)
+                + (v[j][1] - v[i][1]).powi(2)
+                + (v[j][2] - v[i][2]).powi(2))
+            .sqrt();
+            if d < 1e-9 {
+                n += 1;
+            }
+            j += 1;
         }
     }
-    let mut out: Vec<_> = count
-        .into_iter()
-        .filter(|&(_, n)| n > 2)
-        .map(|((a, b), n)| (m.vertices[a as usize], m.vertices[b as usize], n))
-        .collect();
-    out.sort_by(|x, y| x.0[0].total_cmp(&y.0[0]));
-    out
+    n
+}
+
+/// Area of the faces whose centroid passes `keep`.
+fn area_where(m: &TriMesh, keep: impl Fn([f64; 3]) -> bool) -> f64 {
+    m.faces
+        .iter()
+        .filter(|f| {
+            let [a, b, c] = f.map(|i| m.vertices[i as usize]);
+            keep([0, 1, 2].map(|k| (a[k] + b[k] + c[k]) / 3.0))
+        })
+        .map(|f| {
+            let [a, b, c] = f.map(|i| m.vertices[i as usize]);
+            let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+            let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+            let x = [
+                u[1] * v[2] - u[2] * v[1],
+                u[2] * v[0] - u[0] * v[2],
+                u[0] * v[1] - u[1] * v[0],
+            ];
+            0.5 * (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt()
+        })
+        .sum()
+}
+
+/// Checks a welded tiled mesh of `work` against the seams it was made
+/// with: edge- and vertex-manifold, consistently oriented, no unwelded
+/// duplicates, no open edge along a seam inside `inside` (no crack), and
+/// every seam edge used by the tiles carries exactly two faces.
+fn check_welded(
+    work: &Path,
+    c: &Config,
+    rec: &patchgraph::pipeline::Reconstruction,
+    inside: impl Fn([f64; 3]) -> bool,
+) {
+    let topo = topology::check(&rec.mesh);
+    assert_eq!(topo.non_manifold_edges, 0, "{topo:?}");
+    assert_eq!(topo.non_manifold_vertices, 0, "{topo:?}");
+    assert_eq!(topo.inconsistent_orientation_edges, 0, "{topo:?}");
+    let (_, weld) = tiled_mesh::merge_meshes(work, c, &Silent).unwrap();
+    assert_eq!(weld.orientation_conflicts, 0, "{weld:?}");
+    assert!(weld.welded_vertices > 0, "{weld:?}");
+    // Duplicated positions only where a pinched vertex was split (by the
+    // mesher in a tile, as untiled, or by merge).
+    let pinched = weld.split_vertices + weld.tile_split_vertices;
+    assert!(
+        near_duplicates(&rec.mesh) <= pinched,
+        "{} near-duplicate vertices, {pinched} pinch copies",
+        near_duplicates(&rec.mesh),
+    );
+    let (seams, _) = tiled_mesh::prepare_seams(work, c).unwrap();
+    let o = rec.report.origin;
+    let mut on_plane = 0;
+    let mut cracks = Vec::new();
+    for (a, b) in boundary(&rec.mesh) {
+        let (fa, fb) = (
+            [0, 1, 2].map(|i| a[i] - o[i]),
+            [0, 1, 2].map(|i| b[i] - o[i]),
+        );
+        for sm in &seams.seams {
+            let ax = sm.axis as usize;
+            if fa[ax] == sm.at && fb[ax] == sm.at && inside(a) && inside(b) {
+                on_plane += 1;
+                cracks.push((a, b));
+            }
+        }
+    }
+    assert_eq!(on_plane, 0, "open seam edges (cracks): {cracks:?}");
 }
 
 #[test]
-fn roof_2x1_welds_into_one_manifold_sheet() {
+fn roof_2x1_welds_into_one_manifold_sheet_with_the_ridge_crossing_the_seam() {
     let pts = roof(0.04, 1);
     let c = cfg(0.25);
     let dir = tempfile::tempdir().unwrap();
     let rec = run_tiled(&pts, dir.path(), &c, (2, 1));
+    check_welded(dir.path(), &c, &rec, |p| p[1].abs() < 0.9);
     let (seams, _) = tiled_mesh::prepare_seams(dir.path(), &c).unwrap();
-    eprintln!("{:?} {:?}", seams.set.stats, seams.seams);
-    for cv in &seams.set.curves {
-        eprintln!(
-            "curve seam {} {} pts closed {} first {:?} last {:?}",
-            cv.seam,
-            cv.points.len(),
-            cv.closed,
-            cv.points.first(),
-            cv.points.last()
-        );
-    }
-    let st = patchgraph::stitch::load(dir.path()).unwrap();
-    let f = st.features();
-    for l in &f.lines {
-        let xs: Vec<f64> = l.points.iter().map(|p| p[0]).collect();
-        eprintln!(
-            "stitched {:?} closed {} xs {:?}",
-            l.kind,
-            l.closed,
-            &xs[..xs.len().min(100)]
-        );
-    }
-    let (sp, cr) = patchgraph::mesh::seam::split_lines(&f.lines, &seams.seams);
-    eprintln!("split {} {}", sp.len(), cr.len());
-    for l in &seams.lines {
-        eprintln!(
-            "line tile {} {:?} {} pts {:?} .. {:?}",
-            l.tile,
-            l.kind,
-            l.points.len(),
-            l.points.first(),
-            l.points.last()
-        );
-    }
-    for id in 0..2 {
-        let tm = tiled_mesh::read_tile_mesh(&tiled_mesh::tile_mesh_path(dir.path(), id)).unwrap();
-        eprintln!(
-            "tile {id}: {:?} v {} f {}",
-            tm.stats,
-            tm.vertices.len(),
-            tm.faces.len()
-        );
-    }
-    for id in 0..2 {
-        let tm = tiled_mesh::read_tile_mesh(&tiled_mesh::tile_mesh_path(dir.path(), id)).unwrap();
-        let m = TriMesh {
-            vertices: tm.vertices.clone(),
-            faces: tm.faces.clone(),
-        };
-        for f in &tm.faces {
-            let p = f.map(|v| tm.vertices[v as usize]);
-            if p.iter()
-                .all(|q| (q[1] - 1.9).abs() < 0.15 && (q[0] - 0.99994).abs() < 0.2)
-            {
-                eprintln!("tile {id} face {:?}", p);
-            }
+    assert_eq!(seams.seams.len(), 1);
+    let sm = seams.seams[0];
+    let rho = seams.edge_length;
+    // One curve per roof sheet (a trace ends on the ridge's crossing),
+    // on the plane bit for bit, on the noise-free roof within 1 % of σ,
+    // with no segment longer than the mesher keeps unresampled.
+    assert_eq!(seams.set.curves.len(), 2, "{:?}", seams.set.stats);
+    let o = rec.report.origin;
+    for curve in &seams.set.curves {
+        for p in &curve.points {
+            assert_eq!(p[0], sm.at);
+            let (y, z) = (p[1] + o[1], p[2] + o[2]);
+            assert!(
+                (z - (1.0 - y.abs())).abs() < 0.01 * 0.25,
+                "{p:?} off the roof"
+            );
         }
-        eprintln!(
-            "tile {id} nm {:?} topo {:?}",
-            non_manifold(&m),
-            topology::check(&m)
-        );
-    }
-    let one = tiled::mesh_stitched(dir.path(), &c, &Silent).unwrap();
-    eprintln!("one-process {:?}", topology::check(&one.mesh));
-    let topo = topology::check(&rec.mesh);
-    eprintln!("{topo:?}");
-    for e in non_manifold(&rec.mesh) {
-        eprintln!("non-manifold {e:?}");
-    }
-    for (a, b) in boundary(&rec.mesh) {
-        if a[1].abs() < 0.9 && a[0] > 0.1 && a[0] < 3.9 {
-            eprintln!("boundary {a:?} {b:?}");
+        for w in curve.points.windows(2) {
+            let d = ((w[1][1] - w[0][1]).powi(2) + (w[1][2] - w[0][2]).powi(2)).sqrt();
+            assert!(d > 0.3 * rho && d <= 1.4 * rho, "segment {d} vs rho {rho}");
         }
     }
-    assert_eq!(topo.non_manifold_edges, 0);
+    // The ridge crosses the seam at a crossing that is a curve vertex, a
+    // mesh vertex, and the shared end of the two crease pieces.
+    let ridge: Vec<_> = seams
+        .lines
+        .iter()
+        .filter(|l| l.kind == patchgraph::geom::LineKind::Crease)
+        .collect();
+    assert_eq!(ridge.len(), 2, "{ridge:?}");
+    assert_ne!(ridge[0].tile, ridge[1].tile);
+    let x = ridge
+        .iter()
+        .flat_map(|l| [l.points[0], l.points[l.points.len() - 1]])
+        .find(|p| p[0] == sm.at)
+        .unwrap();
+    for curve in &seams.set.curves {
+        assert!(curve.points.first() == Some(&x) || curve.points.last() == Some(&x));
+    }
+    assert!(ridge
+        .iter()
+        .all(|l| l.points[0] == x || l.points[l.points.len() - 1] == x));
+    let xw = [x[0] + o[0], x[1] + o[1], x[2] + o[2]];
+    assert!(rec.mesh.vertices.contains(&xw));
+    // The output keeps the stitched ridge as one line across the border.
+    let creases = rec
+        .features
+        .lines
+        .iter()
+        .filter(|l| l.kind == patchgraph::geom::LineKind::Crease)
+        .count();
+    assert_eq!(creases, 1);
+    // No doubled sheet, no missing strip: away from the roof's open outer
+    // edges (where the mesher extrapolates past the data) the area is
+    // within 2 % of the untiled mesh's.
+    let untiled = patchgraph::pipeline::reconstruct_points(&pts, &c, &Silent).unwrap();
+    let inner = |p: [f64; 3]| (0.5..3.5).contains(&p[0]) && p[1].abs() < 0.7;
+    let (a, b) = (
+        area_where(&rec.mesh, inner),
+        area_where(&untiled.mesh, inner),
+    );
+    assert!((a / b - 1.0).abs() < 0.02, "area {a:.4} vs untiled {b:.4}");
+}
+
+#[test]
+fn roof_2x2_is_the_same_for_any_tile_order_and_welds_at_the_corner() {
+    let pts = roof(0.04, 4);
+    let mut c = cfg(0.2);
+    c.tiling.halo_factor = 2.0;
+    let d1 = tempfile::tempdir().unwrap();
+    let rec = run_tiled(&pts, d1.path(), &c, (2, 2));
+    check_welded(d1.path(), &c, &rec, |p| {
+        p[1].abs() < 0.9 && p[0] > 0.1 && p[0] < 3.9
+    });
+    let (seams, _) = tiled_mesh::prepare_seams(d1.path(), &c).unwrap();
+    assert_eq!(seams.seams.len(), 4);
+    // The tile corner's vertical meets the roof once; that junction ends
+    // curves on all four seams.
+    let inner: Vec<_> = seams
+        .set
+        .junctions
+        .iter()
+        .filter(|j| {
+            (0..2).all(|a| {
+                seams
+                    .seams
+                    .iter()
+                    .any(|s| s.axis == a && s.at == j[a as usize])
+            })
+        })
+        .collect();
+    assert_eq!(inner.len(), 1, "{:?}", seams.set.junctions);
+    let ends = seams
+        .set
+        .curves
+        .iter()
+        .filter(|cv| cv.points.first() == Some(inner[0]) || cv.points.last() == Some(inner[0]))
+        .count();
+    assert_eq!(ends, 4, "{:?}", seams.set.stats);
+    // Tiles meshed in reverse order, and one tile's mesh redone alone:
+    // the same files and the same merged mesh.
+    let rep = tiled_mesh::run_all_meshes(d1.path(), &c, TileOrder::Reverse, &Silent).unwrap();
+    assert_eq!((rep.skipped, rep.computed.len()), (4, 0));
+    let p = tiled_mesh::tile_mesh_path(d1.path(), 3);
+    let before = std::fs::read(&p).unwrap();
+    std::fs::remove_file(&p).unwrap();
+    let rep = tiled_mesh::run_all_meshes(d1.path(), &c, TileOrder::Reverse, &Silent).unwrap();
+    assert_eq!(rep.computed, vec![3]);
+    assert!(std::fs::read(&p).unwrap() == before);
+    let d2 = tempfile::tempdir().unwrap();
+    let pts2 = pts.clone();
+    let open = move |p: &Path, _: &ReadOptions| -> Result<Box<dyn PointSource>, ReadError> {
+        Ok(Box::new(MemorySource::new(
+            &p.display().to_string(),
+            pts2.clone(),
+        )))
+    };
+    let opts = TiledOptions {
+        tiles: Some((2, 2)),
+        order: TileOrder::Reverse,
+    };
+    let inputs = [PathBuf::from("scene.mem")];
+    let rec2 = tiled::reconstruct_tiled(&inputs, d2.path(), &open, &c, &opts, &Silent).unwrap();
+    assert_eq!(rec.mesh, rec2.mesh);
 }
 
 fn boundary(m: &TriMesh) -> Vec<([f64; 3], [f64; 3])> {

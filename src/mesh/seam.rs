@@ -36,10 +36,12 @@
 //!   (the mesher's feature-vertex snap radius is 0.3 ρ) are thinned, so the
 //!   mesher never merges two seam vertices in one tile but not in another.
 //!
-//! Not done: moving a seam plane to where the surface crosses it most
-//! transversally. A wall within a few centimetres of a seam plane and
-//! parallel to it leaves the curve running beside the wall's foot, and the
-//! meshes on both sides make thin triangles there.
+//! Ill-conditioned planes: a wall or a crease running along a plane of
+//! the plan makes the intersection meaningless (a curve 2 cm beside a
+//! crease, slivers on both sides). [`move_seams`] moves each interior plane
+//! within the halo to where the surface and its feature lines cross it most
+//! transversally, before anything else; the moved planes are what the mesh
+//! stage partitions by.
 
 use crate::geom::{Bounds3, LineKind, Polyline};
 use crate::patch::PatchGraph;
@@ -141,6 +143,154 @@ pub fn seams_of(cores: &[Bounds3]) -> Vec<Seam> {
         }
     }
     out
+}
+
+/// How far one seam plane was moved (see [`move_seams`]).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SeamShift {
+    pub axis: u8,
+    /// The plane of the plan.
+    pub at: f64,
+    /// The plane meshed.
+    pub moved: f64,
+    /// Badness (see [`move_seams`]) before and after.
+    pub badness: [f64; 2],
+}
+
+/// Moves every interior plane of the tiling by up to `max_shift` (in steps
+/// of ρ/2) to where the surface crosses it most transversally, and returns
+/// the moved cores. All patches are global after stitch, so any partition
+/// can be meshed; the plan's own split may run along a wall or a crease.
+///
+/// Badness of a plane position: over its seams' range, every feature-line
+/// segment within 2 ρ of the plane counts its length × (1 − |t·axis|)
+/// × (1 − d / 2ρ) (a crease or border running along the plane), and every
+/// patch within σ counts σ · max(0, |n·axis| − 0.8) × (1 − d / σ) (a wall
+/// nearly parallel to it). A plane moves only if its badness exceeds ρ/2
+/// and the move at least halves it; the smallest badness wins, then the
+/// smallest shift, then the negative one. Outer faces never move.
+pub fn move_seams(
+    cores: &[Bounds3],
+    graph: &PatchGraph,
+    lines: &[Polyline],
+    rho: f64,
+    max_shift: f64,
+) -> (Vec<Bounds3>, Vec<SeamShift>) {
+    let seams = seams_of(cores);
+    let mut planes: Vec<(u8, f64)> = Vec::new();
+    for s in &seams {
+        if !planes.iter().any(|&(a, v)| a == s.axis && v == s.at) {
+            planes.push((s.axis, s.at));
+        }
+    }
+    planes.sort_by(|x, y| x.0.cmp(&y.0).then(x.1.total_cmp(&y.1)));
+    let sigma = graph.sigma;
+    let steps = if rho > 0.0 {
+        (max_shift / (0.5 * rho)).floor().max(0.0) as i64
+    } else {
+        0
+    };
+    let mut shifts = Vec::new();
+    for &(axis, at) in &planes {
+        let a = axis as usize;
+        let o = 1 - a;
+        let ranges: Vec<(f64, f64)> = seams
+            .iter()
+            .filter(|s| s.axis == axis && s.at == at)
+            .map(|s| (s.lo, s.hi))
+            .collect();
+        let in_range = |p: V3| ranges.iter().any(|&(lo, hi)| p[o] >= lo && p[o] <= hi);
+        let badness = |c: f64| -> f64 {
+            let mut b = 0.0;
+            let reach = 2.0 * rho;
+            for l in lines {
+                let n = l.points.len();
+                let segs = if l.closed { n } else { n.saturating_sub(1) };
+                for k in 0..segs {
+                    let (p, q) = (l.points[k], l.points[(k + 1) % n]);
+                    let m = [0, 1, 2].map(|i| 0.5 * (p[i] + q[i]));
+                    let d = (m[a] - c).abs();
+                    if d >= reach || !in_range(m) {
+                        continue;
+                    }
+                    let len = dist(p, q);
+                    if len <= 0.0 {
+                        continue;
+                    }
+                    let along = ((q[a] - p[a]) / len).abs();
+                    b += len * (1.0 - along) * (1.0 - d / reach);
+                }
+            }
+            for patch in &graph.patches {
+                let cp = patch.center;
+                let d = (cp[a] - c).abs();
+                if d >= sigma || !in_range(cp) {
+                    continue;
+                }
+                let na = patch.frame.n[a].abs();
+                b += sigma * (na - 0.8).max(0.0) * (1.0 - d / sigma);
+            }
+            b
+        };
+        let b0 = badness(at);
+        let mut best = (b0, at);
+        // Less than half a ρ of feature line along the plane is no reason
+        // to move it.
+        for k in (1..=steps).filter(|_| b0 > 0.5 * rho) {
+            for sgn in [-1.0, 1.0] {
+                let c = at + sgn * k as f64 * 0.5 * rho;
+                let b = badness(c);
+                if b < best.0 {
+                    best = (b, c);
+                }
+            }
+        }
+        if best.0 > 0.5 * b0 {
+            best = (b0, at);
+        }
+        shifts.push(SeamShift {
+            axis,
+            at,
+            moved: best.1,
+            badness: [b0, best.0],
+        });
+    }
+    let mut out = cores.to_vec();
+    for c in &mut out {
+        for sh in &shifts {
+            let a = sh.axis as usize;
+            if c.min[a] == sh.at {
+                c.min[a] = sh.moved;
+            }
+            if c.max[a] == sh.at {
+                c.max[a] = sh.moved;
+            }
+        }
+    }
+    (out, shifts)
+}
+
+/// The core holding `p` (half-open boxes in XY); a point outside every
+/// core goes to the nearest one.
+pub fn owner(cores: &[Bounds3], p: V3) -> u32 {
+    let mut best = (f64::INFINITY, 0u32);
+    for (i, c) in cores.iter().enumerate() {
+        let mut d2 = 0.0;
+        for a in 0..2 {
+            if p[a] < c.min[a] {
+                d2 += (c.min[a] - p[a]).powi(2);
+            } else if p[a] >= c.max[a] {
+                d2 += (p[a] - c.max[a]).powi(2) + if p[a] == c.max[a] { 1e-300 } else { 0.0 };
+            }
+        }
+        if d2 == 0.0 {
+            return i as u32;
+        }
+        if d2 < best.0 {
+            best = (d2, i as u32);
+        }
+    }
+    best.1
 }
 
 /// Splits every line where it crosses a seam. The crossing point is on the

@@ -27,10 +27,11 @@
 //!   core; no new vertex outside the core ([`MeshOptions::clip`]; faces of
 //!   the plan's outer bounds do not clip). The file records which vertices
 //!   are seam vertices.
-//! - **Merge.** Tile meshes are read in tile order; a seam vertex is welded
-//!   to the seam vertex of an earlier tile with the same bits (the first
-//!   copy per tile: a vertex the mesher duplicated where two holes touch
-//!   keeps its second copy apart). Orientation is propagated face to face
+//! - **Merge.** Tile meshes are read in tile order; every copy of a seam
+//!   vertex is welded to the first vertex with the same bits (copies the
+//!   mesher made where two holes touch included), then every vertex whose
+//!   faces form several fans is split again per fan, so the fans that meet
+//!   through seam edges end up joined. Orientation is propagated face to face
 //!   across the whole welded mesh (flipping tiles whose front grew the other
 //!   way), closed components are turned outward, and the result is shifted
 //!   to world coordinates. The output is a function of the files alone: the
@@ -54,7 +55,7 @@ use crate::mesh::{self, MeshError, MeshOptions, PatchSurface};
 use crate::patch::PatchGraph;
 use crate::progress::{Progress, Silent};
 use crate::stitch::{self, StitchedGraph};
-use crate::tiling::{Manifest, TileIndex};
+use crate::tiling::Manifest;
 
 use super::local::{Reconstruction, RunReport, StageSeconds};
 use super::tiled::{self, read_zjson, write_zjson, TileOrder, TiledError};
@@ -63,7 +64,7 @@ use super::tiled::{self, read_zjson, write_zjson, TileOrder, TiledError};
 pub const MESH_DIR: &str = "mesh";
 pub const SEAMS_FILE: &str = "seams.pgseam";
 pub const SEAMS_FORMAT: &str = "patchgraph-seams";
-pub const SEAMS_VERSION: u32 = 1;
+pub const SEAMS_VERSION: u32 = 2;
 pub const MESH_FORMAT: &str = "patchgraph-tile-mesh";
 pub const MESH_VERSION: u32 = 1;
 /// A tile meshes over the patches with centres within this many σ (plus
@@ -90,6 +91,10 @@ pub struct SeamsRecord {
     /// Hash of the `mesh` configuration section.
     pub config_hash: String,
     pub edge_length: f64,
+    /// The cores meshed (work frame): the plan's, with interior planes
+    /// moved ([`seam::move_seams`]).
+    pub cores: Vec<Bounds3>,
+    pub shifts: Vec<seam::SeamShift>,
     pub seams: Vec<Seam>,
     pub set: SeamSet,
     /// The stitched lines split at the seams, each piece with its tile.
@@ -110,6 +115,9 @@ pub struct TileMeshStats {
     /// Faces dropped on the far side of a seam edge (see
     /// `drop_far_side_faces`).
     pub dropped_faces: usize,
+    /// Vertices the mesher duplicated where two holes touch (same position,
+    /// kept apart on purpose).
+    pub split_vertices: usize,
 }
 
 /// `mesh/tNNNNNN.pgmesh`: one tile's mesh in the work frame.
@@ -228,14 +236,20 @@ fn compute_seams(
 ) -> crate::Result<SeamsRecord> {
     let graph = st.to_patch_graph();
     let rho = edge_length(cfg, st.sigma);
-    let cores = tiled::core_bounds_in_frame(m);
-    let seams = seam::seams_of(&cores);
     let features = st.features();
+    // Planes move by at most half the halo, so every core keeps at least
+    // the halo's width (plan keeps sides ≥ 2 halos).
+    let (cores, shifts) = seam::move_seams(
+        &tiled::core_bounds_in_frame(m),
+        &graph,
+        &features.lines,
+        rho,
+        0.5 * m.halo,
+    );
+    let seams = seam::seams_of(&cores);
     let (pieces, crossings) = seam::split_lines(&features.lines, &seams);
     let set = seam::trace_seams(&graph, &seams, &crossings, rho);
-    let index = TileIndex::new(&m.tiles)?;
-    let o = st.frame_origin;
-    let owner = |p: [f64; 3]| index.core_tile(p[0] + o[0], p[1] + o[1]);
+    let owner = |p: [f64; 3]| seam::owner(&cores, p);
     let lines = pieces
         .into_iter()
         .map(|l| {
@@ -256,6 +270,8 @@ fn compute_seams(
         stitch_hash,
         config_hash,
         edge_length: rho,
+        cores,
+        shifts,
         seams,
         set,
         lines,
@@ -265,8 +281,7 @@ fn compute_seams(
 
 /// Tile `id`'s core in the work frame as a clip box: faces on the plan's
 /// outer bounds are open (nobody else meshes beyond them), z is open.
-fn clip_box(m: &Manifest, id: u32) -> Result<(Bounds3, Bounds3), TiledError> {
-    let cores = tiled::core_bounds_in_frame(m);
+fn clip_box(m: &Manifest, cores: &[Bounds3], id: u32) -> Result<(Bounds3, Bounds3), TiledError> {
     let core = *cores.get(id as usize).ok_or_else(|| TiledError::Stage {
         work: PathBuf::new(),
         message: format!("tile {id} is not in the plan ({} tiles)", cores.len()),
@@ -295,7 +310,7 @@ pub fn compute_tile_mesh(
     id: u32,
     progress: &dyn Progress,
 ) -> crate::Result<TileMesh> {
-    let (core, clip) = clip_box(m, id)?;
+    let (core, clip) = clip_box(m, &seams.cores, id)?;
     let rho = seams.edge_length;
     let sigma = st.sigma;
     let margin = MARGIN_SIGMA * sigma + 2.0 * rho;
@@ -398,12 +413,11 @@ pub fn compute_tile_mesh(
     out.stats.seeds = result.stats.seeds;
     out.stats.open_edges = result.stats.open_edges;
     out.stats.border_edges = result.stats.border_edges;
+    out.stats.split_vertices = result.stats.split_vertices;
     let mut tm = result.mesh;
     out.stats.dropped_faces = drop_far_side_faces(&mut tm, &mine, &seams.seams);
-    let mut first: HashSet<[u64; 3]> = HashSet::new();
     for (i, p) in tm.vertices.iter().enumerate() {
-        let b = p.map(f64::to_bits);
-        if seam_bits.contains(&b) && first.insert(b) {
+        if seam_bits.contains(&p.map(f64::to_bits)) {
             out.seam.push(i as u32);
         }
     }
@@ -588,7 +602,7 @@ pub fn run_all_meshes(
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct WeldReport {
     pub tiles: usize,
-    /// Seam vertices welded to another tile's copy.
+    /// Seam vertex copies welded to an earlier copy.
     pub welded_vertices: usize,
     /// Faces flipped to agree with their neighbours.
     pub flipped_faces: usize,
@@ -596,6 +610,84 @@ pub struct WeldReport {
     /// weld; zero on sound input).
     pub orientation_conflicts: usize,
     pub closed_components_flipped: usize,
+    /// Welded vertices whose faces form several fans (two tiles' holes
+    /// touching there), duplicated per extra fan as the mesher does.
+    pub split_vertices: usize,
+    /// The same, done by the mesher inside the tiles.
+    pub tile_split_vertices: usize,
+}
+
+/// Gives every extra fan of faces around a vertex its own copy of the
+/// vertex, so the mesh is vertex-manifold (where holes of two tiles touch
+/// at a seam vertex). Returns the number of copies made.
+fn split_pinched(vertices: &mut Vec<[f64; 3]>, faces: &mut [[u32; 3]]) -> usize {
+    let nv = vertices.len();
+    let mut start = vec![0u32; nv + 1];
+    for f in faces.iter() {
+        for &v in f {
+            start[v as usize + 1] += 1;
+        }
+    }
+    for i in 0..nv {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut inc = vec![0u32; start[nv] as usize];
+    for (fi, f) in faces.iter().enumerate() {
+        for &v in f {
+            inc[fill[v as usize] as usize] = fi as u32;
+            fill[v as usize] += 1;
+        }
+    }
+    fn root(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    let mut copies = 0;
+    for v in 0..nv as u32 {
+        let fs: Vec<u32> = inc[start[v as usize] as usize..start[v as usize + 1] as usize].to_vec();
+        if fs.len() < 2 {
+            continue;
+        }
+        let mut parent: Vec<usize> = (0..fs.len()).collect();
+        let mut by_other: HashMap<u32, usize> = HashMap::new();
+        for (k, &fi) in fs.iter().enumerate() {
+            for &x in &faces[fi as usize] {
+                if x == v {
+                    continue;
+                }
+                if let Some(&j) = by_other.get(&x) {
+                    let (a, b) = (root(&mut parent, k), root(&mut parent, j));
+                    if a != b {
+                        parent[a.max(b)] = a.min(b);
+                    }
+                } else {
+                    by_other.insert(x, k);
+                }
+            }
+        }
+        let roots: Vec<usize> = (0..fs.len())
+            .filter(|&k| root(&mut parent, k) == k)
+            .collect();
+        for &r in roots.iter().skip(1) {
+            let id = vertices.len() as u32;
+            vertices.push(vertices[v as usize]);
+            for (k, &fi) in fs.iter().enumerate() {
+                if root(&mut parent, k) == r {
+                    for x in faces[fi as usize].iter_mut() {
+                        if *x == v {
+                            *x = id;
+                        }
+                    }
+                }
+            }
+            copies += 1;
+        }
+    }
+    copies
 }
 
 /// Welds the tile meshes of `work` into one mesh in world coordinates, with
@@ -638,30 +730,31 @@ pub fn merge_meshes(
             .into());
         }
         open_edges += tm.stats.open_edges;
+        wr.tile_split_vertices += tm.stats.split_vertices;
         let mut map: Vec<u32> = vec![u32::MAX; tm.vertices.len()];
+        let mut is_seam = vec![false; tm.vertices.len()];
         for &s in &tm.seam {
-            let Some(&p) = tm.vertices.get(s as usize) else {
+            let Some(flag) = is_seam.get_mut(s as usize) else {
                 return Err(TiledError::Corrupt {
                     path,
                     message: format!("seam vertex {s} out of range"),
                 }
                 .into());
             };
-            let b = p.map(f64::to_bits);
-            if let Some(&g) = welded.get(&b) {
-                map[s as usize] = g;
-                wr.welded_vertices += 1;
-            }
+            *flag = true;
         }
         for (i, p) in tm.vertices.iter().enumerate() {
-            if map[i] == u32::MAX {
-                map[i] = vertices.len() as u32;
-                vertices.push(*p);
+            if is_seam[i] {
+                let b = p.map(f64::to_bits);
+                if let Some(&g) = welded.get(&b) {
+                    map[i] = g;
+                    wr.welded_vertices += 1;
+                    continue;
+                }
+                welded.insert(b, vertices.len() as u32);
             }
-        }
-        for &s in &tm.seam {
-            let b = tm.vertices[s as usize].map(f64::to_bits);
-            welded.entry(b).or_insert(map[s as usize]);
+            map[i] = vertices.len() as u32;
+            vertices.push(*p);
         }
         for f in &tm.faces {
             let g = f.map(|v| map.get(v as usize).copied().unwrap_or(u32::MAX));
@@ -677,6 +770,7 @@ pub fn merge_meshes(
         progress.advance(1);
     }
     drop(welded);
+    wr.split_vertices = split_pinched(&mut vertices, &mut faces);
     orient(&vertices, &mut faces, &mut wr);
     progress.finish("merge");
 
