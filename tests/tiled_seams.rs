@@ -268,6 +268,13 @@ fn roof_2x2_is_the_same_for_any_tile_order_and_welds_at_the_corner() {
     let rep = tiled_mesh::run_all_meshes(d1.path(), &c, TileOrder::Reverse, &Silent).unwrap();
     assert_eq!(rep.computed, vec![3]);
     assert!(std::fs::read(&p).unwrap() == before);
+    // One tile job alone (a cluster array task) reads only its slice and
+    // writes the same bytes.
+    std::fs::remove_file(&p).unwrap();
+    tiled_mesh::run_tile_mesh(d1.path(), 3, &c, &Silent).unwrap();
+    assert!(std::fs::read(&p).unwrap() == before);
+    let key = tiled_mesh::seams_key(d1.path()).unwrap();
+    assert!((0..4).all(|id| tiled_mesh::mesh_done(d1.path(), id, &key)));
     let d2 = tempfile::tempdir().unwrap();
     let pts2 = pts.clone();
     let open = move |p: &Path, _: &ReadOptions| -> Result<Box<dyn PointSource>, ReadError> {
@@ -300,4 +307,104 @@ fn boundary(m: &TriMesh) -> Vec<([f64; 3], [f64; 3])> {
         .collect();
     out.sort_by(|x, y| x.0[0].total_cmp(&y.0[0]).then(x.0[1].total_cmp(&y.0[1])));
     out
+}
+
+// ---- CLI on the generated block (release) ----
+
+fn bin() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_patchgraph"))
+}
+
+fn ok(cmd: &mut std::process::Command) {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{cmd:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Open edges lying in a moved seam plane of `work` (world coordinates).
+fn seam_cracks(work: &Path, m: &TriMesh, c: &Config) -> usize {
+    let (seams, _) = tiled_mesh::prepare_seams(work, c).unwrap();
+    let st = patchgraph::stitch::load(work).unwrap();
+    let o = st.frame_origin;
+    let mut planes: Vec<(usize, f64)> = seams
+        .seams
+        .iter()
+        .map(|s| (s.axis as usize, s.at + o[s.axis as usize]))
+        .collect();
+    planes.dedup();
+    boundary(m)
+        .into_iter()
+        .filter(|(a, b)| {
+            planes
+                .iter()
+                .any(|&(ax, at)| (a[ax] - at).abs() < 1e-9 && (b[ax] - at).abs() < 1e-9)
+        })
+        .count()
+}
+
+fn block_seams(tiles: &str) {
+    let d = tempfile::tempdir().unwrap();
+    let scene = d.path().join("scene");
+    ok(bin()
+        .args(["-q", "gen", "block", "--n", "60000", "--noise", "0.2"])
+        .args(["--formats", "las", "--out"])
+        .arg(&scene));
+    let las = scene.join("points.las");
+    let run = |tiles: Option<&str>, name: &str| -> TriMesh {
+        let out = d.path().join(format!("{name}.ply"));
+        let mut cmd = bin();
+        cmd.args(["-q", "--set", "patch.sigma=0.07", "reconstruct"])
+            .arg(&las)
+            .arg("-o")
+            .arg(&out);
+        if let Some(t) = tiles {
+            cmd.args(["--tiles", t, "--work"])
+                .arg(d.path().join("work"));
+        }
+        ok(&mut cmd);
+        patchgraph::io::read_mesh(&out).unwrap()
+    };
+    let u = run(None, "untiled");
+    let m = run(Some(tiles), tiles);
+    let (tu, tm) = (topology::check(&u), topology::check(&m));
+    let mut c = cfg(0.07);
+    c.tiling.zstd_level = Config::default().tiling.zstd_level;
+    let cracks = seam_cracks(&d.path().join("work"), &m, &c);
+    let (du, dm) = (near_duplicates(&u), near_duplicates(&m));
+    let (au, am) = (area_where(&u, |_| true), area_where(&m, |_| true));
+    eprintln!(
+        "block {tiles}: untiled {} faces, {} boundary edges, {} loops, {du} duplicates, area {au:.4}; \
+         tiled {} faces, {} boundary edges, {} loops, {dm} duplicates, area {am:.4}, {cracks} open seam edges",
+        tu.faces, tu.boundary_edges, tu.boundary_loops, tm.faces, tm.boundary_edges, tm.boundary_loops
+    );
+    assert_eq!(tm.non_manifold_edges, 0, "{tm:?}");
+    assert_eq!(tm.non_manifold_vertices, 0, "{tm:?}");
+    assert_eq!(tm.inconsistent_orientation_edges, 0, "{tm:?}");
+    assert!(
+        (am / au - 1.0).abs() < 0.02,
+        "area {am:.4} vs untiled {au:.4}"
+    );
+    assert!(
+        tm.boundary_edges as f64 <= 1.25 * tu.boundary_edges as f64 + 20.0,
+        "{} boundary edges vs untiled {}",
+        tm.boundary_edges,
+        tu.boundary_edges
+    );
+    assert!(cracks <= 6, "{cracks} open edges on seam planes");
+    assert!(dm <= du + 8, "{dm} near-duplicate vertices vs untiled {du}");
+}
+
+#[test]
+#[ignore]
+fn cli_block_2x2_welds_without_cracks() {
+    block_seams("2x2");
+}
+
+#[test]
+#[ignore]
+fn cli_block_4x4_welds_without_cracks() {
+    block_seams("4x4");
 }

@@ -58,7 +58,7 @@ use crate::stitch::{self, StitchedGraph};
 use crate::tiling::Manifest;
 
 use super::local::{Reconstruction, RunReport, StageSeconds};
-use super::tiled::{self, read_zjson, write_zjson, TileOrder, TiledError};
+use super::tiled::{self, read_zjson, write_zjson, PatchRecord, TileOrder, TiledError};
 
 /// Folder of the mesh stage inside a work directory.
 pub const MESH_DIR: &str = "mesh";
@@ -147,6 +147,29 @@ fn fnv_hex(bytes: &[u8]) -> String {
     format!("fnv1a64:{:016x}", crate::tiling::fnv1a64(bytes))
 }
 
+/// [`fnv_hex`] of a file, read in blocks (the stitched graph can be large).
+fn fnv_hex_file(path: &Path) -> Result<String, TiledError> {
+    use std::io::Read;
+    let fs_err = |source| TiledError::Fs {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut f = std::fs::File::open(path).map_err(fs_err)?;
+    let mut buf = vec![0u8; 1 << 20];
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    loop {
+        let n = f.read(&mut buf).map_err(fs_err)?;
+        if n == 0 {
+            break;
+        }
+        for &b in &buf[..n] {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    Ok(format!("fnv1a64:{h:016x}"))
+}
+
 fn read_bytes(path: &Path) -> Result<Vec<u8>, TiledError> {
     std::fs::read(path).map_err(|source| TiledError::Fs {
         path: path.to_path_buf(),
@@ -210,9 +233,7 @@ fn read_seams(path: &Path) -> Result<SeamsRecord, TiledError> {
 /// computed and written unless an up-to-date one exists. Returns it with
 /// its key ([`seams_key`]).
 pub fn prepare_seams(work: &Path, cfg: &Config) -> crate::Result<(SeamsRecord, String)> {
-    let graph_bytes = read_bytes(&stitch::graph_path(work))?;
-    let stitch_hash = fnv_hex(&graph_bytes);
-    drop(graph_bytes);
+    let stitch_hash = fnv_hex_file(&stitch::graph_path(work))?;
     let chash = config_hash(cfg);
     let path = seams_path(work);
     if let Ok(r) = read_seams(&path) {
@@ -223,8 +244,153 @@ pub fn prepare_seams(work: &Path, cfg: &Config) -> crate::Result<(SeamsRecord, S
     let (m, _) = Manifest::load(work)?;
     let st = stitch::load(work)?;
     let rec = compute_seams(&m, &st, cfg, stitch_hash, chash)?;
+    // Every tile's input first, the seam file last: a seam file on disk
+    // means all inputs next to it are complete.
+    for t in &m.tiles {
+        let input = tile_input(&st, &rec, t.id);
+        write_zjson(&tile_input_path(work, t.id), &input)?;
+    }
     write_zjson(&path, &rec)?;
     Ok((rec, seams_key(work)?))
+}
+
+/// Tile `id`'s input if the seam file and the input are up to date for the
+/// stitched graph and `cfg`, checked without loading the graph (it is
+/// hashed in blocks).
+fn fresh_input(work: &Path, cfg: &Config, id: u32) -> crate::Result<Option<TileMeshInput>> {
+    if !seams_path(work).exists() {
+        return Ok(None);
+    }
+    let Ok(input) = read_tile_input(&tile_input_path(work, id)) else {
+        return Ok(None);
+    };
+    let fresh = input.tile == id
+        && input.config_hash == config_hash(cfg)
+        && input.stitch_hash == fnv_hex_file(&stitch::graph_path(work))?;
+    Ok(fresh.then_some(input))
+}
+
+/// What one tile's mesh job reads: its patches (core plus margin), its
+/// seam curves, its feature pieces and corners, in the work frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TileMeshInput {
+    pub format: String,
+    pub version: u32,
+    pub tile: u32,
+    pub stitch_hash: String,
+    pub config_hash: String,
+    pub sigma: f64,
+    pub noise: f64,
+    pub edge_length: f64,
+    /// The core meshed (moved planes), work frame.
+    pub core: Bounds3,
+    pub patches: Vec<PatchRecord>,
+    /// Stitched ids of `patches`.
+    pub ids: Vec<u32>,
+    /// Edges among `patches` (local indices), a < b, sorted.
+    pub edges: Vec<[u32; 2]>,
+    pub seams: Vec<Seam>,
+    /// Curves of this tile's seams; `seam` indexes `seams` above.
+    pub curves: Vec<seam::SeamCurve>,
+    pub lines: Vec<OwnedLine>,
+    pub corners: Vec<[f64; 3]>,
+}
+
+pub const INPUT_FORMAT: &str = "patchgraph-tile-mesh-input";
+pub const INPUT_VERSION: u32 = 1;
+
+pub fn tile_input_path(work: &Path, id: u32) -> PathBuf {
+    work.join(MESH_DIR).join(format!("t{id:06}.pgmin"))
+}
+
+pub fn read_tile_input(path: &Path) -> Result<TileMeshInput, TiledError> {
+    let r: TileMeshInput = read_zjson(path)?;
+    if r.format != INPUT_FORMAT || r.version != INPUT_VERSION {
+        return Err(TiledError::Corrupt {
+            path: path.to_path_buf(),
+            message: format!(
+                "format {} v{} (expected {INPUT_FORMAT} v{INPUT_VERSION})",
+                r.format, r.version
+            ),
+        });
+    }
+    Ok(r)
+}
+
+/// Tile `id`'s slice of the stitched graph and the seam file.
+fn tile_input(st: &StitchedGraph, seams: &SeamsRecord, id: u32) -> TileMeshInput {
+    let core = seams.cores[id as usize];
+    let rho = seams.edge_length;
+    let margin = MARGIN_SIGMA * st.sigma + 2.0 * rho;
+    let inside =
+        |p: [f64; 3]| (0..2).all(|a| p[a] >= core.min[a] - margin && p[a] <= core.max[a] + margin);
+    let mut local = HashMap::new();
+    let mut patches = Vec::new();
+    let mut ids = Vec::new();
+    for (i, p) in st.patches.iter().enumerate() {
+        if inside(p.center) {
+            local.insert(i as u32, patches.len() as u32);
+            patches.push(p.clone());
+            ids.push(i as u32);
+        }
+    }
+    let mut edges: Vec<[u32; 2]> = st
+        .edges
+        .iter()
+        .filter_map(|&[a, b]| {
+            let (la, lb) = (*local.get(&a)?, *local.get(&b)?);
+            Some([la.min(lb), la.max(lb)])
+        })
+        .collect();
+    edges.sort_unstable();
+    let mut seam_ids = Vec::new();
+    let mut my_seams = Vec::new();
+    for (k, sm) in seams.seams.iter().enumerate() {
+        if sm.tiles.contains(&id) {
+            seam_ids.push(k as u32);
+            my_seams.push(*sm);
+        }
+    }
+    let curves = seams
+        .set
+        .curves
+        .iter()
+        .filter_map(|c| {
+            let j = seam_ids.iter().position(|&k| k == c.seam)?;
+            Some(seam::SeamCurve {
+                seam: j as u32,
+                ..c.clone()
+            })
+        })
+        .collect();
+    TileMeshInput {
+        format: INPUT_FORMAT.into(),
+        version: INPUT_VERSION,
+        tile: id,
+        stitch_hash: seams.stitch_hash.clone(),
+        config_hash: seams.config_hash.clone(),
+        sigma: st.sigma,
+        noise: st.noise,
+        edge_length: rho,
+        core,
+        patches,
+        ids,
+        edges,
+        seams: my_seams,
+        curves,
+        lines: seams
+            .lines
+            .iter()
+            .filter(|l| l.tile == id)
+            .cloned()
+            .collect(),
+        corners: seams
+            .corners
+            .iter()
+            .filter(|(t, _)| *t == id)
+            .map(|(_, c)| *c)
+            .collect(),
+    }
 }
 
 fn compute_seams(
@@ -281,12 +447,11 @@ fn compute_seams(
 
 /// Tile `id`'s core in the work frame as a clip box: faces on the plan's
 /// outer bounds are open (nobody else meshes beyond them), z is open.
-fn clip_box(m: &Manifest, cores: &[Bounds3], id: u32) -> Result<(Bounds3, Bounds3), TiledError> {
-    let core = *cores.get(id as usize).ok_or_else(|| TiledError::Stage {
+fn clip_box(m: &Manifest, core: Bounds3, id: u32) -> Result<(Bounds3, Bounds3), TiledError> {
+    let t = m.tiles.get(id as usize).ok_or_else(|| TiledError::Stage {
         work: PathBuf::new(),
-        message: format!("tile {id} is not in the plan ({} tiles)", cores.len()),
+        message: format!("tile {id} is not in the plan ({} tiles)", m.tiles.len()),
     })?;
-    let t = &m.tiles[id as usize];
     let mut clip = core;
     for a in 0..2 {
         if t.core.min[a] <= m.bounds.min[a] {
@@ -301,52 +466,37 @@ fn clip_box(m: &Manifest, cores: &[Bounds3], id: u32) -> Result<(Bounds3, Bounds
     Ok((core, clip))
 }
 
-/// Meshes tile `id` from the stitched graph and the seam file.
+/// Meshes one tile from its input.
 pub fn compute_tile_mesh(
     m: &Manifest,
-    st: &StitchedGraph,
-    seams: &SeamsRecord,
+    input: &TileMeshInput,
     key: &str,
-    id: u32,
     progress: &dyn Progress,
 ) -> crate::Result<TileMesh> {
-    let (core, clip) = clip_box(m, &seams.cores, id)?;
-    let rho = seams.edge_length;
-    let sigma = st.sigma;
-    let margin = MARGIN_SIGMA * sigma + 2.0 * rho;
-    let inside = |p: [f64; 3], grow: f64| {
-        (0..2).all(|a| p[a] >= clip.min[a] - grow && p[a] <= clip.max[a] + grow)
-    };
-    // The tile's patches, renumbered in stitched order.
-    let mut local = vec![u32::MAX; st.patches.len()];
-    let mut graph: PatchGraph = tiled::empty_graph(st.sigma, st.noise);
-    for (i, p) in st.patches.iter().enumerate() {
-        if inside(p.center, margin) {
-            local[i] = graph.patches.len() as u32;
-            graph.patches.push(p.to_patch(i as u32));
-        }
-    }
+    let id = input.tile;
+    let (core, clip) = clip_box(m, input.core, id)?;
+    let rho = input.edge_length;
+    let mut graph: PatchGraph = tiled::empty_graph(input.sigma, input.noise);
+    graph.patches = input
+        .patches
+        .iter()
+        .zip(&input.ids)
+        .map(|(p, &i)| p.to_patch(i))
+        .collect();
     graph.adjacency = vec![Vec::new(); graph.patches.len()];
-    for &[a, b] in &st.edges {
-        let (la, lb) = (local[a as usize], local[b as usize]);
-        if la != u32::MAX && lb != u32::MAX {
-            graph.adjacency[la as usize].push(lb);
-            graph.adjacency[lb as usize].push(la);
+    for &[a, b] in &input.edges {
+        if (a as usize) < graph.patches.len() && (b as usize) < graph.patches.len() {
+            graph.adjacency[a as usize].push(b);
+            graph.adjacency[b as usize].push(a);
         }
     }
     for l in &mut graph.adjacency {
         l.sort_unstable();
     }
-    drop(local);
 
     // Features: seam vertices first (as corners, so the mesher keeps them
     // exactly and snaps nearby line ends onto them), then the tile's own.
-    let mine: Vec<&seam::SeamCurve> = seams
-        .set
-        .curves
-        .iter()
-        .filter(|c| seams.seams[c.seam as usize].tiles.contains(&id))
-        .collect();
+    let mine: Vec<&seam::SeamCurve> = input.curves.iter().collect();
     let mut features = FeatureSet::default();
     let mut seam_bits: HashSet<[u64; 3]> = HashSet::new();
     for c in &mine {
@@ -364,20 +514,14 @@ pub fn compute_tile_mesh(
         }
     }
     let seam_given = features.corners.len();
-    for l in seams.lines.iter().filter(|l| l.tile == id) {
+    for l in &input.lines {
         features.lines.push(Polyline {
             kind: l.kind,
             points: l.points.clone(),
             closed: l.closed,
         });
     }
-    features.corners.extend(
-        seams
-            .corners
-            .iter()
-            .filter(|(t, _)| *t == id)
-            .map(|(_, c)| *c),
-    );
+    features.corners.extend(input.corners.iter().copied());
 
     let mut out = TileMesh {
         format: MESH_FORMAT.into(),
@@ -415,7 +559,7 @@ pub fn compute_tile_mesh(
     out.stats.border_edges = result.stats.border_edges;
     out.stats.split_vertices = result.stats.split_vertices;
     let mut tm = result.mesh;
-    out.stats.dropped_faces = drop_far_side_faces(&mut tm, &mine, &seams.seams);
+    out.stats.dropped_faces = drop_far_side_faces(&mut tm, &mine, &input.seams);
     for (i, p) in tm.vertices.iter().enumerate() {
         if seam_bits.contains(&p.map(f64::to_bits)) {
             out.seam.push(i as u32);
@@ -533,9 +677,23 @@ pub fn run_tile_mesh(
     progress: &dyn Progress,
 ) -> crate::Result<TileMesh> {
     let (m, _) = Manifest::load(work)?;
-    let (seams, key) = prepare_seams(work, cfg)?;
-    let st = stitch::load(work)?;
-    let r = compute_tile_mesh(&m, &st, &seams, &key, id, progress)?;
+    if m.tiles.get(id as usize).is_none() {
+        return Err(TiledError::Stage {
+            work: work.to_path_buf(),
+            message: format!("tile {id} is not in the plan ({} tiles)", m.tiles.len()),
+        }
+        .into());
+    }
+    // Only this tile's slice is loaded, unless the seams must be made.
+    let input = match fresh_input(work, cfg, id)? {
+        Some(input) => input,
+        None => {
+            prepare_seams(work, cfg)?;
+            read_tile_input(&tile_input_path(work, id))?
+        }
+    };
+    let key = seams_key(work)?;
+    let r = compute_tile_mesh(&m, &input, &key, progress)?;
     write_zjson(&tile_mesh_path(work, id), &r)?;
     Ok(r)
 }
@@ -558,7 +716,7 @@ pub fn run_all_meshes(
 ) -> crate::Result<MeshAllReport> {
     let t0 = Instant::now();
     let (m, _) = Manifest::load(work)?;
-    let (seams, key) = prepare_seams(work, cfg)?;
+    let (_, key) = prepare_seams(work, cfg)?;
     let mut todo: Vec<u32> = m
         .tiles
         .iter()
@@ -574,12 +732,13 @@ pub fn run_all_meshes(
         todo.reverse();
     }
     if !todo.is_empty() {
-        let st = stitch::load(work)?;
         progress.start("mesh tiles", Some(todo.len() as u64));
         let results: Vec<crate::Result<()>> = todo
             .par_iter()
             .map(|&id| {
-                let r = compute_tile_mesh(&m, &st, &seams, &key, id, &Silent)
+                let r = read_tile_input(&tile_input_path(work, id))
+                    .map_err(crate::Error::from)
+                    .and_then(|input| compute_tile_mesh(&m, &input, &key, &Silent))
                     .and_then(|r| Ok(write_zjson(&tile_mesh_path(work, id), &r)?));
                 progress.advance(1);
                 r
