@@ -1,11 +1,12 @@
 //! The tiled (out-of-core) pipeline after bucket: `tile`, then
-//! [`crate::stitch`], then the mesh of the stitched graph, and
-//! [`reconstruct_tiled`] which runs scan → plan → bucket → tile → stitch →
-//! mesh on one machine.
+//! [`crate::stitch`], then the per-tile `mesh` and `merge` stages
+//! ([`super::tiled_mesh`]), and [`reconstruct_tiled`] which runs scan →
+//! plan → bucket → tile → stitch → mesh → merge on one machine.
 //!
 //! Owns: the tile stage (one spill file → patch graph → features → tile
 //! result file), the tile result format, scheduling of tiles under the
-//! memory budget, and meshing of the stitched graph. Does not own the split
+//! memory budget, and the one-process reference mesh of the stitched graph.
+//! Does not own the per-tile mesh and merge ([`super::tiled_mesh`]), the split
 //! into tiles ([`crate::tiling`]), the patch graph ([`crate::patch`]), the
 //! features ([`crate::feature`]) or the mesher ([`crate::mesh`]).
 //!
@@ -29,14 +30,10 @@
 //! and the tile's feature lines clipped to its core, with a flag on each end
 //! that the clip cut (only such ends are joined across tiles).
 //!
-//! Meshing: the stitched graph is meshed in one process ([`mesh_stitched`]).
-//! The per-tile seam design (seam curves from the stitched patches given to
-//! both neighbours as border lines, a clipping surface per tile) is not
-//! implemented; the one-process mesh cannot crack or duplicate sheets at
-//! tile borders by construction, at the cost of holding the stitched patch
-//! graph (≈ 1 patch per 10²–10³ points, a few hundred bytes each) and the
-//! whole output mesh in memory at once. The points themselves are never
-//! held beyond one tile at a time.
+//! Meshing: tile by tile up to shared seam curves, then welded
+//! ([`super::tiled_mesh`]). [`mesh_stitched`], the one-process mesh of the
+//! whole stitched graph, is kept as a reference for tests; `reconstruct`
+//! and `merge` do not use it.
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -648,8 +645,9 @@ impl Gate {
     }
 }
 
-/// The mesh of the stitched graph, in world coordinates, with its features
-/// and a report.
+/// The mesh of the whole stitched graph in one process, in world
+/// coordinates, with its features and a report: the reference the per-tile
+/// mesh ([`super::tiled_mesh`]) is compared with in tests.
 pub fn mesh_stitched(
     work: &Path,
     cfg: &Config,
@@ -704,7 +702,7 @@ pub struct TiledOptions {
     pub order: TileOrder,
 }
 
-/// scan → plan → bucket → tile → stitch → mesh on one machine, reusing
+/// scan → plan → bucket → tile → stitch → mesh → merge on one machine, reusing
 /// whatever finished stages the work directory already holds.
 pub fn reconstruct_tiled(
     inputs: &[PathBuf],

@@ -12,14 +12,17 @@
 //!
 //! ```text
 //! DIR/mesh/seams.pgseam     seam curves and split feature lines (zstd JSON, work frame)
+//! DIR/mesh/tNNNNNN.pgmin    one tile's input: its patches, seams, feature pieces
 //! DIR/mesh/tNNNNNN.pgmesh   one tile's mesh (zstd JSON, work frame)
 //! ```
 //!
 //! - **Seams, once.** [`prepare_seams`] computes the seam curves from the
 //!   whole stitched graph (a pure function of it, the plan's cores and the
-//!   `mesh` configuration) and writes them atomically; every tile job reads
-//!   the same file, so both neighbours of a seam place its vertices with the
-//!   same f64 bits. Several jobs racing to prepare it write identical bytes.
+//!   `mesh` configuration) and writes them atomically, after one input file
+//!   per tile (its slice of patches, seam curves and feature pieces); a tile
+//!   job reads only its input, so both neighbours of a seam place its
+//!   vertices with the same f64 bits and a job's memory is bounded by its
+//!   tile. Several jobs racing to prepare write identical bytes.
 //! - **A tile's mesh.** The tile's patches (centres within its core plus a
 //!   margin of [`MARGIN_SIGMA`] σ + 2 ρ), its feature pieces, and its seam
 //!   curves as *border* lines whose every vertex is also given as a corner
@@ -64,7 +67,7 @@ use super::tiled::{self, read_zjson, write_zjson, PatchRecord, TileOrder, TiledE
 pub const MESH_DIR: &str = "mesh";
 pub const SEAMS_FILE: &str = "seams.pgseam";
 pub const SEAMS_FORMAT: &str = "patchgraph-seams";
-pub const SEAMS_VERSION: u32 = 2;
+pub const SEAMS_VERSION: u32 = 3;
 pub const MESH_FORMAT: &str = "patchgraph-tile-mesh";
 pub const MESH_VERSION: u32 = 1;
 /// A tile meshes over the patches with centres within this many σ (plus
@@ -237,7 +240,8 @@ pub fn prepare_seams(work: &Path, cfg: &Config) -> crate::Result<(SeamsRecord, S
     let chash = config_hash(cfg);
     let path = seams_path(work);
     if let Ok(r) = read_seams(&path) {
-        if r.stitch_hash == stitch_hash && r.config_hash == chash {
+        let inputs = (0..r.cores.len() as u32).all(|id| tile_input_path(work, id).exists());
+        if r.stitch_hash == stitch_hash && r.config_hash == chash && inputs {
             return Ok((r, seams_key(work)?));
         }
     }
@@ -447,7 +451,7 @@ fn compute_seams(
 
 /// Tile `id`'s core in the work frame as a clip box: faces on the plan's
 /// outer bounds are open (nobody else meshes beyond them), z is open.
-fn clip_box(m: &Manifest, core: Bounds3, id: u32) -> Result<(Bounds3, Bounds3), TiledError> {
+fn clip_box(m: &Manifest, core: Bounds3, id: u32) -> Result<Bounds3, TiledError> {
     let t = m.tiles.get(id as usize).ok_or_else(|| TiledError::Stage {
         work: PathBuf::new(),
         message: format!("tile {id} is not in the plan ({} tiles)", m.tiles.len()),
@@ -463,7 +467,7 @@ fn clip_box(m: &Manifest, core: Bounds3, id: u32) -> Result<(Bounds3, Bounds3), 
     }
     clip.min[2] = f64::NEG_INFINITY;
     clip.max[2] = f64::INFINITY;
-    Ok((core, clip))
+    Ok(clip)
 }
 
 /// Meshes one tile from its input.
@@ -474,7 +478,7 @@ pub fn compute_tile_mesh(
     progress: &dyn Progress,
 ) -> crate::Result<TileMesh> {
     let id = input.tile;
-    let (core, clip) = clip_box(m, input.core, id)?;
+    let clip = clip_box(m, input.core, id)?;
     let rho = input.edge_length;
     let mut graph: PatchGraph = tiled::empty_graph(input.sigma, input.noise);
     graph.patches = input
@@ -541,10 +545,23 @@ pub fn compute_tile_mesh(
         return Ok(out);
     }
     // Seeds well inside the core (a seed triangle reaches ρ/√3 around it).
-    let seeds: Vec<[f64; 3]> = mesh::seeds_from_patch_graph(&graph, &features, rho)
+    let in_core =
+        |p: &[f64; 3]| (0..2).all(|a| p[a] >= clip.min[a] + rho && p[a] <= clip.max[a] - rho);
+    let mut seeds: Vec<[f64; 3]> = mesh::seeds_from_patch_graph(&graph, &features, rho)
         .into_iter()
-        .filter(|p| (0..2).all(|a| p[a] >= core.min[a] + rho && p[a] <= core.max[a] - rho))
+        .filter(in_core)
         .collect();
+    // A core holding only a corner of an object has no patch far from its
+    // features (the untiled front reaches it across creases): then every
+    // patch centre of the core may seed, in stitched order.
+    if seeds.is_empty() {
+        seeds = graph
+            .patches
+            .iter()
+            .map(|p| p.center)
+            .filter(in_core)
+            .collect();
+    }
     let surface = PatchSurface::new(&graph);
     let mut opts = MeshOptions::new(rho);
     opts.clip = Some(clip);
