@@ -1,6 +1,7 @@
-//! `patchgraph mesh --work DIR (--id N | --all)`: the mesh stage (each
-//! tile's core meshed up to the shared seam curves). The work is
-//! `pipeline::tiled_mesh`.
+//! `patchgraph mesh --work DIR (--id N | --all | --prepare)`: the mesh
+//! stage (each tile's core meshed up to the shared seam curves; `--prepare`
+//! only computes the seams and tile inputs, once, for a cluster's array
+//! tasks). The work is `pipeline::tiled_mesh`.
 
 use std::path::PathBuf;
 
@@ -16,11 +17,15 @@ pub struct Args {
     #[arg(long)]
     pub work: PathBuf,
     /// Mesh one tile (a cluster job array's task id).
-    #[arg(long, conflicts_with = "all", required_unless_present = "all")]
+    #[arg(long, conflicts_with_all = ["all", "prepare"], required_unless_present_any = ["all", "prepare"])]
     pub id: Option<u32>,
     /// Mesh every tile without a finished mesh, in parallel.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "prepare")]
     pub all: bool,
+    /// Only compute the seam curves and the per-tile inputs (run once
+    /// before an array of `--id` tasks; they do it themselves if missing).
+    #[arg(long)]
+    pub prepare: bool,
     /// Start order for --all (results never depend on it): largest, reverse.
     #[arg(long, hide = true, default_value = "largest")]
     pub order: String,
@@ -31,7 +36,16 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     global.init_threads()?;
     let bars = Bars::new(global.quiet);
     let progress: &dyn Progress = if global.quiet { &Silent } else { &bars };
-    if let Some(id) = args.id {
+    if args.prepare {
+        let (seams, _) = tiled_mesh::prepare_seams(&args.work, &cfg)?;
+        if !global.quiet {
+            let st = &seams.set.stats;
+            eprintln!(
+                "{} seams: {} curves, {} vertices, {} junctions, {} feature crossings",
+                st.seams, st.curves, st.vertices, st.junctions, st.crossings
+            );
+        }
+    } else if let Some(id) = args.id {
         let t = std::time::Instant::now();
         let r = tiled_mesh::run_tile_mesh(&args.work, id, &cfg, progress)?;
         if !global.quiet {
