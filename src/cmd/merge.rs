@@ -1,7 +1,7 @@
 //! `patchgraph merge --work DIR -o MESH [--features LINES] [--report JSON]`:
-//! welds the tile meshes (after `patchgraph mesh --all`) and writes the
-//! mesh, lines and report in the input's coordinates with its CRS. The work
-//! is `pipeline::tiled_mesh`.
+//! welds the tile meshes (after `patchgraph mesh`; tiles still unmeshed are
+//! meshed first) and writes the mesh, lines and report in the input's
+//! coordinates with its CRS. The work is `pipeline::tiled_mesh`.
 
 use std::path::{Path, PathBuf};
 
@@ -80,6 +80,14 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     global.init_threads()?;
     let bars = Bars::new(global.quiet);
     let progress: &dyn Progress = if global.quiet { &Silent } else { &bars };
+    // Tiles without a finished mesh (none after `mesh --all`) are meshed
+    // first, so `stitch` then `merge` still works on its own.
+    patchgraph::pipeline::tiled_mesh::run_all_meshes(
+        &args.work,
+        &cfg,
+        patchgraph::pipeline::tiled::TileOrder::LargestFirst,
+        progress,
+    )?;
     let (rec, _) = patchgraph::pipeline::tiled_mesh::merge_meshes(&args.work, &cfg, progress)?;
     write_outputs(
         &args.work,
