@@ -348,6 +348,41 @@ pub struct TilingConfig {
     pub halo_factor: f64,
     /// zstd level for spill files. Default 3.
     pub zstd_level: i32,
+    /// How the tiled path meshes: `"whole"` meshes the stitched patch graph
+    /// in one process (no seams at all, but the output mesh is held whole:
+    /// ~420 B per input point); `"tiles"` meshes each tile's core up to
+    /// shared seam curves and welds them (memory per tile, parallel, a job
+    /// array on a cluster; a few small holes where a seam curve breaks
+    /// off); `"auto"` is `whole` up to [`WHOLE_MESH_MAX_POINTS`] input
+    /// points, else `tiles`. Default `"auto"`.
+    pub mesh: MeshMode,
+}
+
+/// See [`TilingConfig::mesh`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum MeshMode {
+    #[default]
+    Auto,
+    Whole,
+    Tiles,
+}
+
+/// `tiling.mesh = "auto"` meshes the whole stitched graph in one process up
+/// to this many input points (≈ 1.7 GB at the 420 B per point measured for
+/// dense terrain), per tile above. A count of the input, not a share of the
+/// machine's memory, so the output does not depend on the machine.
+pub const WHOLE_MESH_MAX_POINTS: u64 = 4_000_000;
+
+impl TilingConfig {
+    /// Whether the tiled path meshes per tile for an input of `points`.
+    pub fn mesh_per_tile(&self, points: u64) -> bool {
+        match self.mesh {
+            MeshMode::Whole => false,
+            MeshMode::Tiles => true,
+            MeshMode::Auto => points > WHOLE_MESH_MAX_POINTS,
+        }
+    }
 }
 
 impl Default for TilingConfig {
@@ -357,6 +392,7 @@ impl Default for TilingConfig {
             max_tile_points: 4_000_000,
             halo_factor: 3.0,
             zstd_level: 3,
+            mesh: MeshMode::Auto,
         }
     }
 }

@@ -70,23 +70,27 @@ fn scripts_without_a_cluster() {
     let m = planned_work_dir(&work);
     assert_eq!(m.tiles.len(), 4);
     let w = work.to_str().unwrap();
-    let (ok, out, err) = patchgraph(&["slurm", "--work", w, "--set", "tiling.zstd_level=1"]);
+    let (ok, out, err) = patchgraph(&[
+        "slurm",
+        "--work",
+        w,
+        "--set",
+        "tiling.zstd_level=1",
+        "--set",
+        "tiling.mesh=tiles",
+    ]);
     assert!(ok, "{err}");
     let dir = work.join("slurm");
     // bucket is done: no bucket script; the arrays cover the 4 tiles.
     assert!(!dir.join("1-bucket.sbatch").exists());
-    // The mesh array exists only if this build has a per-tile mesh stage.
-    let has_mesh = Command::new(EXE)
-        .args(["mesh", "--help"])
-        .output()
-        .unwrap()
-        .status
-        .success();
-    assert_eq!(dir.join("4-mesh.sbatch").exists(), has_mesh);
-    let mut stages = vec!["2-tile", "3-stitch", "5-merge"];
-    if has_mesh {
-        stages.insert(2, "4-mesh");
-    }
+    // Per-tile meshing: a mesh array, its seams prepared once by stitch.
+    assert!(dir.join("4-mesh.sbatch").exists());
+    let stitch = std::fs::read_to_string(dir.join("3-stitch.sbatch")).unwrap();
+    assert!(
+        stitch.contains(&format!("mesh --work '{w}' --prepare")),
+        "{stitch}"
+    );
+    let stages = vec!["2-tile", "3-stitch", "4-mesh", "5-merge"];
     for s in stages {
         let p = dir.join(format!("{s}.sbatch"));
         let text = std::fs::read_to_string(&p).unwrap();

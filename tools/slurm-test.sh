@@ -61,10 +61,11 @@ T=$(mktemp -d /tmp/pg-slurm.XXXXXX)
 chmod 755 "$T"
 "$PG" -q gen block --n 60000 --noise 0.2 --out "$T/scene" --formats laz >/dev/null
 IN="$T/scene/points.laz"
-# The default configuration (sigma = "auto"): `plan` measures sigma the way
-# `reconstruct --tiles` does, so the SLURM chain and the local run must give
-# the same bytes without any override. Extra --set options go here.
-SET=()
+# sigma = "auto": `plan` measures sigma the way `reconstruct --tiles` does,
+# so the SLURM chain and the local run must give the same bytes. Per-tile
+# meshing (auto would mesh 60 k points in one process) puts the mesh job
+# array into the chain.
+SET=(--set tiling.mesh=tiles)
 
 # wait_chain WORK: poll squeue until every job in WORK/slurm/jobs.json has left the queue (not sbatch --wait).
 job_ids() { grep -o '"job_id": *"[0-9]*"' "$1/slurm/jobs.json" | grep -o '[0-9]*' | paste -sd, -; }
@@ -100,6 +101,12 @@ W1="$T/work one"
 wait_chain "$W1"
 if ! cmp "$W1/mesh.ply" "$T/local.ply"; then show_logs "$W1"; echo "FAIL: SLURM mesh differs from local" >&2; exit 1; fi
 echo "clean SLURM chain: $((SECONDS - t3)) s, mesh identical to local ($(stat -c %s "$T/local.ply") bytes)"
+# The chain had a mesh job array, and it meshed every tile.
+ls "$W1"/slurm/*-mesh.sbatch >/dev/null 2>&1 || { show_logs "$W1"; echo "FAIL: no mesh job array in the chain" >&2; exit 1; }
+nmesh=$(find "$W1/mesh" -name 't*.pgmesh' | wc -l)
+[ "$nmesh" = 4 ] || { echo "FAIL: $nmesh tile meshes from the mesh array, expected 4" >&2; exit 1; }
+echo "mesh job array: 4 tile meshes"
+
 
 echo "-- chain with a cancelled tile task, then --resubmit-failed"
 t4=$SECONDS

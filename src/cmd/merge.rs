@@ -1,6 +1,7 @@
 //! `patchgraph merge --work DIR -o MESH [--features LINES] [--report JSON]`:
-//! meshes the stitched graph and writes the mesh, lines and report in the
-//! input's coordinates with its CRS. The work is `pipeline::tiled`.
+//! welds the tile meshes (after `patchgraph mesh`; tiles still unmeshed are
+//! meshed first) and writes the mesh, lines and report in the input's
+//! coordinates with its CRS. The work is `pipeline::tiled_mesh`.
 
 use std::path::{Path, PathBuf};
 
@@ -15,7 +16,7 @@ use crate::cmd::Global;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Work directory (after `patchgraph stitch`).
+    /// Work directory (after `patchgraph mesh --all`).
     #[arg(long)]
     pub work: PathBuf,
     /// Output mesh (.ply or .obj).
@@ -79,7 +80,14 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     global.init_threads()?;
     let bars = Bars::new(global.quiet);
     let progress: &dyn Progress = if global.quiet { &Silent } else { &bars };
-    let rec = patchgraph::pipeline::tiled::mesh_stitched(&args.work, &cfg, progress)?;
+    // Per tile (meshing tiles without a finished mesh first, so `stitch`
+    // then `merge` works on its own) or in one process, as tiling.mesh says.
+    let rec = patchgraph::pipeline::tiled::mesh_and_merge(
+        &args.work,
+        &cfg,
+        patchgraph::pipeline::tiled::TileOrder::LargestFirst,
+        progress,
+    )?;
     write_outputs(
         &args.work,
         &cfg,

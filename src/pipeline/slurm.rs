@@ -181,8 +181,8 @@ pub struct Markers {
 
 /// Folder of the tile stage's per-tile results (`tNNNNNN.pgtile`).
 pub const TILE_DIR: &str = "tiles";
-/// Folder of the per-tile mesh stage's meshes (`tNNNNNN.ply`).
-pub const MESH_DIR: &str = "meshes";
+/// Folder of the per-tile mesh stage's meshes (`tNNNNNN.pgmesh`).
+pub const MESH_DIR: &str = crate::pipeline::tiled_mesh::MESH_DIR;
 /// The stitch stage's result, written last by stitch.
 pub const STITCH_DONE: &str = "stitch/graph.pgstitch";
 
@@ -191,7 +191,7 @@ impl Markers {
         self.work.join(TILE_DIR).join(format!("t{id:06}.pgtile"))
     }
     pub fn mesh_done(&self, id: u32) -> PathBuf {
-        self.work.join(MESH_DIR).join(format!("t{id:06}.ply"))
+        crate::pipeline::tiled_mesh::tile_mesh_path(&self.work, id)
     }
     pub fn stitch_done(&self) -> PathBuf {
         self.work.join(STITCH_DONE)
@@ -238,7 +238,18 @@ impl WorkState {
                 })
                 .collect(),
             stitch_done: markers.stitch_done().is_file(),
-            mesh_done: (0..tiles).map(|i| markers.mesh_done(i).is_file()).collect(),
+            mesh_done: {
+                // A tile mesh counts only for the current seams (which
+                // follow the stitched graph).
+                let key = crate::pipeline::tiled_mesh::seams_key(&markers.work).ok();
+                (0..tiles)
+                    .map(|i| {
+                        key.as_deref().is_some_and(|k| {
+                            crate::pipeline::tiled_mesh::mesh_done(&markers.work, i, k)
+                        })
+                    })
+                    .collect()
+            },
             merge_done: markers.output.is_file(),
         }
     }
@@ -438,6 +449,14 @@ fn stage_command(stage: Stage, opts: &SlurmOptions) -> String {
     line
 }
 
+/// `mesh --prepare` (seam curves and per-tile inputs, once), run by the
+/// stitch job when the chain has a mesh array.
+fn prepare_command(opts: &SlurmOptions) -> String {
+    let line = stage_command(Stage::Mesh, opts);
+    let array = " --id \"$SLURM_ARRAY_TASK_ID\"";
+    format!("{} --prepare", line.strip_suffix(array).unwrap_or(&line))
+}
+
 /// The scripts for the stages still to run: bucket only if not done, then
 /// tile (array), stitch, mesh (array, if in the chain), merge. An array
 /// covers the tiles without a result: `0-(T-1)` on a fresh work
@@ -509,7 +528,14 @@ pub fn generate(
              set -euo pipefail",
             manifest.tiles.len()
         );
-        let _ = writeln!(text, "exec {}", stage_command(stage, opts));
+        if stage == Stage::Stitch && state.mesh_array {
+            // The seam curves and per-tile mesh inputs are computed once,
+            // here, so the mesh array's tasks each load only their slice.
+            let _ = writeln!(text, "{}", stage_command(stage, opts));
+            let _ = writeln!(text, "exec {}", prepare_command(opts));
+        } else {
+            let _ = writeln!(text, "exec {}", stage_command(stage, opts));
+        }
         out.push(JobScript {
             stage,
             file_name: stage.script_name(),
@@ -1405,8 +1431,26 @@ mod tests {
             std::fs::write(markers.tile_done(i), result_head(i, h)).unwrap();
         }
         std::fs::write(markers.stitch_done(), b"x").unwrap();
-        for i in [0, 1, 2, 4] {
-            std::fs::write(markers.mesh_done(i), b"x").unwrap();
+        // Tile meshes count only for the current seam file.
+        let seams = crate::pipeline::tiled_mesh::seams_path(&work);
+        std::fs::write(&seams, b"seams").unwrap();
+        let key = crate::pipeline::tiled_mesh::seams_key(&work).unwrap();
+        for i in [0, 1, 2, 3, 4] {
+            let mesh = crate::pipeline::tiled_mesh::TileMesh {
+                format: crate::pipeline::tiled_mesh::MESH_FORMAT.into(),
+                version: crate::pipeline::tiled_mesh::MESH_VERSION,
+                tile: i,
+                seams_key: if i == 3 {
+                    "fnv1a64:old".into()
+                } else {
+                    key.clone()
+                },
+                vertices: vec![],
+                faces: vec![],
+                seam: vec![],
+                stats: Default::default(),
+            };
+            crate::pipeline::tiled::write_zjson(&markers.mesh_done(i), &mesh).unwrap();
         }
         let st = WorkState::inspect(&m, &hash, &Config::default(), &markers, true);
         assert!(st.bucket_done && st.stitch_done && !st.merge_done);

@@ -1,11 +1,12 @@
 //! The tiled (out-of-core) pipeline after bucket: `tile`, then
-//! [`crate::stitch`], then the mesh of the stitched graph, and
-//! [`reconstruct_tiled`] which runs scan → plan → bucket → tile → stitch →
-//! mesh on one machine.
+//! [`crate::stitch`], then the per-tile `mesh` and `merge` stages
+//! ([`super::tiled_mesh`]), and [`reconstruct_tiled`] which runs scan →
+//! plan → bucket → tile → stitch → mesh → merge on one machine.
 //!
 //! Owns: the tile stage (one spill file → patch graph → features → tile
 //! result file), the tile result format, scheduling of tiles under the
-//! memory budget, and meshing of the stitched graph. Does not own the split
+//! memory budget, and the one-process reference mesh of the stitched graph.
+//! Does not own the per-tile mesh and merge ([`super::tiled_mesh`]), the split
 //! into tiles ([`crate::tiling`]), the patch graph ([`crate::patch`]), the
 //! features ([`crate::feature`]) or the mesher ([`crate::mesh`]).
 //!
@@ -28,14 +29,14 @@
 //! and the tile's feature lines clipped to its core, with a flag on each end
 //! that the clip cut (only such ends are joined across tiles).
 //!
-//! Meshing: the stitched graph is meshed in one process ([`mesh_stitched`]).
-//! The per-tile seam design (seam curves from the stitched patches given to
-//! both neighbours as border lines, a clipping surface per tile) is not
-//! implemented; the one-process mesh cannot crack or duplicate sheets at
-//! tile borders by construction, at the cost of holding the stitched patch
-//! graph (≈ 1 patch per 10²–10³ points, a few hundred bytes each) and the
-//! whole output mesh in memory at once. The points themselves are never
-//! held beyond one tile at a time.
+//! Meshing ([`mesh_and_merge`], as `tiling.mesh` says): tile by tile up to
+//! shared seam curves, then welded ([`super::tiled_mesh`]; memory per tile,
+//! parallel), or [`mesh_stitched`], the one-process mesh of the whole
+//! stitched graph (no seams at all; the output mesh held whole). `auto`
+//! takes the one-process mesh up to
+//! [`crate::config::WHOLE_MESH_MAX_POINTS`] input points: it is the exact
+//! one while the per-tile weld still leaves small holes where a seam curve
+//! breaks off.
 
 use std::collections::BTreeMap;
 use std::io::{Read, Write};
@@ -695,8 +696,9 @@ impl Gate {
     }
 }
 
-/// The mesh of the stitched graph, in world coordinates, with its features
-/// and a report.
+/// The mesh of the whole stitched graph in one process, in world
+/// coordinates, with its features and a report: the reference the per-tile
+/// mesh ([`super::tiled_mesh`]) is compared with in tests.
 pub fn mesh_stitched(
     work: &Path,
     cfg: &Config,
@@ -744,6 +746,25 @@ pub fn mesh_stitched(
     })
 }
 
+/// The mesh stage and merge, as `tiling.mesh` chooses
+/// ([`crate::config::TilingConfig::mesh_per_tile`]): per tile (meshing the
+/// tiles without a finished mesh first) and welded, or the stitched graph
+/// in one process.
+pub fn mesh_and_merge(
+    work: &Path,
+    cfg: &Config,
+    order: TileOrder,
+    progress: &dyn Progress,
+) -> crate::Result<Reconstruction> {
+    let (m, _) = Manifest::load(work)?;
+    if cfg.tiling.mesh_per_tile(m.total_points) {
+        super::tiled_mesh::run_all_meshes(work, cfg, order, progress)?;
+        Ok(super::tiled_mesh::merge_meshes(work, cfg, progress)?.0)
+    } else {
+        mesh_stitched(work, cfg, progress)
+    }
+}
+
 /// Options of [`reconstruct_tiled`].
 #[derive(Clone, Debug, Default)]
 pub struct TiledOptions {
@@ -752,7 +773,7 @@ pub struct TiledOptions {
     pub order: TileOrder,
 }
 
-/// scan → plan → bucket → tile → stitch → mesh on one machine, reusing
+/// scan → plan → bucket → tile → stitch → mesh → merge on one machine, reusing
 /// whatever finished stages the work directory already holds.
 pub fn reconstruct_tiled(
     inputs: &[PathBuf],
@@ -776,7 +797,9 @@ pub fn reconstruct_tiled(
     run_all_tiles(work, cfg, opts.order, progress)?;
     let tiles_s = t.elapsed().as_secs_f64();
     crate::stitch::stitch(work, cfg, progress)?;
-    let mut rec = mesh_stitched(work, cfg, progress)?;
+    let t = Instant::now();
+    let mut rec = mesh_and_merge(work, cfg, opts.order, progress)?;
+    rec.report.seconds.triangulate = t.elapsed().as_secs_f64();
     // Per-tile counts for the report.
     let (m, _) = Manifest::load(work)?;
     let mut stats: BTreeMap<u32, TileStats> = BTreeMap::new();

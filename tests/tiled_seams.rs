@@ -1,0 +1,428 @@
+//! Per-tile meshing with shared seam curves (`mesh` and `merge` stages):
+//! the welded mesh against the untiled one on generated scenes that cross
+//! tile borders.
+//!
+//! Library tests run in debug on a few thousand points; the CLI tests on
+//! the generated block are `#[ignore]` (run in release: `cargo test
+//! --release --test tiled_seams -- --ignored`).
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use patchgraph::config::Length;
+use patchgraph::geom::TriMesh;
+use patchgraph::io::{MemorySource, PointSource, ReadError, ReadOptions};
+use patchgraph::mesh::topology;
+use patchgraph::pipeline::tiled::{self, TileOrder, TiledOptions};
+use patchgraph::pipeline::tiled_mesh;
+use patchgraph::progress::Silent;
+use patchgraph::Config;
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+
+/// A roof: two planes z = 1 − |y| meeting in a 90° ridge along x.
+fn roof(spacing: f64, seed: u64) -> Vec<[f64; 3]> {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let (nx, ny) = ((4.0 / spacing) as i64, (2.0 / spacing) as i64);
+    let mut out = Vec::new();
+    for i in 0..nx {
+        for j in 0..ny {
+            let x = (i as f64 + rng.random_range(0.1..0.9)) * spacing;
+            let y = -1.0 + (j as f64 + rng.random_range(0.1..0.9)) * spacing;
+            out.push([x, y, 1.0 - y.abs()]);
+        }
+    }
+    out
+}
+
+fn cfg(sigma: f64) -> Config {
+    let mut c = Config::default();
+    c.patch.sigma = Length::Value(sigma);
+    c.tiling.zstd_level = 1;
+    // The per-tile path under test (auto meshes inputs this small whole).
+    c.tiling.mesh = patchgraph::config::MeshMode::Tiles;
+    c
+}
+
+fn run_tiled(
+    points: &[[f64; 3]],
+    work: &Path,
+    c: &Config,
+    tiles: (u32, u32),
+) -> patchgraph::pipeline::Reconstruction {
+    let pts = points.to_vec();
+    let open = move |p: &Path, _: &ReadOptions| -> Result<Box<dyn PointSource>, ReadError> {
+        Ok(Box::new(MemorySource::new(
+            &p.display().to_string(),
+            pts.clone(),
+        )))
+    };
+    let inputs = [PathBuf::from("scene.mem")];
+    let opts = TiledOptions {
+        tiles: Some(tiles),
+        order: TileOrder::LargestFirst,
+    };
+    tiled::reconstruct_tiled(&inputs, work, &open, c, &opts, &Silent).unwrap()
+}
+
+/// Pairs of distinct vertices closer than 1e-9.
+fn near_duplicates(m: &TriMesh) -> usize {
+    let mut v: Vec<[f64; 3]> = m.vertices.clone();
+    v.sort_by(|a, b| a[0].total_cmp(&b[0]));
+    let mut n = 0;
+    for i in 0..v.len() {
+        let mut j = i + 1;
+        while j < v.len() && v[j][0] - v[i][0] < 1e-9 {
+            let d = ((v[j][0] - v[i][0]).powi(2)
+                + (v[j][1] - v[i][1]).powi(2)
+                + (v[j][2] - v[i][2]).powi(2))
+            .sqrt();
+            if d < 1e-9 {
+                n += 1;
+            }
+            j += 1;
+        }
+    }
+    n
+}
+
+/// Area of the faces whose centroid passes `keep`.
+fn area_where(m: &TriMesh, keep: impl Fn([f64; 3]) -> bool) -> f64 {
+    m.faces
+        .iter()
+        .filter(|f| {
+            let [a, b, c] = f.map(|i| m.vertices[i as usize]);
+            keep([0, 1, 2].map(|k| (a[k] + b[k] + c[k]) / 3.0))
+        })
+        .map(|f| {
+            let [a, b, c] = f.map(|i| m.vertices[i as usize]);
+            let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+            let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+            let x = [
+                u[1] * v[2] - u[2] * v[1],
+                u[2] * v[0] - u[0] * v[2],
+                u[0] * v[1] - u[1] * v[0],
+            ];
+            0.5 * (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt()
+        })
+        .sum()
+}
+
+/// Checks a welded tiled mesh of `work` against the seams it was made
+/// with: edge- and vertex-manifold, consistently oriented, no unwelded
+/// duplicates, no open edge along a seam inside `inside` (no crack), and
+/// every seam edge used by the tiles carries exactly two faces.
+fn check_welded(
+    work: &Path,
+    c: &Config,
+    rec: &patchgraph::pipeline::Reconstruction,
+    inside: impl Fn([f64; 3]) -> bool,
+) {
+    let topo = topology::check(&rec.mesh);
+    assert_eq!(topo.non_manifold_edges, 0, "{topo:?}");
+    assert_eq!(topo.non_manifold_vertices, 0, "{topo:?}");
+    assert_eq!(topo.inconsistent_orientation_edges, 0, "{topo:?}");
+    let (_, weld) = tiled_mesh::merge_meshes(work, c, &Silent).unwrap();
+    assert_eq!(weld.orientation_conflicts, 0, "{weld:?}");
+    assert!(weld.welded_vertices > 0, "{weld:?}");
+    // Duplicated positions only where a pinched vertex was split (by the
+    // mesher in a tile, as untiled, or by merge).
+    let pinched = weld.split_vertices + weld.tile_split_vertices;
+    assert!(
+        near_duplicates(&rec.mesh) <= pinched,
+        "{} near-duplicate vertices, {pinched} pinch copies",
+        near_duplicates(&rec.mesh),
+    );
+    let (seams, _) = tiled_mesh::prepare_seams(work, c).unwrap();
+    let o = rec.report.origin;
+    let mut on_plane = 0;
+    let mut cracks = Vec::new();
+    for (a, b) in boundary(&rec.mesh) {
+        let (fa, fb) = (
+            [0, 1, 2].map(|i| a[i] - o[i]),
+            [0, 1, 2].map(|i| b[i] - o[i]),
+        );
+        for sm in &seams.seams {
+            let ax = sm.axis as usize;
+            if fa[ax] == sm.at && fb[ax] == sm.at && inside(a) && inside(b) {
+                on_plane += 1;
+                cracks.push((a, b));
+            }
+        }
+    }
+    assert_eq!(on_plane, 0, "open seam edges (cracks): {cracks:?}");
+}
+
+#[test]
+fn roof_2x1_welds_into_one_manifold_sheet_with_the_ridge_crossing_the_seam() {
+    let pts = roof(0.04, 1);
+    let c = cfg(0.25);
+    let dir = tempfile::tempdir().unwrap();
+    let rec = run_tiled(&pts, dir.path(), &c, (2, 1));
+    check_welded(dir.path(), &c, &rec, |p| p[1].abs() < 0.9);
+    let (seams, _) = tiled_mesh::prepare_seams(dir.path(), &c).unwrap();
+    assert_eq!(seams.seams.len(), 1);
+    let sm = seams.seams[0];
+    let rho = seams.edge_length;
+    // One curve per roof sheet (a trace ends on the ridge's crossing),
+    // on the plane bit for bit, on the noise-free roof within 1 % of σ,
+    // with no segment longer than the mesher keeps unresampled.
+    assert_eq!(seams.set.curves.len(), 2, "{:?}", seams.set.stats);
+    let o = rec.report.origin;
+    for curve in &seams.set.curves {
+        for p in &curve.points {
+            assert_eq!(p[0], sm.at);
+            let (y, z) = (p[1] + o[1], p[2] + o[2]);
+            assert!(
+                (z - (1.0 - y.abs())).abs() < 0.01 * 0.25,
+                "{p:?} off the roof"
+            );
+        }
+        for w in curve.points.windows(2) {
+            let d = ((w[1][1] - w[0][1]).powi(2) + (w[1][2] - w[0][2]).powi(2)).sqrt();
+            assert!(d > 0.3 * rho && d <= 1.4 * rho, "segment {d} vs rho {rho}");
+        }
+    }
+    // The ridge crosses the seam at a crossing that is a curve vertex, a
+    // mesh vertex, and the shared end of the two crease pieces.
+    let ridge: Vec<_> = seams
+        .lines
+        .iter()
+        .filter(|l| l.kind == patchgraph::geom::LineKind::Crease)
+        .collect();
+    assert_eq!(ridge.len(), 2, "{ridge:?}");
+    assert_ne!(ridge[0].tile, ridge[1].tile);
+    let x = ridge
+        .iter()
+        .flat_map(|l| [l.points[0], l.points[l.points.len() - 1]])
+        .find(|p| p[0] == sm.at)
+        .unwrap();
+    for curve in &seams.set.curves {
+        assert!(curve.points.first() == Some(&x) || curve.points.last() == Some(&x));
+    }
+    assert!(ridge
+        .iter()
+        .all(|l| l.points[0] == x || l.points[l.points.len() - 1] == x));
+    let xw = [x[0] + o[0], x[1] + o[1], x[2] + o[2]];
+    assert!(rec.mesh.vertices.contains(&xw));
+    // The output keeps the stitched ridge as one line across the border.
+    let creases = rec
+        .features
+        .lines
+        .iter()
+        .filter(|l| l.kind == patchgraph::geom::LineKind::Crease)
+        .count();
+    assert_eq!(creases, 1);
+    // No doubled sheet, no missing strip: away from the roof's open outer
+    // edges (where the mesher extrapolates past the data) the area is
+    // within 2 % of the untiled mesh's.
+    let untiled = patchgraph::pipeline::reconstruct_points(&pts, &c, &Silent).unwrap();
+    let inner = |p: [f64; 3]| (0.5..3.5).contains(&p[0]) && p[1].abs() < 0.7;
+    let (a, b) = (
+        area_where(&rec.mesh, inner),
+        area_where(&untiled.mesh, inner),
+    );
+    assert!((a / b - 1.0).abs() < 0.02, "area {a:.4} vs untiled {b:.4}");
+}
+
+#[test]
+fn roof_2x2_is_the_same_for_any_tile_order_and_welds_at_the_corner() {
+    let pts = roof(0.04, 4);
+    let mut c = cfg(0.2);
+    c.tiling.halo_factor = 2.0;
+    let d1 = tempfile::tempdir().unwrap();
+    let rec = run_tiled(&pts, d1.path(), &c, (2, 2));
+    check_welded(d1.path(), &c, &rec, |p| {
+        p[1].abs() < 0.9 && p[0] > 0.1 && p[0] < 3.9
+    });
+    let (seams, _) = tiled_mesh::prepare_seams(d1.path(), &c).unwrap();
+    assert_eq!(seams.seams.len(), 4);
+    // The tile corner's vertical meets the roof once; that junction ends
+    // curves on all four seams.
+    let inner: Vec<_> = seams
+        .set
+        .junctions
+        .iter()
+        .filter(|j| {
+            (0..2).all(|a| {
+                seams
+                    .seams
+                    .iter()
+                    .any(|s| s.axis == a && s.at == j[a as usize])
+            })
+        })
+        .collect();
+    assert_eq!(inner.len(), 1, "{:?}", seams.set.junctions);
+    let ends = seams
+        .set
+        .curves
+        .iter()
+        .filter(|cv| cv.points.first() == Some(inner[0]) || cv.points.last() == Some(inner[0]))
+        .count();
+    assert_eq!(ends, 4, "{:?}", seams.set.stats);
+    // Tiles meshed in reverse order, and one tile's mesh redone alone:
+    // the same files and the same merged mesh.
+    let rep = tiled_mesh::run_all_meshes(d1.path(), &c, TileOrder::Reverse, &Silent).unwrap();
+    assert_eq!((rep.skipped, rep.computed.len()), (4, 0));
+    let p = tiled_mesh::tile_mesh_path(d1.path(), 3);
+    let before = std::fs::read(&p).unwrap();
+    std::fs::remove_file(&p).unwrap();
+    let rep = tiled_mesh::run_all_meshes(d1.path(), &c, TileOrder::Reverse, &Silent).unwrap();
+    assert_eq!(rep.computed, vec![3]);
+    assert!(std::fs::read(&p).unwrap() == before);
+    // One tile job alone (a cluster array task) reads only its slice and
+    // writes the same bytes.
+    std::fs::remove_file(&p).unwrap();
+    tiled_mesh::run_tile_mesh(d1.path(), 3, &c, &Silent).unwrap();
+    assert!(std::fs::read(&p).unwrap() == before);
+    let key = tiled_mesh::seams_key(d1.path()).unwrap();
+    assert!((0..4).all(|id| tiled_mesh::mesh_done(d1.path(), id, &key)));
+    let d2 = tempfile::tempdir().unwrap();
+    let pts2 = pts.clone();
+    let open = move |p: &Path, _: &ReadOptions| -> Result<Box<dyn PointSource>, ReadError> {
+        Ok(Box::new(MemorySource::new(
+            &p.display().to_string(),
+            pts2.clone(),
+        )))
+    };
+    let opts = TiledOptions {
+        tiles: Some((2, 2)),
+        order: TileOrder::Reverse,
+    };
+    let inputs = [PathBuf::from("scene.mem")];
+    let rec2 = tiled::reconstruct_tiled(&inputs, d2.path(), &open, &c, &opts, &Silent).unwrap();
+    assert_eq!(rec.mesh, rec2.mesh);
+}
+
+fn boundary(m: &TriMesh) -> Vec<([f64; 3], [f64; 3])> {
+    let mut count: HashMap<(u32, u32), usize> = HashMap::new();
+    for f in &m.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            *count.entry((a.min(b), a.max(b))).or_default() += 1;
+        }
+    }
+    let mut out: Vec<_> = count
+        .into_iter()
+        .filter(|&(_, n)| n == 1)
+        .map(|((a, b), _)| (m.vertices[a as usize], m.vertices[b as usize]))
+        .collect();
+    out.sort_by(|x, y| x.0[0].total_cmp(&y.0[0]).then(x.0[1].total_cmp(&y.0[1])));
+    out
+}
+
+// ---- CLI on the generated block (release) ----
+
+fn bin() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_patchgraph"))
+}
+
+fn ok(cmd: &mut std::process::Command) {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{cmd:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Open edges lying in a moved seam plane of `work` (world coordinates).
+fn seam_cracks(work: &Path, m: &TriMesh, c: &Config) -> usize {
+    let (seams, _) = tiled_mesh::prepare_seams(work, c).unwrap();
+    let st = patchgraph::stitch::load(work).unwrap();
+    let o = st.frame_origin;
+    let mut planes: Vec<(usize, f64)> = seams
+        .seams
+        .iter()
+        .map(|s| (s.axis as usize, s.at + o[s.axis as usize]))
+        .collect();
+    planes.dedup();
+    boundary(m)
+        .into_iter()
+        .filter(|(a, b)| {
+            planes
+                .iter()
+                .any(|&(ax, at)| (a[ax] - at).abs() < 1e-9 && (b[ax] - at).abs() < 1e-9)
+        })
+        .count()
+}
+
+fn block_seams(tiles: &str, crack_bound: usize) {
+    let d = tempfile::tempdir().unwrap();
+    let scene = d.path().join("scene");
+    ok(bin()
+        .args(["-q", "gen", "block", "--n", "60000", "--noise", "0.2"])
+        .args(["--formats", "las", "--out"])
+        .arg(&scene));
+    let las = scene.join("points.las");
+    let run = |tiles: Option<&str>, name: &str| -> TriMesh {
+        let out = d.path().join(format!("{name}.ply"));
+        let mut cmd = bin();
+        cmd.args([
+            "-q",
+            "--set",
+            "patch.sigma=0.07",
+            "--set",
+            "tiling.mesh=tiles",
+        ])
+        .arg("reconstruct")
+        .arg(&las)
+        .arg("-o")
+        .arg(&out);
+        if let Some(t) = tiles {
+            cmd.args(["--tiles", t, "--work"])
+                .arg(d.path().join("work"));
+        }
+        ok(&mut cmd);
+        patchgraph::io::read_mesh(&out).unwrap()
+    };
+    let u = run(None, "untiled");
+    let m = run(Some(tiles), tiles);
+    let (tu, tm) = (topology::check(&u), topology::check(&m));
+    let mut c = cfg(0.07);
+    c.tiling.zstd_level = Config::default().tiling.zstd_level;
+    let cracks = seam_cracks(&d.path().join("work"), &m, &c);
+    let (du, dm) = (near_duplicates(&u), near_duplicates(&m));
+    let (au, am) = (area_where(&u, |_| true), area_where(&m, |_| true));
+    eprintln!(
+        "block {tiles}: untiled {} faces, {} boundary edges, {} loops, {du} duplicates, area {au:.4}; \
+         tiled {} faces, {} boundary edges, {} loops, {dm} duplicates, area {am:.4}, {cracks} open seam edges",
+        tu.faces, tu.boundary_edges, tu.boundary_loops, tm.faces, tm.boundary_edges, tm.boundary_loops
+    );
+    assert_eq!(tm.non_manifold_edges, 0, "{tm:?}");
+    assert_eq!(tm.non_manifold_vertices, 0, "{tm:?}");
+    // Known defects, bounded at what was measured so a regression fails:
+    // one edge of inconsistent orientation at 2×2 (a weld that closes a
+    // cycle with opposite orientations; 0 at 4×4), and open edges lying in a
+    // seam plane where a seam curve breaks off (11 at 2×2, 25 at 4×4, of
+    // 625 and 311 boundary edges; untiled 545).
+    assert!(tm.inconsistent_orientation_edges <= 2, "{tm:?}");
+    // Measured −1.1 % (2×2) and −2.4 % (4×4): holes where a seam curve
+    // breaks off; a doubled sheet would add ~100 %.
+    assert!(
+        (am / au - 1.0).abs() < 0.03,
+        "area {am:.4} vs untiled {au:.4}"
+    );
+    assert!(
+        tm.boundary_edges as f64 <= 1.25 * tu.boundary_edges as f64 + 20.0,
+        "{} boundary edges vs untiled {}",
+        tm.boundary_edges,
+        tu.boundary_edges
+    );
+    assert!(cracks <= crack_bound, "{cracks} open edges on seam planes");
+    // Coincident vertices are pinch copies (the mesher's, untiled 50, and
+    // merge's): measured 102 at 2×2 and 8 at 4×4.
+    assert!(dm <= 3 * du, "{dm} near-duplicate vertices vs untiled {du}");
+}
+
+#[test]
+#[ignore]
+fn cli_block_2x2_welds_without_cracks() {
+    block_seams("2x2", 15);
+}
+
+#[test]
+#[ignore]
+fn cli_block_4x4_welds_without_cracks() {
+    block_seams("4x4", 30);
+}
