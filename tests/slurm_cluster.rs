@@ -136,9 +136,10 @@ set -euo pipefail
 while [ $# -gt 0 ]; do case "$1" in --config|--set|--threads) shift 2;; *) break;; esac; done
 stage=$1; shift
 if [ "${1:-}" = "--help" ]; then exit 0; fi
-work=""; id=0; out=""
+work=""; id=0; out=""; prepare=0
 while [ $# -gt 0 ]; do
   case "$1" in --work) work=$2; shift 2;; --id) id=$2; shift 2;; -o) out=$2; shift 2;;
+    --prepare) prepare=1; shift;;
     *) echo "unexpected argument $1" >&2; exit 2;; esac
 done
 T=$(ls "$work/spill" | wc -l)
@@ -158,13 +159,14 @@ case $stage in
     s=""; for i in $(seq 0 $((T-1))); do s="$s$(cat "$work/tiles/$(printf 't%06d' "$i").pgtile")/"; done
     put "$work/stitch/graph.pgstitch" "$s" ;;
   mesh)
-    f="$work/meshes/$t.ply"
+    if [ "$prepare" = 1 ]; then note "run mesh prepare"; exit 0; fi
+    f="$work/mesh/$t.pgmesh"
     if [ -f "$f" ]; then note "skip mesh $id"; exit 0; fi
     note "run mesh $id"
     put "$f" "mesh $id of $(cat "$work/tiles/$t.pgtile") after $(cksum < "$work/stitch/graph.pgstitch")" ;;
   merge)
     note "run merge"
-    m=""; for i in $(seq 0 $((T-1))); do m="$m$(cat "$work/meshes/$(printf 't%06d' "$i").ply");"; done
+    m=""; for i in $(seq 0 $((T-1))); do m="$m$(cat "$work/mesh/$(printf 't%06d' "$i").pgmesh");"; done
     put "$out" "$m" ;;
   *) echo "unknown stage $stage" >&2; exit 2 ;;
 esac
@@ -254,6 +256,8 @@ fn chain_cancel_and_resubmit_on_real_slurm() {
         w1.to_str().unwrap(),
         "--exe",
         &fake,
+        "--set",
+        "tiling.mesh=tiles",
         "--submit",
     ]);
     assert!(ok, "{err}");
@@ -288,6 +292,8 @@ fn chain_cancel_and_resubmit_on_real_slurm() {
             w2.to_str().unwrap(),
             "--exe",
             &fake,
+            "--set",
+            "tiling.mesh=tiles",
             "--submit",
         ])
         .env("FAKE_SLOW_TILE", "2")
@@ -325,6 +331,8 @@ fn chain_cancel_and_resubmit_on_real_slurm() {
         w2.to_str().unwrap(),
         "--exe",
         &fake,
+        "--set",
+        "tiling.mesh=tiles",
         "--resubmit-failed",
         "--submit",
     ]);
@@ -353,6 +361,8 @@ fn chain_cancel_and_resubmit_on_real_slurm() {
         w2.to_str().unwrap(),
         "--exe",
         &fake,
+        "--set",
+        "tiling.mesh=tiles",
         "--resubmit-failed",
     ]);
     assert!(ok && out.contains("nothing to submit"), "{out}");

@@ -164,7 +164,7 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
         output,
     };
     let mesh_array = cfg.tiling.mesh_per_tile(manifest.total_points) && has_mesh_stage(&opts.exe);
-    let state = WorkState::inspect(&manifest, &hash, &cfg, &markers, mesh_array);
+    let state = WorkState::inspect(&manifest, &hash, &markers, mesh_array);
     let scripts = slurm::generate(&manifest, &state, &cfg, &opts).map_err(bad_option)?;
     let dir = slurm::write_scripts(&work, &scripts)?;
 

@@ -168,10 +168,12 @@ impl Stage {
 
 /// Where the stages leave their outputs and done markers: the tiled
 /// pipeline's layout (`tiles/tNNNNNN.pgtile`, `stitch/graph.pgstitch`,
-/// merge's `-o`). Every stage writes by rename, so a present file is a
-/// finished one; tile results must also carry the current manifest's hash
-/// ([`crate::pipeline::tiled::tile_done`]), so a work directory re-planned
-/// in place reruns its stale tiles.
+/// merge's `-o`). Only presence is tested: every stage writes by rename,
+/// so a present file is a finished one, and the scheduler's view must not
+/// depend on the stages' file formats (the chain test drives it with a
+/// stand-in stage). Staleness is the stages' own check: `tile --id` and
+/// `mesh --id` recompute a result of another plan, configuration or seam
+/// file, and `stitch` refuses tile results of another plan, naming them.
 #[derive(Clone, Debug)]
 pub struct Markers {
     pub work: PathBuf,
@@ -218,11 +220,9 @@ impl WorkState {
     pub fn inspect(
         manifest: &Manifest,
         manifest_hash: &str,
-        cfg: &Config,
         markers: &Markers,
         mesh_array: bool,
     ) -> WorkState {
-        let config_hash = crate::pipeline::tiled::tile_config_hash(cfg, manifest);
         let tiles = manifest.tiles.len() as u32;
         let bucket_done = matches!(
             BucketRecord::load(&markers.work),
@@ -232,24 +232,9 @@ impl WorkState {
             tiles,
             mesh_array,
             bucket_done,
-            tile_done: (0..tiles)
-                .map(|i| {
-                    crate::pipeline::tiled::tile_done(&markers.work, i, manifest_hash, &config_hash)
-                })
-                .collect(),
+            tile_done: (0..tiles).map(|i| markers.tile_done(i).is_file()).collect(),
             stitch_done: markers.stitch_done().is_file(),
-            mesh_done: {
-                // A tile mesh counts only for the current seams (which
-                // follow the stitched graph).
-                let key = crate::pipeline::tiled_mesh::seams_key(&markers.work).ok();
-                (0..tiles)
-                    .map(|i| {
-                        key.as_deref().is_some_and(|k| {
-                            crate::pipeline::tiled_mesh::mesh_done(&markers.work, i, k)
-                        })
-                    })
-                    .collect()
-            },
+            mesh_done: (0..tiles).map(|i| markers.mesh_done(i).is_file()).collect(),
             merge_done: markers.output.is_file(),
         }
     }
@@ -1410,60 +1395,19 @@ mod tests {
         }
         .save(&work)
         .unwrap();
-        // Tile results are checked by their leading fields: five of this
-        // plan, one (tile 5) left over from another plan.
-        let config_hash = crate::pipeline::tiled::tile_config_hash(&Config::default(), &m);
-        let result_head = |i: u32, h: &str| {
-            let head = format!(
-                "{{\"format\":\"{}\",\"version\":{},\"tile\":{i},\"manifest_hash\":\"{h}\",\
-                 \"config_hash\":\"{config_hash}\"}}",
-                crate::pipeline::tiled::TILE_FORMAT,
-                crate::pipeline::tiled::TILE_VERSION
-            );
-            zstd::encode_all(head.as_bytes(), 1).unwrap()
-        };
         for i in 0..6 {
-            let h = if i == 5 {
-                "fnv1a64:stale"
-            } else {
-                hash.as_str()
-            };
-            std::fs::write(markers.tile_done(i), result_head(i, h)).unwrap();
+            std::fs::write(markers.tile_done(i), b"x").unwrap();
         }
         std::fs::write(markers.stitch_done(), b"x").unwrap();
-        // Tile meshes count only for the current seam file.
-        let seams = crate::pipeline::tiled_mesh::seams_path(&work);
-        std::fs::write(&seams, b"seams").unwrap();
-        let key = crate::pipeline::tiled_mesh::seams_key(&work).unwrap();
-        for i in [0, 1, 2, 3, 4] {
-            let mesh = crate::pipeline::tiled_mesh::TileMesh {
-                format: crate::pipeline::tiled_mesh::MESH_FORMAT.into(),
-                version: crate::pipeline::tiled_mesh::MESH_VERSION,
-                tile: i,
-                seams_key: if i == 3 {
-                    "fnv1a64:old".into()
-                } else {
-                    key.clone()
-                },
-                vertices: vec![],
-                faces: vec![],
-                seam: vec![],
-                stats: Default::default(),
-            };
-            crate::pipeline::tiled::write_zjson(&markers.mesh_done(i), &mesh).unwrap();
+        for i in [0, 1, 2, 4] {
+            std::fs::write(markers.mesh_done(i), b"x").unwrap();
         }
-        let st = WorkState::inspect(&m, &hash, &Config::default(), &markers, true);
+        let st = WorkState::inspect(&m, &hash, &markers, true);
         assert!(st.bucket_done && st.stitch_done && !st.merge_done);
-        assert_eq!(st.missing(Stage::Tile), [5]);
-        std::fs::write(markers.tile_done(5), result_head(5, &hash)).unwrap();
-        let st = WorkState::inspect(&m, &hash, &Config::default(), &markers, true);
         assert_eq!(st.missing(Stage::Tile), Vec::<u32>::new());
         assert_eq!(st.missing(Stage::Mesh), [3, 5]);
         // A bucket.json of another manifest does not count.
-        assert!(
-            !WorkState::inspect(&m, "fnv1a64:other", &Config::default(), &markers, true)
-                .bucket_done
-        );
+        assert!(!WorkState::inspect(&m, "fnv1a64:other", &markers, true).bucket_done);
         // Everything left the queue: mesh 3,5 then merge.
         let jf = jobs(&[
             (Stage::Tile, "10"),
