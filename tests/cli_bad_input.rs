@@ -154,3 +154,54 @@ fn corrupt_laz_that_trips_an_assertion_inside_laz() {
         ],
     );
 }
+
+/// Output folders that do not exist yet are created (the README's first
+/// command writes into `out/` of a fresh clone); a folder that cannot be
+/// created is an error naming it, before any work.
+#[test]
+fn missing_output_folders_are_created_and_impossible_ones_named() {
+    let d = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_patchgraph"))
+            .arg("-q")
+            .args(args)
+            .current_dir(d.path())
+            .output()
+            .unwrap()
+    };
+    let o = run(&[
+        "gen",
+        "cube",
+        "--n",
+        "3000",
+        "--formats",
+        "xyz",
+        "--out",
+        "scene",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run(&[
+        "reconstruct",
+        "scene/points.xyz",
+        "-o",
+        "out/a/mesh.ply",
+        "--features",
+        "out/b/lines.ply",
+        "--report",
+        "out/c/run.json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["out/a/mesh.ply", "out/b/lines.ply", "out/c/run.json"] {
+        assert!(d.path().join(f).is_file(), "{f}");
+    }
+    // A plain file where a folder must go.
+    std::fs::write(d.path().join("blocker"), b"x").unwrap();
+    let o = run(&["reconstruct", "scene/points.xyz", "-o", "blocker/mesh.ply"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("blocker: cannot create the output folder"),
+        "{err}"
+    );
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+}

@@ -77,6 +77,11 @@ pub fn write_outputs(
 
 pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let cfg = global.load_config()?;
+    crate::cmd::create_output_dirs(
+        std::iter::once(args.output.as_path())
+            .chain(args.features.as_deref())
+            .chain(args.report.as_deref()),
+    )?;
     global.init_threads()?;
     let bars = Bars::new(global.quiet);
     let progress: &dyn Progress = if global.quiet { &Silent } else { &bars };

@@ -72,6 +72,21 @@ impl Global {
     }
 }
 
+/// Creates the folders the output files go into (like `mkdir -p`), before
+/// any heavy work, so a run never ends in "no such directory" and an
+/// unwritable location is reported at once.
+pub fn create_output_dirs<'a>(
+    paths: impl IntoIterator<Item = &'a std::path::Path>,
+) -> anyhow::Result<()> {
+    for p in paths {
+        if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("{}: cannot create the output folder", dir.display()))?;
+        }
+    }
+    Ok(())
+}
+
 /// An error in how the tool was called (exit code 2).
 #[derive(Debug, thiserror::Error)]
 #[error(transparent)]

@@ -132,6 +132,11 @@ fn run_tiled(
 
 pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let mut cfg = global.load_config()?;
+    crate::cmd::create_output_dirs(
+        std::iter::once(args.output.as_path())
+            .chain(args.features.as_deref())
+            .chain(args.report.as_deref()),
+    )?;
     if let Some(c) = &args.classes {
         cfg.input.classes = c.clone();
     }

@@ -30,6 +30,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args, _global: &Global) -> anyhow::Result<()> {
+    crate::cmd::create_output_dirs([args.output.as_path()])?;
     let mesh = patchgraph::io::read_mesh(&args.mesh)?;
     let features = match &args.features {
         Some(f) => Some(patchgraph::io::read_features(f)?),
