@@ -26,7 +26,10 @@ for s in $scenes; do
       python3 "$judge/gen.py" "$s" --mode uniform --n "$n" --noise "$z" --seed 1 --formats laz --out "$d" >/dev/null
     fi
     "$bin" -q reconstruct "$d/points.laz" -o "$d/mesh.ply" --features "$d/lines.ply" --report "$d/report.json"
-    python3 "$judge/score.py" "$d/mesh.ply" --scene "$d" --features "$d/lines.ply" \
+    # The judge's featfile metric counts every polyline as a crease, so it
+    # gets the crease lines alone (lines.ply also holds the borders).
+    "$bin" -q features "$d/points.laz" -o "$d/creases.ply" --creases-only
+    python3 "$judge/score.py" "$d/mesh.ply" --scene "$d" --features "$d/creases.ply" \
       --label "${s} ${z}%" --md "$out/results.md" --json-out "$d/score.json" >/dev/null
   done
 done
