@@ -131,15 +131,11 @@ pub fn load(work: &Path) -> Result<StitchedGraph, TiledError> {
         });
     }
     let g: StitchedGraph = tiled::read_zjson(&path)?;
-    if g.format != STITCH_FORMAT || g.version != STITCH_VERSION {
-        return Err(TiledError::Corrupt {
-            path,
-            message: format!(
-                "format {} v{} (expected {STITCH_FORMAT} v{STITCH_VERSION})",
-                g.format, g.version
-            ),
-        });
-    }
+    tiled::check_format(
+        &path,
+        (&g.format, g.version),
+        (STITCH_FORMAT, STITCH_VERSION),
+    )?;
     Ok(g)
 }
 

@@ -1463,79 +1463,21 @@ impl<'s> Mesher<'s> {
     /// two fans: give each extra fan its own copy of the vertex, so the
     /// output is vertex-manifold (the holes stay holes).
     fn split_pinched_vertices(&mut self) {
-        // Vertex → incident faces (CSR); any vertex may be pinched: two
-        // gaps that closed separately leave two complete fans.
+        // Any vertex may be pinched: two gaps that closed separately leave
+        // two complete fans.
         let nv = self.verts.len();
-        let mut start = vec![0u32; nv + 1];
-        for f in &self.faces {
-            for &v in f {
-                start[v as usize + 1] += 1;
-            }
-        }
-        for i in 0..nv {
-            start[i + 1] += start[i];
-        }
-        let mut fill = start.clone();
-        let mut inc = vec![0u32; start[nv] as usize];
-        for (fi, f) in self.faces.iter().enumerate() {
-            for &v in f {
-                inc[fill[v as usize] as usize] = fi as u32;
-                fill[v as usize] += 1;
-            }
-        }
-        for v in 0..nv as u32 {
-            let fs: Vec<u32> =
-                inc[start[v as usize] as usize..start[v as usize + 1] as usize].to_vec();
-            if fs.len() < 2 {
-                continue;
-            }
-            // Union the faces around v through the edges they share at v.
-            let mut parent: Vec<usize> = (0..fs.len()).collect();
-            fn root(p: &mut [usize], mut x: usize) -> usize {
-                while p[x] != x {
-                    p[x] = p[p[x]];
-                    x = p[x];
-                }
-                x
-            }
-            let mut by_other: FastMap<u32, usize> = FastMap::default();
-            for (k, &fi) in fs.iter().enumerate() {
-                for &x in &self.faces[fi as usize] {
-                    if x == v {
-                        continue;
-                    }
-                    if let Some(&j) = by_other.get(&x) {
-                        let (a, b) = (root(&mut parent, k), root(&mut parent, j));
-                        if a != b {
-                            parent[a.max(b)] = a.min(b);
-                        }
-                    } else {
-                        by_other.insert(x, k);
-                    }
-                }
-            }
-            let roots: Vec<usize> = (0..fs.len())
-                .filter(|&k| root(&mut parent, k) == k)
-                .collect();
-            for &r in roots.iter().skip(1) {
-                let copy = self.verts[v as usize];
-                let id = self.verts.len() as u32;
-                self.verts.push(Vert { nfaces: 0, ..copy });
-                self.kind.push(self.kind[v as usize]);
-                for (k, &fi) in fs.iter().enumerate() {
-                    if root(&mut parent, k) == r {
-                        for x in self.faces[fi as usize].iter_mut() {
-                            if *x == v {
-                                *x = id;
-                            }
-                        }
-                        self.verts[id as usize].nfaces += 1;
-                        self.verts[v as usize].nfaces -= 1;
-                    }
-                }
-                self.stats.split_vertices += 1;
-            }
-        }
+        let (verts, kind) = (&mut self.verts, &mut self.kind);
+        self.stats.split_vertices +=
+            super::topology::split_pinched_vertices(&mut self.faces, nv, |v, moved| {
+                let copy = verts[v as usize];
+                verts.push(Vert {
+                    nfaces: moved as _,
+                    ..copy
+                });
+                kind.push(kind[v as usize]);
+                verts[v as usize].nfaces -= moved as u32;
+                verts.len() as u32 - 1
+            });
     }
 
     /// Flips every watertight component whose signed volume is negative, so

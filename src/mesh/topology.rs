@@ -246,6 +246,86 @@ impl FaceGrid {
     }
 }
 
+/// Gives every extra fan of faces around a vertex its own copy, so the mesh
+/// is vertex-manifold where two holes touch at a vertex. Faces around a
+/// vertex are one fan when they are joined through edges at that vertex.
+/// `copy(v, moved)` makes the copy of vertex `v` that `moved` faces will use
+/// and returns its id (ids from `nv` up; vertices made here are not
+/// revisited). Returns the number of copies made.
+pub fn split_pinched_vertices(
+    faces: &mut [[u32; 3]],
+    nv: usize,
+    mut copy: impl FnMut(u32, usize) -> u32,
+) -> usize {
+    // Vertex → incident faces (CSR).
+    let mut start = vec![0u32; nv + 1];
+    for f in faces.iter() {
+        for &v in f {
+            start[v as usize + 1] += 1;
+        }
+    }
+    for i in 0..nv {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut inc = vec![0u32; start[nv] as usize];
+    for (fi, f) in faces.iter().enumerate() {
+        for &v in f {
+            inc[fill[v as usize] as usize] = fi as u32;
+            fill[v as usize] += 1;
+        }
+    }
+    fn root(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    let mut copies = 0;
+    for v in 0..nv as u32 {
+        let fs = &inc[start[v as usize] as usize..start[v as usize + 1] as usize];
+        if fs.len() < 2 {
+            continue;
+        }
+        // Union the faces around v through the other vertex of each edge at v.
+        let mut parent: Vec<usize> = (0..fs.len()).collect();
+        let mut by_other: HashMap<u32, usize> = HashMap::new();
+        for (k, &fi) in fs.iter().enumerate() {
+            for &x in &faces[fi as usize] {
+                if x == v {
+                    continue;
+                }
+                if let Some(&j) = by_other.get(&x) {
+                    let (a, b) = (root(&mut parent, k), root(&mut parent, j));
+                    if a != b {
+                        parent[a.max(b)] = a.min(b);
+                    }
+                } else {
+                    by_other.insert(x, k);
+                }
+            }
+        }
+        let label: Vec<usize> = (0..fs.len()).map(|k| root(&mut parent, k)).collect();
+        let roots: Vec<usize> = (0..fs.len()).filter(|&k| label[k] == k).collect();
+        for &r in roots.iter().skip(1) {
+            let moved = label.iter().filter(|&&l| l == r).count();
+            let id = copy(v, moved);
+            for (k, &fi) in fs.iter().enumerate() {
+                if label[k] == r {
+                    for x in faces[fi as usize].iter_mut() {
+                        if *x == v {
+                            *x = id;
+                        }
+                    }
+                }
+            }
+            copies += 1;
+        }
+    }
+    copies
+}
+
 fn box_of(ps: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];

@@ -263,16 +263,23 @@ pub(crate) fn read_zjson<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T,
 /// Loads a tile result and checks its format.
 pub fn read_tile_result(path: &Path) -> Result<TileResult, TiledError> {
     let r: TileResult = read_zjson(path)?;
-    if r.format != TILE_FORMAT || r.version != TILE_VERSION {
-        return Err(TiledError::Corrupt {
-            path: path.to_path_buf(),
-            message: format!(
-                "format {} v{} (expected {TILE_FORMAT} v{TILE_VERSION})",
-                r.format, r.version
-            ),
-        });
-    }
+    check_format(path, (&r.format, r.version), (TILE_FORMAT, TILE_VERSION))?;
     Ok(r)
+}
+
+/// The error for a work-directory file of another format or version.
+pub(crate) fn check_format(
+    path: &Path,
+    (format, version): (&str, u32),
+    (want, want_version): (&str, u32),
+) -> Result<(), TiledError> {
+    if format == want && version == want_version {
+        return Ok(());
+    }
+    Err(TiledError::Corrupt {
+        path: path.to_path_buf(),
+        message: format!("format {format} v{version} (expected {want} v{want_version})"),
+    })
 }
 
 /// The manifest, its hash, and a check that bucket finished for it.

@@ -61,7 +61,9 @@ use crate::stitch::{self, StitchedGraph};
 use crate::tiling::Manifest;
 
 use super::local::{Reconstruction, RunReport, StageSeconds};
-use super::tiled::{self, read_zjson, write_zjson, PatchRecord, TileOrder, TiledError};
+use super::tiled::{
+    self, check_format, read_zjson, write_zjson, PatchRecord, TileOrder, TiledError,
+};
 
 /// Folder of the mesh stage inside a work directory.
 pub const MESH_DIR: &str = "mesh";
@@ -206,29 +208,13 @@ pub fn mesh_done(work: &Path, id: u32, key: &str) -> bool {
 
 pub fn read_tile_mesh(path: &Path) -> Result<TileMesh, TiledError> {
     let r: TileMesh = read_zjson(path)?;
-    if r.format != MESH_FORMAT || r.version != MESH_VERSION {
-        return Err(TiledError::Corrupt {
-            path: path.to_path_buf(),
-            message: format!(
-                "format {} v{} (expected {MESH_FORMAT} v{MESH_VERSION})",
-                r.format, r.version
-            ),
-        });
-    }
+    check_format(path, (&r.format, r.version), (MESH_FORMAT, MESH_VERSION))?;
     Ok(r)
 }
 
 fn read_seams(path: &Path) -> Result<SeamsRecord, TiledError> {
     let r: SeamsRecord = read_zjson(path)?;
-    if r.format != SEAMS_FORMAT || r.version != SEAMS_VERSION {
-        return Err(TiledError::Corrupt {
-            path: path.to_path_buf(),
-            message: format!(
-                "format {} v{} (expected {SEAMS_FORMAT} v{SEAMS_VERSION})",
-                r.format, r.version
-            ),
-        });
-    }
+    check_format(path, (&r.format, r.version), (SEAMS_FORMAT, SEAMS_VERSION))?;
     Ok(r)
 }
 
@@ -309,15 +295,7 @@ pub fn tile_input_path(work: &Path, id: u32) -> PathBuf {
 
 pub fn read_tile_input(path: &Path) -> Result<TileMeshInput, TiledError> {
     let r: TileMeshInput = read_zjson(path)?;
-    if r.format != INPUT_FORMAT || r.version != INPUT_VERSION {
-        return Err(TiledError::Corrupt {
-            path: path.to_path_buf(),
-            message: format!(
-                "format {} v{} (expected {INPUT_FORMAT} v{INPUT_VERSION})",
-                r.format, r.version
-            ),
-        });
-    }
+    check_format(path, (&r.format, r.version), (INPUT_FORMAT, INPUT_VERSION))?;
     Ok(r)
 }
 
@@ -798,72 +776,10 @@ pub struct WeldReport {
 /// at a seam vertex). Returns the number of copies made.
 fn split_pinched(vertices: &mut Vec<[f64; 3]>, faces: &mut [[u32; 3]]) -> usize {
     let nv = vertices.len();
-    let mut start = vec![0u32; nv + 1];
-    for f in faces.iter() {
-        for &v in f {
-            start[v as usize + 1] += 1;
-        }
-    }
-    for i in 0..nv {
-        start[i + 1] += start[i];
-    }
-    let mut fill = start.clone();
-    let mut inc = vec![0u32; start[nv] as usize];
-    for (fi, f) in faces.iter().enumerate() {
-        for &v in f {
-            inc[fill[v as usize] as usize] = fi as u32;
-            fill[v as usize] += 1;
-        }
-    }
-    fn root(p: &mut [usize], mut x: usize) -> usize {
-        while p[x] != x {
-            p[x] = p[p[x]];
-            x = p[x];
-        }
-        x
-    }
-    let mut copies = 0;
-    for v in 0..nv as u32 {
-        let fs: Vec<u32> = inc[start[v as usize] as usize..start[v as usize + 1] as usize].to_vec();
-        if fs.len() < 2 {
-            continue;
-        }
-        let mut parent: Vec<usize> = (0..fs.len()).collect();
-        let mut by_other: HashMap<u32, usize> = HashMap::new();
-        for (k, &fi) in fs.iter().enumerate() {
-            for &x in &faces[fi as usize] {
-                if x == v {
-                    continue;
-                }
-                if let Some(&j) = by_other.get(&x) {
-                    let (a, b) = (root(&mut parent, k), root(&mut parent, j));
-                    if a != b {
-                        parent[a.max(b)] = a.min(b);
-                    }
-                } else {
-                    by_other.insert(x, k);
-                }
-            }
-        }
-        let roots: Vec<usize> = (0..fs.len())
-            .filter(|&k| root(&mut parent, k) == k)
-            .collect();
-        for &r in roots.iter().skip(1) {
-            let id = vertices.len() as u32;
-            vertices.push(vertices[v as usize]);
-            for (k, &fi) in fs.iter().enumerate() {
-                if root(&mut parent, k) == r {
-                    for x in faces[fi as usize].iter_mut() {
-                        if *x == v {
-                            *x = id;
-                        }
-                    }
-                }
-            }
-            copies += 1;
-        }
-    }
-    copies
+    crate::mesh::topology::split_pinched_vertices(faces, nv, |v, _| {
+        vertices.push(vertices[v as usize]);
+        vertices.len() as u32 - 1
+    })
 }
 
 /// Welds the tile meshes of `work` into one mesh in world coordinates, with
