@@ -4,7 +4,7 @@
 //! centre, what its vertices are) and the mesher's counters. Writes
 //! `OUT/mesh.ply` and `OUT/lines.ply` (world frame) for the judge.
 //!
-//! `cargo run --release --example mesh_holes -- POINTS OUT [--set key=value]...`
+//! `cargo run --release --example mesh_holes -- POINTS OUT [--no-repair] [--set key=value]...`
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -25,7 +25,12 @@ fn main() -> anyhow::Result<()> {
     }
     let input = PathBuf::from(&args[0]);
     let out = PathBuf::from(&args[1]);
-    let sets: Vec<&String> = args[2..].iter().filter(|a| *a != "--set").collect();
+    // `--no-repair` meshes without the repair stage, to see what it does.
+    let no_repair = args[2..].iter().any(|a| a == "--no-repair");
+    let sets: Vec<&String> = args[2..]
+        .iter()
+        .filter(|a| *a != "--set" && *a != "--no-repair")
+        .collect();
     let cfg = Config::default().with_overrides(&sets)?;
     std::fs::create_dir_all(&out)?;
 
@@ -53,7 +58,9 @@ fn main() -> anyhow::Result<()> {
     let t = Instant::now();
     let surface = PatchSurface::new(&graph);
     let seeds = seeds_from_patch_graph(&graph, &features, rho);
-    let r = triangulate(&surface, &features, &seeds, &MeshOptions::new(rho), &Silent)?;
+    let mut opts = MeshOptions::new(rho);
+    opts.repair = !no_repair;
+    let r = triangulate(&surface, &features, &seeds, &opts, &Silent)?;
     let t_mesh = t.elapsed().as_secs_f64();
     let topo = check(&r.mesh);
     println!(

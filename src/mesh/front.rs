@@ -88,6 +88,9 @@ pub struct MeshOptions {
     /// triangle lying in a seam plane belongs to neither side; pre-placed
     /// feature vertices are not affected). Default none.
     pub clip: Option<Bounds3>,
+    /// Close the holes the front leaves with the repair stage (see
+    /// `mesh::repair`). Default on; off only to measure what it does.
+    pub repair: bool,
 }
 
 impl MeshOptions {
@@ -96,6 +99,7 @@ impl MeshOptions {
             edge_length,
             max_faces: 50_000_000,
             clip: None,
+            repair: true,
         }
     }
 }
@@ -123,6 +127,13 @@ pub struct MeshStats {
     pub split_vertices: usize,
     /// Small holes closed by ear clipping at the end.
     pub filled_holes: usize,
+    /// Holes the front left that the repair stage closed (after removing
+    /// up to two rings of faces around each), and the faces it removed and
+    /// added. `open_edges`, `border_edges` and `half_crease_edges` count
+    /// what is left after it.
+    pub repaired_holes: usize,
+    pub repair_removed_faces: usize,
+    pub repair_added_faces: usize,
 }
 
 /// The mesher's output.
@@ -203,6 +214,7 @@ struct Mesher<'s> {
     rho: f64,
     bounds: Bounds3,
     clip: Option<Bounds3>,
+    repair: bool,
     max_faces: usize,
     verts: Vec<Vert>,
     kind: Vec<VertexKind>,
@@ -274,6 +286,7 @@ pub fn triangulate(
         rho,
         bounds: b,
         clip: options.clip,
+        repair: options.repair,
         max_faces: options.max_faces,
         verts: Vec::new(),
         kind: Vec::new(),
@@ -1422,6 +1435,7 @@ impl<'s> Mesher<'s> {
     // -------------------------------------------------------------- output
 
     fn finish(mut self) -> MeshResult {
+        self.repair_holes();
         for ed in &self.edges {
             if !ed.alive {
                 continue;
@@ -1456,6 +1470,81 @@ impl<'s> Mesher<'s> {
             mesh: TriMesh { vertices, faces },
             kinds,
             stats: self.stats,
+        }
+    }
+
+    /// Runs the repair stage ([`super::repair`]) on the faces if the front
+    /// left holes, then brings the vertex face counts and the front edges
+    /// (which `finish` counts) up to date with the repaired faces.
+    fn repair_holes(&mut self) {
+        let holes = self.repair
+            && self
+                .edges
+                .iter()
+                .any(|ed| ed.alive && self.constraint(ed.a, ed.b) != Some(LineKind::Border));
+        if !holes {
+            return;
+        }
+        let pos: Vec<V3> = self.verts.iter().map(|v| v.p).collect();
+        let st = super::repair::close_holes(
+            super::repair::RepairMesh {
+                pos: &pos,
+                kinds: &self.kind,
+                faces: &mut self.faces,
+                cons: &self.cset,
+            },
+            self.rho,
+            self.clip,
+        );
+        if st.closed == 0 {
+            return;
+        }
+        self.stats.repaired_holes += st.closed;
+        self.stats.repair_removed_faces += st.removed_faces;
+        self.stats.repair_added_faces += st.added_faces;
+        for v in &mut self.verts {
+            v.nfaces = 0;
+        }
+        let mut he: FastMap<u64, ()> = FastMap::default();
+        for f in &self.faces {
+            for k in 0..3 {
+                self.verts[f[k] as usize].nfaces += 1;
+                he.insert(key(f[k], f[(k + 1) % 3]), ());
+            }
+        }
+        // A front edge a→b is open while no face holds it and the face
+        // behind it (holding b→a) is still there.
+        for ed in &mut self.edges {
+            if ed.alive && (he.contains_key(&key(ed.a, ed.b)) || !he.contains_key(&key(ed.b, ed.a)))
+            {
+                ed.alive = false;
+                self.front.remove(&key(ed.a, ed.b));
+            }
+        }
+        // Edges a removed face left open, now without a front edge.
+        let mut extra = Vec::new();
+        for f in &self.faces {
+            for k in 0..3 {
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                if !he.contains_key(&key(b, a)) && !self.front.contains_key(&key(b, a)) {
+                    extra.push((b, a));
+                }
+            }
+        }
+        for (a, b) in extra {
+            let id = self.edges.len() as u32;
+            self.edges.push(Edge {
+                a,
+                b,
+                prev: NONE,
+                next: NONE,
+                alive: true,
+                frozen: true,
+                tries: 0,
+                n: [0.0; 3],
+                piece: NONE,
+            });
+            self.front.insert(key(a, b), id);
         }
     }
 

@@ -6,7 +6,8 @@
 //! mesher itself ([`triangulate`], see [`front`] for the algorithm and where
 //! it deviates from the paper), seed selection from a patch graph
 //! ([`seeds_from_patch_graph`]), analytic test surfaces ([`analytic`]) and the
-//! mesh topology checker ([`topology`]). It does not own the patch graph,
+//! mesh topology checker ([`topology`]). Holes the front leaves are closed
+//! afterwards by the repair stage (`repair`). It does not own the patch graph,
 //! feature detection, tiling or seams between tiles.
 //!
 //! The mesher talks to the surface only through [`Surface`], so it can be
@@ -17,6 +18,7 @@ mod chains;
 pub mod front;
 mod grid;
 mod projection;
+mod repair;
 pub mod seam;
 pub mod topology;
 mod vec3;

@@ -1,0 +1,933 @@
+//! Hole repair after the front (issue #5 item 4): closes the small holes the
+//! front leaves where it folded near a crease.
+//!
+//! Owns: [`close_holes`], which works on the finished face list of the
+//! mesher (before pinched vertices are split and components oriented) and
+//! never moves or adds a vertex, so crease and corner vertices stay where the
+//! feature chains put them and a tile's seam vertices keep their exact
+//! coordinates. It does not own the front, the feature chains or the
+//! topology checker.
+//!
+//! Why a separate stage: the faces around a leftover hole already fold near
+//! a crease (the front met itself at an angle, or a sheet crossed the crease
+//! by a fraction of ρ), so no triangle on the hole's own boundary passes the
+//! front's tests. Per hole, with `k` = 0, 1, 2 rings of faces removed around
+//! it (the folded faces go with them):
+//!
+//! 1. the enlarged hole must stay one simple loop, must not reach a border
+//!    line (borders stay open) and must not swallow a crease or corner
+//!    vertex (each one stays on the loop);
+//! 2. the loop is triangulated by dynamic programming over its polygon
+//!    (Liepa 2003, "Filling holes in meshes"): the triangulation with the
+//!    smallest largest dihedral angle, then the smallest area. A dihedral
+//!    across a crease chain edge costs little, so a hole straddling a crease
+//!    folds along the chain's own edges;
+//! 3. the fill is accepted only if it makes no edge that exists already, is
+//!    free of slivers, re-makes every crease chain edge the removed faces
+//!    held, and no edge of it crosses a face nor any face's edge crosses it
+//!    (the judge's self-intersection test).
+//!
+//! The first `k` that passes wins. Holes touching the clip box (a tile's
+//! seams, which are open on purpose) are left alone.
+
+use std::collections::BTreeSet;
+
+use crate::geom::{Bounds3, LineKind};
+
+use super::front::VertexKind;
+use super::grid::{key, FastMap, Grid};
+use super::topology::segment_crosses_triangle;
+use super::vec3::*;
+
+/// Holes with more boundary edges than this are left alone (DP is cubic
+/// in the loop length; bigger openings are real borders).
+const MAX_LOOP: usize = 72;
+/// ... or with a perimeter longer than this (× ρ).
+const MAX_PERIMETER: f64 = 40.0;
+/// Longest crease chain path (in chain edges) followed across a hole.
+const MAX_CHAIN_PATH: usize = 24;
+/// Rings of faces removed around a hole before giving up.
+const MAX_RINGS: usize = 2;
+/// A fill whose largest dihedral off the crease chains exceeds this is a
+/// fold, refused.
+const MAX_DIHEDRAL_DEG: f64 = 120.0;
+/// The dihedral across a crease chain edge (or a chord between two feature
+/// vertices) counts this much: a crease is meant to fold.
+const CREASE_WEIGHT: f64 = 0.1;
+/// Fill triangles must have a height of at least this share of their
+/// longest edge (≈ 1.1° smallest angle).
+const MIN_HEIGHT_RATIO: f64 = 0.02;
+/// Holes within this (× ρ) of the clip box are left open.
+const CLIP_MARGIN: f64 = 2.0;
+
+/// What [`close_holes`] did.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub(super) struct RepairStats {
+    /// Holes considered (boundary loops without border-line edges).
+    pub holes: usize,
+    /// Holes closed.
+    pub closed: usize,
+    /// Faces removed around holes before re-closing them.
+    pub removed_faces: usize,
+    /// Faces added.
+    pub added_faces: usize,
+}
+
+/// The mesh as the repair sees it.
+pub(super) struct RepairMesh<'a> {
+    pub pos: &'a [V3],
+    pub kinds: &'a [VertexKind],
+    pub faces: &'a mut Vec<[u32; 3]>,
+    /// Feature-chain edges by `key(min, max)`.
+    pub cons: &'a FastMap<u64, LineKind>,
+}
+
+/// Closes the holes of `m` it can (see the module docs). Face order: the
+/// kept faces in their order, then the fills in hole order; deterministic.
+pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) -> RepairStats {
+    let mut st = RepairStats::default();
+    let RepairMesh {
+        pos,
+        kinds,
+        faces,
+        cons,
+    } = m;
+    let mut he: FastMap<u64, u32> = FastMap::default();
+    he.reserve(faces.len() * 3);
+    for (fi, f) in faces.iter().enumerate() {
+        for k in 0..3 {
+            he.insert(key(f[k], f[(k + 1) % 3]), fi as u32);
+        }
+    }
+    let loops = hole_loops(faces, &he);
+    if loops.is_empty() {
+        return st;
+    }
+    let mut r = Repair {
+        pos,
+        kinds,
+        cons,
+        cadj: FastMap::default(),
+        faces: std::mem::take(faces),
+        removed: Vec::new(),
+        he,
+        vf: Vec::new(),
+        grid: Grid::new(2.0 * rho),
+        cent: Vec::new(),
+        rad: Vec::new(),
+        max_rad: 0.0,
+    };
+    r.removed = vec![false; r.faces.len()];
+    for (&k, &kind) in cons {
+        if kind == LineKind::Crease {
+            let (a, b) = ((k >> 32) as u32, k as u32);
+            r.cadj.entry(a).or_default().push(b);
+            r.cadj.entry(b).or_default().push(a);
+        }
+    }
+    for v in r.cadj.values_mut() {
+        v.sort_unstable();
+    }
+    r.vf = vec![Vec::new(); pos.len()];
+    for fi in 0..r.faces.len() {
+        r.index_face(fi as u32);
+    }
+    for lp in loops {
+        if lp
+            .iter()
+            .zip(lp.iter().cycle().skip(1))
+            .any(|(&a, &b)| cons.get(&key(a.min(b), a.max(b))) == Some(&LineKind::Border))
+        {
+            continue;
+        }
+        let perim: f64 = lp
+            .iter()
+            .zip(lp.iter().cycle().skip(1))
+            .map(|(&a, &b)| dist(pos[a as usize], pos[b as usize]))
+            .sum();
+        if lp.len() > MAX_LOOP || perim > MAX_PERIMETER * rho {
+            continue;
+        }
+        if let Some(c) = &clip {
+            let near = lp.iter().any(|&v| {
+                let p = pos[v as usize];
+                (0..3).any(|i| {
+                    p[i] - c.min[i] < CLIP_MARGIN * rho || c.max[i] - p[i] < CLIP_MARGIN * rho
+                })
+            });
+            if near {
+                continue;
+            }
+        }
+        st.holes += 1;
+        // The hole may have been merged into an earlier repair's region.
+        if !r.still_open(&lp) {
+            continue;
+        }
+        if let Some((nr, na)) = r.repair(&lp) {
+            st.closed += 1;
+            st.removed_faces += nr;
+            st.added_faces += na;
+        }
+    }
+    let Repair {
+        faces: all,
+        removed,
+        ..
+    } = r;
+    *faces = all
+        .into_iter()
+        .zip(removed)
+        .filter(|(_, gone)| !gone)
+        .map(|(f, _)| f)
+        .collect();
+    st
+}
+
+/// Boundary loops in fill orientation: each step v_k → v_{k+1} is the
+/// reverse of a face's half-edge that has no twin. Loops through a vertex
+/// with several boundary out-edges (pinched) are skipped.
+fn hole_loops(faces: &[[u32; 3]], he: &FastMap<u64, u32>) -> Vec<Vec<u32>> {
+    // Hole edges b→a for face half-edges a→b without twin, in face order.
+    let mut out: FastMap<u32, Vec<u32>> = FastMap::default();
+    let mut starts: Vec<u32> = Vec::new();
+    for f in faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            if !he.contains_key(&key(b, a)) {
+                out.entry(b).or_default().push(a);
+                starts.push(b);
+            }
+        }
+    }
+    let mut seen: FastMap<u32, ()> = FastMap::default();
+    let mut loops = Vec::new();
+    for s in starts {
+        if seen.contains_key(&s) {
+            continue;
+        }
+        let mut lp = vec![s];
+        let mut ok = true;
+        let mut cur = s;
+        loop {
+            seen.insert(cur, ());
+            let Some(nx) = out.get(&cur) else {
+                ok = false;
+                break;
+            };
+            if nx.len() != 1 {
+                ok = false;
+            }
+            let n = nx[0];
+            if n == s {
+                break;
+            }
+            if seen.contains_key(&n) || lp.len() > 4 * MAX_LOOP {
+                ok = false;
+                // Mark the rest of this loop seen so it is not retraced.
+                let mut x = n;
+                while !seen.contains_key(&x) {
+                    seen.insert(x, ());
+                    match out.get(&x) {
+                        Some(v) => x = v[0],
+                        None => break,
+                    }
+                }
+                break;
+            }
+            lp.push(n);
+            cur = n;
+        }
+        if ok && lp.len() >= 3 {
+            loops.push(lp);
+        }
+    }
+    loops
+}
+
+struct Repair<'a> {
+    pos: &'a [V3],
+    kinds: &'a [VertexKind],
+    cons: &'a FastMap<u64, LineKind>,
+    /// Crease chain neighbours of each chain vertex, sorted.
+    cadj: FastMap<u32, Vec<u32>>,
+    faces: Vec<[u32; 3]>,
+    removed: Vec<bool>,
+    /// Half-edge → face, live faces only.
+    he: FastMap<u64, u32>,
+    /// Vertex → faces (removed ones included; filter with `removed`).
+    vf: Vec<Vec<u32>>,
+    grid: Grid,
+    cent: Vec<V3>,
+    rad: Vec<f64>,
+    max_rad: f64,
+}
+
+/// How a hole's region grows by one ring: the faces across the loop's
+/// edges; the fans of its smooth vertices; the fans of all its vertices
+/// (border vertices excepted).
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Grow {
+    Edges,
+    SmoothFans,
+    Fans,
+}
+
+/// The best triangulation of a sub-polygon: (largest weighted dihedral,
+/// area, apex index).
+#[derive(Clone, Copy)]
+struct Cell {
+    dih: f64,
+    area: f64,
+    apex: u32,
+}
+
+impl Repair<'_> {
+    fn p(&self, v: u32) -> V3 {
+        self.pos[v as usize]
+    }
+
+    fn index_face(&mut self, fi: u32) {
+        let f = self.faces[fi as usize];
+        for &v in &f {
+            self.vf[v as usize].push(fi);
+        }
+        let (a, b, c) = (self.p(f[0]), self.p(f[1]), self.p(f[2]));
+        let g = [
+            (a[0] + b[0] + c[0]) / 3.0,
+            (a[1] + b[1] + c[1]) / 3.0,
+            (a[2] + b[2] + c[2]) / 3.0,
+        ];
+        let r = dist(g, a).max(dist(g, b)).max(dist(g, c));
+        self.grid.insert(fi, g);
+        self.cent.push(g);
+        self.rad.push(r);
+        self.max_rad = self.max_rad.max(r);
+    }
+
+    fn feature(&self, v: u32) -> bool {
+        matches!(
+            self.kinds[v as usize],
+            VertexKind::Crease | VertexKind::Corner
+        )
+    }
+
+    fn crease(&self, a: u32, b: u32) -> bool {
+        self.cons.get(&key(a.min(b), a.max(b))) == Some(&LineKind::Crease)
+    }
+
+    /// Every step of `lp` is still a hole edge (no face holds it).
+    fn still_open(&self, lp: &[u32]) -> bool {
+        lp.iter()
+            .zip(lp.iter().cycle().skip(1))
+            .all(|(&a, &b)| !self.he.contains_key(&key(a, b)) && self.he.contains_key(&key(b, a)))
+    }
+
+    /// Tries the hole as it is, then regions grown ring by ring (up to
+    /// `MAX_RINGS`) by each [`Grow`] rule; on success applies the fill and
+    /// returns (faces removed, faces added).
+    fn repair(&mut self, hole: &[u32]) -> Option<(usize, usize)> {
+        let none = BTreeSet::new();
+        if let Some(r) = self.try_fill(hole, &none) {
+            return Some(r);
+        }
+        for grow in [Grow::Edges, Grow::SmoothFans, Grow::Fans] {
+            let mut region: BTreeSet<u32> = BTreeSet::new();
+            let mut lp = hole.to_vec();
+            for _ring in 0..MAX_RINGS {
+                let Some((grown, nl)) = self.grow(hole, &lp, &region, grow) else {
+                    break;
+                };
+                if grown.len() == region.len() {
+                    break;
+                }
+                (region, lp) = (grown, nl);
+                if let Some(r) = self.try_fill(&lp, &region) {
+                    return Some(r);
+                }
+            }
+        }
+        None
+    }
+
+    /// Fills loop `lp` of the hole plus `region` and applies the fill if it
+    /// passes.
+    fn try_fill(&mut self, lp: &[u32], region: &BTreeSet<u32>) -> Option<(usize, usize)> {
+        if lp.len() > MAX_LOOP {
+            return None;
+        }
+        let polys = self.split_by_chains(lp, region)?;
+        let mut tris = Vec::new();
+        for poly in &polys {
+            let t = self.fill(poly, region);
+            tris.extend(t?);
+        }
+        if !self.fill_ok(&tris, region) {
+            return None;
+        }
+        self.apply(region, &tris);
+        Some((region.len(), tris.len()))
+    }
+
+    /// `region` grown by one ring of faces along loop `lp` by rule `grow`,
+    /// with the new loop; `None` if the grown region opens a border line,
+    /// is not a disk with one simple boundary loop, or swallows a crease or
+    /// corner vertex.
+    fn grow(
+        &self,
+        hole: &[u32],
+        lp: &[u32],
+        region: &BTreeSet<u32>,
+        grow: Grow,
+    ) -> Option<(BTreeSet<u32>, Vec<u32>)> {
+        let mut grown = region.clone();
+        let live = |f: u32| !self.removed[f as usize];
+        match grow {
+            Grow::Edges => {
+                for (&a, &b) in lp.iter().zip(lp.iter().cycle().skip(1)) {
+                    if let Some(&g) = self.he.get(&key(b, a)) {
+                        grown.insert(g);
+                    }
+                }
+            }
+            Grow::SmoothFans | Grow::Fans => {
+                for &v in lp {
+                    let k = self.kinds[v as usize];
+                    if k == VertexKind::Border
+                        || (grow == Grow::SmoothFans && k != VertexKind::Smooth)
+                    {
+                        continue;
+                    }
+                    grown.extend(self.vf[v as usize].iter().copied().filter(|&f| live(f)));
+                }
+            }
+        }
+        // Never open a border line.
+        let border = grown.iter().any(|&f| {
+            let fv = self.faces[f as usize];
+            (0..3).any(|k| {
+                let (a, b) = (fv[k], fv[(k + 1) % 3]);
+                self.cons.get(&key(a.min(b), a.max(b))) == Some(&LineKind::Border)
+            })
+        });
+        if border {
+            return None;
+        }
+        let nl = self.region_loop(hole, &grown)?;
+        Some((grown, nl))
+    }
+
+    /// Has `v` no live face outside `region`?
+    fn inside(&self, v: u32, region: &BTreeSet<u32>) -> bool {
+        self.vf[v as usize]
+            .iter()
+            .all(|f| self.removed[*f as usize] || region.contains(f))
+    }
+
+    /// Splits loop `lp` along the crease chains that cross the hole (paths
+    /// of chain edges from one loop vertex through feature vertices inside
+    /// the hole, or with no face yet, to another loop vertex), so the fill
+    /// re-makes them and crease and corner vertices inside the hole are used
+    /// again. `None` if a crease or corner vertex that had faces in the
+    /// region is left out (it would vanish from the mesh).
+    fn split_by_chains(&self, lp: &[u32], region: &BTreeSet<u32>) -> Option<Vec<Vec<u32>>> {
+        let mut polys: Vec<Vec<u32>> = vec![lp.to_vec()];
+        let mut on: BTreeSet<u32> = lp.iter().copied().collect();
+        let mut pi = 0;
+        while pi < polys.len() {
+            let mut split = None;
+            'find: for (ia, &u) in polys[pi].iter().enumerate() {
+                for &w in self.cadj.get(&u).map_or(&[][..], |v| &v[..]) {
+                    if let Some(path) = self.chain_path(u, w, &polys[pi], &on, region) {
+                        let x = *path.last()?;
+                        let ib = polys[pi].iter().position(|&y| y == x)?;
+                        split = Some((ia, ib, path));
+                        break 'find;
+                    }
+                }
+            }
+            let Some((ia, ib, path)) = split else {
+                pi += 1;
+                continue;
+            };
+            let p = std::mem::take(&mut polys[pi]);
+            let n = p.len();
+            let inner = &path[1..path.len() - 1];
+            // p[ia] .. p[ib] forward, then the path back.
+            let mut p1: Vec<u32> = Vec::new();
+            let mut k = ia;
+            while k != ib {
+                p1.push(p[k]);
+                k = (k + 1) % n;
+            }
+            p1.push(p[ib]);
+            p1.extend(inner.iter().rev());
+            // p[ib] .. p[ia] forward, then the path out.
+            let mut p2: Vec<u32> = Vec::new();
+            let mut k = ib;
+            while k != ia {
+                p2.push(p[k]);
+                k = (k + 1) % n;
+            }
+            p2.push(p[ia]);
+            p2.extend(inner.iter());
+            on.extend(inner.iter().copied());
+            polys[pi] = p1;
+            polys.push(p2);
+        }
+        // Feature vertices of the region must all be on some polygon.
+        for &f in region {
+            for &v in &self.faces[f as usize] {
+                if self.feature(v) && !on.contains(&v) && self.inside(v, region) {
+                    return None;
+                }
+            }
+        }
+        polys.retain(|p| p.len() >= 3);
+        Some(polys)
+    }
+
+    /// A crease chain path u → w → … → x with x another vertex of `poly`,
+    /// through vertices inside the hole not on any polygon yet; the chain
+    /// edge u–w must not be an edge of `poly` nor of the live mesh.
+    fn chain_path(
+        &self,
+        u: u32,
+        w: u32,
+        poly: &[u32],
+        on: &BTreeSet<u32>,
+        region: &BTreeSet<u32>,
+    ) -> Option<Vec<u32>> {
+        let n = poly.len();
+        let i = poly.iter().position(|&y| y == u)?;
+        if poly[(i + 1) % n] == w || poly[(i + n - 1) % n] == w || self.edge_exists(u, w, region) {
+            return None;
+        }
+        let mut path = vec![u, w];
+        let (mut prev, mut cur) = (u, w);
+        for _ in 0..MAX_CHAIN_PATH {
+            if poly.contains(&cur) {
+                return (cur != u).then_some(path);
+            }
+            if on.contains(&cur) || !self.inside(cur, region) {
+                return None;
+            }
+            let adj = self.cadj.get(&cur)?;
+            // Prefer a step onto the polygon, else go on inside.
+            let next = adj
+                .iter()
+                .copied()
+                .filter(|&y| y != prev && !path.contains(&y))
+                .min_by_key(|y| (!poly.contains(y), *y))?;
+            if self.edge_exists(cur, next, region) {
+                return None;
+            }
+            path.push(next);
+            (prev, cur) = (cur, next);
+        }
+        None
+    }
+
+    /// The boundary of the hole plus the faces `region`, as one simple loop
+    /// in fill orientation; `None` if it is not one.
+    fn region_loop(&self, hole: &[u32], region: &BTreeSet<u32>) -> Option<Vec<u32>> {
+        let mut next: FastMap<u32, u32> = FastMap::default();
+        let mut n_edges = 0usize;
+        let mut add = |a: u32, b: u32| -> bool {
+            n_edges += 1;
+            next.insert(a, b).is_none()
+        };
+        // Hole edges whose outer face stays.
+        for (&a, &b) in hole.iter().zip(hole.iter().cycle().skip(1)) {
+            let outer = self.he.get(&key(b, a)).copied();
+            if let Some(g) = outer {
+                if !region.contains(&g) && !add(a, b) {
+                    return None;
+                }
+            }
+        }
+        // Edges of removed faces whose twin face stays.
+        for &f in region {
+            let fv = self.faces[f as usize];
+            for k in 0..3 {
+                let (a, b) = (fv[k], fv[(k + 1) % 3]);
+                if let Some(&g) = self.he.get(&key(b, a)) {
+                    if !region.contains(&g) && !add(a, b) {
+                        return None;
+                    }
+                }
+                // A removed face's edge without twin must be on the hole
+                // (otherwise the region reaches another hole).
+                if !self.he.contains_key(&key(b, a)) {
+                    let on_hole = hole
+                        .iter()
+                        .zip(hole.iter().cycle().skip(1))
+                        .any(|(&x, &y)| x == b && y == a);
+                    if !on_hole {
+                        return None;
+                    }
+                }
+            }
+        }
+        // The hole's own vertices are usually inside the region now.
+        let &start = next.keys().min()?;
+        let mut lp = vec![start];
+        let mut cur = start;
+        loop {
+            let &n = next.get(&cur)?;
+            if n == start {
+                break;
+            }
+            if lp.len() > n_edges {
+                return None;
+            }
+            lp.push(n);
+            cur = n;
+        }
+        (lp.len() == n_edges && lp.len() >= 3).then_some(lp)
+    }
+
+    /// Normal of the live face outside `region` across hole edge a→b (the
+    /// face holding b→a).
+    fn outer_normal(&self, a: u32, b: u32, region: &BTreeSet<u32>) -> Option<V3> {
+        let &g = self.he.get(&key(b, a))?;
+        if region.contains(&g) {
+            return None;
+        }
+        let f = self.faces[g as usize];
+        tri_normal(self.p(f[0]), self.p(f[1]), self.p(f[2]))
+    }
+
+    /// Does edge a–b exist among the live faces outside `region`?
+    fn edge_exists(&self, a: u32, b: u32, region: &BTreeSet<u32>) -> bool {
+        [key(a, b), key(b, a)]
+            .iter()
+            .any(|k| self.he.get(k).is_some_and(|g| !region.contains(g)))
+    }
+
+    /// Weighted dihedral (radians) between two unit normals meeting at
+    /// edge a–b.
+    fn dihedral(&self, n1: V3, n2: V3, a: u32, b: u32) -> f64 {
+        let ang = dot(n1, n2).clamp(-1.0, 1.0).acos();
+        if self.crease(a, b) || (self.feature(a) && self.feature(b)) {
+            CREASE_WEIGHT * ang
+        } else {
+            ang
+        }
+    }
+
+    /// Liepa's minimum-weight triangulation of polygon `lp`: triangles in
+    /// fill orientation, or `None` if no admissible one exists.
+    fn fill(&self, lp: &[u32], region: &BTreeSet<u32>) -> Option<Vec<[u32; 3]>> {
+        let n = lp.len();
+        let pts: Vec<V3> = lp.iter().map(|&v| self.p(v)).collect();
+        // Outer normals per polygon edge i → i+1 (n−1 → 0 included).
+        let outer: Vec<Option<V3>> = (0..n)
+            .map(|i| self.outer_normal(lp[i], lp[(i + 1) % n], region))
+            .collect();
+        let idx = |i: usize, j: usize| i * n + j;
+        let mut w: Vec<Option<Cell>> = vec![None; n * n];
+        // Chords allowed (i < j, not adjacent on the loop).
+        let chord_ok = |i: usize, j: usize| -> bool {
+            if j == i + 1 || (i == 0 && j == n - 1) {
+                return true;
+            }
+            lp[i] != lp[j] && !self.edge_exists(lp[i], lp[j], region)
+        };
+        let mut chord: Vec<bool> = vec![false; n * n];
+        for i in 0..n {
+            for j in i + 1..n {
+                chord[idx(i, j)] = chord_ok(i, j);
+            }
+        }
+        // Normal of the triangle chosen for sub-polygon (i, j), i.e. the
+        // face on the inner side of chord i→j.
+        let sub_normal = |w: &[Option<Cell>], i: usize, j: usize| -> Option<V3> {
+            if j == i + 1 {
+                return outer[i];
+            }
+            let c = w[idx(i, j)]?;
+            let m = c.apex as usize;
+            tri_normal(pts[i], pts[m], pts[j])
+        };
+        for len in 2..n {
+            for i in 0..n - len {
+                let j = i + len;
+                if !chord[idx(i, j)] {
+                    continue;
+                }
+                let mut best: Option<Cell> = None;
+                for m in i + 1..j {
+                    if !chord[idx(i, m)] || !chord[idx(m, j)] {
+                        continue;
+                    }
+                    let (l, r) = (
+                        if m == i + 1 {
+                            Some((0.0, 0.0))
+                        } else {
+                            w[idx(i, m)].map(|c| (c.dih, c.area))
+                        },
+                        if j == m + 1 {
+                            Some((0.0, 0.0))
+                        } else {
+                            w[idx(m, j)].map(|c| (c.dih, c.area))
+                        },
+                    );
+                    let (Some(l), Some(r)) = (l, r) else { continue };
+                    let Some(nt) = tri_normal(pts[i], pts[m], pts[j]) else {
+                        continue;
+                    };
+                    if !shape_ok(pts[i], pts[m], pts[j]) {
+                        continue;
+                    }
+                    let mut dih = l.0.max(r.0);
+                    for (x, y) in [(i, m), (m, j)] {
+                        if let Some(no) = sub_normal(&w, x, y) {
+                            dih = dih.max(self.dihedral(nt, no, lp[x], lp[y]));
+                        }
+                    }
+                    if i == 0 && j == n - 1 {
+                        if let Some(no) = outer[n - 1] {
+                            dih = dih.max(self.dihedral(nt, no, lp[n - 1], lp[0]));
+                        }
+                    }
+                    let area =
+                        l.1 + r.1 + 0.5 * norm(cross(sub(pts[m], pts[i]), sub(pts[j], pts[i])));
+                    let c = Cell {
+                        dih,
+                        area,
+                        apex: m as u32,
+                    };
+                    if best.is_none_or(|b| (c.dih, c.area) < (b.dih, b.area)) {
+                        best = Some(c);
+                    }
+                }
+                w[idx(i, j)] = best;
+            }
+        }
+        let top = w[idx(0, n - 1)]?;
+        if top.dih > MAX_DIHEDRAL_DEG.to_radians() {
+            return None;
+        }
+        let mut tris = Vec::with_capacity(n - 2);
+        let mut stack = vec![(0usize, n - 1)];
+        while let Some((i, j)) = stack.pop() {
+            if j < i + 2 {
+                continue;
+            }
+            let m = w[idx(i, j)]?.apex as usize;
+            tris.push([lp[i], lp[m], lp[j]]);
+            stack.push((i, m));
+            stack.push((m, j));
+        }
+        Some(tris)
+    }
+
+    /// Crease chain edges kept, and no self-intersection with the live
+    /// mesh outside `region` or within the fill.
+    fn fill_ok(&self, tris: &[[u32; 3]], region: &BTreeSet<u32>) -> bool {
+        // Every crease chain edge the region held is re-made or kept.
+        let mut made: FastMap<u64, ()> = FastMap::default();
+        for t in tris {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                made.insert(key(a.min(b), a.max(b)), ());
+            }
+        }
+        for &f in region {
+            let fv = self.faces[f as usize];
+            for k in 0..3 {
+                let (a, b) = (fv[k], fv[(k + 1) % 3]);
+                if self.crease(a, b)
+                    && !made.contains_key(&key(a.min(b), a.max(b)))
+                    && !self.edge_exists(a, b, region)
+                {
+                    return false;
+                }
+            }
+        }
+        // Self-intersections, the judge's definition: an edge crossing a
+        // face that shares neither of its ends.
+        let live = |g: u32| !self.removed[g as usize] && !region.contains(&g);
+        for (ti, t) in tris.iter().enumerate() {
+            let q = [self.p(t[0]), self.p(t[1]), self.p(t[2])];
+            let g = [
+                (q[0][0] + q[1][0] + q[2][0]) / 3.0,
+                (q[0][1] + q[1][1] + q[2][1]) / 3.0,
+                (q[0][2] + q[1][2] + q[2][2]) / 3.0,
+            ];
+            let r = dist(g, q[0]).max(dist(g, q[1])).max(dist(g, q[2]));
+            let mut bad = false;
+            self.grid.for_each(g, r + self.max_rad, |f| {
+                if bad || !live(f) || dist(self.cent[f as usize], g) > r + self.rad[f as usize] {
+                    return;
+                }
+                bad = crosses(&self.faces[f as usize], self.pos, t, self.pos);
+            });
+            if bad {
+                return false;
+            }
+            for u in &tris[ti + 1..] {
+                if crosses(u, self.pos, t, self.pos) {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    fn apply(&mut self, region: &BTreeSet<u32>, tris: &[[u32; 3]]) {
+        for &f in region {
+            self.removed[f as usize] = true;
+            let fv = self.faces[f as usize];
+            for k in 0..3 {
+                let hk = key(fv[k], fv[(k + 1) % 3]);
+                if self.he.get(&hk) == Some(&f) {
+                    self.he.remove(&hk);
+                }
+            }
+        }
+        for t in tris {
+            let id = self.faces.len() as u32;
+            self.faces.push(*t);
+            self.removed.push(false);
+            for k in 0..3 {
+                self.he.insert(key(t[k], t[(k + 1) % 3]), id);
+            }
+            self.index_face(id);
+        }
+    }
+}
+
+/// Do faces `f` and `t` intersect by the judge's rule: an edge of one
+/// properly crossing the other where the edge shares no vertex with it?
+fn crosses(f: &[u32; 3], pf: &[V3], t: &[u32; 3], pt: &[V3]) -> bool {
+    let qf = [pf[f[0] as usize], pf[f[1] as usize], pf[f[2] as usize]];
+    let qt = [pt[t[0] as usize], pt[t[1] as usize], pt[t[2] as usize]];
+    for k in 0..3 {
+        let (a, b) = (t[k], t[(k + 1) % 3]);
+        if !f.contains(&a)
+            && !f.contains(&b)
+            && segment_crosses_triangle(qt[k], qt[(k + 1) % 3], qf[0], qf[1], qf[2])
+        {
+            return true;
+        }
+        let (x, y) = (f[k], f[(k + 1) % 3]);
+        if !t.contains(&x)
+            && !t.contains(&y)
+            && segment_crosses_triangle(qf[k], qf[(k + 1) % 3], qt[0], qt[1], qt[2])
+        {
+            return true;
+        }
+    }
+    false
+}
+
+fn tri_normal(a: V3, b: V3, c: V3) -> Option<V3> {
+    normalize(cross(sub(b, a), sub(c, a)))
+}
+
+/// Not a sliver: height over the longest edge at least `MIN_HEIGHT_RATIO`.
+fn shape_ok(a: V3, b: V3, c: V3) -> bool {
+    let l = dist(a, b).max(dist(b, c)).max(dist(c, a));
+    let area2 = norm(cross(sub(b, a), sub(c, a)));
+    l > 0.0 && area2 / l >= MIN_HEIGHT_RATIO * l
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A unit grid of n × n squares in z = 0, two triangles each,
+    /// counter-clockwise seen from +z.
+    fn grid_mesh(n: u32) -> (Vec<V3>, Vec<[u32; 3]>) {
+        let mut pos = Vec::new();
+        for j in 0..=n {
+            for i in 0..=n {
+                pos.push([i as f64, j as f64, 0.0]);
+            }
+        }
+        let id = |i: u32, j: u32| j * (n + 1) + i;
+        let mut faces = Vec::new();
+        for j in 0..n {
+            for i in 0..n {
+                faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+            }
+        }
+        (pos, faces)
+    }
+
+    fn boundary_edges(faces: &[[u32; 3]]) -> usize {
+        let mut he: FastMap<u64, ()> = FastMap::default();
+        for f in faces {
+            for k in 0..3 {
+                he.insert(key(f[k], f[(k + 1) % 3]), ());
+            }
+        }
+        faces
+            .iter()
+            .flat_map(|f| (0..3).map(move |k| (f[k], f[(k + 1) % 3])))
+            .filter(|&(a, b)| !he.contains_key(&key(b, a)))
+            .count()
+    }
+
+    #[test]
+    fn a_hole_in_a_flat_grid_is_closed_and_the_outer_border_stays() {
+        let (pos, mut faces) = grid_mesh(6);
+        let before = faces.len();
+        // Punch a hole: drop the 8 faces around vertex (3, 3).
+        let c = 3 * 7 + 3;
+        faces.retain(|f| !f.contains(&c));
+        assert_eq!(faces.len(), before - 6);
+        let kinds = vec![VertexKind::Smooth; pos.len()];
+        let cons = FastMap::default();
+        let st = close_holes(
+            RepairMesh {
+                pos: &pos,
+                kinds: &kinds,
+                faces: &mut faces,
+                cons: &cons,
+            },
+            1.0,
+            None,
+        );
+        // The outer square (24 edges, 24 ρ) is small enough to count as a
+        // hole, but its fill would face down against every neighbour
+        // (dihedral 180°) and is refused: only the inner hole closes.
+        assert_eq!(st.closed, 1, "{st:?}");
+        assert_eq!(st.added_faces, 4, "{st:?}");
+        assert_eq!(boundary_edges(&faces), 24);
+        // The fill is flat and faces +z like the rest.
+        for f in &faces {
+            let n = tri_normal(pos[f[0] as usize], pos[f[1] as usize], pos[f[2] as usize]).unwrap();
+            assert!(n[2] > 0.999, "{f:?} {n:?}");
+        }
+    }
+
+    #[test]
+    fn a_border_loop_stays_open() {
+        let (pos, mut faces) = grid_mesh(2);
+        let kinds = vec![VertexKind::Border; pos.len()];
+        let mut cons = FastMap::default();
+        // Border chain along the outer square.
+        let ring = [0u32, 1, 2, 5, 8, 7, 6, 3];
+        for k in 0..ring.len() {
+            let (a, b) = (ring[k], ring[(k + 1) % ring.len()]);
+            cons.insert(key(a.min(b), a.max(b)), LineKind::Border);
+        }
+        let n0 = faces.len();
+        let st = close_holes(
+            RepairMesh {
+                pos: &pos,
+                kinds: &kinds,
+                faces: &mut faces,
+                cons: &cons,
+            },
+            1.0,
+            None,
+        );
+        assert_eq!(st.holes, 0, "{st:?}");
+        assert_eq!(faces.len(), n0);
+    }
+}
