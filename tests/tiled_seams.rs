@@ -122,7 +122,7 @@ fn check_welded(
     assert_eq!(topo.non_manifold_edges, 0, "{topo:?}");
     assert_eq!(topo.non_manifold_vertices, 0, "{topo:?}");
     assert_eq!(topo.inconsistent_orientation_edges, 0, "{topo:?}");
-    let (_, weld) = tiled_mesh::merge_meshes(work, c, &Silent).unwrap();
+    let (_, weld) = patchgraph::pipeline::weld::merge_meshes(work, c, &Silent).unwrap();
     assert_eq!(weld.orientation_conflicts, 0, "{weld:?}");
     assert!(weld.welded_vertices > 0, "{weld:?}");
     // Duplicated positions only where a pinched vertex was split (by the

@@ -9,5 +9,6 @@ pub mod local;
 pub mod slurm;
 pub mod tiled;
 pub mod tiled_mesh;
+pub mod weld;
 
 pub use local::{reconstruct_points, Reconstruction, RunReport};

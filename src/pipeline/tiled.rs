@@ -766,7 +766,7 @@ pub fn mesh_and_merge(
     let (m, _) = Manifest::load(work)?;
     if cfg.tiling.mesh_per_tile(m.total_points) {
         super::tiled_mesh::run_all_meshes(work, cfg, order, progress)?;
-        Ok(super::tiled_mesh::merge_meshes(work, cfg, progress)?.0)
+        Ok(super::weld::merge_meshes(work, cfg, progress)?.0)
     } else {
         mesh_stitched(work, cfg, progress)
     }
