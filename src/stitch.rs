@@ -117,6 +117,71 @@ impl StitchedGraph {
     }
 }
 
+/// What the merge needs of the stitched graph, read from the same file
+/// without holding the patches or edges: they are only counted while the
+/// stream is parsed, so memory is the feature lines', not the graph's.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+pub struct StitchSummary {
+    pub format: String,
+    pub version: u32,
+    pub frame_origin: [f64; 3],
+    pub sigma: f64,
+    pub noise: f64,
+    /// Number of stitched patches.
+    #[serde(rename = "patches", deserialize_with = "count_seq")]
+    pub patch_count: usize,
+    /// Number of topology edges.
+    #[serde(rename = "edges", deserialize_with = "count_seq")]
+    pub edge_count: usize,
+    pub lines: Vec<LineRecord>,
+    pub corners: Vec<[f64; 3]>,
+    pub report: StitchReport,
+}
+
+impl StitchSummary {
+    /// The joined feature lines and corners (work frame).
+    pub fn features(&self) -> FeatureSet {
+        lines_to_features(&self.lines, &self.corners)
+    }
+}
+
+/// Counts the elements of a sequence, skipping their contents.
+fn count_seq<'de, D: serde::Deserializer<'de>>(d: D) -> Result<usize, D::Error> {
+    struct Counter;
+    impl<'de> serde::de::Visitor<'de> for Counter {
+        type Value = usize;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a sequence")
+        }
+        fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<usize, A::Error> {
+            let mut n = 0;
+            while seq.next_element::<serde::de::IgnoredAny>()?.is_some() {
+                n += 1;
+            }
+            Ok(n)
+        }
+    }
+    d.deserialize_seq(Counter)
+}
+
+/// Reads [`StitchSummary`] from `stitch/graph.pgstitch`.
+pub fn load_summary(work: &Path) -> Result<StitchSummary, TiledError> {
+    let path = graph_path(work);
+    if !path.exists() {
+        return Err(TiledError::Stage {
+            work: work.to_path_buf(),
+            message: "no stitched graph: run `patchgraph stitch` first".into(),
+        });
+    }
+    let g: StitchSummary = tiled::read_zjson(&path)?;
+    tiled::check_format(
+        &path,
+        (&g.format, g.version),
+        (STITCH_FORMAT, STITCH_VERSION),
+    )?;
+    Ok(g)
+}
+
 pub fn graph_path(work: &Path) -> PathBuf {
     work.join(STITCH_DIR).join(GRAPH_FILE)
 }

@@ -2,6 +2,12 @@
 //! flush and sync, then rename over the final name. A crash or kill leaves
 //! either the old file or the complete new one, never a torn one; leftover
 //! temporaries carry a `.tmp` suffix so they are easy to recognise and clean.
+//!
+//! [`AtomicFile::create_hidden`] goes one step further for long writes (the
+//! streamed merge): on Linux the temporary is an unnamed inode
+//! (`O_TMPFILE`) that gets a name only at commit, so even `kill -9` leaves
+//! no temporary behind. [`anonymous_temp`] is the same kind of file for
+//! scratch data that is read back and never named.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -15,6 +21,9 @@ use crate::io::WriteError;
 pub struct AtomicFile {
     path: PathBuf,
     tmp: PathBuf,
+    /// The temporary is an unnamed `O_TMPFILE` inode (`tmp` is then only
+    /// the name it is linked under at commit, just before the rename).
+    unnamed: bool,
     out: Option<BufWriter<File>>,
     /// Set once the rename succeeded; until then dropping removes the
     /// temporary, also after a failed commit (a full disk fails the final
@@ -38,9 +47,40 @@ impl AtomicFile {
         Ok(AtomicFile {
             path: path.to_path_buf(),
             tmp,
+            unnamed: false,
             out: Some(BufWriter::with_capacity(1 << 20, file)),
             renamed: false,
         })
+    }
+
+    /// Like [`AtomicFile::create`], but where the platform and file system
+    /// allow (Linux, `O_TMPFILE`) the temporary has no name until
+    /// [`AtomicFile::commit`]: a killed process leaves nothing at all.
+    /// Elsewhere it is [`AtomicFile::create`].
+    pub fn create_hidden(path: &Path) -> Result<AtomicFile, WriteError> {
+        match unnamed_in(&dir_of(path)) {
+            Ok(file) => {
+                let mut f = AtomicFile::create_named_later(path);
+                f.unnamed = true;
+                f.out = Some(BufWriter::with_capacity(1 << 20, file));
+                Ok(f)
+            }
+            Err(_) => AtomicFile::create(path),
+        }
+    }
+
+    fn create_named_later(path: &Path) -> AtomicFile {
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "out".into());
+        AtomicFile {
+            path: path.to_path_buf(),
+            tmp: path.with_file_name(format!(".{name}.{}.tmp", std::process::id())),
+            unnamed: false,
+            out: None,
+            renamed: false,
+        }
     }
 
     /// The final path.
@@ -61,6 +101,11 @@ impl AtomicFile {
         let out = self.out.take().expect("writer present until commit");
         let file = out.into_inner().map_err(|e| self.err(e.into_error()))?;
         file.sync_all().map_err(|e| self.err(e))?;
+        if self.unnamed {
+            // Named only now, for the instant before the rename.
+            link_unnamed(&file, &self.tmp).map_err(|e| self.err(e))?;
+            self.unnamed = false;
+        }
         drop(file);
         std::fs::rename(&self.tmp, &self.path).map_err(|e| self.err(e))?;
         self.renamed = true;
@@ -98,9 +143,93 @@ impl Drop for AtomicFile {
                 let (file, _) = w.into_parts();
                 drop(file);
             }
-            let _ = std::fs::remove_file(&self.tmp);
+            // An unnamed temporary vanishes with its descriptor.
+            if !self.unnamed {
+                let _ = std::fs::remove_file(&self.tmp);
+            }
         }
     }
+}
+
+fn dir_of(path: &Path) -> PathBuf {
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    }
+}
+
+/// An unnamed file in `dir` (`O_TMPFILE`), read-write.
+#[cfg(target_os = "linux")]
+fn unnamed_in(dir: &Path) -> std::io::Result<File> {
+    use std::os::unix::fs::OpenOptionsExt;
+    std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .mode(0o666)
+        .custom_flags(libc::O_TMPFILE)
+        .open(dir)
+}
+
+#[cfg(not(target_os = "linux"))]
+fn unnamed_in(_dir: &Path) -> std::io::Result<File> {
+    Err(std::io::Error::from(std::io::ErrorKind::Unsupported))
+}
+
+/// Gives an `O_TMPFILE` inode the name `to` (which must not exist).
+#[cfg(target_os = "linux")]
+fn link_unnamed(file: &File, to: &Path) -> std::io::Result<()> {
+    use std::ffi::CString;
+    use std::os::unix::ffi::OsStrExt;
+    use std::os::unix::io::AsRawFd;
+    let _ = std::fs::remove_file(to);
+    let from = CString::new(format!("/proc/self/fd/{}", file.as_raw_fd()))
+        .map_err(std::io::Error::other)?;
+    let to = CString::new(to.as_os_str().as_bytes()).map_err(std::io::Error::other)?;
+    // SAFETY: both are valid NUL-terminated paths; linkat only reads them.
+    let rc = unsafe {
+        libc::linkat(
+            libc::AT_FDCWD,
+            from.as_ptr(),
+            libc::AT_FDCWD,
+            to.as_ptr(),
+            libc::AT_SYMLINK_FOLLOW,
+        )
+    };
+    if rc == 0 {
+        return Ok(());
+    }
+    // No /proc (or a file system that refuses the link): copy the bytes
+    // into a named temporary instead.
+    use std::io::Seek;
+    let mut src = file;
+    src.rewind()?;
+    let to = Path::new(std::ffi::OsStr::from_bytes(to.as_bytes()));
+    let mut dst = File::create(to)?;
+    std::io::copy(&mut src, &mut dst)?;
+    dst.sync_all()
+}
+
+#[cfg(not(target_os = "linux"))]
+fn link_unnamed(_file: &File, _to: &Path) -> std::io::Result<()> {
+    Err(std::io::Error::from(std::io::ErrorKind::Unsupported))
+}
+
+/// A scratch file in `dir` that is never named where the platform allows
+/// (`O_TMPFILE`); elsewhere a named file removed right after it is opened.
+/// Either way it disappears when closed, also after a kill.
+pub fn anonymous_temp(dir: &Path) -> std::io::Result<File> {
+    if let Ok(f) = unnamed_in(dir) {
+        return Ok(f);
+    }
+    let p = dir.join(format!(".patchgraph-scratch.{}.tmp", std::process::id()));
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .open(&p)?;
+    std::fs::remove_file(&p)?;
+    Ok(f)
 }
 
 /// Writes `bytes` to `path` atomically.
@@ -127,6 +256,41 @@ mod tests {
         write_atomic(&p, b"whole").unwrap();
         assert_eq!(std::fs::read(&p).unwrap(), b"whole");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn hidden_file_has_no_name_until_commit() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.ply");
+        {
+            let mut f = AtomicFile::create_hidden(&p).unwrap();
+            f.write_all(b"half").unwrap();
+            // Nothing in the directory while writing (where O_TMPFILE works).
+            if cfg!(target_os = "linux") {
+                assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+            }
+        }
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+        let mut f = AtomicFile::create_hidden(&p).unwrap();
+        f.write_all(b"whole").unwrap();
+        f.commit().unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"whole");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+        let e = AtomicFile::create_hidden(Path::new("/nonexistent-dir/x.ply")).err();
+        assert!(e.unwrap().to_string().contains("/nonexistent-dir/x.ply"));
+    }
+
+    #[test]
+    fn anonymous_temp_reads_back_and_leaves_nothing() {
+        use std::io::{Read, Seek};
+        let dir = tempfile::tempdir().unwrap();
+        let mut f = anonymous_temp(dir.path()).unwrap();
+        f.write_all(b"scratch").unwrap();
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+        f.rewind().unwrap();
+        let mut s = String::new();
+        f.read_to_string(&mut s).unwrap();
+        assert_eq!(s, "scratch");
     }
 
     #[test]

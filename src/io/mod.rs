@@ -24,7 +24,9 @@ pub mod xyz;
 use std::path::{Path, PathBuf};
 
 pub use describe::{describe, ClassCount, FileReport};
-pub use mesh_io::{read_features, read_mesh, write_features, write_mesh, MeshWriteOptions};
+pub use mesh_io::{
+    read_features, read_mesh, write_features, write_mesh, MeshWriteOptions, MeshWriter,
+};
 
 use crate::geom::Bounds3;
 

@@ -51,35 +51,34 @@ fn vertex(
     writeln!(f, "v {} {} {}", q[0], q[1], q[2]).map_err(|e| f.err(e))
 }
 
+/// The header of a mesh OBJ with `nv` vertices and `nf` triangles.
+pub(crate) fn mesh_header(nv: usize, nf: usize, opts: &MeshWriteOptions) -> Vec<u8> {
+    let mut out = Vec::new();
+    // Writing into a Vec cannot fail.
+    let _ = header(&mut out, opts);
+    let _ = writeln!(out, "# {nv} vertices, {nf} faces");
+    out
+}
+
+/// One `v` line (coordinates minus the origin, if any).
+pub(crate) fn mesh_vertex(buf: &mut Vec<u8>, p: [f64; 3], opts: &MeshWriteOptions) {
+    let o = opts.float_origin.unwrap_or([0.0; 3]);
+    let q = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
+    let _ = writeln!(buf, "v {} {} {}", q[0], q[1], q[2]);
+}
+
+/// One `f` line (1-based indices).
+pub(crate) fn mesh_face(buf: &mut Vec<u8>, t: [u32; 3]) {
+    let _ = writeln!(buf, "f {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1);
+}
+
 /// Writes a triangle mesh as OBJ, atomically.
 pub fn write_mesh_obj(
     path: &Path,
     mesh: &TriMesh,
     opts: &MeshWriteOptions,
 ) -> Result<(), WriteError> {
-    let mut f = AtomicFile::create(path)?;
-    header(&mut f, opts).map_err(|e| f.err(e))?;
-    writeln!(
-        f,
-        "# {} vertices, {} faces",
-        mesh.vertices.len(),
-        mesh.faces.len()
-    )
-    .map_err(|e| f.err(e))?;
-    for (i, p) in mesh.vertices.iter().enumerate() {
-        vertex(&mut f, *p, i, opts)?;
-    }
-    let n = mesh.vertices.len();
-    for (i, t) in mesh.faces.iter().enumerate() {
-        if let Some(&bad) = t.iter().find(|&&v| v as usize >= n) {
-            return Err(WriteError::Invalid {
-                path: path.to_path_buf(),
-                reason: format!("face {i} uses vertex {bad}, mesh has {n}"),
-            });
-        }
-        writeln!(f, "f {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1).map_err(|e| f.err(e))?;
-    }
-    f.commit()
+    crate::io::mesh_io::write_mesh_as(path, mesh, opts, crate::io::mesh_io::MeshFormat::Obj)
 }
 
 fn kind_name(k: LineKind) -> &'static str {

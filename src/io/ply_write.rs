@@ -69,48 +69,34 @@ fn put_vertex(buf: &mut Vec<u8>, p: [f64; 3], opts: &PlyOptions) {
     }
 }
 
-/// Writes a triangle mesh as binary PLY, atomically.
-pub fn write_mesh_ply(path: &Path, mesh: &TriMesh, opts: &PlyOptions) -> Result<(), WriteError> {
-    let mut f = AtomicFile::create(path)?;
+/// The header of a binary PLY mesh with `nv` vertices and `nf` triangles.
+pub(crate) fn mesh_header(nv: usize, nf: usize, opts: &PlyOptions) -> Vec<u8> {
     let mut head = Vec::new();
     header_common(&mut head, opts);
-    vertex_header(&mut head, mesh.vertices.len(), opts);
+    vertex_header(&mut head, nv, opts);
     head.extend_from_slice(
-        format!(
-            "element face {}\nproperty list uchar int vertex_indices\nend_header\n",
-            mesh.faces.len()
-        )
-        .as_bytes(),
+        format!("element face {nf}\nproperty list uchar int vertex_indices\nend_header\n")
+            .as_bytes(),
     );
-    f.write_all(&head).map_err(|e| f.err(e))?;
-    let mut buf = Vec::with_capacity(1 << 16);
-    for (i, v) in mesh.vertices.iter().enumerate() {
-        check_vertex(&f, i, *v)?;
-        put_vertex(&mut buf, *v, opts);
-        if buf.len() > 1 << 16 {
-            f.write_all(&buf).map_err(|e| f.err(e))?;
-            buf.clear();
-        }
+    head
+}
+
+/// One vertex record (`double` or `float` minus the origin).
+pub(crate) fn mesh_vertex(buf: &mut Vec<u8>, p: [f64; 3], opts: &PlyOptions) {
+    put_vertex(buf, p, opts);
+}
+
+/// One triangle record: `uchar 3` and three `int` indices.
+pub(crate) fn mesh_face(buf: &mut Vec<u8>, t: [u32; 3]) {
+    buf.push(3);
+    for i in t {
+        buf.extend_from_slice(&(i as i32).to_le_bytes());
     }
-    let n = mesh.vertices.len();
-    for (i, t) in mesh.faces.iter().enumerate() {
-        if let Some(&bad) = t.iter().find(|&&v| v as usize >= n) {
-            return Err(WriteError::Invalid {
-                path: path.to_path_buf(),
-                reason: format!("face {i} uses vertex {bad}, mesh has {n}"),
-            });
-        }
-        buf.push(3);
-        for &i in t {
-            buf.extend_from_slice(&(i as i32).to_le_bytes());
-        }
-        if buf.len() > 1 << 16 {
-            f.write_all(&buf).map_err(|e| f.err(e))?;
-            buf.clear();
-        }
-    }
-    f.write_all(&buf).map_err(|e| f.err(e))?;
-    f.commit()
+}
+
+/// Writes a triangle mesh as binary PLY, atomically.
+pub fn write_mesh_ply(path: &Path, mesh: &TriMesh, opts: &PlyOptions) -> Result<(), WriteError> {
+    crate::io::mesh_io::write_mesh_as(path, mesh, opts, crate::io::mesh_io::MeshFormat::Ply)
 }
 
 /// Writes feature lines as binary PLY: a `vertex` element (x, y, z and

@@ -1,38 +1,78 @@
 //! The `merge` stage of the tiled pipeline: the tile meshes of a work
-//! directory welded into one mesh.
+//! directory welded into one mesh, streamed, with memory bounded by the
+//! largest tile mesh plus what lies along the seams.
 //!
 //! Owns: the weld (seam vertices by bits, pinched-vertex splits,
-//! orientation across tiles, closed components turned outward) and its
+//! orientation across tiles, closed components turned outward), the
+//! topology report of the welded mesh assembled from the tiles, and
 //! [`WeldReport`]. Does not own the tile meshes or the seam file
-//! ([`super::tiled_mesh`]), the topology checker ([`crate::mesh::topology`])
-//! or the stitched graph ([`crate::stitch`]).
+//! ([`super::tiled_mesh`]), the topology checker ([`crate::mesh::topology`]),
+//! the file formats ([`crate::io::MeshWriter`]) or the stitched graph
+//! ([`crate::stitch`]).
 //!
-//! Tile meshes are read in tile order; every copy of a seam vertex is
-//! welded to the first vertex with the same bits (copies the mesher made
-//! where two holes touch included), then every vertex whose faces form
-//! several fans is split again per fan, so the fans that meet through seam
-//! edges end up joined. Orientation is propagated face to face across the
-//! whole welded mesh (flipping tiles whose front grew the other way),
-//! closed components are turned outward, and the result is shifted to
-//! world coordinates. The output is a function of the files alone: the
-//! same bytes for any thread count and tile order.
+//! Two passes over the tile meshes, in tile order, one tile in memory:
+//!
+//! 1. **Decide.** Every copy of a seam vertex is welded to the first
+//!    vertex with the same bits in tile order (copies the mesher made
+//!    where two holes touch included); the others are numbered on, so the
+//!    global vertex numbering is tile by tile. Inside a tile, orientation
+//!    is propagated face to face across edges with two faces that are not
+//!    seam edges (an edge between two seam vertices may have faces in other
+//!    tiles); that gives *tile components*, each with a flip bit per face
+//!    relative to its first face, and its signed volume. Seam edges are
+//!    kept with the direction each face gives them; after the last tile, a
+//!    seam edge with exactly two faces ties the flips of their two tile
+//!    components (a parity union-find; a tie that contradicts the others is
+//!    an orientation conflict). The lowest tile component of each welded
+//!    component keeps its orientation, so on a consistent mesh the result
+//!    is the face-to-face propagation over the whole mesh
+//!    ([`merge_whole`]). Closed welded components with negative summed
+//!    volume are turned over. Vertices whose faces form several fans are
+//!    found per tile and, for seam vertices, from the faces at seam
+//!    vertices alone; each extra fan gets a copy of the vertex, numbered
+//!    after all others (in vertex order), as [`merge_whole`] does.
+//! 2. **Write.** The tiles are read again; vertices go to the output as
+//!    numbered, faces with their final orientation and split vertices
+//!    (faces wait in an unnamed scratch file until the last vertex is
+//!    written, see [`crate::io::MeshWriter`]). The topology numbers of
+//!    [`crate::mesh::topology::check`] are assembled from per-tile counts
+//!    plus the seams: edges between two seam vertices, and components and
+//!    boundary loops that reach a seam vertex, are counted once over all
+//!    tiles. Self-intersections are tested per tile, and across tiles only
+//!    among faces within [`SEAM_BAND_RHO`] ρ of a seam plane (a face of
+//!    one tile meets one of another only on the plane between their
+//!    cores, which every tile's vertices stay inside).
+//!
+//! Memory: the largest tile mesh (as decoded, plus its edge lists) plus
+//! O(seam vertices) for the weld table, seam edges, faces at seam vertices
+//! and the faces in the seam band. The output is a function of the files
+//! alone: the same bytes for any thread count and tile order.
 
-use std::collections::HashMap;
+use std::collections::{BTreeSet, HashMap, HashSet};
 use std::path::Path;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
-use crate::geom::{LineKind, TriMesh};
+use crate::geom::{Bounds3, FeatureSet, LineKind, TriMesh};
+use crate::io::{MeshWriteOptions, MeshWriter, WriteError};
 use crate::mesh;
+use crate::mesh::topology::TopologyReport;
 use crate::progress::Progress;
 use crate::stitch;
 use crate::tiling::Manifest;
 
 use super::local::{Reconstruction, RunReport, StageSeconds};
-use super::tiled::TiledError;
-use super::tiled_mesh::{edge_length, read_tile_mesh, seams_key, tile_mesh_path};
+use super::tiled::{check_format, read_zjson, TiledError};
+use super::tiled_mesh::{
+    edge_length, read_tile_mesh, seams_key, seams_path, tile_mesh_path, TileMesh, SEAMS_FORMAT,
+    SEAMS_VERSION,
+};
+
+/// Faces within this many ρ of a seam plane are tested for
+/// self-intersections against the other tiles' faces there.
+pub const SEAM_BAND_RHO: f64 = 2.0;
 
 /// Counts of the weld.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -51,7 +91,1257 @@ pub struct WeldReport {
     pub split_vertices: usize,
     /// The same, done by the mesher inside the tiles.
     pub tile_split_vertices: usize,
+    /// Distinct edges between two seam vertices (counted across tiles).
+    pub seam_edges: usize,
+    /// Faces in the seam band tested across tiles for self-intersections.
+    pub seam_band_faces: usize,
+    /// Faces of the largest tile mesh (what bounds the merge's memory).
+    pub largest_tile_faces: usize,
 }
+
+/// What the streamed merge produced besides the mesh.
+#[derive(Clone, Debug)]
+pub struct Merged {
+    /// The stitched feature lines and corners, world coordinates.
+    pub features: FeatureSet,
+    pub report: RunReport,
+    pub weld: WeldReport,
+    /// What [`mesh::topology::check`] reports for the welded mesh.
+    pub topology: TopologyReport,
+}
+
+/// Where the welded mesh goes.
+trait Sink {
+    fn vertex(&mut self, p: [f64; 3]) -> Result<(), WriteError>;
+    fn face(&mut self, f: [u32; 3]) -> Result<(), WriteError>;
+}
+
+impl Sink for TriMesh {
+    fn vertex(&mut self, p: [f64; 3]) -> Result<(), WriteError> {
+        self.vertices.push(p);
+        Ok(())
+    }
+    fn face(&mut self, f: [u32; 3]) -> Result<(), WriteError> {
+        self.faces.push(f);
+        Ok(())
+    }
+}
+
+impl Sink for MeshWriter {
+    fn vertex(&mut self, p: [f64; 3]) -> Result<(), WriteError> {
+        MeshWriter::vertex(self, p)
+    }
+    fn face(&mut self, f: [u32; 3]) -> Result<(), WriteError> {
+        MeshWriter::face(self, f)
+    }
+}
+
+/// Welds the tile meshes of `work` into one mesh in world coordinates, in
+/// memory (for tests and library callers; the `merge` command streams with
+/// [`merge_to_file`], which writes exactly the bytes `io::write_mesh` writes
+/// of this mesh).
+pub fn merge_meshes(
+    work: &Path,
+    cfg: &Config,
+    progress: &dyn Progress,
+) -> crate::Result<(Reconstruction, WeldReport)> {
+    let mut mesh = TriMesh::default();
+    let merged = weld(work, cfg, progress, |_, _| Ok(&mut mesh))?;
+    Ok((
+        Reconstruction {
+            mesh,
+            features: merged.features,
+            report: merged.report,
+        },
+        merged.weld,
+    ))
+}
+
+/// Welds the tile meshes of `work` straight into the mesh file `output`
+/// (PLY or OBJ by extension; nothing appears under that name unless it is
+/// complete). Memory is bounded by the largest tile, not the survey.
+pub fn merge_to_file(
+    work: &Path,
+    cfg: &Config,
+    output: &Path,
+    opts: &MeshWriteOptions,
+    progress: &dyn Progress,
+) -> crate::Result<Merged> {
+    let mut writer: Option<MeshWriter> = None;
+    let merged = weld(work, cfg, progress, |nv, nf| {
+        Ok(writer.insert(MeshWriter::create(output, nv, nf, opts)?))
+    })?;
+    if let Some(w) = writer {
+        w.finish()?;
+    }
+    Ok(merged)
+}
+
+/// The write options of a tiled run's outputs: double or float with the
+/// frame origin (`mesh.double_precision`), the plan's CRS, and a comment
+/// naming the run. Reads the manifest and the stitched graph's summary.
+pub fn write_options(work: &Path, cfg: &Config) -> crate::Result<MeshWriteOptions> {
+    let (m, _) = Manifest::load(work)?;
+    let st = stitch::load_summary(work)?;
+    Ok(MeshWriteOptions {
+        float_origin: if cfg.mesh.double_precision {
+            None
+        } else {
+            Some(st.frame_origin)
+        },
+        crs_wkt: m
+            .crs
+            .as_ref()
+            .and_then(|c| c.wkt.clone())
+            .filter(|w| !w.trim().is_empty()),
+        comments: vec![format!(
+            "patchgraph {} tiled ({} tiles) sigma {} edge_length {}",
+            env!("CARGO_PKG_VERSION"),
+            m.tiles.len(),
+            st.sigma,
+            edge_length(cfg, st.sigma)
+        )],
+    })
+}
+
+fn ekey(a: u32, b: u32) -> u64 {
+    ((a.min(b) as u64) << 32) | a.max(b) as u64
+}
+
+fn corrupt(path: &Path, message: String) -> crate::Error {
+    TiledError::Corrupt {
+        path: path.to_path_buf(),
+        message,
+    }
+    .into()
+}
+
+/// Reads tile `id`'s mesh and checks it belongs to the seams of `key`.
+fn load_tile(work: &Path, id: u32, key: &str) -> crate::Result<TileMesh> {
+    let path = tile_mesh_path(work, id);
+    let tm = read_tile_mesh(&path).map_err(|e| match e {
+        TiledError::Fs { .. } => TiledError::Stage {
+            work: work.to_path_buf(),
+            message: format!("tile {id} has no mesh: run `patchgraph mesh --all`"),
+        },
+        e => e,
+    })?;
+    if tm.tile != id || tm.seams_key != key {
+        return Err(corrupt(
+            &path,
+            "meshed with other seams: rerun `patchgraph mesh`".into(),
+        ));
+    }
+    Ok(tm)
+}
+
+/// Orientation inside one tile: tile components (faces joined across
+/// two-face edges that are not seam edges) with a flip bit per face
+/// relative to the component's first face.
+struct LocalOrient {
+    comp: Vec<u32>,
+    flip: Vec<bool>,
+    /// Per component: touches an edge without exactly two faces (seam
+    /// edges are judged later), conflicts inside, signed volume ×6.
+    open: Vec<bool>,
+    conflicts: Vec<usize>,
+    volume: Vec<f64>,
+}
+
+/// Does face `f` hold the directed edge a → b?
+fn has(f: &[u32; 3], a: u32, b: u32) -> bool {
+    (0..3).any(|k| f[k] == a && f[(k + 1) % 3] == b)
+}
+
+fn local_orient(
+    faces: &[[u32; 3]],
+    seam_edge: impl Fn(u32, u32) -> bool,
+    pos: impl Fn(u32) -> [f64; 3],
+) -> LocalOrient {
+    let nf = faces.len();
+    // (edge, face) for every non-seam edge, grouped by sorting.
+    let mut ef: Vec<(u64, u32)> = Vec::with_capacity(nf * 3);
+    for (fi, f) in faces.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            if !seam_edge(a, b) {
+                ef.push((ekey(a, b), fi as u32));
+            }
+        }
+    }
+    ef.sort_unstable();
+    // Across-edge neighbour per face and corner (u32::MAX: none).
+    let mut nb = vec![[u32::MAX; 3]; nf];
+    let mut touches_open = vec![false; nf];
+    let slot = |f: &[u32; 3], e: u64| (0..3).find(|&k| ekey(f[k], f[(k + 1) % 3]) == e);
+    let mut i = 0;
+    while i < ef.len() {
+        let mut j = i + 1;
+        while j < ef.len() && ef[j].0 == ef[i].0 {
+            j += 1;
+        }
+        if j - i == 2 && ef[i].1 != ef[i + 1].1 {
+            let (f, g) = (ef[i].1, ef[i + 1].1);
+            if let Some(k) = slot(&faces[f as usize], ef[i].0) {
+                nb[f as usize][k] = g;
+            }
+            if let Some(k) = slot(&faces[g as usize], ef[i].0) {
+                nb[g as usize][k] = f;
+            }
+        } else {
+            for &(_, f) in &ef[i..j] {
+                touches_open[f as usize] = true;
+            }
+        }
+        i = j;
+    }
+    drop(ef);
+    let mut lo = LocalOrient {
+        comp: vec![u32::MAX; nf],
+        flip: vec![false; nf],
+        open: Vec::new(),
+        conflicts: Vec::new(),
+        volume: Vec::new(),
+    };
+    let mut queue = std::collections::VecDeque::new();
+    let mut members = Vec::new();
+    for s in 0..nf {
+        if lo.comp[s] != u32::MAX {
+            continue;
+        }
+        let c = lo.open.len() as u32;
+        lo.comp[s] = c;
+        queue.push_back(s as u32);
+        members.clear();
+        while let Some(f) = queue.pop_front() {
+            members.push(f);
+            let fv = faces[f as usize];
+            for k in 0..3 {
+                let g = nb[f as usize][k];
+                if g == u32::MAX || lo.comp[g as usize] != u32::MAX {
+                    continue;
+                }
+                lo.comp[g as usize] = c;
+                // Consistent neighbours use the shared edge the other way.
+                let same = has(&faces[g as usize], fv[k], fv[(k + 1) % 3]);
+                lo.flip[g as usize] = lo.flip[f as usize] ^ same;
+                queue.push_back(g);
+            }
+        }
+        let mut open = false;
+        let mut conflicts = 0;
+        let mut vol = 0.0;
+        for &f in &members {
+            let fv = faces[f as usize];
+            open |= touches_open[f as usize];
+            for k in 0..3 {
+                let g = nb[f as usize][k];
+                if g != u32::MAX && g > f {
+                    let same = has(&faces[g as usize], fv[k], fv[(k + 1) % 3]);
+                    if same ^ lo.flip[f as usize] ^ lo.flip[g as usize] {
+                        conflicts += 1;
+                    }
+                }
+            }
+            let [a, mut b, mut c3] = fv.map(&pos);
+            if lo.flip[f as usize] {
+                std::mem::swap(&mut b, &mut c3);
+            }
+            vol += det(a, b, c3);
+        }
+        lo.open.push(open);
+        lo.conflicts.push(conflicts);
+        lo.volume.push(vol);
+    }
+    lo
+}
+
+fn det(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
+    a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+        + a[2] * (b[0] * c[1] - b[1] * c[0])
+}
+
+/// The fans of the faces around `v` (`inc`: its incident faces, one entry
+/// per occurrence of `v`, in face order): a label per entry, the lowest
+/// entry of its fan. Faces are one fan when they share another vertex (an
+/// edge at `v`), as in [`mesh::topology`].
+fn fan_labels(v: u32, inc: &[u32], face: impl Fn(u32) -> [u32; 3]) -> Vec<usize> {
+    fn root(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    let mut parent: Vec<usize> = (0..inc.len()).collect();
+    let mut by_other: Vec<(u32, usize)> = Vec::new();
+    for (k, &fi) in inc.iter().enumerate() {
+        for x in face(fi) {
+            if x == v {
+                continue;
+            }
+            if let Some(&(_, j)) = by_other.iter().find(|(y, _)| *y == x) {
+                let (a, b) = (root(&mut parent, k), root(&mut parent, j));
+                if a != b {
+                    parent[a.max(b)] = a.min(b);
+                }
+            } else {
+                by_other.push((x, k));
+            }
+        }
+    }
+    (0..inc.len()).map(|k| root(&mut parent, k)).collect()
+}
+
+/// Vertex → incident faces (one entry per occurrence) of `faces`, for the
+/// vertices `lid` maps to `0..n`; CSR.
+fn incidence(
+    faces: &[[u32; 3]],
+    n: usize,
+    lid: impl Fn(u32) -> Option<usize>,
+) -> (Vec<u32>, Vec<u32>) {
+    let mut start = vec![0u32; n + 1];
+    for f in faces {
+        for &v in f {
+            if let Some(l) = lid(v) {
+                start[l + 1] += 1;
+            }
+        }
+    }
+    for i in 0..n {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut inc = vec![0u32; start[n] as usize];
+    for (fi, f) in faces.iter().enumerate() {
+        for &v in f {
+            if let Some(l) = lid(v) {
+                inc[fill[l] as usize] = fi as u32;
+                fill[l] += 1;
+            }
+        }
+    }
+    (start, inc)
+}
+
+/// A vertex whose faces form several fans: the faces (global index) of
+/// every extra fan, fan by fan in order of their first face.
+struct Pinch {
+    v: u32,
+    fans: Vec<Vec<u32>>,
+}
+
+fn pinch_of(
+    v: u32,
+    inc: &[u32],
+    face: impl Fn(u32) -> [u32; 3],
+    gface: impl Fn(u32) -> u32,
+) -> Option<Pinch> {
+    if inc.len() < 2 {
+        return None;
+    }
+    let label = fan_labels(v, inc, face);
+    let roots: Vec<usize> = (0..inc.len()).filter(|&k| label[k] == k).collect();
+    if roots.len() < 2 {
+        return None;
+    }
+    let fans = roots[1..]
+        .iter()
+        .map(|&r| {
+            let mut fs: Vec<u32> = (0..inc.len())
+                .filter(|&k| label[k] == r)
+                .map(|k| gface(inc[k]))
+                .collect();
+            fs.dedup();
+            fs
+        })
+        .collect();
+    Some(Pinch { v, fans })
+}
+
+/// Parity union-find over tile components: `flip(c)` relative to the root.
+struct ParityDsu {
+    parent: Vec<u32>,
+    parity: Vec<bool>,
+}
+
+impl ParityDsu {
+    fn new(n: usize) -> ParityDsu {
+        ParityDsu {
+            parent: (0..n as u32).collect(),
+            parity: vec![false; n],
+        }
+    }
+    fn find(&mut self, x: u32) -> (u32, bool) {
+        let mut path = Vec::new();
+        let mut r = x;
+        while self.parent[r as usize] != r {
+            path.push(r);
+            r = self.parent[r as usize];
+        }
+        // Compress: parities to the root, from the top down.
+        let mut acc = false;
+        for &y in path.iter().rev() {
+            acc ^= self.parity[y as usize];
+            self.parity[y as usize] = acc;
+            self.parent[y as usize] = r;
+        }
+        (
+            r,
+            if path.is_empty() {
+                false
+            } else {
+                self.parity[x as usize]
+            },
+        )
+    }
+    /// Ties flip(a) ^ flip(b) = d; false if that contradicts earlier ties.
+    fn tie(&mut self, a: u32, b: u32, d: bool) -> bool {
+        let (ra, pa) = self.find(a);
+        let (rb, pb) = self.find(b);
+        if ra == rb {
+            return pa ^ pb == d;
+        }
+        // The lower root stays root, so roots are the lowest members.
+        let (lo, hi, p) = if ra < rb {
+            (ra, rb, pa ^ pb ^ d)
+        } else {
+            (rb, ra, pa ^ pb ^ d)
+        };
+        self.parent[hi as usize] = lo;
+        self.parity[hi as usize] = p;
+        true
+    }
+}
+
+/// Plain union-find over `0..n`, lowest root.
+struct Dsu(Vec<u32>);
+
+impl Dsu {
+    fn new(n: usize) -> Dsu {
+        Dsu((0..n as u32).collect())
+    }
+    fn find(&mut self, mut x: u32) -> u32 {
+        while self.0[x as usize] != x {
+            let p = self.0[self.0[x as usize] as usize];
+            self.0[x as usize] = p;
+            x = p;
+        }
+        x
+    }
+    fn union(&mut self, a: u32, b: u32) {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra != rb {
+            let (lo, hi) = if ra < rb { (ra, rb) } else { (rb, ra) };
+            self.0[hi as usize] = lo;
+        }
+    }
+}
+
+/// The seam planes of the seam file (axis, position), work frame.
+fn seam_planes(work: &Path) -> crate::Result<Vec<(usize, f64)>> {
+    #[derive(Deserialize)]
+    struct Planes {
+        format: String,
+        version: u32,
+        seams: Vec<crate::mesh::seam::Seam>,
+    }
+    let path = seams_path(work);
+    let r: Planes = read_zjson(&path)?;
+    check_format(&path, (&r.format, r.version), (SEAMS_FORMAT, SEAMS_VERSION))?;
+    let mut planes: Vec<(usize, f64)> = r.seams.iter().map(|s| (s.axis as usize, s.at)).collect();
+    planes.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    planes.dedup();
+    Ok(planes)
+}
+
+fn tri_area(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
+    let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let w = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+    let x = [
+        u[1] * w[2] - u[2] * w[1],
+        u[2] * w[0] - u[0] * w[2],
+        u[0] * w[1] - u[1] * w[0],
+    ];
+    0.5 * (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt()
+}
+
+/// One tile in global numbering, with a compact local numbering of the
+/// vertices its faces may use: the tile's new vertices first (global ids
+/// `base..`), then the older seam vertices it welded to.
+struct TileView {
+    /// Tile vertex indices new in the global numbering, in order.
+    new: Vec<u32>,
+    base: u32,
+    /// Compact id → global id, work-frame position, seam vertex.
+    global: Vec<u32>,
+    pos: Vec<[f64; 3]>,
+    shared: Vec<bool>,
+    /// Faces in compact ids, as the tile has them.
+    faces: Vec<[u32; 3]>,
+    welded: usize,
+}
+
+/// Numbers tile `tm`'s vertices: seam vertices welded to the first copy
+/// of their bits (`welded`), the rest numbered on from `next`. The same
+/// call in both passes gives the same numbers (pass 2 finds every seam
+/// vertex in `welded` already, with the id pass 1 gave it).
+fn view(
+    tm: &TileMesh,
+    path: &Path,
+    welded: &mut HashMap<[u64; 3], u32>,
+    next: &mut u32,
+) -> crate::Result<TileView> {
+    let n = tm.vertices.len();
+    let mut is_seam = vec![false; n];
+    for &s in &tm.seam {
+        match is_seam.get_mut(s as usize) {
+            Some(flag) => *flag = true,
+            None => return Err(corrupt(path, format!("seam vertex {s} out of range"))),
+        }
+    }
+    let base = *next;
+    // Tile vertex → global id; older ones marked for the second step.
+    let mut gid = vec![0u32; n];
+    let mut new = Vec::with_capacity(n);
+    let mut count = 0;
+    for (i, p) in tm.vertices.iter().enumerate() {
+        if is_seam[i] {
+            let g = *welded.entry(p.map(f64::to_bits)).or_insert(*next);
+            if g != *next {
+                gid[i] = g;
+                count += 1;
+                continue;
+            }
+        }
+        gid[i] = *next;
+        new.push(i as u32);
+        *next = next
+            .checked_add(1)
+            .ok_or_else(|| corrupt(path, "more than 2^32 vertices".into()))?;
+    }
+    let n_new = new.len();
+    let mut global: Vec<u32> = (base..base + n_new as u32).collect();
+    let mut pos: Vec<[f64; 3]> = new.iter().map(|&i| tm.vertices[i as usize]).collect();
+    let mut shared: Vec<bool> = new.iter().map(|&i| is_seam[i as usize]).collect();
+    let mut older: HashMap<u32, u32> = HashMap::new();
+    let mut lid = vec![0u32; n];
+    for i in 0..n {
+        let g = gid[i];
+        lid[i] = if g >= base {
+            g - base
+        } else {
+            *older.entry(g).or_insert_with(|| {
+                global.push(g);
+                pos.push(tm.vertices[i]);
+                shared.push(true);
+                global.len() as u32 - 1
+            })
+        };
+    }
+    let mut faces = Vec::with_capacity(tm.faces.len());
+    for f in &tm.faces {
+        if f.iter().any(|&v| v as usize >= n) {
+            return Err(corrupt(path, format!("face {f:?} out of range")));
+        }
+        faces.push(f.map(|v| lid[v as usize]));
+    }
+    Ok(TileView {
+        new,
+        base,
+        global,
+        pos,
+        shared,
+        faces,
+        welded: count,
+    })
+}
+
+/// The pass-1 decisions the writing pass needs.
+struct Plan {
+    /// Final flip of every tile component (propagation and outward turn).
+    comp_flip: Vec<bool>,
+    /// Propagation part alone, for the flipped-face count.
+    comp_parity: Vec<bool>,
+    /// (global face, vertex, copy id), sorted.
+    subs: Vec<(u32, u32, u32)>,
+    /// Work-frame positions of the copies, in id order.
+    copies: Vec<[f64; 3]>,
+    /// Seam vertices and their copies: global id → compact index.
+    shared: HashMap<u32, u32>,
+    nv: u32,
+    nf: u32,
+    /// World bounds of all vertices (for the degenerate-face threshold).
+    bounds: Bounds3,
+}
+
+/// Topology counts assembled over the tiles (see the module doc).
+#[derive(Default)]
+struct TopoAcc {
+    referenced: usize,
+    edges: usize,
+    boundary_edges: usize,
+    non_manifold_edges: usize,
+    inconsistent: usize,
+    degenerate: usize,
+    loops: usize,
+    components: usize,
+    non_manifold_vertices: usize,
+    crossing: BTreeSet<(u32, u32)>,
+    /// Edges between two seam vertices: (forward a<b, backward) counts.
+    shared_edges: HashMap<u64, (u32, u32)>,
+    shared_referenced: HashSet<u32>,
+    shared_on_boundary: HashSet<u32>,
+    /// Over `Plan::shared` indices.
+    comp_dsu: Option<Dsu>,
+    loop_dsu: Option<Dsu>,
+    /// Final faces touching a seam vertex (global face order).
+    seam_faces: Vec<[u32; 3]>,
+    /// Final faces in the seam band and their world positions.
+    band_faces: Vec<[u32; 3]>,
+    band_pos: HashMap<u32, [f64; 3]>,
+}
+
+/// The weld behind [`merge_meshes`] and [`merge_to_file`]: pass 1 over the
+/// tiles, then `open(vertices, faces)` for the sink, then pass 2.
+fn weld<'s, S: Sink + 's>(
+    work: &Path,
+    cfg: &Config,
+    progress: &dyn Progress,
+    open: impl FnOnce(usize, usize) -> crate::Result<&'s mut S>,
+) -> crate::Result<Merged> {
+    let t0 = Instant::now();
+    let (m, _) = Manifest::load(work)?;
+    let key = seams_key(work).map_err(|_| TiledError::Stage {
+        work: work.to_path_buf(),
+        message: "no seam file: run `patchgraph mesh --all` first".into(),
+    })?;
+    let st = stitch::load_summary(work)?;
+    let o = st.frame_origin;
+    let shift = |p: [f64; 3]| [p[0] + o[0], p[1] + o[1], p[2] + o[2]];
+    let band = SEAM_BAND_RHO * edge_length(cfg, st.sigma);
+    let planes = seam_planes(work)?;
+    progress.start("merge", Some(2 * m.tiles.len() as u64));
+    let mut wr = WeldReport {
+        tiles: m.tiles.len(),
+        ..WeldReport::default()
+    };
+    let mut open_edges = 0usize;
+    let (plan, welded_map) = decide(work, &m, &key, &shift, progress, &mut wr, &mut open_edges)?;
+    let sink = open((plan.nv as usize) + plan.copies.len(), plan.nf as usize)?;
+
+    // Pass 2: write, and count the topology.
+    let ns = plan.shared.len();
+    let mut acc = TopoAcc {
+        comp_dsu: Some(Dsu::new(ns)),
+        loop_dsu: Some(Dsu::new(ns)),
+        ..TopoAcc::default()
+    };
+    let diag = plan.bounds.diagonal();
+    let area_eps = 1e-12 * diag * diag;
+    let mut welded = welded_map;
+    let mut next = 0u32;
+    let mut face_base = 0u32;
+    let mut comp_base = 0usize;
+    let mut cursor = 0usize;
+    for t in &m.tiles {
+        let path = tile_mesh_path(work, t.id);
+        let tm = load_tile(work, t.id, &key)?;
+        let v = view(&tm, &path, &mut welded, &mut next)?;
+        for &i in &v.new {
+            sink.vertex(shift(tm.vertices[i as usize]))?;
+        }
+        let lo = local_orient(
+            &v.faces,
+            |a, b| v.shared[a as usize] && v.shared[b as usize],
+            |l| v.pos[l as usize],
+        );
+        let mut ff: Vec<[u32; 3]> = Vec::with_capacity(v.faces.len());
+        for (fi, f) in v.faces.iter().enumerate() {
+            let gf = face_base + fi as u32;
+            let mut g = f.map(|l| v.global[l as usize]);
+            while cursor < plan.subs.len() && plan.subs[cursor].0 == gf {
+                let (_, x, id) = plan.subs[cursor];
+                for y in g.iter_mut() {
+                    if *y == x {
+                        *y = id;
+                    }
+                }
+                cursor += 1;
+            }
+            let c = comp_base + lo.comp[fi] as usize;
+            if lo.flip[fi] ^ plan.comp_parity[c] {
+                wr.flipped_faces += 1;
+            }
+            if lo.flip[fi] ^ plan.comp_flip[c] {
+                g.swap(1, 2);
+            }
+            sink.face(g)?;
+            ff.push(g);
+        }
+        drop(tm);
+        tile_topology(&v, &ff, &plan, o, band, &planes, area_eps, &mut acc);
+        face_base += v.faces.len() as u32;
+        comp_base += lo.open.len();
+        progress.advance(1);
+    }
+    for &p in &plan.copies {
+        sink.vertex(shift(p))?;
+    }
+    drop(welded);
+    let topology = finish_topology(&plan, acc, &mut wr);
+    progress.finish("merge");
+
+    let mut features = st.features();
+    for l in &mut features.lines {
+        for p in &mut l.points {
+            *p = shift(*p);
+        }
+    }
+    for c in &mut features.corners {
+        *c = shift(*c);
+    }
+    let count = |k: LineKind| features.lines.iter().filter(|l| l.kind == k).count();
+    let report = RunReport {
+        input_points: m.total_points as usize,
+        origin: o,
+        sigma: st.sigma,
+        noise: st.noise,
+        edge_length: edge_length(cfg, st.sigma),
+        patches: st.patch_count,
+        topology_edges: st.edge_count,
+        crease_lines: count(LineKind::Crease),
+        border_lines: count(LineKind::Border),
+        corners: features.corners.len(),
+        vertices: topology.vertices,
+        faces: topology.faces,
+        non_manifold_edges: topology.non_manifold_edges,
+        non_manifold_vertices: topology.non_manifold_vertices,
+        self_intersecting_edges: topology.self_intersecting_edges,
+        boundary_loops: topology.boundary_loops,
+        components: topology.components,
+        open_front_edges: open_edges,
+        seconds: StageSeconds {
+            total: t0.elapsed().as_secs_f64(),
+            ..StageSeconds::default()
+        },
+        ..RunReport::default()
+    };
+    Ok(Merged {
+        features,
+        report,
+        weld: wr,
+        topology,
+    })
+}
+
+/// Pass 1 (see the module doc). Returns the plan and the weld table.
+fn decide(
+    work: &Path,
+    m: &Manifest,
+    key: &str,
+    shift: &impl Fn([f64; 3]) -> [f64; 3],
+    progress: &dyn Progress,
+    wr: &mut WeldReport,
+    open_edges: &mut usize,
+) -> crate::Result<(Plan, HashMap<[u64; 3], u32>)> {
+    let mut welded: HashMap<[u64; 3], u32> = HashMap::new();
+    let mut next = 0u32;
+    let mut face_base = 0u32;
+    let mut comp_open: Vec<bool> = Vec::new();
+    let mut comp_conflicts: Vec<usize> = Vec::new();
+    let mut comp_volume: Vec<f64> = Vec::new();
+    // (edge, tile component, traversed a→b with a < b after the local flip).
+    let mut seam_edges: Vec<(u64, u32, bool)> = Vec::new();
+    // Faces at seam vertices (global face, global ids, as read).
+    let mut seam_faces: Vec<(u32, [u32; 3])> = Vec::new();
+    // Seam vertices: global id → work-frame position.
+    let mut seam_pos: HashMap<u32, [f64; 3]> = HashMap::new();
+    let mut pinches: Vec<(Pinch, [f64; 3])> = Vec::new();
+    let mut bounds = Bounds3::empty();
+    for t in &m.tiles {
+        let path = tile_mesh_path(work, t.id);
+        let tm = load_tile(work, t.id, key)?;
+        *open_edges += tm.stats.open_edges;
+        wr.tile_split_vertices += tm.stats.split_vertices;
+        wr.largest_tile_faces = wr.largest_tile_faces.max(tm.faces.len());
+        let v = view(&tm, &path, &mut welded, &mut next)?;
+        drop(tm);
+        wr.welded_vertices += v.welded;
+        for (l, p) in v.pos.iter().enumerate() {
+            if l < v.new.len() {
+                let w = shift(*p);
+                if w.iter().all(|c| c.is_finite()) {
+                    bounds.extend(w);
+                }
+            }
+            if v.shared[l] {
+                seam_pos.entry(v.global[l]).or_insert(*p);
+            }
+        }
+        let lo = local_orient(
+            &v.faces,
+            |a, b| v.shared[a as usize] && v.shared[b as usize],
+            |l| v.pos[l as usize],
+        );
+        let cbase = comp_open.len() as u32;
+        for (fi, f) in v.faces.iter().enumerate() {
+            let g = f.map(|l| v.global[l as usize]);
+            let mut at_seam = false;
+            for k in 0..3 {
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                at_seam |= v.shared[a as usize];
+                if v.shared[a as usize] && v.shared[b as usize] {
+                    let (ga, gb) = (g[k], g[(k + 1) % 3]);
+                    seam_edges.push((ekey(ga, gb), cbase + lo.comp[fi], (ga < gb) ^ lo.flip[fi]));
+                }
+            }
+            if at_seam {
+                seam_faces.push((face_base + fi as u32, g));
+            }
+        }
+        // Pinched vertices that are not seam vertices: all their faces are here.
+        let n = v.global.len();
+        let (start, inc) = incidence(&v.faces, n, |l| {
+            (!v.shared[l as usize]).then_some(l as usize)
+        });
+        for l in 0..n {
+            let fs = &inc[start[l] as usize..start[l + 1] as usize];
+            if let Some(p) = pinch_of(l as u32, fs, |fi| v.faces[fi as usize], |fi| face_base + fi)
+            {
+                pinches.push((
+                    Pinch {
+                        v: v.global[l],
+                        fans: p.fans,
+                    },
+                    v.pos[l],
+                ));
+            }
+        }
+        comp_open.extend(lo.open);
+        comp_conflicts.extend(lo.conflicts);
+        comp_volume.extend(lo.volume);
+        face_base = face_base
+            .checked_add(v.faces.len() as u32)
+            .ok_or_else(|| corrupt(&path, "more than 2^32 faces".into()))?;
+        progress.advance(1);
+    }
+    let nv = next;
+    let nc = comp_open.len();
+
+    // Orientation across tiles: a seam edge with two faces ties their
+    // components; any other count leaves both open.
+    seam_edges.sort_by_key(|e| e.0);
+    let mut dsu = ParityDsu::new(nc);
+    let mut tie_conflicts: Vec<u32> = Vec::new();
+    let mut i = 0;
+    while i < seam_edges.len() {
+        let mut j = i + 1;
+        while j < seam_edges.len() && seam_edges[j].0 == seam_edges[i].0 {
+            j += 1;
+        }
+        wr.seam_edges += 1;
+        if j - i == 2 {
+            let ((_, c1, f1), (_, c2, f2)) = (seam_edges[i], seam_edges[i + 1]);
+            // Same direction: the two components need opposite flips.
+            if !dsu.tie(c1, c2, f1 == f2) {
+                tie_conflicts.push(c1);
+            }
+        } else {
+            for e in &seam_edges[i..j] {
+                comp_open[e.1 as usize] = true;
+            }
+        }
+        i = j;
+    }
+    drop(seam_edges);
+    let mut root = vec![0u32; nc];
+    let mut parity = vec![false; nc];
+    for c in 0..nc {
+        let (r, p) = dsu.find(c as u32);
+        root[c] = r;
+        parity[c] = p;
+    }
+    drop(dsu);
+    // Per welded component (indexed by its root): closed, conflicts, volume.
+    let mut closed = vec![true; nc];
+    let mut conflicts = vec![0usize; nc];
+    let mut volume = vec![0.0f64; nc];
+    for c in 0..nc {
+        let r = root[c] as usize;
+        closed[r] &= !comp_open[c];
+        conflicts[r] += comp_conflicts[c];
+        volume[r] += if parity[c] {
+            -comp_volume[c]
+        } else {
+            comp_volume[c]
+        };
+    }
+    for &c in &tie_conflicts {
+        conflicts[root[c as usize] as usize] += 1;
+    }
+    wr.orientation_conflicts = comp_conflicts.iter().sum::<usize>() + tie_conflicts.len();
+    let mut turn = vec![false; nc];
+    for r in 0..nc {
+        if root[r] as usize == r && closed[r] && conflicts[r] == 0 && volume[r] < 0.0 {
+            turn[r] = true;
+            wr.closed_components_flipped += 1;
+        }
+    }
+    let comp_flip: Vec<bool> = (0..nc)
+        .map(|c| parity[c] ^ turn[root[c] as usize])
+        .collect();
+
+    // Pinched seam vertices, from the faces at seam vertices alone.
+    let mut occ: Vec<(u32, u32)> = Vec::new();
+    for (j, (_, f)) in seam_faces.iter().enumerate() {
+        for &x in f {
+            if seam_pos.contains_key(&x) {
+                occ.push((x, j as u32));
+            }
+        }
+    }
+    occ.sort_unstable();
+    let mut i = 0;
+    let mut inc: Vec<u32> = Vec::new();
+    while i < occ.len() {
+        let mut j = i + 1;
+        while j < occ.len() && occ[j].0 == occ[i].0 {
+            j += 1;
+        }
+        let x = occ[i].0;
+        inc.clear();
+        inc.extend(occ[i..j].iter().map(|e| e.1));
+        if let Some(p) = pinch_of(
+            x,
+            &inc,
+            |k| seam_faces[k as usize].1,
+            |k| seam_faces[k as usize].0,
+        ) {
+            pinches.push((p, seam_pos[&x]));
+        }
+        i = j;
+    }
+    drop(occ);
+    drop(seam_faces);
+    pinches.sort_by_key(|p| p.0.v);
+    let mut subs = Vec::new();
+    let mut copies = Vec::new();
+    let mut shared: HashMap<u32, u32> = HashMap::new();
+    let mut ids: Vec<u32> = seam_pos.keys().copied().collect();
+    for (p, pos) in &pinches {
+        for fan in &p.fans {
+            let id = nv + copies.len() as u32;
+            copies.push(*pos);
+            if seam_pos.contains_key(&p.v) {
+                ids.push(id);
+            }
+            subs.extend(fan.iter().map(|&f| (f, p.v, id)));
+        }
+    }
+    wr.split_vertices = copies.len();
+    subs.sort_unstable();
+    ids.sort_unstable();
+    for (k, g) in ids.into_iter().enumerate() {
+        shared.insert(g, k as u32);
+    }
+    Ok((
+        Plan {
+            comp_flip,
+            comp_parity: parity,
+            subs,
+            copies,
+            shared,
+            nv,
+            nf: face_base,
+            bounds,
+        },
+        welded,
+    ))
+}
+
+/// Pass 2's topology counts for one tile (final faces `ff`, global ids).
+#[allow(clippy::too_many_arguments)]
+fn tile_topology(
+    v: &TileView,
+    ff: &[[u32; 3]],
+    plan: &Plan,
+    o: [f64; 3],
+    band: f64,
+    planes: &[(usize, f64)],
+    area_eps: f64,
+    acc: &mut TopoAcc,
+) {
+    // Compact ids of the final faces: the tile's own vertices, then older
+    // seam vertices and copies.
+    let n_new = v.new.len() as u32;
+    let mut extra: HashMap<u32, u32> = HashMap::new();
+    let mut global: Vec<u32> = v.global[..n_new as usize].to_vec();
+    let mut work: Vec<[f64; 3]> = v.pos[..n_new as usize].to_vec();
+    let by_global: HashMap<u32, u32> = (n_new as usize..v.global.len())
+        .map(|l| (v.global[l], l as u32))
+        .collect();
+    let mut lid = |g: u32| -> u32 {
+        if g >= v.base && g < v.base + n_new {
+            return g - v.base;
+        }
+        *extra.entry(g).or_insert_with(|| {
+            let p = if g >= plan.nv {
+                plan.copies[(g - plan.nv) as usize]
+            } else {
+                by_global
+                    .get(&g)
+                    .map(|&l| v.pos[l as usize])
+                    .unwrap_or([f64::NAN; 3])
+            };
+            global.push(g);
+            work.push(p);
+            global.len() as u32 - 1
+        })
+    };
+    let lf: Vec<[u32; 3]> = ff.iter().map(|f| f.map(&mut lid)).collect();
+    let n = global.len();
+    let world: Vec<[f64; 3]> = work
+        .iter()
+        .map(|p| [p[0] + o[0], p[1] + o[1], p[2] + o[2]])
+        .collect();
+    let sh: Vec<Option<u32>> = global.iter().map(|g| plan.shared.get(g).copied()).collect();
+
+    let mut referenced = vec![false; n];
+    let mut local_edges: Vec<(u64, bool, u32, u32)> = Vec::with_capacity(lf.len() * 3);
+    let mut cdsu = Dsu::new(n);
+    for (f, g) in lf.iter().zip(ff) {
+        let [a, b, c] = f.map(|l| world[l as usize]);
+        let finite = [a, b, c].iter().all(|p| p.iter().all(|x| x.is_finite()));
+        let repeated = g[0] == g[1] || g[1] == g[2] || g[0] == g[2];
+        if repeated || !finite || tri_area(a, b, c) <= area_eps {
+            acc.degenerate += 1;
+        }
+        for k in 0..3 {
+            referenced[f[k] as usize] = true;
+            let (x, y) = (g[k], g[(k + 1) % 3]);
+            if x == y {
+                continue;
+            }
+            if sh[f[k] as usize].is_some() && sh[f[(k + 1) % 3] as usize].is_some() {
+                let e = acc.shared_edges.entry(ekey(x, y)).or_insert((0, 0));
+                if x < y {
+                    e.0 += 1;
+                } else {
+                    e.1 += 1;
+                }
+            } else {
+                local_edges.push((ekey(x, y), x < y, f[k], f[(k + 1) % 3]));
+            }
+        }
+        cdsu.union(f[0], f[1]);
+        cdsu.union(f[1], f[2]);
+        if f.iter().any(|&l| sh[l as usize].is_some()) {
+            acc.seam_faces.push(*g);
+        }
+        let near = f.iter().any(|&l| {
+            let p = work[l as usize];
+            planes.iter().any(|&(ax, at)| (p[ax] - at).abs() <= band)
+        });
+        if near {
+            acc.band_faces.push(*g);
+            for (&l, &x) in f.iter().zip(g) {
+                acc.band_pos.entry(x).or_insert(world[l as usize]);
+            }
+        }
+    }
+    local_edges.sort_unstable_by_key(|e| e.0);
+    let mut bdsu = Dsu::new(n);
+    let mut on_boundary = vec![false; n];
+    let mut i = 0;
+    while i < local_edges.len() {
+        let mut j = i + 1;
+        while j < local_edges.len() && local_edges[j].0 == local_edges[i].0 {
+            j += 1;
+        }
+        acc.edges += 1;
+        let fw = local_edges[i..j].iter().filter(|e| e.1).count();
+        match j - i {
+            1 => {
+                acc.boundary_edges += 1;
+                let (_, _, a, b) = local_edges[i];
+                bdsu.union(a, b);
+                on_boundary[a as usize] = true;
+                on_boundary[b as usize] = true;
+            }
+            2 => {
+                if fw != 1 {
+                    acc.inconsistent += 1;
+                }
+            }
+            _ => acc.non_manifold_edges += 1,
+        }
+        i = j;
+    }
+    drop(local_edges);
+    // Components and boundary loops: those reaching a seam vertex are
+    // joined over the tiles, the others counted here.
+    let comp_dsu = acc.comp_dsu.as_mut();
+    let loop_dsu = acc.loop_dsu.as_mut();
+    if let (Some(cd), Some(ld)) = (comp_dsu, loop_dsu) {
+        let mut comp_seam: Vec<Option<u32>> = vec![None; n];
+        let mut loop_seam: Vec<Option<u32>> = vec![None; n];
+        for l in 0..n {
+            let Some(s) = sh[l] else { continue };
+            if referenced[l] {
+                acc.shared_referenced.insert(global[l]);
+                let r = cdsu.find(l as u32) as usize;
+                match comp_seam[r] {
+                    Some(first) => cd.union(first, s),
+                    None => comp_seam[r] = Some(s),
+                }
+            }
+            if on_boundary[l] {
+                acc.shared_on_boundary.insert(global[l]);
+                let r = bdsu.find(l as u32) as usize;
+                match loop_seam[r] {
+                    Some(first) => ld.union(first, s),
+                    None => loop_seam[r] = Some(s),
+                }
+            }
+        }
+        for l in 0..n {
+            if referenced[l] && sh[l].is_none() {
+                acc.referenced += 1;
+            }
+            if referenced[l] && cdsu.find(l as u32) as usize == l && comp_seam[l].is_none() {
+                acc.components += 1;
+            }
+            if on_boundary[l] && bdsu.find(l as u32) as usize == l && loop_seam[l].is_none() {
+                acc.loops += 1;
+            }
+        }
+    }
+    // Fans of the vertices that are not seam vertices (all faces here).
+    let (start, inc) = incidence(&lf, n, |l| sh[l as usize].is_none().then_some(l as usize));
+    for l in 0..n {
+        let fs = &inc[start[l] as usize..start[l + 1] as usize];
+        if fs.len() > 1 {
+            let label = fan_labels(l as u32, fs, |fi| lf[fi as usize]);
+            if (0..fs.len()).filter(|&k| label[k] == k).count() > 1 {
+                acc.non_manifold_vertices += 1;
+            }
+        }
+    }
+    let tile = TriMesh {
+        vertices: world,
+        faces: lf,
+    };
+    for (a, b) in mesh::topology::self_intersecting_edges(&tile) {
+        let (x, y) = (global[a as usize], global[b as usize]);
+        acc.crossing.insert((x.min(y), x.max(y)));
+    }
+}
+
+/// The counts over the seams, then the whole report.
+fn finish_topology(plan: &Plan, mut acc: TopoAcc, wr: &mut WeldReport) -> TopologyReport {
+    let (Some(mut cd), Some(mut ld)) = (acc.comp_dsu.take(), acc.loop_dsu.take()) else {
+        return TopologyReport::default();
+    };
+    let sidx = |g: u32| plan.shared.get(&g).copied();
+    for (&e, &(fw, bw)) in &acc.shared_edges {
+        acc.edges += 1;
+        let (a, b) = ((e >> 32) as u32, e as u32);
+        match fw + bw {
+            1 => {
+                acc.boundary_edges += 1;
+                if let (Some(x), Some(y)) = (sidx(a), sidx(b)) {
+                    ld.union(x, y);
+                }
+                acc.shared_on_boundary.insert(a);
+                acc.shared_on_boundary.insert(b);
+            }
+            2 => {
+                if fw != 1 {
+                    acc.inconsistent += 1;
+                }
+            }
+            _ => acc.non_manifold_edges += 1,
+        }
+    }
+    wr.seam_edges = acc.shared_edges.len();
+    let roots = |set: &HashSet<u32>, d: &mut Dsu| {
+        set.iter()
+            .filter_map(|&g| sidx(g))
+            .filter(|&s| d.find(s) == s)
+            .count()
+    };
+    acc.components += roots(&acc.shared_referenced, &mut cd);
+    acc.loops += roots(&acc.shared_on_boundary, &mut ld);
+    // Fans at seam vertices, over every face that reaches one.
+    let mut occ: Vec<(u32, u32)> = Vec::new();
+    for (j, f) in acc.seam_faces.iter().enumerate() {
+        for &x in f {
+            if plan.shared.contains_key(&x) {
+                occ.push((x, j as u32));
+            }
+        }
+    }
+    occ.sort_unstable();
+    let mut i = 0;
+    let mut inc: Vec<u32> = Vec::new();
+    while i < occ.len() {
+        let mut j = i + 1;
+        while j < occ.len() && occ[j].0 == occ[i].0 {
+            j += 1;
+        }
+        inc.clear();
+        inc.extend(occ[i..j].iter().map(|e| e.1));
+        if inc.len() > 1 {
+            let label = fan_labels(occ[i].0, &inc, |k| acc.seam_faces[k as usize]);
+            if (0..inc.len()).filter(|&k| label[k] == k).count() > 1 {
+                acc.non_manifold_vertices += 1;
+            }
+        }
+        i = j;
+    }
+    // Self-intersections across tiles, in the seam band.
+    let mut ids: Vec<u32> = acc.band_pos.keys().copied().collect();
+    ids.sort_unstable();
+    let local: HashMap<u32, u32> = ids
+        .iter()
+        .enumerate()
+        .map(|(k, &g)| (g, k as u32))
+        .collect();
+    let band = TriMesh {
+        vertices: ids.iter().map(|g| acc.band_pos[g]).collect(),
+        faces: acc
+            .band_faces
+            .iter()
+            .map(|f| f.map(|g| local[&g]))
+            .collect(),
+    };
+    wr.seam_band_faces = band.faces.len();
+    for (a, b) in mesh::topology::self_intersecting_edges(&band) {
+        let (x, y) = (ids[a as usize], ids[b as usize]);
+        acc.crossing.insert((x.min(y), x.max(y)));
+    }
+    let vertices = plan.nv as usize + plan.copies.len();
+    let referenced = acc.referenced + acc.shared_referenced.len();
+    TopologyReport {
+        vertices,
+        referenced_vertices: referenced,
+        faces: plan.nf as usize,
+        edges: acc.edges,
+        boundary_edges: acc.boundary_edges,
+        non_manifold_edges: acc.non_manifold_edges,
+        non_manifold_vertices: acc.non_manifold_vertices,
+        degenerate_faces: acc.degenerate,
+        inconsistent_orientation_edges: acc.inconsistent,
+        boundary_loops: acc.loops,
+        components: acc.components,
+        euler: referenced as i64 - acc.edges as i64 + plan.nf as i64,
+        watertight: acc.boundary_edges == 0 && acc.non_manifold_edges == 0,
+        self_intersecting_edges: acc.crossing.len(),
+    }
+}
+
+// ---- The whole-mesh reference ----
 
 /// Gives every extra fan of faces around a vertex its own copy of the
 /// vertex, so the mesh is vertex-manifold (where holes of two tiles touch
@@ -64,9 +1354,12 @@ fn split_pinched(vertices: &mut Vec<[f64; 3]>, faces: &mut [[u32; 3]]) -> usize 
     })
 }
 
-/// Welds the tile meshes of `work` into one mesh in world coordinates, with
-/// the stitched features and a report.
-pub fn merge_meshes(
+/// The weld done on the whole mesh in memory: every tile appended to one
+/// vertex and face list, then [`split_pinched`] and [`orient`] over the
+/// whole. Memory grows with the survey; kept as the reference the streamed
+/// weld ([`merge_meshes`], [`merge_to_file`]) is tested against, like
+/// [`super::tiled::mesh_stitched`] for the per-tile mesh.
+pub fn merge_whole(
     work: &Path,
     cfg: &Config,
     progress: &dyn Progress,
