@@ -1,15 +1,16 @@
 //! `patchgraph merge --work DIR -o MESH [--features LINES] [--report JSON]`:
 //! welds the tile meshes (after `patchgraph mesh`; tiles still unmeshed are
 //! meshed first) and writes the mesh, lines and report in the input's
-//! coordinates with its CRS. The work is `pipeline::tiled_mesh`.
+//! coordinates with its CRS. The work is `pipeline::weld` (streamed: the
+//! mesh is written tile by tile, never held whole).
 
 use std::path::{Path, PathBuf};
 
+use patchgraph::geom::FeatureSet;
 use patchgraph::io::{self, MeshWriteOptions};
-use patchgraph::pipeline::Reconstruction;
+use patchgraph::pipeline::RunReport;
 use patchgraph::progress::{Progress, Silent};
 use patchgraph::tiling::Manifest;
-use patchgraph::Config;
 
 use crate::cmd::bar::Bars;
 use crate::cmd::Global;
@@ -30,47 +31,31 @@ pub struct Args {
     pub report: Option<PathBuf>,
 }
 
-/// Writes a tiled reconstruction's outputs with the manifest's CRS.
+/// Writes a tiled run's other outputs (the mesh is already written):
+/// feature lines with the same write options, and the JSON report.
 pub fn write_outputs(
     work: &Path,
-    cfg: &Config,
-    rec: &Reconstruction,
-    output: &Path,
-    features: Option<&Path>,
-    report: Option<&Path>,
+    features: &FeatureSet,
+    report: &RunReport,
+    wopts: &MeshWriteOptions,
+    features_path: Option<&Path>,
+    report_path: Option<&Path>,
 ) -> anyhow::Result<()> {
-    let (m, _) = Manifest::load(work)?;
-    let wopts = MeshWriteOptions {
-        float_origin: if cfg.mesh.double_precision {
-            None
-        } else {
-            Some(rec.report.origin)
-        },
-        crs_wkt: m
-            .crs
-            .as_ref()
-            .and_then(|c| c.wkt.clone())
-            .filter(|w| !w.trim().is_empty()),
-        comments: vec![format!(
-            "patchgraph {} tiled ({} tiles) sigma {} edge_length {}",
-            env!("CARGO_PKG_VERSION"),
-            m.tiles.len(),
-            rec.report.sigma,
-            rec.report.edge_length
-        )],
-    };
-    io::write_mesh(output, &rec.mesh, &wopts)?;
-    if let Some(f) = features {
-        io::write_features(f, &rec.features, &wopts)?;
+    if let Some(f) = features_path {
+        io::write_features(f, features, wopts)?;
     }
-    if let Some(r) = report {
-        let stitch = patchgraph::stitch::load(work)?.report;
+    if let Some(r) = report_path {
+        let (m, _) = Manifest::load(work)?;
+        let stitch = patchgraph::stitch::load_summary(work)?.report;
         let json = serde_json::to_vec_pretty(&serde_json::json!({
             "tiles": m.tiles.len(),
             "stitch": stitch,
-            "run": rec.report,
+            "run": report,
         }))?;
-        io::atomic::write_atomic(r, &json)?;
+        // Unnamed until complete, like the mesh: a kill leaves nothing.
+        let mut f = io::atomic::AtomicFile::create_hidden(r)?;
+        std::io::Write::write_all(&mut f, &json).map_err(|e| f.err(e))?;
+        f.commit()?;
     }
     Ok(())
 }
@@ -86,23 +71,27 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let bars = Bars::new(global.quiet);
     let progress: &dyn Progress = if global.quiet { &Silent } else { &bars };
     // Per tile (meshing tiles without a finished mesh first, so `stitch`
-    // then `merge` works on its own) or in one process, as tiling.mesh says.
-    let rec = patchgraph::pipeline::tiled::mesh_and_merge(
+    // then `merge` works on its own; the weld streams into the output) or
+    // in one process, as tiling.mesh says.
+    let wopts = patchgraph::pipeline::weld::write_options(&args.work, &cfg)?;
+    let (features, report) = patchgraph::pipeline::tiled::mesh_and_merge_to(
         &args.work,
         &cfg,
         patchgraph::pipeline::tiled::TileOrder::LargestFirst,
+        &args.output,
+        &wopts,
         progress,
     )?;
     write_outputs(
         &args.work,
-        &cfg,
-        &rec,
-        &args.output,
+        &features,
+        &report,
+        &wopts,
         args.features.as_deref(),
         args.report.as_deref(),
     )?;
     if !global.quiet {
-        let r = &rec.report;
+        let r = &report;
         eprintln!(
             "{} patches, {} crease lines, {} border lines -> {} vertices, {} faces ({} non-manifold edges, {} boundary loops)",
             r.patches, r.crease_lines, r.border_lines, r.vertices, r.faces, r.non_manifold_edges, r.boundary_loops

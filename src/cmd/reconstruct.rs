@@ -96,12 +96,13 @@ fn run_tiled(
         order: crate::cmd::tile::parse_order(&args.order)?,
     };
     let t = Instant::now();
-    let rec = patchgraph::pipeline::tiled::reconstruct_tiled(
+    let (features, report, wopts) = patchgraph::pipeline::tiled::reconstruct_tiled_to(
         &args.inputs,
         &work,
         &io::open_points,
         cfg,
         &topts,
+        &args.output,
         progress,
     )
     .with_context(|| {
@@ -113,14 +114,14 @@ fn run_tiled(
     })?;
     crate::cmd::merge::write_outputs(
         &work,
-        cfg,
-        &rec,
-        &args.output,
+        &features,
+        &report,
+        &wopts,
         args.features.as_deref(),
         args.report.as_deref(),
     )?;
     if !global.quiet {
-        let r = &rec.report;
+        let r = &report;
         eprintln!(
             "{} points -> {} patches (tiled, work dir {}), {} crease lines, {} border lines -> {} vertices, {} faces in {:.1} s",
             r.input_points, r.patches, work.display(), r.crease_lines, r.border_lines, r.vertices, r.faces,

@@ -95,7 +95,7 @@ pub fn write_features_obj(
     fs: &FeatureSet,
     opts: &MeshWriteOptions,
 ) -> Result<(), WriteError> {
-    let mut f = AtomicFile::create(path)?;
+    let mut f = AtomicFile::create_hidden(path)?;
     header(&mut f, opts).map_err(|e| f.err(e))?;
     let mut next = 1usize;
     for (li, l) in fs.lines.iter().enumerate() {

@@ -126,7 +126,7 @@ pub fn write_features_ply(
         }
     }
     verts.extend(fs.corners.iter().map(|&p| (p, 2u8)));
-    let mut f = AtomicFile::create(path)?;
+    let mut f = AtomicFile::create_hidden(path)?;
     let mut buf = Vec::new();
     header_common(&mut buf, opts);
     vertex_header(&mut buf, verts.len(), opts);

@@ -780,6 +780,30 @@ pub struct TiledOptions {
     pub order: TileOrder,
 }
 
+/// [`mesh_and_merge`] with the mesh written to `output` instead of held:
+/// per tile it is streamed by the weld ([`super::weld::merge_to_file`]:
+/// memory bounded by the largest tile), in one process it is written from
+/// memory. Returns the features and the report.
+pub fn mesh_and_merge_to(
+    work: &Path,
+    cfg: &Config,
+    order: TileOrder,
+    output: &Path,
+    opts: &crate::io::MeshWriteOptions,
+    progress: &dyn Progress,
+) -> crate::Result<(FeatureSet, RunReport)> {
+    let (m, _) = Manifest::load(work)?;
+    if cfg.tiling.mesh_per_tile(m.total_points) {
+        super::tiled_mesh::run_all_meshes(work, cfg, order, progress)?;
+        let r = super::weld::merge_to_file(work, cfg, output, opts, progress)?;
+        Ok((r.features, r.report))
+    } else {
+        let rec = mesh_stitched(work, cfg, progress)?;
+        crate::io::write_mesh(output, &rec.mesh, opts)?;
+        Ok((rec.features, rec.report))
+    }
+}
+
 /// scan → plan → bucket → tile → stitch → mesh → merge on one machine, reusing
 /// whatever finished stages the work directory already holds.
 pub fn reconstruct_tiled(
@@ -790,6 +814,49 @@ pub fn reconstruct_tiled(
     opts: &TiledOptions,
     progress: &dyn Progress,
 ) -> crate::Result<Reconstruction> {
+    run_tiled_stages(inputs, work, open, cfg, opts, progress, || {
+        let rec = mesh_and_merge(work, cfg, opts.order, progress)?;
+        Ok(((rec.mesh, rec.features), rec.report))
+    })
+    .map(|((mesh, features), report)| Reconstruction {
+        mesh,
+        features,
+        report,
+    })
+}
+
+/// [`reconstruct_tiled`] with the mesh written to `output` by
+/// [`mesh_and_merge_to`] (the tiled path's write options,
+/// [`super::weld::write_options`]); returns the features, the report and
+/// the write options, for the other outputs.
+pub fn reconstruct_tiled_to(
+    inputs: &[PathBuf],
+    work: &Path,
+    open: tiling::Opener,
+    cfg: &Config,
+    opts: &TiledOptions,
+    output: &Path,
+    progress: &dyn Progress,
+) -> crate::Result<(FeatureSet, RunReport, crate::io::MeshWriteOptions)> {
+    run_tiled_stages(inputs, work, open, cfg, opts, progress, || {
+        let wopts = super::weld::write_options(work, cfg)?;
+        let (features, report) =
+            mesh_and_merge_to(work, cfg, opts.order, output, &wopts, progress)?;
+        Ok(((features, wopts), report))
+    })
+    .map(|((features, wopts), report)| (features, report, wopts))
+}
+
+/// The stages of [`reconstruct_tiled`], with `mesh` for the last two.
+fn run_tiled_stages<T>(
+    inputs: &[PathBuf],
+    work: &Path,
+    open: tiling::Opener,
+    cfg: &Config,
+    opts: &TiledOptions,
+    progress: &dyn Progress,
+    mesh: impl FnOnce() -> crate::Result<(T, RunReport)>,
+) -> crate::Result<(T, RunReport)> {
     let t0 = Instant::now();
     let popts = tiling::PlanOptions {
         tiles: opts.tiles,
@@ -805,8 +872,8 @@ pub fn reconstruct_tiled(
     let tiles_s = t.elapsed().as_secs_f64();
     crate::stitch::stitch(work, cfg, progress)?;
     let t = Instant::now();
-    let mut rec = mesh_and_merge(work, cfg, opts.order, progress)?;
-    rec.report.seconds.triangulate = t.elapsed().as_secs_f64();
+    let (extra, mut report) = mesh()?;
+    report.seconds.triangulate = t.elapsed().as_secs_f64();
     // Per-tile counts for the report.
     let (m, _) = Manifest::load(work)?;
     let mut stats: BTreeMap<u32, TileStats> = BTreeMap::new();
@@ -814,12 +881,12 @@ pub fn reconstruct_tiled(
         let r = read_tile_result(&tile_result_path(work, t.id))?;
         stats.insert(t.id, r.stats);
     }
-    rec.report.patches_initial = stats.values().map(|s| s.patches_built).sum();
-    rec.report.patches_split = stats.values().map(|s| s.patches_split).sum();
-    rec.report.seconds.read = read_s;
-    rec.report.seconds.init = tiles_s;
-    rec.report.seconds.total = t0.elapsed().as_secs_f64();
-    Ok(rec)
+    report.patches_initial = stats.values().map(|s| s.patches_built).sum();
+    report.patches_split = stats.values().map(|s| s.patches_split).sum();
+    report.seconds.read = read_s;
+    report.seconds.init = tiles_s;
+    report.seconds.total = t0.elapsed().as_secs_f64();
+    Ok((extra, report))
 }
 
 /// Bounds of the work frame's tile cores, for tests and reports.

@@ -91,6 +91,9 @@ pub struct WeldReport {
     pub split_vertices: usize,
     /// The same, done by the mesher inside the tiles.
     pub tile_split_vertices: usize,
+    /// Seam vertices unwelded again (a tile's copy given its own vertex)
+    /// to cut a weld whose orientations conflict.
+    pub unwelded_vertices: usize,
     /// Distinct edges between two seam vertices (counted across tiles).
     pub seam_edges: usize,
     /// Faces in the seam band tested across tiles for self-intersections.
@@ -459,6 +462,25 @@ fn pinch_of(
     Some(Pinch { v, fans })
 }
 
+/// A seam edge as one face traverses it (x → y, after the face's local
+/// flip), with the face's tile component.
+struct SeamEdge {
+    x: u32,
+    y: u32,
+    comp: u32,
+    tile: u32,
+}
+
+impl SeamEdge {
+    fn key(&self) -> u64 {
+        ekey(self.x, self.y)
+    }
+}
+
+/// At most this many weld cuts for orientation conflicts (they are rare:
+/// one on the 60 k-point block at 2×2); beyond, conflicts are reported.
+const MAX_CUTS: usize = 1024;
+
 /// Parity union-find over tile components: `flip(c)` relative to the root.
 struct ParityDsu {
     parent: Vec<u32>,
@@ -659,13 +681,17 @@ fn view(
 
 /// The pass-1 decisions the writing pass needs.
 struct Plan {
+    /// (tile, vertex, copy id): the tile's faces use the copy instead (a
+    /// weld cut where orientations conflict).
+    cuts: Vec<(u32, u32, u32)>,
     /// Final flip of every tile component (propagation and outward turn).
     comp_flip: Vec<bool>,
     /// Propagation part alone, for the flipped-face count.
     comp_parity: Vec<bool>,
     /// (global face, vertex, copy id), sorted.
     subs: Vec<(u32, u32, u32)>,
-    /// Work-frame positions of the copies, in id order.
+    /// Work-frame positions of the copies (cuts, then pinch splits), in id
+    /// order from `nv`.
     copies: Vec<[f64; 3]>,
     /// Seam vertices and their copies: global id → compact index.
     shared: HashMap<u32, u32>,
@@ -756,10 +782,19 @@ fn weld<'s, S: Sink + 's>(
             |a, b| v.shared[a as usize] && v.shared[b as usize],
             |l| v.pos[l as usize],
         );
+        let cut: HashMap<u32, u32> = plan
+            .cuts
+            .iter()
+            .filter(|c| c.0 == t.id)
+            .map(|c| (c.1, c.2))
+            .collect();
         let mut ff: Vec<[u32; 3]> = Vec::with_capacity(v.faces.len());
         for (fi, f) in v.faces.iter().enumerate() {
             let gf = face_base + fi as u32;
             let mut g = f.map(|l| v.global[l as usize]);
+            if !cut.is_empty() {
+                g = g.map(|x| cut.get(&x).copied().unwrap_or(x));
+            }
             while cursor < plan.subs.len() && plan.subs[cursor].0 == gf {
                 let (_, x, id) = plan.subs[cursor];
                 for y in g.iter_mut() {
@@ -851,10 +886,10 @@ fn decide(
     let mut comp_open: Vec<bool> = Vec::new();
     let mut comp_conflicts: Vec<usize> = Vec::new();
     let mut comp_volume: Vec<f64> = Vec::new();
-    // (edge, tile component, traversed a→b with a < b after the local flip).
-    let mut seam_edges: Vec<(u64, u32, bool)> = Vec::new();
-    // Faces at seam vertices (global face, global ids, as read).
-    let mut seam_faces: Vec<(u32, [u32; 3])> = Vec::new();
+    // Seam edges as each face traverses them after its local flip.
+    let mut seam_edges: Vec<SeamEdge> = Vec::new();
+    // Faces at seam vertices (global face, tile, global ids, as read).
+    let mut seam_faces: Vec<(u32, u32, [u32; 3])> = Vec::new();
     // Seam vertices: global id → work-frame position.
     let mut seam_pos: HashMap<u32, [f64; 3]> = HashMap::new();
     let mut pinches: Vec<(Pinch, [f64; 3])> = Vec::new();
@@ -893,11 +928,17 @@ fn decide(
                 at_seam |= v.shared[a as usize];
                 if v.shared[a as usize] && v.shared[b as usize] {
                     let (ga, gb) = (g[k], g[(k + 1) % 3]);
-                    seam_edges.push((ekey(ga, gb), cbase + lo.comp[fi], (ga < gb) ^ lo.flip[fi]));
+                    let (x, y) = if lo.flip[fi] { (gb, ga) } else { (ga, gb) };
+                    seam_edges.push(SeamEdge {
+                        x,
+                        y,
+                        comp: cbase + lo.comp[fi],
+                        tile: t.id,
+                    });
                 }
             }
             if at_seam {
-                seam_faces.push((face_base + fi as u32, g));
+                seam_faces.push((face_base + fi as u32, t.id, g));
             }
         }
         // Pinched vertices that are not seam vertices: all their faces are here.
@@ -930,31 +971,100 @@ fn decide(
     let nc = comp_open.len();
 
     // Orientation across tiles: a seam edge with two faces ties their
-    // components; any other count leaves both open.
-    seam_edges.sort_by_key(|e| e.0);
-    let mut dsu = ParityDsu::new(nc);
-    let mut tie_conflicts: Vec<u32> = Vec::new();
-    let mut i = 0;
-    while i < seam_edges.len() {
-        let mut j = i + 1;
-        while j < seam_edges.len() && seam_edges[j].0 == seam_edges[i].0 {
-            j += 1;
-        }
-        wr.seam_edges += 1;
-        if j - i == 2 {
-            let ((_, c1, f1), (_, c2, f2)) = (seam_edges[i], seam_edges[i + 1]);
-            // Same direction: the two components need opposite flips.
-            if !dsu.tie(c1, c2, f1 == f2) {
-                tie_conflicts.push(c1);
+    // components; any other count leaves both open. A tie that contradicts
+    // the others (the weld closes a cycle with opposite orientations, where
+    // two tiles' sheets meet folded) is cut: the later tile's copy of one
+    // of the edge's ends is unwelded, the one with fewer seam edges there.
+    let mut cuts: Vec<(u32, u32, u32)> = Vec::new();
+    let mut copies: Vec<[f64; 3]> = Vec::new();
+    let (dsu, tie_conflicts) = loop {
+        let mut order: Vec<u32> = (0..seam_edges.len() as u32).collect();
+        order.sort_by_key(|&k| seam_edges[k as usize].key());
+        let mut dsu = ParityDsu::new(nc);
+        let mut open = vec![false; nc];
+        let mut bad: Vec<(u32, u32)> = Vec::new();
+        let mut i = 0;
+        while i < order.len() {
+            let key = seam_edges[order[i] as usize].key();
+            let mut j = i + 1;
+            while j < order.len() && seam_edges[order[j] as usize].key() == key {
+                j += 1;
             }
-        } else {
-            for e in &seam_edges[i..j] {
-                comp_open[e.1 as usize] = true;
+            if j - i == 2 {
+                let (e1, e2) = (
+                    &seam_edges[order[i] as usize],
+                    &seam_edges[order[i + 1] as usize],
+                );
+                // Same direction: the two components need opposite flips.
+                if !dsu.tie(e1.comp, e2.comp, e1.x == e2.x) {
+                    bad.push((order[i], order[i + 1]));
+                }
+            } else {
+                for &k in &order[i..j] {
+                    open[seam_edges[k as usize].comp as usize] = true;
+                }
+            }
+            i = j;
+        }
+        if bad.is_empty() || cuts.len() >= MAX_CUTS {
+            for (c, o) in open.into_iter().enumerate() {
+                comp_open[c] |= o;
+            }
+            let comps: Vec<u32> = bad
+                .iter()
+                .map(|&(k, _)| seam_edges[k as usize].comp)
+                .collect();
+            break (dsu, comps);
+        }
+        // Seam edges per (tile, vertex), to cut where it opens the least.
+        let mut degree: HashMap<(u32, u32), usize> = HashMap::new();
+        for e in &seam_edges {
+            *degree.entry((e.tile, e.x)).or_default() += 1;
+            *degree.entry((e.tile, e.y)).or_default() += 1;
+        }
+        for (k1, k2) in bad {
+            let (e1, e2) = (&seam_edges[k1 as usize], &seam_edges[k2 as usize]);
+            let e = if (e2.tile, e2.comp) >= (e1.tile, e1.comp) {
+                e2
+            } else {
+                e1
+            };
+            let tile = e.tile;
+            let d = |v: u32| degree.get(&(tile, v)).copied().unwrap_or(0);
+            let v = if (d(e.x), e.x) <= (d(e.y), e.y) {
+                e.x
+            } else {
+                e.y
+            };
+            if cuts.iter().any(|&(t, w, _)| t == tile && w == v) {
+                continue;
+            }
+            let id = nv + copies.len() as u32;
+            copies.push(seam_pos.get(&v).copied().unwrap_or([f64::NAN; 3]));
+            cuts.push((tile, v, id));
+            for e in seam_edges.iter_mut().filter(|e| e.tile == tile) {
+                for w in [&mut e.x, &mut e.y] {
+                    if *w == v {
+                        *w = id;
+                    }
+                }
             }
         }
-        i = j;
-    }
+    };
     drop(seam_edges);
+    wr.unwelded_vertices = cuts.len();
+    for &(tile, v, id) in &cuts {
+        for (_, t, f) in seam_faces.iter_mut() {
+            if *t == tile {
+                for w in f.iter_mut() {
+                    if *w == v {
+                        *w = id;
+                    }
+                }
+            }
+        }
+    }
+    let mut dsu = dsu;
     let mut root = vec![0u32; nc];
     let mut parity = vec![false; nc];
     for c in 0..nc {
@@ -993,10 +1103,12 @@ fn decide(
         .collect();
 
     // Pinched seam vertices, from the faces at seam vertices alone.
+    // (Unwelded copies included: all their faces are faces at seam vertices.)
+    let cut_pos = |x: u32| (x >= nv).then(|| copies[(x - nv) as usize]);
     let mut occ: Vec<(u32, u32)> = Vec::new();
-    for (j, (_, f)) in seam_faces.iter().enumerate() {
+    for (j, (_, _, f)) in seam_faces.iter().enumerate() {
         for &x in f {
-            if seam_pos.contains_key(&x) {
+            if seam_pos.contains_key(&x) || x >= nv {
                 occ.push((x, j as u32));
             }
         }
@@ -1015,10 +1127,11 @@ fn decide(
         if let Some(p) = pinch_of(
             x,
             &inc,
-            |k| seam_faces[k as usize].1,
+            |k| seam_faces[k as usize].2,
             |k| seam_faces[k as usize].0,
         ) {
-            pinches.push((p, seam_pos[&x]));
+            let pos = cut_pos(x).or_else(|| seam_pos.get(&x).copied());
+            pinches.push((p, pos.unwrap_or([f64::NAN; 3])));
         }
         i = j;
     }
@@ -1026,7 +1139,6 @@ fn decide(
     drop(seam_faces);
     pinches.sort_by_key(|p| p.0.v);
     let mut subs = Vec::new();
-    let mut copies = Vec::new();
     let mut shared: HashMap<u32, u32> = HashMap::new();
     let mut ids: Vec<u32> = seam_pos.keys().copied().collect();
     for (p, pos) in &pinches {
@@ -1039,7 +1151,7 @@ fn decide(
             subs.extend(fan.iter().map(|&f| (f, p.v, id)));
         }
     }
-    wr.split_vertices = copies.len();
+    wr.split_vertices = copies.len() - cuts.len();
     subs.sort_unstable();
     ids.sort_unstable();
     for (k, g) in ids.into_iter().enumerate() {
@@ -1047,6 +1159,7 @@ fn decide(
     }
     Ok((
         Plan {
+            cuts,
             comp_flip,
             comp_parity: parity,
             subs,
