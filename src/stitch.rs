@@ -165,7 +165,8 @@ pub fn stitch(work: &Path, cfg: &Config, progress: &dyn Progress) -> crate::Resu
         progress.advance(1);
     }
     let g = stitch_results(results, m.sigma, cfg, &hash, tiled::work_frame_origin(&m));
-    crate::pipeline::tiled::write_zjson(&graph_path(work), &g)?;
+    // Level 1: as good on JSON numbers as 3, in half the time.
+    crate::pipeline::tiled::write_zjson_level(&graph_path(work), &g, 1)?;
     progress.finish("stitch");
     Ok(g.report)
 }

@@ -75,9 +75,8 @@ impl<'a> PatchSurface<'a> {
 
     /// The primary patch for x: walk from the hint toward x, else nearest.
     fn primary(&self, x: V3, hint: Option<u32>) -> Option<(u32, f64)> {
-        let nearest = self.index.nearest(&x).map(|(i, d)| (i as u32, d));
         let Some(h) = hint.filter(|&h| (h as usize) < self.centers.len()) else {
-            return nearest;
+            return self.index.nearest(&x).map(|(i, d)| (i as u32, d));
         };
         let mut cur = h;
         let mut dc = dist(x, self.centers[h as usize]);
@@ -98,7 +97,9 @@ impl<'a> PatchSurface<'a> {
         if dc <= self.radius {
             return Some((cur, dc));
         }
-        match nearest {
+        // The k-d query only when the walk ended far off (rarely: most
+        // projections have a hint next to x).
+        match self.index.nearest(&x).map(|(i, d)| (i as u32, d)) {
             Some((g, dg)) if dg + 0.5 * self.graph.sigma < dc => Some((g, dg)),
             _ => Some((cur, dc)),
         }

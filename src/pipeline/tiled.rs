@@ -218,6 +218,16 @@ pub struct TileResult {
 /// text goes through the encoder into the file, never whole into memory
 /// (a stitched graph's text is several times its in-memory size).
 pub(crate) fn write_zjson<T: Serialize>(path: &Path, value: &T) -> Result<(), WriteError> {
+    write_zjson_level(path, value, ZSTD_LEVEL)
+}
+
+/// [`write_zjson`] at zstd `level` (the mesh stage's big intermediate
+/// files use 1: JSON numbers compress as well there, twice as fast).
+pub(crate) fn write_zjson_level<T: Serialize>(
+    path: &Path,
+    value: &T,
+    level: i32,
+) -> Result<(), WriteError> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(|source| WriteError::Io {
             path: dir.to_path_buf(),
@@ -229,7 +239,7 @@ pub(crate) fn write_zjson<T: Serialize>(path: &Path, value: &T) -> Result<(), Wr
         path: path.to_path_buf(),
         source: e,
     };
-    let mut z = zstd::stream::write::Encoder::new(f, ZSTD_LEVEL).map_err(err)?;
+    let mut z = zstd::stream::write::Encoder::new(f, level).map_err(err)?;
     let mut w = std::io::BufWriter::with_capacity(1 << 16, &mut z);
     serde_json::to_writer(&mut w, value).map_err(|e| err(e.into()))?;
     w.flush().map_err(err)?;

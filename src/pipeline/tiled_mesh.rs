@@ -13,7 +13,7 @@
 //! ```text
 //! DIR/mesh/seams.pgseam     seam curves and split feature lines (zstd JSON, work frame)
 //! DIR/mesh/tNNNNNN.pgmin    one tile's input: its patches, seams, feature pieces
-//! DIR/mesh/tNNNNNN.pgmesh   one tile's mesh (zstd JSON, work frame)
+//! DIR/mesh/tNNNNNN.pgmesh   one tile's mesh (zstd: a JSON head line, then binary arrays; work frame)
 //! ```
 //!
 //! - **Seams, once.** [`prepare_seams`] computes the seam curves from the
@@ -62,7 +62,7 @@ use crate::tiling::Manifest;
 
 use super::local::{Reconstruction, RunReport, StageSeconds};
 use super::tiled::{
-    self, check_format, read_zjson, write_zjson, PatchRecord, TileOrder, TiledError,
+    self, check_format, read_zjson, write_zjson_level, PatchRecord, TileOrder, TiledError,
 };
 
 /// Folder of the mesh stage inside a work directory.
@@ -71,7 +71,12 @@ pub const SEAMS_FILE: &str = "seams.pgseam";
 pub const SEAMS_FORMAT: &str = "patchgraph-seams";
 pub const SEAMS_VERSION: u32 = 3;
 pub const MESH_FORMAT: &str = "patchgraph-tile-mesh";
-pub const MESH_VERSION: u32 = 1;
+/// 2: binary arrays after a JSON head line (1 was all JSON).
+pub const MESH_VERSION: u32 = 2;
+/// zstd level of the mesh stage's files (tile inputs, tile meshes, seams):
+/// they are large and short-lived; level 1 compresses JSON numbers as
+/// well as 3 here, in half the time.
+const MESH_ZSTD_LEVEL: i32 = 1;
 /// A tile meshes over the patches with centres within this many σ (plus
 /// 2 ρ) of its core: the projection near the core then sees every patch it
 /// would see in the whole graph (blend radius 1.75 σ, reach 2.5 σ).
@@ -126,7 +131,12 @@ pub struct TileMeshStats {
 }
 
 /// `mesh/tNNNNNN.pgmesh`: one tile's mesh in the work frame.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+///
+/// On disk (zstd): one JSON line, [`TileMeshHead`], then the vertices
+/// (3 × f64), faces (3 × u32) and seam indices (u32), little-endian: the
+/// merge reads millions of vertices, and parsing them as JSON text cost
+/// more than welding them.
+#[derive(Clone, Debug, PartialEq)]
 pub struct TileMesh {
     pub format: String,
     pub version: u32,
@@ -139,6 +149,23 @@ pub struct TileMesh {
     pub seam: Vec<u32>,
     pub stats: TileMeshStats,
 }
+
+/// The JSON line opening a `.pgmesh` file; the counts say how many array
+/// elements follow.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct TileMeshHead {
+    format: String,
+    version: u32,
+    tile: u32,
+    seams_key: String,
+    stats: TileMeshStats,
+    vertices: u64,
+    faces: u64,
+    seam: u64,
+}
+
+/// The head line is small; a longer one means the file is not a mesh.
+const MESH_HEAD_MAX: u64 = 1 << 16;
 
 pub fn seams_path(work: &Path) -> PathBuf {
     work.join(MESH_DIR).join(SEAMS_FILE)
@@ -199,17 +226,159 @@ pub fn seams_key(work: &Path) -> Result<String, TiledError> {
     Ok(fnv_hex(&read_bytes(&seams_path(work))?))
 }
 
-/// True if tile `id` has a finished mesh made with the seam file of `key`.
+/// True if tile `id` has a finished mesh made with the seam file of `key`
+/// (its head line decides: the file is complete whenever it exists).
 pub fn mesh_done(work: &Path, id: u32, key: &str) -> bool {
-    read_tile_mesh(&tile_mesh_path(work, id))
-        .map(|r| r.tile == id && r.seams_key == key)
+    let path = tile_mesh_path(work, id);
+    open_tile_mesh(&path)
+        .map(|(h, _)| h.tile == id && h.seams_key == key)
         .unwrap_or(false)
 }
 
+type MeshReader =
+    std::io::BufReader<zstd::stream::read::Decoder<'static, std::io::BufReader<std::fs::File>>>;
+
+/// Opens a `.pgmesh` file and reads its head line.
+fn open_tile_mesh(path: &Path) -> Result<(TileMeshHead, MeshReader), TiledError> {
+    use std::io::{BufRead, Read};
+    let corrupt = |message: String| TiledError::Corrupt {
+        path: path.to_path_buf(),
+        message,
+    };
+    let file = std::fs::File::open(path).map_err(|source| TiledError::Fs {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let d = zstd::stream::read::Decoder::new(file)
+        .map_err(|e| corrupt(format!("not a zstd stream: {e}")))?;
+    let mut r = std::io::BufReader::with_capacity(1 << 16, d);
+    let mut line = Vec::new();
+    (&mut r)
+        .take(MESH_HEAD_MAX)
+        .read_until(b'\n', &mut line)
+        .map_err(|e| corrupt(format!("not a zstd stream: {e}")))?;
+    if line.last() != Some(&b'\n') {
+        return Err(corrupt(format!(
+            "no head line (not a {MESH_FORMAT} v{MESH_VERSION} file)"
+        )));
+    }
+    // Format and version first, so an older layout gets the version error.
+    #[derive(Deserialize)]
+    struct Tag {
+        format: String,
+        version: u32,
+    }
+    let tag: Tag = serde_json::from_slice(&line).map_err(|e| corrupt(e.to_string()))?;
+    check_format(
+        path,
+        (&tag.format, tag.version),
+        (MESH_FORMAT, MESH_VERSION),
+    )?;
+    let h: TileMeshHead = serde_json::from_slice(&line).map_err(|e| corrupt(e.to_string()))?;
+    Ok((h, r))
+}
+
 pub fn read_tile_mesh(path: &Path) -> Result<TileMesh, TiledError> {
-    let r: TileMesh = read_zjson(path)?;
-    check_format(path, (&r.format, r.version), (MESH_FORMAT, MESH_VERSION))?;
-    Ok(r)
+    use std::io::Read;
+    let (h, mut r) = open_tile_mesh(path)?;
+    let corrupt = |message: String| TiledError::Corrupt {
+        path: path.to_path_buf(),
+        message,
+    };
+    let want = h
+        .vertices
+        .checked_mul(24)
+        .zip(h.faces.checked_mul(12))
+        .and_then(|(v, f)| v.checked_add(f)?.checked_add(h.seam.checked_mul(4)?))
+        .ok_or_else(|| corrupt("impossible array counts".into()))?;
+    // Read what is there (never trusting the counts for an allocation),
+    // then check it is exactly what the head announced.
+    let mut bytes = Vec::new();
+    r.read_to_end(&mut bytes)
+        .map_err(|e| corrupt(format!("not a zstd stream: {e}")))?;
+    if bytes.len() as u64 != want {
+        return Err(corrupt(format!(
+            "{} bytes of arrays, the head announces {want}",
+            bytes.len()
+        )));
+    }
+    let (vb, rest) = bytes.split_at(24 * h.vertices as usize);
+    let (fb, sb) = rest.split_at(12 * h.faces as usize);
+    let f64_at = |b: &[u8], i: usize| {
+        let mut a = [0u8; 8];
+        a.copy_from_slice(&b[8 * i..8 * i + 8]);
+        f64::from_le_bytes(a)
+    };
+    let u32_at = |b: &[u8], i: usize| {
+        let mut a = [0u8; 4];
+        a.copy_from_slice(&b[4 * i..4 * i + 4]);
+        u32::from_le_bytes(a)
+    };
+    let vertices = (0..h.vertices as usize)
+        .map(|i| [0, 1, 2].map(|k| f64_at(vb, 3 * i + k)))
+        .collect();
+    let faces = (0..h.faces as usize)
+        .map(|i| [0, 1, 2].map(|k| u32_at(fb, 3 * i + k)))
+        .collect();
+    let seam = (0..h.seam as usize).map(|i| u32_at(sb, i)).collect();
+    Ok(TileMesh {
+        format: h.format,
+        version: h.version,
+        tile: h.tile,
+        seams_key: h.seams_key,
+        vertices,
+        faces,
+        seam,
+        stats: h.stats,
+    })
+}
+
+/// Writes a tile mesh atomically in the layout [`read_tile_mesh`] reads.
+pub fn write_tile_mesh(path: &Path, m: &TileMesh) -> Result<(), crate::io::WriteError> {
+    use crate::io::WriteError;
+    use std::io::Write;
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(|source| WriteError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+    }
+    let err = |source: std::io::Error| WriteError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let head = TileMeshHead {
+        format: m.format.clone(),
+        version: m.version,
+        tile: m.tile,
+        seams_key: m.seams_key.clone(),
+        stats: m.stats.clone(),
+        vertices: m.vertices.len() as u64,
+        faces: m.faces.len() as u64,
+        seam: m.seam.len() as u64,
+    };
+    let f = crate::io::atomic::AtomicFile::create(path)?;
+    let mut z = zstd::stream::write::Encoder::new(f, MESH_ZSTD_LEVEL).map_err(err)?;
+    let mut w = std::io::BufWriter::with_capacity(1 << 16, &mut z);
+    serde_json::to_writer(&mut w, &head).map_err(|e| err(e.into()))?;
+    w.write_all(b"\n").map_err(err)?;
+    for p in &m.vertices {
+        for c in p {
+            w.write_all(&c.to_le_bytes()).map_err(err)?;
+        }
+    }
+    for f in &m.faces {
+        for v in f {
+            w.write_all(&v.to_le_bytes()).map_err(err)?;
+        }
+    }
+    for v in &m.seam {
+        w.write_all(&v.to_le_bytes()).map_err(err)?;
+    }
+    w.flush().map_err(err)?;
+    drop(w);
+    let f = z.finish().map_err(err)?;
+    f.commit()
 }
 
 fn read_seams(path: &Path) -> Result<SeamsRecord, TiledError> {
@@ -235,12 +404,26 @@ pub fn prepare_seams(work: &Path, cfg: &Config) -> crate::Result<(SeamsRecord, S
     let st = stitch::load(work)?;
     let rec = compute_seams(&m, &st, cfg, stitch_hash, chash)?;
     // Every tile's input first, the seam file last: a seam file on disk
-    // means all inputs next to it are complete.
-    for t in &m.tiles {
-        let input = tile_input(&st, &rec, t.id);
-        write_zjson(&tile_input_path(work, t.id), &input)?;
+    // means all inputs next to it are complete. The inputs are cut from
+    // one pass over the graph and written in parallel (compressing them is
+    // most of the work); each is a pure function of (graph, seams, id).
+    let slices = TileSlices::new(&st, &rec);
+    let written: Vec<crate::Result<()>> = m
+        .tiles
+        .par_iter()
+        .map(|t| {
+            let input = slices.input(&st, &rec, t.id);
+            Ok(write_zjson_level(
+                &tile_input_path(work, t.id),
+                &input,
+                MESH_ZSTD_LEVEL,
+            )?)
+        })
+        .collect();
+    for w in written {
+        w?;
     }
-    write_zjson(&path, &rec)?;
+    write_zjson_level(&path, &rec, MESH_ZSTD_LEVEL)?;
     Ok((rec, seams_key(work)?))
 }
 
@@ -299,79 +482,147 @@ pub fn read_tile_input(path: &Path) -> Result<TileMeshInput, TiledError> {
     Ok(r)
 }
 
-/// Tile `id`'s slice of the stitched graph and the seam file.
-fn tile_input(st: &StitchedGraph, seams: &SeamsRecord, id: u32) -> TileMeshInput {
-    let core = seams.cores[id as usize];
-    let rho = seams.edge_length;
-    let margin = MARGIN_SIGMA * st.sigma + 2.0 * rho;
-    let inside =
-        |p: [f64; 3]| (0..2).all(|a| p[a] >= core.min[a] - margin && p[a] <= core.max[a] + margin);
-    let mut local = HashMap::new();
-    let mut patches = Vec::new();
-    let mut ids = Vec::new();
-    for (i, p) in st.patches.iter().enumerate() {
-        if inside(p.center) {
-            local.insert(i as u32, patches.len() as u32);
-            patches.push(p.clone());
-            ids.push(i as u32);
-        }
-    }
-    let mut edges: Vec<[u32; 2]> = st
-        .edges
-        .iter()
-        .filter_map(|&[a, b]| {
-            let (la, lb) = (*local.get(&a)?, *local.get(&b)?);
-            Some([la.min(lb), la.max(lb)])
-        })
-        .collect();
-    edges.sort_unstable();
-    let mut seam_ids = Vec::new();
-    let mut my_seams = Vec::new();
-    for (k, sm) in seams.seams.iter().enumerate() {
-        if sm.tiles.contains(&id) {
-            seam_ids.push(k as u32);
-            my_seams.push(*sm);
-        }
-    }
-    let curves = seams
-        .set
-        .curves
-        .iter()
-        .filter_map(|c| {
-            let j = seam_ids.iter().position(|&k| k == c.seam)?;
-            Some(seam::SeamCurve {
-                seam: j as u32,
-                ..c.clone()
+/// Which patches and edges every tile's input holds, found in one pass over
+/// the stitched graph (not one pass per tile: at 100 M points there are
+/// ~10⁶ patches and tens of tiles).
+struct TileSlices {
+    /// Per tile, the stitched ids of its patches, ascending.
+    members: Vec<Vec<u32>>,
+    /// The stitched edges as adjacency lists (CSR: `offsets[i]..offsets[i + 1]`
+    /// of `nbrs`), each list ascending.
+    offsets: Vec<u32>,
+    nbrs: Vec<u32>,
+}
+
+impl TileSlices {
+    fn new(st: &StitchedGraph, seams: &SeamsRecord) -> TileSlices {
+        let margin = MARGIN_SIGMA * st.sigma + 2.0 * seams.edge_length;
+        let boxes: Vec<([f64; 2], [f64; 2])> = seams
+            .cores
+            .iter()
+            .map(|c| {
+                (
+                    [c.min[0] - margin, c.min[1] - margin],
+                    [c.max[0] + margin, c.max[1] + margin],
+                )
             })
-        })
-        .collect();
-    TileMeshInput {
-        format: INPUT_FORMAT.into(),
-        version: INPUT_VERSION,
-        tile: id,
-        stitch_hash: seams.stitch_hash.clone(),
-        config_hash: seams.config_hash.clone(),
-        sigma: st.sigma,
-        noise: st.noise,
-        edge_length: rho,
-        core,
-        patches,
-        ids,
-        edges,
-        seams: my_seams,
-        curves,
-        lines: seams
-            .lines
+            .collect();
+        let mut members = vec![Vec::new(); boxes.len()];
+        for (i, p) in st.patches.iter().enumerate() {
+            let c = p.center;
+            for (t, (lo, hi)) in boxes.iter().enumerate() {
+                if (0..2).all(|a| c[a] >= lo[a] && c[a] <= hi[a]) {
+                    members[t].push(i as u32);
+                }
+            }
+        }
+        let n = st.patches.len();
+        let mut deg = vec![0u32; n + 1];
+        for &[a, b] in &st.edges {
+            if (a as usize) < n && (b as usize) < n {
+                deg[a as usize] += 1;
+                deg[b as usize] += 1;
+            }
+        }
+        let mut offsets = vec![0u32; n + 1];
+        for i in 0..n {
+            offsets[i + 1] = offsets[i] + deg[i];
+        }
+        let mut fill = offsets.clone();
+        let mut nbrs = vec![0u32; offsets[n] as usize];
+        // `edges` is sorted by (a, b), so every list comes out ascending:
+        // a's lists get b in ascending order, b's lists get a ascending.
+        for &[a, b] in &st.edges {
+            if (a as usize) < n && (b as usize) < n {
+                nbrs[fill[a as usize] as usize] = b;
+                fill[a as usize] += 1;
+                nbrs[fill[b as usize] as usize] = a;
+                fill[b as usize] += 1;
+            }
+        }
+        for i in 0..n {
+            nbrs[offsets[i] as usize..offsets[i + 1] as usize].sort_unstable();
+        }
+        TileSlices {
+            members,
+            offsets,
+            nbrs,
+        }
+    }
+
+    /// Tile `id`'s slice of the stitched graph and the seam file.
+    fn input(&self, st: &StitchedGraph, seams: &SeamsRecord, id: u32) -> TileMeshInput {
+        let core = seams.cores[id as usize];
+        let ids = self.members[id as usize].clone();
+        let patches: Vec<PatchRecord> = ids
             .iter()
-            .filter(|l| l.tile == id)
-            .cloned()
-            .collect(),
-        corners: seams
-            .corners
+            .map(|&i| st.patches[i as usize].clone())
+            .collect();
+        // Members ascend, so a member's local index is its rank in `ids`,
+        // local order is stitched order and an edge (a < b) stays (la < lb):
+        // the edges come out sorted.
+        let mut edges: Vec<[u32; 2]> = Vec::new();
+        for (la, &a) in ids.iter().enumerate() {
+            let (s, e) = (
+                self.offsets[a as usize] as usize,
+                self.offsets[a as usize + 1] as usize,
+            );
+            for &b in &self.nbrs[s..e] {
+                if b > a {
+                    if let Ok(lb) = ids.binary_search(&b) {
+                        edges.push([la as u32, lb as u32]);
+                    }
+                }
+            }
+        }
+        let mut seam_ids = Vec::new();
+        let mut my_seams = Vec::new();
+        for (k, sm) in seams.seams.iter().enumerate() {
+            if sm.tiles.contains(&id) {
+                seam_ids.push(k as u32);
+                my_seams.push(*sm);
+            }
+        }
+        let curves = seams
+            .set
+            .curves
             .iter()
-            .filter(|(t, _)| *t == id)
-            .map(|(_, c)| *c)
-            .collect(),
+            .filter_map(|c| {
+                let j = seam_ids.iter().position(|&k| k == c.seam)?;
+                Some(seam::SeamCurve {
+                    seam: j as u32,
+                    ..c.clone()
+                })
+            })
+            .collect();
+        TileMeshInput {
+            format: INPUT_FORMAT.into(),
+            version: INPUT_VERSION,
+            tile: id,
+            stitch_hash: seams.stitch_hash.clone(),
+            config_hash: seams.config_hash.clone(),
+            sigma: st.sigma,
+            noise: st.noise,
+            edge_length: seams.edge_length,
+            core,
+            patches,
+            ids,
+            edges,
+            seams: my_seams,
+            curves,
+            lines: seams
+                .lines
+                .iter()
+                .filter(|l| l.tile == id)
+                .cloned()
+                .collect(),
+            corners: seams
+                .corners
+                .iter()
+                .filter(|(t, _)| *t == id)
+                .map(|(_, c)| *c)
+                .collect(),
+        }
     }
 }
 
@@ -689,7 +940,7 @@ pub fn run_tile_mesh(
     };
     let key = seams_key(work)?;
     let r = compute_tile_mesh(&m, &input, &key, progress)?;
-    write_zjson(&tile_mesh_path(work, id), &r)?;
+    write_tile_mesh(&tile_mesh_path(work, id), &r)?;
     Ok(r)
 }
 
@@ -734,7 +985,7 @@ pub fn run_all_meshes(
                 let r = read_tile_input(&tile_input_path(work, id))
                     .map_err(crate::Error::from)
                     .and_then(|input| compute_tile_mesh(&m, &input, &key, &Silent))
-                    .and_then(|r| Ok(write_zjson(&tile_mesh_path(work, id), &r)?));
+                    .and_then(|r| Ok(write_tile_mesh(&tile_mesh_path(work, id), &r)?));
                 progress.advance(1);
                 r
             })
@@ -998,5 +1249,75 @@ fn orient(vertices: &[[f64; 3]], faces: &mut [[u32; 3]], wr: &mut WeldReport) {
             }
             wr.closed_components_flipped += 1;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> TileMesh {
+        TileMesh {
+            format: MESH_FORMAT.into(),
+            version: MESH_VERSION,
+            tile: 7,
+            seams_key: "fnv1a64:0123456789abcdef".into(),
+            vertices: vec![
+                [0.1, -2.5e5, 3.0],
+                [f64::MIN_POSITIVE, 1.0 / 3.0, -0.0],
+                [4.0; 3],
+            ],
+            faces: vec![[0, 1, 2], [2, 1, 0]],
+            seam: vec![1, 2],
+            stats: TileMeshStats {
+                patches: 11,
+                seeds: 2,
+                ..TileMeshStats::default()
+            },
+        }
+    }
+
+    #[test]
+    fn tile_mesh_files_round_trip_bit_for_bit_and_reject_damage() {
+        let dir = tempfile::tempdir().unwrap();
+        let work = dir.path();
+        let m = sample();
+        let path = tile_mesh_path(work, 7);
+        write_tile_mesh(&path, &m).unwrap();
+        let r = read_tile_mesh(&path).unwrap();
+        assert_eq!(r, m);
+        let bits =
+            |v: &[[f64; 3]]| -> Vec<[u64; 3]> { v.iter().map(|p| p.map(f64::to_bits)).collect() };
+        assert_eq!(bits(&r.vertices), bits(&m.vertices));
+        assert!(mesh_done(work, 7, &m.seams_key));
+        assert!(!mesh_done(work, 7, "fnv1a64:other"));
+        assert!(!mesh_done(work, 8, &m.seams_key));
+
+        // Arrays cut short: the head's counts no longer match.
+        let mut short = m.clone();
+        short.faces.pop();
+        let raw = {
+            let p2 = work.join("short.pgmesh");
+            write_tile_mesh(&p2, &short).unwrap();
+            let mut head = zstd::decode_all(std::fs::read(&p2).unwrap().as_slice()).unwrap();
+            // Announce the original face count over the shorter arrays.
+            let text = String::from_utf8_lossy(&head).into_owned();
+            let nl = text.find('\n').unwrap();
+            let fixed = text[..nl].replace("\"faces\":1", "\"faces\":2");
+            let mut out = fixed.into_bytes();
+            out.extend_from_slice(&head.split_off(nl));
+            out
+        };
+        std::fs::write(&path, zstd::encode_all(raw.as_slice(), 1).unwrap()).unwrap();
+        let e = read_tile_mesh(&path).unwrap_err().to_string();
+        assert!(e.contains("the head announces"), "{e}");
+        // Not zstd at all, and a version-1 (all JSON) file.
+        std::fs::write(&path, b"not a mesh").unwrap();
+        assert!(read_tile_mesh(&path).is_err());
+        assert!(!mesh_done(work, 7, &m.seams_key));
+        let v1 = "{\"format\":\"patchgraph-tile-mesh\",\"version\":1,\"tile\":7}\n";
+        std::fs::write(&path, zstd::encode_all(v1.as_bytes(), 1).unwrap()).unwrap();
+        let e = read_tile_mesh(&path).unwrap_err().to_string();
+        assert!(e.contains("v1 (expected patchgraph-tile-mesh v2)"), "{e}");
     }
 }
