@@ -111,7 +111,9 @@ fn area_where(m: &TriMesh, keep: impl Fn([f64; 3]) -> bool) -> f64 {
 fn ridge_crossing_a_tile_border_is_one_line_and_the_mesh_matches_untiled() {
     let pts = roof(0.04, 1);
     let sigma = 0.25;
-    let c = cfg(sigma);
+    let mut c = cfg(sigma);
+    // The per-tile mesh path, with its seam (auto meshes this much whole).
+    c.tiling.mesh = patchgraph::config::MeshMode::Tiles;
     let dir = tempfile::tempdir().unwrap();
     let rec = run_tiled(&pts, dir.path(), &c, (2, 1));
     let st = patchgraph::stitch::load(dir.path()).unwrap();
@@ -217,6 +219,15 @@ fn ridge_crossing_a_tile_border_is_one_line_and_the_mesh_matches_untiled() {
     // mesh +1.1 %: boundary patches are not re-optimised across tiles yet,
     // so the seam is wavier than the rest. A known defect (issue #6 note);
     // the bound catches a doubled sheet, not the waviness.
+    // Hausdorff to the true roof inside a 2σ band around the tile border
+    // no worse than elsewhere: over the vertices and face centroids of the
+    // roof's inner part (|y| < 0.7, x ∈ [0.5, 3.5]), the largest distance
+    // to the true surface inside the band against the largest outside it.
+    let (band, rest) = seam_band_hausdorff(&rec.mesh, |x| (x - border).abs() < 2.0 * sigma);
+    assert!(
+        band <= rest,
+        "Hausdorff in the 2σ seam band {band:.5} vs elsewhere {rest:.5}"
+    );
     let seam = |p: [f64; 3]| (p[0] - border).abs() < 0.1 && p[1].abs() < 0.7;
     let (st_, su) = (area_where(&rec.mesh, seam), area_where(&untiled.mesh, seam));
     let want = 0.2 * 1.4 * 2f64.sqrt();
@@ -224,6 +235,29 @@ fn ridge_crossing_a_tile_border_is_one_line_and_the_mesh_matches_untiled() {
         st_ >= 0.98 * want && st_ <= 1.12 * want,
         "seam strip: tiled {st_:.4}, untiled {su:.4}, truth {want:.4}"
     );
+}
+
+/// Largest distance to the true roof (z = 1 − |y|) of the vertices and
+/// face centroids of the roof's inner part, inside the band (`in_band` of
+/// x) and outside it.
+fn seam_band_hausdorff(m: &TriMesh, in_band: impl Fn(f64) -> bool) -> (f64, f64) {
+    let to_roof = |p: [f64; 3]| (p[2] - (1.0 - p[1].abs())).abs() / 2f64.sqrt();
+    let inner = |p: [f64; 3]| (0.5..3.5).contains(&p[0]) && p[1].abs() < 0.7;
+    let mut samples: Vec<[f64; 3]> = m.vertices.clone();
+    for f in &m.faces {
+        let [a, b, c] = f.map(|i| m.vertices[i as usize]);
+        samples.push([0, 1, 2].map(|k| (a[k] + b[k] + c[k]) / 3.0));
+    }
+    let (mut band, mut rest) = (0.0f64, 0.0f64);
+    for p in samples.into_iter().filter(|p| inner(*p)) {
+        let d = to_roof(p);
+        if in_band(p[0]) {
+            band = band.max(d);
+        } else {
+            rest = rest.max(d);
+        }
+    }
+    (band, rest)
 }
 
 #[test]

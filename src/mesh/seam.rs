@@ -21,12 +21,25 @@
 //! - Seeds are the patches whose centres lie within σ of the plane; a curve
 //!   is traced from a seed in both directions with steps of ρ along the
 //!   intersection's tangent (plane normal × surface normal), projecting
-//!   without a patch hint so the curve turns across creases.
-//! - A curve ends where the surface ends (projection fails or lands far
-//!   from the step), where the surface turns parallel to the plane (the
-//!   slide is ill-conditioned: |n·axis| > [`MAX_NORMAL_ALONG`]), where it
-//!   closes on itself, or where it leaves the seam's range; there it ends at
-//!   the junction point of that end when one lies within ρ.
+//!   with the current patch as hint (the walk follows the topology, so it
+//!   never lands on a disconnected sheet). The patch graph is connected
+//!   across creases and the blended surface turns there within about a σ:
+//!   where a straight step overshoots (it lands far from where it aimed,
+//!   finds no patch, or does not converge) steps turned by ±30°, ±60°,
+//!   ±90° in the plane follow the bend, and where the walk from the current
+//!   patch fails the patch nearest the guess is tried. Near creases the
+//!   slide onto the plane is damped after a few iterations (the blended
+//!   normal swings between the sheets and the plain iteration can cycle).
+//! - A curve ends exactly on the first feature crossing it reaches (the
+//!   sheet beyond starts from its own seeds and ends on the same point),
+//!   where the surface ends (no step works; a crossing within 1.5 ρ ahead
+//!   is then the end), where the surface turns parallel to the plane
+//!   (|n·axis| > [`MAX_NORMAL_ALONG`]), where it closes on itself, on a
+//!   curve traced before, or where it leaves the seam's range; there it
+//!   ends at the junction point of that end when one lies within ρ.
+//!   [`SeamStats`] counts why traces stopped, and where.
+//! - Seams are traced in parallel (rayon), collected in seam order: the
+//!   result is a function of the graph alone.
 //! - Crease and border lines crossing a seam give *crossing* points (the
 //!   line's segment ∩ plane, again with `axis` set exactly); each is
 //!   inserted into the nearest curve within 0.75 ρ (curve vertices within
@@ -43,8 +56,11 @@
 //! transversally, before anything else; the moved planes are what the mesh
 //! stage partitions by.
 
+use rayon::prelude::*;
+
 use crate::geom::{Bounds3, LineKind, Polyline};
 use crate::patch::PatchGraph;
+use crate::spatial::KdIndex;
 
 use super::grid::Grid;
 use super::projection::PatchSurface;
@@ -102,6 +118,11 @@ pub struct SeamStats {
     /// convergence", "jump" (the surface is not where the step expects
     /// it), "stuck", "met another curve" (ends on its vertex).
     pub stops: std::collections::BTreeMap<String, usize>,
+    /// Where each of those stops happened (same frame as the graph).
+    pub stop_points: Vec<(String, [f64; 3])>,
+    /// Steps taken turned away from the curve's tangent (where the
+    /// surface bends at a crease the lines miss or before a crossing).
+    pub turns: usize,
 }
 
 /// The seam curves of a tiling.
@@ -389,7 +410,9 @@ pub fn split_lines(lines: &[Polyline], seams: &[Seam]) -> (Vec<Polyline>, Vec<Cr
 }
 
 /// Traces the seam curves of `seams` on `graph` (same frame) at spacing
-/// `rho`, with the feature `crossings` inserted as shared vertices.
+/// `rho`, with the feature `crossings` inserted as shared vertices. Seams
+/// are traced in parallel and collected in seam order, so the result does
+/// not depend on the thread count.
 pub fn trace_seams(
     graph: &PatchGraph,
     seams: &[Seam],
@@ -398,6 +421,15 @@ pub fn trace_seams(
 ) -> SeamSet {
     let surf = PatchSurface::new(graph);
     let sigma = graph.sigma;
+    let centers: Vec<V3> = graph.patches.iter().map(|p| p.center).collect();
+    let index = KdIndex::new(&centers);
+    let ctx = Ctx {
+        surf: &surf,
+        graph,
+        index: &index,
+        rho,
+        sigma,
+    };
     let mut set = SeamSet {
         stats: SeamStats {
             seams: seams.len(),
@@ -420,139 +452,29 @@ pub fn trace_seams(
             }
         }
     }
-    let mut junctions: Vec<Vec<V3>> = Vec::with_capacity(ends.len());
-    for e in &ends {
-        let js = junction_points(&surf, graph, *e, rho, sigma);
+    let junctions: Vec<Vec<V3>> = ends
+        .par_iter()
+        .map(|e| junction_points(&surf, graph, *e, rho, sigma))
+        .collect();
+    for js in &junctions {
         set.junctions.extend(js.iter().copied());
-        junctions.push(js);
     }
     set.stats.junctions = set.junctions.len();
-    let junctions_at = |x: f64, y: f64| -> &[V3] {
-        ends.iter()
-            .position(|e| e[0] == x && e[1] == y)
-            .map(|i| junctions[i].as_slice())
-            .unwrap_or(&[])
-    };
-
-    for (k, sm) in seams.iter().enumerate() {
-        let a = sm.axis as usize;
-        let o = 1 - a;
-        let mut covered = Grid::new(rho);
-        let mut curves: Vec<SeamCurve> = Vec::new();
-        let mut seeds: Vec<u32> = (0..graph.patches.len() as u32)
-            .filter(|&i| {
-                let c = graph.patches[i as usize].center;
-                (c[a] - sm.at).abs() < sigma && c[o] >= sm.lo && c[o] <= sm.hi
-            })
-            .collect();
-        seeds.sort_unstable();
-        let mut all_pts: Vec<V3> = Vec::new();
-        let here: Vec<V3> = crossings
-            .iter()
-            .filter(|c| c.seam == k as u32)
-            .map(|c| c.point)
-            .collect();
-        for s in seeds {
-            let c = graph.patches[s as usize].center;
-            let Some((p, _, piece)) = onto_seam(&surf, c, a, sm.at, rho, Some(s)) else {
-                continue;
-            };
-            if p[o] < sm.lo || p[o] > sm.hi {
-                continue;
-            }
-            let mut near = false;
-            covered.for_each(p, rho, |v| {
-                near |= dist(all_pts[v as usize], p) < rho;
-            });
-            if near {
-                continue;
-            }
-            let known = Known {
-                grid: &covered,
-                pts: &all_pts,
-            };
-            let (fwd, fend) =
-                trace_one(&surf, p, piece, 1.0, sm, rho, &known, &here, &mut set.stats);
-            let closed = matches!(fend, End::Closed);
-            let mut pts: Vec<V3>;
-            let exit = |e: &End| match e {
-                End::Exit(x, lim) => Some((*x, *lim)),
-                _ => None,
-            };
-            let mut exits = [None, exit(&fend)];
-            if closed {
-                pts = fwd;
-            } else {
-                let (bwd, bend) = trace_one(
-                    &surf,
-                    p,
-                    piece,
-                    -1.0,
-                    sm,
-                    rho,
-                    &known,
-                    &here,
-                    &mut set.stats,
-                );
-                exits[0] = exit(&bend);
-                pts = bwd.into_iter().rev().collect();
-                // Both traces start at the same (possibly snapped) seed.
-                pts.extend_from_slice(&fwd[1..]);
-            }
-            // Ends leaving the range end at a junction of that side.
-            for (side, exit) in exits.iter().enumerate() {
-                let Some((x, lim)) = *exit else { continue };
-                let mut xy = [0.0; 2];
-                xy[a] = sm.at;
-                xy[o] = lim;
-                let best = junctions_at(xy[0], xy[1])
-                    .iter()
-                    .copied()
-                    .filter(|j| dist(*j, x) < rho)
-                    .min_by(|p, q| dist(*p, x).total_cmp(&dist(*q, x)));
-                match best {
-                    Some(j) => {
-                        // Drop curve vertices crowding the junction.
-                        if side == 0 {
-                            while pts.len() > 1 && dist(pts[0], j) < 0.45 * rho {
-                                pts.remove(0);
-                            }
-                            pts.insert(0, j);
-                        } else {
-                            while pts.len() > 1 && dist(pts[pts.len() - 1], j) < 0.45 * rho {
-                                pts.pop();
-                            }
-                            pts.push(j);
-                        }
-                    }
-                    None => set.stats.ends_without_junction += 1,
-                }
-            }
-            if pts.len() < 2 {
-                continue;
-            }
-            for &q in &pts {
-                covered.insert(all_pts.len() as u32, q);
-                all_pts.push(q);
-            }
-            curves.push(SeamCurve {
-                seam: k as u32,
-                points: pts,
-                closed,
-            });
-        }
-        // Feature crossings of this seam.
-        for c in crossings.iter().filter(|c| c.seam == k as u32) {
-            if !insert_crossing(&mut curves, c.point, rho) {
-                set.stats.crossings_off_curve += 1;
-                curves.push(SeamCurve {
-                    seam: k as u32,
-                    points: vec![c.point],
-                    closed: false,
-                });
-            }
-        }
+    let per_seam: Vec<(Vec<SeamCurve>, SeamStats)> = seams
+        .par_iter()
+        .enumerate()
+        .map(|(k, sm)| trace_seam(&ctx, k as u32, sm, crossings, &ends, &junctions))
+        .collect();
+    for (curves, st) in per_seam {
         set.curves.extend(curves);
+        let s = &mut set.stats;
+        s.crossings_off_curve += st.crossings_off_curve;
+        s.ends_without_junction += st.ends_without_junction;
+        s.turns += st.turns;
+        for (why, n) in st.stops {
+            *s.stops.entry(why).or_insert(0) += n;
+        }
+        s.stop_points.extend(st.stop_points);
     }
     set.stats.thinned = thin(&mut set.curves, &set.junctions, crossings, rho);
     set.curves.retain(|c| !c.points.is_empty());
@@ -562,6 +484,148 @@ pub fn trace_seams(
     set.stats.curves = set.curves.len();
     set.stats.vertices = set.curves.iter().map(|c| c.points.len()).sum();
     set
+}
+
+/// What every trace of a seam set reads.
+struct Ctx<'a> {
+    surf: &'a PatchSurface<'a>,
+    graph: &'a PatchGraph,
+    index: &'a KdIndex,
+    rho: f64,
+    sigma: f64,
+}
+
+/// The curves of seam `k` (seeded from the patches within σ of its plane,
+/// in patch order) and the counts of their traces.
+fn trace_seam(
+    ctx: &Ctx,
+    k: u32,
+    sm: &Seam,
+    crossings: &[Crossing],
+    ends: &[[f64; 2]],
+    junctions: &[Vec<V3>],
+) -> (Vec<SeamCurve>, SeamStats) {
+    let (graph, rho, sigma) = (ctx.graph, ctx.rho, ctx.sigma);
+    let mut stats = SeamStats::default();
+    let junctions_at = |x: f64, y: f64| -> &[V3] {
+        ends.iter()
+            .position(|e| e[0] == x && e[1] == y)
+            .map(|i| junctions[i].as_slice())
+            .unwrap_or(&[])
+    };
+    let a = sm.axis as usize;
+    let o = 1 - a;
+    let mut covered = Grid::new(rho);
+    let mut curves: Vec<SeamCurve> = Vec::new();
+    let mut seeds: Vec<u32> = (0..graph.patches.len() as u32)
+        .filter(|&i| {
+            let c = graph.patches[i as usize].center;
+            (c[a] - sm.at).abs() < sigma && c[o] >= sm.lo && c[o] <= sm.hi
+        })
+        .collect();
+    seeds.sort_unstable();
+    let mut all_pts: Vec<V3> = Vec::new();
+    let here: Vec<(V3, LineKind)> = crossings
+        .iter()
+        .filter(|c| c.seam == k)
+        .map(|c| (c.point, c.kind))
+        .collect();
+    for s in seeds {
+        let c = graph.patches[s as usize].center;
+        let Some((p, _, piece)) = onto_seam(ctx.surf, c, a, sm.at, rho, Some(s)) else {
+            continue;
+        };
+        if p[o] < sm.lo || p[o] > sm.hi {
+            continue;
+        }
+        let mut near = false;
+        covered.for_each(p, rho, |v| {
+            near |= dist(all_pts[v as usize], p) < rho;
+        });
+        if near {
+            continue;
+        }
+        let known = Known {
+            grid: &covered,
+            pts: &all_pts,
+        };
+        let (fwd, fend) = trace_one(ctx, p, piece, 1.0, sm, &known, &here, &mut stats);
+        let closed = matches!(fend, End::Closed);
+        let mut pts: Vec<V3>;
+        let exit = |e: &End| match e {
+            End::Exit(x, lim) => Some((*x, *lim)),
+            _ => None,
+        };
+        let mut exits = [None, exit(&fend)];
+        if closed {
+            pts = fwd;
+        } else {
+            let (bwd, bend) = trace_one(ctx, p, piece, -1.0, sm, &known, &here, &mut stats);
+            exits[0] = exit(&bend);
+            pts = bwd.into_iter().rev().collect();
+            // Both traces start at the same (possibly snapped) seed; the
+            // forward one may have come round onto the backward one.
+            let tail: Vec<V3> = fwd[1..]
+                .iter()
+                .copied()
+                .filter(|q| !pts.contains(q))
+                .collect();
+            pts.extend(tail);
+        }
+        // Ends leaving the range end at a junction of that side.
+        for (side, exit) in exits.iter().enumerate() {
+            let Some((x, lim)) = *exit else { continue };
+            let mut xy = [0.0; 2];
+            xy[a] = sm.at;
+            xy[o] = lim;
+            let best = junctions_at(xy[0], xy[1])
+                .iter()
+                .copied()
+                .filter(|j| dist(*j, x) < rho)
+                .min_by(|p, q| dist(*p, x).total_cmp(&dist(*q, x)));
+            match best {
+                Some(j) => {
+                    // Drop curve vertices crowding the junction.
+                    if side == 0 {
+                        while pts.len() > 1 && dist(pts[0], j) < 0.45 * rho {
+                            pts.remove(0);
+                        }
+                        pts.insert(0, j);
+                    } else {
+                        while pts.len() > 1 && dist(pts[pts.len() - 1], j) < 0.45 * rho {
+                            pts.pop();
+                        }
+                        pts.push(j);
+                    }
+                }
+                None => stats.ends_without_junction += 1,
+            }
+        }
+        if pts.len() < 2 {
+            continue;
+        }
+        for &q in &pts {
+            covered.insert(all_pts.len() as u32, q);
+            all_pts.push(q);
+        }
+        curves.push(SeamCurve {
+            seam: k,
+            points: pts,
+            closed,
+        });
+    }
+    // Feature crossings of this seam not passed by a trace.
+    for &(x, _) in &here {
+        if !insert_crossing(&mut curves, x, rho) {
+            stats.crossings_off_curve += 1;
+            curves.push(SeamCurve {
+                seam: k,
+                points: vec![x],
+                closed: false,
+            });
+        }
+    }
+    (curves, stats)
 }
 
 /// A point of the surface on the plane `x[axis] = at` near `guess`, with
@@ -591,7 +655,7 @@ fn onto_seam_why(
     x[axis] = at;
     let mut normal = [0.0; 3];
     let mut converged = false;
-    for _ in 0..16 {
+    for it in 0..32 {
         let (p, n, pc) = surf
             .project(x, hint.map(|_| piece))
             .ok_or("no projection")?;
@@ -610,6 +674,11 @@ fn onto_seam_why(
             d[i] = e - n[i] * along;
         }
         let mut y = [0, 1, 2].map(|i| p[i] + s * d[i]);
+        if it >= 12 {
+            // Near a crease the blended normal swings between the sheets
+            // and the plain iteration can cycle: damped, it settles.
+            y = [0, 1, 2].map(|i| 0.5 * (x[i] + y[i]));
+        }
         y[axis] = at;
         let step = dist(y, x);
         x = y;
@@ -621,13 +690,13 @@ fn onto_seam_why(
     }
     if !converged {
         // The blended projection is not exactly idempotent and the nearest
-        // patch may alternate: accept a point within 2 % of ρ of the
-        // surface (the mesher's own projections are no closer).
+        // patch may alternate: accept a point within 5 % of ρ of the
+        // surface (the mesher's own projections are no closer near creases).
         let (p, n, pc) = surf
             .project(x, hint.map(|_| piece))
             .ok_or("no projection")?;
         piece = pc;
-        if dist(p, x) > 0.02 * rho {
+        if dist(p, x) > 0.05 * rho {
             return Err("no convergence");
         }
         normal = n;
@@ -669,23 +738,59 @@ enum End {
     Open,
 }
 
-/// Traces from `p0` (on patch `piece`) in direction `sign` along the seam,
-/// following the patch topology from piece to piece (so it never jumps to
-/// another sheet across a crease) and ending exactly on a feature crossing
-/// it reaches. Returns the points, starting with `p0`, and how it ended.
+/// The unit tangent of the seam curve on the surface with normal `n`.
+fn seam_tangent(axis: usize, n: V3) -> Option<V3> {
+    let mut e = [0.0; 3];
+    e[axis] = 1.0;
+    normalize(cross(e, n))
+}
+
+/// Step directions tried from a curve point, as (length × ρ, angle in the
+/// plane away from the tangent, degrees): straight on first (longer steps
+/// bridge a gap between patch centres, as the mesher's relaxed levels
+/// bridge it with longer edges; [`subdivide`] splits them again), then
+/// turned either way, where the surface bends away from the tangent at a
+/// crease (the patch graph is connected across creases, so the blended
+/// surface turns there within about a σ and a straight step overshoots it).
+const STEPS: [(f64, f64); 13] = [
+    (1.0, 0.0),
+    (1.5, 0.0),
+    (1.0, 30.0),
+    (1.0, -30.0),
+    (1.0, 60.0),
+    (1.0, -60.0),
+    (1.0, 90.0),
+    (1.0, -90.0),
+    (0.6, 45.0),
+    (0.6, -45.0),
+    (2.0, 0.0),
+    (2.5, 0.0),
+    (3.0, 0.0),
+];
+
+/// Traces from `p0` (on patch `piece0`) in direction `sign` along the
+/// seam, following the patch topology from piece to piece (the projection
+/// never jumps to a disconnected sheet) and turning where the surface
+/// turns. It ends exactly on the first feature crossing it reaches (the
+/// sheet beyond is traced from its own seeds and ends there too), where
+/// the surface ends, on a curve traced before, or where it leaves the
+/// seam's range. Returns the points, starting with `p0`, and how it ended.
 #[allow(clippy::too_many_arguments)]
 fn trace_one(
-    surf: &PatchSurface,
+    ctx: &Ctx,
     p0: V3,
     piece0: u32,
     sign: f64,
     sm: &Seam,
-    rho: f64,
     known: &Known,
-    crossings: &[V3],
+    crossings: &[(V3, LineKind)],
     stats: &mut SeamStats,
 ) -> (Vec<V3>, End) {
-    let mut stop = |why: &str| *stats.stops.entry(why.to_string()).or_insert(0) += 1;
+    let (surf, rho) = (ctx.surf, ctx.rho);
+    let stop = |why: &str, at: V3, stats: &mut SeamStats| {
+        *stats.stops.entry(why.to_string()).or_insert(0) += 1;
+        stats.stop_points.push((why.to_string(), at));
+    };
     let a = sm.axis as usize;
     let o = 1 - a;
     let mut e = [0.0; 3];
@@ -695,17 +800,18 @@ fn trace_one(
     let mut p = p0;
     let mut piece = piece0;
     // A seed next to a crossing starts there.
-    if let Some(&c) = crossings.iter().find(|c| dist(**c, p0) < 0.45 * rho) {
+    if let Some(&(c, _)) = crossings.iter().find(|c| dist(c.0, p0) < 0.45 * rho) {
         pts[0] = c;
+        p = c;
     }
     let max_steps = 1_000_000usize;
     for _ in 0..max_steps {
         let Some((_, n, _)) = surf.project(p, Some(piece)) else {
-            stop("no projection");
+            stop("no projection", p, stats);
             break;
         };
-        let Some(mut t) = normalize(cross(e, n)) else {
-            stop("parallel to the plane");
+        let Some(mut t) = seam_tangent(a, n) else {
+            stop("parallel to the plane", p, stats);
             break;
         };
         match prev_t {
@@ -716,51 +822,73 @@ fn trace_one(
             }
             None => t = t.map(|c| c * sign),
         }
-        // A step of ρ; where the projection finds no patch near (a gap
-        // between patch centres, often along a tile border) longer steps
-        // bridge it, as the mesher's relaxed levels bridge it with longer
-        // edges ([`subdivide`] splits them again).
+        // The in-plane normal of the curve, for turned steps.
+        let m = cross(e, t);
+        let back = if pts.len() >= 2 {
+            Some(pts[pts.len() - 2])
+        } else {
+            None
+        };
         let mut found = None;
         let mut why = "";
-        for f in [1.0, 1.5, 2.0, 2.5, 3.0] {
-            let q = [0, 1, 2].map(|i| p[i] + f * rho * t[i]);
-            match onto_seam_why(surf, q, a, sm.at, rho, Some(piece)) {
-                Ok((np, _, pc)) => {
-                    found = Some((q, np, pc, f));
-                    break;
+        for &(f, deg) in &STEPS {
+            let (s, c) = deg.to_radians().sin_cos();
+            let d = [0, 1, 2].map(|i| c * t[i] + s * m[i]);
+            let q = [0, 1, 2].map(|i| p[i] + f * rho * d[i]);
+            let r = onto_seam_why(surf, q, a, sm.at, rho, Some(piece)).or_else(|w| {
+                // The walk from the current piece may end on the wrong
+                // side of a fold: start from the patch nearest the guess.
+                let g = ctx.index.nearest(&q).map(|(g, _)| g as u32);
+                match g {
+                    Some(g) if g != piece => onto_seam_why(surf, q, a, sm.at, rho, Some(g)),
+                    _ => Err(w),
                 }
-                Err(w) => {
-                    why = w;
-                    if w == "parallel to the plane" {
+            });
+            match r {
+                Ok((np, _, pc)) => {
+                    let fwd = super::vec3::dot(sub(np, p), t);
+                    if dist(np, q) > 0.5 * f * rho {
+                        why = "jump";
+                    } else if dist(np, p) < 0.5 * rho {
+                        why = "stuck";
+                    } else if fwd < -0.1 * rho || back.is_some_and(|b| dist(np, b) < 0.75 * rho) {
+                        why = "turned back";
+                    } else {
+                        found = Some((np, pc, deg != 0.0));
                         break;
                     }
                 }
+                Err(w) => why = w,
             }
         }
-        let Some((q, np, pc, f)) = found else {
-            stop(why);
+        let Some((np, pc, turned)) = found else {
+            // Where the sheet ends at a feature line, a crossing just ahead
+            // is the end.
+            let ahead = crossings
+                .iter()
+                .copied()
+                .filter(|&(c, _)| !pts.contains(&c))
+                .filter(|&(c, _)| dist(c, p) < 1.5 * rho && super::vec3::dot(sub(c, p), t) > 0.0)
+                .min_by(|x, y| dist(x.0, p).total_cmp(&dist(y.0, p)));
+            if let Some((c, _)) = ahead {
+                pivot_end(&mut pts, c, t, rho);
+                stop("surface ends at a crossing", c, stats);
+                return (pts, End::Open);
+            }
+            stop(why, p, stats);
             break;
         };
-        if dist(np, q) > 0.5 * f * rho {
-            stop("jump");
-            break;
-        }
-        if dist(np, p) < 0.5 * rho {
-            stop("stuck");
-            break;
-        }
-        // A feature crossing on the way ends the curve there exactly.
+        // A feature crossing on the way: the curve passes through it
+        // exactly (and ends there if it is a border).
         let hit = crossings
             .iter()
             .copied()
-            .filter(|&c| c != pts[0] && super::vec3::point_segment_dist(c, p, np) < 0.6 * rho)
-            .min_by(|x, y| dist(*x, p).total_cmp(&dist(*y, p)));
-        if let Some(c) = hit {
-            while pts.len() > 1 && dist(pts[pts.len() - 1], c) < 0.45 * rho {
-                pts.pop();
-            }
-            pts.push(c);
-            stop("feature crossing");
+            .filter(|&(c, _)| !pts.contains(&c))
+            .filter(|&(c, _)| super::vec3::point_segment_dist(c, p, np) < 0.6 * rho)
+            .min_by(|x, y| dist(x.0, p).total_cmp(&dist(y.0, p)));
+        if let Some((c, _)) = hit {
+            pivot_end(&mut pts, c, t, rho);
+            stop("feature crossing", c, stats);
             return (pts, End::Open);
         }
         if np[o] < sm.lo || np[o] > sm.hi {
@@ -778,8 +906,11 @@ fn trace_one(
             if q != p {
                 pts.push(q);
             }
-            stop("met another curve");
+            stop("met another curve", q, stats);
             return (pts, End::Open);
+        }
+        if turned {
+            stats.turns += 1;
         }
         prev_t = normalize(sub(np, p));
         pts.push(np);
@@ -787,6 +918,16 @@ fn trace_one(
         piece = pc;
     }
     (pts, End::Open)
+}
+
+/// Ends `pts` exactly on `x`, dropping the points at or past it along `t`.
+fn pivot_end(pts: &mut Vec<V3>, x: V3, t: V3, rho: f64) {
+    while pts.len() > 1 && super::vec3::dot(sub(pts[pts.len() - 1], x), t) > -0.45 * rho {
+        pts.pop();
+    }
+    if pts.last() != Some(&x) {
+        pts.push(x);
+    }
 }
 
 /// The points where the vertical line through `xy` meets the surface.

@@ -69,7 +69,7 @@ use super::tiled::{
 pub const MESH_DIR: &str = "mesh";
 pub const SEAMS_FILE: &str = "seams.pgseam";
 pub const SEAMS_FORMAT: &str = "patchgraph-seams";
-pub const SEAMS_VERSION: u32 = 3;
+pub const SEAMS_VERSION: u32 = 4;
 pub const MESH_FORMAT: &str = "patchgraph-tile-mesh";
 pub const MESH_VERSION: u32 = 1;
 /// A tile meshes over the patches with centres within this many σ (plus
@@ -569,8 +569,9 @@ pub fn compute_tile_mesh(
 /// Where the surface grazes a seam plane it can fold back to the same side
 /// on both sides of the seam curve, and the tile then meshes both sides of
 /// a seam edge; with the neighbour's face that edge would have three. Of
-/// the faces on one seam edge only the one reaching farthest into the core
-/// is kept (the dropped ones leave a small hole where the fold is). Unused
+/// the faces on one seam edge (a curve segment, or a chord the mesher drew
+/// between two seam vertices of one plane) only the one reaching farthest
+/// into the core is kept (the dropped ones leave a small hole where the fold is). Unused
 /// vertices are removed. Returns the number of faces dropped.
 fn drop_far_side_faces(m: &mut TriMesh, curves: &[&seam::SeamCurve], seams: &[Seam]) -> usize {
     let mut index: HashMap<[u64; 3], u32> = HashMap::new();
@@ -578,19 +579,30 @@ fn drop_far_side_faces(m: &mut TriMesh, curves: &[&seam::SeamCurve], seams: &[Se
         index.entry(p.map(f64::to_bits)).or_insert(i as u32);
     }
     let ekey = |a: u32, b: u32| ((a.min(b) as u64) << 32) | a.max(b) as u64;
-    // Seam edge → (axis, plane).
-    let mut seam_edges: HashMap<u64, (usize, f64)> = HashMap::new();
+    // Seam edge → (axis, plane): every edge between two seam vertices of
+    // one plane, the curves' own segments and the chords the mesher draws
+    // across a gap between two curve ends alike.
+    let mut planes_of: HashMap<u32, Vec<(usize, f64)>> = HashMap::new();
     for c in curves {
         let sm = &seams[c.seam as usize];
-        let n = c.points.len();
-        let segs = if c.closed { n } else { n.saturating_sub(1) };
-        for s in 0..segs {
-            let (p, q) = (c.points[s], c.points[(s + 1) % n]);
-            if let (Some(&a), Some(&b)) = (
-                index.get(&p.map(f64::to_bits)),
-                index.get(&q.map(f64::to_bits)),
-            ) {
-                seam_edges.insert(ekey(a, b), (sm.axis as usize, sm.at));
+        for p in &c.points {
+            if let Some(&v) = index.get(&p.map(f64::to_bits)) {
+                let e = planes_of.entry(v).or_default();
+                if !e.contains(&(sm.axis as usize, sm.at)) {
+                    e.push((sm.axis as usize, sm.at));
+                }
+            }
+        }
+    }
+    let mut seam_edges: HashMap<u64, (usize, f64)> = HashMap::new();
+    for f in &m.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            let (Some(pa), Some(pb)) = (planes_of.get(&a), planes_of.get(&b)) else {
+                continue;
+            };
+            if let Some(&pl) = pa.iter().find(|x| pb.contains(x)) {
+                seam_edges.insert(ekey(a, b), pl);
             }
         }
     }
