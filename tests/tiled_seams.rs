@@ -394,13 +394,17 @@ fn block_seams(tiles: &str, crack_bound: usize) {
     // Known defects, bounded at what was measured so a regression fails:
     // edges of inconsistent orientation at 2×2 (a weld that closes a cycle
     // with opposite orientations: 1 on the seams branch, 9 of 52 112 edges
-    // after merging the mesher's 3-D intersection tests; 0 at 4×4), and open edges lying in a
-    // seam plane where a seam curve breaks off (11 at 2×2 on the seams
-    // branch, 16 after the mesher merge, of 523 boundary edges; 25 at 4×4;
-    // untiled 449).
+    // after merging the mesher's 3-D intersection tests; 0 at 4×4), and
+    // open edges lying in a seam plane: seam curve edges that one tile
+    // meshed and the other left at the rim of a hole. Since the traces
+    // follow the surface round creases the curves reach into those holes
+    // (the curves cover 3× more of the true plane section at 4×4), so the
+    // holes' rims run along the seam: 38 at 2×2 (was 16) and 44 at 4×4
+    // (was 25) with the same hole count (21 and 35 loops against 20 and
+    // 34; untiled 17); 530 and 260 boundary edges, untiled 449.
     assert!(tm.inconsistent_orientation_edges <= 12, "{tm:?}");
-    // Measured −1.1 % (2×2) and −2.4 % (4×4): holes where a seam curve
-    // breaks off; a doubled sheet would add ~100 %.
+    // Measured −1.3 % (2×2) and −2.4 % (4×4): holes along the seams (the
+    // target is 2 %); a doubled sheet would add ~100 %.
     assert!(
         (am / au - 1.0).abs() < 0.03,
         "area {am:.4} vs untiled {au:.4}"
@@ -413,18 +417,18 @@ fn block_seams(tiles: &str, crack_bound: usize) {
     );
     assert!(cracks <= crack_bound, "{cracks} open edges on seam planes");
     // Coincident vertices are pinch copies (the mesher's, untiled 50, and
-    // merge's): measured 102 at 2×2 and 8 at 4×4.
+    // merge's): measured 93 at 2×2 and 7 at 4×4.
     assert!(dm <= 3 * du, "{dm} near-duplicate vertices vs untiled {du}");
 }
 
 #[test]
 #[ignore]
 fn cli_block_2x2_welds_without_cracks() {
-    block_seams("2x2", 18);
+    block_seams("2x2", 42);
 }
 
 #[test]
 #[ignore]
 fn cli_block_4x4_welds_without_cracks() {
-    block_seams("4x4", 30);
+    block_seams("4x4", 48);
 }

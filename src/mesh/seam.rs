@@ -25,9 +25,10 @@
 //!   never lands on a disconnected sheet). The patch graph is connected
 //!   across creases and the blended surface turns there within about a σ:
 //!   where a straight step overshoots (it lands far from where it aimed,
-//!   finds no patch, or does not converge) steps turned by ±30°, ±60°,
-//!   ±90° in the plane follow the bend, and where the walk from the current
-//!   patch fails the patch nearest the guess is tried. Near creases the
+//!   finds no patch, or does not converge) steps turned by ±30°, ±45°
+//!   (shorter) and ±60° in the plane follow the bend (never folding back
+//!   onto the last points), and where the walk from the current patch
+//!   fails the patch nearest the guess is tried. Near creases the
 //!   slide onto the plane is damped after a few iterations (the blended
 //!   normal swings between the sheets and the plain iteration can cycle).
 //! - A curve ends exactly on the first feature crossing it reaches (the
@@ -752,15 +753,13 @@ fn seam_tangent(axis: usize, n: V3) -> Option<V3> {
 /// turned either way, where the surface bends away from the tangent at a
 /// crease (the patch graph is connected across creases, so the blended
 /// surface turns there within about a σ and a straight step overshoots it).
-const STEPS: [(f64, f64); 13] = [
+const STEPS: [(f64, f64); 11] = [
     (1.0, 0.0),
     (1.5, 0.0),
     (1.0, 30.0),
     (1.0, -30.0),
     (1.0, 60.0),
     (1.0, -60.0),
-    (1.0, 90.0),
-    (1.0, -90.0),
     (0.6, 45.0),
     (0.6, -45.0),
     (2.0, 0.0),
@@ -824,11 +823,9 @@ fn trace_one(
         }
         // The in-plane normal of the curve, for turned steps.
         let m = cross(e, t);
-        let back = if pts.len() >= 2 {
-            Some(pts[pts.len() - 2])
-        } else {
-            None
-        };
+        // The points before `p`: a step must not fold back onto them (two
+        // turned steps in a row could make a U-turn).
+        let back = &pts[pts.len().saturating_sub(5)..pts.len().saturating_sub(1)];
         let mut found = None;
         let mut why = "";
         for &(f, deg) in &STEPS {
@@ -851,7 +848,7 @@ fn trace_one(
                         why = "jump";
                     } else if dist(np, p) < 0.5 * rho {
                         why = "stuck";
-                    } else if fwd < -0.1 * rho || back.is_some_and(|b| dist(np, b) < 0.75 * rho) {
+                    } else if fwd < -0.1 * rho || back.iter().any(|&b| dist(np, b) < 0.75 * rho) {
                         why = "turned back";
                     } else {
                         found = Some((np, pc, deg != 0.0));
