@@ -403,7 +403,9 @@ fn block_seams(tiles: &str, crack_bound: usize) {
     // (was 25) with the same hole count (21 and 35 loops against 20 and
     // 34; untiled 17); 530 and 260 boundary edges, untiled 449. After the
     // mesh repair stage and the streamed weld (main): 40 and 50, with 17
-    // and 34 loops, untiled 8.
+    // and 34 loops, untiled 8. With the tiles' seam-gap fill (a run of
+    // curve segments no face holds closed against the tile's boundary):
+    // 25 and 40, with 13 and 31 loops.
     assert!(tm.inconsistent_orientation_edges <= 12, "{tm:?}");
     // Measured −1.3 % (2×2) and −2.4 % (4×4): holes along the seams (the
     // target is 2 %); a doubled sheet would add ~100 %.
@@ -426,11 +428,11 @@ fn block_seams(tiles: &str, crack_bound: usize) {
 #[test]
 #[ignore]
 fn cli_block_2x2_welds_without_cracks() {
-    block_seams("2x2", 42);
+    block_seams("2x2", 27);
 }
 
 #[test]
 #[ignore]
 fn cli_block_4x4_welds_without_cracks() {
-    block_seams("4x4", 54);
+    block_seams("4x4", 42);
 }

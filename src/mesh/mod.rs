@@ -25,6 +25,7 @@ mod vec3;
 
 pub use front::{triangulate, MeshError, MeshOptions, MeshResult, MeshStats, VertexKind};
 pub use projection::{seeds_from_patch_graph, PatchSurface};
+pub(crate) use repair::fill_seam_gaps;
 
 use crate::geom::Bounds3;
 

@@ -62,7 +62,7 @@ const CLIP_MARGIN: f64 = 2.0;
 
 /// What [`close_holes`] did.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
-pub(super) struct RepairStats {
+pub(crate) struct RepairStats {
     /// Holes considered (boundary loops without border-line edges).
     pub holes: usize,
     /// Holes closed.
@@ -103,35 +103,7 @@ pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) ->
     if loops.is_empty() {
         return st;
     }
-    let mut r = Repair {
-        pos,
-        kinds,
-        cons,
-        cadj: FastMap::default(),
-        faces: std::mem::take(faces),
-        removed: Vec::new(),
-        he,
-        vf: Vec::new(),
-        grid: Grid::new(2.0 * rho),
-        cent: Vec::new(),
-        rad: Vec::new(),
-        max_rad: 0.0,
-    };
-    r.removed = vec![false; r.faces.len()];
-    for (&k, &kind) in cons {
-        if kind == LineKind::Crease {
-            let (a, b) = ((k >> 32) as u32, k as u32);
-            r.cadj.entry(a).or_default().push(b);
-            r.cadj.entry(b).or_default().push(a);
-        }
-    }
-    for v in r.cadj.values_mut() {
-        v.sort_unstable();
-    }
-    r.vf = vec![Vec::new(); pos.len()];
-    for fi in 0..r.faces.len() {
-        r.index_face(fi as u32);
-    }
+    let mut r = Repair::new(pos, kinds, cons, std::mem::take(faces), he, rho);
     for lp in loops {
         if lp
             .iter()
@@ -140,12 +112,7 @@ pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) ->
         {
             continue;
         }
-        let perim: f64 = lp
-            .iter()
-            .zip(lp.iter().cycle().skip(1))
-            .map(|(&a, &b)| dist(pos[a as usize], pos[b as usize]))
-            .sum();
-        if lp.len() > MAX_LOOP || perim > MAX_PERIMETER * rho {
+        if too_big(pos, &lp, rho) {
             continue;
         }
         if let Some(c) = &clip {
@@ -170,18 +137,128 @@ pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) ->
             st.added_faces += na;
         }
     }
-    let Repair {
-        faces: all,
-        removed,
-        ..
-    } = r;
-    *faces = all
-        .into_iter()
-        .zip(removed)
-        .filter(|(_, gone)| !gone)
-        .map(|(f, _)| f)
-        .collect();
+    *faces = r.into_faces();
     st
+}
+
+/// Closes given gaps of a tile mesh along its seam curves (issue #6 item
+/// 2): each loop, in fill orientation, is a run of seam-curve segments no
+/// face holds (the tile's front stopped short of them) followed by the
+/// mesh boundary walked back to the run's start. The run's edges are
+/// border-line edges of the tile, so the rule of [`close_holes`] that
+/// leaves holes with border edges open does not apply to them; everything
+/// else does (the same fill, the same growth rings that never open a
+/// border line, the same checks: no existing edge re-made, no sliver, no
+/// fold, no crossing, crease chains re-made). `chains`: the feature-chain
+/// edges (`[min, max]`) with their kind. Adds no vertex and moves none.
+pub(crate) fn fill_seam_gaps(
+    pos: &[V3],
+    kinds: &[VertexKind],
+    faces: &mut Vec<[u32; 3]>,
+    chains: &[([u32; 2], LineKind)],
+    loops: &[Vec<u32>],
+    rho: f64,
+) -> RepairStats {
+    let mut st = RepairStats::default();
+    if loops.is_empty() {
+        return st;
+    }
+    let mut cons: FastMap<u64, LineKind> = FastMap::default();
+    for &([a, b], kind) in chains {
+        cons.insert(key(a.min(b), a.max(b)), kind);
+    }
+    let mut he: FastMap<u64, u32> = FastMap::default();
+    he.reserve(faces.len() * 3);
+    for (fi, f) in faces.iter().enumerate() {
+        for k in 0..3 {
+            he.insert(key(f[k], f[(k + 1) % 3]), fi as u32);
+        }
+    }
+    let mut r = Repair::new(pos, kinds, &cons, std::mem::take(faces), he, rho);
+    for lp in loops {
+        if lp.len() < 3 || too_big(pos, lp, rho) {
+            continue;
+        }
+        st.holes += 1;
+        // Each step is an edge no face holds in this direction; a step
+        // with a face on neither side is a seam segment of the run.
+        let open = lp
+            .iter()
+            .zip(lp.iter().cycle().skip(1))
+            .all(|(&a, &b)| !r.he.contains_key(&key(a, b)));
+        if !open {
+            continue;
+        }
+        if let Some((nr, na)) = r.repair(lp) {
+            st.closed += 1;
+            st.removed_faces += nr;
+            st.added_faces += na;
+        }
+    }
+    *faces = r.into_faces();
+    st
+}
+
+/// Is loop `lp` beyond what the fill handles (too many edges or too long)?
+fn too_big(pos: &[V3], lp: &[u32], rho: f64) -> bool {
+    let perim: f64 = lp
+        .iter()
+        .zip(lp.iter().cycle().skip(1))
+        .map(|(&a, &b)| dist(pos[a as usize], pos[b as usize]))
+        .sum();
+    lp.len() > MAX_LOOP || perim > MAX_PERIMETER * rho
+}
+
+impl<'a> Repair<'a> {
+    fn new(
+        pos: &'a [V3],
+        kinds: &'a [VertexKind],
+        cons: &'a FastMap<u64, LineKind>,
+        faces: Vec<[u32; 3]>,
+        he: FastMap<u64, u32>,
+        rho: f64,
+    ) -> Self {
+        let mut r = Repair {
+            pos,
+            kinds,
+            cons,
+            cadj: FastMap::default(),
+            faces,
+            removed: Vec::new(),
+            he,
+            vf: Vec::new(),
+            grid: Grid::new(2.0 * rho),
+            cent: Vec::new(),
+            rad: Vec::new(),
+            max_rad: 0.0,
+        };
+        r.removed = vec![false; r.faces.len()];
+        for (&k, &kind) in cons {
+            if kind == LineKind::Crease {
+                let (a, b) = ((k >> 32) as u32, k as u32);
+                r.cadj.entry(a).or_default().push(b);
+                r.cadj.entry(b).or_default().push(a);
+            }
+        }
+        for v in r.cadj.values_mut() {
+            v.sort_unstable();
+        }
+        r.vf = vec![Vec::new(); pos.len()];
+        for fi in 0..r.faces.len() {
+            r.index_face(fi as u32);
+        }
+        r
+    }
+
+    /// The live faces, kept ones in their order, then the fills.
+    fn into_faces(self) -> Vec<[u32; 3]> {
+        self.faces
+            .into_iter()
+            .zip(self.removed)
+            .filter(|(_, gone)| !gone)
+            .map(|(f, _)| f)
+            .collect()
+    }
 }
 
 /// Boundary loops in fill orientation: each step v_k → v_{k+1} is the

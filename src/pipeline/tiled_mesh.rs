@@ -797,6 +797,7 @@ pub fn compute_tile_mesh(
     out.stats.split_vertices = result.stats.split_vertices;
     let mut tm = result.mesh;
     out.stats.dropped_faces = drop_far_side_faces(&mut tm, &mine, &input.seams);
+    fill_seam_gaps(&mut tm, &result.kinds, &mine, rho);
     for (i, p) in tm.vertices.iter().enumerate() {
         if seam_bits.contains(&p.map(f64::to_bits)) {
             out.seam.push(i as u32);
@@ -806,6 +807,218 @@ pub fn compute_tile_mesh(
     out.vertices = tm.vertices;
     out.faces = tm.faces;
     Ok(out)
+}
+
+/// Closes the gaps a tile's front left along its seam curves: a run of
+/// curve segments no face holds, from a mesh vertex `s` to a mesh vertex
+/// `e`, with the tile's boundary walked from one end to the other (at most
+/// a hole's length, never along a seam segment) forms a polygon, filled by
+/// [`mesh::fill_seam_gaps`] (the repair stage's fill and checks). The
+/// run's inner curve points the front never reached are added with their
+/// exact bits (the weld welds by bits); those no fill uses are dropped
+/// again. Seam points with several copies (pinch splits) are ambiguous and
+/// end no run. A pure function of the tile mesh and its curves. Returns
+/// the number of gaps closed.
+fn fill_seam_gaps(
+    tm: &mut TriMesh,
+    kinds: &[mesh::VertexKind],
+    curves: &[&seam::SeamCurve],
+    rho: f64,
+) -> usize {
+    /// Longest boundary walk (edges) from one end of a run to the other.
+    const MAX_WALK: usize = 64;
+    let nv0 = tm.vertices.len();
+    let mut at: HashMap<[u64; 3], Option<u32>> = HashMap::new();
+    for (i, p) in tm.vertices.iter().enumerate() {
+        at.entry(p.map(f64::to_bits))
+            .and_modify(|v| *v = None)
+            .or_insert(Some(i as u32));
+    }
+    let hk = |a: u32, b: u32| ((a as u64) << 32) | b as u64;
+    let mut he: HashSet<u64> = HashSet::new();
+    for f in &tm.faces {
+        for k in 0..3 {
+            he.insert(hk(f[k], f[(k + 1) % 3]));
+        }
+    }
+    // Hole steps b → a for face half-edges a → b without twin.
+    let mut out: HashMap<u32, Vec<u32>> = HashMap::new();
+    for f in &tm.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            if !he.contains(&hk(b, a)) {
+                out.entry(b).or_default().push(a);
+            }
+        }
+    }
+    let mut kinds: Vec<mesh::VertexKind> = kinds.to_vec();
+    kinds.resize(nv0, mesh::VertexKind::Smooth);
+    let mut chains: Vec<([u32; 2], LineKind)> = Vec::new();
+    let mut seam_edge: HashSet<u64> = HashSet::new();
+    let mut loops: Vec<Vec<u32>> = Vec::new();
+    let mut added: HashMap<[u64; 3], u32> = HashMap::new();
+    for c in curves {
+        let n = c.points.len();
+        if n < 2 {
+            continue;
+        }
+        let nseg = if c.closed && n >= 3 { n } else { n - 1 };
+        let vid = |i: usize| -> Option<u32> {
+            at.get(&c.points[i % n].map(f64::to_bits))
+                .copied()
+                .flatten()
+        };
+        let held = |i: usize| -> bool {
+            match (vid(i), vid(i + 1)) {
+                (Some(a), Some(b)) => he.contains(&hk(a, b)) || he.contains(&hk(b, a)),
+                _ => false,
+            }
+        };
+        for i in 0..nseg {
+            if let (Some(a), Some(b)) = (vid(i), vid(i + 1)) {
+                seam_edge.insert(hk(a.min(b), a.max(b)));
+            }
+        }
+        // Start scanning after a held segment so a run never wraps.
+        let Some(first) = (0..nseg).find(|&i| held(i)) else {
+            continue;
+        };
+        let mut k = 1;
+        while k <= nseg {
+            let i = first + k;
+            if held(i % nseg) {
+                k += 1;
+                continue;
+            }
+            // Run of unheld segments from point i to point j.
+            let mut j = i;
+            while j < first + nseg && !held(j % nseg) {
+                j += 1;
+            }
+            k = j - first + 1;
+            let (Some(s), Some(e)) = (vid(i), vid(j)) else {
+                continue;
+            };
+            if s == e {
+                continue;
+            }
+            let inner: Vec<usize> = (i + 1..j).collect();
+            // A run through a vertex the mesh already has is left alone
+            // (the polygon would touch the mesh there).
+            if inner
+                .iter()
+                .any(|&q| at.contains_key(&c.points[q % n].map(f64::to_bits)))
+            {
+                continue;
+            }
+            let walk = |from: u32, to: u32| -> Option<Vec<u32>> {
+                let mut path = vec![from];
+                let mut cur = from;
+                for _ in 0..MAX_WALK {
+                    let nx = out.get(&cur)?;
+                    if nx.len() != 1 {
+                        return None;
+                    }
+                    let x = nx[0];
+                    if seam_edge.contains(&hk(cur.min(x), cur.max(x))) {
+                        return None;
+                    }
+                    if x == to {
+                        return Some(path);
+                    }
+                    if path.contains(&x) {
+                        return None;
+                    }
+                    path.push(x);
+                    cur = x;
+                }
+                None
+            };
+            let mut ids: Vec<u32> = Vec::with_capacity(inner.len());
+            for &q in &inner {
+                let p = c.points[q % n];
+                let id = *added.entry(p.map(f64::to_bits)).or_insert_with(|| {
+                    tm.vertices.push(p);
+                    kinds.push(mesh::VertexKind::Corner);
+                    (tm.vertices.len() - 1) as u32
+                });
+                ids.push(id);
+            }
+            let run: Vec<u32> = std::iter::once(s)
+                .chain(ids.iter().copied())
+                .chain(std::iter::once(e))
+                .collect();
+            for w in run.windows(2) {
+                chains.push(([w[0].min(w[1]), w[0].max(w[1])], LineKind::Border));
+            }
+            // Fill orientation: s → run → e, then the boundary e → … → s;
+            // or the boundary s → … → e, then the run backwards.
+            if let Some(wk) = walk(e, s) {
+                let mut lp = wk;
+                lp.extend(run[..run.len() - 1].iter().copied());
+                loops.push(lp);
+            } else if let Some(wk) = walk(s, e) {
+                let mut lp = wk;
+                lp.extend(run[1..].iter().rev().copied());
+                loops.push(lp);
+            }
+        }
+    }
+    if loops.is_empty() {
+        tm.vertices.truncate(nv0);
+        return 0;
+    }
+    // Seam segments the mesh holds stay border lines; other edges between
+    // two feature vertices count as crease chain edges (the fill re-makes
+    // them if it removes their faces).
+    for f in &tm.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k].min(f[(k + 1) % 3]), f[k].max(f[(k + 1) % 3]));
+            let feature = |v: u32| {
+                matches!(
+                    kinds[v as usize],
+                    mesh::VertexKind::Crease | mesh::VertexKind::Corner
+                )
+            };
+            if seam_edge.contains(&hk(a, b)) {
+                chains.push(([a, b], LineKind::Border));
+            } else if feature(a) && feature(b) {
+                chains.push(([a, b], LineKind::Crease));
+            }
+        }
+    }
+    chains.sort_by_key(|&(e, k)| (e, k != LineKind::Border));
+    chains.dedup_by_key(|&mut (e, _)| e);
+    let st = mesh::fill_seam_gaps(&tm.vertices, &kinds, &mut tm.faces, &chains, &loops, rho);
+    // Drop the added points no fill uses (they are the last vertices).
+    let mut used = vec![false; tm.vertices.len() - nv0];
+    for f in &tm.faces {
+        for &v in f {
+            if v as usize >= nv0 {
+                used[v as usize - nv0] = true;
+            }
+        }
+    }
+    let mut remap: Vec<u32> = Vec::with_capacity(used.len());
+    let mut next = nv0 as u32;
+    let mut keep: Vec<[f64; 3]> = Vec::new();
+    for (q, &u) in used.iter().enumerate() {
+        remap.push(next);
+        if u {
+            keep.push(tm.vertices[nv0 + q]);
+            next += 1;
+        }
+    }
+    tm.vertices.truncate(nv0);
+    tm.vertices.extend(keep);
+    for f in &mut tm.faces {
+        for v in f.iter_mut() {
+            if *v as usize >= nv0 {
+                *v = remap[*v as usize - nv0];
+            }
+        }
+    }
+    st.closed
 }
 
 /// Where the surface grazes a seam plane it can fold back to the same side
