@@ -405,7 +405,7 @@ fn block_seams(tiles: &str, crack_bound: usize) {
     // mesh repair stage and the streamed weld (main): 40 and 50, with 17
     // and 34 loops, untiled 8. With the tiles' seam-gap fill (a run of
     // curve segments no face holds closed against the tile's boundary):
-    // 25 and 40, with 13 and 31 loops.
+    // 25 and 34, with 13 and 30 loops.
     assert!(tm.inconsistent_orientation_edges <= 12, "{tm:?}");
     // Measured −1.3 % (2×2) and −2.4 % (4×4): holes along the seams (the
     // target is 2 %); a doubled sheet would add ~100 %.
@@ -434,5 +434,5 @@ fn cli_block_2x2_welds_without_cracks() {
 #[test]
 #[ignore]
 fn cli_block_4x4_welds_without_cracks() {
-    block_seams("4x4", 42);
+    block_seams("4x4", 36);
 }

@@ -879,23 +879,29 @@ fn fill_seam_gaps(
                 seam_edge.insert(hk(a.min(b), a.max(b)));
             }
         }
-        // Start scanning after a held segment so a run never wraps.
-        let Some(first) = (0..nseg).find(|&i| held(i)) else {
-            continue;
+        // A closed curve is scanned from just after a held segment so a
+        // run never wraps; an open one from its first point.
+        let (lo, hi) = if c.closed && n >= 3 {
+            let Some(h) = (0..nseg).find(|&i| held(i)) else {
+                continue;
+            };
+            (h + 1, h + 1 + nseg)
+        } else {
+            (0, nseg)
         };
-        let mut k = 1;
-        while k <= nseg {
-            let i = first + k;
+        let mut next = lo;
+        while next < hi {
+            let i = next;
             if held(i % nseg) {
-                k += 1;
+                next += 1;
                 continue;
             }
             // Run of unheld segments from point i to point j.
             let mut j = i;
-            while j < first + nseg && !held(j % nseg) {
+            while j < hi && !held(j % nseg) {
                 j += 1;
             }
-            k = j - first + 1;
+            next = j + 1;
             let (Some(s), Some(e)) = (vid(i), vid(j)) else {
                 continue;
             };
