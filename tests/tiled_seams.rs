@@ -391,14 +391,14 @@ fn block_seams(tiles: &str, crack_bound: usize) {
     );
     assert_eq!(tm.non_manifold_edges, 0, "{tm:?}");
     assert_eq!(tm.non_manifold_vertices, 0, "{tm:?}");
-    // Known defects, bounded at what was measured so a regression fails:
-    // edges of inconsistent orientation at 2×2 (a weld that closes a cycle
-    // with opposite orientations: 1 on the seams branch, 9 of 52 112 edges
-    // after merging the mesher's 3-D intersection tests; 0 at 4×4), and open edges lying in a
-    // seam plane where a seam curve breaks off (11 at 2×2 on the seams
-    // branch, 16 after the mesher merge, of 523 boundary edges; 25 at 4×4;
-    // untiled 449).
-    assert!(tm.inconsistent_orientation_edges <= 12, "{tm:?}");
+    // Orientation is consistent: where the weld closes a cycle with
+    // opposite orientations (a fold meeting the seam: 9 inconsistent edges
+    // at 2×2 before), the streamed weld cuts it open (one seam vertex
+    // unwelded, two more open seam edges). Known defect, bounded at what
+    // was measured so a regression fails: open edges lying in a seam plane
+    // where a seam curve breaks off (16 at 2×2 after the mesher merge, 18
+    // with the cut, of 525 boundary edges; 25 at 4×4; untiled 449).
+    assert_eq!(tm.inconsistent_orientation_edges, 0, "{tm:?}");
     // Measured −1.1 % (2×2) and −2.4 % (4×4): holes where a seam curve
     // breaks off; a doubled sheet would add ~100 %.
     assert!(

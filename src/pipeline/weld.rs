@@ -980,9 +980,9 @@ fn decide(
     let (dsu, tie_conflicts) = loop {
         let mut order: Vec<u32> = (0..seam_edges.len() as u32).collect();
         order.sort_by_key(|&k| seam_edges[k as usize].key());
-        let mut dsu = ParityDsu::new(nc);
         let mut open = vec![false; nc];
-        let mut bad: Vec<(u32, u32)> = Vec::new();
+        // (component, component, need opposite flips, the two edges).
+        let mut ties: Vec<(u32, u32, bool, u32, u32)> = Vec::new();
         let mut i = 0;
         while i < order.len() {
             let key = seam_edges[order[i] as usize].key();
@@ -991,20 +991,36 @@ fn decide(
                 j += 1;
             }
             if j - i == 2 {
-                let (e1, e2) = (
-                    &seam_edges[order[i] as usize],
-                    &seam_edges[order[i + 1] as usize],
-                );
+                let (k1, k2) = (order[i], order[i + 1]);
+                let (e1, e2) = (&seam_edges[k1 as usize], &seam_edges[k2 as usize]);
                 // Same direction: the two components need opposite flips.
-                if !dsu.tie(e1.comp, e2.comp, e1.x == e2.x) {
-                    bad.push((order[i], order[i + 1]));
-                }
+                ties.push((e1.comp, e2.comp, e1.x == e2.x, k1, k2));
             } else {
                 for &k in &order[i..j] {
                     open[seam_edges[k as usize].comp as usize] = true;
                 }
             }
             i = j;
+        }
+        // The ties between two components vote; pairs are joined by the
+        // majority, most votes first, so one folded edge among many sound
+        // ones is the one cut (not all the others).
+        let mut votes: HashMap<(u32, u32), [u32; 2]> = HashMap::new();
+        for &(a, b, d, _, _) in &ties {
+            votes.entry((a.min(b), a.max(b))).or_default()[d as usize] += 1;
+        }
+        let mut pairs: Vec<((u32, u32), [u32; 2])> = votes.into_iter().collect();
+        pairs.sort_by_key(|&(p, v)| (std::cmp::Reverse(v[0].max(v[1])), p));
+        let mut dsu = ParityDsu::new(nc);
+        for ((a, b), v) in pairs {
+            dsu.tie(a, b, v[1] > v[0]);
+        }
+        let mut bad: Vec<(u32, u32)> = Vec::new();
+        for &(a, b, d, k1, k2) in &ties {
+            let ((ra, pa), (rb, pb)) = (dsu.find(a), dsu.find(b));
+            if ra != rb || pa ^ pb != d {
+                bad.push((k1, k2));
+            }
         }
         if bad.is_empty() || cuts.len() >= MAX_CUTS {
             for (c, o) in open.into_iter().enumerate() {
@@ -1022,8 +1038,12 @@ fn decide(
             *degree.entry((e.tile, e.x)).or_default() += 1;
             *degree.entry((e.tile, e.y)).or_default() += 1;
         }
-        for (k1, k2) in bad {
+        for &(k1, k2) in &bad {
             let (e1, e2) = (&seam_edges[k1 as usize], &seam_edges[k2 as usize]);
+            // Already opened by a cut at a neighbouring bad edge.
+            if e1.key() != e2.key() {
+                continue;
+            }
             let e = if (e2.tile, e2.comp) >= (e1.tile, e1.comp) {
                 e2
             } else {
@@ -1031,16 +1051,31 @@ fn decide(
             };
             let tile = e.tile;
             let d = |v: u32| degree.get(&(tile, v)).copied().unwrap_or(0);
-            let v = if (d(e.x), e.x) <= (d(e.y), e.y) {
-                e.x
-            } else {
-                e.y
+            // Bad edges still welded at `v` in this tile: cutting there
+            // opens them together (along a run, every other vertex).
+            let still_bad = |v: u32| {
+                bad.iter()
+                    .filter(|&&(a, b)| {
+                        let (x, y) = (&seam_edges[a as usize], &seam_edges[b as usize]);
+                        x.key() == y.key()
+                            && [x, y]
+                                .iter()
+                                .any(|e| e.tile == tile && (e.x == v || e.y == v))
+                    })
+                    .count()
             };
+            let score = |v: u32| (std::cmp::Reverse(still_bad(v)), d(v), v);
+            let v = if score(e.x) <= score(e.y) { e.x } else { e.y };
             if cuts.iter().any(|&(t, w, _)| t == tile && w == v) {
                 continue;
             }
             let id = nv + copies.len() as u32;
-            copies.push(seam_pos.get(&v).copied().unwrap_or([f64::NAN; 3]));
+            // The end may be a copy already (cut again in a later round).
+            let pos = match v.checked_sub(nv) {
+                Some(k) => copies.get(k as usize).copied(),
+                None => seam_pos.get(&v).copied(),
+            };
+            copies.push(pos.unwrap_or([f64::NAN; 3]));
             cuts.push((tile, v, id));
             for e in seam_edges.iter_mut().filter(|e| e.tile == tile) {
                 for w in [&mut e.x, &mut e.y] {
