@@ -391,20 +391,17 @@ fn block_seams(tiles: &str, crack_bound: usize) {
     );
     assert_eq!(tm.non_manifold_edges, 0, "{tm:?}");
     assert_eq!(tm.non_manifold_vertices, 0, "{tm:?}");
-    // Known defects, bounded at what was measured so a regression fails:
-    // edges of inconsistent orientation at 2×2 (a weld that closes a cycle
-    // with opposite orientations: 1 on the seams branch, 9 of 52 112 edges
-    // after merging the mesher's 3-D intersection tests; 0 at 4×4), and
-    // open edges lying in a seam plane: seam curve edges that one tile
-    // meshed and the other left at the rim of a hole. Since the traces
-    // follow the surface round creases the curves reach into those holes
-    // (the curves cover 3× more of the true plane section at 4×4), so the
-    // holes' rims run along the seam: 38 at 2×2 (was 16) and 44 at 4×4
-    // (was 25) with the same hole count (21 and 35 loops against 20 and
-    // 34; untiled 17); 530 and 260 boundary edges, untiled 449. After the
-    // mesh repair stage and the streamed weld (main): 40 and 50, with 17
-    // and 34 loops, untiled 8.
-    assert!(tm.inconsistent_orientation_edges <= 12, "{tm:?}");
+    // Orientation is consistent: where the weld closes a cycle with
+    // opposite orientations (a fold meeting the seam: 9 inconsistent edges
+    // at 2×2 before), the streamed weld cuts it open (one seam vertex
+    // unwelded, two more open seam edges). Known defect, bounded at what
+    // was measured so a regression fails: open edges lying in a seam plane,
+    // seam curve edges that one tile meshed and the other left at the rim
+    // of a hole. Since the traces follow the surface round creases the
+    // curves reach into those holes, so the holes' rims run along the seam:
+    // 40 at 2×2 and 50 at 4×4 (was 16 and 25) with about the same hole
+    // count (17 and 34 loops; untiled 8).
+    assert_eq!(tm.inconsistent_orientation_edges, 0, "{tm:?}");
     // Measured −1.3 % (2×2) and −2.4 % (4×4): holes along the seams (the
     // target is 2 %); a doubled sheet would add ~100 %.
     assert!(
