@@ -685,28 +685,28 @@ pub fn run_all_tiles(
 }
 
 /// Admission by estimated bytes.
-struct Gate {
+pub(crate) struct Gate {
     budget: u64,
     used: Mutex<u64>,
     cv: Condvar,
 }
 
 impl Gate {
-    fn new(budget: u64) -> Gate {
+    pub(crate) fn new(budget: u64) -> Gate {
         Gate {
             budget,
             used: Mutex::new(0),
             cv: Condvar::new(),
         }
     }
-    fn acquire(&self, need: u64) {
+    pub(crate) fn acquire(&self, need: u64) {
         let mut used = self.used.lock().unwrap_or_else(|e| e.into_inner());
         while *used > 0 && *used + need > self.budget {
             used = self.cv.wait(used).unwrap_or_else(|e| e.into_inner());
         }
         *used += need;
     }
-    fn release(&self, need: u64) {
+    pub(crate) fn release(&self, need: u64) {
         let mut used = self.used.lock().unwrap_or_else(|e| e.into_inner());
         *used = used.saturating_sub(need);
         self.cv.notify_all();

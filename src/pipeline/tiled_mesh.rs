@@ -77,6 +77,11 @@ pub const MESH_VERSION: u32 = 2;
 /// they are large and short-lived; level 1 compresses JSON numbers as
 /// well as 3 here, in half the time.
 const MESH_ZSTD_LEVEL: i32 = 1;
+/// Peak memory of one tile's mesh job per patch of its input (patch
+/// surface, mesher state, output; faces grow with patches, ≈ 25 per patch,
+/// not with points): measured 11.5 kB on the 10 M-point terrain (4 × 4)
+/// and 11.8 kB on a 3.3 M-point tile of the 100 M one.
+pub const MESH_BYTES_PER_PATCH: u64 = 12_000;
 /// A tile meshes over the patches with centres within this many σ (plus
 /// 2 ρ) of its core: the projection near the core then sees every patch it
 /// would see in the whole graph (blend radius 1.75 σ, reach 2.5 σ).
@@ -626,6 +631,73 @@ impl TileSlices {
     }
 }
 
+/// Patches within this many σ (plus 4 ρ and the largest plane move) of an
+/// interior plane of the plan make the seam computation's graph: every
+/// projection the trace makes is of a point within a few ρ of a (moved)
+/// plane, and sees only patches within 2.5 σ of it (farther primaries are
+/// refused), reached by hint walks that only get closer to the point.
+pub const SEAM_BAND_SIGMA: f64 = 3.0;
+
+/// The part of the stitched graph the seams are computed from: the patches
+/// in the band around the interior planes ([`SEAM_BAND_SIGMA`]) with their
+/// full adjacency, plus their neighbours (blended, never primary), in
+/// stitched order, `origin_patch` = stitched id. The seams come out as
+/// from the whole graph (the 10 M-point terrain: the same bytes) at a
+/// tenth of its memory.
+fn seam_band_graph(st: &StitchedGraph, cores: &[Bounds3], max_shift: f64, rho: f64) -> PatchGraph {
+    let band = max_shift + SEAM_BAND_SIGMA * st.sigma + 4.0 * rho;
+    let mut planes: Vec<(usize, f64)> = seam::seams_of(cores)
+        .iter()
+        .map(|sm| (sm.axis as usize, sm.at))
+        .collect();
+    planes.sort_by(|x, y| x.0.cmp(&y.0).then(x.1.total_cmp(&y.1)));
+    planes.dedup();
+    let n = st.patches.len();
+    // 0: out, 1: in the band, 2: a neighbour of the band only.
+    let mut mark = vec![0u8; n];
+    for (i, p) in st.patches.iter().enumerate() {
+        if planes
+            .iter()
+            .any(|&(a, at)| (p.center[a] - at).abs() <= band)
+        {
+            mark[i] = 1;
+        }
+    }
+    let valid = |a: u32, b: u32| (a as usize) < n && (b as usize) < n;
+    for &[a, b] in &st.edges {
+        if valid(a, b) {
+            let (ma, mb) = (mark[a as usize], mark[b as usize]);
+            if ma == 1 && mb == 0 {
+                mark[b as usize] = 2;
+            } else if mb == 1 && ma == 0 {
+                mark[a as usize] = 2;
+            }
+        }
+    }
+    let mut local = vec![u32::MAX; n];
+    let mut g = tiled::empty_graph(st.sigma, st.noise);
+    for (i, p) in st.patches.iter().enumerate() {
+        if mark[i] != 0 {
+            local[i] = g.patches.len() as u32;
+            g.patches.push(p.to_patch(i as u32));
+        }
+    }
+    g.adjacency = vec![Vec::new(); g.patches.len()];
+    for &[a, b] in &st.edges {
+        if valid(a, b) {
+            let (la, lb) = (local[a as usize], local[b as usize]);
+            if la != u32::MAX && lb != u32::MAX {
+                g.adjacency[la as usize].push(lb);
+                g.adjacency[lb as usize].push(la);
+            }
+        }
+    }
+    for l in &mut g.adjacency {
+        l.sort_unstable();
+    }
+    g
+}
+
 fn compute_seams(
     m: &Manifest,
     st: &StitchedGraph,
@@ -633,8 +705,8 @@ fn compute_seams(
     stitch_hash: String,
     config_hash: String,
 ) -> crate::Result<SeamsRecord> {
-    let graph = st.to_patch_graph();
     let rho = edge_length(cfg, st.sigma);
+    let graph = seam_band_graph(st, &tiled::core_bounds_in_frame(m), 0.5 * m.halo, rho);
     let features = st.features();
     // Planes move by at most half the halo, so every core keeps at least
     // the halo's width (plan keeps sides ≥ 2 halos).
@@ -953,7 +1025,8 @@ pub struct MeshAllReport {
     pub seconds: f64,
 }
 
-/// Meshes every tile without a finished mesh, in parallel, largest first.
+/// Meshes every tile without a finished mesh, in parallel under the memory
+/// budget ([`MESH_BYTES_PER_PATCH`]), largest first.
 pub fn run_all_meshes(
     work: &Path,
     cfg: &Config,
@@ -979,13 +1052,24 @@ pub fn run_all_meshes(
     }
     if !todo.is_empty() {
         progress.start("mesh tiles", Some(todo.len() as u64));
+        // As many tiles in flight as the memory budget allows (always one).
+        let gate = tiled::Gate::new(tiled::memory_budget(cfg));
         let results: Vec<crate::Result<()>> = todo
             .par_iter()
             .map(|&id| {
+                // The input is small next to the mesh job; its patch count
+                // sizes the job.
                 let r = read_tile_input(&tile_input_path(work, id))
                     .map_err(crate::Error::from)
-                    .and_then(|input| compute_tile_mesh(&m, &input, &key, &Silent))
-                    .and_then(|r| Ok(write_tile_mesh(&tile_mesh_path(work, id), &r)?));
+                    .and_then(|input| {
+                        let need =
+                            (input.patches.len() as u64).saturating_mul(MESH_BYTES_PER_PATCH);
+                        gate.acquire(need);
+                        let r = compute_tile_mesh(&m, &input, &key, &Silent)
+                            .and_then(|r| Ok(write_tile_mesh(&tile_mesh_path(work, id), &r)?));
+                        gate.release(need);
+                        r
+                    });
                 progress.advance(1);
                 r
             })
