@@ -1,5 +1,5 @@
 //! Mesher throughput on analytic surfaces at ~200 k triangles (the size of a
-//! 1 M-point scene at ρ ≈ 1 cm). `cargo run --release --example mesh_bench`
+//! 1 M-point scene at ρ ≈ 1 cm). `cargo run --release --example mesh_bench [-- --no-repair]`
 //! Prints triangles per second and the topology of each result.
 
 use std::time::Instant;
@@ -27,7 +27,10 @@ fn cpu_seconds() -> f64 {
 fn bench(name: &str, s: &dyn Surface, f: &FeatureSet, seed: [f64; 3], rho: f64) {
     let t0 = Instant::now();
     let c0 = cpu_seconds();
-    let r = triangulate(s, f, &[seed], &MeshOptions::new(rho), &Silent).expect("mesh");
+    let mut opts = MeshOptions::new(rho);
+    // `--no-repair`: without the repair stage and crease-ring relaxation.
+    opts.repair = !std::env::args().any(|a| a == "--no-repair");
+    let r = triangulate(s, f, &[seed], &opts, &Silent).expect("mesh");
     let dt = t0.elapsed().as_secs_f64();
     let dc = cpu_seconds() - c0;
     let t = check(&r.mesh);

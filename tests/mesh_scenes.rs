@@ -49,13 +49,14 @@ fn boundary_segments(mesh: &TriMesh) -> Vec<[[f64; 3]; 2]> {
 
 fn report(name: &str, t: &TopologyReport, m: &MeshedGraph) {
     eprintln!(
-        "{name}: {} faces, {} boundary edges in {} loops, {} self-intersecting edges, {} components, filled holes {}, split vertices {}",
+        "{name}: {} faces, {} boundary edges in {} loops, {} self-intersecting edges, {} components, filled holes {}, repaired holes {}, split vertices {}",
         t.faces,
         t.boundary_edges,
         t.boundary_loops,
         t.self_intersecting_edges,
         t.components,
         m.stats.filled_holes,
+        m.stats.repaired_holes,
         m.stats.split_vertices
     );
 }
@@ -94,20 +95,22 @@ fn cube_at_0_2_percent_is_watertight_without_self_intersections() {
     assert_eq!(t.genus(), Some(0));
 }
 
-// Measured at 0.2 % noise with the default scene parameters: block 15
-// boundary edges of about 58 000 (2 small holes), stairs 1169 of about
-// 75 000 (12 holes along its concave tread/riser creases). Known defect:
-// not every closed solid with creases is watertight yet.
+// Measured at 0.2 % noise with the default scene parameters, after the
+// repair stage: block 9 boundary edges of about 57 000 (1 small hole; 15
+// in 2 holes before the repair), stairs 1148 of about 75 000 (7 holes
+// along its concave tread/riser creases, 12 before; most are long strips
+// beyond the repair's size limit). Known defect: not every closed solid
+// with creases is watertight yet.
 #[test]
 #[ignore]
 fn block_at_0_2_percent_has_no_self_intersections_and_few_small_holes() {
-    assert_closed(SceneKind::Block, "block", 0.0006);
+    assert_closed(SceneKind::Block, "block", 0.0003);
 }
 
 #[test]
 #[ignore]
 fn stairs_at_0_2_percent_have_no_self_intersections() {
-    assert_closed(SceneKind::Stairs, "stairs", 0.03);
+    assert_closed(SceneKind::Stairs, "stairs", 0.02);
 }
 
 /// The room's open top and window stay open: its ground-truth border is

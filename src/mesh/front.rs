@@ -134,6 +134,9 @@ pub struct MeshStats {
     pub repaired_holes: usize,
     pub repair_removed_faces: usize,
     pub repair_added_faces: usize,
+    /// Smooth vertices beside crease chains moved by the relaxation that
+    /// follows the repair.
+    pub relaxed_vertices: usize,
 }
 
 /// The mesher's output.
@@ -1436,6 +1439,7 @@ impl<'s> Mesher<'s> {
 
     fn finish(mut self) -> MeshResult {
         self.repair_holes();
+        self.relax_crease_rings();
         for ed in &self.edges {
             if !ed.alive {
                 continue;
@@ -1545,6 +1549,29 @@ impl<'s> Mesher<'s> {
                 piece: NONE,
             });
             self.front.insert(key(a, b), id);
+        }
+    }
+
+    /// Smooths the one-ring of the crease chains
+    /// ([`super::repair::relax_near_creases`]); not when meshing a tile
+    /// (`clip`), whose seam must match its neighbour's exactly.
+    fn relax_crease_rings(&mut self) {
+        if !self.repair || self.clip.is_some() {
+            return;
+        }
+        let mut pos: Vec<V3> = self.verts.iter().map(|v| v.p).collect();
+        let pieces: Vec<u32> = self.verts.iter().map(|v| v.piece).collect();
+        let n = super::repair::relax_near_creases(
+            &mut pos,
+            &pieces,
+            &self.kind,
+            &self.faces,
+            self.surf,
+            self.rho,
+        );
+        self.stats.relaxed_vertices += n;
+        for (v, p) in self.verts.iter_mut().zip(pos) {
+            v.p = p;
         }
     }
 

@@ -50,13 +50,17 @@ const MAX_CHAIN_PATH: usize = 24;
 const MAX_RINGS: usize = 2;
 /// A fill whose largest dihedral off the crease chains exceeds this is a
 /// fold, refused.
-const MAX_DIHEDRAL_DEG: f64 = 120.0;
+const MAX_DIHEDRAL_DEG: f64 = 60.0;
 /// The dihedral across a crease chain edge (or a chord between two feature
 /// vertices) counts this much: a crease is meant to fold.
 const CREASE_WEIGHT: f64 = 0.1;
 /// Fill triangles must have a height of at least this share of their
 /// longest edge (≈ 1.1° smallest angle).
 const MIN_HEIGHT_RATIO: f64 = 0.02;
+/// Crease one-ring relaxation: largest move (× ρ), and the smallest angle
+/// a moved vertex's faces may get (unless they had less before).
+const RELAX_MAX_MOVE: f64 = 0.5;
+const RELAX_MIN_ANGLE_DEG: f64 = 15.0;
 /// Holes within this (× ρ) of the clip box are left open.
 const CLIP_MARGIN: f64 = 2.0;
 
@@ -799,6 +803,125 @@ impl Repair<'_> {
     }
 }
 
+/// Smooths the one-ring of the crease chains: every smooth vertex joined
+/// to a crease or corner vertex moves to the centroid of its neighbours,
+/// projected onto the surface (its own piece as hint). The front places
+/// these vertices while it is turning around the crease, and some end up
+/// pulled toward the other sheet, which makes mild (25–40°) kinks beside
+/// the crease. A move is kept only if no face around the vertex flips or
+/// gets thinner than `RELAX_MIN_ANGLE_DEG` (or thinner than it was), and no
+/// edge of those faces crosses a face (the judge's test). Sequential in
+/// vertex order, so deterministic. Returns the number of vertices moved.
+pub(super) fn relax_near_creases(
+    pos: &mut [V3],
+    pieces: &[u32],
+    kinds: &[VertexKind],
+    faces: &[[u32; 3]],
+    surf: &dyn super::Surface,
+    rho: f64,
+) -> usize {
+    let nv = pos.len();
+    let mut vf: Vec<Vec<u32>> = vec![Vec::new(); nv];
+    for (fi, f) in faces.iter().enumerate() {
+        for &v in f {
+            vf[v as usize].push(fi as u32);
+        }
+    }
+    let feature = |v: u32| matches!(kinds[v as usize], VertexKind::Crease | VertexKind::Corner);
+    let mut grid = Grid::new(2.0 * rho);
+    let mut max_rad: f64 = 0.0;
+    let mut circles: Vec<(V3, f64)> = Vec::with_capacity(faces.len());
+    for (fi, f) in faces.iter().enumerate() {
+        let (g, r) = circle(pos, f);
+        grid.insert(fi as u32, g);
+        max_rad = max_rad.max(r);
+        circles.push((g, r));
+    }
+    // Vertices may move by up to RELAX_MAX_MOVE ρ: the grid keys stay the
+    // old centroids, so queries reach that much farther.
+    let slack = RELAX_MAX_MOVE * rho;
+    let mut moved = 0;
+    for v in 0..nv as u32 {
+        if kinds[v as usize] != VertexKind::Smooth || vf[v as usize].is_empty() {
+            continue;
+        }
+        let mut nb: Vec<u32> = vf[v as usize]
+            .iter()
+            .flat_map(|&f| faces[f as usize])
+            .filter(|&x| x != v)
+            .collect();
+        nb.sort_unstable();
+        nb.dedup();
+        if !nb.iter().any(|&x| feature(x)) {
+            continue;
+        }
+        let mut c = [0.0; 3];
+        for &x in &nb {
+            c = add(c, scale(pos[x as usize], 1.0 / nb.len() as f64));
+        }
+        let hint = (pieces[v as usize] != u32::MAX).then_some(pieces[v as usize]);
+        let Some((p, _, _)) = surf.project(c, hint) else {
+            continue;
+        };
+        let old = pos[v as usize];
+        if dist(p, c) > 0.25 * rho || dist(p, old) > slack {
+            continue;
+        }
+        // Shape and orientation of the faces around v.
+        let before: Vec<(Option<V3>, f64)> = vf[v as usize]
+            .iter()
+            .map(|&f| face_shape(pos, &faces[f as usize]))
+            .collect();
+        pos[v as usize] = p;
+        let ok = vf[v as usize].iter().zip(&before).all(|(&f, &(n0, a0))| {
+            let (n1, a1) = face_shape(pos, &faces[f as usize]);
+            match (n0, n1) {
+                (Some(n0), Some(n1)) => {
+                    dot(n0, n1) > 0.7 && (a1 >= RELAX_MIN_ANGLE_DEG.to_radians() || a1 >= a0)
+                }
+                _ => false,
+            }
+        }) && vf[v as usize].iter().all(|&f| {
+            let t = &faces[f as usize];
+            let (g, r) = circle(pos, t);
+            let mut bad = false;
+            grid.for_each(g, r + max_rad + slack, |h| {
+                let (gh, rh) = circles[h as usize];
+                if !bad && h != f && dist2(gh, g) <= (r + rh + slack).powi(2) {
+                    bad = crosses(&faces[h as usize], pos, t, pos);
+                }
+            });
+            !bad
+        });
+        if ok {
+            moved += 1;
+        } else {
+            pos[v as usize] = old;
+        }
+    }
+    moved
+}
+
+/// Centroid and circumradius about it of face `f`.
+fn circle(pos: &[V3], f: &[u32; 3]) -> (V3, f64) {
+    let (a, b, c) = (pos[f[0] as usize], pos[f[1] as usize], pos[f[2] as usize]);
+    let g = scale(add(add(a, b), c), 1.0 / 3.0);
+    (g, dist(g, a).max(dist(g, b)).max(dist(g, c)))
+}
+
+/// Unit normal and smallest angle (radians) of face `f`.
+fn face_shape(pos: &[V3], f: &[u32; 3]) -> (Option<V3>, f64) {
+    let (a, b, c) = (pos[f[0] as usize], pos[f[1] as usize], pos[f[2] as usize]);
+    let ang = |p: V3, q: V3, r: V3| {
+        let (u, w) = (sub(q, p), sub(r, p));
+        (dot(u, w) / (norm(u) * norm(w)).max(1e-300))
+            .clamp(-1.0, 1.0)
+            .acos()
+    };
+    let m = ang(a, b, c).min(ang(b, c, a)).min(ang(c, a, b));
+    (tri_normal(a, b, c), m)
+}
+
 /// Do faces `f` and `t` intersect by the judge's rule: an edge of one
 /// properly crossing the other where the edge shares no vertex with it?
 fn crosses(f: &[u32; 3], pf: &[V3], t: &[u32; 3], pt: &[V3]) -> bool {
@@ -902,6 +1025,57 @@ mod tests {
         for f in &faces {
             let n = tri_normal(pos[f[0] as usize], pos[f[1] as usize], pos[f[2] as usize]).unwrap();
             assert!(n[2] > 0.999, "{f:?} {n:?}");
+        }
+    }
+
+    /// A hole over a crease, with a crease vertex inside it that lost all
+    /// its faces: the fill is split along the crease chain, so the chain
+    /// edges and the vertex come back and each side of the fill lies in
+    /// its own plane.
+    #[test]
+    fn a_hole_across_a_crease_is_split_along_the_chain() {
+        let (mut pos, mut faces) = grid_mesh(6);
+        // Fold the grid up along y = 3: rows above it go to z = y − 3.
+        for p in &mut pos {
+            if p[1] > 3.0 {
+                *p = [p[0], 3.0, p[1] - 3.0];
+            }
+        }
+        let id = |i: u32, j: u32| j * 7 + i;
+        let mut kinds = vec![VertexKind::Smooth; pos.len()];
+        let mut cons = FastMap::default();
+        for i in 0..7 {
+            kinds[id(i, 3) as usize] = VertexKind::Crease;
+            if i < 6 {
+                cons.insert(key(id(i, 3), id(i + 1, 3)), LineKind::Crease);
+            }
+        }
+        let c = id(3, 3);
+        faces.retain(|f| !f.contains(&c));
+        let st = close_holes(
+            RepairMesh {
+                pos: &pos,
+                kinds: &kinds,
+                faces: &mut faces,
+                cons: &cons,
+            },
+            1.0,
+            None,
+        );
+        assert_eq!(st.closed, 1, "{st:?}");
+        assert_eq!(boundary_edges(&faces), 24);
+        let has = |a: u32, b: u32| {
+            faces
+                .iter()
+                .any(|f| (0..3).any(|k| f[k] == a && f[(k + 1) % 3] == b))
+        };
+        for (a, b) in [(id(2, 3), c), (c, id(4, 3))] {
+            assert!(has(a, b) && has(b, a), "crease edge {a}-{b} not re-made");
+        }
+        for f in faces.iter().filter(|f| f.contains(&c)) {
+            let n = tri_normal(pos[f[0] as usize], pos[f[1] as usize], pos[f[2] as usize]).unwrap();
+            // Either the floor (+z) or the wall (−y): never across both.
+            assert!(n[2] > 0.999 || n[1] < -0.999, "{f:?} {n:?}");
         }
     }
 
