@@ -400,7 +400,9 @@ fn block_seams(tiles: &str, crack_bound: usize) {
     // of a hole. Since the traces follow the surface round creases the
     // curves reach into those holes, so the holes' rims run along the seam:
     // 40 at 2×2 and 50 at 4×4 (was 16 and 25) with about the same hole
-    // count (17 and 34 loops; untiled 8).
+    // count (17 and 34 loops; untiled 8). With the tiles' seam-gap fill (a
+    // run of curve segments no face holds closed against the tile's
+    // boundary): 25 and 40, with 13 and 31 loops.
     assert_eq!(tm.inconsistent_orientation_edges, 0, "{tm:?}");
     // Measured −1.3 % (2×2) and −2.4 % (4×4): holes along the seams (the
     // target is 2 %); a doubled sheet would add ~100 %.
@@ -423,11 +425,11 @@ fn block_seams(tiles: &str, crack_bound: usize) {
 #[test]
 #[ignore]
 fn cli_block_2x2_welds_without_cracks() {
-    block_seams("2x2", 42);
+    block_seams("2x2", 27);
 }
 
 #[test]
 #[ignore]
 fn cli_block_4x4_welds_without_cracks() {
-    block_seams("4x4", 54);
+    block_seams("4x4", 42);
 }
