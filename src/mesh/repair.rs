@@ -730,12 +730,25 @@ impl Repair<'_> {
     /// Crease chain edges kept, and no self-intersection with the live
     /// mesh outside `region` or within the fill.
     fn fill_ok(&self, tris: &[[u32; 3]], region: &BTreeSet<u32>) -> bool {
-        // Every crease chain edge the region held is re-made or kept.
-        let mut made: FastMap<u64, ()> = FastMap::default();
+        // Manifold: every directed half-edge once (sub-polygons split along
+        // a chain share its ends, so two fills could make the same chord),
+        // at most two faces per edge with the live mesh outside `region`.
+        let live_he = |a: u32, b: u32| self.he.get(&key(a, b)).is_some_and(|g| !region.contains(g));
+        let mut made: FastMap<u64, u32> = FastMap::default();
+        let mut directed: FastMap<u64, ()> = FastMap::default();
         for t in tris {
             for k in 0..3 {
                 let (a, b) = (t[k], t[(k + 1) % 3]);
-                made.insert(key(a.min(b), a.max(b)), ());
+                if directed.insert(key(a, b), ()).is_some() || live_he(a, b) {
+                    return false;
+                }
+                *made.entry(key(a.min(b), a.max(b))).or_insert(0) += 1;
+            }
+        }
+        for (&k, &c) in &made {
+            let (a, b) = ((k >> 32) as u32, k as u32);
+            if c as usize + live_he(a, b) as usize + live_he(b, a) as usize > 2 {
+                return false;
             }
         }
         for &f in region {
