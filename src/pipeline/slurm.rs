@@ -37,9 +37,11 @@
 //!   tile (`plan::summarize(..).memory_per_tile_max`, i.e. expected core +
 //!   halo points times `TILE_BYTES_PER_POINT`) times [`MEM_SAFETY`] plus
 //!   [`MEM_BASE_MIB`]. bucket: its own budget (`tiling.memory_mib`, or the
-//!   bucket default) plus the base. merge: [`MERGE_BYTES_PER_POINT`] per
-//!   input point times the safety factor, plus the base (merge holds the
-//!   output mesh).
+//!   bucket default) plus the base. merge, meshing per tile:
+//!   [`MERGE_TILE_BYTES_PER_POINT`] per point of the largest tile (the
+//!   streamed weld holds one tile mesh); in one process:
+//!   [`MERGE_BYTES_PER_POINT`] per input point (it holds the output mesh);
+//!   both times the safety factor, plus the base.
 //! - **Time.** Points of the task divided by a planning throughput per CPU
 //!   ([`TILE_POINTS_PER_CPU_S`] for tile and mesh over the largest tile's
 //!   core + halo, [`STREAM_POINTS_PER_S`] for bucket and
@@ -72,6 +74,13 @@ pub const MEM_SAFETY: f64 = 1.5;
 /// 93 B on the noisy 60 k and 200 k point test scenes. The worst case is
 /// planned for, since an under-request gets the task killed.
 pub const MERGE_BYTES_PER_POINT: u64 = 420;
+/// Planning bytes per point (core + halo) of the largest tile that the
+/// streamed weld holds when meshing per tile: it keeps one tile mesh
+/// (≈ 330 B per face) plus the seam vertices, and a tile makes at most
+/// ≈ 1.26 faces per point (clean dense terrain at ρ = 0.35 σ). Measured
+/// peaks: 85 MB at 3 M points (4×4), 314 MB at 100 M points (32 tiles of
+/// ≤ 3.8 M points, 26.5 M faces).
+pub const MERGE_TILE_BYTES_PER_POINT: u64 = 420;
 /// Shortest time limit written (minutes).
 pub const MIN_TIME_MIN: u64 = 15;
 /// Planning throughput of the tile and mesh stages, points (core + halo)
@@ -381,6 +390,12 @@ pub fn derived_mem_mib(stage: Stage, manifest: &Manifest, cfg: &Config) -> u64 {
                 m => m,
             };
             budget + MEM_BASE_MIB
+        }
+        // Per tile, merge streams the weld and holds one tile mesh; in one
+        // process it holds the whole output mesh.
+        Stage::Merge if cfg.tiling.mesh_per_tile(manifest.total_points) => {
+            let largest = plan::summarize(manifest, Vec::new()).points_max as f64;
+            mib(largest * MERGE_TILE_BYTES_PER_POINT as f64 * MEM_SAFETY) + MEM_BASE_MIB
         }
         Stage::Merge => {
             mib(manifest.total_points as f64 * MERGE_BYTES_PER_POINT as f64 * MEM_SAFETY)
@@ -1210,9 +1225,26 @@ mod tests {
             t.expected_core = 9_000_000;
             t.expected_halo = 1_000_000;
         }
+        big.total_points = 36_000_000;
         let bytes = 10_000_000.0 * crate::tiling::consts::TILE_BYTES_PER_POINT as f64;
         let want = (bytes * MEM_SAFETY / 1048576.0).ceil() as u64 + MEM_BASE_MIB;
         assert_eq!(derived_mem_mib(Stage::Tile, &big, &cfg), want);
+        // Merge: one process holds the whole mesh; per tile it streams and
+        // holds the largest tile's mesh.
+        let mut whole = cfg.clone();
+        whole.tiling.mesh = crate::config::MeshMode::Whole;
+        let all = big.total_points as f64 * MERGE_BYTES_PER_POINT as f64;
+        assert_eq!(
+            derived_mem_mib(Stage::Merge, &big, &whole),
+            (all * MEM_SAFETY / 1048576.0).ceil() as u64 + MEM_BASE_MIB
+        );
+        let mut tiles = cfg.clone();
+        tiles.tiling.mesh = crate::config::MeshMode::Tiles;
+        let one = 10_000_000.0 * MERGE_TILE_BYTES_PER_POINT as f64;
+        assert_eq!(
+            derived_mem_mib(Stage::Merge, &big, &tiles),
+            (one * MEM_SAFETY / 1048576.0).ceil() as u64 + MEM_BASE_MIB
+        );
         // 10 M / (10 000 * 2) s * 3 = 1500 s = 25 min.
         assert_eq!(derived_time_min(Stage::Tile, &big, 2), 25);
         assert_eq!(format_time(50), "0-00:50:00");
