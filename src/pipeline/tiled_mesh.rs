@@ -73,6 +73,12 @@ const MESH_ZSTD_LEVEL: i32 = 1;
 /// not with points): measured 11.5 kB on the 10 M-point terrain (4 × 4)
 /// and 11.8 kB on a 3.3 M-point tile of the 100 M one.
 pub const MESH_BYTES_PER_PATCH: u64 = 12_000;
+/// Memory the mesh stage keeps out of the budget for the process itself:
+/// binary, allocator, and what `reconstruct` still holds from the stages
+/// before. Without it, `reconstruct --memory 2G` on the 10 M-point terrain
+/// (4 tiles of 87 k patches, two admitted at 2 × 1.04 GB) peaked at
+/// 2.09 GiB, over its budget.
+pub const MESH_RESERVE_BYTES: u64 = 512 << 20;
 /// A tile meshes over the patches with centres within this many σ (plus
 /// 2 ρ) of its core: the projection near the core then sees every patch it
 /// would see in the whole graph (blend radius 1.75 σ, reach 2.5 σ).
@@ -1275,7 +1281,7 @@ pub fn run_all_meshes(
     if !todo.is_empty() {
         progress.start("mesh tiles", Some(todo.len() as u64));
         // As many tiles in flight as the memory budget allows (always one).
-        let gate = tiled::Gate::new(tiled::memory_budget(cfg));
+        let gate = tiled::Gate::new(tiled::memory_budget(cfg).saturating_sub(MESH_RESERVE_BYTES));
         let results: Vec<crate::Result<()>> = todo
             .par_iter()
             .map(|&id| {
