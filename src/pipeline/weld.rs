@@ -983,6 +983,10 @@ fn decide(
         let mut open = vec![false; nc];
         // (component, component, need opposite flips, the two edges).
         let mut ties: Vec<(u32, u32, bool, u32, u32)> = Vec::new();
+        // Seam edges with more than two faces (two tiles' fronts both
+        // reached one seam segment from the same side): cut like a bad tie,
+        // so the output has no non-manifold edge.
+        let mut over: Vec<(u32, u32)> = Vec::new();
         let mut i = 0;
         while i < order.len() {
             let key = seam_edges[order[i] as usize].key();
@@ -998,6 +1002,9 @@ fn decide(
             } else {
                 for &k in &order[i..j] {
                     open[seam_edges[k as usize].comp as usize] = true;
+                }
+                if j - i > 2 {
+                    over.push((order[i], order[j - 1]));
                 }
             }
             i = j;
@@ -1022,6 +1029,7 @@ fn decide(
                 bad.push((k1, k2));
             }
         }
+        bad.extend(over);
         if bad.is_empty() || cuts.len() >= MAX_CUTS {
             for (c, o) in open.into_iter().enumerate() {
                 comp_open[c] |= o;
