@@ -2,56 +2,18 @@
 //! the whole mesh in memory (`weld::merge_whole`), byte for byte, and its
 //! topology report against `topology::check` of that mesh.
 
+mod tiled_util;
+
 use std::path::{Path, PathBuf};
 
-use patchgraph::config::Length;
-use patchgraph::io::{self, MemorySource, MeshWriteOptions, PointSource, ReadError, ReadOptions};
+use patchgraph::io::{self, MeshWriteOptions};
 use patchgraph::mesh::topology;
-use patchgraph::pipeline::tiled::{self, TileOrder, TiledOptions};
+use patchgraph::pipeline::tiled_mesh::{self, TileMesh, TileMeshStats};
 use patchgraph::pipeline::weld;
 use patchgraph::progress::Silent;
+use patchgraph::tiling::Manifest;
 use patchgraph::Config;
-use rand::rngs::StdRng;
-use rand::{RngExt, SeedableRng};
-
-/// A roof: two planes z = 1 − |y| meeting in a 90° ridge along x.
-fn roof(spacing: f64, seed: u64) -> Vec<[f64; 3]> {
-    let mut rng = StdRng::seed_from_u64(seed);
-    let (nx, ny) = ((4.0 / spacing) as i64, (2.0 / spacing) as i64);
-    let mut out = Vec::new();
-    for i in 0..nx {
-        for j in 0..ny {
-            let x = (i as f64 + rng.random_range(0.1..0.9)) * spacing;
-            let y = -1.0 + (j as f64 + rng.random_range(0.1..0.9)) * spacing;
-            out.push([x, y, 1.0 - y.abs()]);
-        }
-    }
-    out
-}
-
-fn cfg(sigma: f64) -> Config {
-    let mut c = Config::default();
-    c.patch.sigma = Length::Value(sigma);
-    c.tiling.zstd_level = 1;
-    c.tiling.mesh = patchgraph::config::MeshMode::Tiles;
-    c
-}
-
-fn run_tiled(points: &[[f64; 3]], work: &Path, c: &Config, tiles: (u32, u32)) {
-    let pts = points.to_vec();
-    let open = move |p: &Path, _: &ReadOptions| -> Result<Box<dyn PointSource>, ReadError> {
-        Ok(Box::new(MemorySource::new(
-            &p.display().to_string(),
-            pts.clone(),
-        )))
-    };
-    let inputs = [PathBuf::from("scene.mem")];
-    let opts = TiledOptions {
-        tiles: Some(tiles),
-        order: TileOrder::LargestFirst,
-    };
-    tiled::reconstruct_tiled(&inputs, work, &open, c, &opts, &Silent).unwrap();
-}
+use tiled_util::{cfg, roof, run_tiled};
 
 /// Streams the merge of `work` into PLY (double and float) and OBJ and
 /// checks each file against the whole-mesh weld written from memory.
@@ -119,6 +81,152 @@ fn roof_2x2_streamed_merge_is_the_whole_mesh_weld_byte_for_byte() {
     assert_eq!(m.topology.inconsistent_orientation_edges, 0);
     assert!(m.weld.welded_vertices > 0 && m.weld.seam_edges > 0);
     assert!(m.weld.seam_band_faces > 0 && m.weld.seam_band_faces < m.topology.faces / 2);
+}
+
+// ---- Synthetic tile meshes in a real work directory ----
+
+/// A finished 2×1 work directory (the roof), whose tile meshes the tests
+/// below replace with hand-made ones carrying the same seam key.
+fn work_2x1() -> (tempfile::TempDir, Config) {
+    let c = cfg(0.2);
+    let d = tempfile::tempdir().unwrap();
+    run_tiled(&roof(0.05, 6), d.path(), &c, (2, 1));
+    let (m, _) = Manifest::load(d.path()).unwrap();
+    assert_eq!(m.tiles.iter().map(|t| t.id).collect::<Vec<_>>(), [0, 1]);
+    (d, c)
+}
+
+/// Writes tile `id`'s mesh through the tile-mesh file API.
+fn put_tile(work: &Path, id: u32, vertices: &[[f64; 3]], faces: &[[u32; 3]], seam: &[u32]) {
+    let m = TileMesh {
+        format: tiled_mesh::MESH_FORMAT.into(),
+        version: tiled_mesh::MESH_VERSION,
+        tile: id,
+        seams_key: tiled_mesh::seams_key(work).unwrap(),
+        vertices: vertices.to_vec(),
+        faces: faces.to_vec(),
+        seam: seam.to_vec(),
+        stats: TileMeshStats::default(),
+    };
+    tiled_mesh::write_tile_mesh(&tiled_mesh::tile_mesh_path(work, id), &m).unwrap();
+}
+
+// Two seam vertices shared by both tiles, and points off the seam.
+const A: [f64; 3] = [0.0, 0.0, 0.0];
+const B: [f64; 3] = [0.0, 1.0, 0.0];
+const LEFT: [f64; 3] = [-0.5, 0.5, 0.0];
+const LEFT_UP: [f64; 3] = [-0.5, 0.5, 0.5];
+const LEFT_DOWN: [f64; 3] = [-0.5, 0.5, -0.5];
+const RIGHT: [f64; 3] = [0.5, 0.5, 0.0];
+
+#[test]
+fn a_seam_edge_with_three_faces_is_cut_in_the_later_tile() {
+    let (d, c) = work_2x1();
+    let w = d.path();
+    // Tile 0 holds seam edge AB from two sheets, tile 1 from a third.
+    put_tile(
+        w,
+        0,
+        &[A, B, LEFT, LEFT_UP],
+        &[[0, 1, 2], [1, 0, 3]],
+        &[0, 1],
+    );
+    put_tile(w, 1, &[A, B, RIGHT], &[[1, 0, 2]], &[0, 1]);
+    // The plain weld gives AB three faces.
+    let (whole, _) = weld::merge_whole(w, &c, &Silent).unwrap();
+    assert_eq!(topology::check(&whole.mesh).non_manifold_edges, 1);
+
+    let (rec, wr) = weld::merge_meshes(w, &c, &Silent).unwrap();
+    let topo = topology::check(&rec.mesh);
+    eprintln!("{wr:?}\n{topo:?}");
+    assert_eq!(wr.welded_vertices, 2);
+    // Tile 1's copy of A (the lower of two equal choices) is unwelded, so
+    // AB keeps tile 0's two faces; B is then a pinch of two fans (tile 0's
+    // pair, tile 1's face) and is split.
+    assert_eq!(wr.unwelded_vertices, 1);
+    assert_eq!(wr.split_vertices, 1);
+    assert_eq!(wr.orientation_conflicts, 0);
+    assert_eq!(topo.non_manifold_edges, 0);
+    assert_eq!(topo.non_manifold_vertices, 0);
+    assert_eq!(topo.inconsistent_orientation_edges, 0);
+    assert_eq!((topo.vertices, topo.faces, topo.edges), (7, 3, 8));
+    assert_eq!(
+        (topo.boundary_edges, topo.boundary_loops, topo.components),
+        (7, 2, 2)
+    );
+    // Tile 1's face uses only new vertices; the unwelded copy sits
+    // exactly on A (world frame: the work frame's origin added).
+    let o = rec.report.origin;
+    let a = [A[0] + o[0], A[1] + o[1], A[2] + o[2]];
+    let f = rec.mesh.faces[2];
+    assert!(f.iter().all(|&v| v >= 4), "{f:?}");
+    assert!(f.iter().any(|&v| rec.mesh.vertices[v as usize] == a));
+    // The streamed report is the check of the streamed mesh.
+    let out = d.path().join("m.ply");
+    let m = weld::merge_to_file(w, &c, &out, &MeshWriteOptions::default(), &Silent).unwrap();
+    assert_eq!(m.topology, topo);
+    assert_eq!(m.weld.unwelded_vertices, 1);
+    assert_eq!(topology::check(&io::read_mesh(&out).unwrap()), topo);
+}
+
+#[test]
+fn three_faces_of_one_tile_on_a_seam_edge_are_reported_not_cut() {
+    let (d, c) = work_2x1();
+    let w = d.path();
+    // All three faces at AB are tile 0's: unwelding a vertex of tile 0
+    // would rename all three, so no cut can open the edge.
+    put_tile(
+        w,
+        0,
+        &[A, B, LEFT, LEFT_UP, LEFT_DOWN],
+        &[[0, 1, 2], [1, 0, 3], [0, 1, 4]],
+        &[0, 1],
+    );
+    put_tile(w, 1, &[B, RIGHT, [0.5, 1.5, 0.0]], &[[0, 1, 2]], &[0]);
+    let (rec, wr) = weld::merge_meshes(w, &c, &Silent).unwrap();
+    let topo = topology::check(&rec.mesh);
+    assert_eq!(wr.unwelded_vertices, 0, "{wr:?}");
+    assert_eq!(wr.orientation_conflicts, 0, "{wr:?}");
+    assert_eq!(rec.mesh.vertices.len(), 7 + wr.split_vertices);
+    assert_eq!(topo.non_manifold_edges, 1);
+    let out = d.path().join("m.ply");
+    let m = weld::merge_to_file(w, &c, &out, &MeshWriteOptions::default(), &Silent).unwrap();
+    assert_eq!(m.topology, topo);
+}
+
+#[test]
+fn a_corrupt_tile_mesh_is_an_error_naming_the_tile() {
+    let (d, c) = work_2x1();
+    let w = d.path();
+    put_tile(w, 0, &[A, B, LEFT], &[[0, 1, 2]], &[0, 1]);
+    let merge_error = |w: &Path| {
+        let Err(e) = weld::merge_meshes(w, &c, &Silent) else {
+            panic!("merged a corrupt tile");
+        };
+        let e = e.to_string();
+        let out = w.join("m.ply");
+        let f = weld::merge_to_file(w, &c, &out, &MeshWriteOptions::default(), &Silent);
+        assert_eq!(f.unwrap_err().to_string(), e);
+        assert!(!out.exists());
+        assert!(e.contains("t000001.pgmesh") && e.contains("tile 1:"), "{e}");
+        e
+    };
+    put_tile(w, 1, &[A, B, RIGHT], &[[1, 0, 2]], &[0, 1, 7]);
+    let e = merge_error(w);
+    assert!(e.contains("seam vertex 7 out of range (3 vertices)"), "{e}");
+    put_tile(w, 1, &[A, B, RIGHT], &[[1, 0, 3]], &[0, 1]);
+    let e = merge_error(w);
+    assert!(
+        e.contains("face [1, 0, 3] out of range (3 vertices)"),
+        "{e}"
+    );
+    put_tile(w, 1, &[A, B, [0.5, f64::NAN, 0.0]], &[[1, 0, 2]], &[0, 1]);
+    let e = merge_error(w);
+    assert!(e.contains("vertex 2 is not finite"), "{e}");
+    // Sound again: merges.
+    put_tile(w, 1, &[A, B, RIGHT], &[[1, 0, 2]], &[0, 1]);
+    let (rec, wr) = weld::merge_meshes(w, &c, &Silent).unwrap();
+    assert_eq!((rec.mesh.vertices.len(), wr.welded_vertices), (4, 2));
 }
 
 // ---- CLI on the generated block (release: `cargo test --release --test tiled_weld -- --ignored`) ----

@@ -23,7 +23,10 @@
 //!    kept with the direction each face gives them; after the last tile, a
 //!    seam edge with exactly two faces ties the flips of their two tile
 //!    components (a parity union-find; a tie that contradicts the others is
-//!    an orientation conflict). The lowest tile component of each welded
+//!    an orientation conflict). Such a tie, and a seam edge with more than
+//!    two faces, is cut by unwelding one of its ends in the later tile
+//!    (faces of one tile are never cut apart: a cut renames all of that
+//!    tile's uses of the vertex). The lowest tile component of each welded
 //!    component keeps its orientation, so on a consistent mesh the result
 //!    is the face-to-face propagation over the whole mesh
 //!    ([`merge_whole`]). Closed welded components with negative summed
@@ -462,8 +465,32 @@ fn pinch_of(
     Some(Pinch { v, fans })
 }
 
-/// A seam edge as one face traverses it (x → y, after the face's local
-/// flip), with the face's tile component.
+/// The seam vertices of pass 1 and the copies cut from them, a dense slot
+/// each: a seam edge names its ends by slot, so the position of an end (or
+/// of the copy a cut makes of it) is an index, not a lookup that could miss.
+#[derive(Default)]
+struct SeamTable {
+    /// Global id → slot.
+    slot: HashMap<u32, u32>,
+    /// Slot → global id and work-frame position.
+    global: Vec<u32>,
+    pos: Vec<[f64; 3]>,
+}
+
+impl SeamTable {
+    /// The slot of global vertex `g` (at `p`), made on first sight.
+    fn insert(&mut self, g: u32, p: [f64; 3]) -> u32 {
+        let (global, pos) = (&mut self.global, &mut self.pos);
+        *self.slot.entry(g).or_insert_with(|| {
+            global.push(g);
+            pos.push(p);
+            global.len() as u32 - 1
+        })
+    }
+}
+
+/// A seam edge as one face traverses it (x → y, seam slots, after the
+/// face's local flip), with the face's tile component.
 struct SeamEdge {
     x: u32,
     y: u32,
@@ -594,7 +621,6 @@ fn tri_area(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
 struct TileView {
     /// Tile vertex indices new in the global numbering, in order.
     new: Vec<u32>,
-    base: u32,
     /// Compact id → global id, work-frame position, seam vertex.
     global: Vec<u32>,
     pos: Vec<[f64; 3]>,
@@ -615,12 +641,32 @@ fn view(
     next: &mut u32,
 ) -> crate::Result<TileView> {
     let n = tm.vertices.len();
+    let tile = tm.tile;
     let mut is_seam = vec![false; n];
     for &s in &tm.seam {
         match is_seam.get_mut(s as usize) {
             Some(flag) => *flag = true,
-            None => return Err(corrupt(path, format!("seam vertex {s} out of range"))),
+            None => {
+                return Err(corrupt(
+                    path,
+                    format!("tile {tile}: seam vertex {s} out of range ({n} vertices)"),
+                ))
+            }
         }
+    }
+    // The writer would refuse it later, without saying which tile.
+    if let Some(i) = tm
+        .vertices
+        .iter()
+        .position(|p| !p.iter().all(|c| c.is_finite()))
+    {
+        return Err(corrupt(
+            path,
+            format!(
+                "tile {tile}: vertex {i} is not finite: {:?}",
+                tm.vertices[i]
+            ),
+        ));
     }
     let base = *next;
     // Tile vertex → global id; older ones marked for the second step.
@@ -640,7 +686,7 @@ fn view(
         new.push(i as u32);
         *next = next
             .checked_add(1)
-            .ok_or_else(|| corrupt(path, "more than 2^32 vertices".into()))?;
+            .ok_or_else(|| corrupt(path, format!("tile {tile}: more than 2^32 vertices")))?;
     }
     let n_new = new.len();
     let mut global: Vec<u32> = (base..base + n_new as u32).collect();
@@ -664,13 +710,15 @@ fn view(
     let mut faces = Vec::with_capacity(tm.faces.len());
     for f in &tm.faces {
         if f.iter().any(|&v| v as usize >= n) {
-            return Err(corrupt(path, format!("face {f:?} out of range")));
+            return Err(corrupt(
+                path,
+                format!("tile {tile}: face {f:?} out of range ({n} vertices)"),
+            ));
         }
         faces.push(f.map(|v| lid[v as usize]));
     }
     Ok(TileView {
         new,
-        base,
         global,
         pos,
         shared,
@@ -788,18 +836,28 @@ fn weld<'s, S: Sink + 's>(
             .filter(|c| c.0 == t.id)
             .map(|c| (c.1, c.2))
             .collect();
-        let mut ff: Vec<[u32; 3]> = Vec::with_capacity(v.faces.len());
+        let nf = v.faces.len();
+        let mut fin = FinalTile {
+            global: v.global,
+            pos: v.pos,
+            faces: Vec::with_capacity(nf),
+            copy_lid: HashMap::new(),
+        };
         for (fi, f) in v.faces.iter().enumerate() {
             let gf = face_base + fi as u32;
-            let mut g = f.map(|l| v.global[l as usize]);
+            let mut l = *f;
             if !cut.is_empty() {
-                g = g.map(|x| cut.get(&x).copied().unwrap_or(x));
+                for x in l.iter_mut() {
+                    if let Some(&id) = cut.get(&fin.global[*x as usize]) {
+                        *x = fin.copy(id, &plan);
+                    }
+                }
             }
             while cursor < plan.subs.len() && plan.subs[cursor].0 == gf {
                 let (_, x, id) = plan.subs[cursor];
-                for y in g.iter_mut() {
-                    if *y == x {
-                        *y = id;
+                for y in l.iter_mut() {
+                    if fin.global[*y as usize] == x {
+                        *y = fin.copy(id, &plan);
                     }
                 }
                 cursor += 1;
@@ -809,14 +867,15 @@ fn weld<'s, S: Sink + 's>(
                 wr.flipped_faces += 1;
             }
             if lo.flip[fi] ^ plan.comp_flip[c] {
-                g.swap(1, 2);
+                l.swap(1, 2);
             }
-            sink.face(g)?;
-            ff.push(g);
+            sink.face(l.map(|x| fin.global[x as usize]))?;
+            fin.faces.push(l);
         }
         drop(tm);
-        tile_topology(&v, &ff, &plan, o, band, &planes, area_eps, &mut acc);
-        face_base += v.faces.len() as u32;
+        drop(v.faces);
+        tile_topology(fin, &plan, o, band, &planes, area_eps, &mut acc);
+        face_base += nf as u32;
         comp_base += lo.open.len();
         progress.advance(1);
     }
@@ -890,9 +949,9 @@ fn decide(
     let mut seam_edges: Vec<SeamEdge> = Vec::new();
     // Faces at seam vertices (global face, tile, global ids, as read).
     let mut seam_faces: Vec<(u32, u32, [u32; 3])> = Vec::new();
-    // Seam vertices: global id → work-frame position.
-    let mut seam_pos: HashMap<u32, [f64; 3]> = HashMap::new();
-    let mut pinches: Vec<(Pinch, [f64; 3])> = Vec::new();
+    let mut seam = SeamTable::default();
+    // Pinched vertices, their position, and whether they are seam vertices.
+    let mut pinches: Vec<(Pinch, [f64; 3], bool)> = Vec::new();
     let mut bounds = Bounds3::empty();
     for t in &m.tiles {
         let path = tile_mesh_path(work, t.id);
@@ -903,17 +962,14 @@ fn decide(
         let v = view(&tm, &path, &mut welded, &mut next)?;
         drop(tm);
         wr.welded_vertices += v.welded;
-        for (l, p) in v.pos.iter().enumerate() {
-            if l < v.new.len() {
-                let w = shift(*p);
-                if w.iter().all(|c| c.is_finite()) {
-                    bounds.extend(w);
-                }
-            }
-            if v.shared[l] {
-                seam_pos.entry(v.global[l]).or_insert(*p);
-            }
+        // Finite: `view` refuses a tile with a non-finite vertex.
+        for p in &v.pos[..v.new.len()] {
+            bounds.extend(shift(*p));
         }
+        // Compact id → seam slot.
+        let slot: Vec<Option<u32>> = (0..v.pos.len())
+            .map(|l| v.shared[l].then(|| seam.insert(v.global[l], v.pos[l])))
+            .collect();
         let lo = local_orient(
             &v.faces,
             |a, b| v.shared[a as usize] && v.shared[b as usize],
@@ -926,9 +982,8 @@ fn decide(
             for k in 0..3 {
                 let (a, b) = (f[k], f[(k + 1) % 3]);
                 at_seam |= v.shared[a as usize];
-                if v.shared[a as usize] && v.shared[b as usize] {
-                    let (ga, gb) = (g[k], g[(k + 1) % 3]);
-                    let (x, y) = if lo.flip[fi] { (gb, ga) } else { (ga, gb) };
+                if let (Some(sa), Some(sb)) = (slot[a as usize], slot[b as usize]) {
+                    let (x, y) = if lo.flip[fi] { (sb, sa) } else { (sa, sb) };
                     seam_edges.push(SeamEdge {
                         x,
                         y,
@@ -956,6 +1011,7 @@ fn decide(
                         fans: p.fans,
                     },
                     v.pos[l],
+                    false,
                 ));
             }
         }
@@ -969,6 +1025,8 @@ fn decide(
     }
     let nv = next;
     let nc = comp_open.len();
+    // Slots from here on are the copies cuts make (global id nv + k).
+    let n_seam = seam.global.len();
 
     // Orientation across tiles: a seam edge with two faces ties their
     // components; any other count leaves both open. A tie that contradicts
@@ -976,7 +1034,6 @@ fn decide(
     // two tiles' sheets meet folded) is cut: the later tile's copy of one
     // of the edge's ends is unwelded, the one with fewer seam edges there.
     let mut cuts: Vec<(u32, u32, u32)> = Vec::new();
-    let mut copies: Vec<[f64; 3]> = Vec::new();
     let (dsu, tie_conflicts) = loop {
         let mut order: Vec<u32> = (0..seam_edges.len() as u32).collect();
         order.sort_by_key(|&k| seam_edges[k as usize].key());
@@ -1029,69 +1086,25 @@ fn decide(
                 bad.push((k1, k2));
             }
         }
+        // What is left after the last round: the bad ties are orientation
+        // conflicts; an edge left with more than two faces is reported by
+        // the topology as non-manifold.
+        let bad_ties = bad.len();
         bad.extend(over);
-        if bad.is_empty() || cuts.len() >= MAX_CUTS {
+        let before = cuts.len();
+        if before < MAX_CUTS {
+            cut_round(&mut seam_edges, &bad, &mut seam, nv, &mut cuts);
+        }
+        // Done when nothing is left to cut (what is left is reported).
+        if cuts.len() == before {
             for (c, o) in open.into_iter().enumerate() {
                 comp_open[c] |= o;
             }
-            let comps: Vec<u32> = bad
+            let comps: Vec<u32> = bad[..bad_ties]
                 .iter()
                 .map(|&(k, _)| seam_edges[k as usize].comp)
                 .collect();
             break (dsu, comps);
-        }
-        // Seam edges per (tile, vertex), to cut where it opens the least.
-        let mut degree: HashMap<(u32, u32), usize> = HashMap::new();
-        for e in &seam_edges {
-            *degree.entry((e.tile, e.x)).or_default() += 1;
-            *degree.entry((e.tile, e.y)).or_default() += 1;
-        }
-        for &(k1, k2) in &bad {
-            let (e1, e2) = (&seam_edges[k1 as usize], &seam_edges[k2 as usize]);
-            // Already opened by a cut at a neighbouring bad edge.
-            if e1.key() != e2.key() {
-                continue;
-            }
-            let e = if (e2.tile, e2.comp) >= (e1.tile, e1.comp) {
-                e2
-            } else {
-                e1
-            };
-            let tile = e.tile;
-            let d = |v: u32| degree.get(&(tile, v)).copied().unwrap_or(0);
-            // Bad edges still welded at `v` in this tile: cutting there
-            // opens them together (along a run, every other vertex).
-            let still_bad = |v: u32| {
-                bad.iter()
-                    .filter(|&&(a, b)| {
-                        let (x, y) = (&seam_edges[a as usize], &seam_edges[b as usize]);
-                        x.key() == y.key()
-                            && [x, y]
-                                .iter()
-                                .any(|e| e.tile == tile && (e.x == v || e.y == v))
-                    })
-                    .count()
-            };
-            let score = |v: u32| (std::cmp::Reverse(still_bad(v)), d(v), v);
-            let v = if score(e.x) <= score(e.y) { e.x } else { e.y };
-            if cuts.iter().any(|&(t, w, _)| t == tile && w == v) {
-                continue;
-            }
-            let id = nv + copies.len() as u32;
-            // The end may be a copy already (cut again in a later round).
-            let pos = match v.checked_sub(nv) {
-                Some(k) => copies.get(k as usize).copied(),
-                None => seam_pos.get(&v).copied(),
-            };
-            copies.push(pos.unwrap_or([f64::NAN; 3]));
-            cuts.push((tile, v, id));
-            for e in seam_edges.iter_mut().filter(|e| e.tile == tile) {
-                for w in [&mut e.x, &mut e.y] {
-                    if *w == v {
-                        *w = id;
-                    }
-                }
-            }
         }
     };
     drop(seam_edges);
@@ -1147,12 +1160,12 @@ fn decide(
 
     // Pinched seam vertices, from the faces at seam vertices alone.
     // (Unwelded copies included: all their faces are faces at seam vertices.)
-    let cut_pos = |x: u32| (x >= nv).then(|| copies[(x - nv) as usize]);
-    let mut occ: Vec<(u32, u32)> = Vec::new();
+    // (vertex, face at seam vertices, seam slot).
+    let mut occ: Vec<(u32, u32, u32)> = Vec::new();
     for (j, (_, _, f)) in seam_faces.iter().enumerate() {
         for &x in f {
-            if seam_pos.contains_key(&x) || x >= nv {
-                occ.push((x, j as u32));
+            if let Some(&s) = seam.slot.get(&x) {
+                occ.push((x, j as u32, s));
             }
         }
     }
@@ -1173,8 +1186,8 @@ fn decide(
             |k| seam_faces[k as usize].2,
             |k| seam_faces[k as usize].0,
         ) {
-            let pos = cut_pos(x).or_else(|| seam_pos.get(&x).copied());
-            pinches.push((p, pos.unwrap_or([f64::NAN; 3])));
+            let s = occ[i].2 as usize;
+            pinches.push((p, seam.pos[s], s < n_seam));
         }
         i = j;
     }
@@ -1183,12 +1196,15 @@ fn decide(
     pinches.sort_by_key(|p| p.0.v);
     let mut subs = Vec::new();
     let mut shared: HashMap<u32, u32> = HashMap::new();
-    let mut ids: Vec<u32> = seam_pos.keys().copied().collect();
-    for (p, pos) in &pinches {
+    // The cut copies, then the pinch splits.
+    let mut copies: Vec<[f64; 3]> = seam.pos.split_off(n_seam);
+    let mut ids: Vec<u32> = seam.global[..n_seam].to_vec();
+    drop(seam);
+    for (p, pos, at_seam) in &pinches {
         for fan in &p.fans {
             let id = nv + copies.len() as u32;
             copies.push(*pos);
-            if seam_pos.contains_key(&p.v) {
+            if *at_seam {
                 ids.push(id);
             }
             subs.extend(fan.iter().map(|&f| (f, p.v, id)));
@@ -1216,11 +1232,99 @@ fn decide(
     ))
 }
 
-/// Pass 2's topology counts for one tile (final faces `ff`, global ids).
-#[allow(clippy::too_many_arguments)]
+/// One round of weld cuts: each bad pair of seam edges `(k1, k2)` (a tie
+/// that contradicts the others, or the first and last face of an edge with
+/// more than two) is opened by unwelding one end in the later tile: that
+/// tile's copy becomes a new vertex (global id `nv` + copy number, a new
+/// slot of `seam` at the same position), and the tile's seam edges use it.
+/// Pairs within one tile are left alone (a cut renames both faces' ends,
+/// so it could never open them).
+fn cut_round(
+    seam_edges: &mut [SeamEdge],
+    bad: &[(u32, u32)],
+    seam: &mut SeamTable,
+    nv: u32,
+    cuts: &mut Vec<(u32, u32, u32)>,
+) {
+    // Seam edges per (tile, slot), to cut where it opens the least.
+    let mut degree: HashMap<(u32, u32), usize> = HashMap::new();
+    for e in seam_edges.iter() {
+        *degree.entry((e.tile, e.x)).or_default() += 1;
+        *degree.entry((e.tile, e.y)).or_default() += 1;
+    }
+    let n_seam = seam.global.len() - cuts.len();
+    for &(k1, k2) in bad {
+        let (e1, e2) = (&seam_edges[k1 as usize], &seam_edges[k2 as usize]);
+        // Already opened by a cut at a neighbouring bad edge.
+        if e1.key() != e2.key() || e1.tile == e2.tile {
+            continue;
+        }
+        let e = if (e2.tile, e2.comp) >= (e1.tile, e1.comp) {
+            e2
+        } else {
+            e1
+        };
+        let tile = e.tile;
+        let d = |v: u32| degree.get(&(tile, v)).copied().unwrap_or(0);
+        // Bad edges still welded at `v` in this tile: cutting there
+        // opens them together (along a run, every other vertex).
+        let still_bad = |v: u32| {
+            bad.iter()
+                .filter(|&&(a, b)| {
+                    let (x, y) = (&seam_edges[a as usize], &seam_edges[b as usize]);
+                    x.key() == y.key()
+                        && [x, y]
+                            .iter()
+                            .any(|e| e.tile == tile && (e.x == v || e.y == v))
+                })
+                .count()
+        };
+        // Slots ascend with global ids, so the last key breaks ties by id.
+        let score = |v: u32| (std::cmp::Reverse(still_bad(v)), d(v), v);
+        let v = if score(e.x) <= score(e.y) { e.x } else { e.y };
+        let g = seam.global[v as usize];
+        if cuts.iter().any(|&(t, w, _)| t == tile && w == g) {
+            continue;
+        }
+        let id = nv + (seam.global.len() - n_seam) as u32;
+        let copy = seam.insert(id, seam.pos[v as usize]);
+        cuts.push((tile, g, id));
+        for e in seam_edges.iter_mut().filter(|e| e.tile == tile) {
+            for w in [&mut e.x, &mut e.y] {
+                if *w == v {
+                    *w = copy;
+                }
+            }
+        }
+    }
+}
+
+/// One tile's faces as written, in compact ids: the view's vertices, then
+/// the copies (weld cuts, pinch splits) its faces use instead.
+struct FinalTile {
+    /// Compact id → global id and work-frame position.
+    global: Vec<u32>,
+    pos: Vec<[f64; 3]>,
+    faces: Vec<[u32; 3]>,
+    /// Copy (global id) → compact id.
+    copy_lid: HashMap<u32, u32>,
+}
+
+impl FinalTile {
+    /// The compact id of copy `id` of the plan, made on first use.
+    fn copy(&mut self, id: u32, plan: &Plan) -> u32 {
+        let (global, pos) = (&mut self.global, &mut self.pos);
+        *self.copy_lid.entry(id).or_insert_with(|| {
+            global.push(id);
+            pos.push(plan.copies[(id - plan.nv) as usize]);
+            global.len() as u32 - 1
+        })
+    }
+}
+
+/// Pass 2's topology counts for one tile.
 fn tile_topology(
-    v: &TileView,
-    ff: &[[u32; 3]],
+    fin: FinalTile,
     plan: &Plan,
     o: [f64; 3],
     band: f64,
@@ -1228,34 +1332,13 @@ fn tile_topology(
     area_eps: f64,
     acc: &mut TopoAcc,
 ) {
-    // Compact ids of the final faces: the tile's own vertices, then older
-    // seam vertices and copies.
-    let n_new = v.new.len() as u32;
-    let mut extra: HashMap<u32, u32> = HashMap::new();
-    let mut global: Vec<u32> = v.global[..n_new as usize].to_vec();
-    let mut work: Vec<[f64; 3]> = v.pos[..n_new as usize].to_vec();
-    let by_global: HashMap<u32, u32> = (n_new as usize..v.global.len())
-        .map(|l| (v.global[l], l as u32))
-        .collect();
-    let mut lid = |g: u32| -> u32 {
-        if g >= v.base && g < v.base + n_new {
-            return g - v.base;
-        }
-        *extra.entry(g).or_insert_with(|| {
-            let p = if g >= plan.nv {
-                plan.copies[(g - plan.nv) as usize]
-            } else {
-                by_global
-                    .get(&g)
-                    .map(|&l| v.pos[l as usize])
-                    .unwrap_or([f64::NAN; 3])
-            };
-            global.push(g);
-            work.push(p);
-            global.len() as u32 - 1
-        })
-    };
-    let lf: Vec<[u32; 3]> = ff.iter().map(|f| f.map(&mut lid)).collect();
+    let FinalTile {
+        global,
+        pos: work,
+        faces: lf,
+        ..
+    } = fin;
+    let ff: Vec<[u32; 3]> = lf.iter().map(|f| f.map(|l| global[l as usize])).collect();
     let n = global.len();
     let world: Vec<[f64; 3]> = work
         .iter()
@@ -1266,7 +1349,7 @@ fn tile_topology(
     let mut referenced = vec![false; n];
     let mut local_edges: Vec<(u64, bool, u32, u32)> = Vec::with_capacity(lf.len() * 3);
     let mut cdsu = Dsu::new(n);
-    for (f, g) in lf.iter().zip(ff) {
+    for (f, g) in lf.iter().zip(&ff) {
         let [a, b, c] = f.map(|l| world[l as usize]);
         let finite = [a, b, c].iter().all(|p| p.iter().all(|x| x.is_finite()));
         let repeated = g[0] == g[1] || g[1] == g[2] || g[0] == g[2];
