@@ -27,6 +27,7 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
+use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
@@ -166,20 +167,7 @@ fn count_seq<'de, D: serde::Deserializer<'de>>(d: D) -> Result<usize, D::Error> 
 
 /// Reads [`StitchSummary`] from `stitch/graph.pgstitch`.
 pub fn load_summary(work: &Path) -> Result<StitchSummary, TiledError> {
-    let path = graph_path(work);
-    if !path.exists() {
-        return Err(TiledError::Stage {
-            work: work.to_path_buf(),
-            message: "no stitched graph: run `patchgraph stitch` first".into(),
-        });
-    }
-    let g: StitchSummary = tiled::read_zjson(&path)?;
-    tiled::check_format(
-        &path,
-        (&g.format, g.version),
-        (STITCH_FORMAT, STITCH_VERSION),
-    )?;
-    Ok(g)
+    read_graph(work, |g: &StitchSummary| (&g.format, g.version))
 }
 
 pub fn graph_path(work: &Path) -> PathBuf {
@@ -188,6 +176,15 @@ pub fn graph_path(work: &Path) -> PathBuf {
 
 /// Loads `stitch/graph.pgstitch`.
 pub fn load(work: &Path) -> Result<StitchedGraph, TiledError> {
+    read_graph(work, |g: &StitchedGraph| (&g.format, g.version))
+}
+
+/// Reads `stitch/graph.pgstitch` as `T` (the whole graph or its summary)
+/// and checks the format and version `tag` finds in it.
+fn read_graph<T: DeserializeOwned>(
+    work: &Path,
+    tag: impl Fn(&T) -> (&str, u32),
+) -> Result<T, TiledError> {
     let path = graph_path(work);
     if !path.exists() {
         return Err(TiledError::Stage {
@@ -195,12 +192,8 @@ pub fn load(work: &Path) -> Result<StitchedGraph, TiledError> {
             message: "no stitched graph: run `patchgraph stitch` first".into(),
         });
     }
-    let g: StitchedGraph = tiled::read_zjson(&path)?;
-    tiled::check_format(
-        &path,
-        (&g.format, g.version),
-        (STITCH_FORMAT, STITCH_VERSION),
-    )?;
+    let g: T = tiled::read_zjson(&path)?;
+    tiled::check_format(&path, tag(&g), (STITCH_FORMAT, STITCH_VERSION))?;
     Ok(g)
 }
 

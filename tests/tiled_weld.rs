@@ -13,7 +13,7 @@ use patchgraph::pipeline::weld;
 use patchgraph::progress::Silent;
 use patchgraph::tiling::Manifest;
 use patchgraph::Config;
-use tiled_util::{cfg, roof, run_tiled};
+use tiled_util::{bin, cfg, ok, roof, run_tiled};
 
 /// Streams the merge of `work` into PLY (double and float) and OBJ and
 /// checks each file against the whole-mesh weld written from memory.
@@ -230,19 +230,6 @@ fn a_corrupt_tile_mesh_is_an_error_naming_the_tile() {
 }
 
 // ---- CLI on the generated block (release: `cargo test --release --test tiled_weld -- --ignored`) ----
-
-fn bin() -> std::process::Command {
-    std::process::Command::new(env!("CARGO_BIN_EXE_patchgraph"))
-}
-
-fn ok(cmd: &mut std::process::Command) {
-    let out = cmd.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{cmd:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
 
 const SIGMA: [&str; 4] = ["--set", "patch.sigma=0.07", "--set", "tiling.mesh=tiles"];
 

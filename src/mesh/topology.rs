@@ -72,14 +72,62 @@ impl TopologyReport {
     }
 }
 
-/// Union-find with path halving; small and local to this module.
-struct Dsu(Vec<u32>);
+/// How the faces use one undirected edge.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EdgeUse {
+    /// One face.
+    Boundary,
+    /// Two faces.
+    Interior,
+    /// More than two.
+    NonManifold,
+}
+
+/// The edge counts of [`TopologyReport`], added one undirected edge at a
+/// time, so that a caller seeing the mesh in parts (the streamed weld,
+/// `pipeline::weld`) classifies edges exactly as [`check`] does.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct EdgeTally {
+    pub edges: usize,
+    pub boundary_edges: usize,
+    pub non_manifold_edges: usize,
+    pub inconsistent_orientation_edges: usize,
+}
+
+impl EdgeTally {
+    /// Counts an edge a–b (a < b) that `forward` faces traverse a → b and
+    /// `backward` faces b → a; says how it is used (the caller joins the
+    /// ends of a boundary edge into its loop).
+    pub fn add(&mut self, forward: u32, backward: u32) -> EdgeUse {
+        self.edges += 1;
+        match forward + backward {
+            1 => {
+                self.boundary_edges += 1;
+                EdgeUse::Boundary
+            }
+            2 => {
+                if forward != 1 {
+                    self.inconsistent_orientation_edges += 1;
+                }
+                EdgeUse::Interior
+            }
+            _ => {
+                self.non_manifold_edges += 1;
+                EdgeUse::NonManifold
+            }
+        }
+    }
+}
+
+/// Union-find with path halving; the lowest id is the root, so results
+/// never depend on call order (shared with `pipeline::weld`).
+pub(crate) struct Dsu(Vec<u32>);
 
 impl Dsu {
-    fn new(n: usize) -> Dsu {
+    pub(crate) fn new(n: usize) -> Dsu {
         Dsu((0..n as u32).collect())
     }
-    fn find(&mut self, mut x: u32) -> u32 {
+    pub(crate) fn find(&mut self, mut x: u32) -> u32 {
         while self.0[x as usize] != x {
             let p = self.0[self.0[x as usize] as usize];
             self.0[x as usize] = p;
@@ -87,7 +135,7 @@ impl Dsu {
         }
         x
     }
-    fn union(&mut self, a: u32, b: u32) {
+    pub(crate) fn union(&mut self, a: u32, b: u32) {
         let (ra, rb) = (self.find(a), self.find(b));
         if ra != rb {
             // Smaller root wins so results never depend on call order.
@@ -113,8 +161,7 @@ pub fn check(mesh: &TriMesh) -> TopologyReport {
             bounds.extend(*p);
         }
     }
-    let diag = bounds.diagonal();
-    let area_eps = 1e-12 * diag * diag;
+    let area_eps = degenerate_area(&bounds);
 
     // Directed edge counts per undirected edge: (forward a<b, backward).
     let mut edges: HashMap<(u32, u32), (u32, u32)> = HashMap::with_capacity(mesh.faces.len() * 2);
@@ -128,10 +175,7 @@ pub fn check(mesh: &TriMesh) -> TopologyReport {
             continue;
         }
         valid.push(true);
-        let repeated = f[0] == f[1] || f[1] == f[2] || f[0] == f[2];
-        let [a, b, c] = f.map(|i| mesh.vertices[i as usize]);
-        let finite = [a, b, c].iter().all(|p| p.iter().all(|x| x.is_finite()));
-        if repeated || !finite || tri_area(a, b, c) <= area_eps {
+        if is_degenerate(*f, f.map(|i| mesh.vertices[i as usize]), area_eps) {
             r.degenerate_faces += 1;
         }
         for k in 0..3 {
@@ -149,26 +193,21 @@ pub fn check(mesh: &TriMesh) -> TopologyReport {
         }
     }
     r.referenced_vertices = referenced.iter().filter(|&&b| b).count();
-    r.edges = edges.len();
 
+    let mut tally = EdgeTally::default();
     let mut bdsu = Dsu::new(nv);
     let mut on_boundary = vec![false; nv];
     for (&(a, b), &(fw, bw)) in &edges {
-        match fw + bw {
-            1 => {
-                r.boundary_edges += 1;
-                bdsu.union(a, b);
-                on_boundary[a as usize] = true;
-                on_boundary[b as usize] = true;
-            }
-            2 => {
-                if fw != 1 {
-                    r.inconsistent_orientation_edges += 1;
-                }
-            }
-            _ => r.non_manifold_edges += 1,
+        if tally.add(fw, bw) == EdgeUse::Boundary {
+            bdsu.union(a, b);
+            on_boundary[a as usize] = true;
+            on_boundary[b as usize] = true;
         }
     }
+    r.edges = tally.edges;
+    r.boundary_edges = tally.boundary_edges;
+    r.non_manifold_edges = tally.non_manifold_edges;
+    r.inconsistent_orientation_edges = tally.inconsistent_orientation_edges;
     r.boundary_loops = (0..nv as u32)
         .filter(|&v| on_boundary[v as usize] && bdsu.find(v) == v)
         .count();
@@ -192,6 +231,22 @@ pub fn check(mesh: &TriMesh) -> TopologyReport {
     edge_list.sort_unstable();
     r.self_intersecting_edges = crossing_edges(mesh, &valid, &edge_list).len();
     r
+}
+
+/// The area at or below which a face of a mesh with (finite) vertex
+/// bounds `bounds` is degenerate: 1e-12 · diagonal².
+pub fn degenerate_area(bounds: &crate::geom::Bounds3) -> f64 {
+    let diag = bounds.diagonal();
+    1e-12 * diag * diag
+}
+
+/// Is the face with vertex ids `f` at positions `p` degenerate as [`check`]
+/// counts it: a repeated id, a non-finite coordinate, or an area at most
+/// `area_eps` ([`degenerate_area`]).
+pub fn is_degenerate(f: [u32; 3], p: [[f64; 3]; 3], area_eps: f64) -> bool {
+    let repeated = f[0] == f[1] || f[1] == f[2] || f[0] == f[2];
+    let finite = p.iter().all(|q| q.iter().all(|x| x.is_finite()));
+    repeated || !finite || tri_area(p[0], p[1], p[2]) <= area_eps
 }
 
 /// The unique edges (a < b, sorted) of `mesh` that properly cross the interior of a

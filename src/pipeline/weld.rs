@@ -61,7 +61,7 @@ use crate::config::Config;
 use crate::geom::{Bounds3, FeatureSet, LineKind, TriMesh};
 use crate::io::{MeshWriteOptions, MeshWriter, WriteError};
 use crate::mesh;
-use crate::mesh::topology::TopologyReport;
+use crate::mesh::topology::{Dsu, EdgeTally, EdgeUse, TopologyReport};
 use crate::progress::Progress;
 use crate::stitch;
 use crate::tiling::Manifest;
@@ -563,30 +563,6 @@ impl ParityDsu {
     }
 }
 
-/// Plain union-find over `0..n`, lowest root.
-struct Dsu(Vec<u32>);
-
-impl Dsu {
-    fn new(n: usize) -> Dsu {
-        Dsu((0..n as u32).collect())
-    }
-    fn find(&mut self, mut x: u32) -> u32 {
-        while self.0[x as usize] != x {
-            let p = self.0[self.0[x as usize] as usize];
-            self.0[x as usize] = p;
-            x = p;
-        }
-        x
-    }
-    fn union(&mut self, a: u32, b: u32) {
-        let (ra, rb) = (self.find(a), self.find(b));
-        if ra != rb {
-            let (lo, hi) = if ra < rb { (ra, rb) } else { (rb, ra) };
-            self.0[hi as usize] = lo;
-        }
-    }
-}
-
 /// The seam planes of the seam file (axis, position), work frame.
 fn seam_planes(work: &Path) -> crate::Result<Vec<(usize, f64)>> {
     #[derive(Deserialize)]
@@ -604,17 +580,6 @@ fn seam_planes(work: &Path) -> crate::Result<Vec<(usize, f64)>> {
     Ok(planes)
 }
 
-fn tri_area(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
-    let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-    let w = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-    let x = [
-        u[1] * w[2] - u[2] * w[1],
-        u[2] * w[0] - u[0] * w[2],
-        u[0] * w[1] - u[1] * w[0],
-    ];
-    0.5 * (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt()
-}
-
 /// One tile in global numbering, with a compact local numbering of the
 /// vertices its faces may use: the tile's new vertices first (global ids
 /// `base..`), then the older seam vertices it welded to.
@@ -630,18 +595,12 @@ struct TileView {
     welded: usize,
 }
 
-/// Numbers tile `tm`'s vertices: seam vertices welded to the first copy
-/// of their bits (`welded`), the rest numbered on from `next`. The same
-/// call in both passes gives the same numbers (pass 2 finds every seam
-/// vertex in `welded` already, with the id pass 1 gave it).
-fn view(
-    tm: &TileMesh,
-    path: &Path,
-    welded: &mut HashMap<[u64; 3], u32>,
-    next: &mut u32,
-) -> crate::Result<TileView> {
-    let n = tm.vertices.len();
-    let tile = tm.tile;
+/// Checks what the weld relies on in tile mesh `tm` (read from `path`):
+/// seam and face indices in range, finite vertices (the writer would
+/// refuse one later without naming the tile). Returns the seam flag of
+/// every vertex.
+fn checked_seam(tm: &TileMesh, path: &Path) -> crate::Result<Vec<bool>> {
+    let (n, tile) = (tm.vertices.len(), tm.tile);
     let mut is_seam = vec![false; n];
     for &s in &tm.seam {
         match is_seam.get_mut(s as usize) {
@@ -654,7 +613,6 @@ fn view(
             }
         }
     }
-    // The writer would refuse it later, without saying which tile.
     if let Some(i) = tm
         .vertices
         .iter()
@@ -668,6 +626,28 @@ fn view(
             ),
         ));
     }
+    if let Some(f) = tm.faces.iter().find(|f| f.iter().any(|&v| v as usize >= n)) {
+        return Err(corrupt(
+            path,
+            format!("tile {tile}: face {f:?} out of range ({n} vertices)"),
+        ));
+    }
+    Ok(is_seam)
+}
+
+/// Numbers tile `tm`'s vertices: seam vertices welded to the first copy
+/// of their bits (`welded`), the rest numbered on from `next`. The same
+/// call in both passes gives the same numbers (pass 2 finds every seam
+/// vertex in `welded` already, with the id pass 1 gave it).
+fn view(
+    tm: &TileMesh,
+    path: &Path,
+    welded: &mut HashMap<[u64; 3], u32>,
+    next: &mut u32,
+) -> crate::Result<TileView> {
+    let n = tm.vertices.len();
+    let tile = tm.tile;
+    let is_seam = checked_seam(tm, path)?;
     let base = *next;
     // Tile vertex → global id; older ones marked for the second step.
     let mut gid = vec![0u32; n];
@@ -707,16 +687,11 @@ fn view(
             })
         };
     }
-    let mut faces = Vec::with_capacity(tm.faces.len());
-    for f in &tm.faces {
-        if f.iter().any(|&v| v as usize >= n) {
-            return Err(corrupt(
-                path,
-                format!("tile {tile}: face {f:?} out of range ({n} vertices)"),
-            ));
-        }
-        faces.push(f.map(|v| lid[v as usize]));
-    }
+    let faces = tm
+        .faces
+        .iter()
+        .map(|f| f.map(|v| lid[v as usize]))
+        .collect();
     Ok(TileView {
         new,
         global,
@@ -753,10 +728,9 @@ struct Plan {
 #[derive(Default)]
 struct TopoAcc {
     referenced: usize,
-    edges: usize,
-    boundary_edges: usize,
-    non_manifold_edges: usize,
-    inconsistent: usize,
+    /// Every edge once: those between two seam vertices after the last
+    /// tile, the others per tile.
+    edges: EdgeTally,
     degenerate: usize,
     loops: usize,
     components: usize,
@@ -786,10 +760,7 @@ fn weld<'s, S: Sink + 's>(
 ) -> crate::Result<Merged> {
     let t0 = Instant::now();
     let (m, _) = Manifest::load(work)?;
-    let key = seams_key(work).map_err(|_| TiledError::Stage {
-        work: work.to_path_buf(),
-        message: "no seam file: run `patchgraph mesh --all` first".into(),
-    })?;
+    let key = seam_key(work)?;
     let st = stitch::load_summary(work)?;
     let o = st.frame_origin;
     let shift = |p: [f64; 3]| [p[0] + o[0], p[1] + o[1], p[2] + o[2]];
@@ -811,8 +782,7 @@ fn weld<'s, S: Sink + 's>(
         loop_dsu: Some(Dsu::new(ns)),
         ..TopoAcc::default()
     };
-    let diag = plan.bounds.diagonal();
-    let area_eps = 1e-12 * diag * diag;
+    let area_eps = mesh::topology::degenerate_area(&plan.bounds);
     let mut welded = welded_map;
     let mut next = 0u32;
     let mut face_base = 0u32;
@@ -886,6 +856,35 @@ fn weld<'s, S: Sink + 's>(
     let topology = finish_topology(&plan, acc, &mut wr);
     progress.finish("merge");
 
+    let (features, report) = run_report(&m, &st, cfg, &topology, open_edges, t0);
+    Ok(Merged {
+        features,
+        report,
+        weld: wr,
+        topology,
+    })
+}
+
+/// The key of the seam file the tile meshes must carry.
+fn seam_key(work: &Path) -> crate::Result<String> {
+    Ok(seams_key(work).map_err(|_| TiledError::Stage {
+        work: work.to_path_buf(),
+        message: "no seam file: run `patchgraph mesh --all` first".into(),
+    })?)
+}
+
+/// The stitched feature lines in world coordinates, and the run report of
+/// a merged mesh whose topology is `topo`.
+fn run_report(
+    m: &Manifest,
+    st: &stitch::StitchSummary,
+    cfg: &Config,
+    topo: &TopologyReport,
+    open_edges: usize,
+    t0: Instant,
+) -> (FeatureSet, RunReport) {
+    let o = st.frame_origin;
+    let shift = |p: [f64; 3]| [p[0] + o[0], p[1] + o[1], p[2] + o[2]];
     let mut features = st.features();
     for l in &mut features.lines {
         for p in &mut l.points {
@@ -907,13 +906,13 @@ fn weld<'s, S: Sink + 's>(
         crease_lines: count(LineKind::Crease),
         border_lines: count(LineKind::Border),
         corners: features.corners.len(),
-        vertices: topology.vertices,
-        faces: topology.faces,
-        non_manifold_edges: topology.non_manifold_edges,
-        non_manifold_vertices: topology.non_manifold_vertices,
-        self_intersecting_edges: topology.self_intersecting_edges,
-        boundary_loops: topology.boundary_loops,
-        components: topology.components,
+        vertices: topo.vertices,
+        faces: topo.faces,
+        non_manifold_edges: topo.non_manifold_edges,
+        non_manifold_vertices: topo.non_manifold_vertices,
+        self_intersecting_edges: topo.self_intersecting_edges,
+        boundary_loops: topo.boundary_loops,
+        components: topo.components,
         open_front_edges: open_edges,
         seconds: StageSeconds {
             total: t0.elapsed().as_secs_f64(),
@@ -921,12 +920,7 @@ fn weld<'s, S: Sink + 's>(
         },
         ..RunReport::default()
     };
-    Ok(Merged {
-        features,
-        report,
-        weld: wr,
-        topology,
-    })
+    (features, report)
 }
 
 /// Pass 1 (see the module doc). Returns the plan and the weld table.
@@ -1350,10 +1344,7 @@ fn tile_topology(
     let mut local_edges: Vec<(u64, bool, u32, u32)> = Vec::with_capacity(lf.len() * 3);
     let mut cdsu = Dsu::new(n);
     for (f, g) in lf.iter().zip(&ff) {
-        let [a, b, c] = f.map(|l| world[l as usize]);
-        let finite = [a, b, c].iter().all(|p| p.iter().all(|x| x.is_finite()));
-        let repeated = g[0] == g[1] || g[1] == g[2] || g[0] == g[2];
-        if repeated || !finite || tri_area(a, b, c) <= area_eps {
+        if mesh::topology::is_degenerate(*g, f.map(|l| world[l as usize]), area_eps) {
             acc.degenerate += 1;
         }
         for k in 0..3 {
@@ -1398,22 +1389,12 @@ fn tile_topology(
         while j < local_edges.len() && local_edges[j].0 == local_edges[i].0 {
             j += 1;
         }
-        acc.edges += 1;
-        let fw = local_edges[i..j].iter().filter(|e| e.1).count();
-        match j - i {
-            1 => {
-                acc.boundary_edges += 1;
-                let (_, _, a, b) = local_edges[i];
-                bdsu.union(a, b);
-                on_boundary[a as usize] = true;
-                on_boundary[b as usize] = true;
-            }
-            2 => {
-                if fw != 1 {
-                    acc.inconsistent += 1;
-                }
-            }
-            _ => acc.non_manifold_edges += 1,
+        let fw = local_edges[i..j].iter().filter(|e| e.1).count() as u32;
+        if acc.edges.add(fw, (j - i) as u32 - fw) == EdgeUse::Boundary {
+            let (_, _, a, b) = local_edges[i];
+            bdsu.union(a, b);
+            on_boundary[a as usize] = true;
+            on_boundary[b as usize] = true;
         }
         i = j;
     }
@@ -1484,23 +1465,13 @@ fn finish_topology(plan: &Plan, mut acc: TopoAcc, wr: &mut WeldReport) -> Topolo
     };
     let sidx = |g: u32| plan.shared.get(&g).copied();
     for (&e, &(fw, bw)) in &acc.shared_edges {
-        acc.edges += 1;
-        let (a, b) = ((e >> 32) as u32, e as u32);
-        match fw + bw {
-            1 => {
-                acc.boundary_edges += 1;
-                if let (Some(x), Some(y)) = (sidx(a), sidx(b)) {
-                    ld.union(x, y);
-                }
-                acc.shared_on_boundary.insert(a);
-                acc.shared_on_boundary.insert(b);
+        if acc.edges.add(fw, bw) == EdgeUse::Boundary {
+            let (a, b) = ((e >> 32) as u32, e as u32);
+            if let (Some(x), Some(y)) = (sidx(a), sidx(b)) {
+                ld.union(x, y);
             }
-            2 => {
-                if fw != 1 {
-                    acc.inconsistent += 1;
-                }
-            }
-            _ => acc.non_manifold_edges += 1,
+            acc.shared_on_boundary.insert(a);
+            acc.shared_on_boundary.insert(b);
         }
     }
     wr.seam_edges = acc.shared_edges.len();
@@ -1566,16 +1537,16 @@ fn finish_topology(plan: &Plan, mut acc: TopoAcc, wr: &mut WeldReport) -> Topolo
         vertices,
         referenced_vertices: referenced,
         faces: plan.nf as usize,
-        edges: acc.edges,
-        boundary_edges: acc.boundary_edges,
-        non_manifold_edges: acc.non_manifold_edges,
+        edges: acc.edges.edges,
+        boundary_edges: acc.edges.boundary_edges,
+        non_manifold_edges: acc.edges.non_manifold_edges,
         non_manifold_vertices: acc.non_manifold_vertices,
         degenerate_faces: acc.degenerate,
-        inconsistent_orientation_edges: acc.inconsistent,
+        inconsistent_orientation_edges: acc.edges.inconsistent_orientation_edges,
         boundary_loops: acc.loops,
         components: acc.components,
-        euler: referenced as i64 - acc.edges as i64 + plan.nf as i64,
-        watertight: acc.boundary_edges == 0 && acc.non_manifold_edges == 0,
+        euler: referenced as i64 - acc.edges.edges as i64 + plan.nf as i64,
+        watertight: acc.edges.boundary_edges == 0 && acc.edges.non_manifold_edges == 0,
         self_intersecting_edges: acc.crossing.len(),
     }
 }
@@ -1605,11 +1576,8 @@ pub fn merge_whole(
 ) -> crate::Result<(Reconstruction, WeldReport)> {
     let t0 = Instant::now();
     let (m, _) = Manifest::load(work)?;
-    let key = seams_key(work).map_err(|_| TiledError::Stage {
-        work: work.to_path_buf(),
-        message: "no seam file: run `patchgraph mesh --all` first".into(),
-    })?;
-    let st = stitch::load(work)?;
+    let key = seam_key(work)?;
+    let st = stitch::load_summary(work)?;
     progress.start("merge", Some(m.tiles.len() as u64));
     let mut wr = WeldReport {
         tiles: m.tiles.len(),
@@ -1620,35 +1588,11 @@ pub fn merge_whole(
     let mut welded: HashMap<[u64; 3], u32> = HashMap::new();
     let mut open_edges = 0usize;
     for t in &m.tiles {
-        let path = tile_mesh_path(work, t.id);
-        let tm = read_tile_mesh(&path).map_err(|e| match e {
-            TiledError::Fs { .. } => TiledError::Stage {
-                work: work.to_path_buf(),
-                message: format!("tile {} has no mesh: run `patchgraph mesh --all`", t.id),
-            },
-            e => e,
-        })?;
-        if tm.tile != t.id || tm.seams_key != key {
-            return Err(TiledError::Corrupt {
-                path,
-                message: "meshed with other seams: rerun `patchgraph mesh`".into(),
-            }
-            .into());
-        }
+        let tm = load_tile(work, t.id, &key)?;
+        let is_seam = checked_seam(&tm, &tile_mesh_path(work, t.id))?;
         open_edges += tm.stats.open_edges;
         wr.tile_split_vertices += tm.stats.split_vertices;
         let mut map: Vec<u32> = vec![u32::MAX; tm.vertices.len()];
-        let mut is_seam = vec![false; tm.vertices.len()];
-        for &s in &tm.seam {
-            let Some(flag) = is_seam.get_mut(s as usize) else {
-                return Err(TiledError::Corrupt {
-                    path,
-                    message: format!("seam vertex {s} out of range"),
-                }
-                .into());
-            };
-            *flag = true;
-        }
         for (i, p) in tm.vertices.iter().enumerate() {
             if is_seam[i] {
                 let b = p.map(f64::to_bits);
@@ -1662,17 +1606,7 @@ pub fn merge_whole(
             map[i] = vertices.len() as u32;
             vertices.push(*p);
         }
-        for f in &tm.faces {
-            let g = f.map(|v| map.get(v as usize).copied().unwrap_or(u32::MAX));
-            if g.contains(&u32::MAX) {
-                return Err(TiledError::Corrupt {
-                    path,
-                    message: format!("face {f:?} out of range"),
-                }
-                .into());
-            }
-            faces.push(g);
-        }
+        faces.extend(tm.faces.iter().map(|f| f.map(|v| map[v as usize])));
         progress.advance(1);
     }
     drop(welded);
@@ -1686,41 +1620,8 @@ pub fn merge_whole(
         vertices: vertices.iter().map(|&p| shift(p)).collect(),
         faces,
     };
-    let mut features = st.features();
-    for l in &mut features.lines {
-        for p in &mut l.points {
-            *p = shift(*p);
-        }
-    }
-    for c in &mut features.corners {
-        *c = shift(*c);
-    }
     let topo = mesh::topology::check(&mesh);
-    let count = |k: LineKind| features.lines.iter().filter(|l| l.kind == k).count();
-    let report = RunReport {
-        input_points: m.total_points as usize,
-        origin: o,
-        sigma: st.sigma,
-        noise: st.noise,
-        edge_length: edge_length(cfg, st.sigma),
-        patches: st.patches.len(),
-        topology_edges: st.edges.len(),
-        crease_lines: count(LineKind::Crease),
-        border_lines: count(LineKind::Border),
-        corners: features.corners.len(),
-        vertices: mesh.vertices.len(),
-        faces: mesh.faces.len(),
-        non_manifold_edges: topo.non_manifold_edges,
-        non_manifold_vertices: topo.non_manifold_vertices,
-        boundary_loops: topo.boundary_loops,
-        components: topo.components,
-        open_front_edges: open_edges,
-        seconds: StageSeconds {
-            total: t0.elapsed().as_secs_f64(),
-            ..StageSeconds::default()
-        },
-        ..RunReport::default()
-    };
+    let (features, report) = run_report(&m, &st, cfg, &topo, open_edges, t0);
     Ok((
         Reconstruction {
             mesh,

@@ -60,3 +60,18 @@ pub fn run_tiled(
     };
     tiled::reconstruct_tiled(&inputs, work, &open, c, &opts, &Silent).unwrap()
 }
+
+/// The `patchgraph` binary of this build.
+pub fn bin() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_patchgraph"))
+}
+
+/// Runs `cmd`, failing the test with its stderr unless it succeeds.
+pub fn ok(cmd: &mut std::process::Command) {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{cmd:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
