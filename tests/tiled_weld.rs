@@ -83,6 +83,32 @@ fn roof_2x2_streamed_merge_is_the_whole_mesh_weld_byte_for_byte() {
     assert!(m.weld.seam_band_faces > 0 && m.weld.seam_band_faces < m.topology.faces / 2);
 }
 
+#[test]
+fn roof_3x1_merge_is_the_same_bytes_with_one_and_two_threads() {
+    // Three tiles: pass 2 prepares two at a time, then the last alone.
+    let pts = roof(0.05, 5);
+    let c = cfg(0.2);
+    let d = tempfile::tempdir().unwrap();
+    run_tiled(&pts, d.path(), &c, (3, 1));
+    let opts = weld::write_options(d.path(), &c).unwrap();
+    let merged = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let out = d.path().join(format!("t{threads}.ply"));
+        let m = pool
+            .install(|| weld::merge_to_file(d.path(), &c, &out, &opts, &Silent))
+            .unwrap();
+        (std::fs::read(&out).unwrap(), m.topology, m.weld)
+    };
+    let (one, two) = (merged(1), merged(2));
+    assert!(one.0 == two.0, "1 and 2 threads wrote different bytes");
+    assert_eq!((&one.1, &one.2), (&two.1, &two.2));
+    assert!(one.2.welded_vertices > 0, "{:?}", one.2);
+    streamed_equals_whole(d.path(), &c);
+}
+
 // ---- Synthetic tile meshes in a real work directory ----
 
 /// A finished 2×1 work directory (the roof), whose tile meshes the tests
