@@ -11,13 +11,16 @@
 //! loaded whole, every tile appended to one mesh, welded and checked in
 //! memory ([`weld::merge_whole`]), then written. Run each mode in its own
 //! process: it prints wall time, faces per second and peak RSS (VmHWM from
-//! /proc/self/status), which is per process.
+//! /proc/self/status), which is per process, and for `stream` the time of
+//! each pass (pass 2 runs on two threads unless `RAYON_NUM_THREADS=1`).
 
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
 use std::time::Instant;
 
 use patchgraph::pipeline::weld;
-use patchgraph::progress::Silent;
+use patchgraph::progress::{Progress, Silent};
 use patchgraph::Config;
 
 fn peak_rss_mib() -> f64 {
@@ -33,6 +36,34 @@ fn peak_rss_mib() -> f64 {
         .unwrap_or(f64::NAN)
 }
 
+/// Records when the merge's passes are through their tiles: it advances
+/// once per tile in each pass, so pass 1 ends after `tiles` units and pass
+/// 2's tiles after twice that (then the seam counts and the file finish).
+struct PassClock {
+    t0: Instant,
+    tiles: AtomicU64,
+    done: AtomicU64,
+    /// Pass 1 done, pass 2's last tile written.
+    marks: Mutex<[f64; 2]>,
+}
+
+impl Progress for PassClock {
+    fn start(&self, _stage: &str, total: Option<u64>) {
+        self.tiles.store(total.unwrap_or(0) / 2, Ordering::Relaxed);
+    }
+    fn advance(&self, n: u64) {
+        let done = self.done.fetch_add(n, Ordering::Relaxed) + n;
+        let tiles = self.tiles.load(Ordering::Relaxed);
+        for (k, at) in [tiles, 2 * tiles].into_iter().enumerate() {
+            if done == at {
+                if let Ok(mut m) = self.marks.lock() {
+                    m[k] = self.t0.elapsed().as_secs_f64();
+                }
+            }
+        }
+    }
+}
+
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [work, mode, out] = args.as_slice() else {
@@ -45,8 +76,21 @@ fn main() -> anyhow::Result<()> {
     let t = Instant::now();
     let (faces, largest) = match mode.as_str() {
         "stream" => {
-            let m = weld::merge_to_file(&work, &cfg, &out, &opts, &Silent)?;
+            let clock = PassClock {
+                t0: t,
+                tiles: AtomicU64::new(0),
+                done: AtomicU64::new(0),
+                marks: Mutex::new([f64::NAN; 2]),
+            };
+            let m = weld::merge_to_file(&work, &cfg, &out, &opts, &clock)?;
             println!("{:?}\n{:?}", m.weld, m.topology);
+            let [p1, p2] = clock.marks.lock().map(|m| *m).unwrap_or([f64::NAN; 2]);
+            println!(
+                "pass 1 {p1:.2} s, pass 2 tiles {:.2} s on {} threads, seams and finish {:.2} s",
+                p2 - p1,
+                rayon::current_num_threads().min(2),
+                t.elapsed().as_secs_f64() - p2
+            );
             (m.report.faces, m.weld.largest_tile_faces)
         }
         "whole" => {
