@@ -85,7 +85,7 @@ fn roof_2x2_streamed_merge_is_the_whole_mesh_weld_byte_for_byte() {
 
 #[test]
 fn roof_3x1_merge_is_the_same_bytes_with_one_and_two_threads() {
-    // Three tiles: pass 2 prepares two at a time, then the last alone.
+    // The self-intersection tests inside the weld run on the rayon pool.
     let pts = roof(0.05, 5);
     let c = cfg(0.2);
     let d = tempfile::tempdir().unwrap();

@@ -11,8 +11,8 @@
 //! loaded whole, every tile appended to one mesh, welded and checked in
 //! memory ([`weld::merge_whole`]), then written. Run each mode in its own
 //! process: it prints wall time, faces per second and peak RSS (VmHWM from
-//! /proc/self/status), which is per process, and for `stream` the time of
-//! each pass (pass 2 runs on two threads unless `RAYON_NUM_THREADS=1`).
+//! /proc/self/status), which is per process, the CPU time of each thread,
+//! and for `stream` the time of each pass.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -64,6 +64,30 @@ impl Progress for PassClock {
     }
 }
 
+/// CPU seconds (user + system) of each thread of this process, largest
+/// first, from /proc/self/task/*/stat (clock ticks at the usual 100 Hz).
+/// On a shared machine the wall time says little about parallel work; the
+/// largest thread's CPU time is what two free cores would wait for.
+fn thread_cpu_seconds() -> Vec<f64> {
+    let mut out = Vec::new();
+    if let Ok(dir) = std::fs::read_dir("/proc/self/task") {
+        for e in dir.flatten() {
+            let Ok(stat) = std::fs::read_to_string(e.path().join("stat")) else {
+                continue;
+            };
+            // Fields after the parenthesised name: state is field 3, utime 14, stime 15.
+            let Some(rest) = stat.rsplit_once(')').map(|x| x.1) else {
+                continue;
+            };
+            let f: Vec<&str> = rest.split_whitespace().collect();
+            let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+            out.push((tick(11) + tick(12)) / 100.0);
+        }
+    }
+    out.sort_by(|a, b| b.total_cmp(a));
+    out
+}
+
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [work, mode, out] = args.as_slice() else {
@@ -86,9 +110,8 @@ fn main() -> anyhow::Result<()> {
             println!("{:?}\n{:?}", m.weld, m.topology);
             let [p1, p2] = clock.marks.lock().map(|m| *m).unwrap_or([f64::NAN; 2]);
             println!(
-                "pass 1 {p1:.2} s, pass 2 tiles {:.2} s on {} threads, seams and finish {:.2} s",
+                "pass 1 {p1:.2} s, pass 2 tiles {:.2} s, seams and finish {:.2} s",
                 p2 - p1,
-                rayon::current_num_threads().min(2),
                 t.elapsed().as_secs_f64() - p2
             );
             (m.report.faces, m.weld.largest_tile_faces)
@@ -109,5 +132,11 @@ fn main() -> anyhow::Result<()> {
         faces as f64 / s / 1e3,
         peak_rss_mib()
     );
+    let cpu: Vec<String> = thread_cpu_seconds()
+        .iter()
+        .filter(|&&c| c > 0.0)
+        .map(|c| format!("{c:.2}"))
+        .collect();
+    println!("CPU seconds per thread: {}", cpu.join(" "));
     Ok(())
 }

@@ -119,15 +119,6 @@ impl EdgeTally {
     }
 }
 
-impl std::ops::AddAssign for EdgeTally {
-    fn add_assign(&mut self, o: EdgeTally) {
-        self.edges += o.edges;
-        self.boundary_edges += o.boundary_edges;
-        self.non_manifold_edges += o.non_manifold_edges;
-        self.inconsistent_orientation_edges += o.inconsistent_orientation_edges;
-    }
-}
-
 /// Union-find with path halving; the lowest id is the root, so results
 /// never depend on call order (shared with `pipeline::weld`).
 pub(crate) struct Dsu(Vec<u32>);

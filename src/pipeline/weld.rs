@@ -10,8 +10,7 @@
 //! the file formats ([`crate::io::MeshWriter`]) or the stitched graph
 //! ([`crate::stitch`]).
 //!
-//! Two passes over the tile meshes, in tile order, one tile in memory in
-//! pass 1 and two in pass 2:
+//! Two passes over the tile meshes, in tile order, one tile in memory:
 //!
 //! 1. **Decide.** Every copy of a seam vertex is welded to the first
 //!    vertex with the same bits in tile order (copies the mesher made
@@ -45,14 +44,9 @@
 //!    tiles. Self-intersections are tested per tile, and across tiles only
 //!    among faces within [`SEAM_BAND_RHO`] ρ of a seam plane (a face of
 //!    one tile meets one of another only on the plane between their
-//!    cores, which every tile's vertices stay inside). Each tile's part of
-//!    this (reading, numbering, the plan applied, its topology counts)
-//!    depends only on its file and the plan, so two tiles are prepared at
-//!    once, one per core (with two or more rayon threads), and written and
-//!    added up strictly in tile order.
+//!    cores, which every tile's vertices stay inside).
 //!
-//! Memory: the largest tile mesh (as decoded, plus its edge lists; two of
-//! them in pass 2 when it runs on two threads) plus
+//! Memory: the largest tile mesh (as decoded, plus its edge lists) plus
 //! O(seam vertices) for the weld table, seam edges, faces at seam vertices
 //! and the faces in the seam band. The output is a function of the files
 //! alone: the same bytes for any thread count and tile order.
@@ -642,36 +636,35 @@ fn checked_seam(tm: &TileMesh, path: &Path) -> crate::Result<Vec<bool>> {
 }
 
 /// Numbers tile `tm`'s vertices: seam vertices welded to the first copy
-/// of their bits, the rest numbered on from `base`. `weld(bits, id)` is
-/// the id of the first copy of a seam vertex, `id` if this is it: pass 1
-/// enters it in the weld table, pass 2 finds every seam vertex there
-/// already, with the id pass 1 gave it, so both passes number alike.
+/// of their bits (`welded`), the rest numbered on from `next`. The same
+/// call in both passes gives the same numbers (pass 2 finds every seam
+/// vertex in `welded` already, with the id pass 1 gave it).
 fn view(
     tm: &TileMesh,
     path: &Path,
-    base: u32,
-    mut weld: impl FnMut([u64; 3], u32) -> u32,
+    welded: &mut HashMap<[u64; 3], u32>,
+    next: &mut u32,
 ) -> crate::Result<TileView> {
     let n = tm.vertices.len();
     let tile = tm.tile;
     let is_seam = checked_seam(tm, path)?;
-    let mut next = base;
+    let base = *next;
     // Tile vertex → global id; older ones marked for the second step.
     let mut gid = vec![0u32; n];
     let mut new = Vec::with_capacity(n);
     let mut count = 0;
     for (i, p) in tm.vertices.iter().enumerate() {
         if is_seam[i] {
-            let g = weld(p.map(f64::to_bits), next);
-            if g != next {
+            let g = *welded.entry(p.map(f64::to_bits)).or_insert(*next);
+            if g != *next {
                 gid[i] = g;
                 count += 1;
                 continue;
             }
         }
-        gid[i] = next;
+        gid[i] = *next;
         new.push(i as u32);
-        next = next
+        *next = next
             .checked_add(1)
             .ok_or_else(|| corrupt(path, format!("tile {tile}: more than 2^32 vertices")))?;
     }
@@ -709,22 +702,8 @@ fn view(
     })
 }
 
-/// Where pass 1 put one tile: its first vertex id and number of new
-/// vertices, first face and number of faces, first tile component.
-#[derive(Clone, Copy, Debug)]
-struct TileSpan {
-    id: u32,
-    base: u32,
-    new: u32,
-    face_base: u32,
-    faces: u32,
-    comp_base: u32,
-}
-
 /// The pass-1 decisions the writing pass needs.
 struct Plan {
-    /// Per tile, in tile order.
-    spans: Vec<TileSpan>,
     /// (tile, vertex, copy id): the tile's faces use the copy instead (a
     /// weld cut where orientations conflict).
     cuts: Vec<(u32, u32, u32)>,
@@ -804,40 +783,71 @@ fn weld<'s, S: Sink + 's>(
         ..TopoAcc::default()
     };
     let area_eps = mesh::topology::degenerate_area(&plan.bounds);
-    let welded = welded_map;
-    let ctx = WriteCtx {
-        work,
-        key: &key,
-        plan: &plan,
-        welded: &welded,
-        origin: o,
-        band,
-        planes: &planes,
-        area_eps,
-    };
-    // Two tiles at a time, one per core, written strictly in tile order.
-    let width = rayon::current_num_threads().clamp(1, 2);
-    for pair in plan.spans.chunks(width) {
-        let done = match pair {
-            [a, b] => {
-                let (x, y) = rayon::join(|| ctx.prepare(a), || ctx.prepare(b));
-                [Some(x), Some(y)]
-            }
-            [a] => [Some(ctx.prepare(a)), None],
-            _ => [None, None],
-        };
-        for p in done.into_iter().flatten() {
-            let p = p?;
-            for &q in &p.vertices {
-                sink.vertex(q)?;
-            }
-            for &f in &p.faces {
-                sink.face(f)?;
-            }
-            wr.flipped_faces += p.flipped;
-            acc.absorb(p.part);
-            progress.advance(1);
+    let mut welded = welded_map;
+    let mut next = 0u32;
+    let mut face_base = 0u32;
+    let mut comp_base = 0usize;
+    let mut cursor = 0usize;
+    for t in &m.tiles {
+        let path = tile_mesh_path(work, t.id);
+        let tm = load_tile(work, t.id, &key)?;
+        let v = view(&tm, &path, &mut welded, &mut next)?;
+        for &i in &v.new {
+            sink.vertex(shift(tm.vertices[i as usize]))?;
         }
+        let lo = local_orient(
+            &v.faces,
+            |a, b| v.shared[a as usize] && v.shared[b as usize],
+            |l| v.pos[l as usize],
+        );
+        let cut: HashMap<u32, u32> = plan
+            .cuts
+            .iter()
+            .filter(|c| c.0 == t.id)
+            .map(|c| (c.1, c.2))
+            .collect();
+        let nf = v.faces.len();
+        let mut fin = FinalTile {
+            global: v.global,
+            pos: v.pos,
+            faces: Vec::with_capacity(nf),
+            copy_lid: HashMap::new(),
+        };
+        for (fi, f) in v.faces.iter().enumerate() {
+            let gf = face_base + fi as u32;
+            let mut l = *f;
+            if !cut.is_empty() {
+                for x in l.iter_mut() {
+                    if let Some(&id) = cut.get(&fin.global[*x as usize]) {
+                        *x = fin.copy(id, &plan);
+                    }
+                }
+            }
+            while cursor < plan.subs.len() && plan.subs[cursor].0 == gf {
+                let (_, x, id) = plan.subs[cursor];
+                for y in l.iter_mut() {
+                    if fin.global[*y as usize] == x {
+                        *y = fin.copy(id, &plan);
+                    }
+                }
+                cursor += 1;
+            }
+            let c = comp_base + lo.comp[fi] as usize;
+            if lo.flip[fi] ^ plan.comp_parity[c] {
+                wr.flipped_faces += 1;
+            }
+            if lo.flip[fi] ^ plan.comp_flip[c] {
+                l.swap(1, 2);
+            }
+            sink.face(l.map(|x| fin.global[x as usize]))?;
+            fin.faces.push(l);
+        }
+        drop(tm);
+        drop(v.faces);
+        tile_topology(fin, &plan, o, band, &planes, area_eps, &mut acc);
+        face_base += nf as u32;
+        comp_base += lo.open.len();
+        progress.advance(1);
     }
     for &p in &plan.copies {
         sink.vertex(shift(p))?;
@@ -937,17 +947,14 @@ fn decide(
     // Pinched vertices, their position, and whether they are seam vertices.
     let mut pinches: Vec<(Pinch, [f64; 3], bool)> = Vec::new();
     let mut bounds = Bounds3::empty();
-    let mut spans = Vec::with_capacity(m.tiles.len());
     for t in &m.tiles {
         let path = tile_mesh_path(work, t.id);
         let tm = load_tile(work, t.id, key)?;
         *open_edges += tm.stats.open_edges;
         wr.tile_split_vertices += tm.stats.split_vertices;
         wr.largest_tile_faces = wr.largest_tile_faces.max(tm.faces.len());
-        let v = view(&tm, &path, next, |b, id| *welded.entry(b).or_insert(id))?;
+        let v = view(&tm, &path, &mut welded, &mut next)?;
         drop(tm);
-        // `view` checked that the ids fit.
-        next += v.new.len() as u32;
         wr.welded_vertices += v.welded;
         // Finite: `view` refuses a tile with a non-finite vertex.
         for p in &v.pos[..v.new.len()] {
@@ -1002,14 +1009,6 @@ fn decide(
                 ));
             }
         }
-        spans.push(TileSpan {
-            id: t.id,
-            base: next - v.new.len() as u32,
-            new: v.new.len() as u32,
-            face_base,
-            faces: v.faces.len() as u32,
-            comp_base: cbase,
-        });
         comp_open.extend(lo.open);
         comp_conflicts.extend(lo.conflicts);
         comp_volume.extend(lo.volume);
@@ -1213,7 +1212,6 @@ fn decide(
     }
     Ok((
         Plan {
-            spans,
             cuts,
             comp_flip,
             comp_parity: parity,
@@ -1318,174 +1316,16 @@ impl FinalTile {
     }
 }
 
-/// What pass 2 needs besides the tile: shared read-only, so two tiles can
-/// be prepared at once.
-struct WriteCtx<'a> {
-    work: &'a Path,
-    key: &'a str,
-    plan: &'a Plan,
-    welded: &'a HashMap<[u64; 3], u32>,
-    origin: [f64; 3],
+/// Pass 2's topology counts for one tile.
+fn tile_topology(
+    fin: FinalTile,
+    plan: &Plan,
+    o: [f64; 3],
     band: f64,
-    planes: &'a [(usize, f64)],
+    planes: &[(usize, f64)],
     area_eps: f64,
-}
-
-/// One tile ready to be written: its new vertices (world), its faces as
-/// written (global ids, final orientation) and its topology counts.
-struct Prepared {
-    vertices: Vec<[f64; 3]>,
-    faces: Vec<[u32; 3]>,
-    flipped: usize,
-    part: TilePart,
-}
-
-impl WriteCtx<'_> {
-    /// Reads and numbers tile `span` again, applies the plan (cuts, pinch
-    /// splits, flips) and counts its topology. Depends on nothing but the
-    /// file and the plan, so tiles can be prepared in any order.
-    fn prepare(&self, span: &TileSpan) -> crate::Result<Prepared> {
-        let (plan, o) = (self.plan, self.origin);
-        let path = tile_mesh_path(self.work, span.id);
-        let tm = load_tile(self.work, span.id, self.key)?;
-        let welded = self.welded;
-        let v = view(&tm, &path, span.base, |b, id| {
-            welded.get(&b).copied().unwrap_or(id)
-        })?;
-        drop(tm);
-        if v.new.len() != span.new as usize || v.faces.len() != span.faces as usize {
-            return Err(corrupt(
-                &path,
-                format!("tile {}: changed since the merge's first pass", span.id),
-            ));
-        }
-        let vertices: Vec<[f64; 3]> = v.pos[..v.new.len()]
-            .iter()
-            .map(|p| [p[0] + o[0], p[1] + o[1], p[2] + o[2]])
-            .collect();
-        let lo = local_orient(
-            &v.faces,
-            |a, b| v.shared[a as usize] && v.shared[b as usize],
-            |l| v.pos[l as usize],
-        );
-        let cut: HashMap<u32, u32> = plan
-            .cuts
-            .iter()
-            .filter(|c| c.0 == span.id)
-            .map(|c| (c.1, c.2))
-            .collect();
-        let mut cursor = plan.subs.partition_point(|s| s.0 < span.face_base);
-        let mut flipped = 0;
-        let mut fin = FinalTile {
-            global: v.global,
-            pos: v.pos,
-            faces: Vec::with_capacity(v.faces.len()),
-            copy_lid: HashMap::new(),
-        };
-        for (fi, f) in v.faces.iter().enumerate() {
-            let gf = span.face_base + fi as u32;
-            let mut l = *f;
-            if !cut.is_empty() {
-                for x in l.iter_mut() {
-                    if let Some(&id) = cut.get(&fin.global[*x as usize]) {
-                        *x = fin.copy(id, plan);
-                    }
-                }
-            }
-            while cursor < plan.subs.len() && plan.subs[cursor].0 == gf {
-                let (_, x, id) = plan.subs[cursor];
-                for y in l.iter_mut() {
-                    if fin.global[*y as usize] == x {
-                        *y = fin.copy(id, plan);
-                    }
-                }
-                cursor += 1;
-            }
-            let c = span.comp_base as usize + lo.comp[fi] as usize;
-            if lo.flip[fi] ^ plan.comp_parity[c] {
-                flipped += 1;
-            }
-            if lo.flip[fi] ^ plan.comp_flip[c] {
-                l.swap(1, 2);
-            }
-            fin.faces.push(l);
-        }
-        drop(v.faces);
-        let (faces, part) = tile_topology(fin, self);
-        Ok(Prepared {
-            vertices,
-            faces,
-            flipped,
-            part,
-        })
-    }
-}
-
-/// What one tile adds to [`TopoAcc`] ([`TopoAcc::absorb`]).
-#[derive(Default)]
-struct TilePart {
-    referenced: usize,
-    edges: EdgeTally,
-    degenerate: usize,
-    loops: usize,
-    components: usize,
-    non_manifold_vertices: usize,
-    crossing: Vec<(u32, u32)>,
-    /// Edges between two seam vertices as each face traverses them: key,
-    /// and whether a → b with a < b.
-    shared_edges: Vec<(u64, bool)>,
-    shared_referenced: Vec<u32>,
-    shared_on_boundary: Vec<u32>,
-    /// Unions over `Plan::shared` indices.
-    comp_unions: Vec<(u32, u32)>,
-    loop_unions: Vec<(u32, u32)>,
-    seam_faces: Vec<[u32; 3]>,
-    band_faces: Vec<[u32; 3]>,
-    band_pos: Vec<(u32, [f64; 3])>,
-}
-
-impl TopoAcc {
-    /// Adds one tile's counts (tiles in order: the first position of a
-    /// band vertex wins, as it would in one pass).
-    fn absorb(&mut self, p: TilePart) {
-        self.referenced += p.referenced;
-        self.edges += p.edges;
-        self.degenerate += p.degenerate;
-        self.loops += p.loops;
-        self.components += p.components;
-        self.non_manifold_vertices += p.non_manifold_vertices;
-        self.crossing.extend(p.crossing);
-        for (e, forward) in p.shared_edges {
-            let c = self.shared_edges.entry(e).or_insert((0, 0));
-            if forward {
-                c.0 += 1;
-            } else {
-                c.1 += 1;
-            }
-        }
-        self.shared_referenced.extend(p.shared_referenced);
-        self.shared_on_boundary.extend(p.shared_on_boundary);
-        if let (Some(cd), Some(ld)) = (self.comp_dsu.as_mut(), self.loop_dsu.as_mut()) {
-            for (a, b) in p.comp_unions {
-                cd.union(a, b);
-            }
-            for (a, b) in p.loop_unions {
-                ld.union(a, b);
-            }
-        }
-        self.seam_faces.extend(p.seam_faces);
-        self.band_faces.extend(p.band_faces);
-        for (x, q) in p.band_pos {
-            self.band_pos.entry(x).or_insert(q);
-        }
-    }
-}
-
-/// Pass 2's topology counts for one tile; returns its faces in global ids.
-fn tile_topology(fin: FinalTile, ctx: &WriteCtx) -> (Vec<[u32; 3]>, TilePart) {
-    let (plan, o, band, planes, area_eps) =
-        (ctx.plan, ctx.origin, ctx.band, ctx.planes, ctx.area_eps);
-    let mut acc = TilePart::default();
+    acc: &mut TopoAcc,
+) {
     let FinalTile {
         global,
         pos: work,
@@ -1514,7 +1354,12 @@ fn tile_topology(fin: FinalTile, ctx: &WriteCtx) -> (Vec<[u32; 3]>, TilePart) {
                 continue;
             }
             if sh[f[k] as usize].is_some() && sh[f[(k + 1) % 3] as usize].is_some() {
-                acc.shared_edges.push((ekey(x, y), x < y));
+                let e = acc.shared_edges.entry(ekey(x, y)).or_insert((0, 0));
+                if x < y {
+                    e.0 += 1;
+                } else {
+                    e.1 += 1;
+                }
             } else {
                 local_edges.push((ekey(x, y), x < y, f[k], f[(k + 1) % 3]));
             }
@@ -1531,7 +1376,7 @@ fn tile_topology(fin: FinalTile, ctx: &WriteCtx) -> (Vec<[u32; 3]>, TilePart) {
         if near {
             acc.band_faces.push(*g);
             for (&l, &x) in f.iter().zip(g) {
-                acc.band_pos.push((x, world[l as usize]));
+                acc.band_pos.entry(x).or_insert(world[l as usize]);
             }
         }
     }
@@ -1556,24 +1401,26 @@ fn tile_topology(fin: FinalTile, ctx: &WriteCtx) -> (Vec<[u32; 3]>, TilePart) {
     drop(local_edges);
     // Components and boundary loops: those reaching a seam vertex are
     // joined over the tiles, the others counted here.
-    {
+    let comp_dsu = acc.comp_dsu.as_mut();
+    let loop_dsu = acc.loop_dsu.as_mut();
+    if let (Some(cd), Some(ld)) = (comp_dsu, loop_dsu) {
         let mut comp_seam: Vec<Option<u32>> = vec![None; n];
         let mut loop_seam: Vec<Option<u32>> = vec![None; n];
         for l in 0..n {
             let Some(s) = sh[l] else { continue };
             if referenced[l] {
-                acc.shared_referenced.push(global[l]);
+                acc.shared_referenced.insert(global[l]);
                 let r = cdsu.find(l as u32) as usize;
                 match comp_seam[r] {
-                    Some(first) => acc.comp_unions.push((first, s)),
+                    Some(first) => cd.union(first, s),
                     None => comp_seam[r] = Some(s),
                 }
             }
             if on_boundary[l] {
-                acc.shared_on_boundary.push(global[l]);
+                acc.shared_on_boundary.insert(global[l]);
                 let r = bdsu.find(l as u32) as usize;
                 match loop_seam[r] {
-                    Some(first) => acc.loop_unions.push((first, s)),
+                    Some(first) => ld.union(first, s),
                     None => loop_seam[r] = Some(s),
                 }
             }
@@ -1607,9 +1454,8 @@ fn tile_topology(fin: FinalTile, ctx: &WriteCtx) -> (Vec<[u32; 3]>, TilePart) {
     };
     for (a, b) in mesh::topology::self_intersecting_edges(&tile) {
         let (x, y) = (global[a as usize], global[b as usize]);
-        acc.crossing.push((x.min(y), x.max(y)));
+        acc.crossing.insert((x.min(y), x.max(y)));
     }
-    (ff, acc)
 }
 
 /// The counts over the seams, then the whole report.
