@@ -219,14 +219,43 @@ fn cli_merge_killed_leaves_nothing_and_the_rerun_gives_the_same_bytes() {
         child.kill().unwrap(); // SIGKILL
         child.wait().unwrap();
         killed += 1;
-        let left: Vec<_> = std::fs::read_dir(&outdir)
+        let mut left: Vec<_> = std::fs::read_dir(&outdir)
             .unwrap()
-            .map(|e| e.unwrap().file_name())
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect();
-        assert!(left.is_empty(), "killed after {ms} ms, left {left:?}");
+        left.sort();
+        // The outputs are committed together, mesh last, after every byte
+        // is on disk: a kill leaves nothing, or (when it lands in the last
+        // microseconds) complete files only; a mesh means all three.
+        if left.is_empty() {
+            continue;
+        }
+        assert!(
+            left.iter()
+                .all(|n| ["lines.ply", "mesh.ply", "run.json"].contains(&n.as_str())),
+            "killed after {ms} ms, left temporaries: {left:?}"
+        );
+        if left.iter().any(|n| n == "mesh.ply") {
+            assert_eq!(
+                left.len(),
+                3,
+                "killed after {ms} ms: mesh without the others: {left:?}"
+            );
+            let mesh = std::fs::read(outdir.join("mesh.ply")).unwrap();
+            assert!(
+                mesh == std::fs::read(&reference).unwrap(),
+                "killed after {ms} ms"
+            );
+        }
+        for n in &left {
+            std::fs::remove_file(outdir.join(n)).unwrap();
+        }
     }
     assert!(killed > 0, "merge finished before the first kill");
     ok(&mut merge(&outdir));
     assert!(std::fs::read(outdir.join("mesh.ply")).unwrap() == std::fs::read(&reference).unwrap());
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(outdir.join("run.json")).unwrap()).unwrap();
+    assert!(report["run"]["faces"].as_u64().unwrap() > 0, "{report}");
     assert_eq!(std::fs::read_dir(&outdir).unwrap().count(), 3);
 }

@@ -7,6 +7,7 @@
 use std::path::{Path, PathBuf};
 
 use patchgraph::geom::FeatureSet;
+use patchgraph::io::atomic::AtomicFile;
 use patchgraph::io::{self, MeshWriteOptions};
 use patchgraph::pipeline::RunReport;
 use patchgraph::progress::{Progress, Silent};
@@ -31,18 +32,22 @@ pub struct Args {
     pub report: Option<PathBuf>,
 }
 
-/// Writes a tiled run's other outputs (the mesh is already written):
-/// feature lines with the same write options, and the JSON report.
+/// Writes a tiled run's other outputs (feature lines with the same write
+/// options, and the JSON report) and commits them with the mesh, which is
+/// complete but unnamed: the mesh is renamed into place last, so a mesh
+/// under its final name means the lines and report beside it are complete.
 pub fn write_outputs(
     work: &Path,
+    mesh: AtomicFile,
     features: &FeatureSet,
     report: &RunReport,
     wopts: &MeshWriteOptions,
     features_path: Option<&Path>,
     report_path: Option<&Path>,
 ) -> anyhow::Result<()> {
+    let mut files = Vec::with_capacity(3);
     if let Some(f) = features_path {
-        io::write_features(f, features, wopts)?;
+        files.push(io::features_file(f, features, wopts)?);
     }
     if let Some(r) = report_path {
         let (m, _) = Manifest::load(work)?;
@@ -52,11 +57,12 @@ pub fn write_outputs(
             "stitch": stitch,
             "run": report,
         }))?;
-        // Unnamed until complete, like the mesh: a kill leaves nothing.
-        let mut f = io::atomic::AtomicFile::create_hidden(r)?;
+        let mut f = AtomicFile::create_hidden(r)?;
         std::io::Write::write_all(&mut f, &json).map_err(|e| f.err(e))?;
-        f.commit()?;
+        files.push(f);
     }
+    files.push(mesh);
+    AtomicFile::commit_together(files)?;
     Ok(())
 }
 
@@ -74,7 +80,7 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     // then `merge` works on its own; the weld streams into the output) or
     // in one process, as tiling.mesh says.
     let wopts = patchgraph::pipeline::weld::write_options(&args.work, &cfg)?;
-    let (features, report) = patchgraph::pipeline::tiled::mesh_and_merge_to(
+    let (features, report, mesh) = patchgraph::pipeline::tiled::mesh_and_merge_to(
         &args.work,
         &cfg,
         patchgraph::pipeline::tiled::TileOrder::LargestFirst,
@@ -84,6 +90,7 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     )?;
     write_outputs(
         &args.work,
+        mesh,
         &features,
         &report,
         &wopts,

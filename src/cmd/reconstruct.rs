@@ -96,7 +96,7 @@ fn run_tiled(
         order: crate::cmd::tile::parse_order(&args.order)?,
     };
     let t = Instant::now();
-    let (features, report, wopts) = patchgraph::pipeline::tiled::reconstruct_tiled_to(
+    let out = patchgraph::pipeline::tiled::reconstruct_tiled_to(
         &args.inputs,
         &work,
         &io::open_points,
@@ -112,11 +112,13 @@ fn run_tiled(
             work.display()
         )
     })?;
+    let report = out.report;
     crate::cmd::merge::write_outputs(
         &work,
-        &features,
+        out.mesh,
+        &out.features,
         &report,
-        &wopts,
+        &out.write_options,
         args.features.as_deref(),
         args.report.as_deref(),
     )?;
@@ -200,16 +202,23 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
             rec.report.edge_length
         )],
     };
-    io::write_mesh(&args.output, &rec.mesh, &wopts)?;
+    // All outputs complete before any gets its name, the mesh last (see
+    // `merge::write_outputs`).
+    let mut files = Vec::with_capacity(3);
     if let Some(f) = &args.features {
-        io::write_features(f, &rec.features, &wopts)?;
+        files.push(io::features_file(f, &rec.features, &wopts)?);
     }
+    let mesh = io::mesh_file(&args.output, &rec.mesh, &wopts)?;
     rec.report.seconds.read = read_s;
     rec.report.seconds.write = t.elapsed().as_secs_f64();
     if let Some(r) = &args.report {
         let json = serde_json::to_vec_pretty(&rec.report)?;
-        io::atomic::write_atomic(r, &json)?;
+        let mut f = io::atomic::AtomicFile::create_hidden(r)?;
+        std::io::Write::write_all(&mut f, &json).map_err(|e| f.err(e))?;
+        files.push(f);
     }
+    files.push(mesh);
+    io::atomic::AtomicFile::commit_together(files)?;
     if !global.quiet {
         let r = &rec.report;
         eprintln!(

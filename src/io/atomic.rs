@@ -97,18 +97,51 @@ impl AtomicFile {
     }
 
     /// Flushes, syncs and renames into place.
-    pub fn commit(mut self) -> Result<(), WriteError> {
+    pub fn commit(self) -> Result<(), WriteError> {
+        self.synced()?.publish()
+    }
+
+    /// Commits several files so that the last one appears last: every file
+    /// is flushed and synced first (the slow part, where a kill leaves
+    /// nothing), then each is renamed into place in order. A run that writes
+    /// a mesh with its lines and report lists the mesh last, so a mesh under
+    /// its final name means the others are complete too.
+    pub fn commit_together(files: Vec<AtomicFile>) -> Result<(), WriteError> {
+        let synced = files
+            .into_iter()
+            .map(AtomicFile::synced)
+            .collect::<Result<Vec<_>, _>>()?;
+        synced.into_iter().try_for_each(Synced::publish)
+    }
+
+    fn synced(mut self) -> Result<Synced, WriteError> {
         let out = self.out.take().expect("writer present until commit");
         let file = out.into_inner().map_err(|e| self.err(e.into_error()))?;
         file.sync_all().map_err(|e| self.err(e))?;
-        if self.unnamed {
+        Ok(Synced { atomic: self, file })
+    }
+}
+
+/// An [`AtomicFile`] whose bytes are on disk, waiting for its name.
+struct Synced {
+    atomic: AtomicFile,
+    file: File,
+}
+
+impl Synced {
+    fn publish(self) -> Result<(), WriteError> {
+        let Synced {
+            atomic: mut this,
+            file,
+        } = self;
+        if this.unnamed {
             // Named only now, for the instant before the rename.
-            link_unnamed(&file, &self.tmp).map_err(|e| self.err(e))?;
-            self.unnamed = false;
+            link_unnamed(&file, &this.tmp).map_err(|e| this.err(e))?;
+            this.unnamed = false;
         }
         drop(file);
-        std::fs::rename(&self.tmp, &self.path).map_err(|e| self.err(e))?;
-        self.renamed = true;
+        std::fs::rename(&this.tmp, &this.path).map_err(|e| this.err(e))?;
+        this.renamed = true;
         Ok(())
     }
 }
@@ -278,6 +311,42 @@ mod tests {
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
         let e = AtomicFile::create_hidden(Path::new("/nonexistent-dir/x.ply")).err();
         assert!(e.unwrap().to_string().contains("/nonexistent-dir/x.ply"));
+    }
+
+    #[test]
+    fn committed_together_the_last_appears_only_if_all_before_it_did() {
+        let dir = tempfile::tempdir().unwrap();
+        let open = |name: &str, bytes: &[u8]| {
+            let mut f = AtomicFile::create_hidden(&dir.path().join(name)).unwrap();
+            f.write_all(bytes).unwrap();
+            f
+        };
+        let files = vec![
+            open("lines.ply", b"l"),
+            open("run.json", b"r"),
+            open("mesh.ply", b"m"),
+        ];
+        AtomicFile::commit_together(files).unwrap();
+        for (n, b) in [("lines.ply", b"l"), ("run.json", b"r"), ("mesh.ply", b"m")] {
+            assert_eq!(std::fs::read(dir.path().join(n)).unwrap(), b);
+        }
+        // A rename that fails (the report's name is a non-empty directory)
+        // stops the sequence before the mesh, and leaves no temporary.
+        let sub = tempfile::tempdir().unwrap();
+        let blocked = sub.path().join("run.json");
+        std::fs::create_dir(&blocked).unwrap();
+        std::fs::write(blocked.join("x"), b"x").unwrap();
+        let mut r = AtomicFile::create_hidden(&blocked).unwrap();
+        r.write_all(b"r").unwrap();
+        let mut m = AtomicFile::create_hidden(&sub.path().join("mesh.ply")).unwrap();
+        m.write_all(b"m").unwrap();
+        let e = AtomicFile::commit_together(vec![r, m]).unwrap_err();
+        assert!(e.to_string().contains("run.json"), "{e}");
+        let left: Vec<_> = std::fs::read_dir(sub.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(left, vec![std::ffi::OsString::from("run.json")], "{left:?}");
     }
 
     #[test]

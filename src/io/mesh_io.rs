@@ -69,15 +69,25 @@ fn in_format(path: &Path) -> Result<MeshFormat, ReadError> {
 
 /// Writes a triangle mesh as PLY or OBJ, by extension, atomically.
 pub fn write_mesh(path: &Path, mesh: &TriMesh, opts: &MeshWriteOptions) -> Result<(), WriteError> {
-    write_mesh_as(path, mesh, opts, out_format(path)?)
+    mesh_file(path, mesh, opts)?.commit()
 }
 
-pub(crate) fn write_mesh_as(
+/// [`write_mesh`] up to the commit: the complete file, not yet under its
+/// name (for [`AtomicFile::commit_together`]).
+pub fn mesh_file(
+    path: &Path,
+    mesh: &TriMesh,
+    opts: &MeshWriteOptions,
+) -> Result<AtomicFile, WriteError> {
+    mesh_file_as(path, mesh, opts, out_format(path)?)
+}
+
+pub(crate) fn mesh_file_as(
     path: &Path,
     mesh: &TriMesh,
     opts: &MeshWriteOptions,
     format: MeshFormat,
-) -> Result<(), WriteError> {
+) -> Result<AtomicFile, WriteError> {
     let mut w = MeshWriter::with_format(path, mesh.vertices.len(), mesh.faces.len(), opts, format)?;
     for &p in &mesh.vertices {
         w.vertex(p)?;
@@ -85,7 +95,7 @@ pub(crate) fn write_mesh_as(
     for &f in &mesh.faces {
         w.face(f)?;
     }
-    w.finish()
+    w.finish_unnamed()
 }
 
 /// Records buffered before a write to the file.
@@ -243,7 +253,14 @@ impl MeshWriter {
 
     /// Checks the counts, appends the waiting faces and puts the file in
     /// place.
-    pub fn finish(mut self) -> Result<(), WriteError> {
+    pub fn finish(self) -> Result<(), WriteError> {
+        self.finish_unnamed()?.commit()
+    }
+
+    /// [`MeshWriter::finish`] without the commit: the complete file, still
+    /// unnamed, for [`AtomicFile::commit_together`] with the run's other
+    /// outputs.
+    pub fn finish_unnamed(mut self) -> Result<AtomicFile, WriteError> {
         if self.vertices != self.nv || self.faces != self.nf {
             return Err(self.invalid(format!(
                 "{} vertices and {} faces written, {} and {} announced",
@@ -263,7 +280,7 @@ impl MeshWriter {
         }
         let rest = std::mem::take(&mut self.spill_buf);
         self.out.write_all(&rest).map_err(|e| self.out.err(e))?;
-        self.out.commit()
+        Ok(self.out)
     }
 }
 
@@ -273,9 +290,18 @@ pub fn write_features(
     fs: &FeatureSet,
     opts: &MeshWriteOptions,
 ) -> Result<(), WriteError> {
+    features_file(path, fs, opts)?.commit()
+}
+
+/// [`write_features`] up to the commit (for [`AtomicFile::commit_together`]).
+pub fn features_file(
+    path: &Path,
+    fs: &FeatureSet,
+    opts: &MeshWriteOptions,
+) -> Result<AtomicFile, WriteError> {
     match out_format(path)? {
-        MeshFormat::Ply => ply_write::write_features_ply(path, fs, opts),
-        MeshFormat::Obj => obj::write_features_obj(path, fs, opts),
+        MeshFormat::Ply => ply_write::features_file_ply(path, fs, opts),
+        MeshFormat::Obj => obj::features_file_obj(path, fs, opts),
     }
 }
 

@@ -25,7 +25,8 @@ use std::path::{Path, PathBuf};
 
 pub use describe::{describe, ClassCount, FileReport};
 pub use mesh_io::{
-    read_features, read_mesh, write_features, write_mesh, MeshWriteOptions, MeshWriter,
+    features_file, mesh_file, read_features, read_mesh, write_features, write_mesh,
+    MeshWriteOptions, MeshWriter,
 };
 
 use crate::geom::Bounds3;

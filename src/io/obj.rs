@@ -78,7 +78,8 @@ pub fn write_mesh_obj(
     mesh: &TriMesh,
     opts: &MeshWriteOptions,
 ) -> Result<(), WriteError> {
-    crate::io::mesh_io::write_mesh_as(path, mesh, opts, crate::io::mesh_io::MeshFormat::Obj)
+    crate::io::mesh_io::mesh_file_as(path, mesh, opts, crate::io::mesh_io::MeshFormat::Obj)?
+        .commit()
 }
 
 fn kind_name(k: LineKind) -> &'static str {
@@ -95,6 +96,15 @@ pub fn write_features_obj(
     fs: &FeatureSet,
     opts: &MeshWriteOptions,
 ) -> Result<(), WriteError> {
+    features_file_obj(path, fs, opts)?.commit()
+}
+
+/// [`write_features_obj`] up to the commit.
+pub(crate) fn features_file_obj(
+    path: &Path,
+    fs: &FeatureSet,
+    opts: &MeshWriteOptions,
+) -> Result<AtomicFile, WriteError> {
     let mut f = AtomicFile::create_hidden(path)?;
     header(&mut f, opts).map_err(|e| f.err(e))?;
     let mut next = 1usize;
@@ -134,7 +144,7 @@ pub fn write_features_obj(
             writeln!(f, "p {i}").map_err(|e| f.err(e))?;
         }
     }
-    f.commit()
+    Ok(f)
 }
 
 /// What an OBJ file holds, as far as patchgraph cares.

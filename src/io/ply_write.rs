@@ -96,7 +96,8 @@ pub(crate) fn mesh_face(buf: &mut Vec<u8>, t: [u32; 3]) {
 
 /// Writes a triangle mesh as binary PLY, atomically.
 pub fn write_mesh_ply(path: &Path, mesh: &TriMesh, opts: &PlyOptions) -> Result<(), WriteError> {
-    crate::io::mesh_io::write_mesh_as(path, mesh, opts, crate::io::mesh_io::MeshFormat::Ply)
+    crate::io::mesh_io::mesh_file_as(path, mesh, opts, crate::io::mesh_io::MeshFormat::Ply)?
+        .commit()
 }
 
 /// Writes feature lines as binary PLY: a `vertex` element (x, y, z and
@@ -107,6 +108,15 @@ pub fn write_features_ply(
     fs: &FeatureSet,
     opts: &PlyOptions,
 ) -> Result<(), WriteError> {
+    features_file_ply(path, fs, opts)?.commit()
+}
+
+/// [`write_features_ply`] up to the commit.
+pub(crate) fn features_file_ply(
+    path: &Path,
+    fs: &FeatureSet,
+    opts: &PlyOptions,
+) -> Result<AtomicFile, WriteError> {
     let kind_code = |k: LineKind| match k {
         LineKind::Crease => 0u8,
         LineKind::Border => 1u8,
@@ -149,5 +159,5 @@ pub fn write_features_ply(
         buf.push(*k);
     }
     f.write_all(&buf).map_err(|e| f.err(e))?;
-    f.commit()
+    Ok(f)
 }

@@ -791,9 +791,11 @@ pub struct TiledOptions {
 }
 
 /// [`mesh_and_merge`] with the mesh written to `output` instead of held:
-/// per tile it is streamed by the weld ([`super::weld::merge_to_file`]:
+/// per tile it is streamed by the weld ([`super::weld::merge_to_unnamed`]:
 /// memory bounded by the largest tile), in one process it is written from
-/// memory. Returns the features and the report.
+/// memory. Returns the features, the report and the mesh file, complete
+/// but not yet under its name: the caller commits it with the run's other
+/// outputs ([`AtomicFile::commit_together`], mesh last).
 pub fn mesh_and_merge_to(
     work: &Path,
     cfg: &Config,
@@ -801,16 +803,16 @@ pub fn mesh_and_merge_to(
     output: &Path,
     opts: &crate::io::MeshWriteOptions,
     progress: &dyn Progress,
-) -> crate::Result<(FeatureSet, RunReport)> {
+) -> crate::Result<(FeatureSet, RunReport, AtomicFile)> {
     let (m, _) = Manifest::load(work)?;
     if cfg.tiling.mesh_per_tile(m.total_points) {
         super::tiled_mesh::run_all_meshes(work, cfg, order, progress)?;
-        let r = super::weld::merge_to_file(work, cfg, output, opts, progress)?;
-        Ok((r.features, r.report))
+        let (r, file) = super::weld::merge_to_unnamed(work, cfg, output, opts, progress)?;
+        Ok((r.features, r.report, file))
     } else {
         let rec = mesh_stitched(work, cfg, progress)?;
-        crate::io::write_mesh(output, &rec.mesh, opts)?;
-        Ok((rec.features, rec.report))
+        let file = crate::io::mesh_file(output, &rec.mesh, opts)?;
+        Ok((rec.features, rec.report, file))
     }
 }
 
@@ -837,8 +839,8 @@ pub fn reconstruct_tiled(
 
 /// [`reconstruct_tiled`] with the mesh written to `output` by
 /// [`mesh_and_merge_to`] (the tiled path's write options,
-/// [`super::weld::write_options`]); returns the features, the report and
-/// the write options, for the other outputs.
+/// [`super::weld::write_options`]); returns the unnamed mesh file with what
+/// the other outputs need.
 pub fn reconstruct_tiled_to(
     inputs: &[PathBuf],
     work: &Path,
@@ -847,14 +849,30 @@ pub fn reconstruct_tiled_to(
     opts: &TiledOptions,
     output: &Path,
     progress: &dyn Progress,
-) -> crate::Result<(FeatureSet, RunReport, crate::io::MeshWriteOptions)> {
+) -> crate::Result<TiledOutput> {
     run_tiled_stages(inputs, work, open, cfg, opts, progress, || {
         let wopts = super::weld::write_options(work, cfg)?;
-        let (features, report) =
+        let (features, report, mesh) =
             mesh_and_merge_to(work, cfg, opts.order, output, &wopts, progress)?;
-        Ok(((features, wopts), report))
+        Ok(((features, wopts, mesh), report))
     })
-    .map(|((features, wopts), report)| (features, report, wopts))
+    .map(|((features, write_options, mesh), report)| TiledOutput {
+        features,
+        report,
+        write_options,
+        mesh,
+    })
+}
+
+/// What [`reconstruct_tiled_to`] leaves for the caller: the mesh file,
+/// complete but not yet under its name, and what the other outputs need.
+pub struct TiledOutput {
+    pub features: FeatureSet,
+    pub report: RunReport,
+    pub write_options: crate::io::MeshWriteOptions,
+    /// Commit it with the lines and report
+    /// ([`AtomicFile::commit_together`], mesh last).
+    pub mesh: AtomicFile,
 }
 
 /// The stages of [`reconstruct_tiled`], with `mesh` for the last two.

@@ -56,6 +56,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
 use crate::geom::{Bounds3, FeatureSet, LineKind, TriMesh};
+use crate::io::atomic::AtomicFile;
 use crate::io::{MeshWriteOptions, MeshWriter, WriteError};
 use crate::mesh;
 use crate::mesh::topology::TopologyReport;
@@ -170,14 +171,31 @@ pub fn merge_to_file(
     opts: &MeshWriteOptions,
     progress: &dyn Progress,
 ) -> crate::Result<Merged> {
+    let (merged, file) = merge_to_unnamed(work, cfg, output, opts, progress)?;
+    file.commit()?;
+    Ok(merged)
+}
+
+/// [`merge_to_file`] up to the commit: the complete mesh file, not yet under
+/// its name, so the run's other outputs can be committed with it
+/// ([`AtomicFile::commit_together`]).
+pub fn merge_to_unnamed(
+    work: &Path,
+    cfg: &Config,
+    output: &Path,
+    opts: &MeshWriteOptions,
+    progress: &dyn Progress,
+) -> crate::Result<(Merged, AtomicFile)> {
     let mut writer: Option<MeshWriter> = None;
     let merged = weld(work, cfg, progress, |nv, nf| {
         Ok(writer.insert(MeshWriter::create(output, nv, nf, opts)?))
     })?;
-    if let Some(w) = writer {
-        w.finish()?;
-    }
-    Ok(merged)
+    // `weld` opens the sink exactly once before it returns Ok.
+    let w = writer.ok_or_else(|| TiledError::Stage {
+        work: work.to_path_buf(),
+        message: "merge finished without opening its output".into(),
+    })?;
+    Ok((merged, w.finish_unnamed()?))
 }
 
 /// The write options of a tiled run's outputs: double or float with the
