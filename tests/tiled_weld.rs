@@ -255,6 +255,62 @@ fn a_corrupt_tile_mesh_is_an_error_naming_the_tile() {
     assert_eq!((rec.mesh.vertices.len(), wr.welded_vertices), (4, 2));
 }
 
+/// Rewrites tile 1's mesh when the merge's first pass is through both
+/// tiles (the merge advances once per tile and pass), as a `mesh --id 1`
+/// rerun would while `merge` runs.
+struct RewriteAfterPass1<'a> {
+    work: &'a Path,
+    done: std::sync::atomic::AtomicU64,
+}
+
+impl patchgraph::progress::Progress for RewriteAfterPass1<'_> {
+    fn advance(&self, n: u64) {
+        use std::sync::atomic::Ordering;
+        if self.done.fetch_add(n, Ordering::SeqCst) + n == 2 {
+            // One more face, far from the first: a second tile component.
+            put_tile(
+                self.work,
+                1,
+                &[
+                    A,
+                    B,
+                    RIGHT,
+                    [3.0, 0.0, 0.0],
+                    [3.0, 1.0, 0.0],
+                    [3.5, 0.5, 0.0],
+                ],
+                &[[1, 0, 2], [3, 5, 4]],
+                &[0, 1],
+            );
+        }
+    }
+}
+
+#[test]
+fn a_tile_rewritten_during_the_merge_is_refused_not_misread() {
+    let (d, c) = work_2x1();
+    let w = d.path();
+    put_tile(w, 0, &[A, B, LEFT], &[[0, 1, 2]], &[0, 1]);
+    put_tile(w, 1, &[A, B, RIGHT], &[[1, 0, 2]], &[0, 1]);
+    let p = RewriteAfterPass1 {
+        work: w,
+        done: Default::default(),
+    };
+    let Err(e) = weld::merge_meshes(w, &c, &p) else {
+        panic!("merged a tile that changed between the passes");
+    };
+    let e = e.to_string();
+    assert!(e.contains("t000001.pgmesh"), "{e}");
+    assert!(
+        e.contains("tile 1: changed since the merge's first pass")
+            && e.contains("[1, 1, 1], now [4, 2, 2]"),
+        "{e}"
+    );
+    // Merged again, it is the new tile.
+    let (rec, _) = weld::merge_meshes(w, &c, &Silent).unwrap();
+    assert_eq!((rec.mesh.vertices.len(), rec.mesh.faces.len()), (7, 3));
+}
+
 // ---- CLI on the generated block (release: `cargo test --release --test tiled_weld -- --ignored`) ----
 
 const SIGMA: [&str; 4] = ["--set", "patch.sigma=0.07", "--set", "tiling.mesh=tiles"];

@@ -34,7 +34,9 @@
 //!    found per tile and, for seam vertices, from the faces at seam
 //!    vertices alone; each extra fan gets a copy of the vertex, numbered
 //!    after all others (in vertex order), as [`merge_whole`] does.
-//! 2. **Write.** The tiles are read again; vertices go to the output as
+//! 2. **Write.** The tiles are read again (one whose vertex, face or
+//!    component count changed since pass 1 is refused: the plan indexes
+//!    them); vertices go to the output as
 //!    numbered, faces with their final orientation and split vertices
 //!    (faces wait in an unnamed scratch file until the last vertex is
 //!    written, see [`crate::io::MeshWriter`]). The topology numbers of
@@ -722,6 +724,9 @@ fn view(
 
 /// The pass-1 decisions the writing pass needs.
 struct Plan {
+    /// Per tile in tile order: new vertices, faces, tile components (pass 2
+    /// refuses a tile that no longer has them).
+    tile_counts: Vec<[usize; 3]>,
     /// (tile, vertex, copy id): the tile's faces use the copy instead (a
     /// weld cut where orientations conflict).
     cuts: Vec<(u32, u32, u32)>,
@@ -806,18 +811,31 @@ fn weld<'s, S: Sink + 's>(
     let mut face_base = 0u32;
     let mut comp_base = 0usize;
     let mut cursor = 0usize;
-    for t in &m.tiles {
+    for (t, &counts) in m.tiles.iter().zip(&plan.tile_counts) {
         let path = tile_mesh_path(work, t.id);
         let tm = load_tile(work, t.id, &key)?;
         let v = view(&tm, &path, &mut welded, &mut next)?;
-        for &i in &v.new {
-            sink.vertex(shift(tm.vertices[i as usize]))?;
-        }
         let lo = local_orient(
             &v.faces,
             |a, b| v.shared[a as usize] && v.shared[b as usize],
             |l| v.pos[l as usize],
         );
+        // The plan indexes this tile's faces and components as pass 1 saw
+        // them: a tile rewritten since (a `mesh --id` rerun) is refused.
+        let now = [v.new.len(), v.faces.len(), lo.open.len()];
+        if now != counts {
+            return Err(corrupt(
+                &path,
+                format!(
+                    "tile {}: changed since the merge's first pass (new vertices, faces, \
+                     components: {counts:?}, now {now:?}); run `patchgraph merge` again",
+                    t.id
+                ),
+            ));
+        }
+        for &i in &v.new {
+            sink.vertex(shift(tm.vertices[i as usize]))?;
+        }
         let cut: HashMap<u32, u32> = plan
             .cuts
             .iter()
@@ -965,6 +983,7 @@ fn decide(
     // Pinched vertices, their position, and whether they are seam vertices.
     let mut pinches: Vec<(Pinch, [f64; 3], bool)> = Vec::new();
     let mut bounds = Bounds3::empty();
+    let mut tile_counts = Vec::with_capacity(m.tiles.len());
     for t in &m.tiles {
         let path = tile_mesh_path(work, t.id);
         let tm = load_tile(work, t.id, key)?;
@@ -1027,6 +1046,7 @@ fn decide(
                 ));
             }
         }
+        tile_counts.push([v.new.len(), v.faces.len(), lo.open.len()]);
         comp_open.extend(lo.open);
         comp_conflicts.extend(lo.conflicts);
         comp_volume.extend(lo.volume);
@@ -1230,6 +1250,7 @@ fn decide(
     }
     Ok((
         Plan {
+            tile_counts,
             cuts,
             comp_flip,
             comp_parity: parity,
