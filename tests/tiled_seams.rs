@@ -404,7 +404,16 @@ fn block_seams(tiles: &str, crack_bound: usize) {
     // run of curve segments no face holds closed against the tile's
     // boundary): 25 and 40, with 13 and 31 loops; with open curves
     // scanned without wrapping and main's stricter repair: 25 and 36, with
-    // 14 and 32 loops (untiled 12).
+    // 14 and 32 loops (untiled 12). With the fill's runs going through
+    // curve junctions, split where the mesh touches a curve, pinch copies
+    // told apart by the boundary walk, and short seam spurs dropped: 19
+    // and 23, with 13 and 30 loops. With loose curve ends bridged: 23 and
+    // 19, with 12 and 20 loops and 465 and 161 boundary edges (were 490
+    // and 239; a hole that now reaches a bridge has its rim on the plane,
+    // so 2×2 counts more open seam edges for fewer boundary edges). What
+    // is left: curve tails that end loose farther than a bridge reaches,
+    // and branch points where a curve beside a crease and the curve ending
+    // on its crossing meet.
     assert_eq!(tm.inconsistent_orientation_edges, 0, "{tm:?}");
     // Measured −1.3 % (2×2) and −2.4 % (4×4): holes along the seams (the
     // target is 2 %); a doubled sheet would add ~100 %.
@@ -427,11 +436,11 @@ fn block_seams(tiles: &str, crack_bound: usize) {
 #[test]
 #[ignore]
 fn cli_block_2x2_welds_without_cracks() {
-    block_seams("2x2", 27);
+    block_seams("2x2", 23);
 }
 
 #[test]
 #[ignore]
 fn cli_block_4x4_welds_without_cracks() {
-    block_seams("4x4", 36);
+    block_seams("4x4", 19);
 }

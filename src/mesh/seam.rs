@@ -49,6 +49,12 @@
 //! - Finally, vertices of different curves closer than 0.35 ρ to each other
 //!   (the mesher's feature-vertex snap radius is 0.3 ρ) are thinned, so the
 //!   mesher never merges two seam vertices in one tile but not in another.
+//! - A plane section never branches: a short curve from a loose end into a
+//!   vertex where two other segments meet is a spur and is dropped
+//!   ([`MAX_SPUR_POINTS`]). Two loose ends of one seam that are each
+//!   other's nearest within [`MAX_BRIDGE`] ρ (a trace that broke off and
+//!   the one from the other side) are joined by a bridge curve, so the two
+//!   tiles still share vertices across the break.
 //!
 //! Ill-conditioned planes: a wall or a crease running along a plane of
 //! the plan makes the intersection meaningless (a curve 2 cm beside a
@@ -114,6 +120,12 @@ pub struct SeamStats {
     pub ends_without_junction: usize,
     /// Curve vertices dropped for being too close to another curve's.
     pub thinned: usize,
+    /// Short spurs dropped (see [`MAX_SPUR_POINTS`]).
+    #[serde(default)]
+    pub spurs: usize,
+    /// Pairs of loose curve ends joined (see [`MAX_BRIDGE`]).
+    #[serde(default)]
+    pub bridges: usize,
     /// Why traces stopped (other than closing or leaving the range):
     /// "no projection", "parallel to the plane" (ill-conditioned), "no
     /// convergence", "jump" (the surface is not where the step expects
@@ -479,6 +491,15 @@ pub fn trace_seams(
     }
     set.stats.thinned = thin(&mut set.curves, &set.junctions, crossings, rho);
     set.curves.retain(|c| !c.points.is_empty());
+    set.stats.spurs = prune_spurs(&mut set.curves, &set.junctions, crossings);
+    set.stats.bridges = bridge_loose_ends(
+        &surf,
+        &mut set.curves,
+        seams,
+        &set.junctions,
+        crossings,
+        rho,
+    );
     for c in &mut set.curves {
         subdivide(c, rho);
     }
@@ -1056,6 +1077,167 @@ fn subdivide(c: &mut SeamCurve, rho: f64) {
     c.points = out;
 }
 
+/// A curve of at most this many points that runs from a loose end (no
+/// junction, no crossing, no other curve) into a vertex of its seam where
+/// two other segments already meet is a spur, dropped. A plane section of
+/// a manifold surface never branches: such a short trace started from a
+/// seed beside a crease and ran along a stretch another curve already
+/// covers (on the block: 4-point curves 0.8 ρ beside a longer one), until
+/// it "met another curve". Left in, the branch point is a seam vertex no
+/// tile can mesh round, and the fill of a gap through it has no way to go.
+pub const MAX_SPUR_POINTS: usize = 8;
+
+/// Drops the spurs of `curves` ([`MAX_SPUR_POINTS`]) one at a time, the
+/// first in curve order, until none is left (dropping one can make
+/// another). Returns how many were dropped.
+fn prune_spurs(curves: &mut Vec<SeamCurve>, junctions: &[V3], crossings: &[Crossing]) -> usize {
+    let bits = |p: V3| p.map(f64::to_bits);
+    let fixed = |p: V3| junctions.contains(&p) || crossings.iter().any(|x| x.point == p);
+    let mut dropped = 0;
+    loop {
+        let mut deg: std::collections::HashMap<(u32, [u64; 3]), usize> =
+            std::collections::HashMap::new();
+        for c in curves.iter() {
+            let n = c.points.len();
+            if n < 2 {
+                continue;
+            }
+            let nseg = if c.closed && n >= 3 { n } else { n - 1 };
+            for i in 0..nseg {
+                for p in [c.points[i], c.points[(i + 1) % n]] {
+                    *deg.entry((c.seam, bits(p))).or_default() += 1;
+                }
+            }
+        }
+        let spur = curves.iter().position(|c| {
+            let n = c.points.len();
+            if c.closed || !(2..=MAX_SPUR_POINTS).contains(&n) {
+                return false;
+            }
+            let d = |p: V3| deg.get(&(c.seam, bits(p))).copied().unwrap_or(0);
+            let (a, b) = (c.points[0], c.points[n - 1]);
+            [(a, b), (b, a)]
+                .iter()
+                .any(|&(loose, joint)| d(loose) == 1 && !fixed(loose) && d(joint) >= 3)
+        });
+        match spur {
+            Some(i) => {
+                curves.remove(i);
+                dropped += 1;
+            }
+            None => return dropped,
+        }
+    }
+}
+
+/// Two loose curve ends of one seam (an end no other segment, junction or
+/// border crossing shares) closer than this (× ρ) that are each other's
+/// nearest are joined by a bridge curve. A trace breaks off where it finds
+/// no projection (near creases and corners), the trace from the other side
+/// breaks off a few ρ on, and the tiles then mesh up to two curve ends
+/// with nothing between them on the plane: a hole across the seam (on the
+/// 200 k-point block at 2×2, 7 of 9 boundary loops). With the bridge both
+/// tiles mesh up to the same points there.
+pub const MAX_BRIDGE: f64 = 6.0;
+
+/// Joins loose curve ends ([`MAX_BRIDGE`]) by bridge curves: points at
+/// ≈ ρ along the chord, each moved onto the surface ∩ plane where that
+/// converges within ρ/2 of it (kept on the chord, exactly on the plane,
+/// where not). Returns the number of bridges.
+fn bridge_loose_ends(
+    surf: &PatchSurface,
+    curves: &mut Vec<SeamCurve>,
+    seams: &[Seam],
+    junctions: &[V3],
+    crossings: &[Crossing],
+    rho: f64,
+) -> usize {
+    let bits = |p: V3| p.map(f64::to_bits);
+    let mut deg: std::collections::HashMap<(u32, [u64; 3]), usize> =
+        std::collections::HashMap::new();
+    for c in curves.iter() {
+        let n = c.points.len();
+        if n < 2 {
+            continue;
+        }
+        let nseg = if c.closed && n >= 3 { n } else { n - 1 };
+        for i in 0..nseg {
+            for p in [c.points[i], c.points[(i + 1) % n]] {
+                *deg.entry((c.seam, bits(p))).or_default() += 1;
+            }
+        }
+    }
+    let border_crossing = |p: V3| {
+        crossings
+            .iter()
+            .any(|x| x.point == p && x.kind == LineKind::Border)
+    };
+    // Loose ends: (seam, point, curve), in curve order.
+    let mut loose: Vec<(u32, V3, usize)> = Vec::new();
+    for (ci, c) in curves.iter().enumerate() {
+        let n = c.points.len();
+        if c.closed || n < 2 {
+            continue;
+        }
+        for p in [c.points[0], c.points[n - 1]] {
+            if deg.get(&(c.seam, bits(p))) == Some(&1)
+                && !junctions.contains(&p)
+                && !border_crossing(p)
+            {
+                loose.push((c.seam, p, ci));
+            }
+        }
+    }
+    let nearest = |i: usize| -> Option<usize> {
+        let (sm, p, ci) = loose[i];
+        let mut best: Option<(f64, usize)> = None;
+        for (j, &(sj, q, cj)) in loose.iter().enumerate() {
+            // The two ends of one short curve are no gap.
+            if j == i || sj != sm || (cj == ci && curves[ci].points.len() < 8) {
+                continue;
+            }
+            let d = dist(p, q);
+            if d <= MAX_BRIDGE * rho && best.is_none_or(|(bd, _)| d < bd) {
+                best = Some((d, j));
+            }
+        }
+        best.map(|(_, j)| j)
+    };
+    let near: Vec<Option<usize>> = (0..loose.len()).map(nearest).collect();
+    let mut bridges = Vec::new();
+    for (i, nj) in near.iter().enumerate() {
+        let Some(j) = *nj else { continue };
+        if j <= i || near[j] != Some(i) {
+            continue;
+        }
+        let (sm, p, _) = loose[i];
+        let q = loose[j].1;
+        let seam = &seams[sm as usize];
+        let (axis, at) = (seam.axis as usize, seam.at);
+        let k = (dist(p, q) / rho).ceil().max(1.0) as usize;
+        let mut points = vec![p];
+        for m in 1..k {
+            let t = m as f64 / k as f64;
+            let mut g = [0, 1, 2].map(|a| p[a] + t * (q[a] - p[a]));
+            g[axis] = at;
+            let x = match onto_seam(surf, g, axis, at, rho, None) {
+                Some((x, _, _)) if dist(x, g) < 0.5 * rho => x,
+                _ => g,
+            };
+            points.push(x);
+        }
+        points.push(q);
+        bridges.push(SeamCurve {
+            seam: sm,
+            points,
+            closed: false,
+        });
+    }
+    let n = bridges.len();
+    curves.extend(bridges);
+    n
+}
+
 /// Drops curve vertices within 0.35 ρ of an earlier vertex of another curve
 /// (or a non-neighbour of the same curve) unless bit-identical (shared
 /// junctions and crossings). Returns how many were dropped.
@@ -1105,6 +1287,40 @@ mod tests {
             min: [x0, y0, 0.0],
             max: [x1, y1, 1.0],
         }
+    }
+
+    #[test]
+    fn a_short_spur_into_a_branch_is_dropped_and_a_crossing_end_kept() {
+        let c = |seam: u32, pts: &[[f64; 2]]| SeamCurve {
+            seam,
+            points: pts.iter().map(|p| [0.0, p[0], p[1]]).collect(),
+            closed: false,
+        };
+        // A long curve through (0.5, 0); a 3-point spur from a loose end
+        // into that vertex; the same spur on another seam (no branch
+        // there); a short curve into the branch from a crossing.
+        let long = c(
+            0,
+            &[[0.0, 0.0], [0.25, 0.0], [0.5, 0.0], [0.75, 0.0], [1.0, 0.0]],
+        );
+        let spur = c(0, &[[0.4, 0.3], [0.45, 0.15], [0.5, 0.0]]);
+        let other = c(1, &[[0.4, 0.3], [0.45, 0.15], [0.5, 0.0]]);
+        let from_crossing = c(0, &[[0.6, 0.3], [0.55, 0.15], [0.5, 0.0]]);
+        let crossing = Crossing {
+            seam: 0,
+            point: [0.0, 0.6, 0.3],
+            kind: LineKind::Crease,
+        };
+        let mut curves = vec![long.clone(), spur, other.clone()];
+        assert_eq!(prune_spurs(&mut curves, &[], &[]), 1);
+        assert_eq!(curves, vec![long.clone(), other.clone()]);
+        // A curve from a crossing into the branch is no spur (an end on a
+        // crossing is not loose): only the loose spur goes.
+        let mut curves = vec![long.clone(), from_crossing.clone(), other.clone()];
+        let spur2 = c(0, &[[0.3, 0.3], [0.4, 0.15], [0.5, 0.0]]);
+        curves.push(spur2.clone());
+        assert_eq!(prune_spurs(&mut curves, &[], &[crossing]), 1);
+        assert_eq!(curves, vec![long, from_crossing, other]);
     }
 
     #[test]

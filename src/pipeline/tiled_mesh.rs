@@ -60,7 +60,9 @@ use super::tiled::{
 pub const MESH_DIR: &str = "mesh";
 pub const SEAMS_FILE: &str = "seams.pgseam";
 pub const SEAMS_FORMAT: &str = "patchgraph-seams";
-pub const SEAMS_VERSION: u32 = 4;
+/// 5: short spurs dropped (`seam::MAX_SPUR_POINTS`), loose ends bridged
+/// (`seam::MAX_BRIDGE`).
+pub const SEAMS_VERSION: u32 = 5;
 pub const MESH_FORMAT: &str = "patchgraph-tile-mesh";
 /// 2: binary arrays after a JSON head line (1 was all JSON).
 pub const MESH_VERSION: u32 = 2;
@@ -130,6 +132,9 @@ pub struct TileMeshStats {
     /// Vertices the mesher duplicated where two holes touch (same position,
     /// kept apart on purpose).
     pub split_vertices: usize,
+    /// The seam-gap fill (see `fill_seam_gaps`).
+    #[serde(default)]
+    pub seam_fill: SeamFillStats,
 }
 
 /// `mesh/tNNNNNN.pgmesh`: one tile's mesh in the work frame.
@@ -874,8 +879,9 @@ pub fn compute_tile_mesh(
     out.stats.border_edges = result.stats.border_edges;
     out.stats.split_vertices = result.stats.split_vertices;
     let mut tm = result.mesh;
-    out.stats.dropped_faces = drop_far_side_faces(&mut tm, &mine, &input.seams);
-    fill_seam_gaps(&mut tm, &result.kinds, &mine, rho);
+    let mut kinds = result.kinds;
+    out.stats.dropped_faces = drop_far_side_faces(&mut tm, &mut kinds, &mine, &input.seams);
+    out.stats.seam_fill = fill_seam_gaps(&mut tm, &kinds, &mine, rho);
     for (i, p) in tm.vertices.iter().enumerate() {
         if seam_bits.contains(&p.map(f64::to_bits)) {
             out.seam.push(i as u32);
@@ -887,30 +893,52 @@ pub fn compute_tile_mesh(
     Ok(out)
 }
 
-/// Closes the gaps a tile's front left along its seam curves: a run of
-/// curve segments no face holds, from a mesh vertex `s` to a mesh vertex
-/// `e`, with the tile's boundary walked from one end to the other (at most
-/// a hole's length, never along a seam segment) forms a polygon, filled by
+/// What [`fill_seam_gaps`] found along a tile's seam curves and did.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SeamFillStats {
+    /// Seam segments no face of the tile held before the fill.
+    pub unheld: usize,
+    /// Runs found: paths of unheld segments between two mesh vertices.
+    pub runs: usize,
+    /// Unheld segments in no run: their path ends at a curve end or a
+    /// branch before it meets a mesh vertex.
+    pub unanchored: usize,
+    /// Runs whose ends the tile's boundary does not join (an interior end,
+    /// a walk longer than a hole, or one along the seam).
+    pub no_walk: usize,
+    /// Runs closed by the fill.
+    pub closed: usize,
+    /// Seam segments still unheld after the fill.
+    pub left: usize,
+}
+
+/// Closes the gaps a tile's front left along its seam curves. The tile's
+/// curves are joined into one graph over their points (by bits): curves
+/// sharing an end (a junction at a tile corner, a crease or border
+/// crossing) continue into each other. A run is a path of segments no face
+/// holds, from a mesh vertex `s` through points the mesh does not have to
+/// a mesh vertex `e` (a point the mesh touches splits runs); with the
+/// tile's boundary walked from one end to the other (at most a hole's
+/// length, never along a seam segment) it forms a polygon, filled by
 /// [`mesh::fill_seam_gaps`] (the repair stage's fill and checks). The
-/// run's inner curve points the front never reached are added with their
-/// exact bits (the weld welds by bits); those no fill uses are dropped
-/// again. Seam points with several copies (pinch splits) are ambiguous and
-/// end no run. A pure function of the tile mesh and its curves. Returns
-/// the number of gaps closed.
+/// run's inner points are added with their exact bits (the weld welds by
+/// bits); those no fill uses are dropped again. A pure function of the
+/// tile mesh and its curves.
 fn fill_seam_gaps(
     tm: &mut TriMesh,
     kinds: &[mesh::VertexKind],
     curves: &[&seam::SeamCurve],
     rho: f64,
-) -> usize {
+) -> SeamFillStats {
     /// Longest boundary walk (edges) from one end of a run to the other.
     const MAX_WALK: usize = 64;
+    let mut stats = SeamFillStats::default();
     let nv0 = tm.vertices.len();
-    let mut at: HashMap<[u64; 3], Option<u32>> = HashMap::new();
+    // The mesh vertices at each position: several where the mesher split
+    // a pinched vertex (the copies are told apart by the boundary walk).
+    let mut at: HashMap<[u64; 3], Vec<u32>> = HashMap::new();
     for (i, p) in tm.vertices.iter().enumerate() {
-        at.entry(p.map(f64::to_bits))
-            .and_modify(|v| *v = None)
-            .or_insert(Some(i as u32));
+        at.entry(p.map(f64::to_bits)).or_default().push(i as u32);
     }
     let hk = |a: u32, b: u32| ((a as u64) << 32) | b as u64;
     let mut he: HashSet<u64> = HashSet::new();
@@ -929,128 +957,187 @@ fn fill_seam_gaps(
             }
         }
     }
-    let mut kinds: Vec<mesh::VertexKind> = kinds.to_vec();
-    kinds.resize(nv0, mesh::VertexKind::Smooth);
-    let mut chains: Vec<([u32; 2], LineKind)> = Vec::new();
-    let mut seam_edge: HashSet<u64> = HashSet::new();
-    let mut loops: Vec<Vec<u32>> = Vec::new();
-    let mut added: HashMap<[u64; 3], u32> = HashMap::new();
+
+    // The seam graph: points numbered in curve order, segments deduped.
+    let mut node_of: HashMap<[u64; 3], u32> = HashMap::new();
+    let mut pos: Vec<[f64; 3]> = Vec::new();
+    let mut segs: Vec<[u32; 2]> = Vec::new();
+    let mut seg_seen: HashSet<u64> = HashSet::new();
     for c in curves {
         let n = c.points.len();
         if n < 2 {
             continue;
         }
         let nseg = if c.closed && n >= 3 { n } else { n - 1 };
-        let vid = |i: usize| -> Option<u32> {
-            at.get(&c.points[i % n].map(f64::to_bits))
-                .copied()
-                .flatten()
-        };
-        let held = |i: usize| -> bool {
-            match (vid(i), vid(i + 1)) {
-                (Some(a), Some(b)) => he.contains(&hk(a, b)) || he.contains(&hk(b, a)),
-                _ => false,
-            }
+        let mut node = |p: [f64; 3]| -> u32 {
+            *node_of.entry(p.map(f64::to_bits)).or_insert_with(|| {
+                pos.push(p);
+                (pos.len() - 1) as u32
+            })
         };
         for i in 0..nseg {
-            if let (Some(a), Some(b)) = (vid(i), vid(i + 1)) {
-                seam_edge.insert(hk(a.min(b), a.max(b)));
-            }
-        }
-        // A closed curve is scanned from just after a held segment so a
-        // run never wraps; an open one from its first point.
-        let (lo, hi) = if c.closed && n >= 3 {
-            let Some(h) = (0..nseg).find(|&i| held(i)) else {
-                continue;
-            };
-            (h + 1, h + 1 + nseg)
-        } else {
-            (0, nseg)
-        };
-        let mut next = lo;
-        while next < hi {
-            let i = next;
-            if held(i % nseg) {
-                next += 1;
-                continue;
-            }
-            // Run of unheld segments from point i to point j.
-            let mut j = i;
-            while j < hi && !held(j % nseg) {
-                j += 1;
-            }
-            next = j + 1;
-            let (Some(s), Some(e)) = (vid(i), vid(j)) else {
-                continue;
-            };
-            if s == e {
-                continue;
-            }
-            let inner: Vec<usize> = (i + 1..j).collect();
-            // A run through a vertex the mesh already has is left alone
-            // (the polygon would touch the mesh there).
-            if inner
-                .iter()
-                .any(|&q| at.contains_key(&c.points[q % n].map(f64::to_bits)))
-            {
-                continue;
-            }
-            let walk = |from: u32, to: u32| -> Option<Vec<u32>> {
-                let mut path = vec![from];
-                let mut cur = from;
-                for _ in 0..MAX_WALK {
-                    let nx = out.get(&cur)?;
-                    if nx.len() != 1 {
-                        return None;
-                    }
-                    let x = nx[0];
-                    if seam_edge.contains(&hk(cur.min(x), cur.max(x))) {
-                        return None;
-                    }
-                    if x == to {
-                        return Some(path);
-                    }
-                    if path.contains(&x) {
-                        return None;
-                    }
-                    path.push(x);
-                    cur = x;
-                }
-                None
-            };
-            let mut ids: Vec<u32> = Vec::with_capacity(inner.len());
-            for &q in &inner {
-                let p = c.points[q % n];
-                let id = *added.entry(p.map(f64::to_bits)).or_insert_with(|| {
-                    tm.vertices.push(p);
-                    kinds.push(mesh::VertexKind::Corner);
-                    (tm.vertices.len() - 1) as u32
-                });
-                ids.push(id);
-            }
-            let run: Vec<u32> = std::iter::once(s)
-                .chain(ids.iter().copied())
-                .chain(std::iter::once(e))
-                .collect();
-            for w in run.windows(2) {
-                chains.push(([w[0].min(w[1]), w[0].max(w[1])], LineKind::Border));
-            }
-            // Fill orientation: s → run → e, then the boundary e → … → s;
-            // or the boundary s → … → e, then the run backwards.
-            if let Some(wk) = walk(e, s) {
-                let mut lp = wk;
-                lp.extend(run[..run.len() - 1].iter().copied());
-                loops.push(lp);
-            } else if let Some(wk) = walk(s, e) {
-                let mut lp = wk;
-                lp.extend(run[1..].iter().rev().copied());
-                loops.push(lp);
+            let (a, b) = (node(c.points[i]), node(c.points[(i + 1) % n]));
+            if a != b && seg_seen.insert(hk(a.min(b), a.max(b))) {
+                segs.push([a, b]);
             }
         }
     }
+    let none: Vec<u32> = Vec::new();
+    let copies: Vec<&Vec<u32>> = pos
+        .iter()
+        .map(|p| at.get(&p.map(f64::to_bits)).unwrap_or(&none))
+        .collect();
+    // Mesh edges along a seam segment (held or not): a boundary walk never
+    // takes one (it would run along the seam, not round the gap).
+    let mut seam_edge: HashSet<u64> = HashSet::new();
+    let mut unheld_at: Vec<Vec<u32>> = vec![Vec::new(); pos.len()];
+    for (si, &[a, b]) in segs.iter().enumerate() {
+        let mut held = false;
+        for &va in copies[a as usize] {
+            for &vb in copies[b as usize] {
+                seam_edge.insert(hk(va.min(vb), va.max(vb)));
+                held |= he.contains(&hk(va, vb)) || he.contains(&hk(vb, va));
+            }
+        }
+        if !held {
+            unheld_at[a as usize].push(si as u32);
+            unheld_at[b as usize].push(si as u32);
+        }
+    }
+    stats.unheld = unheld_at.iter().map(Vec::len).sum::<usize>() / 2;
+    if stats.unheld == 0 {
+        return stats;
+    }
+
+    // Runs, from each mesh vertex in point order along each unheld
+    // segment not yet taken.
+    let other = |si: u32, v: u32| {
+        let [a, b] = segs[si as usize];
+        if a == v {
+            b
+        } else {
+            a
+        }
+    };
+    let mut taken = vec![false; segs.len()];
+    let mut runs: Vec<(u32, u32, Vec<u32>)> = Vec::new();
+    for start in 0..pos.len() as u32 {
+        if copies[start as usize].is_empty() {
+            continue;
+        }
+        for &first in &unheld_at[start as usize] {
+            if taken[first as usize] {
+                continue;
+            }
+            taken[first as usize] = true;
+            let mut steps = 1;
+            let mut inner: Vec<u32> = Vec::new();
+            let (mut prev, mut cur) = (first, other(first, start));
+            let end = loop {
+                if !copies[cur as usize].is_empty() {
+                    break Some(cur);
+                }
+                // A free point continues the run only where exactly one
+                // other unheld segment leaves it (no curve end, no branch).
+                let nx: Vec<u32> = unheld_at[cur as usize]
+                    .iter()
+                    .copied()
+                    .filter(|&x| x != prev)
+                    .collect();
+                if nx.len() != 1 || taken[nx[0] as usize] {
+                    break None;
+                }
+                taken[nx[0] as usize] = true;
+                steps += 1;
+                inner.push(cur);
+                prev = nx[0];
+                cur = other(nx[0], cur);
+            };
+            match end {
+                Some(e) if e != start => runs.push((start, e, inner)),
+                _ => stats.unanchored += steps,
+            }
+        }
+    }
+    stats.runs = runs.len();
+
+    let walk = |from: u32, to: u32| -> Option<Vec<u32>> {
+        let mut path = vec![from];
+        let mut cur = from;
+        for _ in 0..MAX_WALK {
+            let nx = out.get(&cur)?;
+            if nx.len() != 1 {
+                return None;
+            }
+            let x = nx[0];
+            if seam_edge.contains(&hk(cur.min(x), cur.max(x))) {
+                return None;
+            }
+            if x == to {
+                return Some(path);
+            }
+            if path.contains(&x) {
+                return None;
+            }
+            path.push(x);
+            cur = x;
+        }
+        None
+    };
+    let mut kinds: Vec<mesh::VertexKind> = kinds.to_vec();
+    kinds.resize(nv0, mesh::VertexKind::Smooth);
+    let mut chains: Vec<([u32; 2], LineKind)> = Vec::new();
+    let mut loops: Vec<Vec<u32>> = Vec::new();
+    let mut added: HashMap<u32, u32> = HashMap::new();
+    for (sn, en, inner) in &runs {
+        // Fill orientation: s → run → e, then the boundary e → … → s; or
+        // the boundary s → … → e, then the run backwards. Of pinch copies,
+        // the first pair the boundary joins.
+        let mut found = None;
+        'pairs: for &s in copies[*sn as usize] {
+            for &e in copies[*en as usize] {
+                if s == e {
+                    continue;
+                }
+                if let Some(wk) = walk(e, s) {
+                    found = Some((s, e, wk, true));
+                    break 'pairs;
+                }
+                if let Some(wk) = walk(s, e) {
+                    found = Some((s, e, wk, false));
+                    break 'pairs;
+                }
+            }
+        }
+        let Some((s, e, wk, forward)) = found else {
+            stats.no_walk += 1;
+            continue;
+        };
+        let mut run: Vec<u32> = vec![s];
+        for &q in inner {
+            let id = *added.entry(q).or_insert_with(|| {
+                tm.vertices.push(pos[q as usize]);
+                kinds.push(mesh::VertexKind::Corner);
+                (tm.vertices.len() - 1) as u32
+            });
+            run.push(id);
+        }
+        run.push(e);
+        for w in run.windows(2) {
+            chains.push(([w[0].min(w[1]), w[0].max(w[1])], LineKind::Border));
+        }
+        let mut lp = wk;
+        if forward {
+            lp.extend(run[..run.len() - 1].iter().copied());
+        } else {
+            lp.extend(run[1..].iter().rev().copied());
+        }
+        loops.push(lp);
+    }
     if loops.is_empty() {
         tm.vertices.truncate(nv0);
-        return 0;
+        stats.left = stats.unheld;
+        return stats;
     }
     // Seam segments the mesh holds stay border lines; other edges between
     // two feature vertices count as crease chain edges (the fill re-makes
@@ -1074,6 +1161,7 @@ fn fill_seam_gaps(
     chains.sort_by_key(|&(e, k)| (e, k != LineKind::Border));
     chains.dedup_by_key(|&mut (e, _)| e);
     let st = mesh::fill_seam_gaps(&tm.vertices, &kinds, &mut tm.faces, &chains, &loops, rho);
+    stats.closed = st.closed;
     // Drop the added points no fill uses (they are the last vertices).
     let mut used = vec![false; tm.vertices.len() - nv0];
     for f in &tm.faces {
@@ -1102,7 +1190,50 @@ fn fill_seam_gaps(
             }
         }
     }
-    st.closed
+    stats.left = unheld_segments(tm, curves);
+    stats
+}
+
+/// Seam segments of `curves` no face of `tm` holds (both ends must be
+/// vertices with those exact bits and an edge between them).
+fn unheld_segments(tm: &TriMesh, curves: &[&seam::SeamCurve]) -> usize {
+    let mut at: HashMap<[u64; 3], Vec<u32>> = HashMap::new();
+    for (i, p) in tm.vertices.iter().enumerate() {
+        at.entry(p.map(f64::to_bits)).or_default().push(i as u32);
+    }
+    let mut edges: HashSet<(u32, u32)> = HashSet::new();
+    for f in &tm.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            edges.insert((a.min(b), a.max(b)));
+        }
+    }
+    let mut seen: HashSet<([u64; 3], [u64; 3])> = HashSet::new();
+    let mut n = 0;
+    for c in curves {
+        let m = c.points.len();
+        if m < 2 {
+            continue;
+        }
+        let nseg = if c.closed && m >= 3 { m } else { m - 1 };
+        for i in 0..nseg {
+            let (p, q) = (
+                c.points[i].map(f64::to_bits),
+                c.points[(i + 1) % m].map(f64::to_bits),
+            );
+            if p == q || !seen.insert((p.min(q), p.max(q))) {
+                continue;
+            }
+            let held = match (at.get(&p), at.get(&q)) {
+                (Some(va), Some(vb)) => va
+                    .iter()
+                    .any(|&a| vb.iter().any(|&b| edges.contains(&(a.min(b), a.max(b))))),
+                _ => false,
+            };
+            n += usize::from(!held);
+        }
+    }
+    n
 }
 
 /// Where the surface grazes a seam plane it can fold back to the same side
@@ -1112,7 +1243,12 @@ fn fill_seam_gaps(
 /// between two seam vertices of one plane) only the one reaching farthest
 /// into the core is kept (the dropped ones leave a small hole where the fold is). Unused
 /// vertices are removed. Returns the number of faces dropped.
-fn drop_far_side_faces(m: &mut TriMesh, curves: &[&seam::SeamCurve], seams: &[Seam]) -> usize {
+fn drop_far_side_faces(
+    m: &mut TriMesh,
+    kinds: &mut Vec<mesh::VertexKind>,
+    curves: &[&seam::SeamCurve],
+    seams: &[Seam],
+) -> usize {
     let mut index: HashMap<[u64; 3], u32> = HashMap::new();
     for (i, p) in m.vertices.iter().enumerate() {
         index.entry(p.map(f64::to_bits)).or_insert(i as u32);
@@ -1201,12 +1337,16 @@ fn drop_far_side_faces(m: &mut TriMesh, curves: &[&seam::SeamCurve], seams: &[Se
             }
         }
     }
+    let mut kept_kinds = Vec::new();
     for (i, p) in m.vertices.iter().enumerate() {
         if remap[i] != u32::MAX {
             remap[i] = vertices.len() as u32;
             vertices.push(*p);
+            kept_kinds.push(kinds.get(i).copied().unwrap_or(mesh::VertexKind::Smooth));
         }
     }
+    // The vertex kinds follow their vertices (the fill reads them).
+    *kinds = kept_kinds;
     m.faces = faces
         .into_iter()
         .map(|f| f.map(|v| remap[v as usize]))
@@ -1337,6 +1477,119 @@ mod tests {
                 seeds: 2,
                 ..TileMeshStats::default()
             },
+        }
+    }
+
+    /// A flat tile mesh on z = 0, a grid of spacing 0.1 over [0, 1]², its
+    /// seam the line x = 1 given as two curves meeting at y = 0.5 (a
+    /// junction). The front stopped short of the seam between y = 0.3 and
+    /// y = 0.7: the faces of the last column there and the seam points
+    /// inside are missing. With `touch`, two faces reach the seam point
+    /// y = 0.5 alone (the mesh touches the curve there, holding no segment).
+    fn short_of_the_seam(touch: bool) -> (TriMesh, Vec<mesh::VertexKind>, [seam::SeamCurve; 2]) {
+        let h = 0.1;
+        let p = |i: u32, j: u32| [f64::from(i) * h, f64::from(j) * h, 0.0];
+        let gone = |i: u32, j: u32| i == 10 && (4..=6).contains(&j) && !(touch && j == 5);
+        let mut vertices = Vec::new();
+        let mut kinds = Vec::new();
+        let mut id: HashMap<(u32, u32), u32> = HashMap::new();
+        for i in 0..=10 {
+            for j in 0..=10 {
+                if !gone(i, j) {
+                    id.insert((i, j), vertices.len() as u32);
+                    vertices.push(p(i, j));
+                    kinds.push(if i == 10 {
+                        mesh::VertexKind::Corner
+                    } else {
+                        mesh::VertexKind::Smooth
+                    });
+                }
+            }
+        }
+        let mut faces = Vec::new();
+        for i in 0..10 {
+            for j in 0..10 {
+                if i == 9 && (3..7).contains(&j) {
+                    continue;
+                }
+                let [a, b, c, d] = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)].map(|k| id[&k]);
+                faces.push([a, b, c]);
+                faces.push([a, c, d]);
+            }
+        }
+        if touch {
+            let v = |i, j| id[&(i, j)];
+            faces.push([v(9, 4), v(10, 5), v(9, 5)]);
+            faces.push([v(9, 5), v(10, 5), v(9, 6)]);
+        }
+        let curve = |js: std::ops::RangeInclusive<u32>| seam::SeamCurve {
+            seam: 0,
+            points: js.map(|j| p(10, j)).collect(),
+            closed: false,
+        };
+        (
+            TriMesh { vertices, faces },
+            kinds,
+            [curve(0..=5), curve(5..=10)],
+        )
+    }
+
+    /// Faces on each seam segment, by the segment's exact end bits.
+    fn faces_per_segment(m: &TriMesh, curves: &[seam::SeamCurve]) -> Vec<usize> {
+        let mut count: HashMap<([u64; 3], [u64; 3]), usize> = HashMap::new();
+        for f in &m.faces {
+            for k in 0..3 {
+                let (a, b) = (
+                    m.vertices[f[k] as usize].map(f64::to_bits),
+                    m.vertices[f[(k + 1) % 3] as usize].map(f64::to_bits),
+                );
+                *count.entry((a.min(b), a.max(b))).or_default() += 1;
+            }
+        }
+        curves
+            .iter()
+            .flat_map(|c| c.points.windows(2))
+            .map(|w| {
+                let (a, b) = (w[0].map(f64::to_bits), w[1].map(f64::to_bits));
+                count.get(&(a.min(b), a.max(b))).copied().unwrap_or(0)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn seam_gap_fill_runs_through_a_junction_and_splits_where_the_mesh_touches() {
+        for touch in [false, true] {
+            let (mut m, kinds, curves) = short_of_the_seam(touch);
+            let (nv, nf) = (m.vertices.len(), m.faces.len());
+            let before = faces_per_segment(&m, &curves);
+            assert_eq!(before.iter().filter(|&&n| n == 0).count(), 4, "{before:?}");
+            let refs: Vec<&seam::SeamCurve> = curves.iter().collect();
+            let st = fill_seam_gaps(&mut m, &kinds, &refs, 0.1);
+            let runs = if touch { 2 } else { 1 };
+            assert_eq!(
+                st,
+                SeamFillStats {
+                    unheld: 4,
+                    runs,
+                    closed: runs,
+                    ..SeamFillStats::default()
+                }
+            );
+            // Every seam segment now has exactly one face; the added seam
+            // points are the curves' own, bit for bit.
+            assert_eq!(faces_per_segment(&m, &curves), vec![1; 10]);
+            let added = if touch { 2 } else { 3 };
+            assert_eq!(m.vertices.len(), nv + added);
+            for v in &m.vertices[nv..] {
+                assert!(curves.iter().any(|c| c.points.contains(v)), "{v:?}");
+            }
+            // The gap was 4 cells (8 triangles) less the 2 touching faces.
+            assert_eq!(m.faces.len(), nf + if touch { 6 } else { 8 });
+            let topo = crate::mesh::topology::check(&m);
+            assert_eq!(topo.non_manifold_edges, 0, "{topo:?}");
+            assert_eq!(topo.non_manifold_vertices, 0, "{topo:?}");
+            assert_eq!(topo.inconsistent_orientation_edges, 0, "{topo:?}");
+            assert_eq!(topo.boundary_loops, 1, "{topo:?}");
         }
     }
 
