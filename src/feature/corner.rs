@@ -31,19 +31,19 @@ const CORNER_REACH: f64 = 3.0;
 const END_FIT_POINTS: usize = 8;
 
 #[derive(Clone, Copy, Debug)]
-struct End {
-    line: usize,
-    at_start: bool,
-    pos: [f64; 3],
+pub(super) struct End {
+    pub line: usize,
+    pub at_start: bool,
+    pub pos: [f64; 3],
     /// Unit direction pointing out of the line at this end.
-    dir: [f64; 3],
+    pub dir: [f64; 3],
     /// A point of the line fitted to the end's last points.
-    anchor: [f64; 3],
+    pub anchor: [f64; 3],
 }
 
 /// Line fit (centroid, unit direction pointing from `pts[last]` outward) to
 /// the end points `pts`, ordered from the interior to the end.
-fn fit_end(pts: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
+pub(super) fn fit_end(pts: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
     let n = pts.len();
     let outward = normalize(sub(pts[n - 1], pts[0])).unwrap_or([1.0, 0.0, 0.0]);
     match crate::spatial::pca(pts) {
@@ -243,7 +243,7 @@ fn length(p: &[[f64; 3]]) -> f64 {
 }
 
 /// Least-squares point nearest to the end lines.
-fn corner_point(es: &[End]) -> [f64; 3] {
+pub(super) fn corner_point(es: &[End]) -> [f64; 3] {
     let mut centroid = [0.0; 3];
     for e in es {
         centroid = add(centroid, e.pos);

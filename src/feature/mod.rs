@@ -14,6 +14,7 @@
 pub mod border;
 mod corner;
 pub mod crease;
+mod junction;
 mod lines;
 pub mod metric;
 pub mod spline;
@@ -107,6 +108,12 @@ pub fn extract(
     let mut fs = creases(graph, points, fcfg);
     fs.lines
         .extend(border::borders_in_graph(graph, points, bcfg, fcfg));
+    junction::attach_crease_ends(
+        &mut fs.lines,
+        &mut fs.corners,
+        fcfg.corner_merge * graph.sigma,
+        fcfg.upsample_step * graph.sigma,
+    );
     fs
 }
 
