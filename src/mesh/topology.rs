@@ -449,7 +449,6 @@ fn crossing_edges(mesh: &TriMesh, valid: &[bool], edges: &[(u32, u32)]) -> Vec<(
     edges
         .par_chunks(4096)
         .map(|chunk| {
-            let mut cand: Vec<u32> = Vec::new();
             let mut found: Vec<(u32, u32)> = Vec::new();
             for &(ea, eb) in chunk {
                 let (p, q) = (v[ea as usize], v[eb as usize]);
@@ -457,42 +456,60 @@ fn crossing_edges(mesh: &TriMesh, valid: &[bool], edges: &[(u32, u32)]) -> Vec<(
                     continue;
                 }
                 let (lo, hi) = box_of(&[p, q]);
+                // A face worth the exact test, with its corners and its
+                // box's low corner (None: it shares an end of the edge, or
+                // the boxes do not overlap).
+                let near = |fi: u32| -> Option<([[f64; 3]; 3], [f64; 3])> {
+                    let f = mesh.faces[fi as usize];
+                    if f.contains(&ea) || f.contains(&eb) {
+                        return None;
+                    }
+                    let t = f.map(|i| v[i as usize]);
+                    let (flo, fhi) = box_of(&t);
+                    if (0..3).any(|i| fhi[i] < lo[i] || flo[i] > hi[i]) {
+                        return None;
+                    }
+                    Some((t, flo))
+                };
+                let crosses = |[x, y, z]: [[f64; 3]; 3]| segment_crosses_triangle(p, q, x, y, z);
+                let test = |fi: u32| near(fi).is_some_and(|(t, _)| crosses(t));
                 let (a, b) = grid.range(lo, hi);
-                cand.clear();
                 let cells = (0..3).map(|i| b[i] - a[i] + 1).product::<i64>();
-                if cells <= MAX_FACE_CELLS {
-                    for i in a[0]..=b[0] {
+                let hit = if cells <= MAX_FACE_CELLS {
+                    // A face shares several cells with the edge; it is
+                    // tested only in the first of them (the component-wise
+                    // larger of the two boxes' lowest cells), so each pair
+                    // is tested once without collecting and deduplicating
+                    // candidates.
+                    let mut hit = false;
+                    'cells: for i in a[0]..=b[0] {
                         for j in a[1]..=b[1] {
                             for k in a[2]..=b[2] {
-                                if let Some(fs) = grid.cells.get(&(i, j, k)) {
-                                    cand.extend_from_slice(fs);
+                                let Some(fs) = grid.cells.get(&(i, j, k)) else {
+                                    continue;
+                                };
+                                for &fi in fs {
+                                    let Some((t, flo)) = near(fi) else {
+                                        continue;
+                                    };
+                                    let fa = grid.cell(flo);
+                                    let first = [a[0].max(fa[0]), a[1].max(fa[1]), a[2].max(fa[2])];
+                                    if first == [i, j, k] && crosses(t) {
+                                        hit = true;
+                                        break 'cells;
+                                    }
                                 }
                             }
                         }
                     }
+                    hit
                 } else {
                     // A very long edge: test every face.
-                    cand.extend(
-                        (0..mesh.faces.len() as u32)
-                            .filter(|&fi| usable(&mesh.faces[fi as usize], valid[fi as usize])),
-                    );
-                }
-                cand.extend_from_slice(&grid.big);
-                cand.sort_unstable();
-                cand.dedup();
-                let hit = cand.iter().any(|&fi| {
-                    let f = mesh.faces[fi as usize];
-                    if f.contains(&ea) || f.contains(&eb) {
-                        return false;
-                    }
-                    let [x, y, z] = f.map(|i| v[i as usize]);
-                    let (flo, fhi) = box_of(&[x, y, z]);
-                    if (0..3).any(|i| fhi[i] < lo[i] || flo[i] > hi[i]) {
-                        return false;
-                    }
-                    segment_crosses_triangle(p, q, x, y, z)
-                });
-                if hit {
+                    (0..mesh.faces.len() as u32)
+                        .filter(|&fi| usable(&mesh.faces[fi as usize], valid[fi as usize]))
+                        .any(test)
+                };
+                if hit || grid.big.iter().any(|&fi| test(fi)) {
                     found.push((ea, eb));
                 }
             }
@@ -703,6 +720,61 @@ mod tests {
         let r = check(&t);
         assert_eq!(r.non_manifold_edges, 1);
         assert!(!r.watertight);
+    }
+
+    #[test]
+    fn grid_search_finds_exactly_the_brute_force_crossings() {
+        use rand::{RngExt, SeedableRng};
+        use std::collections::BTreeSet;
+        // A soup of triangles of mixed sizes (some span many grid cells,
+        // one spans the whole box) crossing each other at random.
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let mut m = TriMesh::default();
+        for t in 0..300 {
+            let size = if t == 0 {
+                3.0
+            } else if t % 10 == 0 {
+                0.6
+            } else {
+                0.08
+            };
+            let c: [f64; 3] = [0, 1, 2].map(|_| rng.random_range(0.0..1.0));
+            let base = m.vertices.len() as u32;
+            for _ in 0..3 {
+                m.vertices
+                    .push([0, 1, 2].map(|i| c[i] + size * rng.random_range(-0.5..0.5)));
+            }
+            m.faces.push([base, base + 1, base + 2]);
+        }
+        let got = self_intersecting_edges(&m);
+        let mut want = BTreeSet::new();
+        for f in &m.faces {
+            for k in 0..3 {
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                let e = (a.min(b), a.max(b));
+                let (p, q) = (m.vertices[a as usize], m.vertices[b as usize]);
+                let hit = m.faces.iter().any(|g| {
+                    !g.contains(&a)
+                        && !g.contains(&b)
+                        && segment_crosses_triangle(
+                            p,
+                            q,
+                            m.vertices[g[0] as usize],
+                            m.vertices[g[1] as usize],
+                            m.vertices[g[2] as usize],
+                        )
+                });
+                if hit {
+                    want.insert(e);
+                }
+            }
+        }
+        assert!(
+            want.len() > 20,
+            "the soup should cross itself: {}",
+            want.len()
+        );
+        assert_eq!(got.into_iter().collect::<BTreeSet<_>>(), want);
     }
 
     #[test]
