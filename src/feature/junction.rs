@@ -16,10 +16,8 @@
 //! border through a corner shared with the crease lets the mesh meet both
 //! lines there instead.
 //!
-//! How, per crease end that lies within `radius` of a border line, or whose
-//! ray ahead passes within `radius` of one not more than three radii on:
-//! the run of border points within `radius` of the border point nearest the
-//! end is cut out; the corner is the
+//! How, per crease end that lies within `radius` of a border line: the run
+//! of border points within `radius` of the end is cut out; the corner is the
 //! least-squares point nearest to the three lines fitted to the crease end
 //! and to the border on either side of the cut (an existing corner within
 //! `radius` is reused as is, so several creases meeting one border corner
@@ -29,21 +27,17 @@
 use crate::geom::{LineKind, Polyline};
 
 use super::corner::{corner_point, fit_end, End};
-use super::vec::{dist, dot, scale, sub};
+use super::vec::{dist, dot, sub};
 
 /// Points of a line used to fit its direction at an end (the corner
 /// stage's count, 2σ at the default upsampling step of σ/4).
 const FIT_POINTS: usize = 8;
 
-/// A corner farther than this many radii from the border point it replaces
-/// means the three line fits were degenerate; the end is then left alone.
+/// A corner farther than this many radii from the crease end means the
+/// three line fits were degenerate; the end is then left alone.
 const MAX_SHIFT: f64 = 2.0;
 
-/// A crease end also reaches a border that its ray passes within the
-/// radius of, up to this many radii ahead (the corner stage's reach).
-const REACH: f64 = 3.0;
-
-/// Joins crease ends reaching a border line (see the module doc) to that border
+/// Joins crease ends lying within `radius` of a border line to that border
 /// through a shared corner (appended to `corners`). `step` is the spacing of
 /// the lines' points. Returns how many crease ends were attached.
 pub(crate) fn attach_crease_ends(
@@ -107,12 +101,8 @@ fn attach_end(
     } else {
         crease[crease.len() - 1]
     };
-    let crease_end = end_of(&lines[ci].points, ci, at_start);
-    let reach = REACH * radius;
-    // The nearest border point within the radius of the end or of its ray
-    // ahead (creases often stop a σ or so short of where they meet a
-    // border, as they do short of corners); first line, lowest index on
-    // ties: deterministic.
+    // The nearest border point within the radius (first line, lowest index
+    // on ties: deterministic).
     let mut best: Option<(usize, usize, f64)> = None;
     for (bi, l) in lines.iter().enumerate() {
         if l.kind != LineKind::Border || l.points.len() < 2 {
@@ -120,11 +110,7 @@ fn attach_end(
         }
         for (k, &p) in l.points.iter().enumerate() {
             let d = dist(p, e);
-            let w = sub(p, e);
-            let t = dot(w, crease_end.dir);
-            let lateral = dist(w, scale(crease_end.dir, t));
-            let ahead = (0.0..=reach).contains(&t) && lateral < radius;
-            if (d < radius || ahead) && best.is_none_or(|(_, _, bd)| d < bd) {
+            if d < radius && best.is_none_or(|(_, _, bd)| d < bd) {
                 best = Some((bi, k, d));
             }
         }
@@ -134,8 +120,7 @@ fn attach_end(
     };
     let border = &lines[bi];
     let n = border.points.len();
-    let g = border.points[k0];
-    let near = |k: usize| dist(border.points[k], g) < radius;
+    let near = |k: usize| dist(border.points[k], e) < radius;
     // The run of consecutive border points within the radius around k0.
     let (mut lo, mut hi) = (k0, k0); // inclusive, cyclic when closed
     let mut len = 1;
@@ -187,8 +172,9 @@ fn attach_end(
     let existing = corners
         .iter()
         .copied()
-        .filter(|&c| dist(c, g) < radius)
-        .min_by(|&a, &b| dist(a, g).total_cmp(&dist(b, g)));
+        .filter(|&c| dist(c, e) < radius)
+        .min_by(|&a, &b| dist(a, e).total_cmp(&dist(b, e)));
+    let crease_end = end_of(&lines[ci].points, ci, at_start);
     let c = match existing {
         Some(c) => c,
         None => {
@@ -209,7 +195,7 @@ fn attach_end(
                 return false;
             }
             let c = corner_point(&es);
-            if !c.iter().all(|x| x.is_finite()) || dist(c, g) > MAX_SHIFT * radius {
+            if !c.iter().all(|x| x.is_finite()) || dist(c, e) > MAX_SHIFT * radius {
                 return false;
             }
             c
@@ -331,8 +317,8 @@ mod tests {
     fn a_second_crease_reuses_the_corner_and_far_ends_are_left_alone() {
         let mut lines = wall_top();
         // A second crease (a bench edge, say) ending 0.3 from the corner,
-        // and one pointing at the border but ending 4 below it (beyond the
-        // reach of 3 radii): only the first attaches.
+        // and one pointing at the border but ending 4 below it: only the
+        // first attaches.
         lines.push(Polyline {
             kind: LineKind::Crease,
             points: pts([1.0, 1.0, -2.0], [0.2, 0.2, -0.3], 0.1),
@@ -357,11 +343,11 @@ mod tests {
 
     #[test]
     fn a_crease_stopping_short_of_a_straight_border_meets_it() {
-        // A facade edge at x = 3 running up the wall y = 0 and stopping 1.6
+        // A facade edge at x = 3 running up the wall y = 0 and stopping 0.6
         // below the wall top, a straight stretch of the border: the corner
         // is where the edge's line meets the border (a T-junction).
         let mut lines = wall_top();
-        lines[0].points = pts([3.0, 0.0, -4.0], [3.0, 0.0, -1.6], 0.1);
+        lines[0].points = pts([3.0, 0.0, -4.0], [3.0, 0.0, -0.6], 0.1);
         let mut corners = Vec::new();
         assert_eq!(attach_crease_ends(&mut lines, &mut corners, 1.0, 0.1), 1);
         let c = corners[0];

@@ -2,7 +2,9 @@
 //!
 //! Owns: crease feature points from unconnected patch pairs ([`crease`]),
 //! border candidates from the cone test ([`border`]), growing feature points
-//! into polylines (`lines`), merging line ends into corners (`corner`), the
+//! into polylines (`lines`), merging line ends into corners (`corner`),
+//! crease ends that run into an open border made corners on it
+//! (`junction`), the
 //! Hermite-spline representation and upsampling ([`spline`]), and the judge's
 //! feature recall/precision metric ([`metric`]) used by the tests and reports.
 //!
