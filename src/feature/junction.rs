@@ -317,15 +317,16 @@ mod tests {
     fn a_second_crease_reuses_the_corner_and_far_ends_are_left_alone() {
         let mut lines = wall_top();
         // A second crease (a bench edge, say) ending 0.3 from the corner,
-        // and one ending 3 below the border: only the first attaches.
+        // and one pointing at the border but ending 4 below it: only the
+        // first attaches.
         lines.push(Polyline {
             kind: LineKind::Crease,
-            points: pts([1.5, 1.5, -0.3], [0.2, 0.2, -0.3], 0.1),
+            points: pts([1.0, 1.0, -2.0], [0.2, 0.2, -0.3], 0.1),
             closed: false,
         });
         lines.push(Polyline {
             kind: LineKind::Crease,
-            points: pts([3.0, 0.0, -6.0], [3.0, 0.0, -3.0], 0.1),
+            points: pts([3.0, 0.0, -7.0], [3.0, 0.0, -4.0], 0.1),
             closed: false,
         });
         let before = lines[3].clone();
@@ -338,6 +339,21 @@ mod tests {
         assert_eq!(second[second.len() - 1], c);
         assert_eq!(lines[3], before);
         assert_eq!(lines[1].points.iter().filter(|&&p| p == c).count(), 1);
+    }
+
+    #[test]
+    fn a_crease_stopping_short_of_a_straight_border_meets_it() {
+        // A facade edge at x = 3 running up the wall y = 0 and stopping 0.6
+        // below the wall top, a straight stretch of the border: the corner
+        // is where the edge's line meets the border (a T-junction).
+        let mut lines = wall_top();
+        lines[0].points = pts([3.0, 0.0, -4.0], [3.0, 0.0, -0.6], 0.1);
+        let mut corners = Vec::new();
+        assert_eq!(attach_crease_ends(&mut lines, &mut corners, 1.0, 0.1), 1);
+        let c = corners[0];
+        assert!(dist(c, [3.0, 0.0, 0.0]) < 0.1, "{c:?}");
+        assert_eq!(lines[0].points.last(), Some(&c));
+        assert!(lines[1].points.contains(&c));
     }
 
     #[test]
