@@ -6,105 +6,25 @@
 //! generated scenes are `#[ignore]` (run in release: `cargo test --release
 //! --test tiled_pipeline -- --ignored`).
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod tiled_util;
+use tiled_util::{area, area_where, bin, ok, roof, run_tiled};
 
-use patchgraph::config::Length;
+use std::path::{Path, PathBuf};
+
+use patchgraph::config::MeshMode;
 use patchgraph::geom::{LineKind, TriMesh};
 use patchgraph::io::{MemorySource, PointSource, ReadError, ReadOptions};
 use patchgraph::mesh::topology;
 use patchgraph::pipeline::tiled::{self, TileOrder, TiledOptions};
 use patchgraph::progress::Silent;
 use patchgraph::Config;
-use rand::rngs::StdRng;
-use rand::{RngExt, SeedableRng};
 
-/// A roof: two planes z = 1 − |y| meeting in a 90° ridge along x, sampled
-/// on a jittered grid over [0, 4] × [−1, 1].
-fn roof(spacing: f64, seed: u64) -> Vec<[f64; 3]> {
-    let mut rng = StdRng::seed_from_u64(seed);
-    let (nx, ny) = ((4.0 / spacing) as i64, (2.0 / spacing) as i64);
-    let mut out = Vec::new();
-    for i in 0..nx {
-        for j in 0..ny {
-            let x = (i as f64 + rng.random_range(0.1..0.9)) * spacing;
-            let y = -1.0 + (j as f64 + rng.random_range(0.1..0.9)) * spacing;
-            out.push([x, y, 1.0 - y.abs()]);
-        }
-    }
-    out
-}
-
+/// The shared set-up with the default mesh mode (`auto`: inputs this
+/// small are meshed whole, the in-memory path these tests compare with).
 fn cfg(sigma: f64) -> Config {
-    let mut c = Config::default();
-    c.patch.sigma = Length::Value(sigma);
-    c.tiling.zstd_level = 1;
+    let mut c = tiled_util::cfg(sigma);
+    c.tiling.mesh = MeshMode::Auto;
     c
-}
-
-fn run_tiled(
-    points: &[[f64; 3]],
-    work: &Path,
-    c: &Config,
-    tiles: (u32, u32),
-) -> patchgraph::pipeline::Reconstruction {
-    let pts = points.to_vec();
-    let open = move |p: &Path, _: &ReadOptions| -> Result<Box<dyn PointSource>, ReadError> {
-        Ok(Box::new(MemorySource::new(
-            &p.display().to_string(),
-            pts.clone(),
-        )))
-    };
-    let inputs = [PathBuf::from("roof.mem")];
-    let opts = TiledOptions {
-        tiles: Some(tiles),
-        order: TileOrder::LargestFirst,
-    };
-    tiled::reconstruct_tiled(&inputs, work, &open, c, &opts, &Silent).unwrap()
-}
-
-/// Edges with one face, as end points.
-fn boundary_edges(m: &TriMesh) -> Vec<([f64; 3], [f64; 3])> {
-    let mut count: std::collections::HashMap<(u32, u32), usize> = Default::default();
-    for f in &m.faces {
-        for k in 0..3 {
-            let (a, b) = (f[k], f[(k + 1) % 3]);
-            *count.entry((a.min(b), a.max(b))).or_default() += 1;
-        }
-    }
-    let mut out: Vec<_> = count
-        .into_iter()
-        .filter(|&(_, n)| n == 1)
-        .map(|((a, b), _)| (m.vertices[a as usize], m.vertices[b as usize]))
-        .collect();
-    out.sort_by(|x, y| x.0[0].total_cmp(&y.0[0]).then(x.0[1].total_cmp(&y.0[1])));
-    out
-}
-
-fn area(m: &TriMesh) -> f64 {
-    area_where(m, |_| true)
-}
-
-/// Area of the faces whose centroid passes `keep`.
-fn area_where(m: &TriMesh, keep: impl Fn([f64; 3]) -> bool) -> f64 {
-    m.faces
-        .iter()
-        .filter(|f| {
-            let [a, b, c] = f.map(|i| m.vertices[i as usize]);
-            keep([0, 1, 2].map(|k| (a[k] + b[k] + c[k]) / 3.0))
-        })
-        .map(|f| {
-            let [a, b, c] = f.map(|i| m.vertices[i as usize]);
-            let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-            let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-            let x = [
-                u[1] * v[2] - u[2] * v[1],
-                u[2] * v[0] - u[0] * v[2],
-                u[0] * v[1] - u[1] * v[0],
-            ];
-            0.5 * (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt()
-        })
-        .sum()
 }
 
 #[test]
@@ -177,7 +97,7 @@ fn ridge_crossing_a_tile_border_is_one_line_and_the_mesh_matches_untiled() {
     // not: 3 of seeds 1-8 each, one of them this one for the tiled run, so
     // the loop count may exceed the untiled one by that hole.)
     let rho = rec.report.edge_length;
-    let near_seam: Vec<_> = boundary_edges(&rec.mesh)
+    let near_seam: Vec<_> = tiled_util::boundary_edges(&rec.mesh)
         .into_iter()
         .filter(|(a, b)| {
             (a[0] - border).abs() < rho
@@ -276,7 +196,7 @@ fn tile_results_resume_and_do_not_depend_on_order() {
             pts2.clone(),
         )))
     };
-    let inputs = [PathBuf::from("roof.mem")];
+    let inputs = [PathBuf::from("scene.mem")];
     let opts = TiledOptions {
         tiles: Some((2, 2)),
         order: TileOrder::Reverse,
@@ -318,19 +238,6 @@ fn tile_results_resume_and_do_not_depend_on_order() {
 }
 
 // ---- CLI tests on generated scenes (release) ----
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_patchgraph"))
-}
-
-fn ok(cmd: &mut Command) {
-    let out = cmd.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{cmd:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
 
 fn gen(scene: &str, n: u32, dir: &Path) -> PathBuf {
     ok(bin()

@@ -6,10 +6,11 @@
 //! the generated block are `#[ignore]` (run in release: `cargo test
 //! --release --test tiled_seams -- --ignored`).
 
-use std::collections::HashMap;
+mod tiled_util;
+use tiled_util::{area_where, bin, boundary_edges, cfg, ok, roof, run_tiled};
+
 use std::path::{Path, PathBuf};
 
-use patchgraph::config::Length;
 use patchgraph::geom::TriMesh;
 use patchgraph::io::{MemorySource, PointSource, ReadError, ReadOptions};
 use patchgraph::mesh::topology;
@@ -17,53 +18,6 @@ use patchgraph::pipeline::tiled::{self, TileOrder, TiledOptions};
 use patchgraph::pipeline::tiled_mesh;
 use patchgraph::progress::Silent;
 use patchgraph::Config;
-use rand::rngs::StdRng;
-use rand::{RngExt, SeedableRng};
-
-/// A roof: two planes z = 1 − |y| meeting in a 90° ridge along x.
-fn roof(spacing: f64, seed: u64) -> Vec<[f64; 3]> {
-    let mut rng = StdRng::seed_from_u64(seed);
-    let (nx, ny) = ((4.0 / spacing) as i64, (2.0 / spacing) as i64);
-    let mut out = Vec::new();
-    for i in 0..nx {
-        for j in 0..ny {
-            let x = (i as f64 + rng.random_range(0.1..0.9)) * spacing;
-            let y = -1.0 + (j as f64 + rng.random_range(0.1..0.9)) * spacing;
-            out.push([x, y, 1.0 - y.abs()]);
-        }
-    }
-    out
-}
-
-fn cfg(sigma: f64) -> Config {
-    let mut c = Config::default();
-    c.patch.sigma = Length::Value(sigma);
-    c.tiling.zstd_level = 1;
-    // The per-tile path under test (auto meshes inputs this small whole).
-    c.tiling.mesh = patchgraph::config::MeshMode::Tiles;
-    c
-}
-
-fn run_tiled(
-    points: &[[f64; 3]],
-    work: &Path,
-    c: &Config,
-    tiles: (u32, u32),
-) -> patchgraph::pipeline::Reconstruction {
-    let pts = points.to_vec();
-    let open = move |p: &Path, _: &ReadOptions| -> Result<Box<dyn PointSource>, ReadError> {
-        Ok(Box::new(MemorySource::new(
-            &p.display().to_string(),
-            pts.clone(),
-        )))
-    };
-    let inputs = [PathBuf::from("scene.mem")];
-    let opts = TiledOptions {
-        tiles: Some(tiles),
-        order: TileOrder::LargestFirst,
-    };
-    tiled::reconstruct_tiled(&inputs, work, &open, c, &opts, &Silent).unwrap()
-}
 
 /// Pairs of distinct vertices closer than 1e-9.
 fn near_duplicates(m: &TriMesh) -> usize {
@@ -84,28 +38,6 @@ fn near_duplicates(m: &TriMesh) -> usize {
         }
     }
     n
-}
-
-/// Area of the faces whose centroid passes `keep`.
-fn area_where(m: &TriMesh, keep: impl Fn([f64; 3]) -> bool) -> f64 {
-    m.faces
-        .iter()
-        .filter(|f| {
-            let [a, b, c] = f.map(|i| m.vertices[i as usize]);
-            keep([0, 1, 2].map(|k| (a[k] + b[k] + c[k]) / 3.0))
-        })
-        .map(|f| {
-            let [a, b, c] = f.map(|i| m.vertices[i as usize]);
-            let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-            let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-            let x = [
-                u[1] * v[2] - u[2] * v[1],
-                u[2] * v[0] - u[0] * v[2],
-                u[0] * v[1] - u[1] * v[0],
-            ];
-            0.5 * (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt()
-        })
-        .sum()
 }
 
 /// Checks a welded tiled mesh of `work` against the seams it was made
@@ -137,7 +69,7 @@ fn check_welded(
     let o = rec.report.origin;
     let mut on_plane = 0;
     let mut cracks = Vec::new();
-    for (a, b) in boundary(&rec.mesh) {
+    for (a, b) in boundary_edges(&rec.mesh) {
         let (fa, fb) = (
             [0, 1, 2].map(|i| a[i] - o[i]),
             [0, 1, 2].map(|i| b[i] - o[i]),
@@ -294,37 +226,7 @@ fn roof_2x2_is_the_same_for_any_tile_order_and_welds_at_the_corner() {
     assert_eq!(rec.mesh, rec2.mesh);
 }
 
-fn boundary(m: &TriMesh) -> Vec<([f64; 3], [f64; 3])> {
-    let mut count: HashMap<(u32, u32), usize> = HashMap::new();
-    for f in &m.faces {
-        for k in 0..3 {
-            let (a, b) = (f[k], f[(k + 1) % 3]);
-            *count.entry((a.min(b), a.max(b))).or_default() += 1;
-        }
-    }
-    let mut out: Vec<_> = count
-        .into_iter()
-        .filter(|&(_, n)| n == 1)
-        .map(|((a, b), _)| (m.vertices[a as usize], m.vertices[b as usize]))
-        .collect();
-    out.sort_by(|x, y| x.0[0].total_cmp(&y.0[0]).then(x.0[1].total_cmp(&y.0[1])));
-    out
-}
-
 // ---- CLI on the generated block (release) ----
-
-fn bin() -> std::process::Command {
-    std::process::Command::new(env!("CARGO_BIN_EXE_patchgraph"))
-}
-
-fn ok(cmd: &mut std::process::Command) {
-    let out = cmd.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{cmd:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
 
 /// Open edges lying in a moved seam plane of `work` (world coordinates).
 fn seam_cracks(work: &Path, m: &TriMesh, c: &Config) -> usize {
@@ -337,7 +239,7 @@ fn seam_cracks(work: &Path, m: &TriMesh, c: &Config) -> usize {
         .map(|s| (s.axis as usize, s.at + o[s.axis as usize]))
         .collect();
     planes.dedup();
-    boundary(m)
+    boundary_edges(m)
         .into_iter()
         .filter(|(a, b)| {
             planes

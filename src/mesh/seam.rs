@@ -1087,6 +1087,25 @@ fn subdivide(c: &mut SeamCurve, rho: f64) {
 /// tile can mesh round, and the fill of a gap through it has no way to go.
 pub const MAX_SPUR_POINTS: usize = 8;
 
+/// How many curve segments end at each point, per seam (points by their
+/// exact bits: curves meet only at shared points).
+fn point_degrees(curves: &[SeamCurve]) -> std::collections::HashMap<(u32, [u64; 3]), usize> {
+    let mut deg = std::collections::HashMap::new();
+    for c in curves {
+        let n = c.points.len();
+        if n < 2 {
+            continue;
+        }
+        let nseg = if c.closed && n >= 3 { n } else { n - 1 };
+        for i in 0..nseg {
+            for p in [c.points[i], c.points[(i + 1) % n]] {
+                *deg.entry((c.seam, p.map(f64::to_bits))).or_default() += 1;
+            }
+        }
+    }
+    deg
+}
+
 /// Drops the spurs of `curves` ([`MAX_SPUR_POINTS`]) one at a time, the
 /// first in curve order, until none is left (dropping one can make
 /// another). Returns how many were dropped.
@@ -1095,20 +1114,7 @@ fn prune_spurs(curves: &mut Vec<SeamCurve>, junctions: &[V3], crossings: &[Cross
     let fixed = |p: V3| junctions.contains(&p) || crossings.iter().any(|x| x.point == p);
     let mut dropped = 0;
     loop {
-        let mut deg: std::collections::HashMap<(u32, [u64; 3]), usize> =
-            std::collections::HashMap::new();
-        for c in curves.iter() {
-            let n = c.points.len();
-            if n < 2 {
-                continue;
-            }
-            let nseg = if c.closed && n >= 3 { n } else { n - 1 };
-            for i in 0..nseg {
-                for p in [c.points[i], c.points[(i + 1) % n]] {
-                    *deg.entry((c.seam, bits(p))).or_default() += 1;
-                }
-            }
-        }
+        let deg = point_degrees(curves);
         let spur = curves.iter().position(|c| {
             let n = c.points.len();
             if c.closed || !(2..=MAX_SPUR_POINTS).contains(&n) {
@@ -1153,20 +1159,7 @@ fn bridge_loose_ends(
     rho: f64,
 ) -> usize {
     let bits = |p: V3| p.map(f64::to_bits);
-    let mut deg: std::collections::HashMap<(u32, [u64; 3]), usize> =
-        std::collections::HashMap::new();
-    for c in curves.iter() {
-        let n = c.points.len();
-        if n < 2 {
-            continue;
-        }
-        let nseg = if c.closed && n >= 3 { n } else { n - 1 };
-        for i in 0..nseg {
-            for p in [c.points[i], c.points[(i + 1) % n]] {
-                *deg.entry((c.seam, bits(p))).or_default() += 1;
-            }
-        }
-    }
+    let deg = point_degrees(curves);
     let border_crossing = |p: V3| {
         crossings
             .iter()

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use patchgraph::config::{Length, MeshMode};
+use patchgraph::geom::TriMesh;
 use patchgraph::io::{MemorySource, PointSource, ReadError, ReadOptions};
 use patchgraph::pipeline::tiled::{self, TileOrder, TiledOptions};
 use patchgraph::pipeline::Reconstruction;
@@ -74,4 +75,49 @@ pub fn ok(cmd: &mut std::process::Command) {
         "{cmd:?}: {}",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+/// Edges with one face, as end points, sorted by the first end.
+pub fn boundary_edges(m: &TriMesh) -> Vec<([f64; 3], [f64; 3])> {
+    let mut count: std::collections::HashMap<(u32, u32), usize> = Default::default();
+    for f in &m.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            *count.entry((a.min(b), a.max(b))).or_default() += 1;
+        }
+    }
+    let mut out: Vec<_> = count
+        .into_iter()
+        .filter(|&(_, n)| n == 1)
+        .map(|((a, b), _)| (m.vertices[a as usize], m.vertices[b as usize]))
+        .collect();
+    out.sort_by(|x, y| x.0[0].total_cmp(&y.0[0]).then(x.0[1].total_cmp(&y.0[1])));
+    out
+}
+
+/// Area of the faces whose centroid passes `keep`.
+pub fn area_where(m: &TriMesh, keep: impl Fn([f64; 3]) -> bool) -> f64 {
+    m.faces
+        .iter()
+        .filter(|f| {
+            let [a, b, c] = f.map(|i| m.vertices[i as usize]);
+            keep([0, 1, 2].map(|k| (a[k] + b[k] + c[k]) / 3.0))
+        })
+        .map(|f| {
+            let [a, b, c] = f.map(|i| m.vertices[i as usize]);
+            let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+            let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+            let x = [
+                u[1] * v[2] - u[2] * v[1],
+                u[2] * v[0] - u[0] * v[2],
+                u[0] * v[1] - u[1] * v[0],
+            ];
+            0.5 * (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt()
+        })
+        .sum()
+}
+
+/// The whole mesh's area.
+pub fn area(m: &TriMesh) -> f64 {
+    area_where(m, |_| true)
 }
