@@ -9,10 +9,13 @@
 //! - Ids: tiles in id order, then each tile's owned patches in its order, so
 //!   the numbering depends on nothing but the results.
 //! - Cross-tile edges: a tile records each edge from an owned patch to a
-//!   patch it does not own by that patch's centre. The owner's copy of that
-//!   patch is the nearest patch of another tile within
-//!   [`MATCH_FACTOR`]·σ; the edge is kept if it passes segmentation's normal
-//!   test ([`crate::patch::segment::consistency_dot`] ≥ `segment.normal_dot`).
+//!   patch it does not own by that patch's centre. The owner's copies of
+//!   that patch are the patches of other tiles within [`MATCH_FACTOR`]·σ of
+//!   the centre; each one that passes segmentation's normal test
+//!   ([`crate::patch::segment::consistency_dot`] ≥ `segment.normal_dot`)
+//!   gets the edge. Not just the nearest: where the owner split the patch
+//!   at a crease, the nearest copy may be the sub-patch on the other side
+//!   (room 2×2: 24 of 155 normal rejections had a copy on the right side).
 //!   Either side's proposal makes the edge; the adjacency is symmetric.
 //! - Lines: ends the core clip cut are joined when they come from different
 //!   tiles, are of one kind, lie within σ of each other and their outward
@@ -61,7 +64,7 @@ pub struct StitchReport {
     pub halo_edges: usize,
     /// Of those, with no patch of another tile within the match radius.
     pub unmatched: usize,
-    /// Of those, matched but failing the normal test.
+    /// Of those, with candidates that all failed the normal test.
     pub rejected_normal: usize,
     /// Distinct cross-tile edges made.
     pub cross_edges: usize,
@@ -267,26 +270,30 @@ pub fn stitch_results(
         for h in &r.halo_edges {
             rep.halo_edges += 1;
             let a = h.owned + b0;
-            let best = index
+            let near: Vec<(usize, f64)> = index
                 .within(&h.center, radius)
                 .into_iter()
                 .filter(|&(j, _)| tile_of[j] != r.tile)
-                .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
-            let Some((b, _)) = best else {
+                .collect();
+            if near.is_empty() {
                 rep.unmatched += 1;
                 continue;
-            };
-            let b = b as u32;
-            let (pa, pb) = (
-                patches[a as usize].to_patch(a),
-                patches[b as usize].to_patch(b),
-            );
-            if consistency_dot(&pa, &pb) < cfg.segment.normal_dot {
-                rep.rejected_normal += 1;
-                continue;
             }
-            if edges.insert([a.min(b), a.max(b)]) {
-                cross += 1;
+            let pa = patches[a as usize].to_patch(a);
+            let mut any = false;
+            for (b, _) in near {
+                let b = b as u32;
+                let pb = patches[b as usize].to_patch(b);
+                if consistency_dot(&pa, &pb) < cfg.segment.normal_dot {
+                    continue;
+                }
+                any = true;
+                if edges.insert([a.min(b), a.max(b)]) {
+                    cross += 1;
+                }
+            }
+            if !any {
+                rep.rejected_normal += 1;
             }
         }
     }
@@ -489,6 +496,66 @@ mod tests {
             closed: false,
             cut,
         }
+    }
+
+    fn flat(center: [f64; 3], u: [f64; 3], v: [f64; 3], n: [f64; 3]) -> PatchRecord {
+        PatchRecord {
+            center,
+            frame: [center, u, v, n],
+            lsf: [0.0; 6],
+            residual: 0.0,
+            primitive: None,
+            points: 50,
+        }
+    }
+
+    fn tile(
+        id: u32,
+        patches: Vec<PatchRecord>,
+        halo_edges: Vec<tiled::HaloEdge>,
+    ) -> tiled::TileResult {
+        tiled::TileResult {
+            format: tiled::TILE_FORMAT.into(),
+            version: tiled::TILE_VERSION,
+            tile: id,
+            manifest_hash: "h".into(),
+            config_hash: "c".into(),
+            frame_origin: [0.0; 3],
+            sigma: 1.0,
+            patches,
+            edges: Vec::new(),
+            halo_edges,
+            lines: Vec::new(),
+            corners: Vec::new(),
+            stats: tiled::TileStats::default(),
+        }
+    }
+
+    #[test]
+    fn halo_copy_at_a_crease_connects_to_the_owner_patch_on_its_side() {
+        // Tile 0 owns a floor patch whose halo neighbour sits where tile 1
+        // split its patch at a floor-wall crease (x = 0.3): the recorded
+        // centre is nearest the wall sub-patch (0.16 σ) but the floor
+        // sub-patch (0.26 σ) is within the match radius too. The edge must
+        // go to the floor sub-patch, not be lost because the nearest one
+        // fails the normal test.
+        let (x, y, z) = ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]);
+        let t0 = tile(
+            0,
+            vec![flat([-0.5, 0.0, 0.0], x, y, z)],
+            vec![tiled::HaloEdge {
+                owned: 0,
+                center: [0.35, 0.0, 0.05],
+            }],
+        );
+        let wall = flat([0.3, 0.0, 0.2], y, z, x);
+        let floor = flat([0.6, 0.0, 0.0], x, y, z);
+        let t1 = tile(1, vec![wall, floor], Vec::new());
+        let g = stitch_results(vec![t0, t1], 1.0, &Config::default(), "h", [0.0; 3]);
+        assert_eq!(g.edges, vec![[0, 2]]);
+        assert_eq!(g.report.cross_edges, 1);
+        assert_eq!(g.report.rejected_normal, 0);
+        assert_eq!(g.report.unmatched, 0);
     }
 
     #[test]
