@@ -210,8 +210,12 @@ pub struct OptimizeConfig {
     pub lambda_cur: f64,
     /// Weight of the consistency term. Default 1.
     pub lambda_con: f64,
-    /// Maximum conjugate-gradient iterations. Default 10 (the paper converges
-    /// in 3 to 5).
+    /// Maximum conjugate-gradient iterations. Default 60: `tolerance` ends
+    /// the loop first (the paper converges in 3 to 5; here a 200 k-point
+    /// room takes 24 and its 2×2 tiles 21 to 44). A cap that cuts the
+    /// descent short leaves every LSF of the graph unconverged, by an
+    /// amount that depends on the graph, so tiles and the whole input
+    /// would differ (room 2×2 at 10: Chamfer +26 % against untiled).
     pub max_iterations: usize,
     /// Stop when the relative energy decrease falls below this. Default 1e-4.
     pub tolerance: f64,
@@ -223,7 +227,7 @@ impl Default for OptimizeConfig {
             lambda_fit: 1.0,
             lambda_cur: 1.0,
             lambda_con: 1.0,
-            max_iterations: 10,
+            max_iterations: 60,
             tolerance: 1e-4,
         }
     }
