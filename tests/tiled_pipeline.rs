@@ -235,6 +235,34 @@ fn tile_results_resume_and_do_not_depend_on_order() {
     other.segment.normal_dot = 0.5;
     let rep = tiled::run_all_tiles(d1.path(), &other, TileOrder::LargestFirst, &Silent).unwrap();
     assert_eq!(rep.computed.len(), 4);
+    // With room to converge no tile reaches the cap; a cap of one iteration
+    // stops every tile, and the report names them.
+    let mut loose = other.clone();
+    loose.optimize.max_iterations = 500;
+    let rep = tiled::run_all_tiles(d1.path(), &loose, TileOrder::LargestFirst, &Silent).unwrap();
+    assert_eq!(rep.computed.len(), 4);
+    assert!(
+        rep.at_iteration_cap.is_empty(),
+        "{:?}",
+        rep.at_iteration_cap
+    );
+    let r = tiled::read_tile_result(&p).unwrap();
+    assert!(
+        r.stats.optimize_converged && r.stats.optimize_iterations > 1,
+        "{:?}",
+        r.stats
+    );
+    let mut capped = other.clone();
+    capped.optimize.max_iterations = 1;
+    let rep = tiled::run_all_tiles(d1.path(), &capped, TileOrder::LargestFirst, &Silent).unwrap();
+    assert_eq!(rep.at_iteration_cap, rep.computed);
+    assert_eq!(rep.computed.len(), 4);
+    let r = tiled::read_tile_result(&p).unwrap();
+    assert!(
+        !r.stats.optimize_converged && r.stats.optimize_iterations == 1,
+        "{:?}",
+        r.stats
+    );
 }
 
 // ---- CLI tests on generated scenes (release) ----

@@ -45,12 +45,14 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
         let r = tiled::run_tile(&args.work, id, &cfg, progress)?;
         if !global.quiet {
             eprintln!(
-                "tile {id}: {} points -> {} owned patches, {} edges, {} halo edges, {} lines in {:.1} s",
+                "tile {id}: {} points -> {} owned patches, {} edges, {} halo edges, {} lines, {} optimiser iterations{} in {:.1} s",
                 r.stats.points,
                 r.patches.len(),
                 r.edges.len(),
                 r.halo_edges.len(),
                 r.lines.len(),
+                r.stats.optimize_iterations,
+                if r.stats.optimize_converged { "" } else { " (stopped at the cap)" },
                 t.elapsed().as_secs_f64()
             );
         }
@@ -66,6 +68,15 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
                 r.budget_bytes >> 20,
                 r.seconds
             );
+            if !r.at_iteration_cap.is_empty() {
+                eprintln!(
+                    "{} of them stopped at optimize.max_iterations = {} before converging (tiles {:?}); \
+                     a larger cap fits them closer at more CPU (README, configuration)",
+                    r.at_iteration_cap.len(),
+                    cfg.optimize.max_iterations,
+                    r.at_iteration_cap
+                );
+            }
         }
     }
     Ok(())

@@ -188,6 +188,14 @@ pub struct TileStats {
     pub patches_built: usize,
     pub patches_split: usize,
     pub noise: f64,
+    /// Optimiser iterations run, and whether the energy's relative
+    /// decrease fell below `optimize.tolerance` before
+    /// `optimize.max_iterations` stopped it (a tile stopped by the cap has
+    /// fits further from their optimum than a converged whole input).
+    #[serde(default)]
+    pub optimize_iterations: usize,
+    #[serde(default)]
+    pub optimize_converged: bool,
 }
 
 /// The tile result file.
@@ -480,6 +488,8 @@ fn compute_tile(
     out.stats.patches_built = ps.patches;
     out.stats.patches_split = ps.split_patches;
     out.stats.noise = ps.noise;
+    out.stats.optimize_iterations = ps.iterations;
+    out.stats.optimize_converged = ps.iterations < cfg.optimize.max_iterations;
     Ok(out)
 }
 
@@ -606,6 +616,9 @@ pub enum TileOrder {
 pub struct TileAllReport {
     pub tiles: usize,
     pub computed: Vec<u32>,
+    /// Computed tiles whose optimiser stopped at `optimize.max_iterations`
+    /// before converging.
+    pub at_iteration_cap: Vec<u32>,
     pub skipped: usize,
     pub budget_bytes: u64,
     pub seconds: f64,
@@ -659,25 +672,31 @@ pub fn run_all_tiles(
     let budget = memory_budget(cfg);
     let gate = Gate::new(budget);
     progress.start("tiles", Some(todo.len() as u64));
-    let results: Vec<crate::Result<()>> = todo
+    let results: Vec<crate::Result<bool>> = todo
         .par_iter()
         .map(|&id| {
             let need = estimate(id);
             gate.acquire(need);
-            let r = compute_tile(work, &m, &hash, &index, id, cfg, &Silent)
-                .and_then(|r| Ok(write_zjson(&tile_result_path(work, id), &r)?));
+            let r = compute_tile(work, &m, &hash, &index, id, cfg, &Silent).and_then(|r| {
+                write_zjson(&tile_result_path(work, id), &r)?;
+                Ok(r.stats.optimize_converged || r.stats.patches_built == 0)
+            });
             gate.release(need);
             progress.advance(1);
             r
         })
         .collect();
     progress.finish("tiles");
-    for r in results {
-        r?;
+    let mut at_cap = Vec::new();
+    for (r, &id) in results.into_iter().zip(&todo) {
+        if !r? {
+            at_cap.push(id);
+        }
     }
     Ok(TileAllReport {
         tiles: m.tiles.len(),
         skipped: m.tiles.len() - todo.len(),
+        at_iteration_cap: at_cap,
         computed: todo,
         budget_bytes: budget,
         seconds: t0.elapsed().as_secs_f64(),
