@@ -1051,6 +1051,31 @@ fn shape_ok(a: V3, b: V3, c: V3) -> bool {
 mod tests {
     use super::*;
 
+    /// [`close_holes`] at ρ = 1 without a clip box, the set-up of most
+    /// tests here.
+    fn close_at_unit_rho(
+        pos: &[V3],
+        kinds: &[VertexKind],
+        faces: &mut Vec<[u32; 3]>,
+        cons: &FastMap<u64, LineKind>,
+    ) -> RepairStats {
+        close_holes(
+            RepairMesh {
+                pos,
+                kinds,
+                faces,
+                cons,
+            },
+            1.0,
+            None,
+        )
+    }
+
+    /// The unit normal of a (non-degenerate) test face.
+    fn face_normal(pos: &[V3], f: &[u32; 3]) -> V3 {
+        tri_normal(pos[f[0] as usize], pos[f[1] as usize], pos[f[2] as usize]).unwrap()
+    }
+
     /// A unit grid of n × n squares in z = 0, two triangles each,
     /// counter-clockwise seen from +z.
     fn grid_mesh(n: u32) -> (Vec<V3>, Vec<[u32; 3]>) {
@@ -1095,16 +1120,7 @@ mod tests {
         assert_eq!(faces.len(), before - 6);
         let kinds = vec![VertexKind::Smooth; pos.len()];
         let cons = FastMap::default();
-        let st = close_holes(
-            RepairMesh {
-                pos: &pos,
-                kinds: &kinds,
-                faces: &mut faces,
-                cons: &cons,
-            },
-            1.0,
-            None,
-        );
+        let st = close_at_unit_rho(&pos, &kinds, &mut faces, &cons);
         // The outer square (24 edges, 24 ρ) is small enough to count as a
         // hole, but its fill would face down against every neighbour
         // (dihedral 180°) and is refused: only the inner hole closes.
@@ -1113,7 +1129,7 @@ mod tests {
         assert_eq!(boundary_edges(&faces), 24);
         // The fill is flat and faces +z like the rest.
         for f in &faces {
-            let n = tri_normal(pos[f[0] as usize], pos[f[1] as usize], pos[f[2] as usize]).unwrap();
+            let n = face_normal(&pos, f);
             assert!(n[2] > 0.999, "{f:?} {n:?}");
         }
     }
@@ -1142,16 +1158,7 @@ mod tests {
         }
         let c = id(3, 3);
         faces.retain(|f| !f.contains(&c));
-        let st = close_holes(
-            RepairMesh {
-                pos: &pos,
-                kinds: &kinds,
-                faces: &mut faces,
-                cons: &cons,
-            },
-            1.0,
-            None,
-        );
+        let st = close_at_unit_rho(&pos, &kinds, &mut faces, &cons);
         assert_eq!(st.closed, 1, "{st:?}");
         assert_eq!(boundary_edges(&faces), 24);
         let has = |a: u32, b: u32| {
@@ -1163,7 +1170,7 @@ mod tests {
             assert!(has(a, b) && has(b, a), "crease edge {a}-{b} not re-made");
         }
         for f in faces.iter().filter(|f| f.contains(&c)) {
-            let n = tri_normal(pos[f[0] as usize], pos[f[1] as usize], pos[f[2] as usize]).unwrap();
+            let n = face_normal(&pos, f);
             // Either the floor (+z) or the wall (−y): never across both.
             assert!(n[2] > 0.999 || n[1] < -0.999, "{f:?} {n:?}");
         }
@@ -1181,16 +1188,7 @@ mod tests {
             cons.insert(key(a.min(b), a.max(b)), LineKind::Border);
         }
         let n0 = faces.len();
-        let st = close_holes(
-            RepairMesh {
-                pos: &pos,
-                kinds: &kinds,
-                faces: &mut faces,
-                cons: &cons,
-            },
-            1.0,
-            None,
-        );
+        let st = close_at_unit_rho(&pos, &kinds, &mut faces, &cons);
         assert_eq!(st.holes, 0, "{st:?}");
         assert_eq!(faces.len(), n0);
     }
