@@ -315,7 +315,12 @@ fn block_seams(tiles: &str, crack_bound: usize) {
     // so 2×2 counts more open seam edges for fewer boundary edges). What
     // is left: curve tails that end loose farther than a bridge reaches,
     // and branch points where a curve beside a crease and the curve ending
-    // on its crossing meet.
+    // on its crossing meet. Re-measured on main of session 5: 15 and 18,
+    // with 9 and 21 loops. With seam-gap fills allowed to fold like the
+    // crease they straddle (`SEAM_GAP_MAX_DIHEDRAL_DEG`), the tiles' holes
+    // beside a seam closed, and loose curve ends at a tile corner joined
+    // on one junction: 11 and 19, with 9 and 20 loops (judge's block at
+    // 4×4: 17 → 12 loops).
     assert_eq!(tm.inconsistent_orientation_edges, 0, "{tm:?}");
     // Measured −1.3 % (2×2) and −2.4 % (4×4): holes along the seams (the
     // target is 2 %); a doubled sheet would add ~100 %.
@@ -338,7 +343,7 @@ fn block_seams(tiles: &str, crack_bound: usize) {
 #[test]
 #[ignore]
 fn cli_block_2x2_welds_without_cracks() {
-    block_seams("2x2", 23);
+    block_seams("2x2", 11);
 }
 
 #[test]

@@ -145,6 +145,15 @@ pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) ->
     st
 }
 
+/// The largest fold a seam-gap fill may make (the repair's own limit is
+/// [`MAX_DIHEDRAL_DEG`]). The gaps the front leaves on a seam sit mostly
+/// where a crease crosses it (on the judge's block, 4×4: 5 of 6 refused
+/// runs, refused at 64–81°): the gap straddles the crease, whose chain in
+/// the tile ends on the seam, so the fill must fold by about the crease's
+/// angle. A hole there costs more (a crack through the weld) than a fold
+/// on the crease.
+pub(crate) const SEAM_GAP_MAX_DIHEDRAL_DEG: f64 = 100.0;
+
 /// Closes given gaps of a tile mesh along its seam curves (issue #6 item
 /// 2): each loop, in fill orientation, is a run of seam-curve segments no
 /// face holds (the tile's front stopped short of them) followed by the
@@ -154,7 +163,10 @@ pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) ->
 /// else does (the same fill, the same growth rings that never open a
 /// border line, the same checks: no existing edge re-made, no sliver, no
 /// fold, no crossing, crease chains re-made). `chains`: the feature-chain
-/// edges (`[min, max]`) with their kind. Adds no vertex and moves none.
+/// edges (`[min, max]`) with their kind. `max_dihedral_deg`: the largest
+/// fold a fill may make, `None` for the repair's own
+/// ([`MAX_DIHEDRAL_DEG`]); see [`SEAM_GAP_MAX_DIHEDRAL_DEG`]. Adds no
+/// vertex and moves none.
 pub(crate) fn fill_seam_gaps(
     pos: &[V3],
     kinds: &[VertexKind],
@@ -162,6 +174,7 @@ pub(crate) fn fill_seam_gaps(
     chains: &[([u32; 2], LineKind)],
     loops: &[Vec<u32>],
     rho: f64,
+    max_dihedral_deg: Option<f64>,
 ) -> RepairStats {
     let mut st = RepairStats::default();
     if loops.is_empty() {
@@ -179,6 +192,9 @@ pub(crate) fn fill_seam_gaps(
         }
     }
     let mut r = Repair::new(pos, kinds, &cons, std::mem::take(faces), he, rho);
+    if let Some(d) = max_dihedral_deg {
+        r.max_dihedral = d.to_radians();
+    }
     for lp in loops {
         if lp.len() < 3 || too_big(pos, lp, rho) {
             continue;
@@ -235,6 +251,7 @@ impl<'a> Repair<'a> {
             cent: Vec::new(),
             rad: Vec::new(),
             max_rad: 0.0,
+            max_dihedral: MAX_DIHEDRAL_DEG.to_radians(),
         };
         r.removed = vec![false; r.faces.len()];
         for (&k, &kind) in cons {
@@ -342,6 +359,8 @@ struct Repair<'a> {
     cent: Vec<V3>,
     rad: Vec<f64>,
     max_rad: f64,
+    /// Largest weighted dihedral a fill may make (radians).
+    max_dihedral: f64,
 }
 
 /// How a hole's region grows by one ring: the faces across the loop's
@@ -787,7 +806,7 @@ impl Repair<'_> {
             }
         }
         let top = w[idx(0, n - 1)]?;
-        if top.dih > MAX_DIHEDRAL_DEG.to_radians() {
+        if top.dih > self.max_dihedral {
             return None;
         }
         let mut tris = Vec::with_capacity(n - 2);

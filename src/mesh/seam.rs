@@ -55,6 +55,13 @@
 //!   other's nearest within [`MAX_BRIDGE`] ρ (a trace that broke off and
 //!   the one from the other side) are joined by a bridge curve, so the two
 //!   tiles still share vertices across the break.
+//! - Where the vertical through a tile corner meets the surface steeply
+//!   or beside a crease no junction point converges, and the curves of
+//!   the seams meeting there end loose, each a ρ or two from it: ends of
+//!   different seams within [`MAX_CORNER_JOIN`] ρ of the corner's vertical
+//!   and of each other in z are joined on one new junction point (or on
+//!   the corner's junction point near them), so the tiles around the
+//!   corner mesh up to one shared vertex instead of leaving a hole.
 //!
 //! Ill-conditioned planes: a wall or a crease running along a plane of
 //! the plan makes the intersection meaningless (a curve 2 cm beside a
@@ -126,6 +133,10 @@ pub struct SeamStats {
     /// Pairs of loose curve ends joined (see [`MAX_BRIDGE`]).
     #[serde(default)]
     pub bridges: usize,
+    /// Groups of loose curve ends at a tile corner joined on one junction
+    /// point (see [`MAX_CORNER_JOIN`]).
+    #[serde(default)]
+    pub corner_joins: usize,
     /// Why traces stopped (other than closing or leaving the range):
     /// "no projection", "parallel to the plane" (ill-conditioned), "no
     /// convergence", "jump" (the surface is not where the step expects
@@ -489,6 +500,7 @@ pub fn trace_seams(
         }
         s.stop_points.extend(st.stop_points);
     }
+    set.stats.corner_joins = join_corner_ends(&mut set, &ends, crossings, rho);
     set.stats.thinned = thin(&mut set.curves, &set.junctions, crossings, rho);
     set.curves.retain(|c| !c.points.is_empty());
     set.stats.spurs = prune_spurs(&mut set.curves, &set.junctions, crossings);
@@ -1231,6 +1243,111 @@ fn bridge_loose_ends(
     n
 }
 
+/// Curve ends within this (× ρ, horizontally) of a tile corner's vertical
+/// that found no junction point there are joined on one
+/// ([`join_corner_ends`]).
+pub const MAX_CORNER_JOIN: f64 = 2.0;
+
+/// Joins the curve ends that stop at a tile corner without a junction
+/// point. Where the vertical through the corner meets the surface steeply
+/// or beside a crease, [`junction_points`] finds no point there (its
+/// iteration does not converge), so the curves of the seams meeting at
+/// the corner end loose, each within a ρ or two of the vertical, and the
+/// tiles around it mesh up to four different ends: a hole at the corner
+/// bounded by chords from one seam to the next (judge's block at 4×4: 3
+/// corners, 4 loose ends each). Ends of curves of distinct seams, within
+/// [`MAX_CORNER_JOIN`] ρ of a corner's vertical, not on a junction or
+/// crossing and shared by no other curve, chained by z within that
+/// distance, get a common end point: the corner's vertical at their mean
+/// z (it becomes a junction, kept exactly by the thinning and the mesher),
+/// or the corner's junction point within that distance of it where there
+/// is one (then a single loose end joins it too: a trace that stopped
+/// short of the junction). Returns the number of groups joined. A
+/// function of the curves alone, in their order.
+fn join_corner_ends(
+    set: &mut SeamSet,
+    ends: &[[f64; 2]],
+    crossings: &[Crossing],
+    rho: f64,
+) -> usize {
+    let r = MAX_CORNER_JOIN * rho;
+    let bits = |p: V3| p.map(f64::to_bits);
+    let mut uses: std::collections::HashMap<[u64; 3], usize> = std::collections::HashMap::new();
+    for c in &set.curves {
+        for p in &c.points {
+            *uses.entry(bits(*p)).or_default() += 1;
+        }
+    }
+    let fixed = |p: V3| set.junctions.contains(&p) || crossings.iter().any(|x| x.point == p);
+    let mut made: Vec<V3> = Vec::new();
+    let mut joined = 0;
+    for xy in ends {
+        // (z, curve, at its end?) of the loose ends near this corner.
+        let mut near: Vec<(f64, usize, bool)> = Vec::new();
+        for (ci, c) in set.curves.iter().enumerate() {
+            let n = c.points.len();
+            if c.closed || n < 2 {
+                continue;
+            }
+            for (last, p) in [(false, c.points[0]), (true, c.points[n - 1])] {
+                let h = ((p[0] - xy[0]).powi(2) + (p[1] - xy[1]).powi(2)).sqrt();
+                if h < r && !fixed(p) && uses.get(&bits(p)) == Some(&1) {
+                    near.push((p[2], ci, last));
+                }
+            }
+        }
+        near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let mut i = 0;
+        while i < near.len() {
+            let mut j = i + 1;
+            while j < near.len() && near[j].0 - near[j - 1].0 < r {
+                j += 1;
+            }
+            let group = &near[i..j];
+            let mut seams: Vec<u32> = group.iter().map(|g| set.curves[g.1].seam).collect();
+            seams.sort_unstable();
+            seams.dedup();
+            // One end per curve (a short curve may have both near).
+            let mut curves: Vec<usize> = group.iter().map(|g| g.1).collect();
+            curves.sort_unstable();
+            curves.dedup();
+            let z = group.iter().map(|g| g.0).sum::<f64>() / group.len() as f64;
+            let mean = [xy[0], xy[1], z];
+            // A junction point of this corner near them is their end.
+            let existing = set
+                .junctions
+                .iter()
+                .copied()
+                .filter(|j| j[0] == xy[0] && j[1] == xy[1] && dist(*j, mean) < r)
+                .min_by(|p, q| dist(*p, mean).total_cmp(&dist(*q, mean)));
+            if curves.len() == group.len() && (existing.is_some() || seams.len() >= 2) {
+                let jp = existing.unwrap_or(mean);
+                for &(_, ci, last) in group {
+                    let pts = &mut set.curves[ci].points;
+                    if last {
+                        while pts.len() > 1 && dist(pts[pts.len() - 1], jp) < 0.45 * rho {
+                            pts.pop();
+                        }
+                        pts.push(jp);
+                    } else {
+                        while pts.len() > 1 && dist(pts[0], jp) < 0.45 * rho {
+                            pts.remove(0);
+                        }
+                        pts.insert(0, jp);
+                    }
+                }
+                if existing.is_none() {
+                    made.push(jp);
+                }
+                joined += 1;
+            }
+            i = j;
+        }
+    }
+    set.junctions.extend(made);
+    joined
+}
+
 /// Drops curve vertices within 0.35 ρ of an earlier vertex of another curve
 /// (or a non-neighbour of the same curve) unless bit-identical (shared
 /// junctions and crossings). Returns how many were dropped.
@@ -1280,6 +1397,54 @@ mod tests {
             min: [x0, y0, 0.0],
             max: [x1, y1, 1.0],
         }
+    }
+
+    #[test]
+    fn loose_ends_at_a_tile_corner_share_one_junction_point() {
+        // Four seams meet at the corner (0, 0); their curves stop within
+        // 0.4–1.8 ρ of its vertical at z ≈ 0.5 with no junction point, a
+        // fifth curve (another sheet, z = 3) stops near the corner alone.
+        let rho = 0.1;
+        let cv = |seam: u32, pts: &[[f64; 3]]| SeamCurve {
+            seam,
+            points: pts.to_vec(),
+            closed: false,
+        };
+        let mut set = SeamSet {
+            curves: vec![
+                cv(0, &[[0.0, -0.5, 0.50], [0.0, -0.15, 0.51]]),
+                cv(1, &[[0.0, 0.5, 0.49], [0.0, 0.04, 0.50]]),
+                cv(2, &[[-0.5, 0.0, 0.52], [-0.18, 0.0, 0.53]]),
+                cv(3, &[[0.09, 0.0, 0.47], [0.5, 0.0, 0.46]]),
+                cv(3, &[[0.05, 0.0, 3.0], [0.5, 0.0, 3.0]]),
+            ],
+            ..SeamSet::default()
+        };
+        let n = join_corner_ends(&mut set, &[[0.0, 0.0]], &[], rho);
+        assert_eq!(n, 1);
+        assert_eq!(set.junctions.len(), 1);
+        let j = set.junctions[0];
+        assert_eq!((j[0], j[1]), (0.0, 0.0));
+        assert!((j[2] - 0.5025).abs() < 1e-12, "{j:?}");
+        let ends = |c: &SeamCurve| [c.points[0], c.points[c.points.len() - 1]];
+        for c in &set.curves[..4] {
+            assert!(ends(c).contains(&j), "{c:?}");
+            // The old end 0.4 ρ from the junction is dropped, the others kept.
+            assert!(c.points.len() == 3 || c.points.len() == 2);
+        }
+        assert_eq!(set.curves[1].points.len(), 2);
+        assert_eq!(set.curves[4].points[0], [0.05, 0.0, 3.0]);
+        // Once joined, nothing is loose there; a lone end near an existing
+        // junction joins it.
+        set.curves
+            .push(cv(0, &[[0.0, -0.9, 3.0], [0.0, -0.12, 3.05]]));
+        set.junctions.push([0.0, 0.0, 3.02]);
+        let n = join_corner_ends(&mut set, &[[0.0, 0.0]], &[], rho);
+        assert_eq!(n, 1);
+        assert_eq!(set.junctions.len(), 2);
+        let k = set.curves.len() - 1;
+        assert_eq!(set.curves[k].points.last(), Some(&[0.0, 0.0, 3.02]));
+        assert_eq!(set.curves[4].points[0], [0.0, 0.0, 3.02]);
     }
 
     #[test]

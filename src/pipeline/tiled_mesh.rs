@@ -28,8 +28,10 @@
 //!   curves as *border* lines whose every vertex is also given as a corner
 //!   (so the mesher keeps them exactly, unresampled); seeds only inside the
 //!   core; no new vertex outside the core ([`MeshOptions::clip`]; faces of
-//!   the plan's outer bounds do not clip). The file records which vertices
-//!   are seam vertices.
+//!   the plan's outer bounds do not clip). The gaps its front left on the
+//!   seam curves are filled (`fill_seam_gaps`), then the holes beside the
+//!   seams the mesher's repair leaves open (`close_seam_side_holes`). The
+//!   file records which vertices are seam vertices.
 //! - **Merge.** The weld of the tile meshes is [`super::weld`].
 //!
 //! The one-process mesh of the whole stitched graph
@@ -61,8 +63,9 @@ pub const MESH_DIR: &str = "mesh";
 pub const SEAMS_FILE: &str = "seams.pgseam";
 pub const SEAMS_FORMAT: &str = "patchgraph-seams";
 /// 5: short spurs dropped (`seam::MAX_SPUR_POINTS`), loose ends bridged
-/// (`seam::MAX_BRIDGE`).
-pub const SEAMS_VERSION: u32 = 5;
+/// (`seam::MAX_BRIDGE`). 6: loose ends at a tile corner joined on a new
+/// junction (`seam::MAX_CORNER_JOIN`).
+pub const SEAMS_VERSION: u32 = 6;
 pub const MESH_FORMAT: &str = "patchgraph-tile-mesh";
 /// 2: binary arrays after a JSON head line (1 was all JSON).
 pub const MESH_VERSION: u32 = 2;
@@ -882,6 +885,9 @@ pub fn compute_tile_mesh(
     let mut kinds = result.kinds;
     out.stats.dropped_faces = drop_far_side_faces(&mut tm, &mut kinds, &mine, &input.seams);
     out.stats.seam_fill = fill_seam_gaps(&mut tm, &kinds, &mine, rho);
+    let (tried, closed) = close_seam_side_holes(&mut tm, &kinds, &mine, &input.seams, clip, rho);
+    out.stats.seam_fill.side_holes = tried;
+    out.stats.seam_fill.side_closed = closed;
     for (i, p) in tm.vertices.iter().enumerate() {
         if seam_bits.contains(&p.map(f64::to_bits)) {
             out.seam.push(i as u32);
@@ -910,6 +916,12 @@ pub struct SeamFillStats {
     pub closed: usize,
     /// Seam segments still unheld after the fill.
     pub left: usize,
+    /// Holes beside the seams (see [`close_seam_side_holes`]) tried.
+    #[serde(default)]
+    pub side_holes: usize,
+    /// ... and closed.
+    #[serde(default)]
+    pub side_closed: usize,
 }
 
 /// Closes the gaps a tile's front left along its seam curves. The tile's
@@ -1160,7 +1172,15 @@ fn fill_seam_gaps(
     }
     chains.sort_by_key(|&(e, k)| (e, k != LineKind::Border));
     chains.dedup_by_key(|&mut (e, _)| e);
-    let st = mesh::fill_seam_gaps(&tm.vertices, &kinds, &mut tm.faces, &chains, &loops, rho);
+    let st = mesh::fill_seam_gaps(
+        &tm.vertices,
+        &kinds,
+        &mut tm.faces,
+        &chains,
+        &loops,
+        rho,
+        Some(mesh::SEAM_GAP_MAX_DIHEDRAL_DEG),
+    );
     stats.closed = st.closed;
     // Drop the added points no fill uses (they are the last vertices).
     let mut used = vec![false; tm.vertices.len() - nv0];
@@ -1192,6 +1212,173 @@ fn fill_seam_gaps(
     }
     stats.left = unheld_segments(tm, curves);
     stats
+}
+
+/// Closes the holes of a tile mesh that lie beside its seams but hold no
+/// seam edge (issue #6 item 2). The mesher's own hole repair leaves every
+/// hole within 2 ρ of the clip box open (it cannot tell a seam, open on
+/// purpose, from a hole), so where the front folded or stopped a few ρ
+/// from a seam, or a hole touches the seam at one seam vertex, the welded
+/// mesh keeps it (judge block 4×4: most of its boundary loops). A loop
+/// taken here is a boundary loop of the tile that is simple, has a vertex
+/// within 2 ρ of the clip box, no edge between two seam vertices of one
+/// plane (those are the seam side: the neighbour's faces close them) and
+/// no edge of a true border line. Each is filled on its own with the
+/// repair stage's fill ([`mesh::fill_seam_gaps`]: seam edges stay, no fold,
+/// no crossing) and the fill is undone if it drew an edge between two seam
+/// vertices of one plane (the neighbour has no face there: a crack or a
+/// third face). Adds no vertex, moves none. Returns (loops tried, closed).
+fn close_seam_side_holes(
+    tm: &mut TriMesh,
+    kinds: &[mesh::VertexKind],
+    curves: &[&seam::SeamCurve],
+    seams: &[Seam],
+    clip: Bounds3,
+    rho: f64,
+) -> (usize, usize) {
+    const CLIP_MARGIN: f64 = 2.0;
+    let hk = |a: u32, b: u32| ((a as u64) << 32) | b as u64;
+    let ek = |a: u32, b: u32| hk(a.min(b), a.max(b));
+    // Planes of each seam vertex (by bits: pinch copies share them).
+    let mut planes_at: HashMap<[u64; 3], Vec<(u8, u64)>> = HashMap::new();
+    for c in curves {
+        let sm = &seams[c.seam as usize];
+        let pl = (sm.axis, sm.at.to_bits());
+        for p in &c.points {
+            let e = planes_at.entry(p.map(f64::to_bits)).or_default();
+            if !e.contains(&pl) {
+                e.push(pl);
+            }
+        }
+    }
+    let planes: Vec<Option<&Vec<(u8, u64)>>> = tm
+        .vertices
+        .iter()
+        .map(|p| planes_at.get(&p.map(f64::to_bits)))
+        .collect();
+    let on_one_plane = |a: u32, b: u32| match (planes[a as usize], planes[b as usize]) {
+        (Some(pa), Some(pb)) => pa.iter().any(|x| pb.contains(x)),
+        _ => false,
+    };
+    let mut kinds: Vec<mesh::VertexKind> = kinds.to_vec();
+    // Vertices the seam-gap fill added are seam points.
+    kinds.resize(tm.vertices.len(), mesh::VertexKind::Corner);
+    let true_border =
+        |v: u32| kinds[v as usize] == mesh::VertexKind::Border && planes[v as usize].is_none();
+    let near_clip = |v: u32| {
+        let p = tm.vertices[v as usize];
+        (0..2).any(|i| {
+            p[i] - clip.min[i] < CLIP_MARGIN * rho || clip.max[i] - p[i] < CLIP_MARGIN * rho
+        })
+    };
+    let mut he: HashSet<u64> = HashSet::new();
+    for f in &tm.faces {
+        for k in 0..3 {
+            he.insert(hk(f[k], f[(k + 1) % 3]));
+        }
+    }
+    // Hole steps b → a for face half-edges a → b without twin.
+    let mut out: HashMap<u32, Vec<u32>> = HashMap::new();
+    for f in &tm.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            if !he.contains(&hk(b, a)) {
+                out.entry(b).or_default().push(a);
+            }
+        }
+    }
+    let mut starts: Vec<u32> = out.keys().copied().collect();
+    starts.sort_unstable();
+    let mut seen: HashSet<u32> = HashSet::new();
+    let mut loops: Vec<Vec<u32>> = Vec::new();
+    for s0 in starts {
+        if seen.contains(&s0) {
+            continue;
+        }
+        let mut lp = vec![s0];
+        let mut cur = s0;
+        let ok = loop {
+            let Some(nx) = out.get(&cur) else { break false };
+            if nx.len() != 1 {
+                break false;
+            }
+            let x = nx[0];
+            if on_one_plane(cur, x) || (true_border(cur) && true_border(x)) {
+                break false;
+            }
+            if x == s0 {
+                break true;
+            }
+            if lp.contains(&x) || lp.len() > 200 {
+                break false;
+            }
+            lp.push(x);
+            cur = x;
+        };
+        seen.extend(lp.iter().copied());
+        if ok && lp.len() >= 3 && lp.iter().any(|&v| near_clip(v)) {
+            loops.push(lp);
+        }
+    }
+    if loops.is_empty() {
+        return (0, 0);
+    }
+    // Constraints as in the seam-gap fill: seam edges the mesh holds stay
+    // (border lines), edges between two feature vertices count as creases.
+    let mut chains: Vec<([u32; 2], LineKind)> = Vec::new();
+    for f in &tm.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k].min(f[(k + 1) % 3]), f[k].max(f[(k + 1) % 3]));
+            let feature = |v: u32| {
+                matches!(
+                    kinds[v as usize],
+                    mesh::VertexKind::Crease | mesh::VertexKind::Corner
+                )
+            };
+            if on_one_plane(a, b) {
+                chains.push(([a, b], LineKind::Border));
+            } else if feature(a) && feature(b) {
+                chains.push(([a, b], LineKind::Crease));
+            }
+        }
+    }
+    chains.sort_by_key(|&(e, k)| (e, k != LineKind::Border));
+    chains.dedup_by_key(|&mut (e, _)| e);
+    let mut closed = 0;
+    let tried = loops.len();
+    for lp in &loops {
+        let before = tm.faces.clone();
+        let mut edges: HashSet<u64> = HashSet::new();
+        for f in &before {
+            for k in 0..3 {
+                edges.insert(ek(f[k], f[(k + 1) % 3]));
+            }
+        }
+        let st = mesh::fill_seam_gaps(
+            &tm.vertices,
+            &kinds,
+            &mut tm.faces,
+            &chains,
+            std::slice::from_ref(lp),
+            rho,
+            None,
+        );
+        if st.closed == 0 {
+            continue;
+        }
+        let chord = tm.faces.iter().any(|f| {
+            (0..3).any(|k| {
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                !edges.contains(&ek(a, b)) && on_one_plane(a, b)
+            })
+        });
+        if chord {
+            tm.faces = before;
+        } else {
+            closed += 1;
+        }
+    }
+    (tried, closed)
 }
 
 /// Seam segments of `curves` no face of `tm` holds (both ends must be
