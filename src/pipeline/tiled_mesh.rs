@@ -1744,6 +1744,76 @@ mod tests {
     }
 
     #[test]
+    fn holes_beside_a_seam_are_closed_and_the_seam_side_stays_open() {
+        // A flat 10 × 10 grid (h = ρ = 0.1) whose column x = 1 is the seam;
+        // a hole of two cells beside it at x 0.8–0.9, and a cell on the seam
+        // missing (a seam-gap, the seam-gap fill's: it stays open here).
+        let h = 0.1;
+        let p = |i: u32, j: u32| [f64::from(i) * h, f64::from(j) * h, 0.0];
+        let id = |i: u32, j: u32| i * 11 + j;
+        let mut vertices = Vec::new();
+        let mut kinds = Vec::new();
+        for i in 0..=10 {
+            for j in 0..=10 {
+                vertices.push(p(i, j));
+                kinds.push(if i == 10 {
+                    mesh::VertexKind::Corner
+                } else {
+                    mesh::VertexKind::Smooth
+                });
+            }
+        }
+        let mut faces = Vec::new();
+        for i in 0..10 {
+            for j in 0..10 {
+                let [a, b, c, d] =
+                    [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)].map(|k| id(k.0, k.1));
+                let gone = (i == 8 && (5..7).contains(&j)) || (i == 9 && j == 8);
+                if !gone {
+                    faces.push([a, b, c]);
+                    faces.push([a, c, d]);
+                }
+            }
+        }
+        let mut m = TriMesh { vertices, faces };
+        let curve = seam::SeamCurve {
+            seam: 0,
+            points: (0..=10).map(|j| p(10, j)).collect(),
+            closed: false,
+        };
+        let seams = [Seam {
+            axis: 0,
+            at: 1.0,
+            lo: 0.0,
+            hi: 1.0,
+            tiles: [0, 1],
+        }];
+        let clip = Bounds3 {
+            min: [f64::NEG_INFINITY; 3],
+            max: [1.0, f64::INFINITY, f64::INFINITY],
+        };
+        let (nv, nf) = (m.vertices.len(), m.faces.len());
+        let r = close_seam_side_holes(&mut m, &kinds, &[&curve], &seams, clip, h);
+        assert_eq!(r, (1, 1));
+        assert_eq!(m.vertices.len(), nv);
+        assert_eq!(m.faces.len(), nf + 4);
+        // Only the grid's outer border is open (round the missing cell),
+        // every seam segment but that cell's has one face.
+        let mut count: HashMap<(u32, u32), usize> = HashMap::new();
+        for f in &m.faces {
+            for k in 0..3 {
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                *count.entry((a.min(b), a.max(b))).or_default() += 1;
+            }
+        }
+        assert!(count.values().all(|&n| n <= 2));
+        assert_eq!(count.values().filter(|&&n| n == 1).count(), 42);
+        let mut want = vec![1; 10];
+        want[8] = 0;
+        assert_eq!(faces_per_segment(&m, &[curve]), want);
+    }
+
+    #[test]
     fn seam_gap_fill_runs_through_a_junction_and_splits_where_the_mesh_touches() {
         for touch in [false, true] {
             let (mut m, kinds, curves) = short_of_the_seam(touch);
