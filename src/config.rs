@@ -211,18 +211,25 @@ pub struct OptimizeConfig {
     /// Weight of the consistency term. Default 1.
     pub lambda_con: f64,
     /// Maximum conjugate-gradient iterations. Default 10 (the paper converges
-    /// in 3 to 5). Here a 200 k-point room needs 24 to reach `tolerance` and
-    /// its 2×2 tiles 21 to 44, so the cap ends the descent short, by an
-    /// amount that depends on the graph: tiles and the whole input differ
-    /// (room 2×2 Chamfer +26 % against untiled at 10, +6 % at 60).
-    /// Converging (60) lowers Chamfer by 10–45 % on the judge's scenes and
-    /// raises zero-noise crease precision, but costs 72 % more tile-stage
-    /// CPU (10 M-point terrain: 40 → 69 CPU-s) and 1–4 % crease precision at
-    /// 0.2 % noise; the default keeps the throughput, and
-    /// `--set optimize.max_iterations=60` buys the quality.
+    /// in 3 to 5). Here a 200 k-point room needs 20–40 to reach `tolerance`,
+    /// so the cap usually ends the descent. With the ridge start of small
+    /// patches and the frozen halo fringe (see `halo_fringe`) a 2×2-tiled
+    /// room at this cap is no worse than untiled (judge, 0.2 % noise, seeds
+    /// 1–3: Chamfer 2.93e-4 tiled at the default halo, 3.23e-4 untiled);
+    /// before them the cap made tiles and the whole input differ (session 4:
+    /// +26 % at 10, +6 % at 60). Converging (60) cost 72 % more tile-stage
+    /// CPU (10 M-point terrain: 40 → 69 CPU-s) and 1–4 % crease precision
+    /// at 0.2 % noise (measured before the ridge start); the default keeps
+    /// the throughput, and `--set optimize.max_iterations=60` buys the rest.
     pub max_iterations: usize,
     /// Stop when the relative energy decrease falls below this. Default 1e-4.
     pub tolerance: f64,
+    /// In a tile, the halo patches whose centre lies within this many σ of
+    /// a face of the halo box that cuts the data keep their initial fit and
+    /// leave the energy (their cells are cut off, their fits extrapolate).
+    /// Default 1 (centres are σ apart, so that is the ring of cut cells);
+    /// 0 optimises every patch. No effect on an untiled input.
+    pub halo_fringe: f64,
 }
 
 impl Default for OptimizeConfig {
@@ -233,6 +240,7 @@ impl Default for OptimizeConfig {
             lambda_con: 1.0,
             max_iterations: 10,
             tolerance: 1e-4,
+            halo_fringe: 1.0,
         }
     }
 }
@@ -517,6 +525,7 @@ impl Config {
             ("optimize.lambda_fit", self.optimize.lambda_fit),
             ("optimize.lambda_cur", self.optimize.lambda_cur),
             ("optimize.lambda_con", self.optimize.lambda_con),
+            ("optimize.halo_fringe", self.optimize.halo_fringe),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError::Invalid {

@@ -6,7 +6,9 @@ mod patch_util;
 
 use patchgraph::config::{Config, Length};
 use patchgraph::patch::init::init;
-use patchgraph::patch::optimize::{consistency_gap, optimize, optimize_with, CurvatureWeight};
+use patchgraph::patch::optimize::{
+    consistency_gap, optimize, optimize_frozen, optimize_with, patch_energies, CurvatureWeight,
+};
 use patchgraph::patch::PatchGraph;
 use patchgraph::progress::Silent;
 
@@ -137,4 +139,120 @@ fn curvature_weight_choice() {
     assert!(res[0].0 < err_init, "{res:?} vs {err_init}");
     assert!((res[0].1 - 1.0).abs() < (res[1].1 - 1.0).abs(), "{res:?}");
     assert!((res[0].1 - 1.0).abs() < 0.2, "{res:?}");
+}
+
+/// The thinned sphere of `curvature_weight_choice`: a quarter of the points
+/// kept on the lower half, so many patches there have under half the
+/// average points and the curvature term weighs them.
+fn thinned_sphere() -> (Vec<[f64; 3]>, PatchGraph, Config) {
+    let (pts, _, cfg, _) = sphere_graph(0.004, 2);
+    let pts: Vec<[f64; 3]> = pts
+        .into_iter()
+        .enumerate()
+        .filter(|(i, p)| p[2] > 0.0 || i % 4 == 0)
+        .map(|(_, p)| p)
+        .collect();
+    let (g, _) = init(&pts, &cfg, &Silent).unwrap();
+    (pts, g, cfg)
+}
+
+#[test]
+fn small_patches_start_from_their_ridge_fit() {
+    let (pts, g0, cfg) = thinned_sphere();
+    let plain = patch_energies(&g0, &pts, &cfg, CurvatureWeight::Paper);
+    let n = plain.len() as f64;
+    let e_plain: f64 = plain.iter().map(|e| e.total()).sum::<f64>() / n;
+    // No iteration: the graph gets the start the descent would begin from.
+    let mut c0 = cfg.clone();
+    c0.optimize.max_iterations = 0;
+    let mut g = g0.clone();
+    let st = optimize(&mut g, &pts, &c0, &Silent);
+    let start = patch_energies(&g, &pts, &cfg, CurvatureWeight::Paper);
+    let avg = g0.patches.iter().map(|p| p.points.len()).sum::<usize>() as f64 / n;
+    let small: Vec<usize> = (0..g0.patches.len())
+        .filter(|&k| CurvatureWeight::Paper.lambda(g0.patches[k].points.len(), avg) > 0.0)
+        .collect();
+    eprintln!(
+        "{} of {} patches weighed by the curvature term; start energy {e_plain:.4} (plain fits) -> {:.4} (ridge start)",
+        small.len(),
+        g0.patches.len(),
+        st.energy[0]
+    );
+    assert!(small.len() >= 20, "only {} small patches", small.len());
+    // Each small patch starts at the minimum of its own fit + curvature
+    // energy, so no lower than the plain fit's and mostly much lower.
+    let mut lower = 0;
+    for &k in &small {
+        let (a, b) = (plain[k].fit + plain[k].cur, start[k].fit + start[k].cur);
+        assert!(b <= a * (1.0 + 1e-9) + 1e-12, "patch {k}: {a} -> {b}");
+        if b < 0.9 * a {
+            lower += 1;
+        }
+    }
+    assert!(lower * 3 >= small.len(), "{lower} of {} lower", small.len());
+    // The other patches start from their least-squares fits, untouched.
+    for k in 0..g0.patches.len() {
+        if !small.contains(&k) {
+            for i in 0..6 {
+                let (a, b) = (g0.patches[k].lsf.c[i], g.patches[k].lsf.c[i]);
+                assert!(
+                    (a - b).abs() <= 1e-12 * (1.0 + a.abs()),
+                    "patch {k}: {a} vs {b}"
+                );
+            }
+        }
+    }
+    assert!(
+        st.energy[0] < 0.9 * e_plain,
+        "start {} vs plain {e_plain}",
+        st.energy[0]
+    );
+}
+
+#[test]
+#[allow(clippy::needless_range_loop)]
+fn frozen_patches_keep_their_fit_and_pull_no_neighbour() {
+    let (pts, g0, cfg, _) = sphere_graph(0.002, 3);
+    let frozen: Vec<bool> = g0.patches.iter().map(|p| p.center[2] > 0.6).collect();
+    let nf = frozen.iter().filter(|&&f| f).count();
+    assert!(nf > 10 && nf < g0.patches.len() / 2, "{nf} frozen");
+    let run = |g: &mut PatchGraph| {
+        optimize_frozen(g, &pts, &cfg, CurvatureWeight::Paper, &frozen, &Silent)
+    };
+    let mut a = g0.clone();
+    let st = run(&mut a);
+    assert!(st.iterations >= 1);
+    // Bending the frozen patches' fits changes nothing for the others.
+    let mut b = g0.clone();
+    for (p, _) in b.patches.iter_mut().zip(&frozen).filter(|(_, &f)| f) {
+        p.lsf.c[0] += 0.05;
+        p.lsf.c[4] += 3.0;
+    }
+    let bent = b.clone();
+    run(&mut b);
+    let mut moved = 0;
+    for k in 0..g0.patches.len() {
+        if frozen[k] {
+            assert_eq!(
+                a.patches[k].lsf, g0.patches[k].lsf,
+                "frozen patch {k} moved"
+            );
+            assert_eq!(
+                b.patches[k].lsf, bent.patches[k].lsf,
+                "frozen patch {k} moved"
+            );
+        } else {
+            assert_eq!(
+                a.patches[k].lsf, b.patches[k].lsf,
+                "patch {k} felt a frozen one"
+            );
+            if a.patches[k].lsf != g0.patches[k].lsf {
+                moved += 1;
+            }
+        }
+    }
+    assert!(
+        moved * 10 >= 9 * (g0.patches.len() - nf),
+        "{moved} free patches moved"
+    );
 }

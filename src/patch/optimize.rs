@@ -32,6 +32,21 @@
 //! so the result does not depend on the thread count. Every accepted step
 //! lowers E; the loop stops when a step fails to lower it, when the relative
 //! decrease falls below `optimize.tolerance` or after `max_iterations`.
+//!
+//! The descent starts from the least-squares fits, except for the patches
+//! the curvature term weighs (λ_k > 0), which start from the minimiser of
+//! their own E_fit + E_cur (a ridge fit): a quadratic through a dozen
+//! noisy points can bend wildly, and a few such patches held most of the
+//! start energy and spent the first iterations (room, 0.2 % noise, 2×2
+//! tiles: one 9-point patch 2300× the median patch energy). Which patches
+//! come out small depends on segmentation's random splits and, in tiles, on
+//! the tile's own downsampling, so without it the result under the
+//! iteration cap varied with the seed by ±20 % in Chamfer distance.
+//!
+//! A tile can freeze patches ([`optimize_frozen`]): they keep their fit and
+//! leave the energy; the tile stage freezes the fringe of its halo.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::{SMatrix, SVector};
 use rayon::prelude::*;
@@ -71,6 +86,51 @@ pub struct OptimizeStats {
     /// after.
     pub gap_before: f64,
     pub gap_after: f64,
+    /// Energy evaluations (with or without gradient), the start included:
+    /// the cost of the run is about this many passes over patches and edges.
+    pub evaluations: usize,
+}
+
+/// One patch's weighted share of the energy E = 1/|P| Σ_k (fit + cur + con),
+/// so the mean of `fit + cur + con` over the patches is E.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PatchEnergy {
+    pub fit: f64,
+    pub cur: f64,
+    pub con: f64,
+}
+
+impl PatchEnergy {
+    pub fn total(&self) -> f64 {
+        self.fit + self.cur + self.con
+    }
+}
+
+/// Each patch's share of the energy at the graph's current LSFs (for
+/// diagnostics: which patches dominate E and the descent).
+pub fn patch_energies(
+    graph: &PatchGraph,
+    points: &[[f64; 3]],
+    cfg: &Config,
+    weight: CurvatureWeight,
+) -> Vec<PatchEnergy> {
+    if graph.patches.is_empty() {
+        return Vec::new();
+    }
+    let p = build_problem(graph, points, cfg, weight, &[]);
+    let x = initial_x(graph);
+    let np = graph.patches.len() as f64;
+    (0..graph.patches.len())
+        .into_par_iter()
+        .map(|k| {
+            let (_, e, _, _) = p.patch_parts(&x, k, false);
+            PatchEnergy {
+                fit: np * e[0],
+                cur: np * e[1],
+                con: np * e[2],
+            }
+        })
+        .collect()
 }
 
 /// One directed edge k → j with its fixed data.
@@ -92,6 +152,12 @@ struct Problem<'a> {
     sigma: f64,
     noise: f64,
     cfg: &'a Config,
+    /// Patches left out of the energy (empty: none); see [`optimize_frozen`].
+    frozen: Vec<bool>,
+    /// Patches taking part: the energy is the mean over these.
+    free: usize,
+    /// Calls of [`Problem::eval`] so far.
+    evals: AtomicUsize,
 }
 
 type V6 = [f64; 6];
@@ -105,6 +171,10 @@ fn weights(sigma: f64) -> V6 {
 }
 
 impl Problem<'_> {
+    fn is_frozen(&self, k: usize) -> bool {
+        self.frozen.get(k).copied().unwrap_or(false)
+    }
+
     fn coeffs(&self, x: &[f64], k: usize) -> V6 {
         let w = weights(self.sigma);
         let mut c = [0.0; 6];
@@ -117,12 +187,28 @@ impl Problem<'_> {
     /// Energy and gradient (w.r.t. x) contributions of patch k: own
     /// gradient and per-neighbour gradients, in edge order.
     fn patch_terms(&self, x: &[f64], k: usize, want_grad: bool) -> PatchTerms {
-        let np = self.frames.len() as f64;
+        let (e, _, gk, nb) = self.patch_parts(x, k, want_grad);
+        (e, gk, nb)
+    }
+
+    /// [`Self::patch_terms`] with, after the energy, its weighted data,
+    /// curvature and consistency parts.
+    fn patch_parts(
+        &self,
+        x: &[f64],
+        k: usize,
+        want_grad: bool,
+    ) -> (f64, [f64; 3], V6, Vec<(u32, V6)>) {
+        if self.is_frozen(k) {
+            return (0.0, [0.0; 3], [0.0; 6], Vec::new());
+        }
+        let np = self.free as f64;
         let cfg = &self.cfg.optimize;
         let sigma = self.sigma;
         let n2 = self.noise * self.noise;
         let w = weights(sigma);
         let mut e = 0.0;
+        let mut parts = [0.0; 3];
         let mut gk = [0.0; 6]; // gradient w.r.t. c_k (world units)
                                // Data term in scaled coefficients cs = σ x: (csᵀ A cs − 2 csᵀ r + q).
         let m = &self.moments[k];
@@ -131,7 +217,8 @@ impl Problem<'_> {
             let ax = m.a * xs;
             let val = xs.dot(&ax) - 2.0 * xs.dot(&m.r) + m.q;
             let f = cfg.lambda_fit / (np * m.count as f64 * n2);
-            e += f * val.max(0.0);
+            parts[0] = f * val.max(0.0);
+            e += parts[0];
             if want_grad {
                 // d/dx = σ · 2(A cs − r); stored directly as x-gradient below.
                 for i in 0..6 {
@@ -144,7 +231,8 @@ impl Problem<'_> {
         if lk > 0.0 && cfg.lambda_cur > 0.0 {
             let f = cfg.lambda_cur * lk / np;
             let (x3, x4, x5) = (x[6 * k + 3], x[6 * k + 4], x[6 * k + 5]);
-            e += f * (4.0 * x4 * x4 + 2.0 * x3 * x3 + 4.0 * x5 * x5);
+            parts[1] = f * (4.0 * x4 * x4 + 2.0 * x3 * x3 + 4.0 * x5 * x5);
+            e += parts[1];
             if want_grad {
                 gk[3] += f * 4.0 * x3 / w[3];
                 gk[4] += f * 8.0 * x4 / w[4];
@@ -163,6 +251,7 @@ impl Problem<'_> {
                 let fj = &self.frames[j];
                 let t = edge_term(fk, &ck, fj, &cj, ed, n2, want_grad);
                 e += fw * t.value;
+                parts[2] += fw * t.value;
                 if want_grad {
                     let mut gj = [0.0; 6];
                     for i in 0..6 {
@@ -179,11 +268,12 @@ impl Problem<'_> {
         for i in 0..6 {
             gk[i] *= w[i];
         }
-        (e, gk, nb)
+        (e, parts, gk, nb)
     }
 
     /// Total energy and (optionally) gradient, reduced in patch order.
     fn eval(&self, x: &[f64], want_grad: bool) -> (f64, Vec<f64>) {
+        self.evals.fetch_add(1, Ordering::Relaxed);
         let parts: Vec<PatchTerms> = (0..self.frames.len())
             .into_par_iter()
             .map(|k| self.patch_terms(x, k, want_grad))
@@ -210,17 +300,62 @@ impl Problem<'_> {
         (e, g)
     }
 
+    /// Replaces the start of every patch the curvature term weighs
+    /// (λ_k > 0: under half the average points) by the minimiser of its own
+    /// λ_fit·E_fit + λ_cur·E_cur, a ridge regression of its points, where
+    /// the start was the plain least-squares fit. A 6-parameter quadratic
+    /// through a dozen noisy points can bend wildly; such patches and their
+    /// neighbours' consistency terms then held most of the start energy
+    /// (one 9-point patch of a room tile alone 2300 times the median) and
+    /// spent the first iterations of the descent. Which patches come out
+    /// tiny depends on where the downsampling happens to put centres, so
+    /// that start energy differs between a tile and the whole input.
+    fn ridge_start(&self, x: &mut [f64]) {
+        let np = self.free as f64;
+        let cfg = &self.cfg.optimize;
+        if cfg.lambda_cur <= 0.0 || cfg.lambda_fit <= 0.0 {
+            return;
+        }
+        let sigma = self.sigma;
+        let n2 = self.noise * self.noise;
+        x.par_chunks_mut(6).enumerate().for_each(|(k, xk)| {
+            let m = &self.moments[k];
+            let lk = self.lambda_k[k];
+            if lk <= 0.0 || m.count == 0 || self.is_frozen(k) {
+                return;
+            }
+            // ∇ = 2fσ²A x − 2fσ r + 2 diag(0, 0, 0, 2, 4, 4)·f_c x = 0.
+            let f = cfg.lambda_fit / (np * m.count as f64 * n2);
+            let fc = cfg.lambda_cur * lk / np;
+            let mut h = m.a * (f * sigma * sigma);
+            h[(3, 3)] += 2.0 * fc;
+            h[(4, 4)] += 4.0 * fc;
+            h[(5, 5)] += 4.0 * fc;
+            let b = m.r * (f * sigma);
+            if let Some(ch) = h.cholesky() {
+                let sol = ch.solve(&b);
+                if sol.iter().all(|v| v.is_finite()) {
+                    xk.copy_from_slice(sol.as_slice());
+                }
+            }
+        });
+    }
+
     /// Preconditioner blocks: Cholesky of the exact Hessian of the fit and
     /// curvature terms per patch, plus the consistency term's Gauss–Newton
     /// diagonal scale as a ridge so blocks of sparse patches stay definite.
     fn preconditioner(&self) -> Vec<Option<nalgebra::Cholesky<f64, nalgebra::Const<6>>>> {
-        let np = self.frames.len() as f64;
+        let np = self.free as f64;
         let cfg = &self.cfg.optimize;
         let sigma = self.sigma;
         let n2 = self.noise * self.noise;
         (0..self.frames.len())
             .into_par_iter()
             .map(|k| {
+                if self.is_frozen(k) {
+                    // Its gradient is zero: no step.
+                    return None;
+                }
                 let m = &self.moments[k];
                 let mut h = SMatrix::<f64, 6, 6>::zeros();
                 if m.count > 0 {
@@ -367,7 +502,10 @@ fn build_problem<'a>(
     points: &[[f64; 3]],
     cfg: &'a Config,
     weight: CurvatureWeight,
+    frozen: &[bool],
 ) -> Problem<'a> {
+    let is_frozen = |k: usize| frozen.get(k).copied().unwrap_or(false);
+    let free = (0..graph.patches.len()).filter(|&k| !is_frozen(k)).count();
     let sigma = graph.sigma;
     let noise = graph.noise.max(NOISE_FLOOR * sigma);
     let frames: Vec<Frame> = graph.patches.iter().map(|p| p.frame).collect();
@@ -376,8 +514,13 @@ fn build_problem<'a>(
         .par_iter()
         .map(|p| Moments::new(&p.frame, points, &p.points, sigma))
         .collect();
-    let avg = graph.patches.iter().map(|p| p.points.len()).sum::<usize>() as f64
-        / graph.patches.len().max(1) as f64;
+    // The average patch of those optimised: a frozen fringe of small cut
+    // patches does not lower it.
+    let avg = (0..graph.patches.len())
+        .filter(|&k| !is_frozen(k))
+        .map(|k| graph.patches[k].points.len())
+        .sum::<usize>() as f64
+        / free.max(1) as f64;
     let lambda_k = graph
         .patches
         .iter()
@@ -388,8 +531,12 @@ fn build_problem<'a>(
         .iter()
         .enumerate()
         .map(|(k, l)| {
+            if is_frozen(k) {
+                return Vec::new();
+            }
             let pk = &graph.patches[k];
             l.iter()
+                .filter(|&&j| !is_frozen(j as usize))
                 .map(|&j| {
                     let pj = &graph.patches[j as usize];
                     let m = [
@@ -418,6 +565,9 @@ fn build_problem<'a>(
         sigma,
         noise,
         cfg,
+        frozen: frozen.to_vec(),
+        free,
+        evals: AtomicUsize::new(0),
     }
 }
 
@@ -570,6 +720,22 @@ pub fn optimize_with(
     weight: CurvatureWeight,
     progress: &dyn Progress,
 ) -> OptimizeStats {
+    optimize_frozen(graph, points, cfg, weight, &[], progress)
+}
+
+/// [`optimize_with`] where the patches with `frozen[k]` (missing entries:
+/// false) keep their LSF and take no part in the energy: neither their own
+/// terms nor any consistency edge to them count, and λ_k's average patch
+/// size is that of the others. A tile freezes the fringe of its halo, the
+/// patches the halo box cuts ([`crate::pipeline::tiled`]).
+pub fn optimize_frozen(
+    graph: &mut PatchGraph,
+    points: &[[f64; 3]],
+    cfg: &Config,
+    weight: CurvatureWeight,
+    frozen: &[bool],
+    progress: &dyn Progress,
+) -> OptimizeStats {
     let iters = cfg.optimize.max_iterations;
     progress.start("patch optimize", Some(iters as u64));
     let mut stats = OptimizeStats {
@@ -580,9 +746,15 @@ pub fn optimize_with(
         progress.finish("patch optimize");
         return stats;
     }
-    let p = build_problem(graph, points, cfg, weight);
+    let p = build_problem(graph, points, cfg, weight, frozen);
+    if p.free == 0 {
+        progress.finish("patch optimize");
+        stats.gap_after = stats.gap_before;
+        return stats;
+    }
     let pc = p.preconditioner();
     let mut x = initial_x(graph);
+    p.ridge_start(&mut x);
     let (mut e, mut g) = p.eval(&x, true);
     stats.energy.push(e);
     let mut z = precondition(&pc, &g);
@@ -620,6 +792,9 @@ pub fn optimize_with(
         .par_iter_mut()
         .enumerate()
         .for_each(|(k, patch)| {
+            if p.is_frozen(k) {
+                return;
+            }
             for i in 0..6 {
                 patch.lsf.c[i] = x[6 * k + i] * w[i];
             }
@@ -639,6 +814,7 @@ pub fn optimize_with(
             .sigma();
         });
     stats.gap_after = consistency_gap(graph);
+    stats.evaluations = p.evals.load(Ordering::Relaxed);
     progress.finish("patch optimize");
     stats
 }
@@ -705,7 +881,7 @@ mod tests {
         cfg.patch.sigma = crate::config::Length::Value(0.15);
         let (g, _) = crate::patch::init::init(&pts, &cfg, &crate::progress::Silent).unwrap();
         // Make some patches sparse so the curvature term is active.
-        let p = build_problem(&g, &pts, &cfg, CurvatureWeight::Half);
+        let p = build_problem(&g, &pts, &cfg, CurvatureWeight::Half, &[]);
         let mut x = initial_x(&g);
         for (i, v) in x.iter_mut().enumerate() {
             *v += 1e-3 * ((i * 31) as f64).cos();

@@ -187,6 +187,9 @@ pub struct TileStats {
     /// Patches of the whole tile graph (core and halo).
     pub patches_built: usize,
     pub patches_split: usize,
+    /// Halo patches the optimiser left frozen (`optimize.halo_fringe`).
+    #[serde(default)]
+    pub patches_frozen: usize,
     pub noise: f64,
     /// Optimiser iterations run, and whether the energy's relative
     /// decrease fell below `optimize.tolerance` before
@@ -417,7 +420,7 @@ fn compute_tile(
         return Ok(out);
     }
     let seed = tile_seed(cfg.patch.seed, id);
-    let (graph, ps) = match patch::build(&tp.points_local, &cfg, seed, progress) {
+    let (graph, ps) = match build_tile_graph(&tp, m, &cfg, seed, progress) {
         Ok(g) => g,
         Err(patch::PatchError::TooFewPoints { .. }) => {
             return Ok(out);
@@ -487,10 +490,76 @@ fn compute_tile(
         .collect();
     out.stats.patches_built = ps.patches;
     out.stats.patches_split = ps.split_patches;
+    out.stats.patches_frozen = ps.frozen;
     out.stats.noise = ps.noise;
     out.stats.optimize_iterations = ps.iterations;
     out.stats.optimize_converged = ps.iterations < cfg.optimize.max_iterations;
     Ok(out)
+}
+
+/// What the tile stage keeps of building its patch graph.
+struct TileGraphStats {
+    patches: usize,
+    split_patches: usize,
+    frozen: usize,
+    noise: f64,
+    iterations: usize,
+}
+
+/// The patch graph of one tile: [`patch::init::init`] and segmentation as
+/// in [`patch::build`], then the optimisation with the halo's fringe frozen
+/// ([`halo_fringe`]).
+fn build_tile_graph(
+    tp: &tiling::TilePoints,
+    m: &Manifest,
+    cfg: &Config,
+    seed: u64,
+    progress: &dyn Progress,
+) -> Result<(PatchGraph, TileGraphStats), patch::PatchError> {
+    let pts = &tp.points_local;
+    let (mut graph, init) = patch::init::init(pts, cfg, progress)?;
+    let seg = patch::segment::segment(&mut graph, pts, cfg, seed, progress);
+    let frozen = halo_fringe(&graph, tp, m, cfg.optimize.halo_fringe);
+    let opt = patch::optimize::optimize_frozen(
+        &mut graph,
+        pts,
+        cfg,
+        patch::optimize::CurvatureWeight::Paper,
+        &frozen,
+        progress,
+    );
+    let stats = TileGraphStats {
+        patches: graph.patches.len(),
+        split_patches: seg.split_patches,
+        frozen: frozen.iter().filter(|&&f| f).count(),
+        noise: init.noise,
+        iterations: opt.iterations,
+    };
+    Ok((graph, stats))
+}
+
+/// The patches of a tile whose centre lies within `width`·σ of a face of the
+/// halo box that cuts the data (not one on the plan's outer bounds). Centres
+/// are at least σ apart, so such a patch's cell reaches past the halo and
+/// its points are a cut-off part of it: its fit extrapolates and it misses
+/// the neighbours outside. Left in the optimisation, these patches pull the
+/// halo and through it the core's border patches towards their bad fits
+/// (room 2×2 at a 2σ halo: Chamfer 1σ–4σ inside the core border 30–45 %
+/// worse than untiled, against 4 % deep inside); frozen, they keep their
+/// own fits and the rest of the halo is fitted against the core alone.
+fn halo_fringe(graph: &PatchGraph, tp: &tiling::TilePoints, m: &Manifest, width: f64) -> Vec<bool> {
+    let reach = width * m.sigma;
+    graph
+        .patches
+        .iter()
+        .map(|p| {
+            (0..2).any(|a| {
+                let w = p.center[a] + tp.origin[a];
+                (tp.halo.min[a] > m.bounds.min[a] && w - tp.halo.min[a] < reach)
+                    || (tp.halo.max[a] < m.bounds.max[a] && tp.halo.max[a] - w < reach)
+            })
+        })
+        .collect()
 }
 
 /// The seed of a tile: the configured seed mixed with the tile id, so tiles
