@@ -147,11 +147,11 @@ pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) ->
 
 /// The largest fold a seam-gap fill may make (the repair's own limit is
 /// [`MAX_DIHEDRAL_DEG`]). The gaps the front leaves on a seam sit mostly
-/// where a crease crosses it (on the judge's block, 4×4: 5 of 6 refused
-/// runs, refused at 64–81°): the gap straddles the crease, whose chain in
-/// the tile ends on the seam, so the fill must fold by about the crease's
-/// angle. A hole there costs more (a crack through the weld) than a fold
-/// on the crease.
+/// where a crease crosses it (on the judge's block, 4×4: 5 of the 6 open
+/// runs; the fills refused there folded 64–81°): the gap straddles the
+/// crease, whose chain in the tile ends on the seam, so the fill must fold
+/// by about the crease's angle. A hole there costs more (a crack through
+/// the weld) than a fold on the crease.
 pub(crate) const SEAM_GAP_MAX_DIHEDRAL_DEG: f64 = 100.0;
 
 /// Closes given gaps of a tile mesh along its seam curves (issue #6 item
