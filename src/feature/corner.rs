@@ -294,7 +294,61 @@ fn snap(line: &mut Traced, at_start: bool, corner: [f64; 3], dir: [f64; 3], step
     }
 }
 
-/// Joins broken lines, prunes open lines not longer than `min_length`, then
+/// True if line `i` links two other lines accepted by `long`: each of its
+/// ends lies within `radius` of an end of a long line, a different long
+/// line at each end. The ends of the long lines are their first and last
+/// points (closed lines have none).
+pub(super) fn links_long_ends(
+    lines: &[Traced],
+    i: usize,
+    radius: f64,
+    long: impl Fn(&Traced) -> bool,
+) -> bool {
+    let l = &lines[i];
+    if l.closed || l.points.len() < 2 {
+        return false;
+    }
+    let near_long = |p: [f64; 3]| -> Vec<usize> {
+        lines
+            .iter()
+            .enumerate()
+            .filter(|&(j, m)| {
+                j != i
+                    && !m.closed
+                    && m.points.len() >= 2
+                    && long(m)
+                    && (dist(p, m.points[0]) <= radius
+                        || dist(p, m.points[m.points.len() - 1]) <= radius)
+            })
+            .map(|(j, _)| j)
+            .collect()
+    };
+    let a = near_long(l.points[0]);
+    let b = near_long(l.points[l.points.len() - 1]);
+    a.iter().any(|&x| b.iter().any(|&y| x != y))
+}
+
+/// Drops open lines not longer than `min_length` (the paper's pruning of
+/// isolated noise), except those linking the ends of two longer lines (see
+/// [`links_long_ends`]): a short line running from one long crease's end
+/// to another's is an edge of the object, e.g. the 2σ top edge of a pillar
+/// between two of its vertical edges. Only long lines vouch for a short
+/// one, so a web of short noise lines does not keep itself.
+fn prune_short(lines: &mut Vec<Traced>, min_length: f64, radius: f64) {
+    let keep: Vec<bool> = (0..lines.len())
+        .map(|i| {
+            let l = &lines[i];
+            l.closed
+                || length(&l.points) > min_length
+                || links_long_ends(lines, i, radius, |m| length(&m.points) > min_length)
+        })
+        .collect();
+    let mut it = keep.into_iter();
+    lines.retain(|_| it.next().unwrap_or(true));
+}
+
+/// Joins broken lines, prunes open lines not longer than `min_length` (see
+/// [`prune_short`]), then
 /// merges end clusters into corners; returns the corners. Lines are modified in place.
 pub(crate) fn merge_corners(
     lines: &mut Vec<Traced>,
@@ -304,11 +358,11 @@ pub(crate) fn merge_corners(
     min_length: f64,
 ) -> Vec<[f64; 3]> {
     join_broken(lines, JOIN_REACH * radius, 0.5 * radius, cos_max);
+    let reach = CORNER_REACH * radius;
     // Prune after joining, so fragments of one crease count together.
-    lines.retain(|l| l.closed || length(&l.points) > min_length);
+    prune_short(lines, min_length, radius);
     let e = ends(lines);
     let mut corners = Vec::new();
-    let reach = CORNER_REACH * radius;
     for g in clusters(&e, radius, reach, cos_max) {
         if g.len() < 2 {
             continue;
@@ -392,6 +446,49 @@ mod tests {
         let corners = merge_corners(&mut lines, 1.0, cos_max, 0.5, 3.0);
         assert!(corners.is_empty(), "{corners:?}");
         assert_eq!(lines.len(), 2);
+    }
+
+    #[test]
+    fn short_edges_between_corners_stay_and_lone_stubs_go() {
+        // A 2 × 2 pillar top at z = 0 (σ = 1: each top edge is 2σ, below the
+        // 3σ pruning length) on four long vertical edges. Every line stops
+        // 0.3 short of the corners, as traced lines do.
+        let cos_max = 30f64.to_radians().cos();
+        let top = [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]];
+        let mut lines = Vec::new();
+        for &[x, y] in &top {
+            lines.push(line([x, y, 0.0], [0.0, 0.0, -1.0], 0.3, 6.0, 0.5));
+        }
+        for k in 0..4 {
+            let (a, b) = (top[k], top[(k + 1) % 4]);
+            let dir = [(b[0] - a[0]) / 2.0, (b[1] - a[1]) / 2.0, 0.0];
+            lines.push(line([a[0], a[1], 0.0], dir, 0.3, 1.7, 0.35));
+        }
+        // A lone 2σ stub on a far face, and one touching a vertical edge's
+        // lower end with its other end free: both are noise.
+        lines.push(line([10.0, 0.0, -3.0], [1.0, 0.0, 0.0], 0.0, 2.0, 0.5));
+        lines.push(line([0.0, 0.0, -6.0], [-1.0, 0.0, 0.0], 0.4, 2.4, 0.5));
+        let corners = merge_corners(&mut lines, 1.0, cos_max, 0.5, 3.0);
+        assert_eq!(lines.len(), 8, "the four top edges stay, the two stubs go");
+        assert_eq!(corners.len(), 4, "{corners:?}");
+        for &[x, y] in &top {
+            let c = [x, y, 0.0];
+            let at = corners.iter().filter(|&&k| dist(k, c) < 0.15).count();
+            assert_eq!(at, 1, "corner at {c:?}: {corners:?}");
+            // Three lines end on it: the vertical edge and two top edges.
+            let ends_on = lines
+                .iter()
+                .filter(|l| {
+                    [l.points[0], l.points[l.points.len() - 1]]
+                        .iter()
+                        .any(|&p| dist(p, c) < 0.15)
+                })
+                .count();
+            assert_eq!(ends_on, 3, "lines ending at {c:?}");
+        }
+        assert!(lines
+            .iter()
+            .all(|l| l.points.iter().all(|p| (-0.1..5.0).contains(&p[0]))));
     }
 
     #[test]

@@ -33,7 +33,7 @@ use crate::geom::{FeatureSet, LineKind, Polyline};
 use crate::patch::PatchGraph;
 
 use lines::{trace, TraceParams, Traced};
-use vec::point_segment_dist;
+use vec::{dot, normalize, point_segment_dist, sub};
 
 /// Line points are placed this many σ apart before upsampling.
 pub const TRACE_STEP: f64 = 0.5;
@@ -71,10 +71,22 @@ pub fn creases(graph: &PatchGraph, points: &[[f64; 3]], cfg: &FeatureConfig) -> 
         min_points: cfg.min_line_points,
     };
     let mut traced = trace(&fp, &params);
-    drop_covered(&mut traced, params.radius, usize::MAX);
+    drop_covered(&mut traced, params.radius, usize::MAX, None);
     // Short stubs beside a longer line come from pairs with poor fits; no
     // real crease closer than the pair distance can be resolved anyway.
-    drop_covered(&mut traced, cfg.pair_distance * sigma, SHORT_LINE_POINTS);
+    // Except a short crease that runs across, not along, the lines it comes
+    // near and links the ends of two long lines (a pillar's 2σ top edge
+    // between two vertical edges, a bench's vertical edge between its top
+    // and foot creases): that is an edge of its own.
+    drop_covered(
+        &mut traced,
+        cfg.pair_distance * sigma,
+        SHORT_LINE_POINTS,
+        Some(Across {
+            cos_along: cos_max,
+            end_radius: cfg.corner_merge * sigma,
+        }),
+    );
     for t in traced.iter_mut() {
         lines::smooth(&mut t.points, t.closed, SMOOTH_PASSES);
     }
@@ -119,11 +131,25 @@ pub fn extract(
     fs
 }
 
+/// When a short line near a longer one may stay (see [`drop_covered`]).
+#[derive(Clone, Copy, Debug)]
+struct Across {
+    /// Cosine of the largest angle between two lines running along each
+    /// other.
+    cos_along: f64,
+    /// Each end must lie this close to an end of a different long line.
+    end_radius: f64,
+}
+
 /// Removes lines that mostly run inside the tube of a longer line (parallel
 /// duplicates the tracer's consumption did not catch, e.g. a seed that lay
 /// just outside the tube).
 /// Only lines of at most `max_points` points are candidates for removal.
-fn drop_covered(lines: &mut Vec<Traced>, radius: f64, max_points: usize) {
+/// With `across`, a candidate stays if it links ends of two longer lines
+/// than `max_points` ([`corner::links_long_ends`]) and is not covered when
+/// only the points running along the longer line (directions within
+/// `cos_along`) count.
+fn drop_covered(lines: &mut Vec<Traced>, radius: f64, max_points: usize, across: Option<Across>) {
     let mut order: Vec<usize> = (0..lines.len()).collect();
     order.sort_by(|&a, &b| {
         lines[b]
@@ -138,22 +164,93 @@ fn drop_covered(lines: &mut Vec<Traced>, radius: f64, max_points: usize) {
             continue;
         }
         let longer: Vec<usize> = order[..rank].iter().copied().filter(|&j| keep[j]).collect();
-        let near = lines[i]
-            .points
-            .iter()
-            .filter(|&&p| {
-                longer.iter().any(|&j| {
-                    lines[j]
-                        .points
-                        .windows(2)
-                        .any(|w| point_segment_dist(p, w[0], w[1]) < radius)
+        let pts = &lines[i].points;
+        let covered = |cos_along: f64| {
+            let near = (0..pts.len())
+                .filter(|&k| {
+                    let p = pts[k];
+                    let d = line_direction(pts, k);
+                    longer.iter().any(|&j| {
+                        lines[j].points.windows(2).any(|w| {
+                            point_segment_dist(p, w[0], w[1]) < radius
+                                && match (d, normalize(sub(w[1], w[0]))) {
+                                    (Some(a), Some(b)) => dot(a, b).abs() >= cos_along,
+                                    _ => true,
+                                }
+                        })
+                    })
                 })
-            })
-            .count();
-        if near as f64 >= COVERED_FRACTION * lines[i].points.len() as f64 {
+                .count();
+            near as f64 >= COVERED_FRACTION * pts.len() as f64
+        };
+        if !covered(0.0) {
+            continue;
+        }
+        let stays = across.is_some_and(|a| {
+            corner::links_long_ends(lines, i, a.end_radius, |l| l.points.len() > max_points)
+                && !covered(a.cos_along)
+        });
+        if !stays {
             keep[i] = false;
         }
     }
     let mut k = keep.into_iter();
     lines.retain(|_| k.next().unwrap_or(true));
+}
+
+/// Unit direction of a polyline at point `k` (central difference, one-sided
+/// at the ends); `None` for a single point or coincident neighbours.
+fn line_direction(pts: &[[f64; 3]], k: usize) -> Option<[f64; 3]> {
+    let a = pts[k.saturating_sub(1)];
+    let b = pts[(k + 1).min(pts.len().saturating_sub(1))];
+    normalize(sub(b, a))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn line(from: [f64; 3], dir: [f64; 3], n: usize, step: f64) -> Traced {
+        Traced {
+            points: (0..n)
+                .map(|i| {
+                    let t = i as f64 * step;
+                    [
+                        from[0] + t * dir[0],
+                        from[1] + t * dir[1],
+                        from[2] + t * dir[2],
+                    ]
+                })
+                .collect(),
+            closed: false,
+        }
+    }
+
+    #[test]
+    fn a_stub_beside_a_line_goes_and_a_short_line_linking_two_ends_stays() {
+        let across = Across {
+            cos_along: 30f64.to_radians().cos(),
+            end_radius: 0.5,
+        };
+        // Two long creases along x, 1.6 apart, both ending at x = 10 (the
+        // two vertical edges of a pillar, say), and a short crease linking
+        // their ends at a right angle (its top edge): all of its points lie
+        // within the pair distance 1.5 of the long lines, but across them.
+        let long = |y: f64| line([0.0, y, 0.0], [1.0, 0.0, 0.0], 21, 0.5);
+        let link = line([10.0, 0.2, 0.0], [0.0, 1.0, 0.0], 4, 0.4);
+        // A stub running beside the first long line 0.8 away: a duplicate
+        // from poor fits.
+        let beside = line([3.0, 0.8, 0.0], [1.0, 0.0, 0.0], 7, 0.5);
+        let mut lines = vec![long(0.0), long(1.6), beside.clone(), link.clone()];
+        drop_covered(&mut lines, 1.5, SHORT_LINE_POINTS, Some(across));
+        assert_eq!(lines, vec![long(0.0), long(1.6), link.clone()]);
+        // Linking only one long line's end, the short line is a stub too.
+        let mut lines = vec![long(0.0), long(3.0), beside.clone(), link.clone()];
+        drop_covered(&mut lines, 1.5, SHORT_LINE_POINTS, Some(across));
+        assert_eq!(lines, vec![long(0.0), long(3.0)]);
+        // Without the exception (the duplicate pass), both go.
+        let mut lines = vec![long(0.0), long(1.6), beside, link];
+        drop_covered(&mut lines, 1.5, SHORT_LINE_POINTS, None);
+        assert_eq!(lines, vec![long(0.0), long(1.6)]);
+    }
 }
