@@ -1,7 +1,8 @@
 //! Global optimisation of all LSF coefficients (§3.3):
 //! E = λ_fit·E_fit + λ_cur·E_cur + λ_con·E_con, minimised by preconditioned
-//! non-linear conjugate gradients (Polak–Ribière+) with a Newton–Raphson
-//! line search. Frames, centres and the graph stay fixed.
+//! non-linear conjugate gradients (Polak–Ribière+) with a line search on
+//! a quadratic model of E along the direction ([`LINE_ACCEPT`]). Frames,
+//! centres and the graph stay fixed.
 //!
 //! Terms, with |P| patches, D_k the points of patch k and N_k its
 //! neighbours:
@@ -636,66 +637,81 @@ fn axpy(x: &[f64], a: f64, d: &[f64]) -> Vec<f64> {
     x.iter().zip(d).map(|(x, d)| x + a * d).collect()
 }
 
-/// Newton–Raphson line search on φ(α) = E(x + α d), with φ'' taken from a
-/// finite difference of the directional derivative and the secant between
-/// successive iterates; safeguarded by backtracking so the returned step
-/// always lowers E. Returns (α, E, gradient) of the accepted point, or
-/// `None` if no step along d lowers E.
+/// |φ'(α)| ≤ this · |φ'(0)| ends the line search: loose enough that one
+/// step usually does (E_fit and E_cur are exactly quadratic along d, E_con
+/// nearly), tight enough for the conjugate directions. Measured against the
+/// former search to |φ'| ≤ 1e-3·|φ'(0)| (a finite-difference φ'' and up to
+/// three secant steps, 3.8 evaluations with gradient per iteration): 2.2–2.5
+/// evaluations, one of them without gradient, and the energy after 10
+/// iterations within 0.7 % (room tiles) and equal (terrain tiles).
+const LINE_ACCEPT: f64 = 0.1;
+
+/// Line search on φ(α) = E(x + α d) from a quadratic model: φ(0) and
+/// φ'(0) are known, one energy-only evaluation at the trial step gives
+/// φ''; the model's minimiser is evaluated with its gradient and taken when
+/// it lowers E and |φ'| has fallen below [`LINE_ACCEPT`]·|φ'(0)|, else one
+/// secant step on φ' refines it (the better of the two that lower E is
+/// taken); backtracking is the safeguard, so the accepted step always
+/// lowers E. Returns (α, x, E, gradient), or `None` if no step along d
+/// lowers E.
 fn line_search(
     p: &Problem,
     x: &[f64],
     e0: f64,
     g0: &[f64],
     d: &[f64],
-) -> Option<(Vec<f64>, f64, Vec<f64>)> {
+    trial: f64,
+) -> Option<(f64, Vec<f64>, f64, Vec<f64>)> {
     let phi0 = dotv(g0, d);
     if phi0 >= 0.0 {
         return None;
     }
-    // Second derivative at 0 by a finite difference of φ'.
-    let h = 1e-4;
-    let (_, gh) = p.eval(&axpy(x, h, d), true);
-    let phih = dotv(&gh, d);
-    let curv = (phih - phi0) / h;
-    let mut alpha = if curv > 0.0 { -phi0 / curv } else { 1.0 };
+    let (et, _) = p.eval(&axpy(x, trial, d), false);
+    let curv = 2.0 * (et - e0 - phi0 * trial) / (trial * trial);
+    let a1 = if curv > 0.0 {
+        -phi0 / curv
+    } else {
+        2.0 * trial
+    };
     let mut best: Option<(f64, Vec<f64>, f64, Vec<f64>)> = None;
-    let (mut a_prev, mut dphi_prev) = (0.0, phi0);
-    for _ in 0..3 {
-        if !(alpha.is_finite() && alpha > 0.0) {
-            break;
-        }
-        let xa = axpy(x, alpha, d);
+    if a1.is_finite() && a1 > 0.0 {
+        let xa = axpy(x, a1, d);
         let (ea, ga) = p.eval(&xa, true);
         let dphi = dotv(&ga, d);
-        if ea < e0 && best.as_ref().is_none_or(|b| ea < b.2) {
-            best = Some((alpha, xa, ea, ga));
+        if ea < e0 {
+            if dphi.abs() <= LINE_ACCEPT * phi0.abs() {
+                return Some((a1, xa, ea, ga));
+            }
+            best = Some((a1, xa, ea, ga));
         }
-        if dphi.abs() <= 1e-3 * phi0.abs() {
-            break;
+        // Secant on φ' between 0 and a1.
+        let denom = dphi - phi0;
+        if denom > 0.0 {
+            let a2 = -phi0 * a1 / denom;
+            if a2.is_finite() && a2 > 0.0 {
+                let xb = axpy(x, a2, d);
+                let (eb, gb) = p.eval(&xb, true);
+                if eb < e0 && best.as_ref().is_none_or(|b| eb < b.2) {
+                    best = Some((a2, xb, eb, gb));
+                }
+            }
         }
-        // Secant (finite-difference Newton) update.
-        let denom = dphi - dphi_prev;
-        let next = if denom > 0.0 {
-            alpha - dphi * (alpha - a_prev) / denom
-        } else {
-            alpha * 2.0
-        };
-        a_prev = alpha;
-        dphi_prev = dphi;
-        alpha = next;
     }
-    if let Some((_, xa, ea, ga)) = best {
-        return Some((xa, ea, ga));
+    if best.is_some() {
+        return best;
     }
-    // Backtracking safeguard.
-    let mut alpha = if curv > 0.0 { -phi0 / curv } else { 1.0 };
+    let mut alpha = if a1.is_finite() && a1 > 0.0 {
+        a1
+    } else {
+        trial
+    };
     for _ in 0..30 {
         alpha *= 0.5;
         let xa = axpy(x, alpha, d);
         let (ea, _) = p.eval(&xa, false);
         if ea < e0 {
             let (_, ga) = p.eval(&xa, true);
-            return Some((xa, ea, ga));
+            return Some((alpha, xa, ea, ga));
         }
     }
     None
@@ -760,10 +776,16 @@ pub fn optimize_frozen(
     let mut z = precondition(&pc, &g);
     let mut d: Vec<f64> = z.iter().map(|v| -v).collect();
     let mut gz = dotv(&g, &z);
+    // The preconditioned direction's natural step is 1 (the block-Newton
+    // step); later trials start from the step the previous search took.
+    let mut trial = 1.0;
     for _ in 0..iters {
-        let Some((xn, en, gn)) = line_search(&p, &x, e, &g, &d) else {
+        let Some((alpha, xn, en, gn)) = line_search(&p, &x, e, &g, &d, trial) else {
             break;
         };
+        // Kept in a range where the energy-only curvature estimate
+        // 2(φ(t) − φ(0) − tφ'(0))/t² does not cancel away.
+        trial = alpha.clamp(1e-3, 1e3);
         let rel = (e - en) / e.abs().max(f64::MIN_POSITIVE);
         x = xn;
         e = en;
