@@ -215,7 +215,7 @@ pub struct OptimizeConfig {
     /// so the cap usually ends the descent. With the ridge start of small
     /// patches and the frozen halo fringe (see `halo_fringe`) a 2×2-tiled
     /// room at this cap is no worse than untiled (judge, 0.2 % noise, seeds
-    /// 1–3: Chamfer 2.93e-4 tiled at the default halo, 3.23e-4 untiled);
+    /// 1–3: Chamfer 2.90e-4 tiled at the default halo, 2.93e-4 untiled);
     /// before them the cap made tiles and the whole input differ (session 4:
     /// +26 % at 10, +6 % at 60). Converging (60) cost 72 % more tile-stage
     /// CPU (10 M-point terrain: 40 → 69 CPU-s) and 1–4 % crease precision
