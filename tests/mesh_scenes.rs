@@ -19,8 +19,14 @@ use patchgraph::synth::{sample_uniform, Scene, SceneKind, SceneParams};
 
 /// The judge's uniform sampling: 200 000 points, noise in % of the diagonal.
 fn mesh_scene(kind: SceneKind, noise_pct: f64) -> (Scene, MeshedGraph) {
+    mesh_scene_seeded(kind, noise_pct, 1)
+}
+
+/// [`mesh_scene`] with the sampling seed `seed` (the scene itself is the
+/// default one).
+fn mesh_scene_seeded(kind: SceneKind, noise_pct: f64, seed: u64) -> (Scene, MeshedGraph) {
     let scene = Scene::build(kind, &SceneParams::default()).expect("scene");
-    let points = sample_uniform(&scene, 200_000, noise_pct / 100.0 * scene.diag, 1);
+    let points = sample_uniform(&scene, 200_000, noise_pct / 100.0 * scene.diag, seed);
     let cfg = Config::default();
     let (graph, _) =
         patchgraph::patch::build(&points, &cfg, cfg.patch.seed, &Silent).expect("patch graph");
@@ -93,6 +99,55 @@ fn cube_at_0_2_percent_is_watertight_without_self_intersections() {
     let t = assert_closed(SceneKind::Cube, "cube", 0.0);
     assert!(t.watertight, "{t:?}");
     assert_eq!(t.genus(), Some(0));
+}
+
+/// The noise-free cube: its crease lines are whole, so the front must reach
+/// every face across a crease chain. It used to fold instead: a turn about
+/// a front edge running toward a chain swung the apex around the chain's
+/// vertex onto the far face turned over, that face and all grown from it
+/// came out inside out, and the fronts meeting along the chains could not
+/// close (sampling seed 7: 1243 boundary edges in 2 loops, 45 548 faces
+/// facing inward). Measured now: seed 1 watertight, seed 7 one 3-edge hole
+/// beside a chain (not closed yet), no face facing inward beyond a handful
+/// at the creases.
+#[test]
+#[ignore]
+fn cube_without_noise_is_consistently_oriented_and_nearly_closed() {
+    for (seed, max_boundary) in [(1, 0), (7, 8)] {
+        let (scene, m) = mesh_scene_seeded(SceneKind::Cube, 0.0, seed);
+        let t = m.topology.clone();
+        report(&format!("cube 0 % seed {seed}"), &t, &m);
+        assert!(t.is_clean(), "seed {seed}: {t:?}");
+        assert_eq!(t.non_manifold_edges, 0, "seed {seed}: {t:?}");
+        assert_eq!(t.self_intersecting_edges, 0, "seed {seed}: {t:?}");
+        assert_eq!(t.components, 1, "seed {seed}: {t:?}");
+        assert!(t.boundary_edges <= max_boundary, "seed {seed}: {t:?}");
+        // Outward everywhere: every face's normal agrees with the normal of
+        // the ground-truth face nearest its centroid (a fold leaves whole
+        // cube faces pointing inward).
+        let gt_normals = scene.face_normals();
+        let inward = m
+            .mesh
+            .faces
+            .iter()
+            .filter(|f| {
+                let [a, b, c] = f.map(|v| m.mesh.vertices[v as usize]);
+                let g = [
+                    (a[0] + b[0] + c[0]) / 3.0,
+                    (a[1] + b[1] + c[1]) / 3.0,
+                    (a[2] + b[2] + c[2]) / 3.0,
+                ];
+                let n = cross(sub(b, a), sub(c, a));
+                let k = nearest_gt_face(&scene, &gt_normals, g);
+                dot(n, gt_normals[k]) < 0.0
+            })
+            .count();
+        eprintln!("cube 0 % seed {seed}: {inward} faces facing inward");
+        assert!(
+            inward * 10_000 < m.mesh.faces.len(),
+            "seed {seed}: {inward} faces inward"
+        );
+    }
 }
 
 // Measured at 0.2 % noise with the default scene parameters, after the
@@ -218,4 +273,58 @@ fn room_wall_corners_meet_the_open_top_in_one_corner() {
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+/// The ground-truth face nearest to `p` (`normals` its face normals); a
+/// plain scan, enough for the cube's twelve triangles.
+fn nearest_gt_face(scene: &Scene, normals: &[[f64; 3]], p: [f64; 3]) -> usize {
+    let mut best = (f64::INFINITY, 0);
+    for (k, f) in scene.mesh.faces.iter().enumerate() {
+        let q = f.map(|v| scene.mesh.vertices[v as usize]);
+        let d = point_triangle_dist(p, q, normals[k]);
+        if d < best.0 {
+            best = (d, k);
+        }
+    }
+    best.1
+}
+
+/// Distance from `p` to triangle `t` with unit normal `n`.
+fn point_triangle_dist(p: [f64; 3], t: [[f64; 3]; 3], n: [f64; 3]) -> f64 {
+    let h = dot(sub(p, t[0]), n);
+    let q = [p[0] - h * n[0], p[1] - h * n[1], p[2] - h * n[2]];
+    let inside = (0..3).all(|k| dot(cross(sub(t[(k + 1) % 3], t[k]), sub(q, t[k])), n) >= 0.0);
+    if inside {
+        return h.abs();
+    }
+    (0..3)
+        .map(|k| segment_dist(p, t[k], t[(k + 1) % 3]))
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn segment_dist(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
+    let ab = sub(b, a);
+    let l2 = dot(ab, ab);
+    let s = if l2 > 0.0 {
+        (dot(sub(p, a), ab) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    dist(p, [a[0] + s * ab[0], a[1] + s * ab[1], a[2] + s * ab[2]])
 }

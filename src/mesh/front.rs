@@ -33,7 +33,14 @@
 //! 5. **Turning.** Where the surface bends away from the front's tangent
 //!    plane (a rounded edge, or a crease the feature lines miss) the apex is
 //!    searched by rotating it about the front edge, so fronts do not stall
-//!    at gaps in the feature lines.
+//!    at gaps in the feature lines. A turned apex within ρ of a feature
+//!    line and across it (on the far sheet) is taken only with the
+//!    orientation that crossing the line's chain gives: a turn about a
+//!    front edge that runs toward the chain swings the apex around the
+//!    chain's vertex or under it onto the far sheet turned over, and on a
+//!    clean 90° crease that passes every other test, so the noise-free
+//!    cube's far faces came out inside out and the fronts meeting along the
+//!    chains could not close.
 //! 6. **Closing.** Edges that fail are retried with relaxed quality bounds;
 //!    what still cannot close stays an open border of the mesh (a hole is
 //!    reported, never bridged by a blob). A vertex where two holes touch is
@@ -171,6 +178,14 @@ const NEW_MIN_DIST: [f64; LEVELS] = [0.55, 0.5, 0.45, 0.4, 0.35];
 /// Faces and vertices whose normals differ more than this from the new
 /// triangle are on another sheet and ignored by the overlap tests.
 const SHEET_COS: f64 = 0.3;
+/// A turned apex (see `try_turn`) closer than this (× ρ) to a feature line
+/// is checked against the line: on its far side, the triangle must have
+/// the orientation that crossing the line's chain gives (see
+/// `across_line_normal`).
+const TURN_LINE_DIST: f64 = 1.0;
+/// An apex more than this (degrees, about the line) off the front's own
+/// sheet is across the line.
+const TURN_LINE_DEG: f64 = 30.0;
 /// Holes up to this many edges are closed by ear clipping at the end.
 const SMALL_HOLE: usize = 16;
 /// How far along a feature line (in line vertices) a mesh edge between two
@@ -884,6 +899,15 @@ impl<'s> Mesher<'s> {
         let Some(nt0) = normalize(cross(sub(pb, pa), sub(p, pa))) else {
             return false;
         };
+        // Across a feature line only with the orientation that crossing the
+        // line's chain would give (see `across_line_normal`).
+        if self
+            .across_line_normal(m, n, p)
+            .is_some_and(|nb| dot(nt0, nb) < 0.0)
+        {
+            self.refuse(lvl, "turn across line");
+            return false;
+        }
         // Never fold back onto the face behind the edge.
         if dot(nt0, n) < -0.2 || !self.bounds.contains(p) {
             self.refuse(lvl, "turn folds");
@@ -902,6 +926,49 @@ impl<'s> Mesher<'s> {
         let v = self.push_vertex(p, np, piece, false, VertexKind::Smooth);
         self.apply(e, v, NONE, nt, piece);
         true
+    }
+
+    /// The oriented normal a sheet through `p` must have if `p` lies across
+    /// a feature line from the front at `m` (on the sheet with oriented
+    /// normal `n`), or `None` when no line is within `TURN_LINE_DIST`·ρ of
+    /// `p` or `p` is on the front's own side of it. Seen along the nearest
+    /// constraint edge (direction t, oriented so that u = n × t points from
+    /// the line toward m, into the front's sheet), the front's sheet leaves
+    /// the line along u; `p` is across when it is more than `TURN_LINE_DEG`
+    /// about the line off u, and the far sheet then leaves the line along w
+    /// (toward p, perpendicular to t). Crossing the line turns −u into w
+    /// and n with it, about t: the far sheet's normal is w × t, whatever
+    /// the dihedral angle (flat: w = −u gives n; a convex 90° edge, the
+    /// outward normal of the face below).
+    fn across_line_normal(&self, m: V3, n: V3, p: V3) -> Option<V3> {
+        let r = TURN_LINE_DIST * self.rho;
+        let mut nearest: Option<(f64, u32)> = None;
+        self.cgrid.for_each(p, r + self.rho, |c| {
+            let (x, y, _) = self.cons[c as usize];
+            let d = point_segment_dist(p, self.p(x), self.p(y));
+            if d < r && nearest.is_none_or(|b| (d, c) < b) {
+                nearest = Some((d, c));
+            }
+        });
+        let (_, c) = nearest?;
+        let (x, y, _) = self.cons[c as usize];
+        let (px, py) = (self.p(x), self.p(y));
+        let mut t = normalize(sub(py, px))?;
+        // The closest point of the line to p.
+        let q = axpy(px, dot(sub(p, px), t).clamp(0.0, dist(px, py)), t);
+        // None if the line runs along the sheet's normal: no side to keep.
+        let mut u = normalize(cross(n, t))?;
+        if dot(sub(m, q), u) < 0.0 {
+            t = scale(t, -1.0);
+            u = scale(u, -1.0);
+        }
+        let d = sub(p, q);
+        let (along, height) = (dot(d, u), dot(d, n).abs());
+        if height <= along * TURN_LINE_DEG.to_radians().tan() {
+            return None;
+        }
+        let w = normalize(axpy(d, -dot(d, t), t))?;
+        Some(cross(w, t))
     }
 
     fn refuse(&mut self, lvl: usize, why: &'static str) {
