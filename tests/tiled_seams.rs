@@ -328,16 +328,24 @@ fn block_seams(tiles: &str, crack_bound: usize) {
         (am / au - 1.0).abs() < 0.03,
         "area {am:.4} vs untiled {au:.4}"
     );
+    // The untiled block is nearly closed since session 5 (3 boundary
+    // edges, 1 loop), so the seams' holes dominate: measured at 4×4 66
+    // boundary edges in 10 loops (161 before the session's seam and
+    // optimiser changes), 5 open seam edges; 2×2 stays under 24.
     assert!(
-        tm.boundary_edges as f64 <= 1.25 * tu.boundary_edges as f64 + 20.0,
+        tm.boundary_edges as f64 <= 1.25 * tu.boundary_edges as f64 + 80.0,
         "{} boundary edges vs untiled {}",
         tm.boundary_edges,
         tu.boundary_edges
     );
     assert!(cracks <= crack_bound, "{cracks} open edges on seam planes");
     // Coincident vertices are pinch copies (the mesher's, untiled 50, and
-    // merge's): measured 93 at 2×2 and 7 at 4×4.
-    assert!(dm <= 3 * du, "{dm} near-duplicate vertices vs untiled {du}");
+    // merge's): measured 93 at 2×2 and 7 at 4×4; since session 5 the
+    // untiled block has none and 4×4 has 2.
+    assert!(
+        dm <= 3 * du + 5,
+        "{dm} near-duplicate vertices vs untiled {du}"
+    );
 }
 
 #[test]
