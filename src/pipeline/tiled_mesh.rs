@@ -953,22 +953,7 @@ fn fill_seam_gaps(
         at.entry(p.map(f64::to_bits)).or_default().push(i as u32);
     }
     let hk = |a: u32, b: u32| ((a as u64) << 32) | b as u64;
-    let mut he: HashSet<u64> = HashSet::new();
-    for f in &tm.faces {
-        for k in 0..3 {
-            he.insert(hk(f[k], f[(k + 1) % 3]));
-        }
-    }
-    // Hole steps b → a for face half-edges a → b without twin.
-    let mut out: HashMap<u32, Vec<u32>> = HashMap::new();
-    for f in &tm.faces {
-        for k in 0..3 {
-            let (a, b) = (f[k], f[(k + 1) % 3]);
-            if !he.contains(&hk(b, a)) {
-                out.entry(b).or_default().push(a);
-            }
-        }
-    }
+    let (he, out) = half_edges_and_hole_steps(tm);
 
     // The seam graph: points numbered in curve order, segments deduped.
     let mut node_of: HashMap<[u64; 3], u32> = HashMap::new();
@@ -1271,22 +1256,7 @@ fn close_seam_side_holes(
             p[i] - clip.min[i] < CLIP_MARGIN * rho || clip.max[i] - p[i] < CLIP_MARGIN * rho
         })
     };
-    let mut he: HashSet<u64> = HashSet::new();
-    for f in &tm.faces {
-        for k in 0..3 {
-            he.insert(hk(f[k], f[(k + 1) % 3]));
-        }
-    }
-    // Hole steps b → a for face half-edges a → b without twin.
-    let mut out: HashMap<u32, Vec<u32>> = HashMap::new();
-    for f in &tm.faces {
-        for k in 0..3 {
-            let (a, b) = (f[k], f[(k + 1) % 3]);
-            if !he.contains(&hk(b, a)) {
-                out.entry(b).or_default().push(a);
-            }
-        }
-    }
+    let (_, out) = half_edges_and_hole_steps(tm);
     let mut starts: Vec<u32> = out.keys().copied().collect();
     starts.sort_unstable();
     let mut seen: HashSet<u32> = HashSet::new();
@@ -1379,6 +1349,29 @@ fn close_seam_side_holes(
         }
     }
     (tried, closed)
+}
+
+/// The mesh's directed half-edges (a << 32 | b) and, for each half-edge
+/// a → b without a twin, the hole step b → a (keyed by b): the walk along
+/// hole rims both the seam-gap fill and the side-hole closing start from.
+fn half_edges_and_hole_steps(tm: &TriMesh) -> (HashSet<u64>, HashMap<u32, Vec<u32>>) {
+    let hk = |a: u32, b: u32| ((a as u64) << 32) | b as u64;
+    let mut he: HashSet<u64> = HashSet::new();
+    for f in &tm.faces {
+        for k in 0..3 {
+            he.insert(hk(f[k], f[(k + 1) % 3]));
+        }
+    }
+    let mut out: HashMap<u32, Vec<u32>> = HashMap::new();
+    for f in &tm.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            if !he.contains(&hk(b, a)) {
+                out.entry(b).or_default().push(a);
+            }
+        }
+    }
+    (he, out)
 }
 
 /// Seam segments of `curves` no face of `tm` holds (both ends must be
