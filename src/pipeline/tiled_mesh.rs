@@ -1660,24 +1660,33 @@ mod tests {
         }
     }
 
-    /// A flat tile mesh on z = 0, a grid of spacing 0.1 over [0, 1]², its
-    /// seam the line x = 1 given as two curves meeting at y = 0.5 (a
-    /// junction). The front stopped short of the seam between y = 0.3 and
-    /// y = 0.7: the faces of the last column there and the seam points
-    /// inside are missing. With `touch`, two faces reach the seam point
-    /// y = 0.5 alone (the mesh touches the curve there, holding no segment).
-    fn short_of_the_seam(touch: bool) -> (TriMesh, Vec<mesh::VertexKind>, [seam::SeamCurve; 2]) {
-        let h = 0.1;
-        let p = |i: u32, j: u32| [f64::from(i) * h, f64::from(j) * h, 0.0];
-        let gone = |i: u32, j: u32| i == 10 && (4..=6).contains(&j) && !(touch && j == 5);
+    /// Point (i, j) of the test grids: spacing 0.1 over [0, 1]² on z = 0.
+    fn grid_point(i: u32, j: u32) -> [f64; 3] {
+        [f64::from(i) * 0.1, f64::from(j) * 0.1, 0.0]
+    }
+
+    /// The 10 × 10 test grid without the vertices `gone_vertex` names and
+    /// the cells (two faces each) `gone_cell` names: vertices, their kinds
+    /// (the column x = 1, the seam, `Corner`, the rest `Smooth`), the
+    /// vertex index of each grid point kept, faces.
+    #[allow(clippy::type_complexity)]
+    fn grid(
+        gone_vertex: impl Fn(u32, u32) -> bool,
+        gone_cell: impl Fn(u32, u32) -> bool,
+    ) -> (
+        Vec<[f64; 3]>,
+        Vec<mesh::VertexKind>,
+        HashMap<(u32, u32), u32>,
+        Vec<[u32; 3]>,
+    ) {
         let mut vertices = Vec::new();
         let mut kinds = Vec::new();
         let mut id: HashMap<(u32, u32), u32> = HashMap::new();
         for i in 0..=10 {
             for j in 0..=10 {
-                if !gone(i, j) {
+                if !gone_vertex(i, j) {
                     id.insert((i, j), vertices.len() as u32);
-                    vertices.push(p(i, j));
+                    vertices.push(grid_point(i, j));
                     kinds.push(if i == 10 {
                         mesh::VertexKind::Corner
                     } else {
@@ -1689,14 +1698,28 @@ mod tests {
         let mut faces = Vec::new();
         for i in 0..10 {
             for j in 0..10 {
-                if i == 9 && (3..7).contains(&j) {
-                    continue;
+                if !gone_cell(i, j) {
+                    let [a, b, c, d] =
+                        [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)].map(|k| id[&k]);
+                    faces.push([a, b, c]);
+                    faces.push([a, c, d]);
                 }
-                let [a, b, c, d] = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)].map(|k| id[&k]);
-                faces.push([a, b, c]);
-                faces.push([a, c, d]);
             }
         }
+        (vertices, kinds, id, faces)
+    }
+
+    /// A flat tile mesh on z = 0, a grid of spacing 0.1 over [0, 1]², its
+    /// seam the line x = 1 given as two curves meeting at y = 0.5 (a
+    /// junction). The front stopped short of the seam between y = 0.3 and
+    /// y = 0.7: the faces of the last column there and the seam points
+    /// inside are missing. With `touch`, two faces reach the seam point
+    /// y = 0.5 alone (the mesh touches the curve there, holding no segment).
+    fn short_of_the_seam(touch: bool) -> (TriMesh, Vec<mesh::VertexKind>, [seam::SeamCurve; 2]) {
+        let (vertices, kinds, id, mut faces) = grid(
+            |i, j| i == 10 && (4..=6).contains(&j) && !(touch && j == 5),
+            |i, j| i == 9 && (3..7).contains(&j),
+        );
         if touch {
             let v = |i, j| id[&(i, j)];
             faces.push([v(9, 4), v(10, 5), v(9, 5)]);
@@ -1704,7 +1727,7 @@ mod tests {
         }
         let curve = |js: std::ops::RangeInclusive<u32>| seam::SeamCurve {
             seam: 0,
-            points: js.map(|j| p(10, j)).collect(),
+            points: js.map(|j| grid_point(10, j)).collect(),
             closed: false,
         };
         (
@@ -1741,37 +1764,14 @@ mod tests {
         // A flat 10 × 10 grid (h = ρ = 0.1) whose column x = 1 is the seam;
         // a hole of two cells beside it at x 0.8–0.9, and a cell on the seam
         // missing (a seam-gap, the seam-gap fill's: it stays open here).
-        let h = 0.1;
-        let p = |i: u32, j: u32| [f64::from(i) * h, f64::from(j) * h, 0.0];
-        let id = |i: u32, j: u32| i * 11 + j;
-        let mut vertices = Vec::new();
-        let mut kinds = Vec::new();
-        for i in 0..=10 {
-            for j in 0..=10 {
-                vertices.push(p(i, j));
-                kinds.push(if i == 10 {
-                    mesh::VertexKind::Corner
-                } else {
-                    mesh::VertexKind::Smooth
-                });
-            }
-        }
-        let mut faces = Vec::new();
-        for i in 0..10 {
-            for j in 0..10 {
-                let [a, b, c, d] =
-                    [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)].map(|k| id(k.0, k.1));
-                let gone = (i == 8 && (5..7).contains(&j)) || (i == 9 && j == 8);
-                if !gone {
-                    faces.push([a, b, c]);
-                    faces.push([a, c, d]);
-                }
-            }
-        }
+        let (vertices, kinds, _, faces) = grid(
+            |_, _| false,
+            |i, j| (i == 8 && (5..7).contains(&j)) || (i == 9 && j == 8),
+        );
         let mut m = TriMesh { vertices, faces };
         let curve = seam::SeamCurve {
             seam: 0,
-            points: (0..=10).map(|j| p(10, j)).collect(),
+            points: (0..=10).map(|j| grid_point(10, j)).collect(),
             closed: false,
         };
         let seams = [Seam {
@@ -1786,7 +1786,7 @@ mod tests {
             max: [1.0, f64::INFINITY, f64::INFINITY],
         };
         let (nv, nf) = (m.vertices.len(), m.faces.len());
-        let r = close_seam_side_holes(&mut m, &kinds, &[&curve], &seams, clip, h);
+        let r = close_seam_side_holes(&mut m, &kinds, &[&curve], &seams, clip, 0.1);
         assert_eq!(r, (1, 1));
         assert_eq!(m.vertices.len(), nv);
         assert_eq!(m.faces.len(), nf + 4);
