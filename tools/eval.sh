@@ -5,32 +5,72 @@
 #
 #   tools/eval.sh [OUT_DIR] [SCENES] [NOISES]
 #   tools/eval.sh out/eval "cube block fandisk room" "0 0.2 0.4 0.8"
+#   SEEDS="1 2 3" tools/eval.sh out/eval3 "block room" 0.2
 #
-# Writes OUT_DIR/results.md (one markdown row per scene and noise level) and
-# keeps every mesh, feature file and report next to it.
+# Writes OUT_DIR/results.md (one markdown row per scene, noise level and
+# seed) and keeps every mesh, feature file and report next to it. With more
+# than one seed it also writes OUT_DIR/means.md: per scene and noise level
+# the mean and the range over the seeds of the columns that decide the
+# targets. One seed's crease precision swings by ±0.05 on the same scene,
+# so a change smaller than that needs the means.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-out/eval}
 scenes=${2:-"cube block fandisk room"}
 noises=${3:-"0 0.2 0.4 0.8"}
+seeds=${SEEDS:-1}
 judge=${JUDGE:-../shared/eval}
 n=${N:-200000}
 bin=target/release/patchgraph
 cargo build --release --quiet
 mkdir -p "$out"
-rm -f "$out/results.md"
+rm -f "$out/results.md" "$out/means.md"
 for s in $scenes; do
   for z in $noises; do
-    d="$out/${s}_n${z}"
-    if [ ! -f "$d/scene.json" ]; then
-      python3 "$judge/gen.py" "$s" --mode uniform --n "$n" --noise "$z" --seed 1 --formats laz --out "$d" >/dev/null
-    fi
-    "$bin" -q reconstruct "$d/points.laz" -o "$d/mesh.ply" --features "$d/lines.ply" --report "$d/report.json"
-    # The judge's featfile metric counts every polyline as a crease, so it
-    # gets the crease lines alone (lines.ply also holds the borders).
-    "$bin" -q features "$d/points.laz" -o "$d/creases.ply" --creases-only
-    python3 "$judge/score.py" "$d/mesh.ply" --scene "$d" --features "$d/creases.ply" \
-      --label "${s} ${z}%" --md "$out/results.md" --json-out "$d/score.json" >/dev/null
+    for seed in $seeds; do
+      # Seed 1 keeps the directory name of single-seed runs.
+      d="$out/${s}_n${z}"
+      [ "$seed" = 1 ] || d="${d}_s${seed}"
+      if [ ! -f "$d/scene.json" ]; then
+        python3 "$judge/gen.py" "$s" --mode uniform --n "$n" --noise "$z" --seed "$seed" --formats laz --out "$d" >/dev/null
+      fi
+      "$bin" -q reconstruct "$d/points.laz" -o "$d/mesh.ply" --features "$d/lines.ply" --report "$d/report.json"
+      # The judge's featfile metric counts every polyline as a crease, so it
+      # gets the crease lines alone (lines.ply also holds the borders).
+      "$bin" -q features "$d/points.laz" -o "$d/creases.ply" --creases-only
+      python3 "$judge/score.py" "$d/mesh.ply" --scene "$d" --features "$d/creases.ply" \
+        --label "${s} ${z}% seed ${seed}" --md "$out/results.md" --json-out "$d/score.json" >/dev/null
+    done
   done
 done
 cat "$out/results.md"
+if [ "$(echo $seeds | wc -w)" -gt 1 ]; then
+  python3 - "$out" "$scenes" "$noises" "$seeds" <<'PY'
+import json, os, sys
+out, scenes, noises, seeds = sys.argv[1], *(a.split() for a in sys.argv[2:])
+cols = [("chamfer", "CD", "{:.2e}"), ("normal_consistency", "NC", "{:.4f}"),
+        ("feat_recall_t05", "crease R", "{:.3f}"), ("feat_precision_t05", "crease P", "{:.3f}"),
+        ("boundary_loops", "loops", "{:.1f}"), ("nonmanifold_edges", "nm edges", "{:.0f}")]
+def val(r, k):
+    v = r.get(k)
+    return None if v is None else float(v)
+rows = ["| scene | noise | seeds | " + " | ".join(c[1] for c in cols) + " |",
+        "|---|---|---|" + "---|" * len(cols)]
+for s in scenes:
+    for z in noises:
+        rs = []
+        for seed in seeds:
+            d = os.path.join(out, f"{s}_n{z}" + ("" if seed == "1" else f"_s{seed}"))
+            with open(os.path.join(d, "score.json")) as f:
+                rs.append(json.load(f))
+        cells = []
+        for k, _, fmt in cols:
+            v = [x for x in (val(r, k) for r in rs) if x is not None]
+            cells.append("–" if not v else
+                         fmt.format(sum(v) / len(v)) + " (" + fmt.format(min(v)) + "–" + fmt.format(max(v)) + ")")
+        rows.append(f"| {s} | {z}% | {len(rs)} | " + " | ".join(cells) + " |")
+text = "\n".join(rows) + "\n"
+open(os.path.join(out, "means.md"), "w").write(text)
+print(text)
+PY
+fi
