@@ -578,3 +578,109 @@ fn frozen_halo_fringe_keeps_the_border_band_as_good_as_the_rest() {
     assert!(res[1].1 < res[0].1, "{res:?}");
     assert!(res[1].1 < res[1].2, "{res:?}");
 }
+
+/// A noisy roof whose ridge runs along y at x = `ridge`: z = 1 − |x − ridge|
+/// on a jittered grid over [0, 4] × [−1, 1], noise uniform ±`noise`·√3
+/// (standard deviation `noise`) along z.
+fn ridge_along_y(spacing: f64, ridge: f64, noise: f64, seed: u64) -> Vec<[f64; 3]> {
+    use rand::rngs::StdRng;
+    use rand::{RngExt, SeedableRng};
+    let mut rng = StdRng::seed_from_u64(seed);
+    let (nx, ny) = ((4.0 / spacing) as i64, (2.0 / spacing) as i64);
+    let a = noise * 3f64.sqrt();
+    let mut out = Vec::new();
+    for i in 0..nx {
+        for j in 0..ny {
+            let x = (i as f64 + rng.random_range(0.1..0.9)) * spacing;
+            let y = -1.0 + (j as f64 + rng.random_range(0.1..0.9)) * spacing;
+            out.push([x, y, 1.0 - (x - ridge).abs() + rng.random_range(-a..a)]);
+        }
+    }
+    out
+}
+
+/// Length of the part of `from` (polylines) farther than `tol` from every
+/// line of `to`, sampled every `step`.
+fn uncovered_length(from: &[Vec<[f64; 3]>], to: &[Vec<[f64; 3]>], tol: f64, step: f64) -> f64 {
+    let d = |p: [f64; 3], a: [f64; 3], b: [f64; 3]| {
+        let ab = [0, 1, 2].map(|k| b[k] - a[k]);
+        let ap = [0, 1, 2].map(|k| p[k] - a[k]);
+        let l2: f64 = ab.iter().map(|x| x * x).sum();
+        let t = if l2 > 0.0 {
+            ((0..3).map(|k| ap[k] * ab[k]).sum::<f64>() / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (0..3)
+            .map(|k| (ap[k] - t * ab[k]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let mut out = 0.0;
+    for l in from {
+        for w in l.windows(2) {
+            let len = (0..3)
+                .map(|k| (w[1][k] - w[0][k]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            let n = (len / step).ceil().max(1.0) as usize;
+            for s in 0..n {
+                let t = (s as f64 + 0.5) / n as f64;
+                let p = [0, 1, 2].map(|k| w[0][k] + t * (w[1][k] - w[0][k]));
+                let near = to
+                    .iter()
+                    .any(|m| m.windows(2).any(|v| d(p, v[0], v[1]) <= tol));
+                if !near {
+                    out += len / n as f64;
+                }
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn a_crease_beside_a_tile_border_is_one_line_matching_untiled() {
+    // The ridge runs along the tile border (x = 2 for 2×1 tiles), 0.5σ
+    // inside tile 1's core, so tile 0 sees it only in its halo and the
+    // stitched line is tile 1's alone: it must be neither lost at the
+    // border nor doubled by a halo copy from tile 0.
+    let sigma = 0.2;
+    let pts = ridge_along_y(0.04, 2.1, 0.004, 1);
+    let c = cfg(sigma);
+    let dir = tempfile::tempdir().unwrap();
+    let rec = run_tiled(&pts, dir.path(), &c, (2, 1));
+    let (m, _) = patchgraph::tiling::Manifest::load(dir.path()).unwrap();
+    let border = m.tiles[0].core.max[0].min(m.tiles[1].core.max[0]);
+    assert!((border - 2.0).abs() < 0.1, "border at x = {border}");
+
+    // The crease: one stitched line along the ridge, within 0.25σ of the
+    // untiled line wherever either runs (lengths sampled every 0.05σ).
+    // Measured: 0.000 either way for scene seeds 1-8. (With every tile
+    // ordering its points in the whole input's box, tried this session,
+    // seed 5's tiled line ended 0.26 short.)
+    let creases = |f: &patchgraph::geom::FeatureSet| -> Vec<Vec<[f64; 3]>> {
+        f.lines
+            .iter()
+            .filter(|l| l.kind == LineKind::Crease)
+            .map(|l| l.points.clone())
+            .collect()
+    };
+    let untiled_rec = patchgraph::pipeline::reconstruct_points(&pts, &c, &Silent).unwrap();
+    let (lt, lu) = (creases(&rec.features), creases(&untiled_rec.features));
+    assert_eq!(lt.len(), 1, "{lt:?}");
+    let (extra, lost) = (
+        uncovered_length(&lt, &lu, 0.25 * sigma, 0.05 * sigma),
+        uncovered_length(&lu, &lt, 0.25 * sigma, 0.05 * sigma),
+    );
+    eprintln!(
+        "tiled crease length off the untiled line {extra:.3}, untiled off the tiled {lost:.3}"
+    );
+    assert!(
+        extra < 0.1 && lost < 0.1,
+        "extra {extra:.3}, lost {lost:.3}"
+    );
+    for p in &lt[0] {
+        assert!((p[0] - 2.1).abs() < 0.05, "{p:?} off the ridge");
+    }
+}
