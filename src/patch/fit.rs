@@ -135,21 +135,35 @@ pub struct Moments {
 impl Moments {
     /// Accumulates the points `idx` of `points` in `frame`, scaled by `s`.
     pub fn new(frame: &Frame, points: &[[f64; 3]], idx: &[u32], s: f64) -> Moments {
+        Moments::weighted(frame, points, idx, None, s)
+    }
+
+    /// [`Moments::new`] with a weight per point (`weights[j]` for
+    /// `idx[j]`; `None` = all 1): A = Σ w b bᵀ, r = Σ w b n, q = Σ w n².
+    /// `count` stays the number of points.
+    pub fn weighted(
+        frame: &Frame,
+        points: &[[f64; 3]],
+        idx: &[u32],
+        weights: Option<&[f64]>,
+        s: f64,
+    ) -> Moments {
         // Plain arrays in the loop: generic nalgebra arithmetic is not
         // optimised in debug builds and this runs once per point.
         let mut a = [[0.0f64; 6]; 6];
         let mut r = [0.0f64; 6];
         let mut q = 0.0;
-        for &i in idx {
+        for (j, &i) in idx.iter().enumerate() {
+            let w = weights.map_or(1.0, |w| w[j]);
             let l = frame.to_local(points[i as usize]);
             let b = Lsf::basis(l[0] / s, l[1] / s);
             for x in 0..6 {
                 for y in x..6 {
-                    a[x][y] += b[x] * b[y];
+                    a[x][y] += w * b[x] * b[y];
                 }
-                r[x] += b[x] * l[2];
+                r[x] += w * b[x] * l[2];
             }
-            q += l[2] * l[2];
+            q += w * l[2] * l[2];
         }
         let mut am = SMatrix::<f64, 6, 6>::zeros();
         for x in 0..6 {
@@ -174,21 +188,35 @@ impl Moments {
 /// well conditioned and there are at least 6 points; otherwise the plane
 /// 1, u, v (at least 3 points, well conditioned); otherwise the mean offset.
 pub fn fit_lsf(frame: &Frame, points: &[[f64; 3]], idx: &[u32], scale: f64) -> LsfFit {
+    fit_lsf_weighted(frame, points, idx, None, scale)
+}
+
+/// Weighted least-squares LSF: [`fit_lsf`] with a weight per point
+/// (`weights[j]` for `idx[j]`, non-negative; `None` = all 1). `ssr` is the
+/// weighted sum of squared residuals; `count` the number of points.
+pub fn fit_lsf_weighted(
+    frame: &Frame,
+    points: &[[f64; 3]],
+    idx: &[u32],
+    weights: Option<&[f64]>,
+    scale: f64,
+) -> LsfFit {
     let s = if scale > 0.0 && scale.is_finite() {
         scale
     } else {
         1.0
     };
-    let m = Moments::new(frame, points, idx, s);
+    let m = Moments::weighted(frame, points, idx, weights, s);
     let (cs, params) = solve_moments(&m);
     let lsf = Lsf { c: unscale(cs, s) };
     // Residuals by a second pass: cᵀAc − 2cᵀr + q cancels catastrophically
     // for near-exact fits, and the exact-fit tests need 1e-9.
     let mut ssr = 0.0;
-    for &i in idx {
+    for (j, &i) in idx.iter().enumerate() {
+        let w = weights.map_or(1.0, |w| w[j]);
         let l = frame.to_local(points[i as usize]);
         let d = lsf.eval(l[0], l[1]) - l[2];
-        ssr += d * d;
+        ssr += w * d * d;
     }
     LsfFit {
         lsf,
@@ -225,7 +253,10 @@ pub fn solve_moments(m: &Moments) -> ([f64; 6], usize) {
             }
         }
     }
-    ([m.r[0] / n as f64, 0.0, 0.0, 0.0, 0.0, 0.0], 1)
+    // Σ w n / Σ w: the plain mean for unit weights.
+    let w = m.a[(0, 0)];
+    let c0 = if w > 0.0 { m.r[0] / w } else { 0.0 };
+    ([c0, 0.0, 0.0, 0.0, 0.0, 0.0], 1)
 }
 
 fn well_conditioned<const D: usize>(a: &SMatrix<f64, D, D>) -> bool {
@@ -269,6 +300,50 @@ mod tests {
             );
         }
         assert!(fit.sigma() < 1e-12);
+    }
+
+    #[test]
+    fn weights_select_and_scale() {
+        // An exact quadratic plus far-off points of weight 0: the weighted
+        // fit recovers the quadratic; uniform weights of any size give the
+        // unweighted fit.
+        let frame = frame_from_normal([0.0; 3], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]);
+        let truth = Lsf {
+            c: [0.02, -0.1, 0.3, 0.5, -0.2, 0.4],
+        };
+        let mut pts = Vec::new();
+        let mut w = Vec::new();
+        for i in 0..8 {
+            for j in 0..8 {
+                let (u, v) = (i as f64 * 0.03 - 0.1, j as f64 * 0.03 - 0.1);
+                pts.push([u, v, truth.eval(u, v)]);
+                w.push(0.5 + 0.01 * (i * j) as f64);
+                pts.push([u, v, 1.0 + u]);
+                w.push(0.0);
+            }
+        }
+        let idx: Vec<u32> = (0..pts.len() as u32).collect();
+        let fit = fit_lsf_weighted(&frame, &pts, &idx, Some(&w), 0.1);
+        assert_eq!((fit.params, fit.count), (6, 128));
+        for i in 0..6 {
+            assert!(
+                (fit.lsf.c[i] - truth.c[i]).abs() < 1e-9,
+                "{i}: {:?}",
+                fit.lsf
+            );
+        }
+        assert!(fit.ssr < 1e-18, "{}", fit.ssr);
+        let plain = fit_lsf(&frame, &pts, &idx, 0.1);
+        let three = fit_lsf_weighted(&frame, &pts, &idx, Some(&vec![3.0; pts.len()]), 0.1);
+        for i in 0..6 {
+            assert!((plain.lsf.c[i] - three.lsf.c[i]).abs() < 1e-9);
+        }
+        assert!((three.ssr - 3.0 * plain.ssr).abs() < 1e-9 * plain.ssr);
+        // The constant fallback is the weighted mean.
+        let one = fit_lsf_weighted(&frame, &pts, &[0, 1], Some(&[3.0, 1.0]), 0.1);
+        assert_eq!(one.params, 1);
+        let mean = (3.0 * pts[0][2] + pts[1][2]) / 4.0;
+        assert!((one.lsf.c[0] - mean).abs() < 1e-12);
     }
 
     #[test]
