@@ -531,13 +531,6 @@ pub const SPARSE_RADIUS: f64 = 1.5;
 /// it 0.04 crease recall).
 pub const SPARSE_NORMAL_DOT: f64 = 0.98;
 
-/// Tukey reweighting of a sparse patch's neighbourhood fit: points farther
-/// than this many σ_noise from the current fit get weight 0.
-pub const SPARSE_RESIDUAL: f64 = 4.0;
-
-/// Reweighting passes of a sparse patch's neighbourhood fit.
-pub const SPARSE_REWEIGHTS: usize = 2;
-
 /// Starting LSFs for the optimiser (`None`: keep the patch's own fit). A
 /// patch holding at least
 /// [`SPARSE_FRACTION`] × the median patch count keeps the fit to its own
@@ -550,11 +543,11 @@ pub const SPARSE_REWEIGHTS: usize = 2;
 /// term would smooth it out, but only after far more iterations than its
 /// cap (the judge's 200 k-point two-scanner room: crease precision 0.40 at
 /// the default 10 iterations, 0.74 at 60). Starting from
-/// the neighbourhood fit does that smoothing up front. Two Tukey
-/// reweighting passes ([`SPARSE_RESIDUAL`]·σ_noise) then drop what the
-/// normal test let through from across a shallow crease or a nearby
-/// parallel sheet. The own fits still decide the noise level, the residuals
-/// and segmentation.
+/// the neighbourhood fit does that smoothing up front. (Two Tukey
+/// reweighting passes at 4σ_noise on top raised the TLS room's crease
+/// precision 0.68 → 0.70 but dropped the uniform room's 0.88 → 0.85, so
+/// they are not here.) The own fits still decide the noise level, the
+/// residuals and segmentation.
 pub fn initial_lsfs(
     points: &[[f64; 3]],
     centres: &[[f64; 3]],
@@ -562,7 +555,6 @@ pub fn initial_lsfs(
     lists: &[Vec<u32>],
     adjacency: &[Vec<u32>],
     sigma: f64,
-    noise: f64,
 ) -> Vec<Option<Lsf>> {
     let mut counts: Vec<usize> = lists.iter().map(|l| l.len()).collect();
     if counts.is_empty() {
@@ -572,7 +564,6 @@ pub fn initial_lsfs(
     let median = *counts.select_nth_unstable(mid).1;
     let sparse = SPARSE_FRACTION * median as f64;
     let r = SPARSE_RADIUS * sigma;
-    let cut = SPARSE_RESIDUAL * noise.max(NOISE_FLOOR * sigma);
     (0..lists.len())
         .into_par_iter()
         .map(|k| {
@@ -600,24 +591,7 @@ pub fn initial_lsfs(
             if idx.len() == lists[k].len() {
                 return None;
             }
-            let mut lsf = super::fit::fit_lsf_weighted(frame, points, &idx, Some(&w0), sigma).lsf;
-            for _ in 0..SPARSE_REWEIGHTS {
-                let w: Vec<f64> = idx
-                    .iter()
-                    .zip(&w0)
-                    .map(|(&i, &w)| {
-                        let l = frame.to_local(points[i as usize]);
-                        let e = (lsf.eval(l[0], l[1]) - l[2]) / cut;
-                        if e.abs() < 1.0 {
-                            w * (1.0 - e * e) * (1.0 - e * e)
-                        } else {
-                            0.0
-                        }
-                    })
-                    .collect();
-                lsf = super::fit::fit_lsf_weighted(frame, points, &idx, Some(&w), sigma).lsf;
-            }
-            Some(lsf)
+            Some(super::fit::fit_lsf_weighted(frame, points, &idx, Some(&w0), sigma).lsf)
         })
         .collect()
 }
@@ -713,7 +687,7 @@ pub fn init(
         .map(|k| fit_lsf(&frames[k], points, &lists[k], sigma))
         .collect();
     let noise = estimate_noise(&fits);
-    let start = initial_lsfs(points, &centres, &frames, &lists, &adjacency, sigma, noise);
+    let start = initial_lsfs(points, &centres, &frames, &lists, &adjacency, sigma);
     lap("frames+fit");
 
     let mut owner = vec![0u32; points.len()];
