@@ -1,7 +1,8 @@
 //! Global optimisation of all LSF coefficients (§3.3):
 //! E = λ_fit·E_fit + λ_cur·E_cur + λ_con·E_con, minimised by preconditioned
-//! non-linear conjugate gradients (Polak–Ribière+) with a Newton–Raphson
-//! line search. Frames, centres and the graph stay fixed.
+//! non-linear conjugate gradients (Polak–Ribière+) with a line search on
+//! a quadratic model of E along the direction ([`LINE_ACCEPT`]). Frames,
+//! centres and the graph stay fixed.
 //!
 //! Terms, with |P| patches, D_k the points of patch k and N_k its
 //! neighbours:
@@ -32,6 +33,21 @@
 //! so the result does not depend on the thread count. Every accepted step
 //! lowers E; the loop stops when a step fails to lower it, when the relative
 //! decrease falls below `optimize.tolerance` or after `max_iterations`.
+//!
+//! The descent starts from the least-squares fits, except for the patches
+//! the curvature term weighs (λ_k > 0), which start from the minimiser of
+//! their own E_fit + E_cur (a ridge fit): a quadratic through a dozen
+//! noisy points can bend wildly, and a few such patches held most of the
+//! start energy and spent the first iterations (room, 0.2 % noise, 2×2
+//! tiles: one 9-point patch 2300× the median patch energy). Which patches
+//! come out small depends on segmentation's random splits and, in tiles, on
+//! the tile's own downsampling, so without it the result under the
+//! iteration cap varied with the seed by ±20 % in Chamfer distance.
+//!
+//! A tile can freeze patches ([`optimize_frozen`]): they keep their fit and
+//! leave the energy; the tile stage freezes the fringe of its halo.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::{SMatrix, SVector};
 use rayon::prelude::*;
@@ -71,6 +87,51 @@ pub struct OptimizeStats {
     /// after.
     pub gap_before: f64,
     pub gap_after: f64,
+    /// Energy evaluations (with or without gradient), the start included:
+    /// the cost of the run is about this many passes over patches and edges.
+    pub evaluations: usize,
+}
+
+/// One patch's weighted share of the energy E = 1/|P| Σ_k (fit + cur + con),
+/// so the mean of `fit + cur + con` over the patches is E.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PatchEnergy {
+    pub fit: f64,
+    pub cur: f64,
+    pub con: f64,
+}
+
+impl PatchEnergy {
+    pub fn total(&self) -> f64 {
+        self.fit + self.cur + self.con
+    }
+}
+
+/// Each patch's share of the energy at the graph's current LSFs (for
+/// diagnostics: which patches dominate E and the descent).
+pub fn patch_energies(
+    graph: &PatchGraph,
+    points: &[[f64; 3]],
+    cfg: &Config,
+    weight: CurvatureWeight,
+) -> Vec<PatchEnergy> {
+    if graph.patches.is_empty() {
+        return Vec::new();
+    }
+    let p = build_problem(graph, points, cfg, weight, &[]);
+    let x = initial_x(graph);
+    let np = graph.patches.len() as f64;
+    (0..graph.patches.len())
+        .into_par_iter()
+        .map(|k| {
+            let (_, e, _, _) = p.patch_parts(&x, k, false);
+            PatchEnergy {
+                fit: np * e[0],
+                cur: np * e[1],
+                con: np * e[2],
+            }
+        })
+        .collect()
 }
 
 /// One directed edge k → j with its fixed data.
@@ -92,6 +153,12 @@ struct Problem<'a> {
     sigma: f64,
     noise: f64,
     cfg: &'a Config,
+    /// Patches left out of the energy (empty: none); see [`optimize_frozen`].
+    frozen: Vec<bool>,
+    /// Patches taking part: the energy is the mean over these.
+    free: usize,
+    /// Calls of [`Problem::eval`] so far.
+    evals: AtomicUsize,
 }
 
 type V6 = [f64; 6];
@@ -105,6 +172,10 @@ fn weights(sigma: f64) -> V6 {
 }
 
 impl Problem<'_> {
+    fn is_frozen(&self, k: usize) -> bool {
+        self.frozen.get(k).copied().unwrap_or(false)
+    }
+
     fn coeffs(&self, x: &[f64], k: usize) -> V6 {
         let w = weights(self.sigma);
         let mut c = [0.0; 6];
@@ -117,12 +188,28 @@ impl Problem<'_> {
     /// Energy and gradient (w.r.t. x) contributions of patch k: own
     /// gradient and per-neighbour gradients, in edge order.
     fn patch_terms(&self, x: &[f64], k: usize, want_grad: bool) -> PatchTerms {
-        let np = self.frames.len() as f64;
+        let (e, _, gk, nb) = self.patch_parts(x, k, want_grad);
+        (e, gk, nb)
+    }
+
+    /// [`Self::patch_terms`] with, after the energy, its weighted data,
+    /// curvature and consistency parts.
+    fn patch_parts(
+        &self,
+        x: &[f64],
+        k: usize,
+        want_grad: bool,
+    ) -> (f64, [f64; 3], V6, Vec<(u32, V6)>) {
+        if self.is_frozen(k) {
+            return (0.0, [0.0; 3], [0.0; 6], Vec::new());
+        }
+        let np = self.free as f64;
         let cfg = &self.cfg.optimize;
         let sigma = self.sigma;
         let n2 = self.noise * self.noise;
         let w = weights(sigma);
         let mut e = 0.0;
+        let mut parts = [0.0; 3];
         let mut gk = [0.0; 6]; // gradient w.r.t. c_k (world units)
                                // Data term in scaled coefficients cs = σ x: (csᵀ A cs − 2 csᵀ r + q).
         let m = &self.moments[k];
@@ -131,7 +218,8 @@ impl Problem<'_> {
             let ax = m.a * xs;
             let val = xs.dot(&ax) - 2.0 * xs.dot(&m.r) + m.q;
             let f = cfg.lambda_fit / (np * m.count as f64 * n2);
-            e += f * val.max(0.0);
+            parts[0] = f * val.max(0.0);
+            e += parts[0];
             if want_grad {
                 // d/dx = σ · 2(A cs − r); stored directly as x-gradient below.
                 for i in 0..6 {
@@ -144,7 +232,8 @@ impl Problem<'_> {
         if lk > 0.0 && cfg.lambda_cur > 0.0 {
             let f = cfg.lambda_cur * lk / np;
             let (x3, x4, x5) = (x[6 * k + 3], x[6 * k + 4], x[6 * k + 5]);
-            e += f * (4.0 * x4 * x4 + 2.0 * x3 * x3 + 4.0 * x5 * x5);
+            parts[1] = f * (4.0 * x4 * x4 + 2.0 * x3 * x3 + 4.0 * x5 * x5);
+            e += parts[1];
             if want_grad {
                 gk[3] += f * 4.0 * x3 / w[3];
                 gk[4] += f * 8.0 * x4 / w[4];
@@ -163,6 +252,7 @@ impl Problem<'_> {
                 let fj = &self.frames[j];
                 let t = edge_term(fk, &ck, fj, &cj, ed, n2, want_grad);
                 e += fw * t.value;
+                parts[2] += fw * t.value;
                 if want_grad {
                     let mut gj = [0.0; 6];
                     for i in 0..6 {
@@ -179,11 +269,12 @@ impl Problem<'_> {
         for i in 0..6 {
             gk[i] *= w[i];
         }
-        (e, gk, nb)
+        (e, parts, gk, nb)
     }
 
     /// Total energy and (optionally) gradient, reduced in patch order.
     fn eval(&self, x: &[f64], want_grad: bool) -> (f64, Vec<f64>) {
+        self.evals.fetch_add(1, Ordering::Relaxed);
         let parts: Vec<PatchTerms> = (0..self.frames.len())
             .into_par_iter()
             .map(|k| self.patch_terms(x, k, want_grad))
@@ -210,17 +301,62 @@ impl Problem<'_> {
         (e, g)
     }
 
+    /// Replaces the start of every patch the curvature term weighs
+    /// (λ_k > 0: under half the average points) by the minimiser of its own
+    /// λ_fit·E_fit + λ_cur·E_cur, a ridge regression of its points, where
+    /// the start was the plain least-squares fit. A 6-parameter quadratic
+    /// through a dozen noisy points can bend wildly; such patches and their
+    /// neighbours' consistency terms then held most of the start energy
+    /// (one 9-point patch of a room tile alone 2300 times the median) and
+    /// spent the first iterations of the descent. Which patches come out
+    /// tiny depends on where the downsampling happens to put centres, so
+    /// that start energy differs between a tile and the whole input.
+    fn ridge_start(&self, x: &mut [f64]) {
+        let np = self.free as f64;
+        let cfg = &self.cfg.optimize;
+        if cfg.lambda_cur <= 0.0 || cfg.lambda_fit <= 0.0 {
+            return;
+        }
+        let sigma = self.sigma;
+        let n2 = self.noise * self.noise;
+        x.par_chunks_mut(6).enumerate().for_each(|(k, xk)| {
+            let m = &self.moments[k];
+            let lk = self.lambda_k[k];
+            if lk <= 0.0 || m.count == 0 || self.is_frozen(k) {
+                return;
+            }
+            // ∇ = 2fσ²A x − 2fσ r + 2 diag(0, 0, 0, 2, 4, 4)·f_c x = 0.
+            let f = cfg.lambda_fit / (np * m.count as f64 * n2);
+            let fc = cfg.lambda_cur * lk / np;
+            let mut h = m.a * (f * sigma * sigma);
+            h[(3, 3)] += 2.0 * fc;
+            h[(4, 4)] += 4.0 * fc;
+            h[(5, 5)] += 4.0 * fc;
+            let b = m.r * (f * sigma);
+            if let Some(ch) = h.cholesky() {
+                let sol = ch.solve(&b);
+                if sol.iter().all(|v| v.is_finite()) {
+                    xk.copy_from_slice(sol.as_slice());
+                }
+            }
+        });
+    }
+
     /// Preconditioner blocks: Cholesky of the exact Hessian of the fit and
     /// curvature terms per patch, plus the consistency term's Gauss–Newton
     /// diagonal scale as a ridge so blocks of sparse patches stay definite.
     fn preconditioner(&self) -> Vec<Option<nalgebra::Cholesky<f64, nalgebra::Const<6>>>> {
-        let np = self.frames.len() as f64;
+        let np = self.free as f64;
         let cfg = &self.cfg.optimize;
         let sigma = self.sigma;
         let n2 = self.noise * self.noise;
         (0..self.frames.len())
             .into_par_iter()
             .map(|k| {
+                if self.is_frozen(k) {
+                    // Its gradient is zero: no step.
+                    return None;
+                }
                 let m = &self.moments[k];
                 let mut h = SMatrix::<f64, 6, 6>::zeros();
                 if m.count > 0 {
@@ -367,7 +503,10 @@ fn build_problem<'a>(
     points: &[[f64; 3]],
     cfg: &'a Config,
     weight: CurvatureWeight,
+    frozen: &[bool],
 ) -> Problem<'a> {
+    let is_frozen = |k: usize| frozen.get(k).copied().unwrap_or(false);
+    let free = (0..graph.patches.len()).filter(|&k| !is_frozen(k)).count();
     let sigma = graph.sigma;
     let noise = graph.noise.max(NOISE_FLOOR * sigma);
     let frames: Vec<Frame> = graph.patches.iter().map(|p| p.frame).collect();
@@ -376,8 +515,13 @@ fn build_problem<'a>(
         .par_iter()
         .map(|p| Moments::new(&p.frame, points, &p.points, sigma))
         .collect();
-    let avg = graph.patches.iter().map(|p| p.points.len()).sum::<usize>() as f64
-        / graph.patches.len().max(1) as f64;
+    // The average patch of those optimised: a frozen fringe of small cut
+    // patches does not lower it.
+    let avg = (0..graph.patches.len())
+        .filter(|&k| !is_frozen(k))
+        .map(|k| graph.patches[k].points.len())
+        .sum::<usize>() as f64
+        / free.max(1) as f64;
     let lambda_k = graph
         .patches
         .iter()
@@ -388,8 +532,12 @@ fn build_problem<'a>(
         .iter()
         .enumerate()
         .map(|(k, l)| {
+            if is_frozen(k) {
+                return Vec::new();
+            }
             let pk = &graph.patches[k];
             l.iter()
+                .filter(|&&j| !is_frozen(j as usize))
                 .map(|&j| {
                     let pj = &graph.patches[j as usize];
                     let m = [
@@ -418,6 +566,9 @@ fn build_problem<'a>(
         sigma,
         noise,
         cfg,
+        frozen: frozen.to_vec(),
+        free,
+        evals: AtomicUsize::new(0),
     }
 }
 
@@ -486,66 +637,81 @@ fn axpy(x: &[f64], a: f64, d: &[f64]) -> Vec<f64> {
     x.iter().zip(d).map(|(x, d)| x + a * d).collect()
 }
 
-/// Newton–Raphson line search on φ(α) = E(x + α d), with φ'' taken from a
-/// finite difference of the directional derivative and the secant between
-/// successive iterates; safeguarded by backtracking so the returned step
-/// always lowers E. Returns (α, E, gradient) of the accepted point, or
-/// `None` if no step along d lowers E.
+/// |φ'(α)| ≤ this · |φ'(0)| ends the line search: loose enough that one
+/// step usually does (E_fit and E_cur are exactly quadratic along d, E_con
+/// nearly), tight enough for the conjugate directions. Measured against the
+/// former search to |φ'| ≤ 1e-3·|φ'(0)| (a finite-difference φ'' and up to
+/// three secant steps, 3.8 evaluations with gradient per iteration): 2.2–2.5
+/// evaluations, one of them without gradient, and the energy after 10
+/// iterations within 0.7 % (room tiles) and equal (terrain tiles).
+const LINE_ACCEPT: f64 = 0.1;
+
+/// Line search on φ(α) = E(x + α d) from a quadratic model: φ(0) and
+/// φ'(0) are known, one energy-only evaluation at the trial step gives
+/// φ''; the model's minimiser is evaluated with its gradient and taken when
+/// it lowers E and |φ'| has fallen below [`LINE_ACCEPT`]·|φ'(0)|, else one
+/// secant step on φ' refines it (the better of the two that lower E is
+/// taken); backtracking is the safeguard, so the accepted step always
+/// lowers E. Returns (α, x, E, gradient), or `None` if no step along d
+/// lowers E.
 fn line_search(
     p: &Problem,
     x: &[f64],
     e0: f64,
     g0: &[f64],
     d: &[f64],
-) -> Option<(Vec<f64>, f64, Vec<f64>)> {
+    trial: f64,
+) -> Option<(f64, Vec<f64>, f64, Vec<f64>)> {
     let phi0 = dotv(g0, d);
     if phi0 >= 0.0 {
         return None;
     }
-    // Second derivative at 0 by a finite difference of φ'.
-    let h = 1e-4;
-    let (_, gh) = p.eval(&axpy(x, h, d), true);
-    let phih = dotv(&gh, d);
-    let curv = (phih - phi0) / h;
-    let mut alpha = if curv > 0.0 { -phi0 / curv } else { 1.0 };
+    let (et, _) = p.eval(&axpy(x, trial, d), false);
+    let curv = 2.0 * (et - e0 - phi0 * trial) / (trial * trial);
+    let a1 = if curv > 0.0 {
+        -phi0 / curv
+    } else {
+        2.0 * trial
+    };
     let mut best: Option<(f64, Vec<f64>, f64, Vec<f64>)> = None;
-    let (mut a_prev, mut dphi_prev) = (0.0, phi0);
-    for _ in 0..3 {
-        if !(alpha.is_finite() && alpha > 0.0) {
-            break;
-        }
-        let xa = axpy(x, alpha, d);
+    if a1.is_finite() && a1 > 0.0 {
+        let xa = axpy(x, a1, d);
         let (ea, ga) = p.eval(&xa, true);
         let dphi = dotv(&ga, d);
-        if ea < e0 && best.as_ref().is_none_or(|b| ea < b.2) {
-            best = Some((alpha, xa, ea, ga));
+        if ea < e0 {
+            if dphi.abs() <= LINE_ACCEPT * phi0.abs() {
+                return Some((a1, xa, ea, ga));
+            }
+            best = Some((a1, xa, ea, ga));
         }
-        if dphi.abs() <= 1e-3 * phi0.abs() {
-            break;
+        // Secant on φ' between 0 and a1.
+        let denom = dphi - phi0;
+        if denom > 0.0 {
+            let a2 = -phi0 * a1 / denom;
+            if a2.is_finite() && a2 > 0.0 {
+                let xb = axpy(x, a2, d);
+                let (eb, gb) = p.eval(&xb, true);
+                if eb < e0 && best.as_ref().is_none_or(|b| eb < b.2) {
+                    best = Some((a2, xb, eb, gb));
+                }
+            }
         }
-        // Secant (finite-difference Newton) update.
-        let denom = dphi - dphi_prev;
-        let next = if denom > 0.0 {
-            alpha - dphi * (alpha - a_prev) / denom
-        } else {
-            alpha * 2.0
-        };
-        a_prev = alpha;
-        dphi_prev = dphi;
-        alpha = next;
     }
-    if let Some((_, xa, ea, ga)) = best {
-        return Some((xa, ea, ga));
+    if best.is_some() {
+        return best;
     }
-    // Backtracking safeguard.
-    let mut alpha = if curv > 0.0 { -phi0 / curv } else { 1.0 };
+    let mut alpha = if a1.is_finite() && a1 > 0.0 {
+        a1
+    } else {
+        trial
+    };
     for _ in 0..30 {
         alpha *= 0.5;
         let xa = axpy(x, alpha, d);
         let (ea, _) = p.eval(&xa, false);
         if ea < e0 {
             let (_, ga) = p.eval(&xa, true);
-            return Some((xa, ea, ga));
+            return Some((alpha, xa, ea, ga));
         }
     }
     None
@@ -570,6 +736,22 @@ pub fn optimize_with(
     weight: CurvatureWeight,
     progress: &dyn Progress,
 ) -> OptimizeStats {
+    optimize_frozen(graph, points, cfg, weight, &[], progress)
+}
+
+/// [`optimize_with`] where the patches with `frozen[k]` (missing entries:
+/// false) keep their LSF and take no part in the energy: neither their own
+/// terms nor any consistency edge to them count, and λ_k's average patch
+/// size is that of the others. A tile freezes the fringe of its halo, the
+/// patches the halo box cuts ([`crate::pipeline::tiled`]).
+pub fn optimize_frozen(
+    graph: &mut PatchGraph,
+    points: &[[f64; 3]],
+    cfg: &Config,
+    weight: CurvatureWeight,
+    frozen: &[bool],
+    progress: &dyn Progress,
+) -> OptimizeStats {
     let iters = cfg.optimize.max_iterations;
     progress.start("patch optimize", Some(iters as u64));
     let mut stats = OptimizeStats {
@@ -580,18 +762,30 @@ pub fn optimize_with(
         progress.finish("patch optimize");
         return stats;
     }
-    let p = build_problem(graph, points, cfg, weight);
+    let p = build_problem(graph, points, cfg, weight, frozen);
+    if p.free == 0 {
+        progress.finish("patch optimize");
+        stats.gap_after = stats.gap_before;
+        return stats;
+    }
     let pc = p.preconditioner();
     let mut x = initial_x(graph);
+    p.ridge_start(&mut x);
     let (mut e, mut g) = p.eval(&x, true);
     stats.energy.push(e);
     let mut z = precondition(&pc, &g);
     let mut d: Vec<f64> = z.iter().map(|v| -v).collect();
     let mut gz = dotv(&g, &z);
+    // The preconditioned direction's natural step is 1 (the block-Newton
+    // step); later trials start from the step the previous search took.
+    let mut trial = 1.0;
     for _ in 0..iters {
-        let Some((xn, en, gn)) = line_search(&p, &x, e, &g, &d) else {
+        let Some((alpha, xn, en, gn)) = line_search(&p, &x, e, &g, &d, trial) else {
             break;
         };
+        // Kept in a range where the energy-only curvature estimate
+        // 2(φ(t) − φ(0) − tφ'(0))/t² does not cancel away.
+        trial = alpha.clamp(1e-3, 1e3);
         let rel = (e - en) / e.abs().max(f64::MIN_POSITIVE);
         x = xn;
         e = en;
@@ -620,6 +814,9 @@ pub fn optimize_with(
         .par_iter_mut()
         .enumerate()
         .for_each(|(k, patch)| {
+            if p.is_frozen(k) {
+                return;
+            }
             for i in 0..6 {
                 patch.lsf.c[i] = x[6 * k + i] * w[i];
             }
@@ -639,6 +836,7 @@ pub fn optimize_with(
             .sigma();
         });
     stats.gap_after = consistency_gap(graph);
+    stats.evaluations = p.evals.load(Ordering::Relaxed);
     progress.finish("patch optimize");
     stats
 }
@@ -705,7 +903,7 @@ mod tests {
         cfg.patch.sigma = crate::config::Length::Value(0.15);
         let (g, _) = crate::patch::init::init(&pts, &cfg, &crate::progress::Silent).unwrap();
         // Make some patches sparse so the curvature term is active.
-        let p = build_problem(&g, &pts, &cfg, CurvatureWeight::Half);
+        let p = build_problem(&g, &pts, &cfg, CurvatureWeight::Half, &[]);
         let mut x = initial_x(&g);
         for (i, v) in x.iter_mut().enumerate() {
             *v += 1e-3 * ((i * 31) as f64).cos();
