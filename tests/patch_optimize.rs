@@ -9,7 +9,7 @@ use patchgraph::patch::init::init;
 use patchgraph::patch::optimize::{
     consistency_gap, optimize, optimize_frozen, optimize_with, patch_energies, CurvatureWeight,
 };
-use patchgraph::patch::PatchGraph;
+use patchgraph::patch::{Lsf, PatchGraph};
 use patchgraph::progress::Silent;
 
 fn sphere_graph(noise_frac: f64, seed: u64) -> (Vec<[f64; 3]>, PatchGraph, Config, f64) {
@@ -144,7 +144,9 @@ fn curvature_weight_choice() {
 /// The thinned sphere of `curvature_weight_choice`: a quarter of the points
 /// kept on the lower half, so many patches there have under half the
 /// average points and the curvature term weighs them.
-fn thinned_sphere() -> (Vec<[f64; 3]>, PatchGraph, Config) {
+/// Also returns each patch's own least-squares fit (init's start differs
+/// from it for sparse patches, see `patch::init::initial_lsfs`).
+fn thinned_sphere() -> (Vec<[f64; 3]>, PatchGraph, Config, Vec<Lsf>) {
     let (pts, _, cfg, _) = sphere_graph(0.004, 2);
     let pts: Vec<[f64; 3]> = pts
         .into_iter()
@@ -152,13 +154,20 @@ fn thinned_sphere() -> (Vec<[f64; 3]>, PatchGraph, Config) {
         .filter(|(i, p)| p[2] > 0.0 || i % 4 == 0)
         .map(|(_, p)| p)
         .collect();
-    let (g, _) = init(&pts, &cfg, &Silent).unwrap();
-    (pts, g, cfg)
+    let (g, st) = init(&pts, &cfg, &Silent).unwrap();
+    let own = st.fits.iter().map(|f| f.lsf).collect();
+    (pts, g, cfg, own)
 }
 
 #[test]
 fn small_patches_start_from_their_ridge_fit() {
-    let (pts, g0, cfg) = thinned_sphere();
+    let (pts, mut g0, cfg, own) = thinned_sphere();
+    // From the plain least-squares fits: init starts sparse patches from a
+    // neighbourhood fit instead, which the ridge start keeps (unit test
+    // `ridge_start_keeps_a_start_that_is_not_the_own_fit`).
+    for (p, l) in g0.patches.iter_mut().zip(&own) {
+        p.lsf = *l;
+    }
     let plain = patch_energies(&g0, &pts, &cfg, CurvatureWeight::Paper);
     let n = plain.len() as f64;
     let e_plain: f64 = plain.iter().map(|e| e.total()).sum::<f64>() / n;

@@ -10,6 +10,8 @@
 
 use patchgraph::config::Config;
 use patchgraph::patch::init::init;
+use patchgraph::patch::optimize::optimize;
+use patchgraph::patch::{Lsf, PatchGraph};
 use patchgraph::progress::Silent;
 use patchgraph::synth::{sample_tls, Scene, SceneKind, SceneParams, TlsParams};
 
@@ -38,11 +40,9 @@ fn tls_room() -> (Scene, Vec<[f64; 3]>) {
 /// Per floor patch (centre within 5 cm of z = 0, normal within 10° of
 /// vertical, no centre above 5 cm within 2σ, so away from walls, bench and
 /// pillar): the RMS of the LSF's world height on 16 points of a ring at σ.
-/// Returns (point count, RMS height) per patch, for the starting LSFs and
-/// for the patches' own least-squares fits.
-fn floor_heights(points: &[[f64; 3]]) -> (Vec<(usize, f64, f64)>, f64) {
-    let cfg = Config::default();
-    let (graph, stats) = init(points, &cfg, &Silent).expect("init");
+/// Returns (point count, RMS height of `graph`'s LSF, RMS height of
+/// `own[k]`) per patch.
+fn floor_rows(graph: &PatchGraph, own: &[Lsf]) -> Vec<(usize, f64, f64)> {
     let s = graph.sigma;
     let high: Vec<[f64; 3]> = graph
         .patches
@@ -62,7 +62,7 @@ fn floor_heights(points: &[[f64; 3]]) -> (Vec<(usize, f64, f64)>, f64) {
         {
             continue;
         }
-        let rms = |lsf: &patchgraph::patch::Lsf| {
+        let rms = |lsf: &Lsf| {
             let mut ss = 0.0;
             for i in 0..16 {
                 let a = i as f64 * std::f64::consts::TAU / 16.0;
@@ -72,9 +72,25 @@ fn floor_heights(points: &[[f64; 3]]) -> (Vec<(usize, f64, f64)>, f64) {
             }
             (ss / 16.0).sqrt()
         };
-        out.push((p.points.len(), rms(&p.lsf), rms(&stats.fits[k].lsf)));
+        out.push((p.points.len(), rms(&p.lsf), rms(&own[k])));
     }
-    (out, s)
+    out
+}
+
+/// [`floor_rows`] of the initial graph: starting LSFs against the
+/// patches' own least-squares fits.
+fn floor_heights(points: &[[f64; 3]]) -> (Vec<(usize, f64, f64)>, f64) {
+    let cfg = Config::default();
+    let (graph, stats) = init(points, &cfg, &Silent).expect("init");
+    let own: Vec<Lsf> = stats.fits.iter().map(|f| f.lsf).collect();
+    (floor_rows(&graph, &own), graph.sigma)
+}
+
+/// Median of `v` and how many exceed `over`.
+fn median_over(mut v: Vec<f64>, over: f64) -> (f64, usize) {
+    v.sort_by(f64::total_cmp);
+    let n = v.iter().filter(|&&h| h > over).count();
+    (v[v.len() / 2], n)
 }
 
 #[test]
@@ -129,4 +145,54 @@ fn sparse_floor_patches_start_from_smooth_fits() {
         start_med < 0.5 * dense_med,
         "start {start_med} dense {dense_med}"
     );
+}
+
+/// The optimiser's ridge start (a patch under half the average count
+/// starts from the minimiser of its own fit and curvature terms) used to
+/// replace the neighbourhood start above by a fit to the sparse patch's own
+/// 2–5 points: a plane through them, tilted by their noise. It now keeps a
+/// start that is not the patch's own least-squares fit. Measured on the
+/// optimiser's start (0 iterations) and after its default 10.
+#[test]
+fn optimiser_keeps_the_neighbourhood_start_of_sparse_patches() {
+    let (_, points) = tls_room();
+    let mut cfg = Config::default();
+    let (graph, stats) = init(&points, &cfg, &Silent).expect("init");
+    let own: Vec<Lsf> = stats.fits.iter().map(|f| f.lsf).collect();
+    let start = floor_rows(&graph, &own);
+    let mut counts: Vec<usize> = start.iter().map(|f| f.0).collect();
+    counts.sort_unstable();
+    let median = counts[counts.len() / 2];
+    let sparse = |rows: &[(usize, f64, f64)]| -> Vec<f64> {
+        rows.iter()
+            .filter(|f| 2 * f.0 < median)
+            .map(|f| f.1)
+            .collect()
+    };
+    let mut run = |iters: usize| {
+        cfg.optimize.max_iterations = iters;
+        let mut g = graph.clone();
+        optimize(&mut g, &points, &cfg, &Silent);
+        median_over(sparse(&floor_rows(&g, &own)), 0.02)
+    };
+    let (m0, o0) = run(0);
+    let (m10, o10) = run(10);
+    let (ms, os) = median_over(sparse(&start), 0.02);
+    let n = sparse(&start).len();
+    eprintln!(
+        "{n} sparse floor patches: ring height median / over 2 cm: init start {ms:.4} / {os}, \
+         optimiser start {m0:.4} / {o0}, after 10 iterations {m10:.4} / {o10}"
+    );
+    assert!(n >= 10, "{n} sparse floor patches");
+    // The optimiser starts where init left the sparse patches (the one
+    // fewer over 2 cm had no agreeing neighbour and takes the ridge start).
+    // With the ridge start replacing every sparse start: median 0.0176 m,
+    // 21 over 2 cm; after 10 iterations 0.0196 m and 26.
+    assert!(
+        m0 <= 1.1 * ms && o0 <= os,
+        "start {m0} / {o0}, init {ms} / {os}"
+    );
+    // And the descent keeps them smooth (0.0060 m, 5 when written).
+    assert!(m10 < 0.01, "after 10: median {m10}");
+    assert!(o10 <= 10, "after 10: {o10} over 2 cm");
 }
