@@ -220,6 +220,101 @@ fn three_faces_of_one_tile_on_a_seam_edge_are_reported_not_cut() {
     assert_eq!(m.topology, topo);
 }
 
+/// A flat sheet of ρ-spaced grid cells on both sides of the work
+/// directory's seam plane (columns `-4..4` from the plane, rows `0..8`),
+/// split into its two tiles at the plane, without the cells touching the
+/// grid points in `holes` (column, row). Returns the two tiles' vertices,
+/// faces and seam vertices.
+#[allow(clippy::type_complexity)]
+fn sheet_tiles(
+    work: &Path,
+    c: &Config,
+    holes: &[(i32, i32)],
+) -> [(Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<u32>); 2] {
+    let (seams, _) = tiled_mesh::prepare_seams(work, c).unwrap();
+    let (sm, rho) = (seams.seams[0], seams.edge_length);
+    let ax = sm.axis as usize;
+    let at = |i: i32, j: i32| {
+        let mut p = [0.0; 3];
+        p[ax] = sm.at + i as f64 * rho;
+        p[1 - ax] = j as f64 * rho;
+        p
+    };
+    // Counter-clockwise seen from +z whichever axis the seam crosses.
+    let ccw = ax == 0;
+    std::array::from_fn(|t| {
+        let cols = if t == 0 { -4..0 } else { 0..4 };
+        let mut index: std::collections::HashMap<(i32, i32), u32> = Default::default();
+        let (mut vs, mut fs, mut seam) = (Vec::new(), Vec::new(), Vec::new());
+        for i in cols {
+            for j in 0..8 {
+                let cell = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)];
+                for tri in [[0, 1, 2], [0, 2, 3]] {
+                    let q = tri.map(|k| cell[k]);
+                    if q.iter().any(|g| holes.contains(g)) {
+                        continue;
+                    }
+                    let mut f = q.map(|g| {
+                        *index.entry(g).or_insert_with(|| {
+                            vs.push(at(g.0, g.1));
+                            if g.0 == 0 {
+                                seam.push(vs.len() as u32 - 1);
+                            }
+                            vs.len() as u32 - 1
+                        })
+                    });
+                    if !ccw {
+                        f.swap(1, 2);
+                    }
+                    fs.push(f);
+                }
+            }
+        }
+        (vs, fs, seam)
+    })
+}
+
+#[test]
+fn a_hole_both_tiles_leave_at_a_seam_is_filled_by_the_merge() {
+    let (d, c) = work_2x1();
+    let w = d.path();
+    // The cells round seam point (0, 4) are missing in both tiles (both
+    // fronts stopped short of it), and those round (-2, 6), a hole of
+    // tile 0 alone beside the seam that holds no seam vertex.
+    for (id, (vs, fs, seam)) in sheet_tiles(w, &c, &[(0, 4), (-2, 6)])
+        .into_iter()
+        .enumerate()
+    {
+        put_tile(w, id as u32, &vs, &fs, &seam);
+    }
+    let m = streamed_equals_whole(w, &c);
+    eprintln!("{:?}\n{:?}", m.weld, m.topology);
+    // The seam hole (a hexagon: the six cells round the point) is closed
+    // by four faces; the tile's own hole and the outer border stay.
+    assert_eq!(m.weld.band_holes_filled, 1);
+    assert_eq!(m.weld.band_fill_faces, 4);
+    let t = &m.topology;
+    assert_eq!(
+        (t.faces, t.boundary_loops, t.components),
+        (128 - 12 + 4, 2, 1)
+    );
+    assert_eq!(t.boundary_edges, 2 * (8 + 8) + 6);
+    assert_eq!(
+        (t.non_manifold_edges, t.non_manifold_vertices),
+        (0, 0),
+        "{t:?}"
+    );
+    assert_eq!(t.inconsistent_orientation_edges, 0);
+    assert_eq!(t.self_intersecting_edges, 0);
+    // Without the seam hole nothing is filled.
+    for (id, (vs, fs, seam)) in sheet_tiles(w, &c, &[(-2, 6)]).into_iter().enumerate() {
+        put_tile(w, id as u32, &vs, &fs, &seam);
+    }
+    let m = streamed_equals_whole(w, &c);
+    assert_eq!(m.weld.band_holes_filled, 0);
+    assert_eq!(m.topology.boundary_loops, 2);
+}
+
 #[test]
 fn a_corrupt_tile_mesh_is_an_error_naming_the_tile() {
     let (d, c) = work_2x1();

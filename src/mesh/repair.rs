@@ -219,6 +219,49 @@ pub(crate) fn fill_seam_gaps(
     st
 }
 
+/// Fills holes of the faces along a merged mesh's seams (issue #6 item 2,
+/// the `merge` stage): where both tiles' fronts stopped short of a seam
+/// curve, or one tile left a stretch its own fill could not reach. Each
+/// loop, in fill orientation (every step the reverse of a face's half-edge
+/// that has no twin), is triangulated as it is, with the repair's fill
+/// and checks (no existing edge re-made, no sliver, no fold beyond
+/// `max_dihedral_deg` off edges between two feature vertices, no crossing
+/// with `faces`). No face is removed around a hole: `faces` is a band cut
+/// out of a streamed mesh, written before the fills are known. Loops are
+/// filled in order, each seeing the fills before it. Returns each loop's
+/// fill (`None`: refused or no longer a hole). Adds no vertex.
+pub(crate) fn fill_band_holes(
+    pos: &[V3],
+    kinds: &[VertexKind],
+    faces: &[[u32; 3]],
+    loops: &[Vec<u32>],
+    rho: f64,
+    max_dihedral_deg: f64,
+) -> Vec<Option<Vec<[u32; 3]>>> {
+    let cons: FastMap<u64, LineKind> = FastMap::default();
+    let mut he: FastMap<u64, u32> = FastMap::default();
+    he.reserve(faces.len() * 3);
+    for (fi, f) in faces.iter().enumerate() {
+        for k in 0..3 {
+            he.insert(key(f[k], f[(k + 1) % 3]), fi as u32);
+        }
+    }
+    let mut r = Repair::new(pos, kinds, &cons, faces.to_vec(), he, rho);
+    r.max_dihedral = max_dihedral_deg.to_radians();
+    let none = BTreeSet::new();
+    loops
+        .iter()
+        .map(|lp| {
+            if lp.len() < 3 || too_big(pos, lp, rho) || !r.still_open(lp) {
+                return None;
+            }
+            let n0 = r.faces.len();
+            r.try_fill(lp, &none)?;
+            Some(r.faces[n0..].to_vec())
+        })
+        .collect()
+}
+
 /// Is loop `lp` beyond what the fill handles (too many edges or too long)?
 fn too_big(pos: &[V3], lp: &[u32], rho: f64) -> bool {
     let perim: f64 = lp

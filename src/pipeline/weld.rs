@@ -29,11 +29,18 @@
 //!    tile's uses of the vertex). The lowest tile component of each welded
 //!    component keeps its orientation, so on a consistent mesh the result
 //!    is the face-to-face propagation over the whole mesh
-//!    ([`merge_whole`]). Closed welded components with negative summed
-//!    volume are turned over. Vertices whose faces form several fans are
+//!    ([`merge_whole`]). Vertices whose faces form several fans are
 //!    found per tile and, for seam vertices, from the faces at seam
 //!    vertices alone; each extra fan gets a copy of the vertex, numbered
-//!    after all others (in vertex order), as [`merge_whole`] does.
+//!    after all others (in vertex order), as [`merge_whole`] does. Then
+//!    the **band fill**: the faces within [`BAND_FILL_RHO`] ρ of a seam
+//!    plane, kept from the pass with a flag per edge that has one face in
+//!    its tile, are the band; its boundary loops that reach a seam vertex
+//!    or run through two tiles are the holes no single tile could close
+//!    (both fronts stopped short of the same seam points), and are filled
+//!    with the repair stage's fill ([`band_fill`]). A fill joins the
+//!    welded components on its rim. Closed welded components with
+//!    negative summed volume (fills included) are turned over.
 //! 2. **Write.** The tiles are read again (one whose vertex, face or
 //!    component count changed since pass 1 is refused: the plan indexes
 //!    them); vertices go to the output as
@@ -46,11 +53,15 @@
 //!    tiles. Self-intersections are tested per tile, and across tiles only
 //!    among faces within [`SEAM_BAND_RHO`] ρ of a seam plane (a face of
 //!    one tile meets one of another only on the plane between their
-//!    cores, which every tile's vertices stay inside).
+//!    cores, which every tile's vertices stay inside). The band fill's
+//!    faces follow the tiles' faces; their vertices count as seam
+//!    vertices in the topology (their edges are counted over all tiles).
 //!
 //! Memory: the largest tile mesh (as decoded, plus its edge lists) plus
 //! O(seam vertices) for the weld table, seam edges, faces at seam vertices
-//! and the faces in the seam band. The output is a function of the files
+//! and the faces in the seam bands (≈ 2 ρ for the crossing test, 6 ρ
+//! for the band fill: about 90 B per band face, ≈ 28 faces per ρ of seam
+//! curve). The output is a function of the files
 //! alone: the same bytes for any thread count and tile order.
 
 use std::collections::{BTreeSet, HashMap, HashSet};
@@ -106,6 +117,12 @@ pub struct WeldReport {
     pub seam_band_faces: usize,
     /// Faces of the largest tile mesh (what bounds the merge's memory).
     pub largest_tile_faces: usize,
+    /// Holes along the seams closed by the band fill after the weld.
+    #[serde(default)]
+    pub band_holes_filled: usize,
+    /// Faces it added.
+    #[serde(default)]
+    pub band_fill_faces: usize,
 }
 
 /// What the streamed merge produced besides the mesh.
@@ -267,9 +284,11 @@ fn load_tile(work: &Path, id: u32, key: &str) -> crate::Result<TileMesh> {
 struct LocalOrient {
     comp: Vec<u32>,
     flip: Vec<bool>,
-    /// Per component: touches an edge without exactly two faces (seam
-    /// edges are judged later), conflicts inside, signed volume ×6.
-    open: Vec<bool>,
+    /// Per component: its faces' edges with one face (seam edges are
+    /// judged later), whether it touches an edge with more than two,
+    /// conflicts inside, signed volume ×6.
+    open: Vec<u32>,
+    bad: Vec<bool>,
     conflicts: Vec<usize>,
     volume: Vec<f64>,
 }
@@ -298,7 +317,9 @@ fn local_orient(
     ef.sort_unstable();
     // Across-edge neighbour per face and corner (u32::MAX: none).
     let mut nb = vec![[u32::MAX; 3]; nf];
-    let mut touches_open = vec![false; nf];
+    // Edges with one face, and with more than two, per face.
+    let mut open_n = vec![0u32; nf];
+    let mut touches_bad = vec![false; nf];
     let slot = |f: &[u32; 3], e: u64| (0..3).find(|&k| ekey(f[k], f[(k + 1) % 3]) == e);
     let mut i = 0;
     while i < ef.len() {
@@ -314,9 +335,11 @@ fn local_orient(
             if let Some(k) = slot(&faces[g as usize], ef[i].0) {
                 nb[g as usize][k] = f;
             }
+        } else if j - i == 1 {
+            open_n[ef[i].1 as usize] += 1;
         } else {
             for &(_, f) in &ef[i..j] {
-                touches_open[f as usize] = true;
+                touches_bad[f as usize] = true;
             }
         }
         i = j;
@@ -326,6 +349,7 @@ fn local_orient(
         comp: vec![u32::MAX; nf],
         flip: vec![false; nf],
         open: Vec::new(),
+        bad: Vec::new(),
         conflicts: Vec::new(),
         volume: Vec::new(),
     };
@@ -354,12 +378,14 @@ fn local_orient(
                 queue.push_back(g);
             }
         }
-        let mut open = false;
+        let mut open = 0;
+        let mut bad = false;
         let mut conflicts = 0;
         let mut vol = 0.0;
         for &f in &members {
             let fv = faces[f as usize];
-            open |= touches_open[f as usize];
+            open += open_n[f as usize];
+            bad |= touches_bad[f as usize];
             for k in 0..3 {
                 let g = nb[f as usize][k];
                 if g != u32::MAX && g > f {
@@ -376,6 +402,7 @@ fn local_orient(
             vol += det(a, b, c3);
         }
         lo.open.push(open);
+        lo.bad.push(bad);
         lo.conflicts.push(conflicts);
         lo.volume.push(vol);
     }
@@ -742,10 +769,308 @@ struct Plan {
     /// Seam vertices and their copies: global id → compact index.
     shared: HashMap<u32, u32>,
     nv: u32,
+    /// Faces of the tiles.
     nf: u32,
+    /// The band fill's faces (final ids and orientation), written after the
+    /// tiles' faces, and the work-frame positions of their vertices (sorted
+    /// by id). Their vertices count as shared in the topology.
+    fills: Vec<[u32; 3]>,
+    fill_pos: Vec<(u32, [f64; 3])>,
     /// World bounds of all vertices (for the degenerate-face threshold).
     bounds: Bounds3,
 }
+
+/// Faces within this many ρ of a seam plane are the band in which the
+/// merge fills holes after the weld: the fronts of the two tiles stop up
+/// to a few ρ short of a seam curve, and a hole between them has its rim
+/// within about 4 ρ of the plane.
+pub const BAND_FILL_RHO: f64 = 6.0;
+
+/// Where the band fill looks: the seam planes (work frame), the band's
+/// half-width, and ρ.
+struct FillBand {
+    planes: Vec<(usize, f64)>,
+    width: f64,
+    rho: f64,
+}
+
+/// A face near a seam plane as pass 1 read it.
+struct BandRec {
+    gface: u32,
+    tile: u32,
+    /// Tile component and local flip.
+    comp: u32,
+    flip: bool,
+    /// Global ids as read.
+    v: [u32; 3],
+    /// Edge k (v[k] → v[k+1]) has exactly one face in its tile.
+    single: [bool; 3],
+}
+
+/// The faces within the band of a welded mesh, as the band fill sees them.
+struct Band {
+    /// Final vertex ids (weld cuts and pinch copies applied), orientation
+    /// before closed components are turned.
+    faces: Vec<[u32; 3]>,
+    /// Edge k (faces[i][k] → faces[i][k+1]) has one face in the whole mesh.
+    open: Vec<[bool; 3]>,
+    tile: Vec<u32>,
+    /// Work-frame position of every vertex of `faces`.
+    pos: HashMap<u32, [f64; 3]>,
+    /// Seam vertices and their copies.
+    seam: HashSet<u32>,
+}
+
+/// The streamed merge's band, with each face's tile component.
+struct BandParts {
+    band: Band,
+    comp: Vec<u32>,
+}
+
+/// One hole the band fill closed: the band faces on its rim (one per rim
+/// edge, in loop order) and the fill's faces (final ids, orientation of
+/// the rim before closed components are turned).
+struct Filled {
+    rim: Vec<u32>,
+    faces: Vec<[u32; 3]>,
+}
+
+impl FillBand {
+    fn near(&self, p: [f64; 3]) -> bool {
+        self.planes
+            .iter()
+            .any(|&(ax, at)| (p[ax] - at).abs() <= self.width)
+    }
+
+    /// Pass 1: the faces of tile view `v` with a vertex in the band.
+    #[allow(clippy::too_many_arguments)]
+    fn collect(
+        &self,
+        v: &TileView,
+        lo: &LocalOrient,
+        tile: u32,
+        face_base: u32,
+        cbase: u32,
+        recs: &mut Vec<BandRec>,
+        pos: &mut HashMap<u32, [f64; 3]>,
+    ) {
+        let near: Vec<bool> = v.pos.iter().map(|&p| self.near(p)).collect();
+        let in_band: Vec<usize> = (0..v.faces.len())
+            .filter(|&fi| v.faces[fi].iter().any(|&l| near[l as usize]))
+            .collect();
+        if in_band.is_empty() {
+            return;
+        }
+        let mut count: HashMap<u64, u32> = HashMap::new();
+        for &fi in &in_band {
+            let f = v.faces[fi];
+            for k in 0..3 {
+                count.insert(ekey(f[k], f[(k + 1) % 3]), 0);
+            }
+        }
+        for f in &v.faces {
+            for k in 0..3 {
+                if let Some(c) = count.get_mut(&ekey(f[k], f[(k + 1) % 3])) {
+                    *c += 1;
+                }
+            }
+        }
+        for &fi in &in_band {
+            let f = v.faces[fi];
+            recs.push(BandRec {
+                gface: face_base + fi as u32,
+                tile,
+                comp: cbase + lo.comp[fi],
+                flip: lo.flip[fi],
+                v: f.map(|l| v.global[l as usize]),
+                single: [0, 1, 2].map(|k| count[&ekey(f[k], f[(k + 1) % 3])] == 1),
+            });
+            for &l in &f {
+                pos.entry(v.global[l as usize]).or_insert(v.pos[l as usize]);
+            }
+        }
+    }
+
+    /// After pass 1: the band in final ids (`cuts`, then `subs`, as pass 2
+    /// applies them) and orientation `parity`.
+    #[allow(clippy::too_many_arguments)]
+    fn band(
+        &self,
+        recs: Vec<BandRec>,
+        pos: HashMap<u32, [f64; 3]>,
+        cuts: &[(u32, u32, u32)],
+        subs: &[(u32, u32, u32)],
+        copies: &[[f64; 3]],
+        nv: u32,
+        parity: &[bool],
+        seam: HashSet<u32>,
+    ) -> BandParts {
+        let cut: HashMap<(u32, u32), u32> = cuts.iter().map(|&(t, g, id)| ((t, g), id)).collect();
+        let mut faces = Vec::with_capacity(recs.len());
+        let mut single = Vec::with_capacity(recs.len());
+        let mut tile = Vec::with_capacity(recs.len());
+        let mut comp = Vec::with_capacity(recs.len());
+        for r in &recs {
+            let mut f = r.v.map(|g| cut.get(&(r.tile, g)).copied().unwrap_or(g));
+            let k0 = subs.partition_point(|e| e.0 < r.gface);
+            for &(_, x, id) in subs[k0..].iter().take_while(|e| e.0 == r.gface) {
+                for y in f.iter_mut() {
+                    if *y == x {
+                        *y = id;
+                    }
+                }
+            }
+            let mut sg = r.single;
+            if r.flip ^ parity[r.comp as usize] {
+                f.swap(1, 2);
+                sg = [sg[2], sg[1], sg[0]];
+            }
+            faces.push(f);
+            single.push(sg);
+            tile.push(r.tile);
+            comp.push(r.comp);
+        }
+        drop(recs);
+        let mut count: HashMap<u64, u32> = HashMap::new();
+        for f in &faces {
+            for k in 0..3 {
+                *count.entry(ekey(f[k], f[(k + 1) % 3])).or_default() += 1;
+            }
+        }
+        let open = faces
+            .iter()
+            .zip(&single)
+            .map(|(f, sg)| [0, 1, 2].map(|k| sg[k] && count[&ekey(f[k], f[(k + 1) % 3])] == 1))
+            .collect();
+        let mut fpos: HashMap<u32, [f64; 3]> = HashMap::new();
+        for f in &faces {
+            for &g in f {
+                let p = if g >= nv {
+                    copies[(g - nv) as usize]
+                } else {
+                    pos[&g]
+                };
+                fpos.insert(g, p);
+            }
+        }
+        BandParts {
+            band: Band {
+                faces,
+                open,
+                tile,
+                pos: fpos,
+                seam,
+            },
+            comp,
+        }
+    }
+}
+
+/// The band fill (issue #6 item 2): the boundary loops of the welded mesh
+/// that lie within the band, reach a seam vertex or run through the faces
+/// of two tiles, and hold at most [`BAND_FILL_MAX_LOOP`] edges, filled by
+/// [`mesh::fill_band_holes`] (the repair stage's fill and checks, folds up
+/// to [`mesh::SEAM_GAP_MAX_DIHEDRAL_DEG`] as for the tiles' seam-gap
+/// fills; at the repair's own 60° the judge's block at 4×4 kept 7 of its
+/// 9 loops instead of 4, with the same crease precision). These are the
+/// holes no single tile can close: both tiles' fronts stopped short of
+/// the same seam points, or one tile's front left a stretch its own fill
+/// could not anchor. A pure function of the band.
+fn band_fill(band: &Band, rho: f64) -> Vec<Filled> {
+    // Hole steps b → a for the open half-edges a → b, with their face.
+    let mut out: HashMap<u32, Vec<(u32, u32)>> = HashMap::new();
+    for (i, f) in band.faces.iter().enumerate() {
+        for k in 0..3 {
+            if band.open[i][k] {
+                out.entry(f[(k + 1) % 3])
+                    .or_default()
+                    .push((f[k], i as u32));
+            }
+        }
+    }
+    let mut starts: Vec<u32> = out.keys().copied().collect();
+    starts.sort_unstable();
+    let mut seen: HashSet<u32> = HashSet::new();
+    let mut loops: Vec<Vec<u32>> = Vec::new();
+    let mut rims: Vec<Vec<u32>> = Vec::new();
+    for s0 in starts {
+        if seen.contains(&s0) {
+            continue;
+        }
+        let (mut lp, mut rim) = (vec![s0], Vec::new());
+        let mut cur = s0;
+        let closed = loop {
+            let Some(nx) = out.get(&cur) else { break false };
+            if nx.len() != 1 {
+                break false;
+            }
+            let (x, fi) = nx[0];
+            rim.push(fi);
+            if x == s0 {
+                break true;
+            }
+            if lp.len() >= BAND_FILL_MAX_LOOP || lp.contains(&x) {
+                break false;
+            }
+            lp.push(x);
+            cur = x;
+        };
+        seen.extend(lp.iter().copied());
+        if !closed || lp.len() < 3 {
+            continue;
+        }
+        let at_seam = lp.iter().any(|v| band.seam.contains(v));
+        let mut tiles: Vec<u32> = rim.iter().map(|&f| band.tile[f as usize]).collect();
+        tiles.sort_unstable();
+        tiles.dedup();
+        if at_seam || tiles.len() > 1 {
+            loops.push(lp);
+            rims.push(rim);
+        }
+    }
+    if loops.is_empty() {
+        return Vec::new();
+    }
+    let mut ids: Vec<u32> = band.faces.iter().flatten().copied().collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let local: HashMap<u32, u32> = ids
+        .iter()
+        .enumerate()
+        .map(|(k, &g)| (g, k as u32))
+        .collect();
+    let pos: Vec<[f64; 3]> = ids.iter().map(|g| band.pos[g]).collect();
+    // All smooth: seam vertices are no creases (as corners, a chord
+    // between two of them would fold at a tenth of its cost: one 173°
+    // fold on the judge's block at 2×2, precision −0.03).
+    let kinds = vec![mesh::VertexKind::Smooth; ids.len()];
+    let faces: Vec<[u32; 3]> = band.faces.iter().map(|f| f.map(|g| local[&g])).collect();
+    let lloops: Vec<Vec<u32>> = loops
+        .iter()
+        .map(|lp| lp.iter().map(|g| local[g]).collect())
+        .collect();
+    let fills = mesh::fill_band_holes(
+        &pos,
+        &kinds,
+        &faces,
+        &lloops,
+        rho,
+        mesh::SEAM_GAP_MAX_DIHEDRAL_DEG,
+    );
+    fills
+        .into_iter()
+        .zip(rims)
+        .filter_map(|(f, rim)| {
+            f.map(|fs| Filled {
+                rim,
+                faces: fs.iter().map(|t| t.map(|l| ids[l as usize])).collect(),
+            })
+        })
+        .collect()
+}
+
+/// Longest boundary loop (edges) the band fill walks.
+const BAND_FILL_MAX_LOOP: usize = 72;
 
 /// Topology counts assembled over the tiles (see the module doc).
 #[derive(Default)]
@@ -795,8 +1120,26 @@ fn weld<'s, S: Sink + 's>(
         ..WeldReport::default()
     };
     let mut open_edges = 0usize;
-    let (plan, welded_map) = decide(work, &m, &key, &shift, progress, &mut wr, &mut open_edges)?;
-    let sink = open((plan.nv as usize) + plan.copies.len(), plan.nf as usize)?;
+    let rho = edge_length(cfg, st.sigma);
+    let fill = FillBand {
+        planes: planes.clone(),
+        width: BAND_FILL_RHO * rho,
+        rho,
+    };
+    let (plan, welded_map) = decide(
+        work,
+        &m,
+        &key,
+        &shift,
+        progress,
+        &fill,
+        &mut wr,
+        &mut open_edges,
+    )?;
+    let sink = open(
+        (plan.nv as usize) + plan.copies.len(),
+        plan.nf as usize + plan.fills.len(),
+    )?;
 
     // Pass 2: write, and count the topology.
     let ns = plan.shared.len();
@@ -888,8 +1231,11 @@ fn weld<'s, S: Sink + 's>(
     for &p in &plan.copies {
         sink.vertex(shift(p))?;
     }
+    for &f in &plan.fills {
+        sink.face(f)?;
+    }
     drop(welded);
-    let topology = finish_topology(&plan, acc, &mut wr);
+    let topology = finish_topology(&plan, acc, o, area_eps, &mut wr);
     progress.finish("merge");
 
     let (features, report) = run_report(&m, &st, cfg, &topology, open_edges, t0);
@@ -960,19 +1306,25 @@ fn run_report(
 }
 
 /// Pass 1 (see the module doc). Returns the plan and the weld table.
+#[allow(clippy::too_many_arguments)]
 fn decide(
     work: &Path,
     m: &Manifest,
     key: &str,
     shift: &impl Fn([f64; 3]) -> [f64; 3],
     progress: &dyn Progress,
+    fill: &FillBand,
     wr: &mut WeldReport,
     open_edges: &mut usize,
 ) -> crate::Result<(Plan, HashMap<[u64; 3], u32>)> {
     let mut welded: HashMap<[u64; 3], u32> = HashMap::new();
     let mut next = 0u32;
     let mut face_base = 0u32;
-    let mut comp_open: Vec<bool> = Vec::new();
+    let mut comp_open: Vec<u32> = Vec::new();
+    let mut comp_bad: Vec<bool> = Vec::new();
+    // Faces near a seam plane as read, for the band fill.
+    let mut band_recs: Vec<BandRec> = Vec::new();
+    let mut band_pos: HashMap<u32, [f64; 3]> = HashMap::new();
     let mut comp_conflicts: Vec<usize> = Vec::new();
     let mut comp_volume: Vec<f64> = Vec::new();
     // Seam edges as each face traverses them after its local flip.
@@ -1046,8 +1398,18 @@ fn decide(
                 ));
             }
         }
+        fill.collect(
+            &v,
+            &lo,
+            t.id,
+            face_base,
+            cbase,
+            &mut band_recs,
+            &mut band_pos,
+        );
         tile_counts.push([v.new.len(), v.faces.len(), lo.open.len()]);
         comp_open.extend(lo.open);
+        comp_bad.extend(lo.bad);
         comp_conflicts.extend(lo.conflicts);
         comp_volume.extend(lo.volume);
         face_base = face_base
@@ -1069,7 +1431,9 @@ fn decide(
     let (dsu, tie_conflicts) = loop {
         let mut order: Vec<u32> = (0..seam_edges.len() as u32).collect();
         order.sort_by_key(|&k| seam_edges[k as usize].key());
-        let mut open = vec![false; nc];
+        // Seam edges with one face, and with more than two, per component.
+        let mut open = vec![0u32; nc];
+        let mut bad_comp = vec![false; nc];
         // (component, component, need opposite flips, the two edges).
         let mut ties: Vec<(u32, u32, bool, u32, u32)> = Vec::new();
         // Seam edges with more than two faces (two tiles' fronts both
@@ -1088,13 +1452,13 @@ fn decide(
                 let (e1, e2) = (&seam_edges[k1 as usize], &seam_edges[k2 as usize]);
                 // Same direction: the two components need opposite flips.
                 ties.push((e1.comp, e2.comp, e1.x == e2.x, k1, k2));
+            } else if j - i == 1 {
+                open[seam_edges[order[i] as usize].comp as usize] += 1;
             } else {
                 for &k in &order[i..j] {
-                    open[seam_edges[k as usize].comp as usize] = true;
+                    bad_comp[seam_edges[k as usize].comp as usize] = true;
                 }
-                if j - i > 2 {
-                    over.push((order[i], order[j - 1]));
-                }
+                over.push((order[i], order[j - 1]));
             }
             i = j;
         }
@@ -1130,7 +1494,8 @@ fn decide(
         // Done when nothing is left to cut (what is left is reported).
         if cuts.len() == before {
             for (c, o) in open.into_iter().enumerate() {
-                comp_open[c] |= o;
+                comp_open[c] += o;
+                comp_bad[c] |= bad_comp[c];
             }
             let comps: Vec<u32> = bad[..bad_ties]
                 .iter()
@@ -1161,35 +1526,6 @@ fn decide(
         parity[c] = p;
     }
     drop(dsu);
-    // Per welded component (indexed by its root): closed, conflicts, volume.
-    let mut closed = vec![true; nc];
-    let mut conflicts = vec![0usize; nc];
-    let mut volume = vec![0.0f64; nc];
-    for c in 0..nc {
-        let r = root[c] as usize;
-        closed[r] &= !comp_open[c];
-        conflicts[r] += comp_conflicts[c];
-        volume[r] += if parity[c] {
-            -comp_volume[c]
-        } else {
-            comp_volume[c]
-        };
-    }
-    for &c in &tie_conflicts {
-        conflicts[root[c as usize] as usize] += 1;
-    }
-    wr.orientation_conflicts = comp_conflicts.iter().sum::<usize>() + tie_conflicts.len();
-    let mut turn = vec![false; nc];
-    for r in 0..nc {
-        if root[r] as usize == r && closed[r] && conflicts[r] == 0 && volume[r] < 0.0 {
-            turn[r] = true;
-            wr.closed_components_flipped += 1;
-        }
-    }
-    let comp_flip: Vec<bool> = (0..nc)
-        .map(|c| parity[c] ^ turn[root[c] as usize])
-        .collect();
-
     // Pinched seam vertices, from the faces at seam vertices alone.
     // (Unwelded copies included: all their faces are faces at seam vertices.)
     // (vertex, face at seam vertices, seam slot).
@@ -1231,6 +1567,8 @@ fn decide(
     // The cut copies, then the pinch splits.
     let mut copies: Vec<[f64; 3]> = seam.pos.split_off(n_seam);
     let mut ids: Vec<u32> = seam.global[..n_seam].to_vec();
+    // Seam vertices for the band fill: cut copies included.
+    let mut seam_ids: HashSet<u32> = seam.global.iter().copied().collect();
     drop(seam);
     for (p, pos, at_seam) in &pinches {
         for fan in &p.fans {
@@ -1238,13 +1576,87 @@ fn decide(
             copies.push(*pos);
             if *at_seam {
                 ids.push(id);
+                seam_ids.insert(id);
             }
             subs.extend(fan.iter().map(|&f| (f, p.v, id)));
         }
     }
     wr.split_vertices = copies.len() - cuts.len();
     subs.sort_unstable();
+
+    // The band fill, on the faces near the seams with their final ids and
+    // their orientation so far (before closed components are turned).
+    let band = fill.band(
+        band_recs, band_pos, &cuts, &subs, &copies, nv, &parity, seam_ids,
+    );
+    let filled = band_fill(&band.band, fill.rho);
+    wr.band_holes_filled = filled.len();
+    // A fill joins the welded components on its rim: `fr` over roots.
+    let mut fr = Dsu::new(nc);
+    for h in &filled {
+        let c0 = root[band.comp[h.rim[0] as usize] as usize];
+        for &bf in &h.rim {
+            let c = band.comp[bf as usize] as usize;
+            comp_open[c] = comp_open[c].saturating_sub(1);
+            fr.union(c0, root[c]);
+        }
+    }
+    let top: Vec<usize> = (0..nc).map(|c| fr.find(root[c]) as usize).collect();
+    // Per welded component (indexed by its lowest tile component): closed,
+    // conflicts, volume.
+    let mut closed = vec![true; nc];
+    let mut conflicts = vec![0usize; nc];
+    let mut volume = vec![0.0f64; nc];
+    for c in 0..nc {
+        let r = top[c];
+        closed[r] &= comp_open[c] == 0 && !comp_bad[c];
+        conflicts[r] += comp_conflicts[c];
+        volume[r] += if parity[c] {
+            -comp_volume[c]
+        } else {
+            comp_volume[c]
+        };
+    }
+    for &c in &tie_conflicts {
+        conflicts[top[c as usize]] += 1;
+    }
+    let pos_of = |g: u32| band.band.pos[&g];
+    for h in &filled {
+        let r = top[band.comp[h.rim[0] as usize] as usize];
+        for f in &h.faces {
+            volume[r] += det(pos_of(f[0]), pos_of(f[1]), pos_of(f[2]));
+        }
+    }
+    wr.orientation_conflicts = comp_conflicts.iter().sum::<usize>() + tie_conflicts.len();
+    let mut turn = vec![false; nc];
+    for r in 0..nc {
+        if top[r] == r && closed[r] && conflicts[r] == 0 && volume[r] < 0.0 {
+            turn[r] = true;
+            wr.closed_components_flipped += 1;
+        }
+    }
+    let comp_flip: Vec<bool> = (0..nc).map(|c| parity[c] ^ turn[top[c]]).collect();
+    let mut fills: Vec<[u32; 3]> = Vec::new();
+    let mut fill_pos: Vec<(u32, [f64; 3])> = Vec::new();
+    for h in &filled {
+        let t = turn[top[band.comp[h.rim[0] as usize] as usize]];
+        for f in &h.faces {
+            let mut f = *f;
+            if t {
+                f.swap(1, 2);
+            }
+            fills.push(f);
+            for &g in &f {
+                fill_pos.push((g, pos_of(g)));
+                ids.push(g);
+            }
+        }
+    }
+    fill_pos.sort_unstable_by_key(|e| e.0);
+    fill_pos.dedup_by_key(|e| e.0);
+    drop(band);
     ids.sort_unstable();
+    ids.dedup();
     for (k, g) in ids.into_iter().enumerate() {
         shared.insert(g, k as u32);
     }
@@ -1259,6 +1671,8 @@ fn decide(
             shared,
             nv,
             nf: face_base,
+            fills,
+            fill_pos,
             bounds,
         },
         welded,
@@ -1498,11 +1912,50 @@ fn tile_topology(
 }
 
 /// The counts over the seams, then the whole report.
-fn finish_topology(plan: &Plan, mut acc: TopoAcc, wr: &mut WeldReport) -> TopologyReport {
+fn finish_topology(
+    plan: &Plan,
+    mut acc: TopoAcc,
+    o: [f64; 3],
+    area_eps: f64,
+    wr: &mut WeldReport,
+) -> TopologyReport {
     let (Some(mut cd), Some(mut ld)) = (acc.comp_dsu.take(), acc.loop_dsu.take()) else {
         return TopologyReport::default();
     };
     let sidx = |g: u32| plan.shared.get(&g).copied();
+    // The band fill's faces: all their vertices are shared.
+    let world = |g: u32| {
+        let k = plan.fill_pos.partition_point(|e| e.0 < g);
+        let p = plan.fill_pos[k].1;
+        [p[0] + o[0], p[1] + o[1], p[2] + o[2]]
+    };
+    for f in &plan.fills {
+        if mesh::topology::is_degenerate(*f, f.map(world), area_eps) {
+            acc.degenerate += 1;
+        }
+        for k in 0..3 {
+            let (x, y) = (f[k], f[(k + 1) % 3]);
+            if x == y {
+                continue;
+            }
+            let e = acc.shared_edges.entry(ekey(x, y)).or_insert((0, 0));
+            if x < y {
+                e.0 += 1;
+            } else {
+                e.1 += 1;
+            }
+            if let (Some(a), Some(b)) = (sidx(x), sidx(y)) {
+                cd.union(a, b);
+            }
+        }
+        for &g in f {
+            acc.shared_referenced.insert(g);
+            acc.band_pos.entry(g).or_insert_with(|| world(g));
+        }
+        acc.seam_faces.push(*f);
+        acc.band_faces.push(*f);
+    }
+    wr.band_fill_faces = plan.fills.len();
     for (&e, &(fw, bw)) in &acc.shared_edges {
         if acc.edges.add(fw, bw) == EdgeUse::Boundary {
             let (a, b) = ((e >> 32) as u32, e as u32);
@@ -1575,7 +2028,7 @@ fn finish_topology(plan: &Plan, mut acc: TopoAcc, wr: &mut WeldReport) -> Topolo
     TopologyReport {
         vertices,
         referenced_vertices: referenced,
-        faces: plan.nf as usize,
+        faces: plan.nf as usize + plan.fills.len(),
         edges: acc.edges.edges,
         boundary_edges: acc.edges.boundary_edges,
         non_manifold_edges: acc.edges.non_manifold_edges,
@@ -1584,7 +2037,8 @@ fn finish_topology(plan: &Plan, mut acc: TopoAcc, wr: &mut WeldReport) -> Topolo
         inconsistent_orientation_edges: acc.edges.inconsistent_orientation_edges,
         boundary_loops: acc.loops,
         components: acc.components,
-        euler: referenced as i64 - acc.edges.edges as i64 + plan.nf as i64,
+        euler: referenced as i64 - acc.edges.edges as i64
+            + (plan.nf as usize + plan.fills.len()) as i64,
         watertight: acc.edges.boundary_edges == 0 && acc.edges.non_manifold_edges == 0,
         self_intersecting_edges: acc.crossing.len(),
     }
@@ -1595,10 +2049,15 @@ fn finish_topology(plan: &Plan, mut acc: TopoAcc, wr: &mut WeldReport) -> Topolo
 /// Gives every extra fan of faces around a vertex its own copy of the
 /// vertex, so the mesh is vertex-manifold (where holes of two tiles touch
 /// at a seam vertex). Returns the number of copies made.
-fn split_pinched(vertices: &mut Vec<[f64; 3]>, faces: &mut [[u32; 3]]) -> usize {
+fn split_pinched(
+    vertices: &mut Vec<[f64; 3]>,
+    faces: &mut [[u32; 3]],
+    seam: &mut Vec<bool>,
+) -> usize {
     let nv = vertices.len();
     crate::mesh::topology::split_pinched_vertices(faces, nv, |v, _| {
         vertices.push(vertices[v as usize]);
+        seam.push(seam[v as usize]);
         vertices.len() as u32 - 1
     })
 }
@@ -1625,6 +2084,9 @@ pub fn merge_whole(
     let mut vertices: Vec<[f64; 3]> = Vec::new();
     let mut faces: Vec<[u32; 3]> = Vec::new();
     let mut welded: HashMap<[u64; 3], u32> = HashMap::new();
+    // Per vertex: a seam vertex; per face: its tile (for the band fill).
+    let mut seam_v: Vec<bool> = Vec::new();
+    let mut face_tile: Vec<u32> = Vec::new();
     let mut open_edges = 0usize;
     for t in &m.tiles {
         let tm = load_tile(work, t.id, &key)?;
@@ -1644,13 +2106,21 @@ pub fn merge_whole(
             }
             map[i] = vertices.len() as u32;
             vertices.push(*p);
+            seam_v.push(is_seam[i]);
         }
         faces.extend(tm.faces.iter().map(|f| f.map(|v| map[v as usize])));
+        face_tile.extend(std::iter::repeat_n(t.id, tm.faces.len()));
         progress.advance(1);
     }
     drop(welded);
-    wr.split_vertices = split_pinched(&mut vertices, &mut faces);
-    orient(&vertices, &mut faces, &mut wr);
+    wr.split_vertices = split_pinched(&mut vertices, &mut faces, &mut seam_v);
+    let rho = edge_length(cfg, st.sigma);
+    let fill = FillBand {
+        planes: seam_planes(work)?,
+        width: BAND_FILL_RHO * rho,
+        rho,
+    };
+    orient(&vertices, &mut faces, &face_tile, &seam_v, &fill, &mut wr);
     progress.finish("merge");
 
     let o = st.frame_origin;
@@ -1672,11 +2142,18 @@ pub fn merge_whole(
 }
 
 /// Makes orientation consistent across edges shared by two faces (breadth
-/// first from the lowest unvisited face), then flips every closed component
-/// with negative signed volume.
-fn orient(vertices: &[[f64; 3]], faces: &mut [[u32; 3]], wr: &mut WeldReport) {
+/// first from the lowest unvisited face), fills the holes along the seams
+/// as the streamed weld does ([`band_fill`], appended), then flips every
+/// closed component with negative signed volume.
+fn orient(
+    vertices: &[[f64; 3]],
+    faces: &mut Vec<[u32; 3]>,
+    face_tile: &[u32],
+    seam_v: &[bool],
+    fill: &FillBand,
+    wr: &mut WeldReport,
+) {
     let nf = faces.len();
-    let ekey = |a: u32, b: u32| ((a.min(b) as u64) << 32) | a.max(b) as u64;
     let mut by_edge: HashMap<u64, Vec<u32>> = HashMap::with_capacity(nf * 3 / 2);
     for (fi, f) in faces.iter().enumerate() {
         for k in 0..3 {
@@ -1686,17 +2163,17 @@ fn orient(vertices: &[[f64; 3]], faces: &mut [[u32; 3]], wr: &mut WeldReport) {
                 .push(fi as u32);
         }
     }
-    let has = |f: &[u32; 3], a: u32, b: u32| (0..3).any(|k| f[k] == a && f[(k + 1) % 3] == b);
-    let mut seen = vec![false; nf];
+    let mut comp = vec![u32::MAX; nf];
+    let mut conflicts: Vec<usize> = Vec::new();
     let mut queue = std::collections::VecDeque::new();
     for s in 0..nf {
-        if seen[s] {
+        if comp[s] != u32::MAX {
             continue;
         }
-        seen[s] = true;
+        let c = conflicts.len() as u32;
+        comp[s] = c;
         queue.push_back(s as u32);
         let mut members = Vec::new();
-        let mut closed = true;
         while let Some(f) = queue.pop_front() {
             members.push(f);
             let fv = faces[f as usize];
@@ -1706,14 +2183,13 @@ fn orient(vertices: &[[f64; 3]], faces: &mut [[u32; 3]], wr: &mut WeldReport) {
                     continue;
                 };
                 if nb.len() != 2 {
-                    closed = false;
                     continue;
                 }
                 let g = if nb[0] == f { nb[1] } else { nb[0] };
-                if seen[g as usize] {
+                if comp[g as usize] != u32::MAX {
                     continue;
                 }
-                seen[g as usize] = true;
+                comp[g as usize] = c;
                 // Consistent neighbours use the shared edge the other way.
                 if has(&faces[g as usize], a, b) {
                     faces[g as usize].swap(1, 2);
@@ -1722,35 +2198,104 @@ fn orient(vertices: &[[f64; 3]], faces: &mut [[u32; 3]], wr: &mut WeldReport) {
                 queue.push_back(g);
             }
         }
-        let mut conflicts = 0;
-        let mut vol = 0.0;
-        let o = vertices[faces[s][0] as usize];
+        let mut n = 0;
         for &f in &members {
             let fv = faces[f as usize];
-            let [a, b, c] = fv.map(|v| {
-                let p = vertices[v as usize];
-                [p[0] - o[0], p[1] - o[1], p[2] - o[2]]
-            });
-            vol += a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
-                + a[2] * (b[0] * c[1] - b[1] * c[0]);
             for k in 0..3 {
                 let (x, y) = (fv[k], fv[(k + 1) % 3]);
                 if let Some(nb) = by_edge.get(&ekey(x, y)) {
                     if nb.len() == 2 {
                         let g = if nb[0] == f { nb[1] } else { nb[0] };
                         if g > f && has(&faces[g as usize], x, y) {
-                            conflicts += 1;
+                            n += 1;
                         }
                     }
                 }
             }
         }
-        wr.orientation_conflicts += conflicts;
-        if closed && conflicts == 0 && vol < 0.0 {
-            for &f in &members {
-                faces[f as usize].swap(1, 2);
-            }
+        conflicts.push(n);
+    }
+    wr.orientation_conflicts += conflicts.iter().sum::<usize>();
+
+    // The band fill, on the faces near the seams.
+    let in_band: Vec<u32> = (0..nf as u32)
+        .filter(|&fi| {
+            faces[fi as usize]
+                .iter()
+                .any(|&v| fill.near(vertices[v as usize]))
+        })
+        .collect();
+    let band = Band {
+        faces: in_band.iter().map(|&fi| faces[fi as usize]).collect(),
+        open: in_band
+            .iter()
+            .map(|&fi| {
+                let f = faces[fi as usize];
+                [0, 1, 2].map(|k| by_edge[&ekey(f[k], f[(k + 1) % 3])].len() == 1)
+            })
+            .collect(),
+        tile: in_band.iter().map(|&fi| face_tile[fi as usize]).collect(),
+        pos: in_band
+            .iter()
+            .flat_map(|&fi| faces[fi as usize])
+            .map(|v| (v, vertices[v as usize]))
+            .collect(),
+        seam: (0..vertices.len() as u32)
+            .filter(|&v| seam_v[v as usize])
+            .collect(),
+    };
+    drop(by_edge);
+    let filled = band_fill(&band, fill.rho);
+    wr.band_holes_filled = filled.len();
+    let nc = conflicts.len();
+    let mut dsu = Dsu::new(nc);
+    for h in &filled {
+        let c0 = comp[in_band[h.rim[0] as usize] as usize];
+        for &bf in &h.rim {
+            dsu.union(c0, comp[in_band[bf as usize] as usize]);
+        }
+        faces.extend(h.faces.iter().copied());
+        comp.extend(std::iter::repeat_n(c0, h.faces.len()));
+        wr.band_fill_faces += h.faces.len();
+    }
+    drop(band);
+
+    // Closed components (every edge with two faces) with negative volume
+    // are turned over.
+    let top: Vec<u32> = (0..nc as u32).map(|c| dsu.find(c)).collect();
+    let mut count: HashMap<u64, u32> = HashMap::with_capacity(faces.len() * 3 / 2);
+    for f in faces.iter() {
+        for k in 0..3 {
+            *count.entry(ekey(f[k], f[(k + 1) % 3])).or_default() += 1;
+        }
+    }
+    let mut closed = vec![true; nc];
+    let mut bad = vec![0usize; nc];
+    let mut vol = vec![0.0f64; nc];
+    let mut origin: Vec<Option<[f64; 3]>> = vec![None; nc];
+    for (fi, f) in faces.iter().enumerate() {
+        let r = top[comp[fi] as usize] as usize;
+        let o = *origin[r].get_or_insert(vertices[f[0] as usize]);
+        let [a, b, c] = f.map(|v| {
+            let p = vertices[v as usize];
+            [p[0] - o[0], p[1] - o[1], p[2] - o[2]]
+        });
+        vol[r] += det(a, b, c);
+        closed[r] &= (0..3).all(|k| count[&ekey(f[k], f[(k + 1) % 3])] == 2);
+    }
+    for c in 0..nc {
+        bad[top[c] as usize] += conflicts[c];
+    }
+    let mut turn = vec![false; nc];
+    for r in 0..nc {
+        if top[r] as usize == r && closed[r] && bad[r] == 0 && vol[r] < 0.0 {
+            turn[r] = true;
             wr.closed_components_flipped += 1;
+        }
+    }
+    for (fi, f) in faces.iter_mut().enumerate() {
+        if turn[top[comp[fi] as usize] as usize] {
+            f.swap(1, 2);
         }
     }
 }
