@@ -226,10 +226,12 @@ pub(crate) fn fill_seam_gaps(
 /// that has no twin), is triangulated as it is, with the repair's fill
 /// and checks (no existing edge re-made, no sliver, no fold beyond
 /// `max_dihedral_deg` off edges between two feature vertices, no crossing
-/// with `faces`). No face is removed around a hole: `faces` is a band cut
-/// out of a streamed mesh, written before the fills are known. Loops are
-/// filled in order, each seeing the fills before it. Returns each loop's
-/// fill (`None`: refused or no longer a hole). Adds no vertex.
+/// with `faces`), first as it is, then with up to [`MAX_RINGS`] rings of
+/// faces around it removed and re-filled (where a rim face folds, no fill
+/// of the hole alone passes). `faces` is a band cut out of a bigger mesh:
+/// a face on the band's edge has an edge without twin that is no hole, so
+/// the growth never removes it. Loops are filled in order, each seeing the
+/// fills before it. Adds no vertex and moves none.
 pub(crate) fn fill_band_holes(
     pos: &[V3],
     kinds: &[VertexKind],
@@ -237,7 +239,7 @@ pub(crate) fn fill_band_holes(
     loops: &[Vec<u32>],
     rho: f64,
     max_dihedral_deg: f64,
-) -> Vec<Option<Vec<[u32; 3]>>> {
+) -> BandFillResult {
     let cons: FastMap<u64, LineKind> = FastMap::default();
     let mut he: FastMap<u64, u32> = FastMap::default();
     he.reserve(faces.len() * 3);
@@ -248,18 +250,33 @@ pub(crate) fn fill_band_holes(
     }
     let mut r = Repair::new(pos, kinds, &cons, faces.to_vec(), he, rho);
     r.max_dihedral = max_dihedral_deg.to_radians();
-    let none = BTreeSet::new();
-    loops
+    let n0 = faces.len();
+    let filled = loops
         .iter()
         .map(|lp| {
-            if lp.len() < 3 || too_big(pos, lp, rho) || !r.still_open(lp) {
-                return None;
-            }
-            let n0 = r.faces.len();
-            r.try_fill(lp, &none)?;
-            Some(r.faces[n0..].to_vec())
+            lp.len() >= 3 && !too_big(pos, lp, rho) && r.still_open(lp) && r.repair(lp).is_some()
         })
-        .collect()
+        .collect();
+    BandFillResult {
+        filled,
+        removed: r.removed[..n0].to_vec(),
+        fills: r.faces[n0..]
+            .iter()
+            .zip(&r.removed[n0..])
+            .filter(|(_, &gone)| !gone)
+            .map(|(f, _)| *f)
+            .collect(),
+    }
+}
+
+/// What [`fill_band_holes`] did.
+pub(crate) struct BandFillResult {
+    /// Per loop: closed.
+    pub filled: Vec<bool>,
+    /// Per input face: removed with a ring around a hole (and re-filled).
+    pub removed: Vec<bool>,
+    /// The fills' faces that remain, in order.
+    pub fills: Vec<[u32; 3]>,
 }
 
 /// Is loop `lp` beyond what the fill handles (too many edges or too long)?

@@ -120,6 +120,9 @@ pub struct WeldReport {
     /// Holes along the seams closed by the band fill after the weld.
     #[serde(default)]
     pub band_holes_filled: usize,
+    /// Tile faces it removed around them (folded rims, re-filled).
+    #[serde(default)]
+    pub band_removed_faces: usize,
     /// Faces it added.
     #[serde(default)]
     pub band_fill_faces: usize,
@@ -771,6 +774,9 @@ struct Plan {
     nv: u32,
     /// Faces of the tiles.
     nf: u32,
+    /// Tile faces (global index, ascending) the band fill removed around
+    /// holes; pass 2 skips them.
+    removed: Vec<u32>,
     /// The band fill's faces (final ids and orientation), written after the
     /// tiles' faces, and the work-frame positions of their vertices (sorted
     /// by id). Their vertices count as shared in the topology.
@@ -825,13 +831,17 @@ struct Band {
 struct BandParts {
     band: Band,
     comp: Vec<u32>,
+    gface: Vec<u32>,
 }
 
-/// One hole the band fill closed: the band faces on its rim (one per rim
-/// edge, in loop order) and the fill's faces (final ids, orientation of
-/// the rim before closed components are turned).
-struct Filled {
-    rim: Vec<u32>,
+/// What the band fill did: the rim of each hole it closed (the band
+/// faces on its edges, one per edge, in loop order), the band faces it
+/// removed around holes (indices into the band, ascending) and its faces
+/// (final ids, orientation of the rims before closed components are
+/// turned).
+struct BandFilled {
+    rims: Vec<Vec<u32>>,
+    removed: Vec<u32>,
     faces: Vec<[u32; 3]>,
 }
 
@@ -910,6 +920,7 @@ impl FillBand {
         let mut single = Vec::with_capacity(recs.len());
         let mut tile = Vec::with_capacity(recs.len());
         let mut comp = Vec::with_capacity(recs.len());
+        let gface: Vec<u32> = recs.iter().map(|r| r.gface).collect();
         for r in &recs {
             let mut f = r.v.map(|g| cut.get(&(r.tile, g)).copied().unwrap_or(g));
             let k0 = subs.partition_point(|e| e.0 < r.gface);
@@ -962,6 +973,7 @@ impl FillBand {
                 seam,
             },
             comp,
+            gface,
         }
     }
 }
@@ -976,7 +988,7 @@ impl FillBand {
 /// holes no single tile can close: both tiles' fronts stopped short of
 /// the same seam points, or one tile's front left a stretch its own fill
 /// could not anchor. A pure function of the band.
-fn band_fill(band: &Band, rho: f64) -> Vec<Filled> {
+fn band_fill(band: &Band, rho: f64) -> BandFilled {
     // Hole steps b → a for the open half-edges a → b, with their face.
     let mut out: HashMap<u32, Vec<(u32, u32)>> = HashMap::new();
     for (i, f) in band.faces.iter().enumerate() {
@@ -1029,7 +1041,11 @@ fn band_fill(band: &Band, rho: f64) -> Vec<Filled> {
         }
     }
     if loops.is_empty() {
-        return Vec::new();
+        return BandFilled {
+            rims: Vec::new(),
+            removed: Vec::new(),
+            faces: Vec::new(),
+        };
     }
     let mut ids: Vec<u32> = band.faces.iter().flatten().copied().collect();
     ids.sort_unstable();
@@ -1057,20 +1073,80 @@ fn band_fill(band: &Band, rho: f64) -> Vec<Filled> {
         rho,
         mesh::SEAM_GAP_MAX_DIHEDRAL_DEG,
     );
-    fills
-        .into_iter()
-        .zip(rims)
-        .filter_map(|(f, rim)| {
-            f.map(|fs| Filled {
-                rim,
-                faces: fs.iter().map(|t| t.map(|l| ids[l as usize])).collect(),
-            })
-        })
+    BandFilled {
+        rims: fills
+            .filled
+            .iter()
+            .zip(rims)
+            .filter(|(&ok, _)| ok)
+            .map(|(_, rim)| rim)
+            .collect(),
+        removed: (0..faces.len() as u32)
+            .filter(|&i| fills.removed[i as usize])
+            .collect(),
+        faces: fills
+            .fills
+            .iter()
+            .map(|t| t.map(|l| ids[l as usize]))
+            .collect(),
+    }
+}
+
+/// Joins, in `dsu` over `nc` components and then one node per fill face,
+/// each fill face to the fill faces and kept band faces it shares an edge
+/// with (`comp`: a band face's component); returns each fill face's node
+/// root (a component wherever the fill touches a kept face).
+fn fill_comps(
+    band: &Band,
+    res: &BandFilled,
+    comp: impl Fn(u32) -> u32,
+    dsu: &mut Dsu,
+    nc: u32,
+) -> Vec<u32> {
+    let mut on: HashMap<u64, Vec<u32>> = HashMap::new();
+    for (i, f) in res.faces.iter().enumerate() {
+        for k in 0..3 {
+            on.entry(ekey(f[k], f[(k + 1) % 3]))
+                .or_default()
+                .push(nc + i as u32);
+        }
+    }
+    let mut gone = vec![false; band.faces.len()];
+    for &i in &res.removed {
+        gone[i as usize] = true;
+    }
+    for (i, f) in band.faces.iter().enumerate() {
+        if gone[i] {
+            continue;
+        }
+        for k in 0..3 {
+            if let Some(n) = on.get_mut(&ekey(f[k], f[(k + 1) % 3])) {
+                n.push(comp(i as u32));
+            }
+        }
+    }
+    let mut keys: Vec<u64> = on.keys().copied().collect();
+    keys.sort_unstable();
+    for e in keys {
+        let n = &on[&e];
+        for &x in &n[1..] {
+            dsu.union(n[0], x);
+        }
+    }
+    (0..res.faces.len() as u32)
+        .map(|i| dsu.find(nc + i))
         .collect()
 }
 
 /// Longest boundary loop (edges) the band fill walks.
 const BAND_FILL_MAX_LOOP: usize = 72;
+
+impl Plan {
+    /// Faces written: the tiles' less those the band fill removed, and its own.
+    fn faces_out(&self) -> usize {
+        self.nf as usize - self.removed.len() + self.fills.len()
+    }
+}
 
 /// Topology counts assembled over the tiles (see the module doc).
 #[derive(Default)]
@@ -1136,10 +1212,7 @@ fn weld<'s, S: Sink + 's>(
         &mut wr,
         &mut open_edges,
     )?;
-    let sink = open(
-        (plan.nv as usize) + plan.copies.len(),
-        plan.nf as usize + plan.fills.len(),
-    )?;
+    let sink = open((plan.nv as usize) + plan.copies.len(), plan.faces_out())?;
 
     // Pass 2: write, and count the topology.
     let ns = plan.shared.len();
@@ -1154,6 +1227,7 @@ fn weld<'s, S: Sink + 's>(
     let mut face_base = 0u32;
     let mut comp_base = 0usize;
     let mut cursor = 0usize;
+    let mut rm_cursor = 0usize;
     for (t, &counts) in m.tiles.iter().zip(&plan.tile_counts) {
         let path = tile_mesh_path(work, t.id);
         let tm = load_tile(work, t.id, &key)?;
@@ -1194,6 +1268,13 @@ fn weld<'s, S: Sink + 's>(
         };
         for (fi, f) in v.faces.iter().enumerate() {
             let gf = face_base + fi as u32;
+            if plan.removed.get(rm_cursor) == Some(&gf) {
+                rm_cursor += 1;
+                while cursor < plan.subs.len() && plan.subs[cursor].0 == gf {
+                    cursor += 1;
+                }
+                continue;
+            }
             let mut l = *f;
             if !cut.is_empty() {
                 for x in l.iter_mut() {
@@ -1590,23 +1671,31 @@ fn decide(
         band_recs, band_pos, &cuts, &subs, &copies, nv, &parity, seam_ids,
     );
     let filled = band_fill(&band.band, fill.rho);
-    wr.band_holes_filled = filled.len();
-    // A fill joins the welded components on its rim: `fr` over roots.
-    let mut fr = Dsu::new(nc);
-    for h in &filled {
-        let c0 = root[band.comp[h.rim[0] as usize] as usize];
-        for &bf in &h.rim {
+    wr.band_holes_filled = filled.rims.len();
+    wr.band_removed_faces = filled.removed.len();
+    // A fill's faces join the welded components they touch: `fr` over
+    // roots, then one node per fill face.
+    for rim in &filled.rims {
+        for &bf in rim {
             let c = band.comp[bf as usize] as usize;
             comp_open[c] = comp_open[c].saturating_sub(1);
-            fr.union(c0, root[c]);
         }
     }
+    let nfill = filled.faces.len();
+    let mut fr = Dsu::new(nc + nfill);
+    let fill_comp = fill_comps(
+        &band.band,
+        &filled,
+        |i| root[band.comp[i as usize] as usize],
+        &mut fr,
+        nc as u32,
+    );
     let top: Vec<usize> = (0..nc).map(|c| fr.find(root[c]) as usize).collect();
     // Per welded component (indexed by its lowest tile component): closed,
     // conflicts, volume.
-    let mut closed = vec![true; nc];
-    let mut conflicts = vec![0usize; nc];
-    let mut volume = vec![0.0f64; nc];
+    let mut closed = vec![true; nc + nfill];
+    let mut conflicts = vec![0usize; nc + nfill];
+    let mut volume = vec![0.0f64; nc + nfill];
     for c in 0..nc {
         let r = top[c];
         closed[r] &= comp_open[c] == 0 && !comp_bad[c];
@@ -1621,14 +1710,16 @@ fn decide(
         conflicts[top[c as usize]] += 1;
     }
     let pos_of = |g: u32| band.band.pos[&g];
-    for h in &filled {
-        let r = top[band.comp[h.rim[0] as usize] as usize];
-        for f in &h.faces {
-            volume[r] += det(pos_of(f[0]), pos_of(f[1]), pos_of(f[2]));
-        }
+    let vol_of = |f: &[u32; 3]| det(pos_of(f[0]), pos_of(f[1]), pos_of(f[2]));
+    for &bf in &filled.removed {
+        let r = top[band.comp[bf as usize] as usize];
+        volume[r] -= vol_of(&band.band.faces[bf as usize]);
+    }
+    for (f, &r) in filled.faces.iter().zip(&fill_comp) {
+        volume[r as usize] += vol_of(f);
     }
     wr.orientation_conflicts = comp_conflicts.iter().sum::<usize>() + tie_conflicts.len();
-    let mut turn = vec![false; nc];
+    let mut turn = vec![false; nc + nfill];
     for r in 0..nc {
         if top[r] == r && closed[r] && conflicts[r] == 0 && volume[r] < 0.0 {
             turn[r] = true;
@@ -1636,22 +1727,24 @@ fn decide(
         }
     }
     let comp_flip: Vec<bool> = (0..nc).map(|c| parity[c] ^ turn[top[c]]).collect();
-    let mut fills: Vec<[u32; 3]> = Vec::new();
+    let mut fills: Vec<[u32; 3]> = Vec::with_capacity(nfill);
     let mut fill_pos: Vec<(u32, [f64; 3])> = Vec::new();
-    for h in &filled {
-        let t = turn[top[band.comp[h.rim[0] as usize] as usize]];
-        for f in &h.faces {
-            let mut f = *f;
-            if t {
-                f.swap(1, 2);
-            }
-            fills.push(f);
-            for &g in &f {
-                fill_pos.push((g, pos_of(g)));
-                ids.push(g);
-            }
+    for (f, &r) in filled.faces.iter().zip(&fill_comp) {
+        let mut f = *f;
+        if turn[r as usize] {
+            f.swap(1, 2);
+        }
+        fills.push(f);
+        for &g in &f {
+            fill_pos.push((g, pos_of(g)));
+            ids.push(g);
         }
     }
+    let removed: Vec<u32> = filled
+        .removed
+        .iter()
+        .map(|&bf| band.gface[bf as usize])
+        .collect();
     fill_pos.sort_unstable_by_key(|e| e.0);
     fill_pos.dedup_by_key(|e| e.0);
     drop(band);
@@ -1671,6 +1764,7 @@ fn decide(
             shared,
             nv,
             nf: face_base,
+            removed,
             fills,
             fill_pos,
             bounds,
@@ -2028,7 +2122,7 @@ fn finish_topology(
     TopologyReport {
         vertices,
         referenced_vertices: referenced,
-        faces: plan.nf as usize + plan.fills.len(),
+        faces: plan.faces_out(),
         edges: acc.edges.edges,
         boundary_edges: acc.edges.boundary_edges,
         non_manifold_edges: acc.edges.non_manifold_edges,
@@ -2037,8 +2131,7 @@ fn finish_topology(
         inconsistent_orientation_edges: acc.edges.inconsistent_orientation_edges,
         boundary_loops: acc.loops,
         components: acc.components,
-        euler: referenced as i64 - acc.edges.edges as i64
-            + (plan.nf as usize + plan.fills.len()) as i64,
+        euler: referenced as i64 - acc.edges.edges as i64 + plan.faces_out() as i64,
         watertight: acc.edges.boundary_edges == 0 && acc.edges.non_manifold_edges == 0,
         self_intersecting_edges: acc.crossing.len(),
     }
@@ -2246,33 +2339,49 @@ fn orient(
     };
     drop(by_edge);
     let filled = band_fill(&band, fill.rho);
-    wr.band_holes_filled = filled.len();
+    wr.band_holes_filled = filled.rims.len();
+    wr.band_removed_faces = filled.removed.len();
+    wr.band_fill_faces = filled.faces.len();
     let nc = conflicts.len();
-    let mut dsu = Dsu::new(nc);
-    for h in &filled {
-        let c0 = comp[in_band[h.rim[0] as usize] as usize];
-        for &bf in &h.rim {
-            dsu.union(c0, comp[in_band[bf as usize] as usize]);
-        }
-        faces.extend(h.faces.iter().copied());
-        comp.extend(std::iter::repeat_n(c0, h.faces.len()));
-        wr.band_fill_faces += h.faces.len();
-    }
+    let nfill = filled.faces.len();
+    let mut dsu = Dsu::new(nc + nfill);
+    let fill_comp = fill_comps(
+        &band,
+        &filled,
+        |i| comp[in_band[i as usize] as usize],
+        &mut dsu,
+        nc as u32,
+    );
     drop(band);
+    let mut gone = vec![false; faces.len()];
+    for &bf in &filled.removed {
+        gone[in_band[bf as usize] as usize] = true;
+    }
+    let (mut kept, mut kept_comp) = (Vec::with_capacity(faces.len()), Vec::new());
+    for (fi, f) in faces.iter().enumerate() {
+        if !gone[fi] {
+            kept.push(*f);
+            kept_comp.push(comp[fi]);
+        }
+    }
+    kept.extend(filled.faces.iter().copied());
+    kept_comp.extend(fill_comp);
+    *faces = kept;
+    let comp = kept_comp;
 
     // Closed components (every edge with two faces) with negative volume
     // are turned over.
-    let top: Vec<u32> = (0..nc as u32).map(|c| dsu.find(c)).collect();
+    let top: Vec<u32> = (0..(nc + nfill) as u32).map(|c| dsu.find(c)).collect();
     let mut count: HashMap<u64, u32> = HashMap::with_capacity(faces.len() * 3 / 2);
     for f in faces.iter() {
         for k in 0..3 {
             *count.entry(ekey(f[k], f[(k + 1) % 3])).or_default() += 1;
         }
     }
-    let mut closed = vec![true; nc];
-    let mut bad = vec![0usize; nc];
-    let mut vol = vec![0.0f64; nc];
-    let mut origin: Vec<Option<[f64; 3]>> = vec![None; nc];
+    let mut closed = vec![true; nc + nfill];
+    let mut bad = vec![0usize; nc + nfill];
+    let mut vol = vec![0.0f64; nc + nfill];
+    let mut origin: Vec<Option<[f64; 3]>> = vec![None; nc + nfill];
     for (fi, f) in faces.iter().enumerate() {
         let r = top[comp[fi] as usize] as usize;
         let o = *origin[r].get_or_insert(vertices[f[0] as usize]);
@@ -2286,7 +2395,7 @@ fn orient(
     for c in 0..nc {
         bad[top[c] as usize] += conflicts[c];
     }
-    let mut turn = vec![false; nc];
+    let mut turn = vec![false; nc + nfill];
     for r in 0..nc {
         if top[r] as usize == r && closed[r] && bad[r] == 0 && vol[r] < 0.0 {
             turn[r] = true;
