@@ -249,7 +249,8 @@ fn seam_cracks(work: &Path, m: &TriMesh, c: &Config) -> usize {
         .count()
 }
 
-fn block_seams(tiles: &str, crack_bound: usize) {
+/// Bounds: open edges in seam planes, boundary loops, boundary edges.
+fn block_seams(tiles: &str, crack_bound: usize, loop_bound: usize, edge_bound: usize) {
     let d = tempfile::tempdir().unwrap();
     let scene = d.path().join("scene");
     ok(bin()
@@ -320,23 +321,37 @@ fn block_seams(tiles: &str, crack_bound: usize) {
     // crease they straddle (`SEAM_GAP_MAX_DIHEDRAL_DEG`), the tiles' holes
     // beside a seam closed, and loose curve ends at a tile corner joined
     // on one junction: 11 and 19, with 9 and 20 loops (judge's block at
-    // 4×4: 17 → 12 loops).
+    // 4×4: 17 → 12 loops). Session 6, measured first on main (1bf652b):
+    // 1 and 5 open seam edges, 4 and 10 loops, 17 and 66 boundary edges;
+    // with merge's band fill (the holes both tiles leave along a seam,
+    // closed after the weld, folded rim faces re-filled): 0 and 1, 3 and
+    // 4 loops, 14 and 24 boundary edges (untiled: 1 loop, 3 edges). The
+    // loops left are holes 7–30 ρ from any seam plane (the tiles' own
+    // mesher holes) and, at 4×4, one thin 4-edge hole 2 ρ from a plane.
     assert_eq!(tm.inconsistent_orientation_edges, 0, "{tm:?}");
-    // Measured −1.3 % (2×2) and −2.4 % (4×4): holes along the seams (the
-    // target is 2 %); a doubled sheet would add ~100 %.
+    // Measured −1.3 % (2×2) and −2.4 % (4×4) in session 4: holes along
+    // the seams; with the band fill +0.05 % and +0.03 % (a doubled sheet
+    // would add ~100 %).
     assert!(
-        (am / au - 1.0).abs() < 0.03,
+        (am / au - 1.0).abs() < 0.01,
         "area {am:.4} vs untiled {au:.4}"
     );
     // The untiled block is nearly closed since session 5 (3 boundary
     // edges, 1 loop), so the seams' holes dominate: measured at 4×4 66
-    // boundary edges in 10 loops (161 before the session's seam and
-    // optimiser changes), 5 open seam edges; 2×2 stays under 24.
+    // boundary edges in 10 loops (161 before session 5's seam and
+    // optimiser changes), 5 open seam edges; with the band fill 24 in 4
+    // loops, 1 open seam edge (2×2: 14 in 3, none).
     assert!(
-        tm.boundary_edges as f64 <= 1.25 * tu.boundary_edges as f64 + 80.0,
+        tm.boundary_edges <= edge_bound,
         "{} boundary edges vs untiled {}",
         tm.boundary_edges,
         tu.boundary_edges
+    );
+    assert!(
+        tm.boundary_loops <= loop_bound,
+        "{} boundary loops vs untiled {}",
+        tm.boundary_loops,
+        tu.boundary_loops
     );
     assert!(cracks <= crack_bound, "{cracks} open edges on seam planes");
     // Coincident vertices are pinch copies (the mesher's, untiled 50, and
@@ -351,11 +366,11 @@ fn block_seams(tiles: &str, crack_bound: usize) {
 #[test]
 #[ignore]
 fn cli_block_2x2_welds_without_cracks() {
-    block_seams("2x2", 11);
+    block_seams("2x2", 0, 3, 17);
 }
 
 #[test]
 #[ignore]
 fn cli_block_4x4_welds_without_cracks() {
-    block_seams("4x4", 19);
+    block_seams("4x4", 1, 4, 30);
 }
