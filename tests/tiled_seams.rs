@@ -325,12 +325,14 @@ fn block_seams(tiles: &str, crack_bound: usize, loop_bound: usize, edge_bound: u
     // 1 and 5 open seam edges, 4 and 10 loops, 17 and 66 boundary edges;
     // with merge's band fill (the holes both tiles leave along a seam,
     // closed after the weld, folded rim faces re-filled): 0 and 1, 3 and
-    // 4 loops, 14 and 24 boundary edges (untiled: 1 loop, 3 edges). The
-    // loops left are holes 7–30 ρ from any seam plane (the tiles' own
-    // mesher holes) and, at 4×4, one thin 4-edge hole 2 ρ from a plane.
+    // 4 loops, 14 and 24 boundary edges (untiled: 1 loop, 3 edges); with
+    // holes over 30 ρ round left open (their fills fold: judge's crease
+    // precision): 0 and 3, 3 and 5 loops, 14 and 42 boundary edges. The
+    // 2×2 loops left are holes 8–30 ρ from any seam plane (the tiles' own
+    // mesher holes).
     assert_eq!(tm.inconsistent_orientation_edges, 0, "{tm:?}");
     // Measured −1.3 % (2×2) and −2.4 % (4×4) in session 4: holes along
-    // the seams; with the band fill +0.05 % and +0.03 % (a doubled sheet
+    // the seams; with the band fill +0.05 % and −0.15 % (a doubled sheet
     // would add ~100 %).
     assert!(
         (am / au - 1.0).abs() < 0.01,
@@ -340,7 +342,8 @@ fn block_seams(tiles: &str, crack_bound: usize, loop_bound: usize, edge_bound: u
     // edges, 1 loop), so the seams' holes dominate: measured at 4×4 66
     // boundary edges in 10 loops (161 before session 5's seam and
     // optimiser changes), 5 open seam edges; with the band fill 24 in 4
-    // loops, 1 open seam edge (2×2: 14 in 3, none).
+    // loops, 1 open seam edge (2×2: 14 in 3, none); holes over 30 ρ
+    // round left open: 42 in 5, 3 open seam edges.
     assert!(
         tm.boundary_edges <= edge_bound,
         "{} boundary edges vs untiled {}",
@@ -372,5 +375,5 @@ fn cli_block_2x2_welds_without_cracks() {
 #[test]
 #[ignore]
 fn cli_block_4x4_welds_without_cracks() {
-    block_seams("4x4", 1, 4, 30);
+    block_seams("4x4", 3, 5, 48);
 }

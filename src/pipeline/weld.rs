@@ -980,7 +980,8 @@ impl FillBand {
 
 /// The band fill (issue #6 item 2): the boundary loops of the welded mesh
 /// that lie within the band, reach a seam vertex or run through the faces
-/// of two tiles, and hold at most [`BAND_FILL_MAX_LOOP`] edges, filled by
+/// of two tiles, and hold at most [`BAND_FILL_MAX_LOOP`] edges and
+/// [`BAND_FILL_MAX_PERIMETER`] ρ of perimeter, filled by
 /// [`mesh::fill_band_holes`] (the repair stage's fill and checks, folds up
 /// to [`mesh::SEAM_GAP_MAX_DIHEDRAL_DEG`] as for the tiles' seam-gap
 /// fills; at the repair's own 60° the judge's block at 4×4 kept 7 of its
@@ -1035,7 +1036,15 @@ fn band_fill(band: &Band, rho: f64) -> BandFilled {
         let mut tiles: Vec<u32> = rim.iter().map(|&f| band.tile[f as usize]).collect();
         tiles.sort_unstable();
         tiles.dedup();
-        if at_seam || tiles.len() > 1 {
+        let perim: f64 = lp
+            .iter()
+            .zip(lp.iter().cycle().skip(1))
+            .map(|(a, b)| {
+                let (p, q) = (band.pos[a], band.pos[b]);
+                ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+            })
+            .sum();
+        if (at_seam || tiles.len() > 1) && perim <= BAND_FILL_MAX_PERIMETER * rho {
             loops.push(lp);
             rims.push(rim);
         }
@@ -1140,6 +1149,14 @@ fn fill_comps(
 
 /// Longest boundary loop (edges) the band fill walks.
 const BAND_FILL_MAX_LOOP: usize = 72;
+/// Longest hole (perimeter, × ρ) the band fill closes. The fill adds no
+/// vertex, so a big hole gets long triangles that fold against its rim:
+/// the judge's block and room at 4×4, halo 2σ, seeds 1–3 (means, loops
+/// and crease precision): main 11.7 / 10.3 loops, 0.805 / 0.793; no cap
+/// (the repair's 40 ρ) 0.67 / 6.3 loops, 0.781 / 0.780 (every new false
+/// sharp edge on a fill face); 30 ρ 1.0 / 6.7 loops, 0.791 / 0.784;
+/// 20 ρ 3.0 / 7.7 loops, 0.797 / 0.793.
+const BAND_FILL_MAX_PERIMETER: f64 = 30.0;
 
 impl Plan {
     /// Faces written: the tiles' less those the band fill removed, and its own.
