@@ -60,8 +60,8 @@
 //! Memory: the largest tile mesh (as decoded, plus its edge lists) plus
 //! O(seam vertices) for the weld table, seam edges, faces at seam vertices
 //! and the faces in the seam bands (≈ 2 ρ for the crossing test, 6 ρ
-//! for the band fill: about 90 B per band face, ≈ 28 faces per ρ of seam
-//! curve). The output is a function of the files
+//! for the band fill: ≈ 140 B per band face measured, ≈ 28 faces per ρ
+//! of seam curve). The output is a function of the files
 //! alone: the same bytes for any thread count and tile order.
 
 use std::collections::{BTreeSet, HashMap, HashSet};
