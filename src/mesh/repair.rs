@@ -219,6 +219,66 @@ pub(crate) fn fill_seam_gaps(
     st
 }
 
+/// Fills holes of the faces along a merged mesh's seams (issue #6 item 2,
+/// the `merge` stage): where both tiles' fronts stopped short of a seam
+/// curve, or one tile left a stretch its own fill could not reach. Each
+/// loop, in fill orientation (every step the reverse of a face's half-edge
+/// that has no twin), is triangulated as it is, with the repair's fill
+/// and checks (no existing edge re-made, no sliver, no fold beyond
+/// `max_dihedral_deg` off edges between two feature vertices, no crossing
+/// with `faces`), first as it is, then with up to [`MAX_RINGS`] rings of
+/// faces around it removed and re-filled (where a rim face folds, no fill
+/// of the hole alone passes). `faces` is a band cut out of a bigger mesh:
+/// a face on the band's edge has an edge without twin that is no hole, so
+/// the growth never removes it. Loops are filled in order, each seeing the
+/// fills before it. Adds no vertex and moves none.
+pub(crate) fn fill_band_holes(
+    pos: &[V3],
+    kinds: &[VertexKind],
+    faces: &[[u32; 3]],
+    loops: &[Vec<u32>],
+    rho: f64,
+    max_dihedral_deg: f64,
+) -> BandFillResult {
+    let cons: FastMap<u64, LineKind> = FastMap::default();
+    let mut he: FastMap<u64, u32> = FastMap::default();
+    he.reserve(faces.len() * 3);
+    for (fi, f) in faces.iter().enumerate() {
+        for k in 0..3 {
+            he.insert(key(f[k], f[(k + 1) % 3]), fi as u32);
+        }
+    }
+    let mut r = Repair::new(pos, kinds, &cons, faces.to_vec(), he, rho);
+    r.max_dihedral = max_dihedral_deg.to_radians();
+    let n0 = faces.len();
+    let filled = loops
+        .iter()
+        .map(|lp| {
+            lp.len() >= 3 && !too_big(pos, lp, rho) && r.still_open(lp) && r.repair(lp).is_some()
+        })
+        .collect();
+    BandFillResult {
+        filled,
+        removed: r.removed[..n0].to_vec(),
+        fills: r.faces[n0..]
+            .iter()
+            .zip(&r.removed[n0..])
+            .filter(|(_, &gone)| !gone)
+            .map(|(f, _)| *f)
+            .collect(),
+    }
+}
+
+/// What [`fill_band_holes`] did.
+pub(crate) struct BandFillResult {
+    /// Per loop: closed.
+    pub filled: Vec<bool>,
+    /// Per input face: removed with a ring around a hole (and re-filled).
+    pub removed: Vec<bool>,
+    /// The fills' faces that remain, in order.
+    pub fills: Vec<[u32; 3]>,
+}
+
 /// Is loop `lp` beyond what the fill handles (too many edges or too long)?
 fn too_big(pos: &[V3], lp: &[u32], rho: f64) -> bool {
     let perim: f64 = lp
