@@ -107,13 +107,14 @@ fn cube_at_0_2_percent_is_watertight_without_self_intersections() {
 /// vertex onto the far face turned over, that face and all grown from it
 /// came out inside out, and the fronts meeting along the chains could not
 /// close (sampling seed 7: 1243 boundary edges in 2 loops, 45 548 faces
-/// facing inward). Measured now: seed 1 watertight, seed 7 one 3-edge hole
-/// beside a chain (not closed yet), no face facing inward beyond a handful
-/// at the creases.
+/// facing inward). A plain new vertex beside a chain can do the same at the
+/// relaxed levels (the judge's noise-free cube on 1bf652b: one 2074-edge
+/// slit). Measured now (1bf652b + the new-vertex rule): seeds 1 and 7
+/// watertight, 13 and 15 faces facing inward, all at the creases.
 #[test]
 #[ignore]
 fn cube_without_noise_is_consistently_oriented_and_nearly_closed() {
-    for (seed, max_boundary) in [(1, 0), (7, 8)] {
+    for (seed, max_boundary) in [(1, 0), (7, 0)] {
         let (scene, m) = mesh_scene_seeded(SceneKind::Cube, 0.0, seed);
         let t = m.topology.clone();
         report(&format!("cube 0 % seed {seed}"), &t, &m);
@@ -151,21 +152,25 @@ fn cube_without_noise_is_consistently_oriented_and_nearly_closed() {
 }
 
 // Measured at 0.2 % noise with the default scene parameters, after the
-// repair stage: block 9 boundary edges of about 57 000 (1 small hole; 15
-// in 2 holes before the repair), stairs 1148 of about 75 000 (7 holes
-// along its concave tread/riser creases, 12 before; most are long strips
-// beyond the repair's size limit). Known defect: not every closed solid
-// with creases is watertight yet.
+// repair stage (1bf652b and after the new-vertex rule alike): block
+// watertight (38 294 faces), stairs 144 boundary edges of about 74 400 in
+// 11 loops (145 before the rule). The stairs' holes sit where the feature
+// lines miss the short riser/wall creases (5 ρ long, 0–48 % lined): the
+// wall's front runs on past them on the wall's extrapolated fit into the
+// solid, wraps around the corner below and takes the tread/wall chain's
+// second side, so the tread's front has no side to close onto (a strip
+// along the concave crease). Known defect: the stairs are not watertight.
 #[test]
 #[ignore]
 fn block_at_0_2_percent_has_no_self_intersections_and_few_small_holes() {
-    assert_closed(SceneKind::Block, "block", 0.0003);
+    let t = assert_closed(SceneKind::Block, "block", 0.0);
+    assert!(t.watertight, "{t:?}");
 }
 
 #[test]
 #[ignore]
 fn stairs_at_0_2_percent_have_no_self_intersections() {
-    assert_closed(SceneKind::Stairs, "stairs", 0.02);
+    assert_closed(SceneKind::Stairs, "stairs", 0.004);
 }
 
 /// The room's open top and window stay open: its ground-truth border is

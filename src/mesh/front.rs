@@ -40,7 +40,9 @@
 //!    chain's vertex or under it onto the far sheet turned over, and on a
 //!    clean 90° crease that passes every other test, so the noise-free
 //!    cube's far faces came out inside out and the fronts meeting along the
-//!    chains could not close.
+//!    chains could not close. The same holds for a plain new vertex: at the
+//!    relaxed levels the straight apex of a front edge running away from a
+//!    chain vertex can land on the far sheet beside a clean crease.
 //! 6. **Closing.** Edges that fail are retried with relaxed quality bounds;
 //!    what still cannot close stays an open border of the mesh (a hole is
 //!    reported, never bridged by a blob). A vertex where two holes touch is
@@ -868,6 +870,21 @@ impl<'s> Mesher<'s> {
                 return false;
             }
         };
+        // Across a feature line only with the orientation that crossing the
+        // line's chain gives, as for a turned apex (see `try_turn`): at the
+        // relaxed levels a straight apex beside a clean crease may land on
+        // the far sheet, and the triangle from a front edge running away
+        // from a chain vertex then spans the crease turned over (the
+        // judge's noise-free cube folded inside out again this way: 2074
+        // boundary edges, a third of its faces inward).
+        if lvl >= 2
+            && self
+                .across_line_normal(mid(self.p(ed.a), self.p(ed.b)), ed.n, p)
+                .is_some_and(|nb| dot(nt, nb) < 0.0)
+        {
+            self.refuse(lvl, "new vertex across line");
+            return false;
+        }
         let v = self.push_vertex(p, np, piece, false, VertexKind::Smooth);
         self.apply(e, v, NONE, nt, piece);
         true
