@@ -1619,7 +1619,7 @@ impl<'s> Mesher<'s> {
         }
     }
 
-    /// Smooths the one-ring of the crease chains
+    /// Smooths the rings of faces beside the crease chains
     /// ([`super::repair::relax_near_creases`]); not when meshing a tile
     /// (`clip`), whose seam must match its neighbour's exactly.
     fn relax_crease_rings(&mut self) {
@@ -1627,15 +1627,7 @@ impl<'s> Mesher<'s> {
             return;
         }
         let mut pos: Vec<V3> = self.verts.iter().map(|v| v.p).collect();
-        let pieces: Vec<u32> = self.verts.iter().map(|v| v.piece).collect();
-        let n = super::repair::relax_near_creases(
-            &mut pos,
-            &pieces,
-            &self.kind,
-            &self.faces,
-            self.surf,
-            self.rho,
-        );
+        let n = super::repair::relax_near_creases(&mut pos, &self.kind, &self.faces, self.rho);
         self.stats.relaxed_vertices += n;
         for (v, p) in self.verts.iter_mut().zip(pos) {
             v.p = p;
