@@ -936,9 +936,9 @@ impl Repair<'_> {
 /// by a fraction of the noise (an LSF fitted across or extrapolated to the
 /// crease), and over one edge length ρ an offset of 0.2 ρ (below the noise
 /// σ) already bends the row beside the chain by 25°: the judge's false sharp
-/// edges on the block and the room were such rows (row beside the chain and
-/// the spokes to it: 2.0 of 3.8 m on the block, seed 1; 4.8 of 17 m on the
-/// room, seed 2, mostly at its 2σ-wide pillar). Averaging, not projecting
+/// edges on the block and the room were such rows (the row beside the chain
+/// and the spokes into it: 1.6 of 3.8 m on the block, seed 1; 14.3 of 17.1 m
+/// on the room, seed 2, mostly at its 2σ-wide pillar; `tools/crease_fp.py`). Averaging, not projecting
 /// back onto that surface, spreads the turn into the crease over the rings
 /// and lets the row run straight into the chain (keeping the vertices
 /// within 0.3 ρ of the surface cost the room at seed 2 precision 0.924 →
