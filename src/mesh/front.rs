@@ -1627,7 +1627,13 @@ impl<'s> Mesher<'s> {
             return;
         }
         let mut pos: Vec<V3> = self.verts.iter().map(|v| v.p).collect();
-        let n = super::repair::relax_near_creases(&mut pos, &self.kind, &self.faces, self.rho);
+        let n = super::repair::relax_near_creases(
+            &mut pos,
+            &self.kind,
+            &self.faces,
+            &self.cset,
+            self.rho,
+        );
         self.stats.relaxed_vertices += n;
         for (v, p) in self.verts.iter_mut().zip(pos) {
             v.p = p;

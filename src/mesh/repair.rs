@@ -929,7 +929,7 @@ impl Repair<'_> {
 }
 
 /// Smooths the faces beside the crease chains: every smooth vertex within
-/// `RELAX_RINGS` edges of a crease or corner vertex moves to the centroid
+/// `RELAX_RINGS` edges of a vertex on a crease chain (`cons`) moves to the centroid
 /// of its neighbours (chain vertices included, and kept fixed), in
 /// `RELAX_PASSES` sequential passes. The chain holds the crease where the
 /// feature lines put it, but the patch surface beside it is rounded or off
@@ -953,6 +953,7 @@ pub(super) fn relax_near_creases(
     pos: &mut [V3],
     kinds: &[VertexKind],
     faces: &[[u32; 3]],
+    cons: &FastMap<u64, LineKind>,
     rho: f64,
 ) -> usize {
     let nv = pos.len();
@@ -972,17 +973,20 @@ pub(super) fn relax_near_creases(
         nb.dedup();
         nb
     };
-    // Rings around the crease chains, breadth first over the mesh edges.
+    // Rings around the crease chains (the ends of crease constraint edges
+    // the faces hold: a corner of borders alone starts none), breadth first
+    // over the mesh edges.
     let mut ring = vec![usize::MAX; nv];
-    let mut frontier: Vec<u32> = (0..nv as u32)
-        .filter(|&v| {
-            matches!(kinds[v as usize], VertexKind::Crease | VertexKind::Corner)
-                && !vf[v as usize].is_empty()
-        })
-        .collect();
-    for &v in &frontier {
-        ring[v as usize] = 0;
+    for f in faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            if cons.get(&key(a.min(b), a.max(b))) == Some(&LineKind::Crease) {
+                ring[a as usize] = 0;
+                ring[b as usize] = 0;
+            }
+        }
     }
+    let mut frontier: Vec<u32> = (0..nv as u32).filter(|&v| ring[v as usize] == 0).collect();
     for r in 1..=RELAX_RINGS {
         let mut next = Vec::new();
         for &v in &frontier {
@@ -1306,6 +1310,13 @@ mod tests {
         }
     }
 
+    /// The chain of [`crease_strips`] as crease constraint edges.
+    fn strip_chain() -> FastMap<u64, LineKind> {
+        (0..STRIP_N as u32 - 1)
+            .map(|i| (key(i, i + 1), LineKind::Crease))
+            .collect()
+    }
+
     fn crease_strips(lift: f64) -> (Vec<V3>, Vec<VertexKind>, Vec<[u32; 3]>) {
         const N: usize = STRIP_N;
         const ROWS: usize = STRIP_ROWS;
@@ -1397,7 +1408,8 @@ mod tests {
         assert!(off0 > 25.0, "{off0}");
         assert!((on0 - 90.0).abs() < 20.0, "{on0}");
         let chain: Vec<V3> = pos[..16].to_vec();
-        let moved = relax_near_creases(&mut pos, &kinds, &faces, 1.0);
+        let cons = strip_chain();
+        let moved = relax_near_creases(&mut pos, &kinds, &faces, &cons, 1.0);
         let (off1, on1) = crease_strip_dihedrals(&pos, &faces, 16);
         // Rows 1-3 of both sheets move (the ends too), nothing else.
         assert!(moved >= 2 * 3 * 12, "{moved}");
@@ -1416,7 +1428,7 @@ mod tests {
         // drag the middle by a few 1e-5 ρ).
         let (mut flat, kinds, faces) = crease_strips(0.0);
         let before = flat.clone();
-        relax_near_creases(&mut flat, &kinds, &faces, 1.0);
+        relax_near_creases(&mut flat, &kinds, &faces, &strip_chain(), 1.0);
         for sheet in 0..2 {
             for row in 1..4 {
                 let v = idx(sheet, row, 8) as usize;
