@@ -1636,7 +1636,7 @@ impl<'s> Mesher<'s> {
         }
     }
 
-    /// Smooths the one-ring of the crease chains
+    /// Smooths the rings of faces beside the crease chains
     /// ([`super::repair::relax_near_creases`]); not when meshing a tile
     /// (`clip`), whose seam must match its neighbour's exactly.
     fn relax_crease_rings(&mut self) {
@@ -1644,13 +1644,11 @@ impl<'s> Mesher<'s> {
             return;
         }
         let mut pos: Vec<V3> = self.verts.iter().map(|v| v.p).collect();
-        let pieces: Vec<u32> = self.verts.iter().map(|v| v.piece).collect();
         let n = super::repair::relax_near_creases(
             &mut pos,
-            &pieces,
             &self.kind,
             &self.faces,
-            self.surf,
+            &self.cset,
             self.rho,
         );
         self.stats.relaxed_vertices += n;
