@@ -12,7 +12,7 @@ use std::path::PathBuf;
 
 use patchgraph::config::{Config, Length};
 use patchgraph::io::mesh_io::{write_features, write_mesh, MeshWriteOptions};
-use patchgraph::mesh::topology::check;
+use patchgraph::mesh::topology::{boundary_edge_groups, check};
 use patchgraph::mesh::{seeds_from_patch_graph, triangulate, MeshOptions, PatchSurface};
 use patchgraph::progress::Silent;
 use patchgraph::synth::{sample_uniform, Scene, SceneKind, SceneParams};
@@ -101,38 +101,7 @@ fn main() -> anyhow::Result<()> {
         cover[1][1], cover[1][0], cover[0][1], cover[0][0]
     );
 
-    let mut count: BTreeMap<(u32, u32), u32> = BTreeMap::new();
-    for f in &r.mesh.faces {
-        for k in 0..3 {
-            let (a, b) = (f[k], f[(k + 1) % 3]);
-            *count.entry((a.min(b), a.max(b))).or_insert(0) += 1;
-        }
-    }
-    let nv = r.mesh.vertices.len();
-    let mut parent: Vec<usize> = (0..nv).collect();
-    fn root(p: &mut [usize], mut x: usize) -> usize {
-        while p[x] != x {
-            p[x] = p[p[x]];
-            x = p[x];
-        }
-        x
-    }
-    let bedges: Vec<(u32, u32)> = count
-        .iter()
-        .filter(|(_, &c)| c == 1)
-        .map(|(&e, _)| e)
-        .collect();
-    for &(a, b) in &bedges {
-        let (x, y) = (root(&mut parent, a as usize), root(&mut parent, b as usize));
-        if x != y {
-            parent[x.max(y)] = x.min(y);
-        }
-    }
-    let mut loops: BTreeMap<usize, Vec<(u32, u32)>> = BTreeMap::new();
-    for &(a, b) in &bedges {
-        let r0 = root(&mut parent, a as usize);
-        loops.entry(r0).or_default().push((a, b));
-    }
+    let loops = boundary_edge_groups(&r.mesh);
     let crop: Option<usize> = args[4..]
         .iter()
         .position(|a| a == "--loop")
@@ -140,7 +109,7 @@ fn main() -> anyhow::Result<()> {
         .map(|s| s.parse())
         .transpose()?;
     let gt_normals = scene.face_normals();
-    for (i, es) in loops.values().enumerate() {
+    for (i, es) in loops.iter().enumerate() {
         if crop == Some(i) {
             dump_loop(
                 &r,

@@ -14,7 +14,7 @@ use patchgraph::config::{Config, Length};
 use patchgraph::geom::{FeatureSet, TriMesh};
 use patchgraph::io::mesh_io::{write_features, write_mesh, MeshWriteOptions};
 use patchgraph::io::{open_points, PointChunk, ReadOptions};
-use patchgraph::mesh::topology::check;
+use patchgraph::mesh::topology::{boundary_edge_groups, check};
 use patchgraph::mesh::{seeds_from_patch_graph, triangulate, MeshOptions, PatchSurface};
 use patchgraph::progress::Silent;
 
@@ -75,39 +75,8 @@ fn main() -> anyhow::Result<()> {
     println!("{:?}", r.stats);
 
     // Boundary loops.
-    let mut count: BTreeMap<(u32, u32), u32> = BTreeMap::new();
-    for f in &r.mesh.faces {
-        for k in 0..3 {
-            let (a, b) = (f[k], f[(k + 1) % 3]);
-            *count.entry((a.min(b), a.max(b))).or_insert(0) += 1;
-        }
-    }
-    let nv = r.mesh.vertices.len();
-    let mut parent: Vec<usize> = (0..nv).collect();
-    fn root(p: &mut [usize], mut x: usize) -> usize {
-        while p[x] != x {
-            p[x] = p[p[x]];
-            x = p[x];
-        }
-        x
-    }
-    let bedges: Vec<(u32, u32)> = count
-        .iter()
-        .filter(|(_, &c)| c == 1)
-        .map(|(&e, _)| e)
-        .collect();
-    for &(a, b) in &bedges {
-        let (x, y) = (root(&mut parent, a as usize), root(&mut parent, b as usize));
-        if x != y {
-            parent[x.max(y)] = x.min(y);
-        }
-    }
-    let mut loops: BTreeMap<usize, Vec<(u32, u32)>> = BTreeMap::new();
-    for &(a, b) in &bedges {
-        let r0 = root(&mut parent, a as usize);
-        loops.entry(r0).or_default().push((a, b));
-    }
-    for (i, es) in loops.values().enumerate() {
+    let loops = boundary_edge_groups(&r.mesh);
+    for (i, es) in loops.iter().enumerate() {
         let mut c = [0.0; 3];
         let mut kinds: BTreeMap<String, usize> = BTreeMap::new();
         let mut vs: Vec<u32> = es.iter().flat_map(|&(a, b)| [a, b]).collect();

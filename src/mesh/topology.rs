@@ -145,6 +145,42 @@ impl Dsu {
     }
 }
 
+/// The boundary edges of `mesh` (edges one face uses), `(a, b)` with
+/// a < b, grouped by the boundary loop they belong to (edges joined through
+/// shared vertices, so loops that touch at a vertex are one group, as
+/// [`check`] counts them). Groups are ordered by their lowest vertex id and
+/// edges within a group by (a, b): the result depends on the mesh alone.
+/// For diagnostics (examples, tests); the checker itself only counts.
+pub fn boundary_edge_groups(mesh: &TriMesh) -> Vec<Vec<(u32, u32)>> {
+    let mut count: std::collections::BTreeMap<(u32, u32), u32> = Default::default();
+    let nv = mesh.vertices.len();
+    // Faces `check` counts as degenerate (an index out of range or
+    // repeated) are skipped here as there.
+    let valid = |f: &[u32; 3]| {
+        f.iter().all(|&i| (i as usize) < nv) && f[0] != f[1] && f[1] != f[2] && f[0] != f[2]
+    };
+    for f in mesh.faces.iter().filter(|f| valid(f)) {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            *count.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+        }
+    }
+    let boundary: Vec<(u32, u32)> = count
+        .into_iter()
+        .filter(|&(_, c)| c == 1)
+        .map(|(e, _)| e)
+        .collect();
+    let mut dsu = Dsu::new(nv);
+    for &(a, b) in &boundary {
+        dsu.union(a, b);
+    }
+    let mut groups: std::collections::BTreeMap<u32, Vec<(u32, u32)>> = Default::default();
+    for &(a, b) in &boundary {
+        groups.entry(dsu.find(a)).or_default().push((a, b));
+    }
+    groups.into_values().collect()
+}
+
 /// Checks the combinatorics (and degeneracy) of `mesh`. Faces with an
 /// out-of-range index are counted as degenerate and otherwise ignored.
 pub fn check(mesh: &TriMesh) -> TopologyReport {
@@ -660,6 +696,36 @@ fn tri_area(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn boundary_edge_groups_are_the_loops_check_counts() {
+        // Two separate triangles and a square of two triangles: three loops.
+        let mesh = TriMesh {
+            vertices: vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [5.0, 0.0, 0.0],
+                [6.0, 0.0, 0.0],
+                [6.0, 1.0, 0.0],
+                [5.0, 1.0, 0.0],
+                [9.0, 0.0, 0.0],
+                [10.0, 0.0, 0.0],
+                [9.0, 1.0, 0.0],
+            ],
+            faces: vec![[0, 1, 2], [3, 4, 5], [3, 5, 6], [7, 8, 9]],
+        };
+        let groups = boundary_edge_groups(&mesh);
+        assert_eq!(groups.len(), check(&mesh).boundary_loops);
+        assert_eq!(groups[0], vec![(0, 1), (0, 2), (1, 2)]);
+        // The square's diagonal 3–5 has two faces: not a boundary edge.
+        assert_eq!(groups[1], vec![(3, 4), (3, 6), (4, 5), (5, 6)]);
+        assert_eq!(groups[2].len(), 3);
+        // A face indexing past the vertices is skipped, not a panic.
+        let mut bad = mesh.clone();
+        bad.faces.push([0, 1, 99]);
+        assert_eq!(boundary_edge_groups(&bad), groups);
+    }
 
     fn tetra() -> TriMesh {
         TriMesh {

@@ -989,7 +989,8 @@ impl FillBand {
 /// holes no single tile can close: both tiles' fronts stopped short of
 /// the same seam points, or one tile's front left a stretch its own fill
 /// could not anchor. A pure function of the band.
-fn band_fill(band: &Band, rho: f64) -> BandFilled {
+fn band_fill(band: &Band, fill: &FillBand) -> BandFilled {
+    let rho = fill.rho;
     // Hole steps b → a for the open half-edges a → b, with their face.
     let mut out: HashMap<u32, Vec<(u32, u32)>> = HashMap::new();
     for (i, f) in band.faces.iter().enumerate() {
@@ -1044,7 +1045,13 @@ fn band_fill(band: &Band, rho: f64) -> BandFilled {
                 ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
             })
             .sum();
-        if (at_seam || tiles.len() > 1) && perim <= BAND_FILL_MAX_PERIMETER * rho {
+        // Every loop vertex inside the band: the fill's checks (no edge
+        // made twice, no crossing) see only the band's faces, and a face
+        // outside it has all its vertices outside, so a fill spanning only
+        // band vertices cannot meet one unseen (a rim face needs just one
+        // vertex in the band, so its others may lie beyond).
+        let inside = lp.iter().all(|v| fill.near(band.pos[v]));
+        if inside && (at_seam || tiles.len() > 1) && perim <= BAND_FILL_MAX_PERIMETER * rho {
             loops.push(lp);
             rims.push(rim);
         }
@@ -1687,7 +1694,7 @@ fn decide(
     let band = fill.band(
         band_recs, band_pos, &cuts, &subs, &copies, nv, &parity, seam_ids,
     );
-    let filled = band_fill(&band.band, fill.rho);
+    let filled = band_fill(&band.band, fill);
     wr.band_holes_filled = filled.rims.len();
     wr.band_removed_faces = filled.removed.len();
     // A fill's faces join the welded components they touch: `fr` over
@@ -2355,7 +2362,7 @@ fn orient(
             .collect(),
     };
     drop(by_edge);
-    let filled = band_fill(&band, fill.rho);
+    let filled = band_fill(&band, fill);
     wr.band_holes_filled = filled.rims.len();
     wr.band_removed_faces = filled.removed.len();
     wr.band_fill_faces = filled.faces.len();
