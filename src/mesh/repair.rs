@@ -62,7 +62,7 @@ const MIN_HEIGHT_RATIO: f64 = 0.02;
 /// (unless they had less before). At 0.5 ρ the judge's block (seed 1, 0.2 %)
 /// kept crease precision 0.910 instead of 0.932 (the moves the turn into a
 /// crease needs reach 0.9 ρ at the 99th percentile).
-const RELAX_MAX_MOVE: f64 = 1.0;
+pub(super) const RELAX_MAX_MOVE: f64 = 1.0;
 const RELAX_MIN_ANGLE_DEG: f64 = 15.0;
 /// A move must leave every face around the vertex within this cosine of
 /// the fan's mean normal, or no farther from it than before. (Testing each
