@@ -6,6 +6,7 @@
 #   tools/eval.sh [OUT_DIR] [SCENES] [NOISES]
 #   tools/eval.sh out/eval "cube block fandisk room" "0 0.2 0.4 0.8"
 #   SEEDS="1 2 3" tools/eval.sh out/eval3 "block room" 0.2
+#   MODE=tls tools/eval.sh out/tls "room block" 0.2
 #
 # Writes OUT_DIR/results.md (one markdown row per scene, noise level and
 # seed) and keeps every mesh, feature file and report next to it. With more
@@ -21,6 +22,8 @@ noises=${3:-"0 0.2 0.4 0.8"}
 seeds=${SEEDS:-1}
 judge=${JUDGE:-../shared/eval}
 n=${N:-200000}
+# The judge's sampling: uniform, tls (terrestrial scanners) or als (airborne).
+mode=${MODE:-uniform}
 bin=target/release/patchgraph
 cargo build --release --quiet
 mkdir -p "$out"
@@ -32,7 +35,7 @@ for s in $scenes; do
       d="$out/${s}_n${z}"
       [ "$seed" = 1 ] || d="${d}_s${seed}"
       if [ ! -f "$d/scene.json" ]; then
-        python3 "$judge/gen.py" "$s" --mode uniform --n "$n" --noise "$z" --seed "$seed" --formats laz --out "$d" >/dev/null
+        python3 "$judge/gen.py" "$s" --mode "$mode" --n "$n" --noise "$z" --seed "$seed" --formats laz --out "$d" >/dev/null
       fi
       "$bin" -q reconstruct "$d/points.laz" -o "$d/mesh.ply" --features "$d/lines.ply" --report "$d/report.json"
       # The judge's featfile metric counts every polyline as a crease, so it
