@@ -34,13 +34,19 @@
 //!    vertices alone; each extra fan gets a copy of the vertex, numbered
 //!    after all others (in vertex order), as [`merge_whole`] does. Then
 //!    the **band fill**: the faces within [`BAND_FILL_RHO`] ρ of a seam
-//!    plane, kept from the pass with a flag per edge that has one face in
-//!    its tile, are the band; its boundary loops that reach a seam vertex
-//!    or run through two tiles are the holes no single tile could close
-//!    (both fronts stopped short of the same seam points), and are filled
-//!    with the repair stage's fill ([`band_fill`]). A fill joins the
-//!    welded components on its rim. Closed welded components with
-//!    negative summed volume (fills included) are turned over.
+//!    plane, spilled tile by tile during the pass (an unnamed zstd scratch
+//!    file in the work directory) with a flag per edge that has one face
+//!    in its tile, are the band; its boundary loops that reach a seam
+//!    vertex or run through two tiles are the holes no single tile could
+//!    close (both fronts stopped short of the same seam points), and are
+//!    filled with the repair stage's fill. The band is read back in the
+//!    order of each tile's lowest band vertex along the survey's longer
+//!    axis and swept ([`BandSweep`]): a hole is filled once every face it
+//!    can reach is held, and faces no later hole can reach are let go, so
+//!    the band held follows one row of tiles; the result is the fill of
+//!    the whole band in one window (tested). A fill joins the welded
+//!    components on its rim. Closed welded components with negative
+//!    summed volume (fills included) are turned over.
 //! 2. **Write.** The tiles are read again (one whose vertex, face or
 //!    component count changed since pass 1 is refused: the plan indexes
 //!    them); vertices go to the output as
@@ -59,13 +65,17 @@
 //!
 //! Memory: the largest tile mesh (as decoded, plus its edge lists) plus
 //! O(seam vertices) for the weld table, seam edges, faces at seam vertices
-//! and the faces in the seam bands (≈ 2 ρ for the crossing test, 6 ρ
-//! for the band fill: ≈ 140 B per band face measured, ≈ 28 faces per ρ
-//! of seam curve). The output is a function of the files
-//! alone: the same bytes for any thread count and tile order.
+//! and the faces within 2 ρ of a seam plane for the crossing test, plus
+//! the band fill's window (≈ 140 B per band face, ≈ 28 faces per ρ of
+//! seam, for the seams of about one row of tiles: 1 M-point terrain, 8×8
+//! tiles, 68 k of the band's 299 k faces held at once). The spilled band
+//! takes disk until the merge ends: 25 B per face and 28 B per vertex
+//! before zstd (level 1). The output is a
+//! function of the files alone: the same bytes for any thread count and
+//! tile order.
 
 use std::collections::{BTreeSet, HashMap, HashSet};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
@@ -126,6 +136,13 @@ pub struct WeldReport {
     /// Faces it added.
     #[serde(default)]
     pub band_fill_faces: usize,
+    /// Faces in the band (within [`BAND_FILL_RHO`] ρ of a seam plane).
+    #[serde(default)]
+    pub band_faces: usize,
+    /// Most band faces the fill held at once: the band is swept along the
+    /// survey's longer axis, so this follows about one row of tiles.
+    #[serde(default)]
+    pub band_peak_faces: usize,
 }
 
 /// What the streamed merge produced besides the mesh.
@@ -793,17 +810,32 @@ struct Plan {
 pub const BAND_FILL_RHO: f64 = 6.0;
 
 /// Where the band fill looks: the seam planes (work frame), the band's
-/// half-width, and ρ.
+/// half-width, ρ, and the axis the band is swept along ([`sweep_axis`]).
 struct FillBand {
     planes: Vec<(usize, f64)>,
     width: f64,
     rho: f64,
+    axis: usize,
+}
+
+/// The axis the band fill sweeps along: the survey's longer horizontal
+/// extent, so the window it holds spans the shorter one (one row or
+/// column of tiles).
+fn sweep_axis(m: &Manifest) -> usize {
+    if m.bounds.is_empty() {
+        return 0;
+    }
+    let d = |k: usize| m.bounds.max[k] - m.bounds.min[k];
+    if d(1) > d(0) {
+        1
+    } else {
+        0
+    }
 }
 
 /// A face near a seam plane as pass 1 read it.
 struct BandRec {
     gface: u32,
-    tile: u32,
     /// Tile component and local flip.
     comp: u32,
     flip: bool,
@@ -813,38 +845,6 @@ struct BandRec {
     single: [bool; 3],
 }
 
-/// The faces within the band of a welded mesh, as the band fill sees them.
-struct Band {
-    /// Final vertex ids (weld cuts and pinch copies applied), orientation
-    /// before closed components are turned.
-    faces: Vec<[u32; 3]>,
-    /// Edge k (faces[i][k] → faces[i][k+1]) has one face in the whole mesh.
-    open: Vec<[bool; 3]>,
-    tile: Vec<u32>,
-    /// Work-frame position of every vertex of `faces`.
-    pos: HashMap<u32, [f64; 3]>,
-    /// Seam vertices and their copies.
-    seam: HashSet<u32>,
-}
-
-/// The streamed merge's band, with each face's tile component.
-struct BandParts {
-    band: Band,
-    comp: Vec<u32>,
-    gface: Vec<u32>,
-}
-
-/// What the band fill did: the rim of each hole it closed (the band
-/// faces on its edges, one per edge, in loop order), the band faces it
-/// removed around holes (indices into the band, ascending) and its faces
-/// (final ids, orientation of the rims before closed components are
-/// turned).
-struct BandFilled {
-    rims: Vec<Vec<u32>>,
-    removed: Vec<u32>,
-    faces: Vec<[u32; 3]>,
-}
-
 impl FillBand {
     fn near(&self, p: [f64; 3]) -> bool {
         self.planes
@@ -852,24 +852,21 @@ impl FillBand {
             .any(|&(ax, at)| (p[ax] - at).abs() <= self.width)
     }
 
-    /// Pass 1: the faces of tile view `v` with a vertex in the band.
-    #[allow(clippy::too_many_arguments)]
+    /// Pass 1: the faces of tile view `v` with a vertex in the band, and
+    /// the positions of their vertices (by global id, each once).
     fn collect(
         &self,
         v: &TileView,
         lo: &LocalOrient,
-        tile: u32,
         face_base: u32,
         cbase: u32,
-        recs: &mut Vec<BandRec>,
-        pos: &mut HashMap<u32, [f64; 3]>,
-    ) {
+    ) -> (Vec<BandRec>, Vec<(u32, [f64; 3])>) {
         let near: Vec<bool> = v.pos.iter().map(|&p| self.near(p)).collect();
         let in_band: Vec<usize> = (0..v.faces.len())
             .filter(|&fi| v.faces[fi].iter().any(|&l| near[l as usize]))
             .collect();
         if in_band.is_empty() {
-            return;
+            return (Vec::new(), Vec::new());
         }
         let mut count: HashMap<u64, u32> = HashMap::new();
         for &fi in &in_band {
@@ -885,240 +882,572 @@ impl FillBand {
                 }
             }
         }
+        let mut recs = Vec::with_capacity(in_band.len());
+        let mut used = vec![false; v.pos.len()];
         for &fi in &in_band {
             let f = v.faces[fi];
             recs.push(BandRec {
                 gface: face_base + fi as u32,
-                tile,
                 comp: cbase + lo.comp[fi],
                 flip: lo.flip[fi],
                 v: f.map(|l| v.global[l as usize]),
                 single: [0, 1, 2].map(|k| count[&ekey(f[k], f[(k + 1) % 3])] == 1),
             });
             for &l in &f {
-                pos.entry(v.global[l as usize]).or_insert(v.pos[l as usize]);
+                used[l as usize] = true;
             }
+        }
+        let pos = (0..v.pos.len())
+            .filter(|&l| used[l])
+            .map(|l| (v.global[l], v.pos[l]))
+            .collect();
+        (recs, pos)
+    }
+}
+
+/// The band faces of pass 1, spilled tile by tile to an unnamed scratch
+/// file in the work directory (one zstd frame per tile), so that the band
+/// fill reads them back in sweep order and holds a window of them, not the
+/// whole band (≈ 28 faces per ρ of seam: it grows with the survey).
+struct BandSpill {
+    file: std::fs::File,
+    /// For errors: the work directory the scratch file lives in.
+    work: PathBuf,
+    at: u64,
+    chunks: Vec<SpillChunk>,
+    /// Longest edge of any band face: bounds how far a fill looks.
+    max_edge: f64,
+    faces: usize,
+}
+
+/// One tile's band faces in the spill.
+struct SpillChunk {
+    tile: u32,
+    offset: u64,
+    bytes: usize,
+    raw: usize,
+    /// Lowest coordinate of its vertices along the sweep axis.
+    low: f64,
+}
+
+/// Bytes of one spilled face and one spilled vertex.
+const SPILL_FACE: usize = 6 * 4 + 1;
+const SPILL_VERTEX: usize = 4 + 3 * 8;
+
+impl BandSpill {
+    fn new(work: &Path) -> crate::Result<BandSpill> {
+        let file = crate::io::atomic::anonymous_temp(work).map_err(|source| TiledError::Fs {
+            path: work.to_path_buf(),
+            source,
+        })?;
+        Ok(BandSpill {
+            file,
+            work: work.to_path_buf(),
+            at: 0,
+            chunks: Vec::new(),
+            max_edge: 0.0,
+            faces: 0,
+        })
+    }
+
+    fn fs_err(&self, source: std::io::Error) -> crate::Error {
+        TiledError::Fs {
+            path: self.work.clone(),
+            source,
+        }
+        .into()
+    }
+
+    /// Appends tile `tile`'s band faces and vertex positions.
+    fn write(
+        &mut self,
+        tile: u32,
+        recs: &[BandRec],
+        pos: &[(u32, [f64; 3])],
+        axis: usize,
+    ) -> crate::Result<()> {
+        use std::io::Write;
+        if recs.is_empty() {
+            return Ok(());
+        }
+        let mut b = Vec::with_capacity(8 + recs.len() * SPILL_FACE + pos.len() * SPILL_VERTEX);
+        b.extend((pos.len() as u32).to_le_bytes());
+        for (g, p) in pos {
+            b.extend(g.to_le_bytes());
+            for c in p {
+                b.extend(c.to_le_bytes());
+            }
+        }
+        b.extend((recs.len() as u32).to_le_bytes());
+        for r in recs {
+            for x in [r.gface, r.comp, r.v[0], r.v[1], r.v[2], tile] {
+                b.extend(x.to_le_bytes());
+            }
+            let flags = r.flip as u8
+                | (r.single[0] as u8) << 1
+                | (r.single[1] as u8) << 2
+                | (r.single[2] as u8) << 3;
+            b.push(flags);
+        }
+        let by_id: HashMap<u32, [f64; 3]> = pos.iter().copied().collect();
+        for r in recs {
+            let p = r.v.map(|g| by_id.get(&g).copied().unwrap_or([0.0; 3]));
+            for k in 0..3 {
+                let (a, c) = (p[k], p[(k + 1) % 3]);
+                let d =
+                    ((a[0] - c[0]).powi(2) + (a[1] - c[1]).powi(2) + (a[2] - c[2]).powi(2)).sqrt();
+                self.max_edge = self.max_edge.max(d);
+            }
+        }
+        let low = pos
+            .iter()
+            .map(|(_, p)| p[axis])
+            .fold(f64::INFINITY, f64::min);
+        let z = zstd::bulk::compress(&b, 1).map_err(|e| self.fs_err(e))?;
+        self.file.write_all(&z).map_err(|e| self.fs_err(e))?;
+        self.chunks.push(SpillChunk {
+            tile,
+            offset: self.at,
+            bytes: z.len(),
+            raw: b.len(),
+            low,
+        });
+        self.at += z.len() as u64;
+        self.faces += recs.len();
+        Ok(())
+    }
+
+    /// Chunk `k` back: its faces (with their tile) and vertex positions.
+    #[allow(clippy::type_complexity)]
+    fn read(&mut self, k: usize) -> crate::Result<(Vec<(BandRec, u32)>, Vec<(u32, [f64; 3])>)> {
+        use std::io::{Read, Seek, SeekFrom};
+        let c = &self.chunks[k];
+        let (offset, bytes, raw, tile) = (c.offset, c.bytes, c.raw, c.tile);
+        let mut z = vec![0u8; bytes];
+        self.file
+            .seek(SeekFrom::Start(offset))
+            .and_then(|_| self.file.read_exact(&mut z))
+            .map_err(|e| self.fs_err(e))?;
+        let b = zstd::bulk::decompress(&z, raw).map_err(|e| self.fs_err(e))?;
+        drop(z);
+        let bad = || -> crate::Error {
+            TiledError::Corrupt {
+                path: self.work.clone(),
+                message: format!("the merge's band scratch of tile {tile} reads back wrong"),
+            }
+            .into()
+        };
+        let u32_at = |at: usize| -> Option<u32> {
+            b.get(at..at + 4)
+                .map(|s| u32::from_le_bytes([s[0], s[1], s[2], s[3]]))
+        };
+        let f64_at = |at: usize| -> Option<f64> {
+            b.get(at..at + 8).map(|s| {
+                let mut a = [0u8; 8];
+                a.copy_from_slice(s);
+                f64::from_le_bytes(a)
+            })
+        };
+        let nv = u32_at(0).ok_or_else(bad)? as usize;
+        let mut at = 4;
+        let mut pos = Vec::with_capacity(nv);
+        for _ in 0..nv {
+            let g = u32_at(at).ok_or_else(bad)?;
+            let p = [
+                f64_at(at + 4).ok_or_else(bad)?,
+                f64_at(at + 12).ok_or_else(bad)?,
+                f64_at(at + 20).ok_or_else(bad)?,
+            ];
+            pos.push((g, p));
+            at += SPILL_VERTEX;
+        }
+        let nf = u32_at(at).ok_or_else(bad)? as usize;
+        at += 4;
+        if b.len() != at + nf * SPILL_FACE {
+            return Err(bad());
+        }
+        let mut recs = Vec::with_capacity(nf);
+        for _ in 0..nf {
+            let w = |i: usize| u32_at(at + 4 * i).ok_or_else(bad);
+            let flags = b[at + 24];
+            recs.push((
+                BandRec {
+                    gface: w(0)?,
+                    comp: w(1)?,
+                    v: [w(2)?, w(3)?, w(4)?],
+                    flip: flags & 1 != 0,
+                    single: [flags & 2 != 0, flags & 4 != 0, flags & 8 != 0],
+                },
+                w(5)?,
+            ));
+            at += SPILL_FACE;
+        }
+        Ok((recs, pos))
+    }
+}
+
+/// A band face as the band fill holds it: final vertex ids (weld cuts
+/// and pinch copies applied), orientation before closed components are
+/// turned.
+struct BandFace {
+    gface: u32,
+    tile: u32,
+    /// Tile component (streamed merge) or component (whole mesh).
+    comp: u32,
+    f: [u32; 3],
+    /// Edge k (f[k] → f[k+1]) has exactly one face in its tile.
+    single: [bool; 3],
+    /// Removed by a fill with a ring around its hole.
+    removed: bool,
+}
+
+/// What the band fill did over the whole band.
+#[derive(Default)]
+struct BandFilled {
+    holes: usize,
+    /// The component of every rim face of every hole closed (one per rim
+    /// edge): those edges are no longer open.
+    rim_comps: Vec<u32>,
+    /// Band faces removed around holes: (global face, component, signed
+    /// volume ×6 in the band's orientation), by global face.
+    removed: Vec<(u32, u32, f64)>,
+    /// The fills' faces that remain, in the order made, and the work-frame
+    /// positions of their vertices.
+    faces: Vec<[u32; 3]>,
+    pos: HashMap<u32, [f64; 3]>,
+    /// (edge, component) of every kept band face's edge that some fill
+    /// face also has: the fill joins that component.
+    links: Vec<(u64, u32)>,
+    /// Most band faces held at once.
+    peak: usize,
+}
+
+/// Half the longest hole perimeter the band fill closes: no hole it fills
+/// spans more than this along the sweep axis.
+const BAND_FILL_MAX_EXTENT: f64 = BAND_FILL_MAX_PERIMETER / 2.0;
+
+/// The band fill (issue #6 item 2) as a sweep: band faces arrive tile by
+/// tile in the order of their lowest coordinate along the sweep axis, and
+/// after each tile, with every face that reaches below `complete` held,
+/// the holes that lie wholly below `complete − reach` and were not yet
+/// filled are filled, and the faces no later hole can see are let go. So
+/// it holds the band of about one row of tiles, not the whole survey's.
+///
+/// The holes are the closed boundary loops of the welded mesh inside the
+/// band that reach a seam vertex or run through the faces of two tiles,
+/// with at most [`BAND_FILL_MAX_LOOP`] edges and
+/// [`BAND_FILL_MAX_PERIMETER`] ρ of perimeter; each is filled by
+/// [`mesh::fill_band_holes`] (the repair stage's fill and checks, folds up
+/// to [`mesh::SEAM_GAP_MAX_DIHEDRAL_DEG`] as for the tiles' seam-gap
+/// fills; at the repair's own 60° the judge's block at 4×4 kept 7 of its 9
+/// loops instead of 4, with the same crease precision). These are the
+/// holes no single tile can close: both tiles' fronts stopped short of the
+/// same seam points, or one tile's front left a stretch its own fill could
+/// not anchor. Holes are filled in the order of (largest coordinate along
+/// the axis, lowest vertex), each seeing the fills before it, so the result
+/// is a pure function of the band, whatever the window: a fill looks at
+/// most `reach` along the axis from its hole (four times the band's
+/// longest edge plus ρ: two rings of faces removed around it, and the
+/// faces that could cross its triangles), and every face within that is
+/// held when it is filled.
+struct BandSweep<'a> {
+    fill: &'a FillBand,
+    /// Seam vertices and their copies.
+    seam: &'a HashSet<u32>,
+    reach: f64,
+    faces: Vec<BandFace>,
+    /// Work-frame positions of the held faces' vertices.
+    pos: HashMap<u32, [f64; 3]>,
+    /// Holes whose largest coordinate lies below this are done.
+    done_below: f64,
+    /// Every fill face made, whether a later fill removed it.
+    fills: Vec<[u32; 3]>,
+    gone: Vec<bool>,
+    fill_edges: HashSet<u64>,
+    out: BandFilled,
+}
+
+impl<'a> BandSweep<'a> {
+    fn new(fill: &'a FillBand, seam: &'a HashSet<u32>, max_edge: f64) -> BandSweep<'a> {
+        BandSweep {
+            fill,
+            seam,
+            reach: 4.0 * max_edge + fill.rho,
+            faces: Vec::new(),
+            pos: HashMap::new(),
+            done_below: f64::NEG_INFINITY,
+            fills: Vec::new(),
+            gone: Vec::new(),
+            fill_edges: HashSet::new(),
+            out: BandFilled::default(),
         }
     }
 
-    /// After pass 1: the band in final ids (`cuts`, then `subs`, as pass 2
-    /// applies them) and orientation `parity`.
-    #[allow(clippy::too_many_arguments)]
-    fn band(
-        &self,
-        recs: Vec<BandRec>,
-        pos: HashMap<u32, [f64; 3]>,
-        cuts: &[(u32, u32, u32)],
-        subs: &[(u32, u32, u32)],
-        copies: &[[f64; 3]],
-        nv: u32,
-        parity: &[bool],
-        seam: HashSet<u32>,
-    ) -> BandParts {
-        let cut: HashMap<(u32, u32), u32> = cuts.iter().map(|&(t, g, id)| ((t, g), id)).collect();
-        let mut faces = Vec::with_capacity(recs.len());
-        let mut single = Vec::with_capacity(recs.len());
-        let mut tile = Vec::with_capacity(recs.len());
-        let mut comp = Vec::with_capacity(recs.len());
-        let gface: Vec<u32> = recs.iter().map(|r| r.gface).collect();
-        for r in &recs {
-            let mut f = r.v.map(|g| cut.get(&(r.tile, g)).copied().unwrap_or(g));
-            let k0 = subs.partition_point(|e| e.0 < r.gface);
-            for &(_, x, id) in subs[k0..].iter().take_while(|e| e.0 == r.gface) {
-                for y in f.iter_mut() {
-                    if *y == x {
-                        *y = id;
-                    }
-                }
-            }
-            let mut sg = r.single;
-            if r.flip ^ parity[r.comp as usize] {
-                f.swap(1, 2);
-                sg = [sg[2], sg[1], sg[0]];
-            }
-            faces.push(f);
-            single.push(sg);
-            tile.push(r.tile);
-            comp.push(r.comp);
+    fn add(&mut self, faces: Vec<BandFace>, pos: impl IntoIterator<Item = (u32, [f64; 3])>) {
+        self.faces.extend(faces);
+        for (g, p) in pos {
+            self.pos.entry(g).or_insert(p);
         }
-        drop(recs);
+        self.out.peak = self.out.peak.max(self.faces.len());
+    }
+
+    /// Every band face with a vertex below `complete` along the axis has
+    /// been added: fills the holes that lie below `complete − reach`.
+    fn step(&mut self, complete: f64) {
+        let hi = if complete.is_finite() {
+            complete - self.reach
+        } else {
+            f64::INFINITY
+        };
+        if hi > self.done_below {
+            self.fill_loops(self.done_below, hi);
+            self.done_below = hi;
+        }
+        // A later hole lies above `hi` and spans at most the extent.
+        let cut = hi - BAND_FILL_MAX_EXTENT * self.fill.rho - self.reach;
+        self.evict(cut);
+    }
+
+    /// All faces added: fills what is left and returns the result.
+    fn finish(mut self) -> BandFilled {
+        self.step(f64::INFINITY);
+        self.evict(f64::INFINITY);
+        let mut out = self.out;
+        for (f, gone) in self.fills.iter().zip(&self.gone) {
+            if !gone {
+                out.faces.push(*f);
+            }
+        }
+        let fill_pos: HashMap<u32, [f64; 3]> = std::mem::take(&mut out.pos);
+        out.pos = out
+            .faces
+            .iter()
+            .flatten()
+            .map(|&g| (g, fill_pos[&g]))
+            .collect();
+        out.removed.sort_unstable_by_key(|r| r.0);
+        out
+    }
+
+    fn p(&self, g: u32) -> [f64; 3] {
+        self.pos
+            .get(&g)
+            .or_else(|| self.out.pos.get(&g))
+            .copied()
+            .unwrap_or([f64::NAN; 3])
+    }
+
+    /// Fills the holes whose largest coordinate lies in [lo, hi).
+    fn fill_loops(&mut self, lo: f64, hi: f64) {
+        let (ax, rho) = (self.fill.axis, self.fill.rho);
         let mut count: HashMap<u64, u32> = HashMap::new();
-        for f in &faces {
+        for bf in &self.faces {
+            let f = bf.f;
             for k in 0..3 {
                 *count.entry(ekey(f[k], f[(k + 1) % 3])).or_default() += 1;
             }
         }
-        let open = faces
-            .iter()
-            .zip(&single)
-            .map(|(f, sg)| [0, 1, 2].map(|k| sg[k] && count[&ekey(f[k], f[(k + 1) % 3])] == 1))
+        // Hole steps b → a for the open half-edges a → b, with their face.
+        let mut out: HashMap<u32, Vec<(u32, u32)>> = HashMap::new();
+        for (i, bf) in self.faces.iter().enumerate() {
+            let f = bf.f;
+            for k in 0..3 {
+                if bf.single[k] && count[&ekey(f[k], f[(k + 1) % 3])] == 1 {
+                    out.entry(f[(k + 1) % 3])
+                        .or_default()
+                        .push((f[k], i as u32));
+                }
+            }
+        }
+        drop(count);
+        // A hole below `hi` has all its steps' faces held; it is found
+        // from its lowest vertex (closed loops are disjoint: each vertex
+        // of one has a single step).
+        let mut starts: Vec<u32> = out
+            .keys()
+            .copied()
+            .filter(|&v| self.p(v)[ax] < hi)
             .collect();
-        let mut fpos: HashMap<u32, [f64; 3]> = HashMap::new();
-        for f in &faces {
-            for &g in f {
-                let p = if g >= nv {
-                    copies[(g - nv) as usize]
-                } else {
-                    pos[&g]
-                };
-                fpos.insert(g, p);
+        starts.sort_unstable();
+        let mut seen: HashSet<u32> = HashSet::new();
+        let mut holes: Vec<(f64, Vec<u32>, Vec<u32>)> = Vec::new();
+        for s0 in starts {
+            if seen.contains(&s0) {
+                continue;
+            }
+            let (mut lp, mut rim) = (vec![s0], Vec::new());
+            let mut cur = s0;
+            let closed = loop {
+                let Some(nx) = out.get(&cur) else { break false };
+                if nx.len() != 1 {
+                    break false;
+                }
+                let (x, fi) = nx[0];
+                rim.push(fi);
+                if x == s0 {
+                    break true;
+                }
+                if lp.len() >= BAND_FILL_MAX_LOOP || lp.contains(&x) {
+                    break false;
+                }
+                lp.push(x);
+                cur = x;
+            };
+            if !closed || lp.len() < 3 {
+                continue;
+            }
+            seen.extend(lp.iter().copied());
+            let top = lp
+                .iter()
+                .map(|&v| self.p(v)[ax])
+                .fold(f64::NEG_INFINITY, f64::max);
+            if !(top >= lo && top < hi) {
+                continue;
+            }
+            let at_seam = lp.iter().any(|v| self.seam.contains(v));
+            let mut tiles: Vec<u32> = rim.iter().map(|&f| self.faces[f as usize].tile).collect();
+            tiles.sort_unstable();
+            tiles.dedup();
+            let perim: f64 = lp
+                .iter()
+                .zip(lp.iter().cycle().skip(1))
+                .map(|(&a, &b)| {
+                    let (p, q) = (self.p(a), self.p(b));
+                    ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+                })
+                .sum();
+            // Every loop vertex inside the band: the fill's checks (no edge
+            // made twice, no crossing) see only the band's faces, and a face
+            // outside it has all its vertices outside, so a fill spanning only
+            // band vertices cannot meet one unseen (a rim face needs just one
+            // vertex in the band, so its others may lie beyond).
+            let inside = lp.iter().all(|&v| self.fill.near(self.p(v)));
+            if inside && (at_seam || tiles.len() > 1) && perim <= BAND_FILL_MAX_PERIMETER * rho {
+                holes.push((top, lp, rim));
             }
         }
-        BandParts {
-            band: Band {
-                faces,
-                open,
-                tile,
-                pos: fpos,
-                seam,
-            },
-            comp,
-            gface,
+        drop(out);
+        if holes.is_empty() {
+            return;
+        }
+        holes.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1[0].cmp(&b.1[0])));
+        // The fill's input: the held band faces not removed, by global
+        // face, then the fills not removed, in order (as one fill over the
+        // whole band would see them).
+        let mut live: Vec<u32> = (0..self.faces.len() as u32)
+            .filter(|&i| !self.faces[i as usize].removed)
+            .collect();
+        live.sort_unstable_by_key(|&i| self.faces[i as usize].gface);
+        let live_fills: Vec<usize> = (0..self.fills.len()).filter(|&k| !self.gone[k]).collect();
+        let mut ids: Vec<u32> = self
+            .faces
+            .iter()
+            .flat_map(|bf| bf.f)
+            .chain(live_fills.iter().flat_map(|&k| self.fills[k]))
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
+        let local: HashMap<u32, u32> = ids
+            .iter()
+            .enumerate()
+            .map(|(k, &g)| (g, k as u32))
+            .collect();
+        let pos: Vec<[f64; 3]> = ids.iter().map(|&g| self.p(g)).collect();
+        // All smooth: seam vertices are no creases (as corners, a chord
+        // between two of them would fold at a tenth of its cost: one 173°
+        // fold on the judge's block at 2×2, precision −0.03).
+        let kinds = vec![mesh::VertexKind::Smooth; ids.len()];
+        let faces: Vec<[u32; 3]> = live
+            .iter()
+            .map(|&i| self.faces[i as usize].f)
+            .chain(live_fills.iter().map(|&k| self.fills[k]))
+            .map(|f| f.map(|g| local[&g]))
+            .collect();
+        let lloops: Vec<Vec<u32>> = holes
+            .iter()
+            .map(|(_, lp, _)| lp.iter().map(|g| local[g]).collect())
+            .collect();
+        let res = mesh::fill_band_holes(
+            &pos,
+            &kinds,
+            &faces,
+            &lloops,
+            rho,
+            mesh::SEAM_GAP_MAX_DIHEDRAL_DEG,
+        );
+        for ((_, _, rim), &ok) in holes.iter().zip(&res.filled) {
+            if ok {
+                self.out.holes += 1;
+                self.out
+                    .rim_comps
+                    .extend(rim.iter().map(|&i| self.faces[i as usize].comp));
+            }
+        }
+        for (j, &gone) in res.removed.iter().enumerate() {
+            if !gone {
+                continue;
+            }
+            if let Some(&i) = live.get(j) {
+                let bf = &mut self.faces[i as usize];
+                bf.removed = true;
+                let (gface, comp, f) = (bf.gface, bf.comp, bf.f);
+                let [a, b, c] = f.map(|g| self.p(g));
+                self.out.removed.push((gface, comp, det(a, b, c)));
+            } else {
+                self.gone[live_fills[j - live.len()]] = true;
+            }
+        }
+        for t in &res.fills {
+            let f = t.map(|l| ids[l as usize]);
+            for k in 0..3 {
+                self.fill_edges.insert(ekey(f[k], f[(k + 1) % 3]));
+            }
+            for g in f {
+                let p = self.p(g);
+                self.out.pos.insert(g, p);
+            }
+            self.fills.push(f);
+            self.gone.push(false);
         }
     }
-}
 
-/// The band fill (issue #6 item 2): the boundary loops of the welded mesh
-/// that lie within the band, reach a seam vertex or run through the faces
-/// of two tiles, and hold at most [`BAND_FILL_MAX_LOOP`] edges and
-/// [`BAND_FILL_MAX_PERIMETER`] ρ of perimeter, filled by
-/// [`mesh::fill_band_holes`] (the repair stage's fill and checks, folds up
-/// to [`mesh::SEAM_GAP_MAX_DIHEDRAL_DEG`] as for the tiles' seam-gap
-/// fills; at the repair's own 60° the judge's block at 4×4 kept 7 of its
-/// 9 loops instead of 4, with the same crease precision). These are the
-/// holes no single tile can close: both tiles' fronts stopped short of
-/// the same seam points, or one tile's front left a stretch its own fill
-/// could not anchor. A pure function of the band.
-fn band_fill(band: &Band, fill: &FillBand) -> BandFilled {
-    let rho = fill.rho;
-    // Hole steps b → a for the open half-edges a → b, with their face.
-    let mut out: HashMap<u32, Vec<(u32, u32)>> = HashMap::new();
-    for (i, f) in band.faces.iter().enumerate() {
-        for k in 0..3 {
-            if band.open[i][k] {
-                out.entry(f[(k + 1) % 3])
-                    .or_default()
-                    .push((f[k], i as u32));
+    /// Lets go of the faces wholly below `cut` along the axis (no later
+    /// hole reaches them), noting which fills they join.
+    fn evict(&mut self, cut: f64) {
+        let ax = self.fill.axis;
+        let faces = std::mem::take(&mut self.faces);
+        let mut kept = Vec::with_capacity(faces.len());
+        for bf in faces {
+            let top =
+                bf.f.iter()
+                    .map(|&g| self.p(g)[ax])
+                    .fold(f64::NEG_INFINITY, f64::max);
+            if top >= cut {
+                kept.push(bf);
+                continue;
+            }
+            if !bf.removed {
+                let f = bf.f;
+                for k in 0..3 {
+                    let e = ekey(f[k], f[(k + 1) % 3]);
+                    if self.fill_edges.contains(&e) {
+                        self.out.links.push((e, bf.comp));
+                    }
+                }
             }
         }
-    }
-    let mut starts: Vec<u32> = out.keys().copied().collect();
-    starts.sort_unstable();
-    let mut seen: HashSet<u32> = HashSet::new();
-    let mut loops: Vec<Vec<u32>> = Vec::new();
-    let mut rims: Vec<Vec<u32>> = Vec::new();
-    for s0 in starts {
-        if seen.contains(&s0) {
-            continue;
-        }
-        let (mut lp, mut rim) = (vec![s0], Vec::new());
-        let mut cur = s0;
-        let closed = loop {
-            let Some(nx) = out.get(&cur) else { break false };
-            if nx.len() != 1 {
-                break false;
-            }
-            let (x, fi) = nx[0];
-            rim.push(fi);
-            if x == s0 {
-                break true;
-            }
-            if lp.len() >= BAND_FILL_MAX_LOOP || lp.contains(&x) {
-                break false;
-            }
-            lp.push(x);
-            cur = x;
-        };
-        seen.extend(lp.iter().copied());
-        if !closed || lp.len() < 3 {
-            continue;
-        }
-        let at_seam = lp.iter().any(|v| band.seam.contains(v));
-        let mut tiles: Vec<u32> = rim.iter().map(|&f| band.tile[f as usize]).collect();
-        tiles.sort_unstable();
-        tiles.dedup();
-        let perim: f64 = lp
-            .iter()
-            .zip(lp.iter().cycle().skip(1))
-            .map(|(a, b)| {
-                let (p, q) = (band.pos[a], band.pos[b]);
-                ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
-            })
-            .sum();
-        // Every loop vertex inside the band: the fill's checks (no edge
-        // made twice, no crossing) see only the band's faces, and a face
-        // outside it has all its vertices outside, so a fill spanning only
-        // band vertices cannot meet one unseen (a rim face needs just one
-        // vertex in the band, so its others may lie beyond).
-        let inside = lp.iter().all(|v| fill.near(band.pos[v]));
-        if inside && (at_seam || tiles.len() > 1) && perim <= BAND_FILL_MAX_PERIMETER * rho {
-            loops.push(lp);
-            rims.push(rim);
-        }
-    }
-    if loops.is_empty() {
-        return BandFilled {
-            rims: Vec::new(),
-            removed: Vec::new(),
-            faces: Vec::new(),
-        };
-    }
-    let mut ids: Vec<u32> = band.faces.iter().flatten().copied().collect();
-    ids.sort_unstable();
-    ids.dedup();
-    let local: HashMap<u32, u32> = ids
-        .iter()
-        .enumerate()
-        .map(|(k, &g)| (g, k as u32))
-        .collect();
-    let pos: Vec<[f64; 3]> = ids.iter().map(|g| band.pos[g]).collect();
-    // All smooth: seam vertices are no creases (as corners, a chord
-    // between two of them would fold at a tenth of its cost: one 173°
-    // fold on the judge's block at 2×2, precision −0.03).
-    let kinds = vec![mesh::VertexKind::Smooth; ids.len()];
-    let faces: Vec<[u32; 3]> = band.faces.iter().map(|f| f.map(|g| local[&g])).collect();
-    let lloops: Vec<Vec<u32>> = loops
-        .iter()
-        .map(|lp| lp.iter().map(|g| local[g]).collect())
-        .collect();
-    let fills = mesh::fill_band_holes(
-        &pos,
-        &kinds,
-        &faces,
-        &lloops,
-        rho,
-        mesh::SEAM_GAP_MAX_DIHEDRAL_DEG,
-    );
-    BandFilled {
-        rims: fills
-            .filled
-            .iter()
-            .zip(rims)
-            .filter(|(&ok, _)| ok)
-            .map(|(_, rim)| rim)
-            .collect(),
-        removed: (0..faces.len() as u32)
-            .filter(|&i| fills.removed[i as usize])
-            .collect(),
-        faces: fills
-            .fills
-            .iter()
-            .map(|t| t.map(|l| ids[l as usize]))
-            .collect(),
+        self.faces = kept;
+        let used: HashSet<u32> = self.faces.iter().flat_map(|bf| bf.f).collect();
+        self.pos.retain(|g, _| used.contains(g));
     }
 }
 
 /// Joins, in `dsu` over `nc` components and then one node per fill face,
 /// each fill face to the fill faces and kept band faces it shares an edge
-/// with (`comp`: a band face's component); returns each fill face's node
-/// root (a component wherever the fill touches a kept face).
-fn fill_comps(
-    band: &Band,
-    res: &BandFilled,
-    comp: impl Fn(u32) -> u32,
-    dsu: &mut Dsu,
-    nc: u32,
-) -> Vec<u32> {
+/// with (`comp`: a band face's component as [`BandFilled::links`] names
+/// it); returns each fill face's node root (a component wherever the fill
+/// touches a kept face).
+fn fill_comps(res: &BandFilled, comp: impl Fn(u32) -> u32, dsu: &mut Dsu, nc: u32) -> Vec<u32> {
     let mut on: HashMap<u64, Vec<u32>> = HashMap::new();
     for (i, f) in res.faces.iter().enumerate() {
         for k in 0..3 {
@@ -1127,18 +1456,9 @@ fn fill_comps(
                 .push(nc + i as u32);
         }
     }
-    let mut gone = vec![false; band.faces.len()];
-    for &i in &res.removed {
-        gone[i as usize] = true;
-    }
-    for (i, f) in band.faces.iter().enumerate() {
-        if gone[i] {
-            continue;
-        }
-        for k in 0..3 {
-            if let Some(n) = on.get_mut(&ekey(f[k], f[(k + 1) % 3])) {
-                n.push(comp(i as u32));
-            }
+    for &(e, c) in &res.links {
+        if let Some(n) = on.get_mut(&e) {
+            n.push(comp(c));
         }
     }
     let mut keys: Vec<u64> = on.keys().copied().collect();
@@ -1225,6 +1545,7 @@ fn weld<'s, S: Sink + 's>(
         planes: planes.clone(),
         width: BAND_FILL_RHO * rho,
         rho,
+        axis: sweep_axis(&m),
     };
     let (plan, welded_map) = decide(
         work,
@@ -1427,9 +1748,8 @@ fn decide(
     let mut face_base = 0u32;
     let mut comp_open: Vec<u32> = Vec::new();
     let mut comp_bad: Vec<bool> = Vec::new();
-    // Faces near a seam plane as read, for the band fill.
-    let mut band_recs: Vec<BandRec> = Vec::new();
-    let mut band_pos: HashMap<u32, [f64; 3]> = HashMap::new();
+    // Faces near a seam plane as read, for the band fill, spilled.
+    let mut spill = BandSpill::new(work)?;
     let mut comp_conflicts: Vec<usize> = Vec::new();
     let mut comp_volume: Vec<f64> = Vec::new();
     // Seam edges as each face traverses them after its local flip.
@@ -1503,15 +1823,9 @@ fn decide(
                 ));
             }
         }
-        fill.collect(
-            &v,
-            &lo,
-            t.id,
-            face_base,
-            cbase,
-            &mut band_recs,
-            &mut band_pos,
-        );
+        let (recs, bpos) = fill.collect(&v, &lo, face_base, cbase);
+        spill.write(t.id, &recs, &bpos, fill.axis)?;
+        drop((recs, bpos));
         tile_counts.push([v.new.len(), v.faces.len(), lo.open.len()]);
         comp_open.extend(lo.open);
         comp_bad.extend(lo.bad);
@@ -1689,31 +2003,72 @@ fn decide(
     wr.split_vertices = copies.len() - cuts.len();
     subs.sort_unstable();
 
-    // The band fill, on the faces near the seams with their final ids and
-    // their orientation so far (before closed components are turned).
-    let band = fill.band(
-        band_recs, band_pos, &cuts, &subs, &copies, nv, &parity, seam_ids,
-    );
-    let filled = band_fill(&band.band, fill);
-    wr.band_holes_filled = filled.rims.len();
+    // The band fill, swept over the spilled band in the order of each
+    // tile's lowest band vertex along the axis: faces with their final ids
+    // (`cuts`, then `subs`, as pass 2 applies them) and their orientation
+    // so far (before closed components are turned).
+    let cut: HashMap<(u32, u32), u32> = cuts.iter().map(|&(t, g, id)| ((t, g), id)).collect();
+    wr.band_faces = spill.faces;
+    let mut sweep = BandSweep::new(fill, &seam_ids, spill.max_edge);
+    let mut order: Vec<usize> = (0..spill.chunks.len()).collect();
+    order.sort_by(|&a, &b| {
+        spill.chunks[a]
+            .low
+            .total_cmp(&spill.chunks[b].low)
+            .then(a.cmp(&b))
+    });
+    for (k, &ci) in order.iter().enumerate() {
+        let (recs, mut bpos) = spill.read(ci)?;
+        let mut faces = Vec::with_capacity(recs.len());
+        for (r, tile) in recs {
+            let mut f = r.v.map(|g| cut.get(&(tile, g)).copied().unwrap_or(g));
+            let k0 = subs.partition_point(|e| e.0 < r.gface);
+            for &(_, x, id) in subs[k0..].iter().take_while(|e| e.0 == r.gface) {
+                for y in f.iter_mut() {
+                    if *y == x {
+                        *y = id;
+                    }
+                }
+            }
+            let mut single = r.single;
+            if r.flip ^ parity[r.comp as usize] {
+                f.swap(1, 2);
+                single = [single[2], single[1], single[0]];
+            }
+            for &g in &f {
+                if g >= nv {
+                    bpos.push((g, copies[(g - nv) as usize]));
+                }
+            }
+            faces.push(BandFace {
+                gface: r.gface,
+                tile,
+                comp: r.comp,
+                f,
+                single,
+                removed: false,
+            });
+        }
+        sweep.add(faces, bpos);
+        let next = order
+            .get(k + 1)
+            .map_or(f64::INFINITY, |&c| spill.chunks[c].low);
+        sweep.step(next);
+    }
+    drop(spill);
+    let filled = sweep.finish();
+    wr.band_holes_filled = filled.holes;
     wr.band_removed_faces = filled.removed.len();
+    wr.band_peak_faces = filled.peak;
     // A fill's faces join the welded components they touch: `fr` over
     // roots, then one node per fill face.
-    for rim in &filled.rims {
-        for &bf in rim {
-            let c = band.comp[bf as usize] as usize;
-            comp_open[c] = comp_open[c].saturating_sub(1);
-        }
+    for &c in &filled.rim_comps {
+        let c = c as usize;
+        comp_open[c] = comp_open[c].saturating_sub(1);
     }
     let nfill = filled.faces.len();
     let mut fr = Dsu::new(nc + nfill);
-    let fill_comp = fill_comps(
-        &band.band,
-        &filled,
-        |i| root[band.comp[i as usize] as usize],
-        &mut fr,
-        nc as u32,
-    );
+    let fill_comp = fill_comps(&filled, |c| root[c as usize], &mut fr, nc as u32);
     let top: Vec<usize> = (0..nc).map(|c| fr.find(root[c]) as usize).collect();
     // Per welded component (indexed by its lowest tile component): closed,
     // conflicts, volume.
@@ -1733,11 +2088,10 @@ fn decide(
     for &c in &tie_conflicts {
         conflicts[top[c as usize]] += 1;
     }
-    let pos_of = |g: u32| band.band.pos[&g];
+    let pos_of = |g: u32| filled.pos[&g];
     let vol_of = |f: &[u32; 3]| det(pos_of(f[0]), pos_of(f[1]), pos_of(f[2]));
-    for &bf in &filled.removed {
-        let r = top[band.comp[bf as usize] as usize];
-        volume[r] -= vol_of(&band.band.faces[bf as usize]);
+    for &(_, c, vol) in &filled.removed {
+        volume[top[c as usize]] -= vol;
     }
     for (f, &r) in filled.faces.iter().zip(&fill_comp) {
         volume[r as usize] += vol_of(f);
@@ -1764,14 +2118,10 @@ fn decide(
             ids.push(g);
         }
     }
-    let removed: Vec<u32> = filled
-        .removed
-        .iter()
-        .map(|&bf| band.gface[bf as usize])
-        .collect();
+    let removed: Vec<u32> = filled.removed.iter().map(|r| r.0).collect();
     fill_pos.sort_unstable_by_key(|e| e.0);
     fill_pos.dedup_by_key(|e| e.0);
-    drop(band);
+    drop(filled);
     ids.sort_unstable();
     ids.dedup();
     for (k, g) in ids.into_iter().enumerate() {
@@ -2236,6 +2586,7 @@ pub fn merge_whole(
         planes: seam_planes(work)?,
         width: BAND_FILL_RHO * rho,
         rho,
+        axis: sweep_axis(&m),
     };
     orient(&vertices, &mut faces, &face_tile, &seam_v, &fill, &mut wr);
     progress.finish("merge");
@@ -2334,7 +2685,7 @@ fn orient(
     }
     wr.orientation_conflicts += conflicts.iter().sum::<usize>();
 
-    // The band fill, on the faces near the seams.
+    // The band fill, on the faces near the seams, in one window.
     let in_band: Vec<u32> = (0..nf as u32)
         .filter(|&fi| {
             faces[fi as usize]
@@ -2342,44 +2693,51 @@ fn orient(
                 .any(|&v| fill.near(vertices[v as usize]))
         })
         .collect();
-    let band = Band {
-        faces: in_band.iter().map(|&fi| faces[fi as usize]).collect(),
-        open: in_band
-            .iter()
-            .map(|&fi| {
-                let f = faces[fi as usize];
-                [0, 1, 2].map(|k| by_edge[&ekey(f[k], f[(k + 1) % 3])].len() == 1)
-            })
-            .collect(),
-        tile: in_band.iter().map(|&fi| face_tile[fi as usize]).collect(),
-        pos: in_band
-            .iter()
-            .flat_map(|&fi| faces[fi as usize])
-            .map(|v| (v, vertices[v as usize]))
-            .collect(),
-        seam: (0..vertices.len() as u32)
-            .filter(|&v| seam_v[v as usize])
-            .collect(),
-    };
+    let seam: HashSet<u32> = (0..vertices.len() as u32)
+        .filter(|&v| seam_v[v as usize])
+        .collect();
+    let mut max_edge = 0.0f64;
+    let band: Vec<BandFace> = in_band
+        .iter()
+        .map(|&fi| {
+            let f = faces[fi as usize];
+            for k in 0..3 {
+                let (a, b) = (vertices[f[k] as usize], vertices[f[(k + 1) % 3] as usize]);
+                let d =
+                    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+                max_edge = max_edge.max(d);
+            }
+            BandFace {
+                gface: fi,
+                tile: face_tile[fi as usize],
+                comp: comp[fi as usize],
+                f,
+                single: [0, 1, 2].map(|k| by_edge[&ekey(f[k], f[(k + 1) % 3])].len() == 1),
+                removed: false,
+            }
+        })
+        .collect();
     drop(by_edge);
-    let filled = band_fill(&band, fill);
-    wr.band_holes_filled = filled.rims.len();
+    wr.band_faces = band.len();
+    let bpos: Vec<(u32, [f64; 3])> = band
+        .iter()
+        .flat_map(|bf| bf.f)
+        .map(|v| (v, vertices[v as usize]))
+        .collect();
+    let mut sweep = BandSweep::new(fill, &seam, max_edge);
+    sweep.add(band, bpos);
+    let filled = sweep.finish();
+    wr.band_holes_filled = filled.holes;
     wr.band_removed_faces = filled.removed.len();
     wr.band_fill_faces = filled.faces.len();
+    wr.band_peak_faces = filled.peak;
     let nc = conflicts.len();
     let nfill = filled.faces.len();
     let mut dsu = Dsu::new(nc + nfill);
-    let fill_comp = fill_comps(
-        &band,
-        &filled,
-        |i| comp[in_band[i as usize] as usize],
-        &mut dsu,
-        nc as u32,
-    );
-    drop(band);
+    let fill_comp = fill_comps(&filled, |c| c, &mut dsu, nc as u32);
     let mut gone = vec![false; faces.len()];
-    for &bf in &filled.removed {
-        gone[in_band[bf as usize] as usize] = true;
+    for &(fi, _, _) in &filled.removed {
+        gone[fi as usize] = true;
     }
     let (mut kept, mut kept_comp) = (Vec::with_capacity(faces.len()), Vec::new());
     for (fi, f) in faces.iter().enumerate() {
@@ -2430,5 +2788,147 @@ fn orient(
         if turn[top[comp[fi] as usize] as usize] {
             f.swap(1, 2);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A flat strip z = 0 of unit cells, `n` columns by 8 rows, cut into
+    /// tiles every 40 columns, each seam point (40 k, 4) with the six cells
+    /// round it missing (a hole both tiles leave) and one more hole per
+    /// seam at (40 k + 3, 6) (a tile's own, which holds no seam vertex).
+    /// Returns the band faces tile by tile (global face order), the seam
+    /// vertices and the band.
+    #[allow(clippy::type_complexity)]
+    fn strip(n: i32) -> (Vec<Vec<BandFace>>, HashSet<u32>, FillBand, Vec<[f64; 3]>) {
+        let tiles = (n + 39) / 40;
+        let planes: Vec<(usize, f64)> = (1..tiles).map(|k| (0, 40.0 * k as f64)).collect();
+        let fill = FillBand {
+            planes,
+            width: BAND_FILL_RHO,
+            rho: 1.0,
+            axis: 0,
+        };
+        let holes: Vec<(i32, i32)> = (1..tiles)
+            .flat_map(|k| [(40 * k, 4), (40 * k + 3, 6)])
+            .collect();
+        let id = |i: i32, j: i32| (i * 9 + j) as u32;
+        let pos: Vec<[f64; 3]> = (0..=n)
+            .flat_map(|i| (0..9).map(move |j| [i as f64, j as f64, 0.0]))
+            .collect();
+        let mut faces: Vec<([u32; 3], u32)> = Vec::new();
+        for i in 0..n {
+            for j in 0..8 {
+                let cell = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)];
+                for tri in [[0, 1, 2], [0, 2, 3]] {
+                    let q = tri.map(|k| cell[k]);
+                    if q.iter().any(|g| holes.contains(g)) {
+                        continue;
+                    }
+                    faces.push((q.map(|(a, b)| id(a, b)), (i / 40) as u32));
+                }
+            }
+        }
+        let mut count: HashMap<u64, u32> = HashMap::new();
+        for (f, _) in &faces {
+            for k in 0..3 {
+                *count.entry(ekey(f[k], f[(k + 1) % 3])).or_default() += 1;
+            }
+        }
+        let seam: HashSet<u32> = (1..tiles)
+            .flat_map(|k| (0..9).map(move |j| id(40 * k, j)))
+            .collect();
+        let mut by_tile: Vec<Vec<BandFace>> = (0..tiles).map(|_| Vec::new()).collect();
+        for (fi, &(f, t)) in faces.iter().enumerate() {
+            if !f.iter().any(|&v| fill.near(pos[v as usize])) {
+                continue;
+            }
+            by_tile[t as usize].push(BandFace {
+                gface: fi as u32,
+                tile: t,
+                comp: t,
+                f,
+                single: [0, 1, 2].map(|k| count[&ekey(f[k], f[(k + 1) % 3])] == 1),
+                removed: false,
+            });
+        }
+        (by_tile, seam, fill, pos)
+    }
+
+    fn key(r: &BandFilled) -> impl PartialEq + std::fmt::Debug {
+        let mut links = r.links.clone();
+        links.sort_unstable();
+        let mut pos: Vec<(u32, [u64; 3])> = r
+            .pos
+            .iter()
+            .map(|(&g, p)| (g, p.map(f64::to_bits)))
+            .collect();
+        pos.sort_unstable();
+        (
+            r.holes,
+            r.rim_comps.clone(),
+            r.removed
+                .iter()
+                .map(|&(g, c, v)| (g, c, v.to_bits()))
+                .collect::<Vec<_>>(),
+            r.faces.clone(),
+            links,
+            pos,
+        )
+    }
+
+    #[test]
+    fn the_band_swept_tile_by_tile_fills_what_one_window_fills_holding_less() {
+        let (by_tile, seam, fill, pos) = strip(240);
+        let total: usize = by_tile.iter().map(Vec::len).sum();
+        let vpos = |faces: &[BandFace]| -> Vec<(u32, [f64; 3])> {
+            faces
+                .iter()
+                .flat_map(|bf| bf.f)
+                .map(|v| (v, pos[v as usize]))
+                .collect()
+        };
+        let clone = |bf: &BandFace| BandFace {
+            gface: bf.gface,
+            tile: bf.tile,
+            comp: bf.comp,
+            f: bf.f,
+            single: bf.single,
+            removed: false,
+        };
+        let max_edge = 2f64.sqrt();
+        let mut one = BandSweep::new(&fill, &seam, max_edge);
+        let all: Vec<BandFace> = by_tile.iter().flatten().map(clone).collect();
+        let p = vpos(&all);
+        one.add(all, p);
+        let one = one.finish();
+        let mut swept = BandSweep::new(&fill, &seam, max_edge);
+        let low = |t: &[BandFace]| {
+            t.iter()
+                .flat_map(|bf| bf.f)
+                .map(|v| pos[v as usize][0])
+                .fold(f64::INFINITY, f64::min)
+        };
+        for (k, t) in by_tile.iter().enumerate() {
+            let faces: Vec<BandFace> = t.iter().map(clone).collect();
+            let p = vpos(&faces);
+            swept.add(faces, p);
+            swept.step(by_tile.get(k + 1).map_or(f64::INFINITY, |t| low(t)));
+        }
+        let swept = swept.finish();
+        // Five seams, each with its hexagon closed by four faces (the
+        // tiles' own holes beside them hold no seam vertex and one tile).
+        assert_eq!(one.holes, 5);
+        assert_eq!(one.faces.len(), 20);
+        assert_eq!(key(&swept), key(&one));
+        assert_eq!(one.peak, total);
+        // The sweep held about two seams' band at a time, not six.
+        assert!(
+            swept.peak * 2 < total,
+            "held {} of {total} band faces",
+            swept.peak
+        );
     }
 }
