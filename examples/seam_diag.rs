@@ -456,16 +456,65 @@ fn final_mesh(
         open_v.len(),
         loops.len()
     );
-    let mut ls: Vec<_> = loops.values().filter(|l| l.1).collect();
-    ls.sort_by(|a, b| a.2[0].total_cmp(&b.2[0]));
-    for l in ls {
+    // Each loop touching a seam plane, with why the band fill left it:
+    // a vertex the weld unwelded or split (another vertex has its exact
+    // position), a vertex outside the band, more than the fill's 30 ρ of
+    // perimeter or 72 edges; else the fill refused it (a fold or crossing).
+    let rho = rec.edge_length;
+    let width = patchgraph::pipeline::weld::BAND_FILL_RHO * rho;
+    let used: HashSet<u32> = m.faces.iter().flatten().copied().collect();
+    let mut at_pos: HashMap<[u64; 3], u32> = HashMap::new();
+    for &v in &used {
+        *at_pos
+            .entry(m.vertices[v as usize].map(f64::to_bits))
+            .or_default() += 1;
+    }
+    let mut info: HashMap<u32, (f64, bool, bool)> = HashMap::new();
+    for &(a, b) in &open_v {
+        let r = find(&mut parent, a);
+        let (pa, pb) = (m.vertices[a as usize], m.vertices[b as usize]);
+        let d =
+            ((pa[0] - pb[0]).powi(2) + (pa[1] - pb[1]).powi(2) + (pa[2] - pb[2]).powi(2)).sqrt();
+        let e = info.entry(r).or_insert((0.0, false, true));
+        e.0 += d;
+        for p in [pa, pb] {
+            e.1 |= at_pos.get(&p.map(f64::to_bits)).is_some_and(|&n| n > 1);
+            e.2 &= planes.iter().any(|&(ax, at)| (p[ax] - at).abs() <= width);
+        }
+    }
+    let mut ls: Vec<_> = loops
+        .iter()
+        .filter(|l| l.1 .1)
+        .map(|(r, l)| (l, info[r]))
+        .collect();
+    ls.sort_by(|a, b| a.0 .2[0].total_cmp(&b.0 .2[0]));
+    let mut classes: HashMap<&str, usize> = HashMap::new();
+    for (l, (perim, dup, inside)) in ls {
+        let class = if dup {
+            "unwelded or split vertex"
+        } else if !inside {
+            "leaves the band"
+        } else if perim > 30.0 * rho {
+            "over 30 rho"
+        } else if l.0 > 72 {
+            "over 72 edges"
+        } else {
+            "fill refused (fold or crossing)"
+        };
+        *classes.entry(class).or_default() += 1;
         println!(
-            "  seam loop: {} edges at {:.3},{:.3},{:.3}",
+            "  seam loop: {} edges, {:.1} rho, {class}, at {:.3},{:.3},{:.3}",
             l.0,
+            perim / rho,
             l.2[0] - o[0],
             l.2[1] - o[1],
             l.2[2] - o[2]
         );
+    }
+    let mut cc: Vec<_> = classes.into_iter().collect();
+    cc.sort();
+    for (k, n) in cc {
+        println!("loop class: {k}: {n}");
     }
     Ok(())
 }
