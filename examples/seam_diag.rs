@@ -503,7 +503,7 @@ fn final_mesh(
         };
         *classes.entry(class).or_default() += 1;
         println!(
-            "  seam loop: {} edges, {:.1} rho, {class}, at {:.3},{:.3},{:.3}",
+            "  seam loop: {} edges, {:.1} rho, {class} (split {dup}, in band {inside}), at {:.3},{:.3},{:.3}",
             l.0,
             perim / rho,
             l.2[0] - o[0],
