@@ -30,6 +30,24 @@ fn streamed_equals_whole(work: &Path, c: &Config) -> weld::Merged {
         mweld.closed_components_flipped,
         wweld.closed_components_flipped
     );
+    // The band fill sweeps the band in windows in the stream and takes it
+    // in one piece on the whole mesh: the same band, the same fills.
+    assert_eq!(
+        (
+            mweld.band_faces,
+            mweld.band_holes_filled,
+            mweld.band_removed_faces,
+            mweld.band_fill_faces
+        ),
+        (
+            wweld.band_faces,
+            wweld.band_holes_filled,
+            wweld.band_removed_faces,
+            wweld.band_fill_faces
+        )
+    );
+    assert!(mweld.band_peak_faces <= mweld.band_faces);
+    assert_eq!(wweld.band_peak_faces, wweld.band_faces);
     assert_eq!(mem.features, whole.features);
     let out = tempfile::tempdir().unwrap();
     let base = weld::write_options(work, c).unwrap();
