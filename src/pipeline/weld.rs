@@ -1199,10 +1199,15 @@ impl<'a> BandSweep<'a> {
         } else {
             f64::INFINITY
         };
-        if hi > self.done_below {
-            self.fill_loops(self.done_below, hi);
-            self.done_below = hi;
+        // Any split of the axis into steps gives the same fills; a step
+        // costs a pass over the window, so tiles whose lowest vertices lie
+        // close together (one column of a grid) share one.
+        let stride = BAND_FILL_MAX_EXTENT * self.fill.rho + self.reach;
+        if hi.is_finite() && hi - self.done_below < stride {
+            return;
         }
+        self.fill_loops(self.done_below, hi);
+        self.done_below = hi;
         // A later hole lies above `hi` and spans at most the extent.
         let cut = hi - BAND_FILL_MAX_EXTENT * self.fill.rho - self.reach;
         self.evict(cut);
@@ -2924,7 +2929,7 @@ mod tests {
         assert_eq!(one.faces.len(), 20);
         assert_eq!(key(&swept), key(&one));
         assert_eq!(one.peak, total);
-        // The sweep held about two seams' band at a time, not six.
+        // The sweep held about two seams' band at a time, not five.
         assert!(
             swept.peak * 2 < total,
             "held {} of {total} band faces",
