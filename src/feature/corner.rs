@@ -125,20 +125,54 @@ fn rays_meet(a: &End, b: &End, radius: f64, reach: f64, cos_max: f64) -> bool {
 /// [`rays_meet`]) within `reach`: near a corner the feature points thin
 /// out (the patches there are small and their pairs poorly supported), so
 /// lines often stop one or two σ short of it, farther apart than `radius`.
-fn clusters(ends: &[End], radius: f64, reach: f64, cos_max: f64) -> Vec<Vec<usize>> {
-    let mut parent: Vec<usize> = (0..ends.len()).collect();
+/// Pairs join closest first, and only while the merged cluster still
+/// meets in one point: its least-squares corner must lie within `radius`
+/// of every member's end line, at most `reach` ahead of the end and not
+/// more than `radius` behind it ([`meets_in_one_point`]); and no cluster
+/// may hold both ends of a line at least `radius` long (`spans`: each
+/// line's length). Where corners lie a few σ apart (a staircase against a
+/// wall: 1.8σ risers, 3.2σ treads) chained pairs would otherwise merge the
+/// corners of several steps into one cluster and drag every end in it to
+/// their centroid, between the steps.
+fn clusters(ends: &[End], spans: &[f64], radius: f64, reach: f64, cos_max: f64) -> Vec<Vec<usize>> {
+    let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
     for i in 0..ends.len() {
         for j in i + 1..ends.len() {
             let (a, b) = (&ends[i], &ends[j]);
-            let near = dist(a.pos, b.pos) <= radius
-                || (a.line != b.line && rays_meet(a, b, radius, reach, cos_max));
+            let d = dist(a.pos, b.pos);
+            let near = d <= radius || (a.line != b.line && rays_meet(a, b, radius, reach, cos_max));
             if near {
-                let (a, b) = (find(&mut parent, i), find(&mut parent, j));
-                if a != b {
-                    parent[a.max(b)] = a.min(b);
-                }
+                pairs.push((d, i, j));
             }
         }
+    }
+    pairs.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
+    let mut parent: Vec<usize> = (0..ends.len()).collect();
+    let mut members: Vec<Vec<usize>> = (0..ends.len()).map(|i| vec![i]).collect();
+    let long = |e: &End| spans.get(e.line).is_some_and(|&l| l >= radius);
+    for (_, i, j) in pairs {
+        let (a, b) = (find(&mut parent, i), find(&mut parent, j));
+        if a == b {
+            continue;
+        }
+        let both_ends = members[a]
+            .iter()
+            .any(|&x| long(&ends[x]) && members[b].iter().any(|&y| ends[y].line == ends[x].line));
+        if both_ends {
+            continue;
+        }
+        let merged: Vec<End> = members[a]
+            .iter()
+            .chain(&members[b])
+            .map(|&k| ends[k])
+            .collect();
+        if !meets_in_one_point(&merged, radius, reach) {
+            continue;
+        }
+        let (lo, hi) = (a.min(b), a.max(b));
+        parent[hi] = lo;
+        let moved = std::mem::take(&mut members[hi]);
+        members[lo].extend(moved);
     }
     let mut groups: Vec<Vec<usize>> = Vec::new();
     let mut slot = vec![usize::MAX; ends.len()];
@@ -151,6 +185,19 @@ fn clusters(ends: &[End], radius: f64, reach: f64, cos_max: f64) -> Vec<Vec<usiz
         groups[slot[r]].push(i);
     }
     groups
+}
+
+/// True if the end lines of `es` pass within `radius` of their
+/// least-squares corner ([`corner_point`]), which lies at most `reach`
+/// ahead of each end and at most `radius` behind it.
+fn meets_in_one_point(es: &[End], radius: f64, reach: f64) -> bool {
+    let c = corner_point(es);
+    es.iter().all(|e| {
+        let w = sub(c, e.anchor);
+        let along = dot(w, e.dir);
+        let ahead = dot(sub(c, e.pos), e.dir);
+        dist(w, scale(e.dir, along)) <= radius && (-radius..=reach).contains(&ahead)
+    })
 }
 
 /// Joins lines broken by gaps: two ends facing each other (outward
@@ -362,8 +409,9 @@ pub(crate) fn merge_corners(
     // Prune after joining, so fragments of one crease count together.
     prune_short(lines, min_length, radius);
     let e = ends(lines);
+    let spans: Vec<f64> = lines.iter().map(|l| length(&l.points)).collect();
     let mut corners = Vec::new();
-    for g in clusters(&e, radius, reach, cos_max) {
+    for g in clusters(&e, &spans, radius, reach, cos_max) {
         if g.len() < 2 {
             continue;
         }
@@ -489,6 +537,59 @@ mod tests {
         assert!(lines
             .iter()
             .all(|l| l.points.iter().all(|p| (-0.1..5.0).contains(&p[0]))));
+    }
+
+    #[test]
+    fn corners_of_a_staircase_stay_apart() {
+        // Three steps against a wall in the x-z plane (σ = 1): 1.8σ risers
+        // and 3.2σ treads, as the stairs' wall creases, and at every corner
+        // the long crease running away from the wall along y (a nosing or a
+        // tread/riser line), which stops 0.3 short of it. The wall lines
+        // overshoot their corners, as traced ones do there (the two planes'
+        // intersection runs on past the corner within the support gap):
+        // treads by 0.8 at the riser below and 0.3 at the one above, risers
+        // by 0.2. Chained end pairs used to merge the corners of
+        // neighbouring steps into one cluster and pull all their ends to
+        // its centroid between the steps (the risers collapsed onto it).
+        let cos_max = 30f64.to_radians().cos();
+        let (t, r) = (3.2, 1.8);
+        let mut truth: Vec<[f64; 3]> = Vec::new();
+        for k in 0..3 {
+            let k = k as f64;
+            truth.push([k * t, 0.0, k * r]);
+            truth.push([k * t, 0.0, (k + 1.0) * r]);
+        }
+        truth.push([3.0 * t, 0.0, 3.0 * r]);
+        let mut lines = Vec::new();
+        for (i, w) in truth.windows(2).enumerate() {
+            let l = dist(w[0], w[1]);
+            let dir = normalize(sub(w[1], w[0])).unwrap_or([1.0, 0.0, 0.0]);
+            let (a, b) = if i % 2 == 0 {
+                (-0.2, l + 0.2)
+            } else {
+                (-0.8, l + 0.3)
+            };
+            lines.push(line(w[0], dir, a, b, (b - a) / 5.0));
+        }
+        for &c in &truth {
+            lines.push(line(c, [0.0, 1.0, 0.0], 0.3, 14.0, 0.5));
+        }
+        let corners = merge_corners(&mut lines, 1.0, cos_max, 0.5, 3.0);
+        assert_eq!(corners.len(), truth.len(), "{corners:?}");
+        for &c in &truth {
+            let at = corners.iter().filter(|&&k| dist(k, c) < 0.2).count();
+            assert_eq!(at, 1, "corner at {c:?}: {corners:?}");
+        }
+        // Every wall line still runs from its corner to the next.
+        assert_eq!(lines.len(), 2 * truth.len() - 1);
+        for (w, l) in truth.windows(2).zip(&lines) {
+            let (a, b) = (l.points[0], l.points[l.points.len() - 1]);
+            assert!(
+                dist(a, w[0]) < 0.2 && dist(b, w[1]) < 0.2,
+                "{:?} -> {a:?} .. {b:?}",
+                w
+            );
+        }
     }
 
     #[test]

@@ -71,7 +71,12 @@ pub fn creases(graph: &PatchGraph, points: &[[f64; 3]], cfg: &FeatureConfig) -> 
         min_points: cfg.min_line_points,
     };
     let mut traced = trace(&fp, &params);
-    drop_covered(&mut traced, params.radius, usize::MAX, None);
+    // A duplicate runs along the line it duplicates: only points whose
+    // direction agrees with the longer line's count. A short crease meeting
+    // two longer ones at its ends (a riser's 1.8σ edge against a wall,
+    // between the tread/wall lines below and above it) has most of its
+    // points within the trace radius of their ends, but across them.
+    drop_covered(&mut traced, params.radius, usize::MAX, cos_max, None);
     // Short stubs beside a longer line come from pairs with poor fits; no
     // real crease closer than the pair distance can be resolved anyway.
     // Except a short crease that runs across, not along, the lines it comes
@@ -82,6 +87,7 @@ pub fn creases(graph: &PatchGraph, points: &[[f64; 3]], cfg: &FeatureConfig) -> 
         &mut traced,
         cfg.pair_distance * sigma,
         SHORT_LINE_POINTS,
+        0.0,
         Some(Across {
             cos_along: cos_max,
             end_radius: cfg.corner_merge * sigma,
@@ -145,11 +151,20 @@ struct Across {
 /// duplicates the tracer's consumption did not catch, e.g. a seed that lay
 /// just outside the tube).
 /// Only lines of at most `max_points` points are candidates for removal.
+/// A point counts as covered when it lies within `radius` of a longer line's
+/// segment whose direction agrees with the line's own within `cos_cover`
+/// (0: any direction).
 /// With `across`, a candidate stays if it links ends of two longer lines
 /// than `max_points` ([`corner::links_long_ends`]) and is not covered when
 /// only the points running along the longer line (directions within
 /// `cos_along`) count.
-fn drop_covered(lines: &mut Vec<Traced>, radius: f64, max_points: usize, across: Option<Across>) {
+fn drop_covered(
+    lines: &mut Vec<Traced>,
+    radius: f64,
+    max_points: usize,
+    cos_cover: f64,
+    across: Option<Across>,
+) {
     let mut order: Vec<usize> = (0..lines.len()).collect();
     order.sort_by(|&a, &b| {
         lines[b]
@@ -183,7 +198,7 @@ fn drop_covered(lines: &mut Vec<Traced>, radius: f64, max_points: usize, across:
                 .count();
             near as f64 >= COVERED_FRACTION * pts.len() as f64
         };
-        if !covered(0.0) {
+        if !covered(cos_cover) {
             continue;
         }
         let stays = across.is_some_and(|a| {
@@ -242,15 +257,37 @@ mod tests {
         // from poor fits.
         let beside = line([3.0, 0.8, 0.0], [1.0, 0.0, 0.0], 7, 0.5);
         let mut lines = vec![long(0.0), long(1.6), beside.clone(), link.clone()];
-        drop_covered(&mut lines, 1.5, SHORT_LINE_POINTS, Some(across));
+        drop_covered(&mut lines, 1.5, SHORT_LINE_POINTS, 0.0, Some(across));
         assert_eq!(lines, vec![long(0.0), long(1.6), link.clone()]);
         // Linking only one long line's end, the short line is a stub too.
         let mut lines = vec![long(0.0), long(3.0), beside.clone(), link.clone()];
-        drop_covered(&mut lines, 1.5, SHORT_LINE_POINTS, Some(across));
+        drop_covered(&mut lines, 1.5, SHORT_LINE_POINTS, 0.0, Some(across));
         assert_eq!(lines, vec![long(0.0), long(3.0)]);
         // Without the exception (the duplicate pass), both go.
         let mut lines = vec![long(0.0), long(1.6), beside, link];
-        drop_covered(&mut lines, 1.5, SHORT_LINE_POINTS, None);
+        drop_covered(&mut lines, 1.5, SHORT_LINE_POINTS, 0.0, None);
         assert_eq!(lines, vec![long(0.0), long(1.6)]);
+    }
+
+    #[test]
+    fn the_duplicate_pass_keeps_a_short_crease_across_two_lines() {
+        let cos_max = 30f64.to_radians().cos();
+        // Two lines along x at z = 0 and z = 1.8 (σ = 1, trace radius
+        // 0.6): a wall's tread creases below and above a riser. The riser's
+        // own 1.8σ crease runs up from the end of one to the start of the
+        // other, 5 points of which 4 lie within the trace radius of them.
+        let lower = line([-4.0, 0.0, 0.0], [1.0, 0.0, 0.0], 9, 0.5);
+        let upper = line([0.0, 0.0, 1.8], [1.0, 0.0, 0.0], 9, 0.5);
+        let riser = line([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 5, 0.45);
+        // A parallel duplicate of the lower line, 0.3 beside it.
+        let dup = line([-3.5, 0.3, 0.0], [1.0, 0.0, 0.0], 6, 0.5);
+        let mut lines = vec![lower.clone(), upper.clone(), riser.clone(), dup.clone()];
+        drop_covered(&mut lines, 0.6, usize::MAX, cos_max, None);
+        assert_eq!(lines, vec![lower.clone(), upper.clone(), riser.clone()]);
+        // Counting covered points in any direction (the pass before) drops
+        // the riser too.
+        let mut lines = vec![lower.clone(), upper.clone(), riser, dup];
+        drop_covered(&mut lines, 0.6, usize::MAX, 0.0, None);
+        assert_eq!(lines, vec![lower, upper]);
     }
 }
