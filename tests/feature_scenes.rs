@@ -163,3 +163,38 @@ fn room_short_edges_between_corners_are_crease_lines() {
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
+
+/// The stairs' short creases: against the side wall every riser meets it
+/// in a 0.16 m vertical edge (1.8σ at 0.2 % noise) and every tread in a
+/// 3.2σ one; at the open side the same edges are convex. Each runs between
+/// two corners a few σ apart, where the longer tread/riser creases end.
+/// The duplicate pass used to drop a riser's edge (most of its points lie
+/// within the trace radius of the creases ending at its corners, if across
+/// them), and the corner clusters of neighbouring steps chained into one,
+/// dragging the line ends between the steps. Measured (τ = 0.5 % of the
+/// diagonal): recall of the 17 creases under 2.5σ 0.922, all creases
+/// recall 0.995 and precision 0.993 (before: 0.475, 0.965, 0.984 on the
+/// same patch graph).
+#[test]
+#[ignore]
+fn stairs_short_creases_between_steps_are_crease_lines() {
+    let (scene, graph, _, fs) = run(SceneKind::Stairs, 0.2, 1);
+    let short: Vec<_> = scene
+        .sharp_segments()
+        .into_iter()
+        .filter(|s| dist(s[0], s[1]) < 2.5 * graph.sigma)
+        .collect();
+    let len: f64 = short.iter().map(|s| dist(s[0], s[1])).sum();
+    let creases = polyline_segments(fs.lines.iter().filter(|l| l.kind == LineKind::Crease));
+    let rs = feature_score(&short, &creases, 0.005 * scene.diag, 0.0005 * scene.diag)
+        .recall
+        .unwrap_or(0.0);
+    let (r, p) = score(&scene, &fs, LineKind::Crease, 0.5);
+    eprintln!(
+        "stairs: {} short creases ({len:.2} m), recall {rs:.3}; all creases recall {r:.3}, precision {p:.3}",
+        short.len()
+    );
+    assert_eq!(short.len(), 17, "short creases");
+    assert!(rs >= 0.9, "short creases: recall {rs:.3}");
+    assert!(r >= 0.95 && p >= 0.95, "recall {r:.3}, precision {p:.3}");
+}
