@@ -62,7 +62,7 @@ const MIN_HEIGHT_RATIO: f64 = 0.02;
 /// (unless they had less before). At 0.5 ρ the judge's block (seed 1, 0.2 %)
 /// kept crease precision 0.910 instead of 0.932 (the moves the turn into a
 /// crease needs reach 0.9 ρ at the 99th percentile).
-pub(super) const RELAX_MAX_MOVE: f64 = 1.0;
+const RELAX_MAX_MOVE: f64 = 1.0;
 const RELAX_MIN_ANGLE_DEG: f64 = 15.0;
 /// A move must leave every face around the vertex within this cosine of
 /// the fan's mean normal, or no farther from it than before. (Testing each
@@ -77,6 +77,15 @@ const RELAX_FAN_COS: f64 = 0.7;
 /// passes 0.868-0.961, three rings and 5 passes 0.874-0.967.
 const RELAX_RINGS: usize = 3;
 const RELAX_PASSES: usize = 5;
+/// In a tile, how near the clip box the relaxation may bring a vertex
+/// (× ρ; one nearer already may not come nearer), and within what distance
+/// of it a vertex does not move at all (× ρ). Judge's block and room at
+/// 4×4 (2σ halo, 0.2 %, seeds 1-3): freezing every vertex within 2 ρ of
+/// the box (before) gave crease precision 0.818 / 0.829; keeping 1 ρ
+/// 0.828 / 0.872 (block Chamfer 2.28e-4 → 2.35e-4); ρ/4 0.830 / 0.877
+/// (Chamfer 2.30e-4).
+const RELAX_CLIP_KEEP: f64 = 0.25;
+const RELAX_CLIP_FIXED: f64 = 0.05;
 /// Holes within this (× ρ) of the clip box are left open.
 const CLIP_MARGIN: f64 = 2.0;
 
@@ -1007,14 +1016,25 @@ impl Repair<'_> {
 /// vertex's fan stays flat (`RELAX_FAN_COS`, or no worse than before), no
 /// face around it gets thinner than `RELAX_MIN_ANGLE_DEG` (or thinner than
 /// it was), and no edge of those faces crosses a face (the judge's test).
+/// The rim of a hole (a vertex on an edge with one face) does not move.
 /// Sequential in vertex order, so deterministic. Returns the number of
 /// vertices moved.
+///
+/// In a tile (`clip`, the box the tile's vertices stay inside) a vertex
+/// never comes nearer a face of the box than `RELAX_CLIP_KEEP` ρ, or than
+/// it was if it already was nearer (the move is clamped along that axis,
+/// so the rest of it, mostly across the surface, is kept), and a vertex
+/// within `RELAX_CLIP_FIXED` ρ of the box does not move. The tile's faces
+/// then stay inside its box as the front made them, and meet the
+/// neighbour tile's only on the seam plane, at the seam vertices (which are
+/// corners, so never move: the weld needs their bits).
 pub(super) fn relax_near_creases(
     pos: &mut [V3],
     kinds: &[VertexKind],
     faces: &[[u32; 3]],
     cons: &FastMap<u64, LineKind>,
     rho: f64,
+    clip: Option<&Bounds3>,
 ) -> usize {
     let nv = pos.len();
     let mut vf: Vec<Vec<u32>> = vec![Vec::new(); nv];
@@ -1060,10 +1080,41 @@ pub(super) fn relax_near_creases(
         next.sort_unstable();
         frontier = next;
     }
+    let near_clip = |p: V3, d: f64| {
+        clip.is_some_and(|c| (0..3).any(|i| p[i] - c.min[i] < d * rho || c.max[i] - p[i] < d * rho))
+    };
+    // Vertices on an edge with one face: the rim of a hole the repair left
+    // open stays where the front put it (averaging would pull it into the
+    // hole), except in a tile within `CLIP_MARGIN` ρ of the clip box, where
+    // the open side is the seam's, closed later by the seam fills and the
+    // merge (keeping those fixed too cost the judge's room at 4×4 crease
+    // precision 0.877 → 0.871, seeds 1-3; untiled it moves nothing
+    // measurable: room 0.925 → 0.923, recall 0.914 → 0.918, cube, block
+    // and fandisk within 0.001).
+    let mut count: FastMap<u64, u32> = FastMap::default();
+    for f in faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            *count.entry(key(a.min(b), a.max(b))).or_default() += 1;
+        }
+    }
+    let mut on_rim = vec![false; nv];
+    for f in faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            if count[&key(a.min(b), a.max(b))] == 1 {
+                on_rim[a as usize] = true;
+                on_rim[b as usize] = true;
+            }
+        }
+    }
     let movable: Vec<u32> = (0..nv as u32)
         .filter(|&v| {
             let r = ring[v as usize];
-            kinds[v as usize] == VertexKind::Smooth && (1..=RELAX_RINGS).contains(&r)
+            kinds[v as usize] == VertexKind::Smooth
+                && (1..=RELAX_RINGS).contains(&r)
+                && (!on_rim[v as usize] || near_clip(pos[v as usize], CLIP_MARGIN))
+                && !near_clip(pos[v as usize], RELAX_CLIP_FIXED)
         })
         .collect();
     // Faces by centroid, the few big ones (repair fills, slivers at a
@@ -1086,6 +1137,21 @@ pub(super) fn relax_near_creases(
     // farther.
     let slack = RELAX_MAX_MOVE * rho;
     let start: Vec<V3> = movable.iter().map(|&v| pos[v as usize]).collect();
+    // Per movable vertex, the box its moves stay in (see above).
+    let keep = RELAX_CLIP_KEEP * rho;
+    let room: Vec<Bounds3> = start
+        .iter()
+        .map(|s| match clip {
+            None => Bounds3 {
+                min: [f64::NEG_INFINITY; 3],
+                max: [f64::INFINITY; 3],
+            },
+            Some(c) => Bounds3 {
+                min: [0, 1, 2].map(|i| c.min[i] + (s[i] - c.min[i]).min(keep)),
+                max: [0, 1, 2].map(|i| c.max[i] - (c.max[i] - s[i]).min(keep)),
+            },
+        })
+        .collect();
     let neighbours: Vec<Vec<u32>> = movable.iter().map(|&v| nbrs(v as usize)).collect();
     let mut moved = vec![false; movable.len()];
     for _ in 0..RELAX_PASSES {
@@ -1094,6 +1160,9 @@ pub(super) fn relax_near_creases(
             let mut c = [0.0; 3];
             for &x in nb {
                 c = add(c, scale(pos[x as usize], 1.0 / nb.len() as f64));
+            }
+            for k in 0..3 {
+                c[k] = c[k].max(room[i].min[k]).min(room[i].max[k]);
             }
             let old = pos[v as usize];
             if dist(c, start[i]) > slack || !c.iter().all(|x| x.is_finite()) {
@@ -1477,7 +1546,7 @@ mod tests {
         assert!((on0 - 90.0).abs() < 20.0, "{on0}");
         let chain: Vec<V3> = pos[..16].to_vec();
         let cons = strip_chain();
-        let moved = relax_near_creases(&mut pos, &kinds, &faces, &cons, 1.0);
+        let moved = relax_near_creases(&mut pos, &kinds, &faces, &cons, 1.0, None);
         let (off1, on1) = crease_strip_dihedrals(&pos, &faces, 16);
         // Rows 1-3 of both sheets move (the ends too), nothing else.
         assert!(moved >= 2 * 3 * 12, "{moved}");
@@ -1496,7 +1565,7 @@ mod tests {
         // drag the middle by a few 1e-5 ρ).
         let (mut flat, kinds, faces) = crease_strips(0.0);
         let before = flat.clone();
-        relax_near_creases(&mut flat, &kinds, &faces, &strip_chain(), 1.0);
+        relax_near_creases(&mut flat, &kinds, &faces, &strip_chain(), 1.0, None);
         for sheet in 0..2 {
             for row in 1..4 {
                 let v = idx(sheet, row, 8) as usize;
@@ -1509,5 +1578,89 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn relaxation_keeps_a_hole_rim_where_it_is() {
+        // A hole beside the chain (two faces of sheet A's first rows
+        // gone): its rim vertices off the chain stay bit for bit, the rest
+        // of the kinked row still relaxes.
+        let (mut pos, kinds, mut faces) = crease_strips(0.25);
+        let idx = strip_index;
+        let gone = [idx(0, 1, 7), idx(0, 2, 7)];
+        let n0 = faces.len();
+        faces.retain(|f| !(f.contains(&gone[0]) && f.contains(&gone[1])));
+        assert_eq!(faces.len(), n0 - 2);
+        let mut count: std::collections::BTreeMap<(u32, u32), u32> = Default::default();
+        for f in &faces {
+            for k in 0..3 {
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                *count.entry((a.min(b), a.max(b))).or_default() += 1;
+            }
+        }
+        let rim: BTreeSet<u32> = count
+            .iter()
+            .filter(|&(&(a, b), &n)| {
+                n == 1
+                    && (3.0..12.0).contains(&pos[a as usize][0])
+                    && (3.0..12.0).contains(&pos[b as usize][0])
+            })
+            .flat_map(|(&(a, b), _)| [a, b])
+            .filter(|&v| kinds[v as usize] == VertexKind::Smooth)
+            .collect();
+        assert!(rim.len() >= 3, "{rim:?}");
+        let before = pos.clone();
+        let moved = relax_near_creases(&mut pos, &kinds, &faces, &strip_chain(), 1.0, None);
+        assert!(moved >= 2 * 3 * 10, "{moved}");
+        for &v in &rim {
+            assert_eq!(pos[v as usize], before[v as usize], "rim vertex {v} moved");
+        }
+        // Away from the hole the row is straight as without it.
+        let far = idx(0, 1, 12) as usize;
+        assert!(pos[far][2] < 0.1, "{:?}", pos[far]);
+    }
+
+    #[test]
+    fn relaxation_in_a_tile_straightens_the_row_up_to_the_clip_box() {
+        // The strips cut by a tile's clip box at x = 11 (a seam plane
+        // across the crease): the kinked row is straightened up to the
+        // plane, where the relaxation used to freeze every vertex within
+        // 2 ρ of it (the kink stayed: largest dihedral off the chain over
+        // 25° there), and no vertex comes nearer the plane than ρ/4 or
+        // than it was; those on it keep their bits.
+        let (mut pos, kinds, mut faces) = crease_strips(0.25);
+        let cut = 11.0;
+        faces.retain(|f| f.iter().all(|&v| pos[v as usize][0] <= cut));
+        let clip = Bounds3 {
+            min: [f64::NEG_INFINITY; 3],
+            max: [cut, f64::INFINITY, f64::INFINITY],
+        };
+        let (off0, _) = crease_strip_dihedrals(&pos, &faces, 16);
+        assert!(off0 > 25.0, "{off0}");
+        let before = pos.clone();
+        let moved = relax_near_creases(&mut pos, &kinds, &faces, &strip_chain(), 1.0, Some(&clip));
+        assert!(moved >= 2 * 3 * 8, "{moved}");
+        let (off1, on1) = crease_strip_dihedrals(&pos, &faces, 16);
+        assert!(off1 < 10.0, "largest dihedral off the chain {off1}");
+        assert!(
+            (on1 - 90.0).abs() < 10.0,
+            "smallest dihedral on the chain {on1}"
+        );
+        let used: BTreeSet<u32> = faces.iter().flatten().copied().collect();
+        let mut near_moved = 0;
+        for &v in &used {
+            let (p, q) = (before[v as usize], pos[v as usize]);
+            assert!(
+                cut - q[0] >= (cut - p[0]).min(0.25) - 1e-12,
+                "{p:?} -> {q:?} nearer the plane"
+            );
+            if cut - p[0] < 0.05 {
+                assert_eq!(p.map(f64::to_bits), q.map(f64::to_bits));
+            } else if cut - p[0] < 2.0 && p != q {
+                near_moved += 1;
+            }
+        }
+        // Rows 1-3 of both sheets within 2 ρ of the plane (x = 9.5, 10, 10.5).
+        assert!(near_moved >= 8, "{near_moved}");
     }
 }
