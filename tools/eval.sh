@@ -7,6 +7,8 @@
 #   tools/eval.sh out/eval "cube block fandisk room" "0 0.2 0.4 0.8"
 #   SEEDS="1 2 3" tools/eval.sh out/eval3 "block room" 0.2
 #   MODE=tls tools/eval.sh out/tls "room block" 0.2
+#   RARGS="--tiles 4x4 --set tiling.mesh=tiles --set tiling.halo_factor=2" \
+#     tools/eval.sh out/t4 "block room" 0.2
 #
 # Writes OUT_DIR/results.md (one markdown row per scene, noise level and
 # seed) and keeps every mesh, feature file and report next to it. With more
@@ -24,6 +26,8 @@ judge=${JUDGE:-../shared/eval}
 n=${N:-200000}
 # The judge's sampling: uniform, tls (terrestrial scanners) or als (airborne).
 mode=${MODE:-uniform}
+# Extra arguments for `reconstruct` (a forced tiling, --set overrides).
+read -r -a rargs <<<"${RARGS:-}"
 bin=target/release/patchgraph
 cargo build --release --quiet
 mkdir -p "$out"
@@ -37,7 +41,7 @@ for s in $scenes; do
       if [ ! -f "$d/scene.json" ]; then
         python3 "$judge/gen.py" "$s" --mode "$mode" --n "$n" --noise "$z" --seed "$seed" --formats laz --out "$d" >/dev/null
       fi
-      "$bin" -q reconstruct "$d/points.laz" -o "$d/mesh.ply" --features "$d/lines.ply" --report "$d/report.json"
+      "$bin" -q reconstruct "$d/points.laz" -o "$d/mesh.ply" --features "$d/lines.ply" --report "$d/report.json" ${rargs[@]+"${rargs[@]}"}
       # The judge's featfile metric counts every polyline as a crease, so it
       # gets the crease lines alone (lines.ply also holds the borders).
       "$bin" -q features "$d/points.laz" -o "$d/creases.ply" --creases-only
