@@ -394,7 +394,39 @@ pub fn write_tile_mesh(path: &Path, m: &TileMesh) -> Result<(), crate::io::Write
 fn read_seams(path: &Path) -> Result<SeamsRecord, TiledError> {
     let r: SeamsRecord = read_zjson(path)?;
     check_format(path, (&r.format, r.version), (SEAMS_FORMAT, SEAMS_VERSION))?;
+    check_seams(path, &r.seams, Some(r.cores.len()))?;
+    for s in &r.shifts {
+        if s.axis > 1 || !s.at.is_finite() || !s.moved.is_finite() {
+            return Err(corrupt_seam(path, format!("seam shift {s:?}")));
+        }
+    }
     Ok(r)
+}
+
+/// Seams are vertical planes (`axis` 0 or 1) with finite bounds between
+/// two of the `cores` (when known): the code that uses them indexes
+/// coordinates and tiles by these fields, so a damaged file must stop at
+/// the read with its name, not deep inside the merge.
+pub(crate) fn check_seams(
+    path: &Path,
+    seams: &[Seam],
+    cores: Option<usize>,
+) -> Result<(), TiledError> {
+    for s in seams {
+        let tiles_ok = cores.is_none_or(|n| s.tiles.iter().all(|&t| (t as usize) < n));
+        let finite = s.at.is_finite() && s.lo.is_finite() && s.hi.is_finite();
+        if s.axis > 1 || !finite || s.lo > s.hi || !tiles_ok {
+            return Err(corrupt_seam(path, format!("seam {s:?}")));
+        }
+    }
+    Ok(())
+}
+
+fn corrupt_seam(path: &Path, what: String) -> TiledError {
+    TiledError::Corrupt {
+        path: path.to_path_buf(),
+        message: format!("{what} is not a vertical plane between two tiles"),
+    }
 }
 
 /// The seam file for the current stitched graph and configuration:
@@ -1638,6 +1670,41 @@ pub fn run_all_meshes(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn damaged_seams_are_refused_with_the_file_and_the_seam() {
+        let path = Path::new("work/seams.json.zst");
+        let good = Seam {
+            axis: 1,
+            at: 2.5,
+            lo: -1.0,
+            hi: 4.0,
+            tiles: [0, 3],
+        };
+        assert!(check_seams(path, &[good], Some(4)).is_ok());
+        let bad = [
+            Seam { axis: 2, ..good },
+            Seam {
+                at: f64::NAN,
+                ..good
+            },
+            Seam { lo: 5.0, ..good },
+            Seam {
+                tiles: [0, 4],
+                ..good
+            },
+        ];
+        for s in bad {
+            let e = check_seams(path, &[good, s], Some(4))
+                .expect_err("damaged seam accepted")
+                .to_string();
+            assert!(e.contains("work/seams.json.zst"), "{e}");
+            assert!(e.contains(&format!("{:?}", s.tiles)), "{e}");
+        }
+        // The weld knows no cores: only the tile indices go unchecked.
+        assert!(check_seams(path, &[bad[3]], None).is_ok());
+        assert!(check_seams(path, &[bad[0]], None).is_err());
+    }
 
     fn sample() -> TileMesh {
         TileMesh {

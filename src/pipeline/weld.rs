@@ -93,8 +93,8 @@ use crate::tiling::Manifest;
 use super::local::{Reconstruction, RunReport, StageSeconds};
 use super::tiled::{check_format, read_zjson, TiledError};
 use super::tiled_mesh::{
-    edge_length, read_tile_mesh, seams_key, seams_path, tile_mesh_path, TileMesh, SEAMS_FORMAT,
-    SEAMS_VERSION,
+    check_seams, edge_length, read_tile_mesh, seams_key, seams_path, tile_mesh_path, TileMesh,
+    SEAMS_FORMAT, SEAMS_VERSION,
 };
 
 /// Faces within this many ρ of a seam plane are tested for
@@ -641,6 +641,7 @@ fn seam_planes(work: &Path) -> crate::Result<Vec<(usize, f64)>> {
     let path = seams_path(work);
     let r: Planes = read_zjson(&path)?;
     check_format(&path, (&r.format, r.version), (SEAMS_FORMAT, SEAMS_VERSION))?;
+    check_seams(&path, &r.seams, None)?;
     let mut planes: Vec<(usize, f64)> = r.seams.iter().map(|s| (s.axis as usize, s.at)).collect();
     planes.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
     planes.dedup();
