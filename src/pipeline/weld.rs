@@ -39,7 +39,9 @@
 //!    in its tile, are the band; its boundary loops that reach a seam
 //!    vertex or run through two tiles are the holes no single tile could
 //!    close (both fronts stopped short of the same seam points), and are
-//!    filled with the repair stage's fill. The band is read back in the
+//!    filled with the repair stage's fill, rim vertices on a crease line of
+//!    the seam file counting as crease-chain vertices (so a fill across a
+//!    crease folds on it, not beside it). The band is read back in the
 //!    order of each tile's lowest band vertex along the survey's longer
 //!    axis and swept ([`BandSweep`]): a hole is filled once every face it
 //!    can reach is held, and faces no later hole can reach are let go, so
@@ -93,8 +95,8 @@ use crate::tiling::Manifest;
 use super::local::{Reconstruction, RunReport, StageSeconds};
 use super::tiled::{check_format, read_zjson, TiledError};
 use super::tiled_mesh::{
-    edge_length, read_tile_mesh, seams_key, seams_path, tile_mesh_path, TileMesh, SEAMS_FORMAT,
-    SEAMS_VERSION,
+    edge_length, read_tile_mesh, seams_key, seams_path, tile_mesh_path, OwnedLine, TileMesh,
+    SEAMS_FORMAT, SEAMS_VERSION,
 };
 
 /// Faces within this many ρ of a seam plane are tested for
@@ -630,13 +632,15 @@ impl ParityDsu {
     }
 }
 
-/// The seam planes of the seam file (axis, position), work frame.
-fn seam_planes(work: &Path) -> crate::Result<Vec<(usize, f64)>> {
+/// The seam planes of the seam file (axis, position) and its crease line
+/// pieces, work frame.
+fn seam_planes(work: &Path, rho: f64) -> crate::Result<(Vec<(usize, f64)>, CreaseSegs)> {
     #[derive(Deserialize)]
     struct Planes {
         format: String,
         version: u32,
         seams: Vec<crate::mesh::seam::Seam>,
+        lines: Vec<OwnedLine>,
     }
     let path = seams_path(work);
     let r: Planes = read_zjson(&path)?;
@@ -644,7 +648,99 @@ fn seam_planes(work: &Path) -> crate::Result<Vec<(usize, f64)>> {
     let mut planes: Vec<(usize, f64)> = r.seams.iter().map(|s| (s.axis as usize, s.at)).collect();
     planes.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
     planes.dedup();
-    Ok(planes)
+    let creases = CreaseSegs::new(
+        r.lines
+            .iter()
+            .filter(|l| l.kind == LineKind::Crease)
+            .map(|l| (&l.points[..], l.closed)),
+        rho,
+    );
+    Ok((planes, creases))
+}
+
+/// The crease lines the tiles meshed (the seam file's pieces, work frame),
+/// as segments on a grid: the band fill tells by them which rim vertices
+/// are crease-chain vertices (the mesher resamples every line into chain
+/// vertices on its segments, so a chain vertex lies on one to rounding).
+#[derive(Default)]
+struct CreaseSegs {
+    segs: Vec<([f64; 3], [f64; 3])>,
+    cells: HashMap<[i64; 3], Vec<u32>>,
+    cell: f64,
+    /// Farther than this from every segment is off the lines.
+    tol: f64,
+}
+
+/// Distance from `p` to segment a–b.
+fn seg_dist(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
+    let d = [0, 1, 2].map(|k| b[k] - a[k]);
+    let w = [0, 1, 2].map(|k| p[k] - a[k]);
+    let dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    let t = if dd > 0.0 {
+        ((w[0] * d[0] + w[1] * d[1] + w[2] * d[2]) / dd).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let q = [0, 1, 2].map(|k| w[k] - t * d[k]);
+    (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt()
+}
+
+/// A vertex within this many ρ of a crease line is on its chain: chain
+/// vertices are interpolated on the line's segments (off by rounding, a
+/// few 1e-16 of the coordinates), while the nearest other vertex is
+/// about 0.5 ρ away (the front's minimum spacing).
+const CREASE_CHAIN_TOL: f64 = 1e-6;
+
+impl CreaseSegs {
+    fn new<'a>(lines: impl Iterator<Item = (&'a [[f64; 3]], bool)>, rho: f64) -> CreaseSegs {
+        let cell = 2.0 * rho;
+        let mut c = CreaseSegs {
+            segs: Vec::new(),
+            cells: HashMap::new(),
+            cell,
+            tol: CREASE_CHAIN_TOL * rho,
+        };
+        if !(cell > 0.0 && cell.is_finite()) {
+            return c;
+        }
+        for (pts, closed) in lines {
+            let n = pts.len();
+            let m = if closed && n >= 3 {
+                n
+            } else {
+                n.saturating_sub(1)
+            };
+            for i in 0..m {
+                let (a, b) = (pts[i], pts[(i + 1) % n]);
+                let id = c.segs.len() as u32;
+                c.segs.push((a, b));
+                let lo = [0, 1, 2].map(|k| ((a[k].min(b[k]) - c.tol) / cell).floor() as i64);
+                let hi = [0, 1, 2].map(|k| ((a[k].max(b[k]) + c.tol) / cell).floor() as i64);
+                for x in lo[0]..=hi[0] {
+                    for y in lo[1]..=hi[1] {
+                        for z in lo[2]..=hi[2] {
+                            c.cells.entry([x, y, z]).or_default().push(id);
+                        }
+                    }
+                }
+            }
+        }
+        c
+    }
+
+    /// Is `p` on a crease line?
+    fn holds(&self, p: [f64; 3]) -> bool {
+        if self.segs.is_empty() {
+            return false;
+        }
+        let k = [0, 1, 2].map(|i| (p[i] / self.cell).floor() as i64);
+        self.cells.get(&k).is_some_and(|ids| {
+            ids.iter().any(|&i| {
+                let (a, b) = self.segs[i as usize];
+                seg_dist(p, a, b) <= self.tol
+            })
+        })
+    }
 }
 
 /// One tile in global numbering, with a compact local numbering of the
@@ -816,6 +912,7 @@ struct FillBand {
     width: f64,
     rho: f64,
     axis: usize,
+    creases: CreaseSegs,
 }
 
 /// The axis the band fill sweeps along: the survey's longer horizontal
@@ -1358,16 +1455,38 @@ impl<'a> BandSweep<'a> {
             .map(|(k, &g)| (g, k as u32))
             .collect();
         let pos: Vec<[f64; 3]> = ids.iter().map(|&g| self.p(g)).collect();
-        // All smooth: seam vertices are no creases (as corners, a chord
+        // Crease-chain vertices (on a crease line) are creases, so the fill
+        // folds on a chord between two of them rather than beside it; every
+        // other vertex is smooth, seam vertices too (as corners, a chord
         // between two of them would fold at a tenth of its cost: one 173°
         // fold on the judge's block at 2×2, precision −0.03).
-        let kinds = vec![mesh::VertexKind::Smooth; ids.len()];
+        let kinds: Vec<mesh::VertexKind> = pos
+            .iter()
+            .map(|&p| {
+                if self.fill.creases.holds(p) {
+                    mesh::VertexKind::Crease
+                } else {
+                    mesh::VertexKind::Smooth
+                }
+            })
+            .collect();
         let faces: Vec<[u32; 3]> = live
             .iter()
             .map(|&i| self.faces[i as usize].f)
             .chain(live_fills.iter().map(|&k| self.fills[k]))
             .map(|f| f.map(|g| local[&g]))
             .collect();
+        // The chain edges: edges of those faces between two crease
+        // vertices (a removed ring re-makes them).
+        let crease = |v: u32| kinds[v as usize] == mesh::VertexKind::Crease;
+        let mut chains: Vec<([u32; 2], LineKind)> = faces
+            .iter()
+            .flat_map(|f| (0..3).map(move |k| (f[k], f[(k + 1) % 3])))
+            .filter(|&(a, b)| crease(a) && crease(b))
+            .map(|(a, b)| ([a.min(b), a.max(b)], LineKind::Crease))
+            .collect();
+        chains.sort_unstable_by_key(|c| c.0);
+        chains.dedup();
         let lloops: Vec<Vec<u32>> = holes
             .iter()
             .map(|(_, lp, _)| lp.iter().map(|g| local[g]).collect())
@@ -1376,6 +1495,7 @@ impl<'a> BandSweep<'a> {
             &pos,
             &kinds,
             &faces,
+            &chains,
             &lloops,
             rho,
             mesh::SEAM_GAP_MAX_DIHEDRAL_DEG,
@@ -1538,7 +1658,7 @@ fn weld<'s, S: Sink + 's>(
     let o = st.frame_origin;
     let shift = |p: [f64; 3]| [p[0] + o[0], p[1] + o[1], p[2] + o[2]];
     let band = SEAM_BAND_RHO * edge_length(cfg, st.sigma);
-    let planes = seam_planes(work)?;
+    let (planes, creases) = seam_planes(work, edge_length(cfg, st.sigma))?;
     progress.start("merge", Some(2 * m.tiles.len() as u64));
     let mut wr = WeldReport {
         tiles: m.tiles.len(),
@@ -1551,6 +1671,7 @@ fn weld<'s, S: Sink + 's>(
         width: BAND_FILL_RHO * rho,
         rho,
         axis: sweep_axis(&m),
+        creases,
     };
     let (plan, welded_map) = decide(
         work,
@@ -2587,11 +2708,13 @@ pub fn merge_whole(
     drop(welded);
     wr.split_vertices = split_pinched(&mut vertices, &mut faces, &mut seam_v);
     let rho = edge_length(cfg, st.sigma);
+    let (planes, creases) = seam_planes(work, rho)?;
     let fill = FillBand {
-        planes: seam_planes(work)?,
+        planes,
         width: BAND_FILL_RHO * rho,
         rho,
         axis: sweep_axis(&m),
+        creases,
     };
     orient(&vertices, &mut faces, &face_tile, &seam_v, &fill, &mut wr);
     progress.finish("merge");
@@ -2800,6 +2923,31 @@ fn orient(
 mod tests {
     use super::*;
 
+    #[test]
+    fn crease_segments_hold_the_points_on_their_lines_only() {
+        // Two lines with ρ = 0.1: an open zigzag and a closed triangle.
+        // Points interpolated on a segment (as the mesher's chain vertices
+        // are) are held, points 0.01 ρ off are not, nor the chord that
+        // would close the open line.
+        let open = [[0.0, 0.0, 0.0], [1.0, 0.5, 0.0], [2.0, 0.0, 0.3]];
+        let tri = [[5.0, 5.0, 1.0], [5.7, 5.0, 1.0], [5.0, 5.9, 1.0]];
+        let c = CreaseSegs::new([(&open[..], false), (&tri[..], true)].into_iter(), 0.1);
+        let lerp = |a: [f64; 3], b: [f64; 3], t: f64| [0, 1, 2].map(|k| a[k] + t * (b[k] - a[k]));
+        for t in [0.0, 0.137, 0.5, 0.999, 1.0] {
+            assert!(c.holds(lerp(open[0], open[1], t)), "{t}");
+            assert!(c.holds(lerp(open[1], open[2], t)), "{t}");
+            assert!(c.holds(lerp(tri[2], tri[0], t)), "closing segment {t}");
+        }
+        let off = |p: [f64; 3]| [p[0], p[1], p[2] + 0.001];
+        assert!(!c.holds(off(lerp(open[0], open[1], 0.3))));
+        assert!(!c.holds(off(tri[1])));
+        assert!(
+            !c.holds(lerp(open[2], open[0], 0.5)),
+            "an open line is not closed"
+        );
+        assert!(!CreaseSegs::default().holds([0.0; 3]));
+    }
+
     /// A flat strip z = 0 of unit cells, `n` columns by 8 rows, cut into
     /// tiles every 40 columns, each seam point (40 k, 4) with the six cells
     /// round it missing (a hole both tiles leave) and one more hole per
@@ -2815,6 +2963,7 @@ mod tests {
             width: BAND_FILL_RHO,
             rho: 1.0,
             axis: 0,
+            creases: CreaseSegs::default(),
         };
         let holes: Vec<(i32, i32)> = (1..tiles)
             .flat_map(|k| [(40 * k, 4), (40 * k + 3, 6)])
