@@ -1,0 +1,88 @@
+//! Patch-graph orientation against ground truth: runs initialisation and
+//! the full patch build on one point file (world coordinates, shifted to
+//! the local origin as `reconstruct` does) and writes, per stage, every
+//! patch's frame origin and normal (world frame) and the topology edges, so
+//! a script can compare the normals with the true outward ones.
+//!
+//! `cargo run --release --example orient_diag -- POINTS OUT [--set key=value]...`
+//!
+//! Writes `OUT/init_patches.txt`, `OUT/final_patches.txt` (one patch a line:
+//! ox oy oz nx ny nz points) and `OUT/init_edges.txt`, `OUT/final_edges.txt`
+//! (one edge a line: a b).
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use patchgraph::config::Config;
+use patchgraph::io::atomic::AtomicFile;
+use patchgraph::io::{open_points, PointChunk, ReadOptions};
+use patchgraph::patch::PatchGraph;
+use patchgraph::progress::Silent;
+
+fn dump(out: &Path, stage: &str, g: &PatchGraph, origin: [f64; 3]) -> anyhow::Result<()> {
+    let mut f = AtomicFile::create(&out.join(format!("{stage}_patches.txt")))?;
+    for p in &g.patches {
+        let o = p.frame.origin;
+        let n = p.frame.n;
+        writeln!(
+            f,
+            "{} {} {} {} {} {} {}",
+            o[0] + origin[0],
+            o[1] + origin[1],
+            o[2] + origin[2],
+            n[0],
+            n[1],
+            n[2],
+            p.points.len()
+        )?;
+    }
+    f.commit()?;
+    let mut f = AtomicFile::create(&out.join(format!("{stage}_edges.txt")))?;
+    for (a, l) in g.adjacency.iter().enumerate() {
+        for &b in l {
+            if (a as u32) < b {
+                writeln!(f, "{a} {b}")?;
+            }
+        }
+    }
+    f.commit()?;
+    Ok(())
+}
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.len() < 2 {
+        anyhow::bail!("usage: POINTS OUT [--set key=value]...");
+    }
+    let input = PathBuf::from(&args[0]);
+    let out = PathBuf::from(&args[1]);
+    let sets: Vec<&String> = args[2..].iter().filter(|a| *a != "--set").collect();
+    let cfg = Config::default().with_overrides(&sets)?;
+    std::fs::create_dir_all(&out)?;
+
+    let mut src = open_points(&input, &ReadOptions::default())?;
+    let mut chunk = PointChunk::default();
+    let mut world: Vec<[f64; 3]> = Vec::new();
+    while src.read_chunk(&mut chunk, 1 << 20)? {
+        world.extend_from_slice(&chunk.xyz);
+    }
+    let origin = patchgraph::pipeline::local::local_origin(&world);
+    let local: Vec<[f64; 3]> = world
+        .iter()
+        .map(|p| [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]])
+        .collect();
+    drop(world);
+
+    let (init, _) = patchgraph::patch::init::init(&local, &cfg, &Silent)?;
+    dump(&out, "init", &init, origin)?;
+    let (graph, _) = patchgraph::patch::build(&local, &cfg, cfg.patch.seed, &Silent)?;
+    dump(&out, "final", &graph, origin)?;
+    println!(
+        "sigma {:.5} noise {:.5} patches {} -> {}",
+        graph.sigma,
+        graph.noise,
+        init.patches.len(),
+        graph.patches.len()
+    );
+    Ok(())
+}
