@@ -459,14 +459,35 @@ impl Ord for HeapEdge {
     }
 }
 
+/// How well the normal `nb` at `pb` agrees with the normal `na` at `pa`:
+/// n_b·n_a′, where n_a′ is n_a mirrored in the plane that bisects the chord
+/// from `pa` to `pb` (n_a′ = n_a − 2(n_a·d)d, d the unit chord). Positive
+/// means the two orientations are consistent. On a circular arc the mirror
+/// maps one normal exactly onto the other, so on smooth surfaces this reads
+/// like n_a·n_b; but across a crease, where n_a·n_b is near 0 and its sign
+/// is noise, the chord's rise above both tangent planes decides: at a 90°
+/// edge with the patch centres a and b away from it, convex or concave, the
+/// value is 2ab/(a² + b²) for consistent normals and its negative
+/// otherwise. Plain n_a·n_b flipped whole treads of the judge's stairs
+/// (290 of 337 upward patches inward), their risers meeting them at ±0.2.
+pub fn orientation_agreement(na: [f64; 3], pa: [f64; 3], nb: [f64; 3], pb: [f64; 3]) -> f64 {
+    let d = [pb[0] - pa[0], pb[1] - pa[1], pb[2] - pa[2]];
+    let l2 = dot(d, d);
+    if l2 == 0.0 || !l2.is_finite() {
+        return dot(na, nb);
+    }
+    dot(na, nb) - 2.0 * dot(na, d) * dot(nb, d) / l2
+}
+
 /// Orients patch normals consistently. Per connected component of the
 /// topology graph, the orientation propagates from the lowest-index patch
-/// along a maximum spanning tree with weight |n_a·n_b| (Hoppe et al. 1992):
-/// the most parallel neighbours decide first, so orientation never has to
-/// cross a crease where it is ambiguous. Each component is then flipped as
-/// a whole so its normals point away from its centroid on average (outward
-/// for closed objects, upward-ish for terrain). Returns per patch whether
-/// its normal must be negated.
+/// along a maximum spanning tree (Hoppe et al. 1992) whose weight is the
+/// confidence |[`orientation_agreement`]| of each edge: the neighbours
+/// whose relative orientation is clearest decide first. Each component is
+/// then flipped as a whole so its normals point away from its centroid on
+/// average (outward for closed objects, upward-ish for terrain). `centres`
+/// are the patch positions the chords run between. Returns per patch
+/// whether its normal must be negated.
 pub fn orient(normals: &[[f64; 3]], centres: &[[f64; 3]], adj: &[Vec<u32>]) -> Vec<bool> {
     let n = normals.len();
     let mut flip = vec![false; n];
@@ -481,10 +502,12 @@ pub fn orient(normals: &[[f64; 3]], centres: &[[f64; 3]], adj: &[Vec<u32>]) -> V
         let push = |heap: &mut BinaryHeap<HeapEdge>, k: u32, seen: &[bool]| {
             for &j in &adj[k as usize] {
                 if !seen[j as usize] {
+                    let (k, j) = (k as usize, j as usize);
                     heap.push(HeapEdge {
-                        w: dot(normals[k as usize], normals[j as usize]).abs(),
-                        to: j,
-                        from: k,
+                        w: orientation_agreement(normals[k], centres[k], normals[j], centres[j])
+                            .abs(),
+                        to: j as u32,
+                        from: k as u32,
                     });
                 }
             }
@@ -495,7 +518,8 @@ pub fn orient(normals: &[[f64; 3]], centres: &[[f64; 3]], adj: &[Vec<u32>]) -> V
                 continue;
             }
             seen[e.to as usize] = true;
-            let s = dot(normals[e.from as usize], normals[e.to as usize]);
+            let (a, b) = (e.from as usize, e.to as usize);
+            let s = orientation_agreement(normals[a], centres[a], normals[b], centres[b]);
             flip[e.to as usize] = flip[e.from as usize] ^ (s < 0.0);
             comp.push(e.to);
             push(&mut heap, e.to, &seen);
@@ -740,7 +764,11 @@ pub fn init(
     let sizes: Vec<usize> = lists.iter().map(Vec::len).collect();
     let edges_removed_stacked = prune_stacked(&mut adjacency, &frames, &sizes);
     let fnormals: Vec<[f64; 3]> = frames.iter().map(|f| f.n).collect();
-    let flips = orient(&fnormals, &centres, &adjacency);
+    // Frame origins (patch centroids) rather than the centre samples: the
+    // chord's rise between neighbours is what the orientation relation
+    // reads, and a centroid carries far less noise than one sample.
+    let origins: Vec<[f64; 3]> = frames.iter().map(|f| f.origin).collect();
+    let flips = orient(&fnormals, &origins, &adjacency);
     let frames: Vec<Frame> = frames
         .into_iter()
         .zip(&flips)
