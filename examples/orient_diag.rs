@@ -73,14 +73,15 @@ fn main() -> anyhow::Result<()> {
         .collect();
     drop(world);
 
-    let (init, _) = patchgraph::patch::init::init(&local, &cfg, &Silent)?;
+    let (init, init_stats) = patchgraph::patch::init::init(&local, &cfg, &Silent)?;
     dump(&out, "init", &init, origin)?;
     let (graph, _) = patchgraph::patch::build(&local, &cfg, cfg.patch.seed, &Silent)?;
     dump(&out, "final", &graph, origin)?;
     println!(
-        "sigma {:.5} noise {:.5} patches {} -> {}",
+        "sigma {:.5} noise {:.5} stacked edges removed {} patches {} -> {}",
         graph.sigma,
         graph.noise,
+        init_stats.edges_removed_stacked,
         init.patches.len(),
         graph.patches.len()
     );
