@@ -151,15 +151,13 @@ fn cube_without_noise_is_consistently_oriented_and_nearly_closed() {
     }
 }
 
-// Measured at 0.2 % noise with the default scene parameters, after the
-// repair stage (1bf652b and after the new-vertex rule alike): block
-// watertight (38 294 faces), stairs 144 boundary edges of about 74 400 in
-// 11 loops (145 before the rule). The stairs' holes sit where the feature
-// lines miss the short riser/wall creases (5 ρ long, 0–48 % lined): the
-// wall's front runs on past them on the wall's extrapolated fit into the
-// solid, wraps around the corner below and takes the tread/wall chain's
-// second side, so the tread's front has no side to close onto (a strip
-// along the concave crease). Known defect: the stairs are not watertight.
+// Measured at 0.2 % noise with the default scene parameters: block
+// watertight (38 294 faces); stairs 83 boundary edges (session 8: 144 in
+// 11 loops before the corner-cluster rules of session 7 and the
+// stacked-sheet rule of the patch graph). The stairs' holes sit at
+// three-face corners where creases shorter than 2σ meet (wall and first
+// riser, the wall's top corner, nosings on the open side). Known defect:
+// the stairs are not watertight.
 #[test]
 #[ignore]
 fn block_at_0_2_percent_has_no_self_intersections_and_few_small_holes() {
