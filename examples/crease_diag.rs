@@ -13,43 +13,24 @@
 //! the repair appends its fills after the kept faces, and nothing later
 //! reorders them).
 
-use std::io::Write;
-use std::path::PathBuf;
+mod common;
 
-use patchgraph::config::{Config, Length};
+use std::io::Write;
+
+use patchgraph::config::Length;
 use patchgraph::geom::FeatureSet;
 use patchgraph::geom::TriMesh;
 use patchgraph::io::atomic::AtomicFile;
 use patchgraph::io::mesh_io::{write_features, write_mesh, MeshWriteOptions};
-use patchgraph::io::{open_points, PointChunk, ReadOptions};
 use patchgraph::mesh::{
     seeds_from_patch_graph, triangulate, MeshOptions, PatchSurface, VertexKind,
 };
 use patchgraph::progress::Silent;
 
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.len() < 2 {
-        anyhow::bail!("usage: POINTS OUT [--set key=value]...");
-    }
-    let input = PathBuf::from(&args[0]);
-    let out = PathBuf::from(&args[1]);
-    let sets: Vec<&String> = args[2..].iter().filter(|a| *a != "--set").collect();
-    let cfg = Config::default().with_overrides(&sets)?;
-    std::fs::create_dir_all(&out)?;
+    let (input, out, cfg, _) = common::parse_args(&[])?;
 
-    let mut src = open_points(&input, &ReadOptions::default())?;
-    let mut chunk = PointChunk::default();
-    let mut world: Vec<[f64; 3]> = Vec::new();
-    while src.read_chunk(&mut chunk, 1 << 20)? {
-        world.extend_from_slice(&chunk.xyz);
-    }
-    let origin = patchgraph::pipeline::local::local_origin(&world);
-    let local: Vec<[f64; 3]> = world
-        .iter()
-        .map(|p| [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]])
-        .collect();
-    drop(world);
+    let (local, origin) = common::read_local(&input)?;
 
     let (graph, _) = patchgraph::patch::build(&local, &cfg, cfg.patch.seed, &Silent)?;
     let features = patchgraph::feature::extract(&graph, &local, &cfg.feature, &cfg.border);

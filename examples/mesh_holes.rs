@@ -6,46 +6,24 @@
 //!
 //! `cargo run --release --example mesh_holes -- POINTS OUT [--no-repair] [--set key=value]...`
 
+mod common;
+
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 use std::time::Instant;
 
-use patchgraph::config::{Config, Length};
+use patchgraph::config::Length;
 use patchgraph::geom::{FeatureSet, TriMesh};
 use patchgraph::io::mesh_io::{write_features, write_mesh, MeshWriteOptions};
-use patchgraph::io::{open_points, PointChunk, ReadOptions};
 use patchgraph::mesh::topology::{boundary_edge_groups, check};
 use patchgraph::mesh::{seeds_from_patch_graph, triangulate, MeshOptions, PatchSurface};
 use patchgraph::progress::Silent;
 
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.len() < 2 {
-        anyhow::bail!("usage: POINTS OUT [--set key=value]...");
-    }
-    let input = PathBuf::from(&args[0]);
-    let out = PathBuf::from(&args[1]);
     // `--no-repair` meshes without the repair stage, to see what it does.
-    let no_repair = args[2..].iter().any(|a| a == "--no-repair");
-    let sets: Vec<&String> = args[2..]
-        .iter()
-        .filter(|a| *a != "--set" && *a != "--no-repair")
-        .collect();
-    let cfg = Config::default().with_overrides(&sets)?;
-    std::fs::create_dir_all(&out)?;
+    let (input, out, cfg, flags) = common::parse_args(&["--no-repair"])?;
+    let no_repair = flags[0];
 
-    let mut src = open_points(&input, &ReadOptions::default())?;
-    let mut chunk = PointChunk::default();
-    let mut world: Vec<[f64; 3]> = Vec::new();
-    while src.read_chunk(&mut chunk, 1 << 20)? {
-        world.extend_from_slice(&chunk.xyz);
-    }
-    let origin = patchgraph::pipeline::local::local_origin(&world);
-    let local: Vec<[f64; 3]> = world
-        .iter()
-        .map(|p| [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]])
-        .collect();
-    drop(world);
+    let (local, origin) = common::read_local(&input)?;
 
     let t = Instant::now();
     let (graph, _) = patchgraph::patch::build(&local, &cfg, cfg.patch.seed, &Silent)?;

@@ -10,12 +10,12 @@
 //! ox oy oz nx ny nz points) and `OUT/init_edges.txt`, `OUT/final_edges.txt`
 //! (one edge a line: a b).
 
-use std::io::Write;
-use std::path::{Path, PathBuf};
+mod common;
 
-use patchgraph::config::Config;
+use std::io::Write;
+use std::path::Path;
+
 use patchgraph::io::atomic::AtomicFile;
-use patchgraph::io::{open_points, PointChunk, ReadOptions};
 use patchgraph::patch::PatchGraph;
 use patchgraph::progress::Silent;
 
@@ -50,28 +50,9 @@ fn dump(out: &Path, stage: &str, g: &PatchGraph, origin: [f64; 3]) -> anyhow::Re
 }
 
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.len() < 2 {
-        anyhow::bail!("usage: POINTS OUT [--set key=value]...");
-    }
-    let input = PathBuf::from(&args[0]);
-    let out = PathBuf::from(&args[1]);
-    let sets: Vec<&String> = args[2..].iter().filter(|a| *a != "--set").collect();
-    let cfg = Config::default().with_overrides(&sets)?;
-    std::fs::create_dir_all(&out)?;
+    let (input, out, cfg, _) = common::parse_args(&[])?;
 
-    let mut src = open_points(&input, &ReadOptions::default())?;
-    let mut chunk = PointChunk::default();
-    let mut world: Vec<[f64; 3]> = Vec::new();
-    while src.read_chunk(&mut chunk, 1 << 20)? {
-        world.extend_from_slice(&chunk.xyz);
-    }
-    let origin = patchgraph::pipeline::local::local_origin(&world);
-    let local: Vec<[f64; 3]> = world
-        .iter()
-        .map(|p| [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]])
-        .collect();
-    drop(world);
+    let (local, origin) = common::read_local(&input)?;
 
     let (init, init_stats) = patchgraph::patch::init::init(&local, &cfg, &Silent)?;
     dump(&out, "init", &init, origin)?;
