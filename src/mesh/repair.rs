@@ -1529,9 +1529,12 @@ mod tests {
         (pos, kinds, faces)
     }
 
-    /// Largest dihedral (degrees) over the interior edges not on the chain
-    /// and away from the strips' ends, and the smallest over chain edges.
-    fn crease_strip_dihedrals(pos: &[V3], faces: &[[u32; 3]], n_chain: u32) -> (f64, f64) {
+    /// Dihedral angle (degrees between the face normals) of every edge
+    /// with exactly two non-degenerate faces.
+    fn edge_dihedrals(
+        pos: &[V3],
+        faces: &[[u32; 3]],
+    ) -> std::collections::BTreeMap<(u32, u32), f64> {
         let mut by_edge: std::collections::BTreeMap<(u32, u32), Vec<V3>> = Default::default();
         for f in faces {
             let Some(n) = tri_normal(pos[f[0] as usize], pos[f[1] as usize], pos[f[2] as usize])
@@ -1543,16 +1546,22 @@ mod tests {
                 by_edge.entry((a.min(b), a.max(b))).or_default().push(n);
             }
         }
+        by_edge
+            .into_iter()
+            .filter(|(_, ns)| ns.len() == 2)
+            .map(|(e, ns)| (e, dot(ns[0], ns[1]).clamp(-1.0, 1.0).acos().to_degrees()))
+            .collect()
+    }
+
+    /// Largest dihedral (degrees) over the interior edges not on the chain
+    /// and away from the strips' ends, and the smallest over chain edges.
+    fn crease_strip_dihedrals(pos: &[V3], faces: &[[u32; 3]], n_chain: u32) -> (f64, f64) {
         let (mut off_chain, mut on_chain) = (0.0f64, 180.0f64);
-        for ((a, b), ns) in by_edge {
-            if ns.len() != 2 {
-                continue;
-            }
+        for ((a, b), ang) in edge_dihedrals(pos, faces) {
             let m = scale(add(pos[a as usize], pos[b as usize]), 0.5);
             if m[0] < 3.0 || m[0] > 12.0 {
                 continue;
             }
-            let ang = dot(ns[0], ns[1]).clamp(-1.0, 1.0).acos().to_degrees();
             if a < n_chain && b < n_chain {
                 on_chain = on_chain.min(ang);
             } else {
@@ -1655,14 +1664,7 @@ mod tests {
             .map(|(f, _)| *f)
             .chain(res.fills.iter().copied())
             .collect();
-        let mut normals: std::collections::BTreeMap<(u32, u32), Vec<V3>> = Default::default();
-        for f in &live {
-            let n = tri_normal(pos[f[0] as usize], pos[f[1] as usize], pos[f[2] as usize]);
-            for k in 0..3 {
-                let (a, b) = (f[k], f[(k + 1) % 3]);
-                normals.entry((a.min(b), a.max(b))).or_default().extend(n);
-            }
-        }
+        let dihedral = edge_dihedrals(&pos, &live);
         let fill_edges: BTreeSet<(u32, u32)> = res
             .fills
             .iter()
@@ -1670,11 +1672,9 @@ mod tests {
             .collect();
         let (mut off, mut on) = (0.0f64, 180.0f64);
         for e in &fill_edges {
-            let ns = &normals[e];
-            if ns.len() != 2 {
+            let Some(&ang) = dihedral.get(e) else {
                 continue;
-            }
-            let ang = dot(ns[0], ns[1]).clamp(-1.0, 1.0).acos().to_degrees();
+            };
             let (p, q) = (pos[e.0 as usize], pos[e.1 as usize]);
             let on_line = [p, q]
                 .iter()
