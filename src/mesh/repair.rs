@@ -62,7 +62,7 @@ const MIN_HEIGHT_RATIO: f64 = 0.02;
 /// (unless they had less before). At 0.5 ρ the judge's block (seed 1, 0.2 %)
 /// kept crease precision 0.910 instead of 0.932 (the moves the turn into a
 /// crease needs reach 0.9 ρ at the 99th percentile).
-const RELAX_MAX_MOVE: f64 = 1.0;
+pub(super) const RELAX_MAX_MOVE: f64 = 1.0;
 const RELAX_MIN_ANGLE_DEG: f64 = 15.0;
 /// A move must leave every face around the vertex within this cosine of
 /// the fan's mean normal, or no farther from it than before. (Testing each
@@ -75,8 +75,8 @@ const RELAX_FAN_COS: f64 = 0.7;
 /// meshes of `1bf652b` (judge's block and room at 0.2 %, seeds 1-3): one
 /// ring and 3 passes gave crease precision 0.840-0.957, two rings and 3
 /// passes 0.868-0.961, three rings and 5 passes 0.874-0.967.
-const RELAX_RINGS: usize = 3;
-const RELAX_PASSES: usize = 5;
+pub(super) const RELAX_RINGS: usize = 3;
+pub(super) const RELAX_PASSES: usize = 5;
 /// In a tile, how near the clip box the relaxation may bring a vertex
 /// (× ρ; one nearer already may not come nearer), and within what distance
 /// of it a vertex does not move at all (× ρ). Judge's block and room at

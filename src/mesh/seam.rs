@@ -136,6 +136,10 @@ pub struct SeamStats {
     pub ends_without_junction: usize,
     /// Curve vertices dropped for being too close to another curve's.
     pub thinned: usize,
+    /// Vertices moved beside crease crossings (see
+    /// `relax_beside_crease_crossings`).
+    #[serde(default)]
+    pub relaxed: usize,
     /// Short spurs dropped (see [`MAX_SPUR_POINTS`]).
     #[serde(default)]
     pub spurs: usize,
@@ -536,6 +540,8 @@ pub fn trace_seams(
     for c in &mut set.curves {
         subdivide(c, rho);
     }
+    set.stats.relaxed =
+        relax_beside_crease_crossings(&mut set.curves, seams, &set.junctions, crossings, rho);
     set.stats.curves = set.curves.len();
     set.stats.vertices = set.curves.iter().map(|c| c.points.len()).sum();
     set
@@ -1420,6 +1426,145 @@ fn drop_duplicates(curves: &mut Vec<SeamCurve>, rho: f64) -> usize {
     n
 }
 
+/// Seam vertices within this many curve steps of a crease crossing are
+/// relaxed along the curve ([`relax_beside_crease_crossings`]), in this
+/// many passes, each move kept within this many ρ of the traced point: the
+/// tile meshes' own relaxation beside the crease chains
+/// (`repair::relax_near_creases`: three rings, five passes, 1 ρ).
+const RELAX_STEPS: usize = super::repair::RELAX_RINGS;
+const RELAX_PASSES: usize = super::repair::RELAX_PASSES;
+const RELAX_MAX_MOVE: f64 = super::repair::RELAX_MAX_MOVE;
+
+/// Moves the seam vertices next to a crease crossing onto the chord the
+/// curve makes there, as each tile's mesher relaxes its own vertices beside
+/// the crease chains. A traced seam vertex lies exactly on the patch
+/// surface, and within about a σ of a crease that surface is the blend of
+/// both sheets, rounded (or off by a fraction of the noise where an LSF is
+/// extrapolated to the crease); the tiles keep seam vertices fixed (both
+/// need their bits), so there the relaxed rows of each tile met a seam row
+/// still on the rounded surface and folded against it beside every crease
+/// that crosses a seam. Every vertex within [`RELAX_STEPS`] steps of a
+/// crease crossing along its curve (never the crossing, a junction, a
+/// curve's end or a point two curves share) moves to the mean of its two
+/// curve neighbours, in [`RELAX_PASSES`] sequential passes, with the plane
+/// coordinate kept exactly on the plane; a move farther than
+/// [`RELAX_MAX_MOVE`] ρ from the traced point, or nearer than 0.35 ρ to a
+/// vertex of another curve (the thinning distance), is not made. A pure
+/// function of the curves, in curve order. Returns the vertices moved.
+fn relax_beside_crease_crossings(
+    curves: &mut [SeamCurve],
+    seams: &[Seam],
+    junctions: &[V3],
+    crossings: &[Crossing],
+    rho: f64,
+) -> usize {
+    let creases: std::collections::HashSet<[u64; 3]> = crossings
+        .iter()
+        .filter(|c| c.kind == LineKind::Crease)
+        .map(|c| c.point.map(f64::to_bits))
+        .collect();
+    if creases.is_empty() {
+        return 0;
+    }
+    let fixed: std::collections::HashSet<[u64; 3]> = junctions
+        .iter()
+        .map(|p| p.map(f64::to_bits))
+        .chain(crossings.iter().map(|c| c.point.map(f64::to_bits)))
+        .collect();
+    // How often each point occurs over all curves (a point two curves
+    // share is where one ended on the other: both must keep it).
+    let mut uses: std::collections::HashMap<[u64; 3], usize> = std::collections::HashMap::new();
+    for c in curves.iter() {
+        for p in &c.points {
+            *uses.entry(p.map(f64::to_bits)).or_default() += 1;
+        }
+    }
+    // Every curve vertex, for the distance to other curves.
+    let mut grid = Grid::new(rho);
+    let mut owner: Vec<(usize, usize)> = Vec::new();
+    for (ci, c) in curves.iter().enumerate() {
+        for (k, p) in c.points.iter().enumerate() {
+            grid.insert(owner.len() as u32, *p);
+            owner.push((ci, k));
+        }
+    }
+    let mut moved = 0;
+    for ci in 0..curves.len() {
+        let c = &curves[ci];
+        let n = c.points.len();
+        if n < 3 {
+            continue;
+        }
+        let closed = c.closed;
+        let Some(sm) = seams.get(c.seam as usize) else {
+            continue;
+        };
+        let axis = sm.axis as usize;
+        // Steps along the curve to the nearest crease crossing.
+        let mut steps = vec![usize::MAX; n];
+        for (i, p) in c.points.iter().enumerate() {
+            if creases.contains(&p.map(f64::to_bits)) {
+                steps[i] = 0;
+            }
+        }
+        if steps.iter().all(|&s| s != 0) {
+            continue;
+        }
+        for _ in 0..RELAX_STEPS {
+            let prev = steps.clone();
+            for i in 0..n {
+                let nb = [
+                    (closed || i > 0).then(|| (i + n - 1) % n),
+                    (closed || i + 1 < n).then(|| (i + 1) % n),
+                ];
+                for j in nb.into_iter().flatten() {
+                    if prev[j] != usize::MAX {
+                        steps[i] = steps[i].min(prev[j] + 1);
+                    }
+                }
+            }
+        }
+        let movable: Vec<usize> = (0..n)
+            .filter(|&i| {
+                let b = c.points[i].map(f64::to_bits);
+                (1..=RELAX_STEPS).contains(&steps[i])
+                    && (closed || (i > 0 && i + 1 < n))
+                    && !fixed.contains(&b)
+                    && uses.get(&b) == Some(&1)
+            })
+            .collect();
+        let start: Vec<V3> = movable.iter().map(|&i| c.points[i]).collect();
+        let mut pts = c.points.clone();
+        let mut done = vec![false; movable.len()];
+        for _ in 0..RELAX_PASSES {
+            for (k, &i) in movable.iter().enumerate() {
+                let (a, b) = (pts[(i + n - 1) % n], pts[(i + 1) % n]);
+                let mut q = [0, 1, 2].map(|d| 0.5 * (a[d] + b[d]));
+                q[axis] = sm.at;
+                if !q.iter().all(|x| x.is_finite()) || dist(q, start[k]) > RELAX_MAX_MOVE * rho {
+                    continue;
+                }
+                let mut clash = false;
+                // The grid holds the traced positions; moved ones are at
+                // most RELAX_MAX_MOVE ρ from there.
+                grid.for_each(q, (0.35 + RELAX_MAX_MOVE) * rho, |v| {
+                    let (oc, ok) = owner[v as usize];
+                    if oc != ci && dist(curves[oc].points[ok], q) < 0.35 * rho {
+                        clash = true;
+                    }
+                });
+                if !clash {
+                    pts[i] = q;
+                    done[k] = true;
+                }
+            }
+        }
+        moved += done.iter().filter(|&&d| d).count();
+        curves[ci].points = pts;
+    }
+    moved
+}
+
 /// Drops curve vertices within 0.35 ρ of an earlier vertex of another curve
 /// (or a non-neighbour of the same curve) unless bit-identical (shared
 /// junctions and crossings). Returns how many were dropped.
@@ -1469,6 +1614,86 @@ mod tests {
             min: [x0, y0, 0.0],
             max: [x1, y1, 1.0],
         }
+    }
+
+    /// A seam curve on x = 0 over a crease at y = z = 0 between the
+    /// floor z = 0 (y < 0) and the wall y = 0 (z > 0), traced on a surface
+    /// rounded within 4 ρ of the crease (ρ = 0.1): points at ρ along the
+    /// floor, then along the wall, the ones within 3 ρ lifted or pushed off
+    /// by a bulge of 0.3 ρ · (1 − d / 4ρ).
+    fn rounded_corner() -> (Vec<V3>, usize) {
+        let rho = 0.1;
+        let bulge = |d: f64| 0.3 * rho * (1.0 - d / (4.0 * rho)).max(0.0);
+        let mut pts: Vec<V3> = Vec::new();
+        for i in (1..=6).rev() {
+            let d = i as f64 * rho;
+            pts.push([0.0, -d, bulge(d)]);
+        }
+        let at = pts.len();
+        pts.push([0.0, 0.0, 0.0]);
+        for i in 1..=6 {
+            let d = i as f64 * rho;
+            pts.push([0.0, -bulge(d), d]);
+        }
+        (pts, at)
+    }
+
+    #[test]
+    fn seam_vertices_beside_a_crease_crossing_move_onto_the_chord() {
+        let rho = 0.1;
+        let (pts, at) = rounded_corner();
+        let seams = [Seam {
+            axis: 0,
+            at: 0.0,
+            lo: -1.0,
+            hi: 1.0,
+            tiles: [0, 1],
+        }];
+        let crossing = |kind| Crossing {
+            seam: 0,
+            point: pts[at],
+            kind,
+        };
+        let run = |kind| {
+            let mut curves = vec![SeamCurve {
+                seam: 0,
+                points: pts.clone(),
+                closed: false,
+            }];
+            let moved =
+                relax_beside_crease_crossings(&mut curves, &seams, &[], &[crossing(kind)], rho);
+            (moved, curves.remove(0).points)
+        };
+        let (moved, out) = run(LineKind::Crease);
+        // Three vertices on each side move; the crossing, the fourth
+        // vertex on each side and everything past it keep their bits.
+        assert_eq!(moved, 6);
+        for (i, (p, q)) in pts.iter().zip(&out).enumerate() {
+            let steps = i.abs_diff(at);
+            if steps == 0 || steps > 3 {
+                assert_eq!(p.map(f64::to_bits), q.map(f64::to_bits), "vertex {i}");
+            }
+            // Exactly on the plane, as the tiles' clip needs.
+            assert_eq!(q[0].to_bits(), 0.0f64.to_bits());
+        }
+        // The moved vertices lie nearer the straight sheets than traced:
+        // the bulge (0.225 ρ at one step) shrinks to under a third.
+        let off = |p: &V3| p[1].abs().min(p[2].abs());
+        for k in 1..=3 {
+            for i in [at - k, at + k] {
+                assert!(
+                    off(&out[i]) < off(&pts[i]) / 3.0,
+                    "vertex {i}: {:?} from {:?}",
+                    out[i],
+                    pts[i]
+                );
+            }
+        }
+        // A border crossing moves nothing: only creases fold the tiles'
+        // relaxed rows against the seam.
+        let (moved, out) = run(LineKind::Border);
+        assert_eq!(moved, 0);
+        assert_eq!(out, pts);
     }
 
     #[test]

@@ -65,8 +65,9 @@ pub const SEAMS_FORMAT: &str = "patchgraph-seams";
 /// 5: short spurs dropped (`seam::MAX_SPUR_POINTS`), loose ends bridged
 /// (`seam::MAX_BRIDGE`). 6: loose ends at a tile corner joined on a new
 /// junction (`seam::MAX_CORNER_JOIN`). 7: second traces of a curve
-/// dropped (`seam::MAX_DUPLICATE_GAP`).
-pub const SEAMS_VERSION: u32 = 7;
+/// dropped (`seam::MAX_DUPLICATE_GAP`). 8: vertices beside crease
+/// crossings relaxed along their curve.
+pub const SEAMS_VERSION: u32 = 8;
 pub const MESH_FORMAT: &str = "patchgraph-tile-mesh";
 /// 2: binary arrays after a JSON head line (1 was all JSON).
 pub const MESH_VERSION: u32 = 2;
