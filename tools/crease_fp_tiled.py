@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Where a tiled run's false sharp edges lie relative to its seams.
 
-    python3 tools/crease_fp_tiled.py SCENE_DIR MESH LINES WORK [--json out.json] [--list N]
+    python3 tools/crease_fp_tiled.py SCENE_DIR MESH LINES WORK [--json out.json] [--list N] [--band-groups N]
 
 SCENE_DIR is a judge scene (gen.py); MESH and LINES are what `reconstruct
 --features` wrote (world frame); WORK is a tiled run's work directory
@@ -23,6 +23,10 @@ every true crease are false). Every sharp edge gets:
            chain  midpoint within 0.05 rho of an exported crease line
            near   within 3 sigma of a crease line
            far    the rest
+
+--band-groups N lists the N band fill groups (one per hole the merge
+filled) with the most false length: on the judge's block at 4x4 one or two
+groups per seed hold most of the band class.
 
 Needs the judge's evallib ($JUDGE, default ../shared/eval) and the `zstd`
 command. Not part of the test suite.
@@ -84,6 +88,62 @@ def tile_faces(work, shift):
     return keys
 
 
+def band_groups(Fm, Vm, is_band, SE, false_len, seams, gt_d, rho):
+    """The merge's band fill faces grouped by shared edges (one group per
+    filled hole, rings of removed rim faces included): per group its false
+    sharp length (edges with a face in the group), face count, longest
+    edge, and the distances of its centre to the nearest seam and the
+    nearest true crease (in rho); most false length first. Faces not in
+    any tile mesh for other reasons (a vertex whose rounding to 1e-7 differs)
+    show up as groups without false length."""
+    from collections import defaultdict
+
+    ef = defaultdict(list)
+    for fi, f in enumerate(Fm):
+        for k in range(3):
+            u, v = sorted((int(f[k]), int(f[(k + 1) % 3])))
+            ef[(u, v)].append(fi)
+    band = [int(f) for f in np.nonzero(is_band)[0]]
+    parent = {f: f for f in band}
+
+    def find(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for fs in ef.values():
+        bs = [f for f in fs if is_band[f]]
+        for x in bs[1:]:
+            parent[find(x)] = find(bs[0])
+    groups = defaultdict(list)
+    for f in band:
+        groups[find(f)].append(f)
+    group_of = {f: g for g, fs in groups.items() for f in fs}
+    flen = defaultdict(float)
+    for i, (u, v) in enumerate(SE):
+        if false_len[i] > 0:
+            gs = {group_of[f] for f in ef[(min(u, v), max(u, v))] if f in group_of}
+            for g in gs:
+                flen[g] += false_len[i]
+    rows = []
+    for g, fs in groups.items():
+        c = Vm[Fm[fs].ravel()].mean(0)
+        longest = max(np.linalg.norm(Vm[Fm[f][k]] - Vm[Fm[f][(k + 1) % 3]]) for f in fs for k in range(3))
+        rows.append(
+            (
+                flen[g],
+                len(fs),
+                longest / rho,
+                float(seam_distance(c[None], seams)[0] / rho),
+                float(gt_d.query(c[None])[0] / rho),
+                c.round(3).tolist(),
+            )
+        )
+    rows.sort(key=lambda r: -r[0])
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("scene")
@@ -95,6 +155,7 @@ def main():
     ap.add_argument("--json")
     ap.add_argument("--list", type=int, default=0)
     ap.add_argument("--untiled", action="store_true", help="MESH is an untiled run's: no band class")
+    ap.add_argument("--band-groups", type=int, default=0, help="list the N band fill groups with most false length")
     a = ap.parse_args()
 
     info = json.load(open(os.path.join(a.scene, "scene.json")))
@@ -186,6 +247,12 @@ def main():
     print(json.dumps(out))
     if a.json:
         json.dump(out, open(a.json, "w"), indent=1)
+    if a.band_groups and not a.untiled:
+        for g in band_groups(Fm, Vm, is_band, SE, false_len, seams, gt_d, rho)[: a.band_groups]:
+            print(
+                f"band group false {g[0]:.3f} faces {g[1]:4d} longest edge {g[2]:5.2f}r seam {g[3]:5.2f}r "
+                f"gt {g[4]:5.2f}r centre {g[5]}"
+            )
     if a.list:
         for i in np.argsort(-false_len)[: a.list]:
             if false_len[i] <= 0:
