@@ -249,3 +249,69 @@ fn mesher_on_the_sphere_patch_graph() {
         .fold(0.0, f64::max);
     assert!(worst < 2e-4, "max radial error {worst}");
 }
+
+#[test]
+fn a_strip_between_two_lines_gets_a_seed() {
+    // A plane with two crease lines 2 σ apart running across it: every
+    // centre between them is nearer a line than 2ρ, so no good seed lies
+    // there, and the front cannot cross onto the strip (the far side of
+    // each line is the same plane, not another sheet). Only the seeds
+    // after the good ones reach it.
+    let sigma = 0.1;
+    let rho = 0.04;
+    let mut centers = Vec::new();
+    let mut samples = Vec::new();
+    for i in 0..12 {
+        for j in 0..12 {
+            centers.push([i as f64 * sigma, j as f64 * sigma, 0.3]);
+        }
+    }
+    for i in 0..120 {
+        for j in 0..120 {
+            samples.push([i as f64 * 0.01 - 0.05, j as f64 * 0.01 - 0.05, 0.3]);
+        }
+    }
+    let normals = vec![[0.0, 0.0, 1.0]; centers.len()];
+    let g = graph(&centers, &normals, &samples, sigma, |_, _| true);
+    let line = |x: f64| patchgraph::geom::Polyline {
+        kind: patchgraph::geom::LineKind::Crease,
+        points: (0..=32).map(|k| [x, -0.2 + 0.05 * k as f64, 0.3]).collect(),
+        closed: false,
+    };
+    let f = FeatureSet {
+        lines: vec![line(0.45), line(0.65)],
+        corners: Vec::new(),
+    };
+    let seeds = seeds_from_patch_graph(&g, &f, rho);
+    // Every centre once; those nearer a line than 2ρ after the others.
+    assert_eq!(seeds.len(), centers.len());
+    let near = |p: &[f64; 3]| (p[0] - 0.45).abs().min((p[0] - 0.65).abs()) < 2.0 * rho;
+    let first_near = seeds.iter().position(near).expect("near centres offered");
+    assert!(seeds[first_near..].iter().all(near), "near centres last");
+    let s = PatchSurface::new(&g);
+    let r = triangulate(&s, &f, &seeds, &MeshOptions::new(rho), &Silent).expect("mesh");
+    let t = check(&r.mesh);
+    assert!(t.is_clean(), "{t:?}");
+    // The strip is meshed: its area is about that of the plane between the lines.
+    let strip_area: f64 = r
+        .mesh
+        .faces
+        .iter()
+        .map(|f| f.map(|v| r.mesh.vertices[v as usize]))
+        .filter(|p| {
+            let cx = (p[0][0] + p[1][0] + p[2][0]) / 3.0;
+            cx > 0.45 && cx < 0.65
+        })
+        .map(|p| {
+            let a = [p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]];
+            let b = [p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]];
+            0.5 * norm(cross(a, b))
+        })
+        .sum();
+    assert!(r.stats.seeds >= 2, "{:?}", r.stats);
+    assert!(
+        strip_area > 0.8 * 0.2 * 1.2,
+        "strip area {strip_area} of about {}",
+        0.2 * 1.2
+    );
+}

@@ -185,7 +185,14 @@ impl Surface for PatchSurface<'_> {
 /// centres that are unsplit and at least 2ρ from every feature line, best
 /// (lowest residual) first; a component without such a centre offers all
 /// of its centres, farthest from the lines first. The first seed of every component comes before
-/// any second one. Covered seeds cost the mesher one lookup each.
+/// any second one. Last come the centres of every component not offered
+/// yet (split, or nearer the lines than 2ρ), farthest from the lines first:
+/// a face of a component lying wholly within 2ρ of its lines (a pillar's
+/// side between two vertical creases, or between a crease and a seam curve
+/// in a tile) is otherwise reached only by crossing a crease, and a front
+/// that spilled past a crease the lines miss (onto a floor's LSF extended
+/// under the pillar) takes that crossing away. Covered seeds cost the
+/// mesher one lookup each.
 pub fn seeds_from_patch_graph(
     graph: &PatchGraph,
     features: &FeatureSet,
@@ -286,5 +293,15 @@ pub fn seeds_from_patch_graph(
     for g in &ranked {
         seeds.extend(g.iter().skip(1).map(|&p| graph.patches[p as usize].center));
     }
+    let mut offered = vec![false; n];
+    for &p in ranked.iter().flatten() {
+        offered[p as usize] = true;
+    }
+    let mut rest: Vec<(f64, u32)> = (0..n as u32)
+        .filter(|&p| !offered[p as usize])
+        .map(|p| (feature_distance(graph.patches[p as usize].center), p))
+        .collect();
+    rest.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    seeds.extend(rest.iter().map(|&(_, p)| graph.patches[p as usize].center));
     seeds
 }

@@ -886,21 +886,13 @@ pub fn compute_tile_mesh(
     // Seeds well inside the core (a seed triangle reaches ρ/√3 around it).
     let in_core =
         |p: &[f64; 3]| (0..2).all(|a| p[a] >= clip.min[a] + rho && p[a] <= clip.max[a] - rho);
-    let mut seeds: Vec<[f64; 3]> = mesh::seeds_from_patch_graph(&graph, &features, rho)
+    // Every patch centre of the core is offered (the good ones first), so
+    // a core holding only a corner of an object, or a face its front cannot
+    // reach across a crease, still gets a seed there.
+    let seeds: Vec<[f64; 3]> = mesh::seeds_from_patch_graph(&graph, &features, rho)
         .into_iter()
         .filter(in_core)
         .collect();
-    // A core holding only a corner of an object has no patch far from its
-    // features (the untiled front reaches it across creases): then every
-    // patch centre of the core may seed, in stitched order.
-    if seeds.is_empty() {
-        seeds = graph
-            .patches
-            .iter()
-            .map(|p| p.center)
-            .filter(in_core)
-            .collect();
-    }
     let surface = PatchSurface::new(&graph);
     let mut opts = MeshOptions::new(rho);
     opts.clip = Some(clip);
