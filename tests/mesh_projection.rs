@@ -315,3 +315,97 @@ fn a_strip_between_two_lines_gets_a_seed() {
         0.2 * 1.2
     );
 }
+
+#[test]
+fn crossing_a_concave_crease_stays_on_the_far_sheets_data() {
+    // Both mirror images: which side an apex lands on first must not decide.
+    // A guard, not a reproduction: on this clean L the floor's LSF passes
+    // q equally well on both sides, and the rule before the data side was
+    // told apart (the apex nearest q) passes too; the judge's room and
+    // stairs (fewer loops) are what it was measured on.
+    for flip in [false, true] {
+        crossing_a_concave_crease(flip);
+    }
+}
+
+/// A floor ending at the foot of a wall (an L, as a floor at a pillar's
+/// foot), with the crease line along the foot. The floor's LSFs run on past
+/// the foot, under the wall's other side, where the floor has no data. The
+/// wall is meshed first (the larger component); crossing the foot's chain
+/// must start the floor on its data side. `flip` mirrors the scene in x.
+fn crossing_a_concave_crease(flip: bool) {
+    let sigma = 0.1;
+    let rho = 0.04;
+    let z0 = 0.3;
+    let fx = |x: f64| if flip { 1.0 - x } else { x };
+    let mut centers = Vec::new();
+    let mut normals = Vec::new();
+    let mut samples = Vec::new();
+    // Floor x in [0, 0.5], the last row of centres at the foot.
+    for x in [0.05, 0.15, 0.25, 0.35, 0.49] {
+        for j in 0..11 {
+            centers.push([fx(x), j as f64 * sigma, z0]);
+            normals.push([0.0, 0.0, 1.0]);
+        }
+    }
+    let floor = centers.len();
+    // Wall x = 0.5, from the floor up by 1.0.
+    for k in 0..10 {
+        for j in 0..11 {
+            centers.push([0.5, j as f64 * sigma, z0 + 0.05 + k as f64 * sigma]);
+            normals.push([1.0, 0.0, 0.0]);
+        }
+    }
+    for i in 0..=55 {
+        for j in 0..=110 {
+            samples.push([fx(-0.05 + i as f64 * 0.01), j as f64 * 0.01 - 0.05, z0]);
+        }
+    }
+    for k in 1..=105 {
+        for j in 0..=110 {
+            samples.push([0.5, j as f64 * 0.01 - 0.05, z0 + k as f64 * 0.01]);
+        }
+    }
+    let g = graph(&centers, &normals, &samples, sigma, |i, j| {
+        (i < floor) == (j < floor)
+    });
+    let f = FeatureSet {
+        lines: vec![patchgraph::geom::Polyline {
+            kind: patchgraph::geom::LineKind::Crease,
+            points: (0..=32)
+                .map(|k| [0.5, -0.3 + 0.05 * k as f64, z0])
+                .collect(),
+            closed: false,
+        }],
+        corners: Vec::new(),
+    };
+    let s = PatchSurface::new(&g);
+    // The wall's seeds first, so the floor is reached by crossing.
+    let mut seeds = seeds_from_patch_graph(&g, &f, rho);
+    seeds.sort_by_key(|p| p[2] < z0 + 0.01);
+    let r = triangulate(&s, &f, &seeds, &MeshOptions::new(rho), &Silent).expect("mesh");
+    let t = check(&r.mesh);
+    assert!(t.is_clean(), "flip {flip}: {t:?}");
+    assert!(r.stats.crease_crossings >= 1, "flip {flip}: {:?}", r.stats);
+    let (mut data_side, mut behind) = (0, 0);
+    for face in &r.mesh.faces {
+        let p = face.map(|v| r.mesh.vertices[v as usize]);
+        let c = [0, 1, 2].map(|a| (p[0][a] + p[1][a] + p[2][a]) / 3.0);
+        let n = cross(
+            [0, 1, 2].map(|a| p[1][a] - p[0][a]),
+            [0, 1, 2].map(|a| p[2][a] - p[0][a]),
+        );
+        // Floor faces only (the wall's lowest row reaches down to the foot).
+        if c[2] < z0 + 0.25 * rho && n[2].abs() > 0.9 * norm(n) {
+            if fx(c[0]) > 0.5 {
+                behind += 1;
+            } else {
+                data_side += 1;
+            }
+        }
+    }
+    assert!(
+        behind == 0 && data_side > 100,
+        "flip {flip}: floor faces behind the wall {behind}, on the floor's data {data_side}"
+    );
+}

@@ -1512,7 +1512,10 @@ impl<'s> Mesher<'s> {
         };
         let m = mid(p1, p2);
         let h = (rho * rho - 0.25 * l * l).max(0.25 * rho * rho).sqrt();
-        let mut best: Option<(f64, V3, V3, u32)> = None;
+        // The best apex on each side of the near sheet (along ±na): the far
+        // sheet's LSF runs on past the crease (a floor's under the pillar
+        // whose foot this is), so it may pass near q on both sides.
+        let mut best: [Option<(f64, V3, V3, u32)>; 2] = [None, None];
         let mut deg = -150i32;
         while deg <= 150 {
             let th = (deg as f64).to_radians();
@@ -1530,11 +1533,24 @@ impl<'s> Mesher<'s> {
             }
             let off = dist(p, q) / h;
             // The far sheet must pass near q and stay on the far side.
-            if off < 0.3 && best.is_none_or(|b| off < b.0) {
-                best = Some((off, p, np, piece));
+            let side = usize::from(dot(sub(p, m), na) < 0.0);
+            if off < 0.3 && best[side].is_none_or(|b| off < b.0) {
+                best[side] = Some((off, p, np, piece));
             }
         }
-        let Some((_, p, mut np, piece)) = best else {
+        // With an apex on both sides, the one nearer the far piece's own
+        // data; with one, that one (as before the sides were told apart).
+        let pick = match best {
+            [Some(a), Some(b)] => {
+                if self.surf.data_distance(b.1, b.3) < self.surf.data_distance(a.1, a.3) {
+                    Some(b)
+                } else {
+                    Some(a)
+                }
+            }
+            [a, b] => a.or(b),
+        };
+        let Some((_, p, mut np, piece)) = pick else {
             return false;
         };
         let Some(nt0) = normalize(cross(sub(p2, p1), sub(p, p1))) else {

@@ -43,4 +43,11 @@ pub trait Surface: Sync {
     /// A box holding the surface; the mesher makes no vertex farther than ρ
     /// outside it. An empty box means no limit.
     fn bounds(&self) -> Bounds3;
+    /// How far `p` (on piece `piece`) is from the data that piece was fitted
+    /// to: zero on an analytic surface. A patch's LSF runs on past its
+    /// points (a floor's under a pillar standing on it), so of two places a
+    /// front could put the same sheet, the nearer one is where it is.
+    fn data_distance(&self, _p: [f64; 3], _piece: u32) -> f64 {
+        0.0
+    }
 }

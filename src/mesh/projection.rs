@@ -178,6 +178,14 @@ impl Surface for PatchSurface<'_> {
     fn bounds(&self) -> Bounds3 {
         self.bounds
     }
+
+    /// The distance to the patch centre, which stands for its points (they
+    /// lie within ~0.7 σ of it; the graph keeps no point positions).
+    fn data_distance(&self, p: V3, piece: u32) -> f64 {
+        self.centers
+            .get(piece as usize)
+            .map_or(f64::INFINITY, |&c| dist(p, c))
+    }
 }
 
 /// Seed points for [`super::triangulate`] from a patch graph: for every
