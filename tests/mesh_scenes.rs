@@ -152,12 +152,14 @@ fn cube_without_noise_is_consistently_oriented_and_nearly_closed() {
 }
 
 // Measured at 0.2 % noise with the default scene parameters: block
-// watertight (38 294 faces); stairs 83 boundary edges (session 8: 144 in
-// 11 loops before the corner-cluster rules of session 7 and the
-// stacked-sheet rule of the patch graph). The stairs' holes sit at
-// three-face corners where creases shorter than 2σ meet (wall and first
-// riser, the wall's top corner, nosings on the open side). Known defect:
-// the stairs are not watertight.
+// watertight (38 294 faces); stairs 34 boundary edges in 1 loop (session
+// 9, 48 914 faces; 83 edges before the repair traced holes through
+// pinched vertices and grew up to 6 rings; session 8: 144 in 11 loops
+// before the corner-cluster rules of session 7 and the stacked-sheet rule
+// of the patch graph). The stairs' holes sit at three-face corners where
+// creases shorter than 2σ meet (wall and first riser, the wall's top
+// corner, nosings on the open side); their rim faces fold 100–175°
+// against any fill. Known defect: the stairs are not watertight.
 #[test]
 #[ignore]
 fn block_at_0_2_percent_has_no_self_intersections_and_few_small_holes() {
@@ -168,7 +170,8 @@ fn block_at_0_2_percent_has_no_self_intersections_and_few_small_holes() {
 #[test]
 #[ignore]
 fn stairs_at_0_2_percent_have_no_self_intersections() {
-    assert_closed(SceneKind::Stairs, "stairs", 0.004);
+    // Open edge share 0.00046 measured; 0.0011 before session 9.
+    assert_closed(SceneKind::Stairs, "stairs", 0.001);
 }
 
 /// The room's open top and window stay open: its ground-truth border is

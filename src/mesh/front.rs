@@ -139,7 +139,7 @@ pub struct MeshStats {
     /// Small holes closed by ear clipping at the end.
     pub filled_holes: usize,
     /// Holes the front left that the repair stage closed (after removing
-    /// up to two rings of faces around each), and the faces it removed and
+    /// up to six rings of faces around each), and the faces it removed and
     /// added. `open_edges`, `border_edges` and `half_crease_edges` count
     /// what is left after it.
     pub repaired_holes: usize,
