@@ -276,6 +276,10 @@ struct Mesher<'s> {
     queue: VecDeque<u32>,
     frozen_crease: Vec<u32>,
     stats: MeshStats,
+    /// Per oriented surface component (see [`Surface::oriented`]): whether
+    /// the front's normals agree with the component's, set by the first
+    /// seed or crossing that enters it.
+    comp_sign: FastMap<u32, bool>,
 }
 
 /// Triangulates `surface` with target edge length `options.edge_length`,
@@ -339,6 +343,7 @@ pub fn triangulate(
         queue: VecDeque::new(),
         frozen_crease: Vec::new(),
         stats: MeshStats::default(),
+        comp_sign: FastMap::default(),
     };
     m.place_features(features);
     progress.start("mesh", None);
@@ -953,6 +958,10 @@ impl<'s> Mesher<'s> {
         if dot(np, nt0) < 0.0 {
             np = scale(np, -1.0);
         }
+        if self.against_orientation(piece, np) {
+            self.refuse(lvl, "turn against orientation");
+            return false;
+        }
         let nt = match self.tri_check([ed.a, ed.b, NONE], [pa, pb, p], np, lvl) {
             Ok(nt) => nt,
             Err(why) => {
@@ -1006,6 +1015,34 @@ impl<'s> Mesher<'s> {
         }
         let w = normalize(axpy(d, -dot(d, t), t))?;
         Some(cross(w, t))
+    }
+
+    /// Records how the front's orientation relates to the surface's own on
+    /// the component of `piece`, if not known yet.
+    fn note_orientation(&mut self, piece: u32, n: V3) {
+        if let Some((c, f)) = self.surf.oriented(piece) {
+            let d = dot(n, f);
+            if d.abs() > 0.5 {
+                self.comp_sign.entry(c).or_insert(d > 0.0);
+            }
+        }
+    }
+
+    /// True when a sheet on `piece` with the front's normal `n` would stand
+    /// clearly (within 60° of the axis) against the orientation the front
+    /// keeps on that component. A turn at a three-face corner whose only
+    /// nearby line runs along the front's normal (a wall foot meeting a
+    /// house's corner) has no hinge to orient it, and the new triangle
+    /// alone turned a wall and a roof slope inside out on the 10 M terrain.
+    fn against_orientation(&self, piece: u32, n: V3) -> bool {
+        let Some((c, f)) = self.surf.oriented(piece) else {
+            return false;
+        };
+        let Some(&agree) = self.comp_sign.get(&c) else {
+            return false;
+        };
+        let d = dot(n, f);
+        d.abs() > 0.5 && (d > 0.0) != agree
     }
 
     fn refuse(&mut self, lvl: usize, why: &'static str) {
@@ -1486,6 +1523,7 @@ impl<'s> Mesher<'s> {
             .map(|k| self.push_vertex(pts[k], nrm[k], pcs[k], false, VertexKind::Smooth))
             .collect();
         self.add_face([ids[0], ids[1], ids[2]], nt);
+        self.note_orientation(piece, nt);
         let e0 = self.new_edge(ids[1], ids[0], nt, piece);
         let e1 = self.new_edge(ids[0], ids[2], nt, piece);
         let e2 = self.new_edge(ids[2], ids[1], nt, piece);
@@ -1566,6 +1604,7 @@ impl<'s> Mesher<'s> {
             if let Some(nt) = self.tri_ok([c1, c2, NONE], [p1, p2, p], np, lvl) {
                 let v = self.push_vertex(p, np, piece, false, VertexKind::Smooth);
                 self.apply(e, v, NONE, nt, piece);
+                self.note_orientation(piece, nt);
                 return true;
             }
         }

@@ -50,4 +50,11 @@ pub trait Surface: Sync {
     fn data_distance(&self, _p: [f64; 3], _piece: u32) -> f64 {
         0.0
     }
+    /// The piece's orientation, where the surface carries one: the id of its
+    /// connected component and its normal, oriented consistently across that
+    /// component (a patch graph propagates one orientation per component).
+    /// `None` (the default) where there is none.
+    fn oriented(&self, _piece: u32) -> Option<(u32, [f64; 3])> {
+        None
+    }
 }

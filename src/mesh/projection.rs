@@ -34,6 +34,9 @@ pub struct PatchSurface<'a> {
     iterations: usize,
     support: f64,
     bounds: Bounds3,
+    /// Connected component of the topology graph per patch (see
+    /// [`Surface::oriented`]).
+    component: Vec<u32>,
 }
 
 impl<'a> PatchSurface<'a> {
@@ -70,6 +73,7 @@ impl<'a> PatchSurface<'a> {
             iterations: iterations.max(1),
             support: SUPPORT * graph.sigma,
             bounds,
+            component: components(graph),
         }
     }
 
@@ -179,6 +183,11 @@ impl Surface for PatchSurface<'_> {
         self.bounds
     }
 
+    fn oriented(&self, piece: u32) -> Option<(u32, [f64; 3])> {
+        let c = *self.component.get(piece as usize)?;
+        Some((c, self.graph.patches[piece as usize].frame.n))
+    }
+
     /// The distance to the patch centre, which stands for its points (they
     /// lie within ~0.7 σ of it; the graph keeps no point positions).
     fn data_distance(&self, p: V3, piece: u32) -> f64 {
@@ -186,6 +195,32 @@ impl Surface for PatchSurface<'_> {
             .get(piece as usize)
             .map_or(f64::INFINITY, |&c| dist(p, c))
     }
+}
+
+/// Connected component id per patch of the topology graph, numbered in
+/// order of their lowest patch index.
+fn components(graph: &PatchGraph) -> Vec<u32> {
+    let n = graph.patches.len();
+    let mut comp = vec![u32::MAX; n];
+    let mut next = 0u32;
+    let mut stack = Vec::new();
+    for s in 0..n {
+        if comp[s] != u32::MAX {
+            continue;
+        }
+        comp[s] = next;
+        stack.push(s as u32);
+        while let Some(p) = stack.pop() {
+            for &q in graph.adjacency.get(p as usize).map_or(&[][..], |a| &a[..]) {
+                if (q as usize) < n && comp[q as usize] == u32::MAX {
+                    comp[q as usize] = next;
+                    stack.push(q);
+                }
+            }
+        }
+        next += 1;
+    }
+    comp
 }
 
 /// Seed points for [`super::triangulate`] from a patch graph: for every
