@@ -140,9 +140,9 @@ fn sphere_graph() -> PatchGraph {
     graph(&centers, &normals, &fibonacci(40_000), sigma, |_, _| true)
 }
 
-#[test]
-fn projection_onto_a_plane_graph_is_exact() {
-    let sigma = 0.1;
+/// A 12 x 12 grid of patches σ apart on the plane z = 0.3, sampled every
+/// 0.01 from just outside one corner.
+fn plane_grid_graph(sigma: f64) -> PatchGraph {
     let mut centers = Vec::new();
     let mut samples = Vec::new();
     for i in 0..12 {
@@ -156,7 +156,13 @@ fn projection_onto_a_plane_graph_is_exact() {
         }
     }
     let normals = vec![[0.0, 0.0, 1.0]; centers.len()];
-    let g = graph(&centers, &normals, &samples, sigma, |_, _| true);
+    graph(&centers, &normals, &samples, sigma, |_, _| true)
+}
+
+#[test]
+fn projection_onto_a_plane_graph_is_exact() {
+    let sigma = 0.1;
+    let g = plane_grid_graph(sigma);
     let s = PatchSurface::new(&g);
     for k in 0..200 {
         let p = [
@@ -259,20 +265,7 @@ fn a_strip_between_two_lines_gets_a_seed() {
     // after the good ones reach it.
     let sigma = 0.1;
     let rho = 0.04;
-    let mut centers = Vec::new();
-    let mut samples = Vec::new();
-    for i in 0..12 {
-        for j in 0..12 {
-            centers.push([i as f64 * sigma, j as f64 * sigma, 0.3]);
-        }
-    }
-    for i in 0..120 {
-        for j in 0..120 {
-            samples.push([i as f64 * 0.01 - 0.05, j as f64 * 0.01 - 0.05, 0.3]);
-        }
-    }
-    let normals = vec![[0.0, 0.0, 1.0]; centers.len()];
-    let g = graph(&centers, &normals, &samples, sigma, |_, _| true);
+    let g = plane_grid_graph(sigma);
     let line = |x: f64| patchgraph::geom::Polyline {
         kind: patchgraph::geom::LineKind::Crease,
         points: (0..=32).map(|k| [x, -0.2 + 0.05 * k as f64, 0.3]).collect(),
@@ -284,7 +277,7 @@ fn a_strip_between_two_lines_gets_a_seed() {
     };
     let seeds = seeds_from_patch_graph(&g, &f, rho);
     // Every centre once; those nearer a line than 2ρ after the others.
-    assert_eq!(seeds.len(), centers.len());
+    assert_eq!(seeds.len(), g.patches.len());
     let near = |p: &[f64; 3]| (p[0] - 0.45).abs().min((p[0] - 0.65).abs()) < 2.0 * rho;
     let first_near = seeds.iter().position(near).expect("near centres offered");
     assert!(seeds[first_near..].iter().all(near), "near centres last");
