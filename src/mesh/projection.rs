@@ -10,8 +10,6 @@
 //! with the blended point a few times. Neighbour normals are sign-aligned
 //! with the primary's (LSF frames are unoriented).
 
-use std::collections::VecDeque;
-
 use crate::geom::{Bounds3, FeatureSet};
 use crate::patch::PatchGraph;
 use crate::spatial::KdIndex;
@@ -270,28 +268,14 @@ pub fn seeds_from_patch_graph(
     };
     let far = |c: V3| -> bool { feature_distance(c) >= 2.0 * edge_length };
 
-    // Components in index order.
-    let mut comp = vec![u32::MAX; n];
+    // Components, members in index order (the first is the lowest).
+    let comp = components(graph);
     let mut comps: Vec<Vec<u32>> = Vec::new();
-    let mut queue = VecDeque::new();
-    for s in 0..n {
-        if comp[s] != u32::MAX {
-            continue;
+    for (p, &c) in comp.iter().enumerate() {
+        if c as usize == comps.len() {
+            comps.push(Vec::new());
         }
-        let id = comps.len() as u32;
-        let mut members = Vec::new();
-        comp[s] = id;
-        queue.push_back(s as u32);
-        while let Some(p) = queue.pop_front() {
-            members.push(p);
-            for &q in &graph.adjacency[p as usize] {
-                if comp[q as usize] == u32::MAX {
-                    comp[q as usize] = id;
-                    queue.push_back(q);
-                }
-            }
-        }
-        comps.push(members);
+        comps[c as usize].push(p as u32);
     }
     comps.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
     let ranked: Vec<Vec<u32>> = comps
