@@ -685,56 +685,65 @@ fn a_crease_beside_a_tile_border_is_one_line_matching_untiled() {
     }
 }
 
-/// A house wall and roof slope meshed inside out (the 10 M terrain of
-/// session 9; here the generated 1 M terrain, seed 3, at 2×2). `try_turn`
+/// Houses meshed inside out, one case per rule. (a) The generated 1 M
+/// terrain, seed 3, at 2×2 (as the 10 M terrain of session 9): `try_turn`
 /// at a house's three-face corner foot had no hinge line to orient its
 /// apex (the only line near, the wall's foot crease, runs along the
-/// front's normal), so the new triangle alone set the orientation; the
-/// sheet it started grew inside out until it met the rest of the mesh
-/// along a long boundary loop. A turned apex must now agree with the
-/// orientation the front keeps on its patch-graph component. Without the
-/// rule: a 301-edge loop up a wall (0.9 × 11 × 14 m) beside the outer
-/// border; with it, no loop but the border is longer than 4 edges.
+/// front's normal), so the new triangle alone set the orientation, and the
+/// sheet it started grew up a wall inside out until it met the rest of the
+/// mesh along a 301-edge loop. (b) Seed 1 as one tile: a straight apex off
+/// a front edge that spans the corner from the vertical corner line to the
+/// wall's foot line took its normal from the face behind that edge, which
+/// stands across the corner; a flat-roofed house's north wall and roof
+/// grew inside out (a 584-edge loop, 17.6 × 12.4 × 12.4 m). A new smooth
+/// vertex, turned or straight, must now agree with the orientation the
+/// front keeps on its patch-graph component. With both rules no loop but
+/// the border is longer than 8 edges.
 #[test]
 #[ignore]
 fn cli_terrain_houses_are_not_meshed_inside_out() {
-    let d = tempfile::tempdir().unwrap();
-    let dir = d.path().join("scene");
-    ok(bin()
-        .args([
-            "-q",
-            "gen",
-            "terrain",
-            "--n",
-            "1000000",
-            "--noise-abs",
-            "0.02",
-        ])
-        .args(["--seed", "3", "--formats", "laz", "--out"])
-        .arg(&dir));
-    let out = d.path().join("terrain.ply");
-    ok(bin()
-        .args(["-q", "reconstruct"])
-        .arg(dir.join("points.laz"))
-        .args(["--tiles", "2x2", "-o"])
-        .arg(&out)
-        .arg("--work")
-        .arg(d.path().join("work")));
-    let m = patchgraph::io::read_mesh(&out).unwrap();
-    let t = topology::check(&m);
-    assert_eq!(t.non_manifold_edges, 0, "{t:?}");
-    let mut loops: Vec<usize> = topology::boundary_edge_groups(&m)
-        .iter()
-        .map(Vec::len)
-        .collect();
-    loops.sort_unstable();
-    // The outer border: 240 m × 200 m at ρ ≈ 0.3 m, thousands of edges.
-    let border = loops.pop().unwrap_or(0);
-    assert!(border > 2000, "outer border {border} edges");
-    // Small seam or foot holes (a few edges) are another matter; a sheet
-    // meshed the wrong way round is bounded by hundreds.
-    assert!(
-        loops.iter().all(|&n| n <= 40),
-        "boundary loops besides the border: {loops:?}"
-    );
+    for (seed, tiles) in [("3", "2x2"), ("1", "1x1")] {
+        let d = tempfile::tempdir().unwrap();
+        let dir = d.path().join("scene");
+        ok(bin()
+            .args([
+                "-q",
+                "gen",
+                "terrain",
+                "--n",
+                "1000000",
+                "--noise-abs",
+                "0.02",
+            ])
+            .args(["--seed", seed, "--formats", "laz", "--out"])
+            .arg(&dir));
+        let out = d.path().join("terrain.ply");
+        ok(bin()
+            .args(["-q", "reconstruct"])
+            .arg(dir.join("points.laz"))
+            .args(["--tiles", tiles, "-o"])
+            .arg(&out)
+            .arg("--work")
+            .arg(d.path().join("work")));
+        let m = patchgraph::io::read_mesh(&out).unwrap();
+        let t = topology::check(&m);
+        assert_eq!(t.non_manifold_edges, 0, "seed {seed} {tiles}: {t:?}");
+        let mut loops: Vec<usize> = topology::boundary_edge_groups(&m)
+            .iter()
+            .map(Vec::len)
+            .collect();
+        loops.sort_unstable();
+        // The outer border: 240 m × 200 m at ρ ≈ 0.3 m, thousands of edges.
+        let border = loops.pop().unwrap_or(0);
+        assert!(
+            border > 2000,
+            "seed {seed} {tiles}: outer border {border} edges"
+        );
+        // Small seam or foot holes (a few edges) are another matter; a sheet
+        // meshed the wrong way round is bounded by hundreds.
+        assert!(
+            loops.iter().all(|&n| n <= 40),
+            "seed {seed} {tiles}: boundary loops besides the border: {loops:?}"
+        );
+    }
 }

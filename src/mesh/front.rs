@@ -868,6 +868,21 @@ impl<'s> Mesher<'s> {
             self.refuse(lvl, "surface normal turns");
             return false;
         }
+        // A front edge between two feature vertices carries only the normal
+        // of the face behind it, and where that face spans a three-face
+        // corner (from a vertical corner line to a wall's foot line) the
+        // normal stands across the corner: the apex's normal oriented by it
+        // can come out inside out, and the sheet grown from it stays so (a
+        // flat-roofed house's wall and roof on the generated 1 M terrain).
+        // There the orientation the front keeps on the component decides.
+        let (fa, fb) = (
+            self.verts[ed.a as usize].feat,
+            self.verts[ed.b as usize].feat,
+        );
+        if fa && fb && self.against_orientation(piece, np) {
+            self.refuse(lvl, "apex against orientation");
+            return false;
+        }
         if dist(p, p0) > 0.5 * self.rho {
             // The surface is not where the front expects it.
             self.refuse(lvl, "projection far");
