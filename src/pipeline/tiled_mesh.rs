@@ -1183,16 +1183,29 @@ fn fill_seam_gaps(
     }
     chains.sort_by_key(|&(e, k)| (e, k != LineKind::Border));
     chains.dedup_by_key(|&mut (e, _)| e);
-    let st = mesh::fill_seam_gaps(
-        &tm.vertices,
-        &kinds,
-        &mut tm.faces,
-        &chains,
-        &loops,
-        rho,
-        Some(mesh::SEAM_GAP_MAX_DIHEDRAL_DEG),
-    );
-    stats.closed = st.closed;
+    // One loop at a time, each undone if the weld would make it
+    // non-manifold ([`welds_manifold`]); each sees the fills before it.
+    let canon = same_position(tm);
+    for lp in &loops {
+        let before = tm.faces.clone();
+        let st = mesh::fill_seam_gaps(
+            &tm.vertices,
+            &kinds,
+            &mut tm.faces,
+            &chains,
+            std::slice::from_ref(lp),
+            rho,
+            Some(mesh::SEAM_GAP_MAX_DIHEDRAL_DEG),
+        );
+        if st.closed == 0 {
+            continue;
+        }
+        if welds_manifold(tm, &canon, &before) {
+            stats.closed += 1;
+        } else {
+            tm.faces = before;
+        }
+    }
     // Drop the added points no fill uses (they are the last vertices).
     let mut used = vec![false; tm.vertices.len() - nv0];
     for f in &tm.faces {
@@ -1342,6 +1355,7 @@ fn close_seam_side_holes(
     chains.dedup_by_key(|&mut (e, _)| e);
     let mut closed = 0;
     let tried = loops.len();
+    let canon = same_position(tm);
     for lp in &loops {
         let before = tm.faces.clone();
         let mut edges: HashSet<u64> = HashSet::new();
@@ -1368,13 +1382,70 @@ fn close_seam_side_holes(
                 !edges.contains(&ek(a, b)) && on_one_plane(a, b)
             })
         });
-        if chord {
+        if chord || !welds_manifold(tm, &canon, &before) {
             tm.faces = before;
         } else {
             closed += 1;
         }
     }
     (tried, closed)
+}
+
+/// Per vertex, the lowest index of a vertex at the same position (by
+/// bits): the weld makes them one, and the mesher keeps copies of a
+/// vertex where two holes touch (pinch copies).
+fn same_position(tm: &TriMesh) -> Vec<u32> {
+    let mut first: HashMap<[u64; 3], u32> = HashMap::new();
+    (0..tm.vertices.len() as u32)
+        .map(|v| {
+            *first
+                .entry(tm.vertices[v as usize].map(f64::to_bits))
+                .or_insert(v)
+        })
+        .collect()
+}
+
+/// Whether the faces of `tm` not in `before` (a fill's) stay
+/// edge-manifold once the vertices at one position are one (`canon`, see
+/// [`same_position`]; vertices past it are the fill's own): no edge with
+/// more than two faces, no half-edge twice. A fill along a seam walks the
+/// tile's boundary through pinch copies, and the repair's checks, which
+/// see the copy as another vertex, passed a face mirroring the one beside
+/// it (the 100 M-point terrain: two non-manifold edges in the merged
+/// mesh, where a seam curve ends on the ground at a wall's foot).
+fn welds_manifold(tm: &TriMesh, canon: &[u32], before: &[[u32; 3]]) -> bool {
+    let c = |v: u32| canon.get(v as usize).copied().unwrap_or(v);
+    let old: HashSet<[u32; 3]> = before.iter().copied().collect();
+    let mut edges: HashMap<u64, (u32, u32)> = HashMap::new();
+    for f in tm.faces.iter().filter(|f| !old.contains(*f)) {
+        for k in 0..3 {
+            let (a, b) = (c(f[k]), c(f[(k + 1) % 3]));
+            if a == b {
+                return false;
+            }
+            edges.insert(((a.min(b) as u64) << 32) | a.max(b) as u64, (0, 0));
+        }
+    }
+    if edges.is_empty() {
+        return true;
+    }
+    for f in &tm.faces {
+        for k in 0..3 {
+            let (a, b) = (c(f[k]), c(f[(k + 1) % 3]));
+            if let Some(e) = edges.get_mut(&(((a.min(b) as u64) << 32) | a.max(b) as u64)) {
+                // Counts of the two directions.
+                if a < b {
+                    e.0 += 1;
+                } else {
+                    e.1 += 1;
+                }
+                if e.0 > 1 || e.1 > 1 {
+                    return false;
+                }
+            }
+        }
+    }
+    true
 }
 
 /// The mesh's directed half-edges (a << 32 | b) and, for each half-edge
@@ -1664,6 +1735,41 @@ pub fn run_all_meshes(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_fill_through_a_pinch_copy_that_welds_non_manifold_is_refused() {
+        // Two fans around a vertex pinched by the mesher: vertex 0 and its
+        // copy 5 at the same position. Fan of 0: faces (0 1 2), (0 2 3);
+        // fan of 5: (5 3 4).
+        let p = |x: f64, y: f64| [x, y, 0.0];
+        let tm = |faces: Vec<[u32; 3]>| TriMesh {
+            vertices: vec![
+                p(0.0, 0.0),
+                p(1.0, 0.0),
+                p(1.0, 1.0),
+                p(0.0, 1.0),
+                p(-1.0, 1.0),
+                p(0.0, 0.0),
+                p(-1.0, -1.0),
+            ],
+            faces,
+        };
+        let before = vec![[0, 1, 2], [0, 2, 3], [5, 3, 4]];
+        let canon = same_position(&tm(before.clone()));
+        assert_eq!(canon, vec![0, 1, 2, 3, 4, 0, 6]);
+        // The mirror of (0 1 2) made on the copy: a second sheet once 5 is 0.
+        let mut mirror = before.clone();
+        mirror.push([5, 2, 1]);
+        assert!(!welds_manifold(&tm(mirror), &canon, &before));
+        // A third face on edge 0–2 through the copy.
+        let mut third = before.clone();
+        third.push([5, 6, 2]);
+        assert!(!welds_manifold(&tm(third), &canon, &before));
+        // A face closing the gap between the two fans is fine.
+        let mut gap = before.clone();
+        gap.push([5, 4, 6]);
+        assert!(welds_manifold(&tm(gap), &canon, &before));
+    }
 
     #[test]
     fn damaged_seams_are_refused_with_the_file_and_the_seam() {
