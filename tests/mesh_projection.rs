@@ -3,6 +3,7 @@
 
 use nalgebra::{Matrix6, Vector6};
 use patchgraph::geom::FeatureSet;
+use patchgraph::mesh::seam::{trace_seams, Seam};
 use patchgraph::mesh::topology::check;
 use patchgraph::mesh::{seeds_from_patch_graph, triangulate, MeshOptions, PatchSurface, Surface};
 use patchgraph::patch::{Frame, Lsf, Patch, PatchGraph};
@@ -401,4 +402,89 @@ fn crossing_a_concave_crease(flip: bool) {
         behind == 0 && data_side > 100,
         "flip {flip}: floor faces behind the wall {behind}, on the floor's data {data_side}"
     );
+}
+
+/// Issue #6 item 2: patch centres thin out along a tile border (each tile
+/// owns the patches whose centres lie in its core), and a seam point in
+/// that strip lies farther than the projection's support (0.75 σ) from
+/// every centre. Here a plane graph with a strip 1.8 σ wide free of
+/// centres along x = `at`, its two sides topologically adjacent.
+fn plane_with_a_strip_graph(sigma: f64) -> (PatchGraph, f64, f64) {
+    let left = 6;
+    let strip = 1.8 * sigma;
+    let x_of = |i: usize| {
+        if i < left {
+            i as f64 * sigma
+        } else {
+            (i - 1) as f64 * sigma + strip
+        }
+    };
+    let mut centers = Vec::new();
+    for i in 0..2 * left {
+        for j in 0..13 {
+            centers.push([x_of(i), j as f64 * sigma, 0.3]);
+        }
+    }
+    let mut samples = Vec::new();
+    for i in 0..150 {
+        for j in 0..140 {
+            samples.push([i as f64 * 0.01 - 0.05, j as f64 * 0.01 - 0.05, 0.3]);
+        }
+    }
+    let normals = vec![[0.0, 0.0, 1.0]; centers.len()];
+    let g = graph(&centers, &normals, &samples, sigma, |_, _| true);
+    let at = x_of(left - 1) + 0.5 * strip;
+    (g, at, x_of(2 * left - 1))
+}
+
+#[test]
+fn a_seam_point_between_centres_on_both_sides_projects_and_one_beyond_them_does_not() {
+    let sigma = 0.1;
+    let (g, at, last) = plane_with_a_strip_graph(sigma);
+    let s = PatchSurface::new(&g);
+    let p = [at, 0.55, 0.32];
+    assert!(s.project(p, None).is_none(), "0.9 σ from every centre");
+    let (q, n, _) = s
+        .project_across(p, None, 0, at)
+        .expect("centres on both sides");
+    assert!(
+        (q[2] - 0.3).abs() < 1e-9 && (n[2].abs() - 1.0).abs() < 1e-9,
+        "{q:?} {n:?}"
+    );
+    // As far beyond the last column: data on one side only.
+    let x = last + 0.9 * sigma;
+    assert!(s.project_across([x, 0.55, 0.3], None, 0, x).is_none());
+}
+
+#[test]
+fn a_seam_curve_is_traced_through_a_strip_free_of_patch_centres() {
+    let sigma = 0.1;
+    let rho = 0.05;
+    let (g, at, _) = plane_with_a_strip_graph(sigma);
+    let (lo, hi) = (0.1, 1.0);
+    let seam = Seam {
+        axis: 0,
+        at,
+        lo,
+        hi,
+        tiles: [0, 1],
+    };
+    let set = trace_seams(&g, &[seam], &[], rho);
+    // One curve over the whole range at ≈ ρ (it used to be none at all:
+    // no point of the strip projected, so the tiles met at no vertex).
+    assert_eq!(set.curves.len(), 1, "{:?}", set.stats);
+    let pts = &set.curves[0].points;
+    for p in pts {
+        assert_eq!(p[0].to_bits(), at.to_bits());
+        assert!((p[2] - 0.3).abs() < 1e-6, "{p:?}");
+    }
+    for w in pts.windows(2) {
+        let d = ((w[1][1] - w[0][1]).powi(2) + (w[1][2] - w[0][2]).powi(2)).sqrt();
+        assert!(d > 0.4 * rho && d < 1.5 * rho, "step {d}");
+    }
+    let (y0, y1) = (
+        pts[0][1].min(pts[pts.len() - 1][1]),
+        pts[0][1].max(pts[pts.len() - 1][1]),
+    );
+    assert!(y0 < lo + rho && y1 > hi - rho, "covers {y0}..{y1}");
 }

@@ -22,6 +22,14 @@ use super::Surface;
 /// more lets fronts run on as fins past creases the lines miss.
 const SUPPORT: f64 = 0.75;
 
+/// A point on a seam plane with blended centres on both sides of it
+/// within this (× σ) is supported ([`PatchSurface::project_across`]). On
+/// the 100 M-point terrain 99.8 % of the seam-line points the usual test
+/// refuses on flat ground have a centre on each side within 1.25 σ (71 %
+/// within 1 σ); it stays inside the blend radius (1.75 σ), so both sides
+/// weigh in the blend.
+pub const ACROSS_SUPPORT: f64 = 1.25;
+
 /// [`Surface`] over a patch graph.
 pub struct PatchSurface<'a> {
     graph: &'a PatchGraph,
@@ -106,10 +114,46 @@ impl<'a> PatchSurface<'a> {
             _ => Some((cur, dc)),
         }
     }
-}
 
-impl Surface for PatchSurface<'_> {
-    fn project(&self, p: V3, hint: Option<u32>) -> Option<(V3, V3, u32)> {
+    /// [`Surface::project`] of a point on the plane `x[axis] = at` between
+    /// two tile cores, also accepted where it lies farther than the usual
+    /// support from every blended centre but within [`ACROSS_SUPPORT`] σ
+    /// of blended centres on both sides of the plane. A patch belongs to
+    /// the tile whose core holds its centre and the two tiles segment
+    /// independently, so the centres thin out along the plane itself: on
+    /// the 100 M-point terrain 15 % of a seam line on flat ground lies
+    /// farther than 0.75 σ from every centre (1.4 % of a line inside a
+    /// core), and a seam trace broke off there for 14-22 ρ, leaving a slit
+    /// both tiles stopped short of (4 of its 5 boundary loops). Centres on
+    /// both sides mean the surface runs on across the plane: the point is
+    /// interpolated between data, not extrapolated beyond it, which is all
+    /// the support test is there to refuse.
+    pub fn project_across(
+        &self,
+        p: V3,
+        hint: Option<u32>,
+        axis: usize,
+        at: f64,
+    ) -> Option<(V3, V3, u32)> {
+        let (x, n, prim) = self.blend(p, hint)?;
+        if self.supported(x, prim) {
+            return Some((x, n, prim));
+        }
+        let r2 = (ACROSS_SUPPORT * self.graph.sigma).powi(2);
+        let (mut below, mut above) = (false, false);
+        for q in std::iter::once(prim).chain(self.graph.adjacency[prim as usize].iter().copied()) {
+            let c = self.centers[q as usize];
+            if super::vec3::dist2(x, c) <= r2 {
+                below |= c[axis] < at;
+                above |= c[axis] > at;
+            }
+        }
+        (below && above).then_some((x, n, prim))
+    }
+
+    /// The blended projection of `p` before the support test: the point,
+    /// its normal and the primary patch.
+    fn blend(&self, p: V3, hint: Option<u32>) -> Option<(V3, V3, u32)> {
         let (prim, d) = self.primary(p, hint)?;
         if d > self.max_distance || !p.iter().all(|c| c.is_finite()) {
             return None;
@@ -158,16 +202,23 @@ impl Surface for PatchSurface<'_> {
         if !x.iter().all(|c| c.is_finite()) {
             return None;
         }
-        // Beyond the data an LSF is extrapolation: refuse points farther
-        // than `support` from every blended centre.
-        let s2 = self.support * self.support;
-        let near = std::iter::once(prim)
-            .chain(g.adjacency[prim as usize].iter().copied())
-            .any(|q| super::vec3::dist2(x, g.patches[q as usize].center) <= s2);
-        if !near {
-            return None;
-        }
         Some((x, n, prim))
+    }
+
+    /// Beyond the data an LSF is extrapolation: a projected point must lie
+    /// within `support` of a blended centre.
+    fn supported(&self, x: V3, prim: u32) -> bool {
+        let s2 = self.support * self.support;
+        std::iter::once(prim)
+            .chain(self.graph.adjacency[prim as usize].iter().copied())
+            .any(|q| super::vec3::dist2(x, self.centers[q as usize]) <= s2)
+    }
+}
+
+impl Surface for PatchSurface<'_> {
+    fn project(&self, p: V3, hint: Option<u32>) -> Option<(V3, V3, u32)> {
+        let (x, n, prim) = self.blend(p, hint)?;
+        self.supported(x, prim).then_some((x, n, prim))
     }
 
     fn connected(&self, a: u32, b: u32) -> bool {

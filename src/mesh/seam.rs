@@ -17,7 +17,11 @@
 //!   on the plane, project onto the surface, then slide within the tangent
 //!   plane back onto the seam plane; repeat until the step vanishes. The
 //!   coordinate `axis` is then set to `at` bit for bit, so both sides agree
-//!   on which side of the plane every seam vertex lies.
+//!   on which side of the plane every seam vertex lies. The projection
+//!   also accepts a point between patch centres on both sides of the
+//!   plane that lies beyond the usual support ([`PatchSurface::project_across`]):
+//!   each tile owns the patches centred in its core, so the centres thin
+//!   out along the plane itself.
 //! - Seeds are the patches whose centres lie within σ of the plane; a curve
 //!   is traced from a seed in both directions with steps of ρ along the
 //!   intersection's tangent (plane normal × surface normal), projecting
@@ -718,7 +722,7 @@ fn onto_seam_why(
     let mut converged = false;
     for it in 0..32 {
         let (p, n, pc) = surf
-            .project(x, hint.map(|_| piece))
+            .project_across(x, hint.map(|_| piece), axis, at)
             .ok_or("no projection")?;
         piece = pc;
         let along = n[axis];
@@ -754,7 +758,7 @@ fn onto_seam_why(
         // patch may alternate: accept a point within 5 % of ρ of the
         // surface (the mesher's own projections are no closer near creases).
         let (p, n, pc) = surf
-            .project(x, hint.map(|_| piece))
+            .project_across(x, hint.map(|_| piece), axis, at)
             .ok_or("no projection")?;
         piece = pc;
         if dist(p, x) > 0.05 * rho {
@@ -865,7 +869,7 @@ fn trace_one(
     }
     let max_steps = 1_000_000usize;
     for _ in 0..max_steps {
-        let Some((_, n, _)) = surf.project(p, Some(piece)) else {
+        let Some((_, n, _)) = surf.project_across(p, Some(piece), a, sm.at) else {
             stop("no projection", p, stats);
             break;
         };
