@@ -57,7 +57,11 @@
 //!   ([`MAX_SPUR_POINTS`]). Two loose ends of one seam that are each
 //!   other's nearest within [`MAX_BRIDGE`] ρ (a trace that broke off and
 //!   the one from the other side) are joined by a bridge curve, so the two
-//!   tiles still share vertices across the break.
+//!   tiles still share vertices across the break; a crease crossing no
+//!   trace reached is a loose point taking a bridge on either side, and a
+//!   bridge at a crossing reaches [`MAX_BRIDGE_CROSSING`] ρ, one between
+//!   ends whose curves head toward each other [`MAX_BRIDGE_ALIGNED`] ρ
+//!   (along a cubic with the ends' tangents).
 //! - Where the vertical through a tile corner meets the surface steeply
 //!   or beside a crease no junction point converges, and the curves of
 //!   the seams meeting there end loose, each a ρ or two from it: ends of
@@ -1185,10 +1189,43 @@ fn prune_spurs(curves: &mut Vec<SeamCurve>, junctions: &[V3], crossings: &[Cross
 /// tiles mesh up to the same points there.
 pub const MAX_BRIDGE: f64 = 6.0;
 
+/// A bridge with a crease crossing at one end (a loose curve end on the
+/// crossing, or a crossing no trace reached) reaches this far (× ρ). The
+/// crossing is an exact point of the plane section (the crease line ∩ the
+/// plane), and the traces break off on both sides of a crease: the
+/// projection refuses points more than 0.75 σ (≈ 2 ρ) from its patches and
+/// there are no patch centres on the crease, so the gap beside one is up to
+/// about 3 σ ≈ 9 ρ. Left open, the tiles mesh up to a chord across it and
+/// the merge fills the hole with a coarse fan that folds (judge's block at
+/// 4×4, seed 2: a 10 ρ chord over the chamfer, 0.64 of false sharp length
+/// in one band fill).
+pub const MAX_BRIDGE_CROSSING: f64 = 10.0;
+
+/// Two loose ends that are no crossings may be joined up to this far
+/// (× ρ) when each end's curve heads toward the other (the tangent at each
+/// end has a positive component toward the other end): a hole in the patch
+/// graph on a curved face (the judge's block at 4×4: the drill hole's wall
+/// below its rim, centres 0.8–1.3 σ off the surface along 5 ρ of the
+/// section) breaks the trace on both sides of it. The bridge follows a
+/// cubic (Hermite) curve with the ends' tangents, so it bends the way the
+/// section does instead of cutting a chord under the arc.
+pub const MAX_BRIDGE_ALIGNED: f64 = 12.0;
+
+/// "Heads toward the other end" for [`MAX_BRIDGE_ALIGNED`]: the end's
+/// tangent is within 60° of the chord. At 90° (any forward component) a
+/// trace that ran on past a crossing onto the next sheet was joined to an
+/// end above it by a bridge that left upward and hooked back (judge's block
+/// at 2×2, seed 3: a fold with 0.36 of false sharp length).
+const ALIGNED_COS: f64 = 0.5;
+
 /// Joins loose curve ends ([`MAX_BRIDGE`]) by bridge curves: points at
 /// ≈ ρ along the chord, each moved onto the surface ∩ plane where that
 /// converges within ρ/2 of it (kept on the chord, exactly on the plane,
-/// where not). Returns the number of bridges.
+/// where not). A crease crossing no curve passes (a lone vertex) takes a
+/// bridge on either side, and one with a crossing at an end reaches
+/// [`MAX_BRIDGE_CROSSING`]: the pairing is repeated on the ends left loose
+/// until no pair is left, so a lone crossing is joined to the loose ends
+/// on both of its sides. Returns the number of bridges.
 fn bridge_loose_ends(
     surf: &PatchSurface,
     curves: &mut Vec<SeamCurve>,
@@ -1198,76 +1235,194 @@ fn bridge_loose_ends(
     rho: f64,
 ) -> usize {
     let bits = |p: V3| p.map(f64::to_bits);
-    let deg = point_degrees(curves);
-    let border_crossing = |p: V3| {
-        crossings
+    let crossing_kind = |p: V3| crossings.iter().find(|x| x.point == p).map(|x| x.kind);
+    let first_bridge = curves.len();
+    let mut made = 0;
+    // Each round joins mutual nearest pairs; a lone crossing joined on one
+    // side is a loose end of its bridge in the next. Every round adds a
+    // bridge or stops, and each bridge uses up a loose end for good, so
+    // this ends; the bound only guards against a bug.
+    for _round in 0..64 {
+        let deg = point_degrees(curves);
+        let used: std::collections::HashSet<(u32, [u64; 3])> = curves
             .iter()
-            .any(|x| x.point == p && x.kind == LineKind::Border)
-    };
-    // Loose ends: (seam, point, curve), in curve order.
-    let mut loose: Vec<(u32, V3, usize)> = Vec::new();
-    for (ci, c) in curves.iter().enumerate() {
-        let n = c.points.len();
-        if c.closed || n < 2 {
-            continue;
-        }
-        for p in [c.points[0], c.points[n - 1]] {
-            if deg.get(&(c.seam, bits(p))) == Some(&1)
-                && !junctions.contains(&p)
-                && !border_crossing(p)
-            {
-                loose.push((c.seam, p, ci));
-            }
-        }
-    }
-    let nearest = |i: usize| -> Option<usize> {
-        let (sm, p, ci) = loose[i];
-        let mut best: Option<(f64, usize)> = None;
-        for (j, &(sj, q, cj)) in loose.iter().enumerate() {
-            // The two ends of one short curve are no gap.
-            if j == i || sj != sm || (cj == ci && curves[ci].points.len() < 8) {
+            .filter(|c| c.points.len() >= 2)
+            .flat_map(|c| c.points.iter().map(move |p| (c.seam, bits(*p))))
+            .collect();
+        // Loose ends: (seam, point, curve, on a crease crossing, the
+        // curve's outward tangent there), in curve order.
+        let mut loose: Vec<(u32, V3, usize, bool, Option<V3>)> = Vec::new();
+        for (ci, c) in curves.iter().enumerate() {
+            let n = c.points.len();
+            if c.closed || n == 0 {
                 continue;
             }
-            let d = dist(p, q);
-            if d <= MAX_BRIDGE * rho && best.is_none_or(|(bd, _)| d < bd) {
-                best = Some((d, j));
+            if n == 1 {
+                // A lone crease crossing, part of no curve yet.
+                let p = c.points[0];
+                if crossing_kind(p) == Some(LineKind::Crease) && !used.contains(&(c.seam, bits(p)))
+                {
+                    loose.push((c.seam, p, ci, true, None));
+                }
+                continue;
+            }
+            // The tangent from the end's second or third point (one
+            // segment of a noisy trace turns by a few degrees).
+            let back = 2.min(n - 1);
+            for (p, b) in [
+                (c.points[0], c.points[back]),
+                (c.points[n - 1], c.points[n - 1 - back]),
+            ] {
+                let kind = crossing_kind(p);
+                if deg.get(&(c.seam, bits(p))) == Some(&1)
+                    && !junctions.contains(&p)
+                    && kind != Some(LineKind::Border)
+                {
+                    // A curve ending on a crease crossing (or a vertex
+                    // past one) turns there: its tangent says nothing of
+                    // the sheet beyond.
+                    let crease = kind == Some(LineKind::Crease);
+                    let (lo, hi) = if p == c.points[0] {
+                        (1, back)
+                    } else {
+                        (n - 1 - back, n - 2)
+                    };
+                    let past_crossing = (lo..=hi).any(|k| crossing_kind(c.points[k]).is_some());
+                    let t = if crease || past_crossing {
+                        None
+                    } else {
+                        normalize(sub(p, b))
+                    };
+                    loose.push((c.seam, p, ci, crease, t));
+                }
             }
         }
-        best.map(|(_, j)| j)
-    };
-    let near: Vec<Option<usize>> = (0..loose.len()).map(nearest).collect();
-    let mut bridges = Vec::new();
-    for (i, nj) in near.iter().enumerate() {
-        let Some(j) = *nj else { continue };
-        if j <= i || near[j] != Some(i) {
-            continue;
-        }
-        let (sm, p, _) = loose[i];
-        let q = loose[j].1;
-        let seam = &seams[sm as usize];
-        let (axis, at) = (seam.axis as usize, seam.at);
-        let k = (dist(p, q) / rho).ceil().max(1.0) as usize;
-        let mut points = vec![p];
-        for m in 1..k {
-            let t = m as f64 / k as f64;
-            let mut g = [0, 1, 2].map(|a| p[a] + t * (q[a] - p[a]));
-            g[axis] = at;
-            let x = match onto_seam(surf, g, axis, at, rho, None) {
-                Some((x, _, _)) if dist(x, g) < 0.5 * rho => x,
-                _ => g,
+        let nearest = |i: usize| -> Option<usize> {
+            let (sm, p, ci, xi, ti) = loose[i];
+            let mut best: Option<(f64, usize)> = None;
+            for (j, &(sj, q, cj, xj, tj)) in loose.iter().enumerate() {
+                // The two ends of one short curve, or of a bridge, are no
+                // gap.
+                if j == i
+                    || sj != sm
+                    || p == q
+                    || (cj == ci && (curves[ci].points.len() < 8 || ci >= first_bridge))
+                {
+                    continue;
+                }
+                let d = dist(p, q);
+                let aligned = match (ti, tj) {
+                    (Some(a), Some(b)) => {
+                        super::vec3::dot(a, sub(q, p)) > ALIGNED_COS * d
+                            && super::vec3::dot(b, sub(p, q)) > ALIGNED_COS * d
+                    }
+                    _ => false,
+                };
+                let reach = if xi || xj {
+                    MAX_BRIDGE_CROSSING
+                } else if aligned {
+                    MAX_BRIDGE_ALIGNED
+                } else {
+                    MAX_BRIDGE
+                };
+                if d <= reach * rho && best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, j));
+                }
+            }
+            best.map(|(_, j)| j)
+        };
+        let near: Vec<Option<usize>> = (0..loose.len()).map(nearest).collect();
+        let mut bridges = Vec::new();
+        for (i, nj) in near.iter().enumerate() {
+            let Some(j) = *nj else { continue };
+            if j <= i || near[j] != Some(i) {
+                continue;
+            }
+            let (sm, p, _, _, tp) = loose[i];
+            let (q, tq) = (loose[j].1, loose[j].4);
+            let seam = &seams[sm as usize];
+            let (axis, at) = (seam.axis as usize, seam.at);
+            // Within MAX_BRIDGE the chord (the section between two ends a
+            // few ρ apart is nearly straight, and the ends' tangents are
+            // noisy); a longer bridge follows the tangents.
+            let path = if dist(p, q) <= MAX_BRIDGE * rho {
+                vec![p, q]
+            } else {
+                bridge_path(p, tp, q, tq)
             };
-            points.push(x);
+            let k = (polyline_length(&path) / rho).ceil().max(1.0) as usize;
+            let mut points = vec![p];
+            for m in 1..k {
+                let mut g = point_at_length(&path, m as f64 / k as f64);
+                g[axis] = at;
+                let x = match onto_seam(surf, g, axis, at, rho, None) {
+                    Some((x, _, _)) if dist(x, g) < 0.5 * rho => x,
+                    _ => g,
+                };
+                points.push(x);
+            }
+            points.push(q);
+            bridges.push(SeamCurve {
+                seam: sm,
+                points,
+                closed: false,
+            });
         }
-        points.push(q);
-        bridges.push(SeamCurve {
-            seam: sm,
-            points,
-            closed: false,
-        });
+        if bridges.is_empty() {
+            break;
+        }
+        made += bridges.len();
+        curves.extend(bridges);
     }
-    let n = bridges.len();
-    curves.extend(bridges);
-    n
+    // A lone crossing a bridge now passes is a vertex of that bridge.
+    let used: std::collections::HashSet<(u32, [u64; 3])> = curves
+        .iter()
+        .filter(|c| c.points.len() >= 2)
+        .flat_map(|c| c.points.iter().map(move |p| (c.seam, bits(*p))))
+        .collect();
+    curves.retain(|c| c.points.len() != 1 || !used.contains(&(c.seam, bits(c.points[0]))));
+    made
+}
+
+/// The cubic Hermite curve from `p` to `q`, sampled densely: it leaves
+/// `p` along `tp` and arrives at `q` against `tq` (both outward tangents of
+/// the curves ending there, scaled by the chord); an end without a tangent
+/// takes the chord's direction, so two such ends give the chord itself.
+fn bridge_path(p: V3, tp: Option<V3>, q: V3, tq: Option<V3>) -> Vec<V3> {
+    let chord = sub(q, p);
+    let l = super::vec3::dot(chord, chord).sqrt();
+    let m0 = tp.map_or(chord, |t| t.map(|c| c * l));
+    let m1 = tq.map_or(chord, |t| t.map(|c| -c * l));
+    const SAMPLES: usize = 64;
+    (0..=SAMPLES)
+        .map(|k| {
+            let t = k as f64 / SAMPLES as f64;
+            let (t2, t3) = (t * t, t * t * t);
+            let h00 = 2.0 * t3 - 3.0 * t2 + 1.0;
+            let h10 = t3 - 2.0 * t2 + t;
+            let h01 = -2.0 * t3 + 3.0 * t2;
+            let h11 = t3 - t2;
+            [0, 1, 2].map(|i| h00 * p[i] + h10 * m0[i] + h01 * q[i] + h11 * m1[i])
+        })
+        .collect()
+}
+
+fn polyline_length(path: &[V3]) -> f64 {
+    path.windows(2).map(|w| dist(w[0], w[1])).sum()
+}
+
+/// The point at fraction `f` of the length along `path`.
+fn point_at_length(path: &[V3], f: f64) -> V3 {
+    let mut left = f * polyline_length(path);
+    for w in path.windows(2) {
+        let l = dist(w[0], w[1]);
+        if left <= l && l > 0.0 {
+            let t = left / l;
+            return [0, 1, 2].map(|i| w[0][i] + t * (w[1][i] - w[0][i]));
+        }
+        left -= l;
+    }
+    path.last().copied().unwrap_or([0.0; 3])
 }
 
 /// Curve ends within this (× ρ, horizontally) of a tile corner's vertical
@@ -1889,5 +2044,120 @@ mod tests {
         };
         let (out, cr) = split_lines(&[far], &seams);
         assert_eq!((out.len(), cr.len()), (1, 0));
+    }
+
+    /// The seam x = 0 over y in [-5, 5], and an open curve of it through
+    /// `pts` (in the plane x = 0, given as (y, z)).
+    fn seam_x0() -> Seam {
+        Seam {
+            axis: 0,
+            at: 0.0,
+            lo: -5.0,
+            hi: 5.0,
+            tiles: [0, 1],
+        }
+    }
+
+    fn curve_yz(pts: impl IntoIterator<Item = (f64, f64)>) -> SeamCurve {
+        SeamCurve {
+            seam: 0,
+            points: pts.into_iter().map(|(y, z)| [0.0, y, z]).collect(),
+            closed: false,
+        }
+    }
+
+    /// Bridges on a surface that projects nothing: bridge points stay on
+    /// their path (chord or Hermite curve), so the test sees the path.
+    fn bridges_of(curves: &mut Vec<SeamCurve>, crossings: &[Crossing], rho: f64) -> usize {
+        let graph = crate::pipeline::tiled::empty_graph(0.3, 0.0);
+        let surf = PatchSurface::new(&graph);
+        bridge_loose_ends(&surf, curves, &[seam_x0()], &[], crossings, rho)
+    }
+
+    #[test]
+    fn a_lone_crease_crossing_is_bridged_to_the_loose_ends_on_both_sides() {
+        let rho = 0.1;
+        // Traces broke off 8 ρ before and 7 ρ after a crease crossing no
+        // trace reached (15 ρ between the ends: no plain bridge).
+        let x = [0.0, 0.0, 0.0];
+        let make = || {
+            vec![
+                curve_yz((0..13).map(|i| (-2.0 + 0.1 * i as f64, 0.0))),
+                SeamCurve {
+                    seam: 0,
+                    points: vec![x],
+                    closed: false,
+                },
+                curve_yz((0..14).map(|i| (0.7 + 0.1 * i as f64, 0.0))),
+            ]
+        };
+        let crossing = Crossing {
+            seam: 0,
+            point: x,
+            kind: LineKind::Crease,
+        };
+        let mut curves = make();
+        assert_eq!(bridges_of(&mut curves, &[crossing], rho), 2);
+        // The lone vertex is now a vertex of both bridges, which join it
+        // to the two ends; no point is on more than two segments.
+        assert!(curves.iter().all(|c| c.points.len() >= 2));
+        let deg = point_degrees(&curves);
+        assert_eq!(deg.get(&(0, x.map(f64::to_bits))), Some(&2));
+        assert!(deg.values().all(|&d| d <= 2));
+        let made = make();
+        for e in [made[0].points[12], made[2].points[0]] {
+            let found = curves.iter().any(|c| {
+                let n = c.points.len();
+                (c.points[0] == e && c.points[n - 1] == x)
+                    || (c.points[0] == x && c.points[n - 1] == e)
+            });
+            assert!(found, "no bridge from {e:?} to the crossing");
+        }
+        // Without the crossing the point is nothing to join, and the two
+        // ends are too far apart for a plain bridge.
+        let mut curves = make();
+        assert_eq!(bridges_of(&mut curves, &[], rho), 0);
+        assert_eq!(curves.len(), 3);
+    }
+
+    #[test]
+    fn ends_heading_toward_each_other_are_bridged_along_the_arc() {
+        let rho = 0.1;
+        // A circle of radius 1 in the plane, traced from 0° to 50° and from
+        // 110° to 160°: a 60° gap, chord 1 = 10 ρ, the chord's sagitta 1.3 ρ.
+        let arc = |a0: f64, a1: f64| {
+            let n = 10;
+            curve_yz((0..=n).map(move |k| {
+                let t = (a0 + (a1 - a0) * k as f64 / n as f64).to_radians();
+                (t.cos(), t.sin())
+            }))
+        };
+        let mut curves = vec![arc(0.0, 50.0), arc(110.0, 160.0)];
+        assert_eq!(bridges_of(&mut curves, &[], rho), 1);
+        let bridge = &curves[2];
+        assert!(bridge.points.len() >= 10);
+        let off = bridge
+            .points
+            .iter()
+            .map(|p| ((p[1] * p[1] + p[2] * p[2]).sqrt() - 1.0).abs())
+            .fold(0.0, f64::max);
+        // The chord would be 0.134 off at its middle.
+        assert!(off < 0.02, "bridge {off} off the arc");
+        // The same gap where the second curve leaves its end across the
+        // chord (its tangent there at 90° to the chord): no bridge.
+        let q0 = [
+            0.0,
+            (110f64).to_radians().cos(),
+            (110f64).to_radians().sin(),
+        ];
+        let p0 = [0.0, (50f64).to_radians().cos(), (50f64).to_radians().sin()];
+        let u = normalize(sub(q0, p0)).unwrap_or([0.0; 3]);
+        let w = [0.0, -u[2], u[1]];
+        let away = curve_yz((0..10).map(|k| {
+            let f = 0.1 * (9 - k) as f64;
+            (q0[1] + f * w[1], q0[2] + f * w[2])
+        }));
+        let mut curves = vec![arc(0.0, 50.0), away];
+        assert_eq!(bridges_of(&mut curves, &[], rho), 0);
     }
 }

@@ -66,8 +66,9 @@ pub const SEAMS_FORMAT: &str = "patchgraph-seams";
 /// (`seam::MAX_BRIDGE`). 6: loose ends at a tile corner joined on a new
 /// junction (`seam::MAX_CORNER_JOIN`). 7: second traces of a curve
 /// dropped (`seam::MAX_DUPLICATE_GAP`). 8: vertices beside crease
-/// crossings relaxed along their curve.
-pub const SEAMS_VERSION: u32 = 8;
+/// crossings relaxed along their curve. 9: lone crease crossings bridged,
+/// bridges at a crossing reach `seam::MAX_BRIDGE_CROSSING`.
+pub const SEAMS_VERSION: u32 = 9;
 pub const MESH_FORMAT: &str = "patchgraph-tile-mesh";
 /// 2: binary arrays after a JSON head line (1 was all JSON).
 pub const MESH_VERSION: u32 = 2;
