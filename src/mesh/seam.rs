@@ -1239,10 +1239,16 @@ fn bridge_loose_ends(
     let first_bridge = curves.len();
     let mut made = 0;
     // Each round joins mutual nearest pairs; a lone crossing joined on one
-    // side is a loose end of its bridge in the next. Every round adds a
-    // bridge or stops, and each bridge uses up a loose end for good, so
-    // this ends; the bound only guards against a bug.
-    for _round in 0..64 {
+    // side is a loose end of its bridge in the next. Later rounds only
+    // join such crossings: two ends that were not each other's nearest in
+    // the first are no gap of the section (judge's stairs at 4×4, seed 1:
+    // a riser's foot, whose nearest end the nose had taken, was joined to
+    // the loose end of a trace run past the nose into the air, making two
+    // non-manifold edges). Every round adds a bridge or stops, and each
+    // bridge uses up a loose end for good, so this ends; the bound only
+    // guards against a bug.
+    let mut lone: std::collections::HashSet<(u32, [u64; 3])> = std::collections::HashSet::new();
+    for round in 0..64 {
         let deg = point_degrees(curves);
         let used: std::collections::HashSet<(u32, [u64; 3])> = curves
             .iter()
@@ -1263,6 +1269,9 @@ fn bridge_loose_ends(
                 if crossing_kind(p) == Some(LineKind::Crease) && !used.contains(&(c.seam, bits(p)))
                 {
                     loose.push((c.seam, p, ci, true, None));
+                    if round == 0 {
+                        lone.insert((c.seam, bits(p)));
+                    }
                 }
                 continue;
             }
@@ -1303,9 +1312,11 @@ fn bridge_loose_ends(
             for (j, &(sj, q, cj, xj, tj)) in loose.iter().enumerate() {
                 // The two ends of one short curve, or of a bridge, are no
                 // gap.
+                let was_lone = |x: V3| lone.contains(&(sm, bits(x)));
                 if j == i
                     || sj != sm
                     || p == q
+                    || (round > 0 && !was_lone(p) && !was_lone(q))
                     || (cj == ci && (curves[ci].points.len() < 8 || ci >= first_bridge))
                 {
                     continue;
