@@ -68,8 +68,10 @@ pub const SEAMS_FORMAT: &str = "patchgraph-seams";
 /// dropped (`seam::MAX_DUPLICATE_GAP`). 8: vertices beside crease
 /// crossings relaxed along their curve. 9: points on a plane between
 /// patch centres on both sides of it projected
-/// ([`crate::mesh::PatchSurface::project_across`]).
-pub const SEAMS_VERSION: u32 = 9;
+/// ([`crate::mesh::PatchSurface::project_across`]). 10: lone crease
+/// crossings bridged, bridges at a crossing reach
+/// `seam::MAX_BRIDGE_CROSSING`.
+pub const SEAMS_VERSION: u32 = 10;
 pub const MESH_FORMAT: &str = "patchgraph-tile-mesh";
 /// 2: binary arrays after a JSON head line (1 was all JSON).
 pub const MESH_VERSION: u32 = 2;
