@@ -140,15 +140,28 @@ impl<'a> PatchSurface<'a> {
             return Some((x, n, prim));
         }
         let r2 = (ACROSS_SUPPORT * self.graph.sigma).powi(2);
-        let (mut below, mut above) = (false, false);
+        let (mut below, mut above) = (Vec::new(), Vec::new());
         for q in std::iter::once(prim).chain(self.graph.adjacency[prim as usize].iter().copied()) {
             let c = self.centers[q as usize];
             if super::vec3::dist2(x, c) <= r2 {
-                below |= c[axis] < at;
-                above |= c[axis] > at;
+                if c[axis] < at {
+                    below.push(c);
+                } else if c[axis] > at {
+                    above.push(c);
+                }
             }
         }
-        (below && above).then_some((x, n, prim))
+        // Between two centres, not beside both: the point must lie within
+        // the usual support of the chord from a centre on one side to one
+        // on the other. Centres on both sides alone would also hold for a
+        // point up to 1.25 σ beyond a border the plane crosses (a wall's
+        // open top), and the trace then ran on past the data.
+        let between = below.iter().any(|&a| {
+            above
+                .iter()
+                .any(|&b| super::vec3::point_segment_dist(x, a, b) <= self.support)
+        });
+        between.then_some((x, n, prim))
     }
 
     /// The blended projection of `p` before the support test: the point,
