@@ -454,6 +454,13 @@ fn a_seam_point_between_centres_on_both_sides_projects_and_one_beyond_them_does_
     // As far beyond the last column: data on one side only.
     let x = last + 0.9 * sigma;
     assert!(s.project_across([x, 0.55, 0.3], None, 0, x).is_none());
+    // On the plane but 0.8 σ past the last row (a border the plane
+    // crosses): centres on both sides lie within 1.25 σ, yet the point is
+    // beside them, not between them, and farther than the usual 0.75 σ
+    // support from the chord joining them.
+    assert!(s
+        .project_across([at, 1.2 + 0.8 * sigma, 0.3], None, 0, at)
+        .is_none());
 }
 
 #[test]
