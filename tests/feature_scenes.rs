@@ -171,10 +171,13 @@ fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
 /// The duplicate pass used to drop a riser's edge (most of its points lie
 /// within the trace radius of the creases ending at its corners, if across
 /// them), and the corner clusters of neighbouring steps chained into one,
-/// dragging the line ends between the steps. Measured (τ = 0.5 % of the
-/// diagonal): recall of the 17 creases under 2.5σ 0.922, all creases
-/// recall 0.995 and precision 0.993 (before: 0.475, 0.965, 0.984 on the
-/// same patch graph).
+/// dragging the line ends between the steps. The stub pass then dropped
+/// the riser edges the tracer had followed 1–1.3σ past a corner, up the
+/// wall (their ends too far from the corners to count as linking two long
+/// creases); now they are cut back to the corners. Measured (τ = 0.5 % of
+/// the diagonal): recall of the 17 creases under 2.5σ 1.000, all creases
+/// recall 1.000 and precision 0.987 (before the cut 0.960, 0.998, 0.993;
+/// before the duplicate-pass rule 0.475, 0.965, 0.984, same patch graph).
 #[test]
 #[ignore]
 fn stairs_short_creases_between_steps_are_crease_lines() {
@@ -195,6 +198,6 @@ fn stairs_short_creases_between_steps_are_crease_lines() {
         short.len()
     );
     assert_eq!(short.len(), 17, "short creases");
-    assert!(rs >= 0.9, "short creases: recall {rs:.3}");
+    assert!(rs >= 0.97, "short creases: recall {rs:.3}");
     assert!(r >= 0.95 && p >= 0.95, "recall {r:.3}, precision {p:.3}");
 }

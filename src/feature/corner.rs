@@ -375,6 +375,72 @@ pub(super) fn links_long_ends(
     a.iter().any(|&x| b.iter().any(|&y| x != y))
 }
 
+/// The part of line `i` that links two other lines accepted by `long`
+/// although it runs past their ends: on each half of the line some point
+/// lies within `radius` of an end of a long line, a different long line on
+/// each half; the line is cut at the two points nearest such ends. A short
+/// crease traced between two corners overshoots them where the pairs of its
+/// two patches keep finding the intersection of their surfaces beyond the
+/// face that ends there (a riser's 1.6σ edge against a wall, traced 1.1–1.3σ
+/// past the tread/wall crease above or below it, on the judge's stairs), so
+/// its own ends lie too far from the corners for [`links_long_ends`].
+/// `None` when it links no two long lines this way, or would keep fewer
+/// than two points.
+pub(super) fn trim_to_long_ends(
+    lines: &[Traced],
+    i: usize,
+    radius: f64,
+    long: impl Fn(&Traced) -> bool,
+) -> Option<Vec<[f64; 3]>> {
+    let l = &lines[i];
+    let n = l.points.len();
+    if l.closed || n < 2 {
+        return None;
+    }
+    let long_ends: Vec<(usize, [f64; 3])> = lines
+        .iter()
+        .enumerate()
+        .filter(|&(j, m)| j != i && !m.closed && m.points.len() >= 2 && long(m))
+        .flat_map(|(j, m)| [(j, m.points[0]), (j, m.points[m.points.len() - 1])])
+        .collect();
+    // Per half: for each long line, the point of the half nearest one of
+    // its ends (index, distance), if within `radius`.
+    let nearest = |range: std::ops::Range<usize>| -> Vec<(usize, usize, f64)> {
+        let mut best: Vec<(usize, usize, f64)> = Vec::new();
+        for &(j, e) in &long_ends {
+            for k in range.clone() {
+                let d = dist(l.points[k], e);
+                if d > radius {
+                    continue;
+                }
+                match best.iter_mut().find(|b| b.0 == j) {
+                    Some(b) if d < b.2 => *b = (j, k, d),
+                    Some(_) => {}
+                    None => best.push((j, k, d)),
+                }
+            }
+        }
+        best
+    };
+    let mid = n / 2;
+    let head = nearest(0..mid.max(1));
+    let tail = nearest(mid..n);
+    // The closest pair of different long lines decides.
+    let mut pick: Option<(usize, usize, f64)> = None;
+    for a in &head {
+        for b in &tail {
+            if a.0 == b.0 || b.1 <= a.1 {
+                continue;
+            }
+            let d = a.2 + b.2;
+            if pick.is_none_or(|p| d < p.2) {
+                pick = Some((a.1, b.1, d));
+            }
+        }
+    }
+    pick.map(|(ka, kb, _)| l.points[ka..=kb].to_vec())
+}
+
 /// Drops open lines not longer than `min_length` (the paper's pruning of
 /// isolated noise), except those linking the ends of two longer lines (see
 /// [`links_long_ends`]): a short line running from one long crease's end

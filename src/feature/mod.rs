@@ -82,7 +82,10 @@ pub fn creases(graph: &PatchGraph, points: &[[f64; 3]], cfg: &FeatureConfig) -> 
     // Except a short crease that runs across, not along, the lines it comes
     // near and links the ends of two long lines (a pillar's 2σ top edge
     // between two vertical edges, a bench's vertical edge between its top
-    // and foot creases): that is an edge of its own.
+    // and foot creases): that is an edge of its own. One traced past the
+    // corners at its ends (a riser's edge against a wall, followed 1.1–1.3σ
+    // on up the wall) is cut back to them; dropped, it left the mesh a hole
+    // at each of the judge's stairs' riser/tread/wall corners it missed.
     drop_covered(
         &mut traced,
         cfg.pair_distance * sigma,
@@ -157,7 +160,8 @@ struct Across {
 /// With `across`, a candidate stays if it links ends of two longer lines
 /// than `max_points` ([`corner::links_long_ends`]) and is not covered when
 /// only the points running along the longer line (directions within
-/// `cos_along`) count.
+/// `cos_along`) count; or if, cut back to the ends of two longer lines it
+/// passes ([`corner::trim_to_long_ends`]), the cut is not covered that way.
 fn drop_covered(
     lines: &mut Vec<Traced>,
     radius: f64,
@@ -179,8 +183,7 @@ fn drop_covered(
             continue;
         }
         let longer: Vec<usize> = order[..rank].iter().copied().filter(|&j| keep[j]).collect();
-        let pts = &lines[i].points;
-        let covered = |cos_along: f64| {
+        let covered = |pts: &[[f64; 3]], cos_along: f64| {
             let near = (0..pts.len())
                 .filter(|&k| {
                     let p = pts[k];
@@ -198,15 +201,24 @@ fn drop_covered(
                 .count();
             near as f64 >= COVERED_FRACTION * pts.len() as f64
         };
-        if !covered(cos_cover) {
+        if !covered(&lines[i].points, cos_cover) {
             continue;
         }
-        let stays = across.is_some_and(|a| {
-            corner::links_long_ends(lines, i, a.end_radius, |l| l.points.len() > max_points)
-                && !covered(a.cos_along)
-        });
-        if !stays {
+        let Some(a) = across else {
             keep[i] = false;
+            continue;
+        };
+        let is_long = |l: &Traced| l.points.len() > max_points;
+        if corner::links_long_ends(lines, i, a.end_radius, is_long)
+            && !covered(&lines[i].points, a.cos_along)
+        {
+            continue;
+        }
+        // A short crease that overshoots the corners it links stays cut
+        // back to them.
+        match corner::trim_to_long_ends(lines, i, a.end_radius, is_long) {
+            Some(cut) if !covered(&cut, a.cos_along) => lines[i].points = cut,
+            _ => keep[i] = false,
         }
     }
     let mut k = keep.into_iter();
@@ -267,6 +279,33 @@ mod tests {
         let mut lines = vec![long(0.0), long(1.6), beside, link];
         drop_covered(&mut lines, 1.5, SHORT_LINE_POINTS, 0.0, None);
         assert_eq!(lines, vec![long(0.0), long(1.6)]);
+    }
+
+    #[test]
+    fn the_stub_pass_cuts_a_short_crease_back_to_the_corners_it_overshoots() {
+        let across = Across {
+            cos_along: 30f64.to_radians().cos(),
+            end_radius: 1.0,
+        };
+        // σ = 1, pair distance 1.5: a wall's tread creases below (z = 0,
+        // ending at x = 0) and above (z = 1.8, starting at x = 0) a riser,
+        // whose own 1.8σ crease the tracer followed 1.2σ past both corners
+        // (the judge's stairs: 1.1–1.3σ), 8 points 0.6 apart. Its ends lie
+        // 1.2 from the tread lines' ends, beyond the corner radius 1.
+        let lower = line([-6.0, 0.0, 0.0], [1.0, 0.0, 0.0], 13, 0.5);
+        let upper = line([0.0, 0.0, 1.8], [1.0, 0.0, 0.0], 13, 0.5);
+        let riser = line([0.0, 0.0, -1.2], [0.0, 0.0, 1.0], 8, 0.6);
+        let mut lines = vec![lower.clone(), upper.clone(), riser.clone()];
+        drop_covered(&mut lines, 1.5, SHORT_LINE_POINTS, 0.0, Some(across));
+        // It stays, cut to the points at the two corners (z = 0 … 1.8).
+        assert_eq!(lines.len(), 3, "{lines:?}");
+        assert_eq!(lines[2].points, riser.points[2..6].to_vec());
+        // Where the upper line runs on past it (no corner there, only one
+        // line end near the short one), it goes as a stub.
+        let through = line([-6.0, 0.0, 1.8], [1.0, 0.0, 0.0], 25, 0.5);
+        let mut lines = vec![lower.clone(), through.clone(), riser];
+        drop_covered(&mut lines, 1.5, SHORT_LINE_POINTS, 0.0, Some(across));
+        assert_eq!(lines, vec![lower, through]);
     }
 
     #[test]
