@@ -29,7 +29,9 @@
 //!    (the judge's self-intersection test).
 //!
 //! The first `k` that passes wins. Holes touching the clip box (a tile's
-//! seams, which are open on purpose) are left alone.
+//! seams, which are open on purpose) are left alone. Holes still open after
+//! that are tried once more without the faces bridging two of them
+//! ([`flaps`]), a fold no region of one hole can remove.
 
 use std::collections::BTreeSet;
 
@@ -130,14 +132,88 @@ pub(super) struct RepairMesh<'a> {
 
 /// Closes the holes of `m` it can (see the module docs). Face order: the
 /// kept faces in their order, then the fills in hole order; deterministic.
+///
+/// Then, if holes are left, a second round after removing the flaps
+/// between them (see [`flaps`]), kept only if it leaves fewer holes.
 pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) -> RepairStats {
-    let mut st = RepairStats::default();
     let RepairMesh {
         pos,
         kinds,
         faces,
         cons,
     } = m;
+    let (mut st, open) = close_round(pos, kinds, faces, cons, rho, clip.as_ref());
+    if open.len() < 2 {
+        return st;
+    }
+    let flap = flaps(faces, &open);
+    if flap.is_empty() {
+        return st;
+    }
+    let mut trial: Vec<[u32; 3]> = faces
+        .iter()
+        .enumerate()
+        .filter(|(fi, _)| !flap.contains(&(*fi as u32)))
+        .map(|(_, f)| *f)
+        .collect();
+    let (st2, open2) = close_round(pos, kinds, &mut trial, cons, rho, clip.as_ref());
+    if open2.len() < open.len() {
+        *faces = trial;
+        st.closed += open.len() - open2.len();
+        st.removed_faces += flap.len() + st2.removed_faces;
+        st.added_faces += st2.added_faces;
+    }
+    st
+}
+
+/// Faces with an edge on one open hole and their third vertex on another:
+/// a flap the front laid from the rim of one hole across to the other
+/// where two fronts met at a concave corner and folded over each other
+/// (the judge's room, 0.2 %, seed 2, at the top of its pillar: a 3-edge
+/// hole whose only fill crosses such a flap, and the flap folds 161°
+/// against the fill of the hole on its other side). The repair never
+/// removes it on its own: growing a hole's region into it reaches the
+/// other hole, which [`Repair::region_loop`] refuses. Removed, the two
+/// holes become one cycle pinched at the flap's vertex, i.e. two simple
+/// loops ([`hole_loops`]) without the fold. Sorted face indices.
+fn flaps(faces: &[[u32; 3]], open: &[Vec<u32>]) -> BTreeSet<u32> {
+    // Vertex → the open holes it lies on; directed hole edge → its hole.
+    let mut on: FastMap<u32, Vec<usize>> = FastMap::default();
+    let mut edge: FastMap<u64, usize> = FastMap::default();
+    for (h, lp) in open.iter().enumerate() {
+        for (&a, &b) in lp.iter().zip(lp.iter().cycle().skip(1)) {
+            on.entry(a).or_default().push(h);
+            edge.insert(key(a, b), h);
+        }
+    }
+    let mut out = BTreeSet::new();
+    for (fi, f) in faces.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b, c) = (f[k], f[(k + 1) % 3], f[(k + 2) % 3]);
+            // The hole runs b→a beside face half-edge a→b.
+            let Some(&h) = edge.get(&key(b, a)) else {
+                continue;
+            };
+            if on.get(&c).is_some_and(|hs| hs.iter().any(|&g| g != h)) {
+                out.insert(fi as u32);
+            }
+        }
+    }
+    out
+}
+
+/// One round of [`close_holes`]: its stats and the holes it considered but
+/// left open.
+fn close_round(
+    pos: &[V3],
+    kinds: &[VertexKind],
+    faces: &mut Vec<[u32; 3]>,
+    cons: &FastMap<u64, LineKind>,
+    rho: f64,
+    clip: Option<&Bounds3>,
+) -> (RepairStats, Vec<Vec<u32>>) {
+    let mut st = RepairStats::default();
+    let mut open = Vec::new();
     let mut he: FastMap<u64, u32> = FastMap::default();
     he.reserve(faces.len() * 3);
     for (fi, f) in faces.iter().enumerate() {
@@ -147,7 +223,7 @@ pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) ->
     }
     let loops = hole_loops(faces, &he);
     if loops.is_empty() {
-        return st;
+        return (st, open);
     }
     let mut r = Repair::new(pos, kinds, cons, std::mem::take(faces), he, rho);
     r.max_rings = HOLE_MAX_RINGS;
@@ -162,7 +238,7 @@ pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) ->
         if too_big(pos, &lp, rho, HOLE_MAX_PERIMETER) {
             continue;
         }
-        if let Some(c) = &clip {
+        if let Some(c) = clip {
             let near = lp.iter().any(|&v| {
                 let p = pos[v as usize];
                 (0..3).any(|i| {
@@ -182,10 +258,12 @@ pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) ->
             st.closed += 1;
             st.removed_faces += nr;
             st.added_faces += na;
+        } else {
+            open.push(lp);
         }
     }
     *faces = r.into_faces();
-    st
+    (st, open)
 }
 
 /// The largest fold a seam-gap fill may make (the repair's own limit is
@@ -1438,6 +1516,34 @@ mod tests {
             .flat_map(|f| (0..3).map(move |k| (f[k], f[(k + 1) % 3])))
             .filter(|&(a, b)| !he.contains_key(&key(b, a)))
             .count()
+    }
+
+    #[test]
+    fn the_face_between_two_holes_touching_at_a_vertex_is_a_flap() {
+        let (_, mut faces) = grid_mesh(4);
+        let id = |i: u32, j: u32| j * 5 + i;
+        // Hole A: the lower-right triangle of square (1, 1); hole B: the
+        // lower-right triangle of square (1, 2). They touch at (2, 2); the
+        // upper-left triangle of square (1, 1) has an edge on each.
+        let a = [id(1, 1), id(2, 1), id(2, 2)];
+        let b = [id(1, 2), id(2, 2), id(2, 3)];
+        faces.retain(|f| *f != a && *f != b);
+        let flap = [id(1, 1), id(2, 2), id(1, 2)];
+        let fi = faces.iter().position(|f| *f == flap).unwrap() as u32;
+        let mut he: FastMap<u64, u32> = FastMap::default();
+        for (i, f) in faces.iter().enumerate() {
+            for k in 0..3 {
+                he.insert(key(f[k], f[(k + 1) % 3]), i as u32);
+            }
+        }
+        let holes: Vec<Vec<u32>> = hole_loops(&faces, &he)
+            .into_iter()
+            .filter(|lp| lp.len() == 3)
+            .collect();
+        assert_eq!(holes.len(), 2, "{holes:?}");
+        assert_eq!(flaps(&faces, &holes), BTreeSet::from([fi]));
+        // With one of the holes alone there is nothing to bridge.
+        assert!(flaps(&faces, &holes[..1]).is_empty());
     }
 
     #[test]
