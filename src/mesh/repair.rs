@@ -134,7 +134,8 @@ pub(super) struct RepairMesh<'a> {
 /// kept faces in their order, then the fills in hole order; deterministic.
 ///
 /// Then, if holes are left, a second round after removing the flaps
-/// between them (see [`flaps`]), kept only if it leaves fewer holes.
+/// between them (see [`flaps`]), kept only if it leaves fewer holes and
+/// no more open edges.
 pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) -> RepairStats {
     let RepairMesh {
         pos,
@@ -157,7 +158,10 @@ pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) ->
         .map(|(_, f)| *f)
         .collect();
     let (st2, open2) = close_round(pos, kinds, &mut trial, cons, rho, clip.as_ref());
-    if open2.len() < open.len() {
+    // Fewer holes, and no more open edges: two holes merged into a bigger
+    // one that stays open are not a gain.
+    let edges = |h: &[Vec<u32>]| h.iter().map(Vec::len).sum::<usize>();
+    if open2.len() < open.len() && edges(&open2) <= edges(&open) {
         *faces = trial;
         st.closed += open.len() - open2.len();
         st.removed_faces += flap.len() + st2.removed_faces;
