@@ -1189,27 +1189,15 @@ fn fill_seam_gaps(
     chains.dedup_by_key(|&mut (e, _)| e);
     // One loop at a time, each undone if the weld would make it
     // non-manifold ([`welds_manifold`]); each sees the fills before it.
-    let canon = same_position(tm);
-    for lp in &loops {
-        let before = tm.faces.clone();
-        let st = mesh::fill_seam_gaps(
-            &tm.vertices,
-            &kinds,
-            &mut tm.faces,
-            &chains,
-            std::slice::from_ref(lp),
-            rho,
-            Some(mesh::SEAM_GAP_MAX_DIHEDRAL_DEG),
-        );
-        if st.closed == 0 {
-            continue;
-        }
-        if welds_manifold(tm, &canon, &before) {
-            stats.closed += 1;
-        } else {
-            tm.faces = before;
-        }
-    }
+    stats.closed += fill_loops_one_by_one(
+        tm,
+        &kinds,
+        &chains,
+        &loops,
+        rho,
+        Some(mesh::SEAM_GAP_MAX_DIHEDRAL_DEG),
+        |_, _| true,
+    );
     // Drop the added points no fill uses (they are the last vertices).
     let mut used = vec![false; tm.vertices.len() - nv0];
     for f in &tm.faces {
@@ -1357,42 +1345,61 @@ fn close_seam_side_holes(
     }
     chains.sort_by_key(|&(e, k)| (e, k != LineKind::Border));
     chains.dedup_by_key(|&mut (e, _)| e);
-    let mut closed = 0;
     let tried = loops.len();
-    let canon = same_position(tm);
-    for lp in &loops {
-        let before = tm.faces.clone();
-        let mut edges: HashSet<u64> = HashSet::new();
-        for f in &before {
-            for k in 0..3 {
-                edges.insert(ek(f[k], f[(k + 1) % 3]));
-            }
-        }
-        let st = mesh::fill_seam_gaps(
-            &tm.vertices,
-            &kinds,
-            &mut tm.faces,
-            &chains,
-            std::slice::from_ref(lp),
-            rho,
-            None,
-        );
-        if st.closed == 0 {
-            continue;
-        }
-        let chord = tm.faces.iter().any(|f| {
+    // A fill must not add an edge lying on one seam plane (a chord across
+    // the seam the other tile meshes up to).
+    let no_chord = |tm: &TriMesh, before: &[[u32; 3]]| {
+        let edges: HashSet<u64> = before
+            .iter()
+            .flat_map(|f| (0..3).map(move |k| ek(f[k], f[(k + 1) % 3])))
+            .collect();
+        !tm.faces.iter().any(|f| {
             (0..3).any(|k| {
                 let (a, b) = (f[k], f[(k + 1) % 3]);
                 !edges.contains(&ek(a, b)) && on_one_plane(a, b)
             })
-        });
-        if chord || !welds_manifold(tm, &canon, &before) {
-            tm.faces = before;
-        } else {
+        })
+    };
+    let closed = fill_loops_one_by_one(tm, &kinds, &chains, &loops, rho, None, no_chord);
+    (tried, closed)
+}
+
+/// Fills `loops` with [`mesh::fill_seam_gaps`] one at a time, each seeing
+/// the fills before it, and undoes a fill that `accept` refuses or that
+/// the weld would make non-manifold ([`welds_manifold`]). Returns how many
+/// loops were closed and kept.
+fn fill_loops_one_by_one(
+    tm: &mut TriMesh,
+    kinds: &[mesh::VertexKind],
+    chains: &[([u32; 2], LineKind)],
+    loops: &[Vec<u32>],
+    rho: f64,
+    max_dihedral_deg: Option<f64>,
+    accept: impl Fn(&TriMesh, &[[u32; 3]]) -> bool,
+) -> usize {
+    let canon = same_position(tm);
+    let mut closed = 0;
+    for lp in loops {
+        let before = tm.faces.clone();
+        let st = mesh::fill_seam_gaps(
+            &tm.vertices,
+            kinds,
+            &mut tm.faces,
+            chains,
+            std::slice::from_ref(lp),
+            rho,
+            max_dihedral_deg,
+        );
+        if st.closed == 0 {
+            continue;
+        }
+        if accept(tm, &before) && welds_manifold(tm, &canon, &before) {
             closed += 1;
+        } else {
+            tm.faces = before;
         }
     }
-    (tried, closed)
+    closed
 }
 
 /// Per vertex, the lowest index of a vertex at the same position (by
