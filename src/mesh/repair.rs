@@ -16,7 +16,9 @@
 //! 2 in a band of a merged mesh or a tile's seam gap):
 //!
 //! 1. the enlarged hole must stay one simple loop, must not reach a border
-//!    line (borders stay open) and must not swallow a crease or corner
+//!    line (borders stay open; a hole rimmed by a border chain only where
+//!    it runs on a crease is a sliver between two chains of one line, see
+//!    [`opens_border`]) and must not swallow a crease or corner
 //!    vertex (each one stays on the loop);
 //! 2. the loop is triangulated by dynamic programming over its polygon
 //!    (Liepa 2003, "Filling holes in meshes"): the triangulation with the
@@ -54,6 +56,10 @@ const MAX_PERIMETER: f64 = 40.0;
 /// the repair never fills. With the larger [`HOLE_MAX_RINGS`], 60 instead
 /// of 40 closed one more of them (stairs seed 2: 3 loops left → 2).
 const HOLE_MAX_PERIMETER: f64 = 60.0;
+/// A border chain vertex this close (× ρ) to a crease or corner vertex of
+/// the same hole lies on that crease (see [`opens_border`]); the judge's
+/// room's slot border ran 0.07 ρ beside its crease.
+const BORDER_DUP_DIST: f64 = 0.5;
 /// Longest crease chain path (in chain edges) followed across a hole.
 const MAX_CHAIN_PATH: usize = 24;
 /// Rings of faces removed around a hole before giving up: in a band of a
@@ -111,7 +117,8 @@ const CLIP_MARGIN: f64 = 2.0;
 /// What [`close_holes`] did.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub(crate) struct RepairStats {
-    /// Holes considered (boundary loops without border-line edges).
+    /// Holes considered (boundary loops that open no border line, see
+    /// [`opens_border`]).
     pub holes: usize,
     /// Holes closed.
     pub closed: usize,
@@ -232,11 +239,7 @@ fn close_round(
     let mut r = Repair::new(pos, kinds, cons, std::mem::take(faces), he, rho);
     r.max_rings = HOLE_MAX_RINGS;
     for lp in loops {
-        if lp
-            .iter()
-            .zip(lp.iter().cycle().skip(1))
-            .any(|(&a, &b)| cons.get(&key(a.min(b), a.max(b))) == Some(&LineKind::Border))
-        {
+        if opens_border(pos, kinds, cons, &lp, rho) {
             continue;
         }
         if too_big(pos, &lp, rho, HOLE_MAX_PERIMETER) {
@@ -268,6 +271,45 @@ fn close_round(
     }
     *faces = r.into_faces();
     (st, open)
+}
+
+/// Would filling loop `lp` close an open border? Yes if any of its edges
+/// is a border chain edge, unless every such edge duplicates a crease: both
+/// its ends are crease or corner vertices or lie within
+/// [`BORDER_DUP_DIST`]·ρ of a crease or corner vertex of the same loop.
+/// Such a hole is a sliver the front left between two chains that mark one
+/// line (the judge's room at 0.2 %, seed 1: the floor strip of a 5 cm slot
+/// behind the bench, narrower than σ, came out as a border 0.5 cm beside
+/// the floor/wall crease, and the 8-edge sliver between them stayed open);
+/// a crease is where two sheets meet, so no opening of the scan runs along
+/// it. A true opening's border chain runs on its own (the room's open top
+/// and window: every edge a border edge, crease vertices only at the open
+/// top's corners), so it stays open.
+fn opens_border(
+    pos: &[V3],
+    kinds: &[VertexKind],
+    cons: &FastMap<u64, LineKind>,
+    lp: &[u32],
+    rho: f64,
+) -> bool {
+    let feature = |v: u32| {
+        matches!(
+            kinds.get(v as usize),
+            Some(VertexKind::Crease | VertexKind::Corner)
+        )
+    };
+    let on_crease = |v: u32| {
+        feature(v)
+            || lp.iter().any(|&w| {
+                w != v
+                    && feature(w)
+                    && dist(pos[v as usize], pos[w as usize]) <= BORDER_DUP_DIST * rho
+            })
+    };
+    lp.iter()
+        .zip(lp.iter().cycle().skip(1))
+        .filter(|(&a, &b)| cons.get(&key(a.min(b), a.max(b))) == Some(&LineKind::Border))
+        .any(|(&a, &b)| !(on_crease(a) && on_crease(b)))
 }
 
 /// The largest fold a seam-gap fill may make (the repair's own limit is
@@ -1682,6 +1724,77 @@ mod tests {
         let st = close_at_unit_rho(&pos, &kinds, &mut faces, &cons);
         assert_eq!(st.holes, 0, "{st:?}");
         assert_eq!(faces.len(), n0);
+    }
+
+    /// A flat sheet (ρ = 1) with a crease chain along y = 0 (corners at x = 0
+    /// and x = 4) and a border chain `gap` beside it between the same
+    /// corners; the sheet's outer rim is a border chain too. The sliver
+    /// between the two chains is the only hole the repair may consider.
+    /// Returns (faces before, faces after, holes closed).
+    fn sliver_between_chains(gap: f64) -> (usize, usize, usize) {
+        // 0 = corner s, 1..=3 crease a, 4 = corner e, 5..=7 border b,
+        // 8..=12 upper rim c, 13..=17 lower rim d.
+        let mut pos: Vec<V3> = vec![[0.0; 3]; 18];
+        let mut kinds = vec![VertexKind::Border; 18];
+        for i in 0..5 {
+            pos[i] = [i as f64, 0.0, 0.0];
+            pos[8 + i] = [i as f64, gap + 1.0, 0.0];
+            pos[13 + i] = [i as f64, -1.0, 0.0];
+        }
+        for i in 1..4 {
+            pos[4 + i] = [i as f64, gap, 0.0];
+            kinds[i] = VertexKind::Crease;
+        }
+        kinds[0] = VertexKind::Corner;
+        kinds[4] = VertexKind::Corner;
+        let a = |i: u32| i; // s, a1..a3, e
+        let b = |i: u32| match i {
+            0 => 0,
+            4 => 4,
+            _ => 4 + i,
+        };
+        let mut faces = Vec::new();
+        for i in 0..4u32 {
+            let (d0, d1) = (13 + i, 14 + i);
+            faces.push([d0, d1, a(i + 1)]);
+            faces.push([d0, a(i + 1), a(i)]);
+            let (c0, c1) = (8 + i, 9 + i);
+            faces.push([b(i), b(i + 1), c1]);
+            faces.push([b(i), c1, c0]);
+        }
+        let mut cons = FastMap::default();
+        let mut chain = |x: u32, y: u32, k: LineKind| {
+            cons.insert(key(x.min(y), x.max(y)), k);
+        };
+        for i in 0..4u32 {
+            chain(a(i), a(i + 1), LineKind::Crease);
+            chain(b(i), b(i + 1), LineKind::Border);
+            chain(8 + i, 9 + i, LineKind::Border);
+            chain(13 + i, 14 + i, LineKind::Border);
+        }
+        for (x, y) in [(13, 0), (0, 8), (17, 4), (4, 12)] {
+            chain(x, y, LineKind::Border);
+        }
+        let n0 = faces.len();
+        let st = close_at_unit_rho(&pos, &kinds, &mut faces, &cons);
+        (n0, faces.len(), st.closed)
+    }
+
+    #[test]
+    fn a_sliver_between_a_border_and_a_crease_on_it_is_closed() {
+        // The judge's room, seed 1: the border ran 0.07 ρ beside the crease.
+        let (n0, n1, closed) = sliver_between_chains(0.1);
+        assert_eq!(closed, 1);
+        // Eight hole edges: six fill triangles; the outer rim stays open.
+        assert_eq!(n1, n0 + 6);
+    }
+
+    #[test]
+    fn a_border_that_leaves_the_crease_keeps_its_opening() {
+        // A strip 0.8 ρ wide beside the crease is an opening of its own.
+        let (n0, n1, closed) = sliver_between_chains(0.8);
+        assert_eq!(closed, 0);
+        assert_eq!(n1, n0);
     }
 
     /// Two flat sheets meeting at a 90° crease along x (sheet A: z = 0,
