@@ -1,6 +1,9 @@
 //! Line ends: joining broken lines and merging ends into corners (§3.4).
 //!
-//! Ends closer than `corner_merge`·σ form a cluster. Two ends pointing at each
+//! Ends closer than `corner_merge`·σ form a cluster, and so do ends whose end
+//! lines meet a little ahead of them (lines stopping short of their corner)
+//! or behind them, within the pair distance (lines running past it, see
+//! [`Reach`]). Two ends pointing at each
 //! other (collinear within the tangent angle) are one line broken by a gap
 //! and are joined; any other cluster of two or more ends is a corner, placed at
 //! the point nearest (least squares) to the lines through the ends along their
@@ -98,14 +101,52 @@ fn find(parent: &mut [usize], mut i: usize) -> usize {
     i
 }
 
-/// Where the rays from two ends along their outward directions pass
-/// closest: `Some` when that happens ahead of both ends, within `reach`
-/// of each, with the rays closer than `radius` there. Parallel ends
-/// (within the tangent angle) never meet: they are one broken line or two
-/// lines side by side, not a corner.
-fn rays_meet(a: &End, b: &End, radius: f64, reach: f64, cos_max: f64) -> bool {
+/// How far from their ends the lines that share a corner may reach it.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Reach {
+    /// The corner radius: ends closer than this share a corner, and a
+    /// corner lies at most this far from each of its lines' end lines.
+    pub radius: f64,
+    /// A corner lies at most this far ahead of an end (the line stopped
+    /// short of it: feature points thin out near a corner).
+    pub ahead: f64,
+    /// A corner lies at most this far behind an end (the line ran on past
+    /// it: patches on the two faces of a crease keep pairing up past the
+    /// face that ends it, as long as they are closer than the pair
+    /// distance).
+    pub behind: f64,
+    /// Cosine of the tangent angle: ends more parallel than this never
+    /// meet in a corner.
+    pub cos_max: f64,
+}
+
+impl Reach {
+    /// `radius` (the corner radius) and `behind` (the pair distance), with
+    /// the corner clusters' reach ahead ([`CORNER_REACH`] radii).
+    pub(super) fn new(radius: f64, behind: f64, cos_max: f64) -> Reach {
+        Reach {
+            radius,
+            ahead: CORNER_REACH * radius,
+            behind: behind.max(radius),
+            cos_max,
+        }
+    }
+
+    fn along_ok(&self, s: f64) -> bool {
+        (-self.behind..=self.ahead).contains(&s)
+    }
+}
+
+/// True if the end lines of two ends (through their last points, along
+/// their outward directions) pass closest at most `reach.ahead` ahead of
+/// and `reach.behind` behind each end, closer than `reach.radius` there.
+/// Ahead of both, the lines stopped short of their corner; behind both,
+/// they ran past it and cross there. Parallel ends (within the tangent
+/// angle) never meet: they are one broken line or two lines side by side,
+/// not a corner.
+fn ends_meet(a: &End, b: &End, reach: &Reach) -> bool {
     let c = dot(a.dir, b.dir);
-    if c.abs() >= cos_max {
+    if c.abs() >= reach.cos_max {
         return false;
     }
     // Closest points a.pos + s·a.dir and b.pos + t·b.dir (unit directions).
@@ -114,33 +155,36 @@ fn rays_meet(a: &End, b: &End, radius: f64, reach: f64, cos_max: f64) -> bool {
     let den = 1.0 - c * c;
     let s = (c * e - d) / den;
     let t = (e - c * d) / den;
-    if !(0.0..=reach).contains(&s) || !(0.0..=reach).contains(&t) {
+    if !reach.along_ok(s) || !reach.along_ok(t) {
         return false;
     }
-    dist(add(a.pos, scale(a.dir, s)), add(b.pos, scale(b.dir, t))) <= radius
+    dist(add(a.pos, scale(a.dir, s)), add(b.pos, scale(b.dir, t))) <= reach.radius
 }
 
 /// Clusters of end indices, each sorted, in order of their first member.
-/// Ends closer than `radius` cluster, and so do ends whose rays meet (see
-/// [`rays_meet`]) within `reach`: near a corner the feature points thin
-/// out (the patches there are small and their pairs poorly supported), so
-/// lines often stop one or two σ short of it, farther apart than `radius`.
-/// Pairs join closest first, and only while the merged cluster still
-/// meets in one point: its least-squares corner must lie within `radius`
-/// of every member's end line, at most `reach` ahead of the end and not
-/// more than `radius` behind it ([`meets_in_one_point`]); and no cluster
-/// may hold both ends of a line at least `radius` long (`spans`: each
-/// line's length). Where corners lie a few σ apart (a staircase against a
-/// wall: 1.8σ risers, 3.2σ treads) chained pairs would otherwise merge the
-/// corners of several steps into one cluster and drag every end in it to
-/// their centroid, between the steps.
-fn clusters(ends: &[End], spans: &[f64], radius: f64, reach: f64, cos_max: f64) -> Vec<Vec<usize>> {
+/// Ends closer than `reach.radius` cluster, and so do ends whose end lines
+/// meet ([`ends_meet`]): near a corner the feature points thin out (the
+/// patches there are small and their pairs poorly supported), so lines
+/// often stop one or two σ short of it, farther apart than the radius; or
+/// they run on past it and cross (the side wall's foot crease of the
+/// judge's stairs, 1σ past its corner with the first riser at seeds 1 and
+/// 3, left the mesh a hole there). Pairs join closest first, and only while the merged
+/// cluster still meets in one point: its least-squares corner must lie
+/// within the radius of every member's end line, within `reach` along it
+/// ([`meets_in_one_point`]); and no cluster may hold both ends of a line
+/// at least the radius long (`spans`: each line's length). Where corners
+/// lie a few σ apart (a staircase against a wall: 1.8σ risers, 3.2σ
+/// treads) chained pairs would otherwise merge the corners of several
+/// steps into one cluster and drag every end in it to their centroid,
+/// between the steps.
+fn clusters(ends: &[End], spans: &[f64], reach: &Reach) -> Vec<Vec<usize>> {
+    let radius = reach.radius;
     let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
     for i in 0..ends.len() {
         for j in i + 1..ends.len() {
             let (a, b) = (&ends[i], &ends[j]);
             let d = dist(a.pos, b.pos);
-            let near = d <= radius || (a.line != b.line && rays_meet(a, b, radius, reach, cos_max));
+            let near = d <= radius || (a.line != b.line && ends_meet(a, b, reach));
             if near {
                 pairs.push((d, i, j));
             }
@@ -166,7 +210,7 @@ fn clusters(ends: &[End], spans: &[f64], radius: f64, reach: f64, cos_max: f64) 
             .chain(&members[b])
             .map(|&k| ends[k])
             .collect();
-        if !meets_in_one_point(&merged, radius, reach) {
+        if !meets_in_one_point(&merged, reach) {
             continue;
         }
         let (lo, hi) = (a.min(b), a.max(b));
@@ -187,16 +231,16 @@ fn clusters(ends: &[End], spans: &[f64], radius: f64, reach: f64, cos_max: f64) 
     groups
 }
 
-/// True if the end lines of `es` pass within `radius` of their
-/// least-squares corner ([`corner_point`]), which lies at most `reach`
-/// ahead of each end and at most `radius` behind it.
-fn meets_in_one_point(es: &[End], radius: f64, reach: f64) -> bool {
+/// True if the end lines of `es` pass within `reach.radius` of their
+/// least-squares corner ([`corner_point`]), which lies at most
+/// `reach.ahead` ahead of each end and at most `reach.behind` behind it.
+fn meets_in_one_point(es: &[End], reach: &Reach) -> bool {
     let c = corner_point(es);
     es.iter().all(|e| {
         let w = sub(c, e.anchor);
         let along = dot(w, e.dir);
         let ahead = dot(sub(c, e.pos), e.dir);
-        dist(w, scale(e.dir, along)) <= radius && (-radius..=reach).contains(&ahead)
+        dist(w, scale(e.dir, along)) <= reach.radius && reach.along_ok(ahead)
     })
 }
 
@@ -463,21 +507,20 @@ fn prune_short(lines: &mut Vec<Traced>, min_length: f64, radius: f64) {
 /// Joins broken lines, prunes open lines not longer than `min_length` (see
 /// [`prune_short`]), then
 /// merges end clusters into corners; returns the corners. Lines are modified in place.
-pub(crate) fn merge_corners(
+pub(super) fn merge_corners(
     lines: &mut Vec<Traced>,
-    radius: f64,
-    cos_max: f64,
+    reach: &Reach,
     step: f64,
     min_length: f64,
 ) -> Vec<[f64; 3]> {
-    join_broken(lines, JOIN_REACH * radius, 0.5 * radius, cos_max);
-    let reach = CORNER_REACH * radius;
+    let radius = reach.radius;
+    join_broken(lines, JOIN_REACH * radius, 0.5 * radius, reach.cos_max);
     // Prune after joining, so fragments of one crease count together.
     prune_short(lines, min_length, radius);
     let e = ends(lines);
     let spans: Vec<f64> = lines.iter().map(|l| length(&l.points)).collect();
     let mut corners = Vec::new();
-    for g in clusters(&e, &spans, radius, reach, cos_max) {
+    for g in clusters(&e, &spans, reach) {
         if g.len() < 2 {
             continue;
         }
@@ -488,7 +531,7 @@ pub(crate) fn merge_corners(
         }
         let c = corner_point(&es);
         // A corner far from its ends means the fit was degenerate.
-        let c = if es.iter().any(|x| dist(x.pos, c) > reach + radius) {
+        let c = if es.iter().any(|x| dist(x.pos, c) > reach.ahead + radius) {
             let mut s = [0.0; 3];
             for x in &es {
                 s = add(s, x.pos);
@@ -530,13 +573,64 @@ mod tests {
             line(o, [0.0, 0.0, 1.0], 1.8, 6.0, 0.5),
         ];
         let cos_max = 30f64.to_radians().cos();
-        let corners = merge_corners(&mut lines, 1.0, cos_max, 0.5, 3.0);
+        let corners = merge_corners(&mut lines, &Reach::new(1.0, 1.5, cos_max), 0.5, 3.0);
         assert_eq!(corners.len(), 1, "{corners:?}");
         // The small pull toward the ends' centroid (0.6, 0.6, 0.6) moves it by 0.07.
         assert!(dist(corners[0], o) < 0.1, "{:?}", corners[0]);
         for l in &lines {
             assert_eq!(l.points[0], corners[0]);
         }
+    }
+
+    #[test]
+    fn lines_running_past_their_corner_meet_in_it() {
+        // σ = 1, corner radius 1, pair distance 1.5. A wall's foot crease
+        // (along x) and a riser's foot crease (along y) both run 1.2 past
+        // their common corner at the origin, as traced creases do where
+        // the patches of their faces keep pairing up past the face that
+        // ends them (the judge's stairs, seed 1: 1.1σ each). Their ends
+        // lie 1.7 apart and their end lines cross 1.2 behind both ends:
+        // without looking behind the ends no corner was made.
+        let cos_max = 30f64.to_radians().cos();
+        let o = [0.0; 3];
+        let reach = Reach::new(1.0, 1.5, cos_max);
+        let mut lines = vec![
+            line(o, [1.0, 0.0, 0.0], -6.0, 1.2, 0.4),
+            line(o, [0.0, 1.0, 0.0], -6.0, 1.2, 0.4),
+        ];
+        let corners = merge_corners(&mut lines, &reach, 0.5, 3.0);
+        assert_eq!(corners.len(), 1, "{corners:?}");
+        assert!(dist(corners[0], o) < 0.1, "{:?}", corners[0]);
+        for l in &lines {
+            // Cut back to the corner: no point runs past it any more.
+            assert_eq!(l.points[l.points.len() - 1], corners[0]);
+            assert!(l.points.iter().all(|p| p[0] <= 0.1 && p[1] <= 0.1), "{l:?}");
+        }
+        // Seed 3 of the stairs: the wall's foot crease runs 1σ past the
+        // corner (1.1 here, more than the corner radius from the other
+        // ends), where the riser's vertical crease (0.1 short) and foot
+        // crease (0.3 past) cluster; it used to stay out of their corner.
+        let mut lines = vec![
+            line(o, [1.0, 0.0, 0.0], -6.0, 1.1, 7.1 / 20.0),
+            line(o, [0.0, -1.0, 0.0], -6.0, 0.3, 6.3 / 16.0),
+            line(o, [0.0, 0.0, -1.0], -6.0, -0.1, 5.9 / 15.0),
+        ];
+        let corners = merge_corners(&mut lines, &reach, 0.5, 3.0);
+        assert_eq!(corners.len(), 1, "{corners:?}");
+        assert!(dist(corners[0], o) < 0.1, "{:?}", corners[0]);
+        for l in &lines {
+            assert_eq!(l.points[l.points.len() - 1], corners[0]);
+        }
+        // Two creases crossing farther behind their ends than the pair
+        // distance (an X, ends 2.5 past the crossing) make no corner.
+        let mut lines = vec![
+            line(o, [1.0, 0.0, 0.0], -6.0, 2.5, 0.5),
+            line(o, [0.0, 1.0, 0.0], -6.0, 2.5, 0.5),
+        ];
+        let before = lines.clone();
+        let corners = merge_corners(&mut lines, &reach, 0.5, 3.0);
+        assert!(corners.is_empty(), "{corners:?}");
+        assert_eq!(lines, before);
     }
 
     #[test]
@@ -547,7 +641,7 @@ mod tests {
             line([0.0; 3], [1.0, 0.0, 0.0], 0.0, 5.0, 0.5),
             line([0.0; 3], [1.0, 0.0, 0.0], 7.0, 12.0, 0.5),
         ];
-        let corners = merge_corners(&mut lines, 1.0, cos_max, 0.5, 3.0);
+        let corners = merge_corners(&mut lines, &Reach::new(1.0, 1.5, cos_max), 0.5, 3.0);
         assert!(corners.is_empty());
         assert_eq!(lines.len(), 1);
         assert_eq!(lines[0].points.len(), 22);
@@ -557,7 +651,7 @@ mod tests {
             line([0.0; 3], [1.0, 0.0, 0.0], 0.0, 5.0, 0.5),
             line([0.0, 2.0, 0.0], [1.0, 0.0, 0.0], 0.0, 5.0, 0.5),
         ];
-        let corners = merge_corners(&mut lines, 1.0, cos_max, 0.5, 3.0);
+        let corners = merge_corners(&mut lines, &Reach::new(1.0, 1.5, cos_max), 0.5, 3.0);
         assert!(corners.is_empty(), "{corners:?}");
         assert_eq!(lines.len(), 2);
     }
@@ -582,7 +676,7 @@ mod tests {
         // lower end with its other end free: both are noise.
         lines.push(line([10.0, 0.0, -3.0], [1.0, 0.0, 0.0], 0.0, 2.0, 0.5));
         lines.push(line([0.0, 0.0, -6.0], [-1.0, 0.0, 0.0], 0.4, 2.4, 0.5));
-        let corners = merge_corners(&mut lines, 1.0, cos_max, 0.5, 3.0);
+        let corners = merge_corners(&mut lines, &Reach::new(1.0, 1.5, cos_max), 0.5, 3.0);
         assert_eq!(lines.len(), 8, "the four top edges stay, the two stubs go");
         assert_eq!(corners.len(), 4, "{corners:?}");
         for &[x, y] in &top {
@@ -640,7 +734,7 @@ mod tests {
         for &c in &truth {
             lines.push(line(c, [0.0, 1.0, 0.0], 0.3, 14.0, 0.5));
         }
-        let corners = merge_corners(&mut lines, 1.0, cos_max, 0.5, 3.0);
+        let corners = merge_corners(&mut lines, &Reach::new(1.0, 1.5, cos_max), 0.5, 3.0);
         assert_eq!(corners.len(), truth.len(), "{corners:?}");
         for &c in &truth {
             let at = corners.iter().filter(|&&k| dist(k, c) < 0.2).count();

@@ -70,6 +70,9 @@ pub fn creases(graph: &PatchGraph, points: &[[f64; 3]], cfg: &FeatureConfig) -> 
         follow_positions: false,
         min_points: cfg.min_line_points,
     };
+    // Lines sharing a corner may stop short of it or run past it by up to
+    // the pair distance (see `corner::Reach`).
+    let reach = corner::Reach::new(cfg.corner_merge * sigma, cfg.pair_distance * sigma, cos_max);
     let mut traced = trace(&fp, &params);
     // A duplicate runs along the line it duplicates: only points whose
     // direction agrees with the longer line's count. A short crease meeting
@@ -104,8 +107,7 @@ pub fn creases(graph: &PatchGraph, points: &[[f64; 3]], cfg: &FeatureConfig) -> 
     // TRACE_STEP·σ apart, so the rule is applied as a length.
     let corners = corner::merge_corners(
         &mut traced,
-        cfg.corner_merge * sigma,
-        cos_max,
+        &reach,
         params.step,
         cfg.min_line_points as f64 * sigma,
     );
