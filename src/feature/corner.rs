@@ -720,7 +720,7 @@ mod tests {
             .map(|k| arc(r, k as f64 * third, (k + 1) as f64 * third - gap, step))
             .collect();
         let cos_max = 30f64.to_radians().cos();
-        let corners = merge_corners(&mut lines, 1.0, cos_max, step, 3.0);
+        let corners = merge_corners(&mut lines, &Reach::new(1.0, 1.5, cos_max), step, 3.0);
         assert_eq!(lines.len(), 1, "one line, got {}", lines.len());
         assert!(lines[0].closed);
         assert!(corners.is_empty(), "false corners: {corners:?}");
