@@ -340,9 +340,8 @@ fn meets_in_one_point(es: &[End], reach: &Reach) -> bool {
 /// block the rims were traced as two or three arcs each, and every
 /// junction became a false corner).
 fn join_broken(lines: &mut Vec<Traced>, reach: f64, lateral: f64, cos_max: f64) {
-    let arcs = |lines: &[Traced]| -> Vec<Option<Arc>> {
-        ends(lines)
-            .iter()
+    let arcs = |lines: &[Traced], ends: &[End]| -> Vec<Option<Arc>> {
+        ends.iter()
             .map(|e| {
                 let l = &lines[e.line].points;
                 let k = END_FIT_POINTS.min(l.len());
@@ -407,20 +406,20 @@ const MIN_LOOP_POINTS: usize = 6;
 /// more than [`MIN_LOOP_POINTS`] points close it into a loop. Ties go to the
 /// first pair in end order, so the result is deterministic.
 fn join_closest(lines: &mut Vec<Traced>, cost: impl Fn(&End, &End) -> Option<f64>) {
-    join_closest_with(lines, |_| Vec::<()>::new(), |a, b, _, _| cost(a, b));
+    join_closest_with(lines, |_, _| Vec::<()>::new(), |a, b, _, _| cost(a, b));
 }
 
 /// [`join_closest`] where `cost` also sees one value per end, made by
-/// `per_end` from the lines before every join (in [`ends`] order; missing
-/// entries are `None`).
+/// `per_end` from the lines and their [`ends`] before every join (one per
+/// end, in that order; missing entries are `None`).
 fn join_closest_with<T>(
     lines: &mut Vec<Traced>,
-    per_end: impl Fn(&[Traced]) -> Vec<T>,
+    per_end: impl Fn(&[Traced], &[End]) -> Vec<T>,
     cost: impl Fn(&End, &End, Option<&T>, Option<&T>) -> Option<f64>,
 ) {
     loop {
         let e = ends(lines);
-        let extra = per_end(lines);
+        let extra = per_end(lines, &e);
         let mut best: Option<(f64, usize, usize)> = None;
         for i in 0..e.len() {
             for j in i + 1..e.len() {
