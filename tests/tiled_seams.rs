@@ -51,6 +51,9 @@ fn check_welded(
     inside: impl Fn([f64; 3]) -> bool,
 ) {
     let topo = topology::check(&rec.mesh);
+    // No vertex without a face (faces dropped on a seam's far side or by
+    // the merge's band fill leave theirs behind unless dropped too).
+    assert_eq!(topo.vertices, topo.referenced_vertices, "{topo:?}");
     assert_eq!(topo.non_manifold_edges, 0, "{topo:?}");
     assert_eq!(topo.non_manifold_vertices, 0, "{topo:?}");
     assert_eq!(topo.inconsistent_orientation_edges, 0, "{topo:?}");
@@ -294,6 +297,7 @@ fn block_seams(tiles: &str, crack_bound: usize, loop_bound: usize, edge_bound: u
     );
     assert_eq!(tm.non_manifold_edges, 0, "{tm:?}");
     assert_eq!(tm.non_manifold_vertices, 0, "{tm:?}");
+    assert_eq!(tm.vertices, tm.referenced_vertices, "{tm:?}");
     // Orientation is consistent: where the weld closes a cycle with
     // opposite orientations (a fold meeting the seam: 9 inconsistent edges
     // at 2×2 before), the streamed weld cuts it open (one seam vertex

@@ -334,6 +334,55 @@ fn a_hole_both_tiles_leave_at_a_seam_is_filled_by_the_merge() {
 }
 
 #[test]
+fn vertices_a_band_fill_leaves_without_faces_are_dropped_from_the_output() {
+    let (d, c) = work_2x1();
+    let w = d.path();
+    let (seams, _) = tiled_mesh::prepare_seams(w, &c).unwrap();
+    let (sm, rho) = (seams.seams[0], seams.edge_length);
+    // The seam hole of the test above, and tile 1's rim vertex (1, 4)
+    // pulled across the hole and up (its faces fold back over the seam):
+    // no fill of the hole alone passes, so the fill removes a ring of
+    // faces round the hole, which leaves (1, 4) with no face.
+    let mut tiles = sheet_tiles(w, &c, &[(0, 4)]);
+    let ax = sm.axis as usize;
+    let (vs, _, _) = &mut tiles[1];
+    let peak = vs
+        .iter()
+        .position(|p| {
+            (p[ax] - (sm.at + rho)).abs() < 1e-9 * rho && (p[1 - ax] - 4.0 * rho).abs() < 1e-9 * rho
+        })
+        .unwrap();
+    vs[peak][ax] = sm.at - 1.5 * rho;
+    vs[peak][2] = 0.5 * rho;
+    let lifted = vs[peak];
+    for (id, (vs, fs, seam)) in tiles.iter().enumerate() {
+        put_tile(w, id as u32, vs, fs, seam);
+    }
+    let m = streamed_equals_whole(w, &c);
+    assert_eq!(m.weld.band_holes_filled, 1, "{:?}", m.weld);
+    assert!(m.weld.band_removed_faces > 0, "{:?}", m.weld);
+    assert!(m.weld.band_dropped_vertices >= 1, "{:?}", m.weld);
+    let t = &m.topology;
+    assert_eq!(t.vertices, t.referenced_vertices, "{t:?}");
+    // The grid's 2 x 5 x 9 vertices less the one seam column counted twice,
+    // the hole's centre and what the fill dropped.
+    assert_eq!(
+        t.vertices,
+        9 * 9 - 1 - m.weld.band_dropped_vertices,
+        "{:?}",
+        m.weld
+    );
+    let (whole, _) = weld::merge_whole(w, &c, &Silent).unwrap();
+    assert!(!whole.mesh.vertices.iter().any(|&p| {
+        let o = whole.report.origin;
+        [p[0] - o[0], p[1] - o[1], p[2] - o[2]]
+            .iter()
+            .zip(lifted)
+            .all(|(a, b)| (a - b).abs() < 1e-6)
+    }));
+}
+
+#[test]
 fn a_corrupt_tile_mesh_is_an_error_naming_the_tile() {
     let (d, c) = work_2x1();
     let w = d.path();

@@ -138,6 +138,9 @@ pub struct TileMeshStats {
     /// Faces dropped on the far side of a seam edge (see
     /// `drop_far_side_faces`).
     pub dropped_faces: usize,
+    /// Vertices no face used after that and the seam fills, dropped.
+    #[serde(default)]
+    pub dropped_vertices: usize,
     /// Vertices the mesher duplicated where two holes touch (same position,
     /// kept apart on purpose).
     pub split_vertices: usize,
@@ -918,6 +921,7 @@ pub fn compute_tile_mesh(
     let (tried, closed) = close_seam_side_holes(&mut tm, &kinds, &mine, &input.seams, clip, rho);
     out.stats.seam_fill.side_holes = tried;
     out.stats.seam_fill.side_closed = closed;
+    out.stats.dropped_vertices = tm.drop_unreferenced();
     for (i, p) in tm.vertices.iter().enumerate() {
         if seam_bits.contains(&p.map(f64::to_bits)) {
             out.seam.push(i as u32);

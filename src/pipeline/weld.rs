@@ -145,6 +145,10 @@ pub struct WeldReport {
     /// survey's longer axis, so this follows about one row of tiles.
     #[serde(default)]
     pub band_peak_faces: usize,
+    /// Vertices left without a face by the faces it removed, dropped from
+    /// the output.
+    #[serde(default)]
+    pub band_dropped_vertices: usize,
 }
 
 /// What the streamed merge produced besides the mesh.
@@ -896,6 +900,9 @@ struct Plan {
     /// by id). Their vertices count as shared in the topology.
     fills: Vec<[u32; 3]>,
     fill_pos: Vec<(u32, [f64; 3])>,
+    /// Global ids no output face uses ([`BandFilled::orphans`], sorted):
+    /// not written, the ids above them written one lower per orphan below.
+    orphans: Vec<u32>,
     /// World bounds of all vertices (for the degenerate-face threshold).
     bounds: Bounds3,
 }
@@ -1218,6 +1225,10 @@ struct BandFilled {
     links: Vec<(u64, u32)>,
     /// Most band faces held at once.
     peak: usize,
+    /// Vertices inside the band that no face uses any more: every face
+    /// around them was removed with a ring (sorted). The output drops them
+    /// and numbers the others on without gaps.
+    orphans: Vec<u32>,
 }
 
 /// Half the longest hole perimeter the band fill closes: no hole it fills
@@ -1329,6 +1340,8 @@ impl<'a> BandSweep<'a> {
             .map(|&g| (g, fill_pos[&g]))
             .collect();
         out.removed.sort_unstable_by_key(|r| r.0);
+        out.orphans.sort_unstable();
+        out.orphans.dedup();
         out
     }
 
@@ -1509,6 +1522,9 @@ impl<'a> BandSweep<'a> {
                     .extend(rim.iter().map(|&i| self.faces[i as usize].comp));
             }
         }
+        // Vertices of the faces removed now: orphans unless a held face or
+        // fill still uses them.
+        let mut bare: Vec<u32> = Vec::new();
         for (j, &gone) in res.removed.iter().enumerate() {
             if !gone {
                 continue;
@@ -1517,10 +1533,13 @@ impl<'a> BandSweep<'a> {
                 let bf = &mut self.faces[i as usize];
                 bf.removed = true;
                 let (gface, comp, f) = (bf.gface, bf.comp, bf.f);
+                bare.extend(f);
                 let [a, b, c] = f.map(|g| self.p(g));
                 self.out.removed.push((gface, comp, det(a, b, c)));
             } else {
-                self.gone[live_fills[j - live.len()]] = true;
+                let k = live_fills[j - live.len()];
+                bare.extend(self.fills[k]);
+                self.gone[k] = true;
             }
         }
         for t in &res.fills {
@@ -1535,6 +1554,40 @@ impl<'a> BandSweep<'a> {
             self.fills.push(f);
             self.gone.push(false);
         }
+        self.note_orphans(bare);
+    }
+
+    /// Adds to the orphans those of `bare` (vertices of faces just removed)
+    /// that no held face and no fill uses. Only vertices inside the band
+    /// qualify: every face with such a vertex is a band face, and is held
+    /// now (a removed face lies within two rings of a hole below `hi`, and
+    /// the window holds every face within `reach` of it), so "unused here"
+    /// is "unused in the mesh". A vertex once orphaned stays so: a fill
+    /// only joins vertices on a hole's rim, which have faces.
+    fn note_orphans(&mut self, mut bare: Vec<u32>) {
+        bare.retain(|&g| self.fill.near(self.p(g)));
+        if bare.is_empty() {
+            return;
+        }
+        bare.sort_unstable();
+        bare.dedup();
+        let used: HashSet<u32> = self
+            .faces
+            .iter()
+            .filter(|bf| !bf.removed)
+            .map(|bf| bf.f)
+            .chain(
+                self.fills
+                    .iter()
+                    .zip(&self.gone)
+                    .filter(|(_, &gone)| !gone)
+                    .map(|(f, _)| *f),
+            )
+            .flatten()
+            .collect();
+        self.out
+            .orphans
+            .extend(bare.into_iter().filter(|g| !used.contains(g)));
     }
 
     /// Lets go of the faces wholly below `cut` along the axis (no later
@@ -1616,6 +1669,20 @@ impl Plan {
     fn faces_out(&self) -> usize {
         self.nf as usize - self.removed.len() + self.fills.len()
     }
+
+    /// Vertices written: the tiles' and the copies, less the orphans.
+    fn vertices_out(&self) -> usize {
+        self.nv as usize + self.copies.len() - self.orphans.len()
+    }
+
+    /// Output index of global vertex `g` (not an orphan).
+    fn out_id(&self, g: u32) -> u32 {
+        g - self.orphans.partition_point(|&o| o < g) as u32
+    }
+
+    fn is_orphan(&self, g: u32) -> bool {
+        self.orphans.binary_search(&g).is_ok()
+    }
 }
 
 /// Topology counts assembled over the tiles (see the module doc).
@@ -1684,7 +1751,7 @@ fn weld<'s, S: Sink + 's>(
         &mut wr,
         &mut open_edges,
     )?;
-    let sink = open((plan.nv as usize) + plan.copies.len(), plan.faces_out())?;
+    let sink = open(plan.vertices_out(), plan.faces_out())?;
 
     // Pass 2: write, and count the topology.
     let ns = plan.shared.len();
@@ -1722,8 +1789,10 @@ fn weld<'s, S: Sink + 's>(
                 ),
             ));
         }
-        for &i in &v.new {
-            sink.vertex(shift(tm.vertices[i as usize]))?;
+        for (&i, &g) in v.new.iter().zip(&v.global) {
+            if !plan.is_orphan(g) {
+                sink.vertex(shift(tm.vertices[i as usize]))?;
+            }
         }
         let cut: HashMap<u32, u32> = plan
             .cuts
@@ -1771,7 +1840,7 @@ fn weld<'s, S: Sink + 's>(
             if lo.flip[fi] ^ plan.comp_flip[c] {
                 l.swap(1, 2);
             }
-            sink.face(l.map(|x| fin.global[x as usize]))?;
+            sink.face(l.map(|x| plan.out_id(fin.global[x as usize])))?;
             fin.faces.push(l);
         }
         drop(tm);
@@ -1781,11 +1850,13 @@ fn weld<'s, S: Sink + 's>(
         comp_base += lo.open.len();
         progress.advance(1);
     }
-    for &p in &plan.copies {
-        sink.vertex(shift(p))?;
+    for (k, &p) in plan.copies.iter().enumerate() {
+        if !plan.is_orphan(plan.nv + k as u32) {
+            sink.vertex(shift(p))?;
+        }
     }
     for &f in &plan.fills {
-        sink.face(f)?;
+        sink.face(f.map(|g| plan.out_id(g)))?;
     }
     drop(welded);
     let topology = finish_topology(&plan, acc, o, area_eps, &mut wr);
@@ -2183,7 +2254,7 @@ fn decide(
         sweep.step(next);
     }
     drop(spill);
-    let filled = sweep.finish();
+    let mut filled = sweep.finish();
     wr.band_holes_filled = filled.holes;
     wr.band_removed_faces = filled.removed.len();
     wr.band_peak_faces = filled.peak;
@@ -2246,6 +2317,8 @@ fn decide(
         }
     }
     let removed: Vec<u32> = filled.removed.iter().map(|r| r.0).collect();
+    let orphans = std::mem::take(&mut filled.orphans);
+    wr.band_dropped_vertices = orphans.len();
     fill_pos.sort_unstable_by_key(|e| e.0);
     fill_pos.dedup_by_key(|e| e.0);
     drop(filled);
@@ -2268,6 +2341,7 @@ fn decide(
             removed,
             fills,
             fill_pos,
+            orphans,
             bounds,
         },
         welded,
@@ -2618,7 +2692,7 @@ fn finish_topology(
         let (x, y) = (ids[a as usize], ids[b as usize]);
         acc.crossing.insert((x.min(y), x.max(y)));
     }
-    let vertices = plan.nv as usize + plan.copies.len();
+    let vertices = plan.vertices_out();
     let referenced = acc.referenced + acc.shared_referenced.len();
     TopologyReport {
         vertices,
@@ -2717,7 +2791,23 @@ pub fn merge_whole(
         axis: sweep_axis(&m),
         creases,
     };
-    orient(&vertices, &mut faces, &face_tile, &seam_v, &fill, &mut wr);
+    let orphans = orient(&vertices, &mut faces, &face_tile, &seam_v, &fill, &mut wr);
+    wr.band_dropped_vertices = orphans.len();
+    if !orphans.is_empty() {
+        // The streamed weld's numbering with the orphans left out.
+        let mut id = vec![u32::MAX; vertices.len()];
+        let mut kept = Vec::with_capacity(vertices.len() - orphans.len());
+        for (g, &p) in vertices.iter().enumerate() {
+            if orphans.binary_search(&(g as u32)).is_err() {
+                id[g] = kept.len() as u32;
+                kept.push(p);
+            }
+        }
+        vertices = kept;
+        for f in faces.iter_mut() {
+            *f = f.map(|g| id[g as usize]);
+        }
+    }
     progress.finish("merge");
 
     let o = st.frame_origin;
@@ -2741,7 +2831,8 @@ pub fn merge_whole(
 /// Makes orientation consistent across edges shared by two faces (breadth
 /// first from the lowest unvisited face), fills the holes along the seams
 /// as the streamed weld does ([`band_fill`], appended), then flips every
-/// closed component with negative signed volume.
+/// closed component with negative signed volume. Returns the vertices the
+/// fill left without a face ([`BandFilled::orphans`]).
 fn orient(
     vertices: &[[f64; 3]],
     faces: &mut Vec<[u32; 3]>,
@@ -2749,7 +2840,7 @@ fn orient(
     seam_v: &[bool],
     fill: &FillBand,
     wr: &mut WeldReport,
-) {
+) -> Vec<u32> {
     let nf = faces.len();
     let mut by_edge: HashMap<u64, Vec<u32>> = HashMap::with_capacity(nf * 3 / 2);
     for (fi, f) in faces.iter().enumerate() {
@@ -2855,7 +2946,8 @@ fn orient(
         .collect();
     let mut sweep = BandSweep::new(fill, &seam, max_edge);
     sweep.add(band, bpos);
-    let filled = sweep.finish();
+    let mut filled = sweep.finish();
+    let orphans = std::mem::take(&mut filled.orphans);
     wr.band_holes_filled = filled.holes;
     wr.band_removed_faces = filled.removed.len();
     wr.band_fill_faces = filled.faces.len();
@@ -2918,6 +3010,7 @@ fn orient(
             f.swap(1, 2);
         }
     }
+    orphans
 }
 
 #[cfg(test)]
