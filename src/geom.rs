@@ -105,8 +105,10 @@ impl TriMesh {
         });
         let dropped = id.len() - n as usize;
         if dropped > 0 {
+            // An index out of range stays as it was (still out of range:
+            // the topology check counts such a face as degenerate).
             for f in &mut self.faces {
-                *f = f.map(|v| id[v as usize]);
+                *f = f.map(|v| id.get(v as usize).copied().unwrap_or(v));
             }
         }
         dropped

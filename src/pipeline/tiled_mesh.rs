@@ -73,8 +73,9 @@ pub const SEAMS_FORMAT: &str = "patchgraph-seams";
 /// `seam::MAX_BRIDGE_CROSSING`.
 pub const SEAMS_VERSION: u32 = 10;
 pub const MESH_FORMAT: &str = "patchgraph-tile-mesh";
-/// 2: binary arrays after a JSON head line (1 was all JSON).
-pub const MESH_VERSION: u32 = 2;
+/// 2: binary arrays after a JSON head line (1 was all JSON). 3: no vertex
+/// without a face (a resumed run remeshes tiles written before).
+pub const MESH_VERSION: u32 = 3;
 /// zstd level of the mesh stage's files (tile inputs, tile meshes, seams):
 /// they are large and short-lived; level 1 compresses JSON numbers as
 /// well as 3 here, in half the time.

@@ -1563,7 +1563,12 @@ impl<'a> BandSweep<'a> {
     /// now (a removed face lies within two rings of a hole below `hi`, and
     /// the window holds every face within `reach` of it), so "unused here"
     /// is "unused in the mesh". A vertex once orphaned stays so: a fill
-    /// only joins vertices on a hole's rim, which have faces.
+    /// only joins vertices on a hole's rim, which have faces. (A vertex just
+    /// outside the band whose faces all reach into it and all go with a
+    /// ring stays in the output without a face: the band does not see its
+    /// other faces, so it cannot tell. Rings are two faces deep around
+    /// holes whose rims lie inside the band, so this needs a hole within
+    /// two faces of the band's edge.)
     fn note_orphans(&mut self, mut bare: Vec<u32>) {
         bare.retain(|&g| self.fill.near(self.p(g)));
         if bare.is_empty() {
@@ -1677,6 +1682,7 @@ impl Plan {
 
     /// Output index of global vertex `g` (not an orphan).
     fn out_id(&self, g: u32) -> u32 {
+        debug_assert!(!self.is_orphan(g), "vertex {g} is written but has no face");
         g - self.orphans.partition_point(|&o| o < g) as u32
     }
 
@@ -3124,6 +3130,7 @@ mod tests {
             r.faces.clone(),
             links,
             pos,
+            r.orphans.clone(),
         )
     }
 
