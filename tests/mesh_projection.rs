@@ -495,3 +495,70 @@ fn a_seam_curve_is_traced_through_a_strip_free_of_patch_centres() {
     );
     assert!(y0 < lo + rho && y1 > hi - rho, "covers {y0}..{y1}");
 }
+
+/// The blend projects along each patch's own normal, and where the
+/// patches' surfaces disagree it moves a point along the surface on
+/// every call. Here a plane whose patches tilt their frames ±30° across
+/// the seam's direction and lie ±0.2 ρ off the plane along their normals
+/// (as noisy fits on a tight cylinder do): every blend step moves a point
+/// by ~0.1 ρ along +y, the seam's direction. The seam-point solver
+/// iterated that drift 32 times and refused the point (no convergence) or
+/// landed it far from its step (judge's block, 4×4, seed 1: an 8.5 ρ gap
+/// in the curve on the drilled hole's wall); correcting only across the
+/// curve it traces the whole seam.
+#[test]
+fn a_seam_curve_is_traced_where_the_projection_drifts_along_it() {
+    let sigma = 0.1;
+    let rho = 0.05;
+    let mut centers = Vec::new();
+    let mut normals = Vec::new();
+    let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+    for i in 0..12 {
+        for j in 0..14 {
+            centers.push([i as f64 * sigma, j as f64 * sigma, 0.3]);
+            let sign = if (i + j) % 2 == 0 { 1.0 } else { -1.0 };
+            normals.push([0.0, sign * s, c]);
+        }
+    }
+    let mut samples = Vec::new();
+    for i in 0..130 {
+        for j in 0..150 {
+            samples.push([i as f64 * 0.01 - 0.05, j as f64 * 0.01 - 0.05, 0.3]);
+        }
+    }
+    let mut g = graph(&centers, &normals, &samples, sigma, |_, _| true);
+    for p in &mut g.patches {
+        p.lsf.c[0] += 0.2 * rho * p.frame.n[1].signum();
+    }
+    // The drift itself: one projection of a point of the plane moves it
+    // along +y.
+    let surf = PatchSurface::new(&g);
+    let x = [0.55, 0.55, 0.3];
+    let (y, _, _) = surf.project(x, None).expect("inside the grid");
+    assert!(y[1] - x[1] > 0.1 * rho, "drift {}", (y[1] - x[1]) / rho);
+    let at = 0.55;
+    let (lo, hi) = (0.1, 1.2);
+    let seam = Seam {
+        axis: 0,
+        at,
+        lo,
+        hi,
+        tiles: [0, 1],
+    };
+    let set = trace_seams(&g, &[seam], &[], rho);
+    assert_eq!(set.curves.len(), 1, "{:?}", set.stats);
+    let pts = &set.curves[0].points;
+    for p in pts {
+        assert_eq!(p[0].to_bits(), at.to_bits());
+        assert!((p[2] - 0.3).abs() < 0.2 * rho, "{p:?}");
+    }
+    for w in pts.windows(2) {
+        let d = ((w[1][1] - w[0][1]).powi(2) + (w[1][2] - w[0][2]).powi(2)).sqrt();
+        assert!(d > 0.4 * rho && d < 1.5 * rho, "step {d}");
+    }
+    let (y0, y1) = (
+        pts[0][1].min(pts[pts.len() - 1][1]),
+        pts[0][1].max(pts[pts.len() - 1][1]),
+    );
+    assert!(y0 < lo + rho && y1 > hi - rho, "covers {y0}..{y1}");
+}

@@ -15,9 +15,11 @@
 //! - A point on a seam is a point on the surface (the projection operator
 //!   [`PatchSurface`]) whose coordinate `axis` is exactly `at`: from a guess
 //!   on the plane, project onto the surface, then slide within the tangent
-//!   plane back onto the seam plane; repeat until the step vanishes. The
-//!   coordinate `axis` is then set to `at` bit for bit, so both sides agree
-//!   on which side of the plane every seam vertex lies. The projection
+//!   plane back onto the seam plane, never along the curve (a corrector
+//!   across the curve: the blend's own drift along the surface is dropped);
+//!   repeat until the step vanishes. The coordinate `axis` is then set to
+//!   `at` bit for bit, so both sides agree on which side of the plane
+//!   every seam vertex lies. The projection
 //!   also accepts a point between patch centres on both sides of the
 //!   plane that lies beyond the usual support ([`PatchSurface::project_across`]):
 //!   each tile owns the patches centred in its core, so the centres thin
@@ -743,6 +745,20 @@ fn onto_seam_why(
             d[i] = e - n[i] * along;
         }
         let mut y = [0, 1, 2].map(|i| p[i] + s * d[i]);
+        // A corrector in the curve's normal plane (the plane through x
+        // across the curve): the slide `d` has no part along the curve's
+        // tangent, so any such part of y − x is the projection's own
+        // drift. The blend projects along each patch's normal, and where
+        // those differ (a tight cylinder) it moves a surface point by a
+        // few percent of ρ along the surface on every call; iterated 32
+        // times that drift carried a step ρ ahead back onto the last
+        // point (judge's block, 4×4, seed 1, drilled hole below its rim:
+        // 0.06 ρ per call, 0.53 ρ in all, a "jump" stop that left an
+        // 8.5 ρ gap in the curve both tiles' fronts stopped short of).
+        if let Some(t) = seam_tangent(axis, n) {
+            let k = super::vec3::dot(sub(y, x), t);
+            y = [0, 1, 2].map(|i| y[i] - k * t[i]);
+        }
         if it >= 12 {
             // Near a crease the blended normal swings between the sheets
             // and the plain iteration can cycle: damped, it settles.
