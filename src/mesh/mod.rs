@@ -25,7 +25,9 @@ mod vec3;
 
 pub use front::{triangulate, MeshError, MeshOptions, MeshResult, MeshStats, VertexKind};
 pub use projection::{seeds_from_patch_graph, PatchSurface};
-pub(crate) use repair::{fill_band_holes, fill_seam_gaps, SEAM_GAP_MAX_DIHEDRAL_DEG};
+pub(crate) use repair::{
+    fill_band_holes, fill_seam_gaps, BAND_LONG_MAX_LOOP, SEAM_GAP_MAX_DIHEDRAL_DEG,
+};
 
 use crate::geom::Bounds3;
 

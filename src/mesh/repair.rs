@@ -50,6 +50,10 @@ const MAX_LOOP: usize = 72;
 /// ... or with a perimeter longer than this (× ρ): in a band of a merged
 /// mesh ([`fill_band_holes`]) ...
 const MAX_PERIMETER: f64 = 40.0;
+/// Most edges of a loop [`fill_band_holes`] is told is long (a slit the
+/// merge's band fill accepts past [`MAX_LOOP`] and [`MAX_PERIMETER`]),
+/// grown by rings included: the fill's DP is cubic, 160³ steps are few.
+pub(crate) const BAND_LONG_MAX_LOOP: usize = 160;
 /// ... and in a whole mesh ([`close_holes`]), where the holes the front
 /// leaves at three-face corners reach 45–57 ρ (the judge's stairs, 0.2 %,
 /// seeds 2 and 3) and openings meant to stay open are border lines, which
@@ -409,13 +413,18 @@ pub(crate) fn fill_seam_gaps(
 /// 0.2 %, seeds 1–3: without the retry boundary loops 1.3 / 7.0, crease
 /// precision 0.848 / 0.890; with it 0.7 / 6.3 loops, as with all vertices
 /// smooth, and 0.848 / 0.874; the retry capped at the repair's 60° fold
-/// 1.0 / 7.0 and 0.848 / 0.890). Adds no vertex and moves none.
+/// 1.0 / 7.0 and 0.848 / 0.890). A loop flagged in `long` (a slit the
+/// caller measured) is filled up to [`BAND_LONG_MAX_LOOP`] edges whatever
+/// its perimeter; the others up to [`MAX_LOOP`] edges and
+/// [`MAX_PERIMETER`] ρ. Adds no vertex and moves none.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn fill_band_holes(
     pos: &[V3],
     kinds: &[VertexKind],
     faces: &[[u32; 3]],
     chains: &[([u32; 2], LineKind)],
     loops: &[Vec<u32>],
+    long: &[bool],
     rho: f64,
     max_dihedral_deg: f64,
 ) -> BandFillResult {
@@ -437,8 +446,16 @@ pub(crate) fn fill_band_holes(
     let n0 = faces.len();
     let filled = loops
         .iter()
-        .map(|lp| {
-            if lp.len() < 3 || too_big(pos, lp, rho, MAX_PERIMETER) || !r.still_open(lp) {
+        .enumerate()
+        .map(|(i, lp)| {
+            let long = long.get(i).copied().unwrap_or(false);
+            r.max_loop = if long { BAND_LONG_MAX_LOOP } else { MAX_LOOP };
+            let big = if long {
+                lp.len() > BAND_LONG_MAX_LOOP
+            } else {
+                too_big(pos, lp, rho, MAX_PERIMETER)
+            };
+            if lp.len() < 3 || big || !r.still_open(lp) {
                 return false;
             }
             if r.repair(lp).is_some() {
@@ -508,6 +525,7 @@ impl<'a> Repair<'a> {
             max_rad: 0.0,
             max_dihedral: MAX_DIHEDRAL_DEG.to_radians(),
             max_rings: MAX_RINGS,
+            max_loop: MAX_LOOP,
         };
         r.removed = vec![false; r.faces.len()];
         for (&k, &kind) in cons {
@@ -665,6 +683,8 @@ struct Repair<'a> {
     max_dihedral: f64,
     /// Rings of faces a region grows by before giving up.
     max_rings: usize,
+    /// Most edges of a loop a fill spans (the hole's, grown by rings).
+    max_loop: usize,
 }
 
 /// How a hole's region grows by one ring: the faces across the loop's
@@ -757,7 +777,7 @@ impl Repair<'_> {
     /// Fills loop `lp` of the hole plus `region` and applies the fill if it
     /// passes.
     fn try_fill(&mut self, lp: &[u32], region: &BTreeSet<u32>) -> Option<(usize, usize)> {
-        if lp.len() > MAX_LOOP {
+        if lp.len() > self.max_loop {
             return None;
         }
         let polys = self.split_by_chains(lp, region)?;
@@ -1996,7 +2016,7 @@ mod tests {
         } else {
             kinds.iter_mut().for_each(|k| *k = VertexKind::Smooth);
         }
-        let res = fill_band_holes(&pos, &kinds, &faces, &chains, &loops, 1.0, 100.0);
+        let res = fill_band_holes(&pos, &kinds, &faces, &chains, &loops, &[false], 1.0, 100.0);
         assert_eq!(res.filled, vec![true]);
         assert!(!res.fills.is_empty());
         let live: Vec<[u32; 3]> = faces

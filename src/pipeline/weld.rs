@@ -70,7 +70,9 @@
 //! and the faces within 2 ρ of a seam plane for the crossing test, plus
 //! the band fill's window (≈ 140 B per band face, ≈ 28 faces per ρ of
 //! seam, for the seams of about one row of tiles: 1 M-point terrain, 8×8
-//! tiles, 68 k of the band's 299 k faces held at once). The spilled band
+//! tiles, 68 k of the band's 299 k faces held at once, measured before
+//! slits doubled the reach along the axis, see
+//! `BAND_FILL_MAX_SLIT_PERIMETER`). The spilled band
 //! takes disk until the merge ends: 25 B per face and 28 B per vertex
 //! before zstd (level 1). The output is a
 //! function of the files alone: the same bytes for any thread count and
@@ -1222,7 +1224,7 @@ struct BandFilled {
 
 /// Half the longest hole perimeter the band fill closes: no hole it fills
 /// spans more than this along the sweep axis.
-const BAND_FILL_MAX_EXTENT: f64 = BAND_FILL_MAX_PERIMETER / 2.0;
+const BAND_FILL_MAX_EXTENT: f64 = BAND_FILL_MAX_SLIT_PERIMETER / 2.0;
 
 /// The band fill (issue #6 item 2) as a sweep: band faces arrive tile by
 /// tile in the order of their lowest coordinate along the sweep axis, and
@@ -1234,7 +1236,8 @@ const BAND_FILL_MAX_EXTENT: f64 = BAND_FILL_MAX_PERIMETER / 2.0;
 /// The holes are the closed boundary loops of the welded mesh inside the
 /// band that reach a seam vertex or run through the faces of two tiles,
 /// with at most [`BAND_FILL_MAX_LOOP`] edges and
-/// [`BAND_FILL_MAX_PERIMETER`] ρ of perimeter; each is filled by
+/// [`BAND_FILL_MAX_PERIMETER`] ρ of perimeter, or a slit
+/// ([`is_slit`]) up to [`BAND_FILL_MAX_SLIT_PERIMETER`] ρ; each is filled by
 /// [`mesh::fill_band_holes`] (the repair stage's fill and checks, folds up
 /// to [`mesh::SEAM_GAP_MAX_DIHEDRAL_DEG`] as for the tiles' seam-gap
 /// fills; at the repair's own 60° the judge's block at 4×4 kept 7 of its 9
@@ -1373,7 +1376,7 @@ impl<'a> BandSweep<'a> {
             .collect();
         starts.sort_unstable();
         let mut seen: HashSet<u32> = HashSet::new();
-        let mut holes: Vec<(f64, Vec<u32>, Vec<u32>)> = Vec::new();
+        let mut holes: Vec<(f64, Vec<u32>, Vec<u32>, bool)> = Vec::new();
         for s0 in starts {
             if seen.contains(&s0) {
                 continue;
@@ -1425,8 +1428,12 @@ impl<'a> BandSweep<'a> {
             // band vertices cannot meet one unseen (a rim face needs just one
             // vertex in the band, so its others may lie beyond).
             let inside = lp.iter().all(|&v| self.fill.near(self.p(v)));
-            if inside && (at_seam || tiles.len() > 1) && perim <= BAND_FILL_MAX_PERIMETER * rho {
-                holes.push((top, lp, rim));
+            let small = perim <= BAND_FILL_MAX_PERIMETER * rho;
+            let slit = !small
+                && perim <= BAND_FILL_MAX_SLIT_PERIMETER * rho
+                && is_slit(&lp.iter().map(|&v| self.p(v)).collect::<Vec<_>>(), rho);
+            if inside && (at_seam || tiles.len() > 1) && (small || slit) {
+                holes.push((top, lp, rim, slit));
             }
         }
         drop(out);
@@ -1490,18 +1497,20 @@ impl<'a> BandSweep<'a> {
         chains.dedup();
         let lloops: Vec<Vec<u32>> = holes
             .iter()
-            .map(|(_, lp, _)| lp.iter().map(|g| local[g]).collect())
+            .map(|(_, lp, _, _)| lp.iter().map(|g| local[g]).collect())
             .collect();
+        let long: Vec<bool> = holes.iter().map(|h| h.3).collect();
         let res = mesh::fill_band_holes(
             &pos,
             &kinds,
             &faces,
             &chains,
             &lloops,
+            &long,
             rho,
             mesh::SEAM_GAP_MAX_DIHEDRAL_DEG,
         );
-        for ((_, _, rim), &ok) in holes.iter().zip(&res.filled) {
+        for ((_, _, rim, _), &ok) in holes.iter().zip(&res.filled) {
             if ok {
                 self.out.holes += 1;
                 self.out
@@ -1600,8 +1609,9 @@ fn fill_comps(res: &BandFilled, comp: impl Fn(u32) -> u32, dsu: &mut Dsu, nc: u3
         .collect()
 }
 
-/// Longest boundary loop (edges) the band fill walks.
-const BAND_FILL_MAX_LOOP: usize = 72;
+/// Longest boundary loop (edges) the band fill walks: a slit
+/// ([`is_slit`]) the fill may take.
+const BAND_FILL_MAX_LOOP: usize = mesh::BAND_LONG_MAX_LOOP;
 /// Longest hole (perimeter, × ρ) the band fill closes. The fill adds no
 /// vertex, so a big hole gets long triangles that fold against its rim:
 /// the judge's block and room at 4×4, halo 2σ, seeds 1–3 (means, loops
@@ -1610,6 +1620,60 @@ const BAND_FILL_MAX_LOOP: usize = 72;
 /// sharp edge on a fill face); 30 ρ 1.0 / 6.7 loops, 0.791 / 0.784;
 /// 20 ρ 3.0 / 7.7 loops, 0.797 / 0.793.
 const BAND_FILL_MAX_PERIMETER: f64 = 30.0;
+/// Longest slit ([`is_slit`], perimeter × ρ) the band fill closes. A
+/// slit's fill spans its width, not its length, so the long triangles the
+/// perimeter cap keeps out do not arise. Slits are what two fronts leave
+/// that ran side by side up to a seam without meeting: the judge's block
+/// at 4×4, halo 2σ, 12 draws, has four of its six seam loops as slits
+/// along the drilled hole's rim (31-87 edges, 30-111 ρ, 1-3 ρ wide, where
+/// a tile's crease line runs 1.5-5 ρ off the rim): the 19- and 31-edge
+/// ones close, no fill of the 23-edge one passes the checks, and the
+/// 111 ρ one runs twice through split seam vertices. Half of it bounds how far along the sweep axis a hole reaches
+/// (the window the sweep holds: 30 ρ, twice the 15 ρ of the plain cap;
+/// the module doc's peak was measured with 15 ρ).
+const BAND_FILL_MAX_SLIT_PERIMETER: f64 = 60.0;
+/// A slit's width (× ρ): most loop vertices have one across it this close.
+const BAND_FILL_SLIT_WIDTH: f64 = 3.0;
+/// ... that many of them (the rest lie around its two ends, or where it
+/// widens a little).
+const BAND_FILL_SLIT_SHARE: f64 = 0.8;
+
+/// Whether the closed loop `p` is a slit: at least
+/// [`BAND_FILL_SLIT_SHARE`] of its vertices have another loop vertex
+/// within [`BAND_FILL_SLIT_WIDTH`] ρ *across* the loop, one that lies at
+/// least 1.5 times as far along the loop as in space (a neighbour along a
+/// side lies about as far along it as in space; one across a slit lies
+/// around its end). A round hole's vertices have their nearest vertex
+/// across it a diameter away; the vertices at a slit's ends have none.
+fn is_slit(p: &[[f64; 3]], rho: f64) -> bool {
+    let n = p.len();
+    if n < 3 {
+        return false;
+    }
+    let d = |a: [f64; 3], b: [f64; 3]| {
+        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    };
+    // Arc length from vertex 0 to each vertex, and the whole loop.
+    let mut s = Vec::with_capacity(n);
+    let mut acc = 0.0;
+    for i in 0..n {
+        s.push(acc);
+        acc += d(p[i], p[(i + 1) % n]);
+    }
+    let total = acc;
+    let width = BAND_FILL_SLIT_WIDTH * rho;
+    let across = (0..n)
+        .filter(|&i| {
+            (0..n).any(|j| {
+                let e = d(p[i], p[j]);
+                let along = (s[i] - s[j]).abs();
+                let arc = along.min(total - along);
+                i != j && e <= width && arc >= 1.5 * e
+            })
+        })
+        .count();
+    across as f64 >= BAND_FILL_SLIT_SHARE * n as f64
+}
 
 impl Plan {
     /// Faces written: the tiles' less those the band fill removed, and its own.
@@ -3085,5 +3149,100 @@ mod tests {
             "held {} of {total} band faces",
             swept.peak
         );
+    }
+
+    /// A flat grid z = 0 of unit cells, `n` columns by `m` rows, one seam
+    /// at x = 20 between two tiles, the cells `missing(i, j)` left out: the
+    /// band faces (one window), the seam vertices and the band.
+    #[allow(clippy::type_complexity)]
+    fn grid_band(
+        n: i32,
+        m: i32,
+        missing: impl Fn(i32, i32) -> bool,
+    ) -> (Vec<BandFace>, Vec<(u32, [f64; 3])>, HashSet<u32>, FillBand) {
+        let fill = FillBand {
+            planes: vec![(0, 20.0)],
+            width: BAND_FILL_RHO,
+            rho: 1.0,
+            axis: 0,
+            creases: CreaseSegs::default(),
+        };
+        let id = |i: i32, j: i32| (i * (m + 1) + j) as u32;
+        let pos: Vec<[f64; 3]> = (0..=n)
+            .flat_map(|i| (0..=m).map(move |j| [i as f64, j as f64, 0.0]))
+            .collect();
+        let mut faces: Vec<([u32; 3], u32)> = Vec::new();
+        for i in 0..n {
+            for j in 0..m {
+                if missing(i, j) {
+                    continue;
+                }
+                let cell = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)];
+                for tri in [[0, 1, 2], [0, 2, 3]] {
+                    let q = tri.map(|k| cell[k]);
+                    faces.push((q.map(|(a, b)| id(a, b)), u32::from(i >= 20)));
+                }
+            }
+        }
+        let mut count: HashMap<u64, u32> = HashMap::new();
+        for (f, _) in &faces {
+            for k in 0..3 {
+                *count.entry(ekey(f[k], f[(k + 1) % 3])).or_default() += 1;
+            }
+        }
+        let seam: HashSet<u32> = (0..=m).map(|j| id(20, j)).collect();
+        let band: Vec<BandFace> = faces
+            .iter()
+            .enumerate()
+            .filter(|(_, (f, _))| f.iter().any(|&v| fill.near(pos[v as usize])))
+            .map(|(fi, &(f, t))| BandFace {
+                gface: fi as u32,
+                tile: t,
+                comp: t,
+                f,
+                single: [0, 1, 2].map(|k| count[&ekey(f[k], f[(k + 1) % 3])] == 1),
+                removed: false,
+            })
+            .collect();
+        let vpos = band
+            .iter()
+            .flat_map(|bf| bf.f)
+            .map(|v| (v, pos[v as usize]))
+            .collect();
+        (band, vpos, seam, fill)
+    }
+
+    #[test]
+    fn a_slit_past_the_perimeter_cap_is_filled_a_wide_hole_is_not() {
+        // A slit one cell wide and 24 long (perimeter 50 ρ, over the
+        // 30 ρ cap) beside the seam, its side on seam vertices, as two
+        // fronts leave that ran up to a seam side by side without
+        // meeting; and a hole 8 × 10 (perimeter 36 ρ) across the seam.
+        let slit = |i: i32, j: i32| i == 20 && (2..26).contains(&j);
+        let wide = |i: i32, j: i32| (15..23).contains(&i) && (30..40).contains(&j);
+        let ring = |w: i32, h: i32| -> Vec<[f64; 3]> {
+            let mut p = Vec::new();
+            p.extend((0..w).map(|i| [i as f64, 0.0, 0.0]));
+            p.extend((0..h).map(|j| [w as f64, j as f64, 0.0]));
+            p.extend((0..w).map(|i| [(w - i) as f64, h as f64, 0.0]));
+            p.extend((0..h).map(|j| [0.0, (h - j) as f64, 0.0]));
+            p
+        };
+        assert!(is_slit(&ring(1, 24), 1.0));
+        assert!(!is_slit(&ring(8, 10), 1.0));
+        for (name, missing, holes) in [
+            ("slit", &slit as &dyn Fn(i32, i32) -> bool, 1),
+            ("wide", &wide, 0),
+        ] {
+            let (band, vpos, seam, fill) = grid_band(40, 44, missing);
+            let mut sweep = BandSweep::new(&fill, &seam, 2f64.sqrt());
+            sweep.add(band, vpos);
+            let res = sweep.finish();
+            assert_eq!(res.holes, holes, "{name}");
+            if holes > 0 {
+                // 24 cells of two triangles each, spanning the slit.
+                assert_eq!(res.faces.len(), 48, "{name}");
+            }
+        }
     }
 }
