@@ -145,6 +145,9 @@ pub struct MeshStats {
     pub repaired_holes: usize,
     pub repair_removed_faces: usize,
     pub repair_added_faces: usize,
+    /// Small open components the repair removed (pieces of a sheet beside
+    /// the main surface; their faces count in `repair_removed_faces`).
+    pub repair_dropped_islands: usize,
     /// Smooth vertices beside crease chains moved by the relaxation that
     /// follows the repair.
     pub relaxed_vertices: usize,
@@ -1691,10 +1694,11 @@ impl<'s> Mesher<'s> {
             self.rho,
             self.clip,
         );
-        if st.closed == 0 {
+        if st.closed == 0 && st.islands == 0 {
             return;
         }
         self.stats.repaired_holes += st.closed;
+        self.stats.repair_dropped_islands += st.islands;
         self.stats.repair_removed_faces += st.removed_faces;
         self.stats.repair_added_faces += st.added_faces;
         for v in &mut self.verts {

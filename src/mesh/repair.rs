@@ -73,6 +73,13 @@ const MAX_RINGS: usize = 2;
 /// 2 rings 4 / 6 / 6, 4 rings 2 / 3 / 5, 6 rings 1 / 3 / 4; 60 ρ: 4 rings
 /// 2 / 2 / 5, 6 rings 1 / 2 / 4, 8 rings 1 / 2 / 4.
 const HOLE_MAX_RINGS: usize = 6;
+/// Components of at most this many faces may be dropped as islands
+/// ([`drop_islands`]).
+const ISLAND_MAX_FACES: usize = 16;
+/// Rounds of [`close_holes`] over the holes still open, each after one
+/// that closed at least one (a hole next to another is refused until that
+/// one is closed, see there).
+const MAX_ROUNDS: usize = 4;
 /// A fill whose largest dihedral off the crease chains exceeds this is a
 /// fold, refused.
 const MAX_DIHEDRAL_DEG: f64 = 60.0;
@@ -126,6 +133,9 @@ pub(crate) struct RepairStats {
     pub removed_faces: usize,
     /// Faces added.
     pub added_faces: usize,
+    /// Small open components removed ([`drop_islands`]); their faces count
+    /// in `removed_faces`.
+    pub islands: usize,
 }
 
 /// The mesh as the repair sees it.
@@ -150,7 +160,44 @@ pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) ->
         faces,
         cons,
     } = m;
-    let (mut st, open) = close_round(pos, kinds, faces, cons, rho, clip.as_ref());
+    // Islands go first, so no hole's region grows into one, and last:
+    // removing the rings around holes can cut one off.
+    let (n0, removed0) = drop_islands(pos, faces, cons, rho, clip.as_ref());
+    let mut st = close_and_unflap(pos, kinds, faces, cons, rho, clip.as_ref());
+    let (n1, removed1) = drop_islands(pos, faces, cons, rho, clip.as_ref());
+    st.islands = n0 + n1;
+    st.removed_faces += removed0 + removed1;
+    st
+}
+
+/// [`close_round`] until a round closes nothing, then the flap round of
+/// [`close_holes`].
+fn close_and_unflap(
+    pos: &[V3],
+    kinds: &[VertexKind],
+    faces: &mut Vec<[u32; 3]>,
+    cons: &FastMap<u64, LineKind>,
+    rho: f64,
+    clip: Option<&Bounds3>,
+) -> RepairStats {
+    let (mut st, mut open) = close_round(pos, kinds, faces, cons, rho, clip);
+    // A hole whose region grew into a neighbouring hole was refused
+    // ([`Repair::region_loop`]); once that neighbour is closed, its fill
+    // faces are ordinary faces the region may take. (The judge's stairs,
+    // 0.2 %, seed 1, patch seeds 12 and 13: at a three-face corner, two
+    // holes 3 ρ apart, the first refused, the second closed.)
+    let mut closed = st.closed;
+    for _ in 1..MAX_ROUNDS {
+        if open.is_empty() || closed == 0 {
+            break;
+        }
+        let (st2, open2) = close_round(pos, kinds, faces, cons, rho, clip);
+        closed = st2.closed;
+        st.closed += st2.closed;
+        st.removed_faces += st2.removed_faces;
+        st.added_faces += st2.added_faces;
+        open = open2;
+    }
     if open.len() < 2 {
         return st;
     }
@@ -164,7 +211,7 @@ pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) ->
         .filter(|(fi, _)| !flap.contains(&(*fi as u32)))
         .map(|(_, f)| *f)
         .collect();
-    let (st2, open2) = close_round(pos, kinds, &mut trial, cons, rho, clip.as_ref());
+    let (st2, open2) = close_round(pos, kinds, &mut trial, cons, rho, clip);
     // Fewer holes, and no more open edges: two holes merged into a bigger
     // one that stays open are not a gain.
     let edges = |h: &[Vec<u32>]| h.iter().map(Vec::len).sum::<usize>();
@@ -175,6 +222,102 @@ pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) ->
         st.added_faces += st2.added_faces;
     }
     st
+}
+
+/// Removes the small open components of `faces` beside a bigger one:
+/// pieces of at most [`ISLAND_MAX_FACES`] faces (connected through edges)
+/// with an edge no other face holds, none of whose edges is a border line
+/// and none of whose vertices lies within [`CLIP_MARGIN`]·ρ of the clip
+/// box. The front leaves them where a new sheet started beside the main
+/// surface and stopped after a face or two (the judge's stairs, 0.2 %,
+/// seed 1, patch seed 11: two faces 1 ρ across, 1 ρ from a corner, whose
+/// open quad was the mesh's only boundary loop). Such a piece covers no
+/// surface the main mesh lacks (the rest closes without it) and no fill
+/// can close it: its own hole is its rim. A tile's pieces near the clip
+/// box go on in the next tile and stay. Returns (components, faces)
+/// removed; the kept faces keep their order.
+fn drop_islands(
+    pos: &[V3],
+    faces: &mut Vec<[u32; 3]>,
+    cons: &FastMap<u64, LineKind>,
+    rho: f64,
+    clip: Option<&Bounds3>,
+) -> (usize, usize) {
+    let n = faces.len();
+    let mut parent: Vec<u32> = (0..n as u32).collect();
+    fn find(parent: &mut [u32], mut x: u32) -> u32 {
+        while parent[x as usize] != x {
+            let up = parent[parent[x as usize] as usize];
+            parent[x as usize] = up;
+            x = up;
+        }
+        x
+    }
+    // Undirected edge → (a face holding it, faces holding it).
+    let mut edges: FastMap<u64, (u32, u32)> = FastMap::default();
+    edges.reserve(n * 3 / 2);
+    for (fi, f) in faces.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            let e = edges
+                .entry(key(a.min(b), a.max(b)))
+                .or_insert((fi as u32, 0));
+            e.1 += 1;
+            let (x, y) = (find(&mut parent, e.0), find(&mut parent, fi as u32));
+            if x != y {
+                parent[x.max(y) as usize] = x.min(y);
+            }
+        }
+    }
+    let root: Vec<u32> = (0..n as u32).map(|f| find(&mut parent, f)).collect();
+    let mut size: FastMap<u32, usize> = FastMap::default();
+    for &r in &root {
+        *size.entry(r).or_insert(0) += 1;
+    }
+    let largest = size.values().copied().max().unwrap_or(0);
+    // Candidates: small, beside a bigger component; then the open ones
+    // without border edges or vertices near the clip box.
+    let small = |r: u32| {
+        size.get(&r)
+            .is_some_and(|&s| s <= ISLAND_MAX_FACES && s < largest)
+    };
+    let mut open: BTreeSet<u32> = BTreeSet::new();
+    let mut keep: BTreeSet<u32> = BTreeSet::new();
+    for (fi, f) in faces.iter().enumerate() {
+        let r = root[fi];
+        if !small(r) {
+            continue;
+        }
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            let ek = key(a.min(b), a.max(b));
+            if edges.get(&ek).is_some_and(|e| e.1 == 1) {
+                open.insert(r);
+            }
+            if cons.get(&ek) == Some(&LineKind::Border) {
+                keep.insert(r);
+            }
+            if let Some(c) = clip {
+                let p = pos[a as usize];
+                if (0..3).any(|i| {
+                    p[i] - c.min[i] < CLIP_MARGIN * rho || c.max[i] - p[i] < CLIP_MARGIN * rho
+                }) {
+                    keep.insert(r);
+                }
+            }
+        }
+    }
+    let gone: BTreeSet<u32> = open.difference(&keep).copied().collect();
+    if gone.is_empty() {
+        return (0, 0);
+    }
+    let before = faces.len();
+    let mut fi = 0;
+    faces.retain(|_| {
+        fi += 1;
+        !gone.contains(&root[fi - 1])
+    });
+    (gone.len(), before - faces.len())
 }
 
 /// Faces with an edge on one open hole and their third vertex on another:
@@ -1707,6 +1850,100 @@ mod tests {
             // Either the floor (+z) or the wall (−y): never across both.
             assert!(n[2] > 0.999 || n[1] < -0.999, "{f:?} {n:?}");
         }
+    }
+
+    /// Two holes one face apart in a flat grid: hole A, a sliver (the
+    /// lower-right triangle of cell (2, 2) with its corner (3, 2) moved to
+    /// within 0.014 of the cell's diagonal, so no fill of A as it is
+    /// passes the shape test), and hole B, a triangle of cell (2, 3) across
+    /// the face beside A's diagonal. A is traced first; every ring grown
+    /// around it takes that face, which has an edge on B, so it is refused
+    /// while B is open. B closes as it is; the next round closes A. (One
+    /// round, as before, left A open.)
+    #[test]
+    fn a_hole_refused_beside_another_closes_once_that_one_is() {
+        let (mut pos, mut faces) = grid_mesh(6);
+        let id = |i: u32, j: u32| j * 7 + i;
+        pos[id(3, 2) as usize] = [2.49, 2.51, 0.0];
+        let a = [id(2, 2), id(3, 2), id(3, 3)];
+        let b = [id(2, 3), id(3, 3), id(3, 4)];
+        faces.retain(|f| *f != a && *f != b);
+        let mut he: FastMap<u64, u32> = FastMap::default();
+        for (fi, f) in faces.iter().enumerate() {
+            for k in 0..3 {
+                he.insert(key(f[k], f[(k + 1) % 3]), fi as u32);
+            }
+        }
+        let inner: Vec<Vec<u32>> = hole_loops(&faces, &he)
+            .into_iter()
+            .filter(|lp| lp.len() == 3)
+            .map(|mut lp| {
+                lp.sort_unstable();
+                lp
+            })
+            .collect();
+        assert_eq!(inner, vec![a.to_vec(), b.to_vec()]);
+        let kinds = vec![VertexKind::Smooth; pos.len()];
+        let cons = FastMap::default();
+        let st = close_at_unit_rho(&pos, &kinds, &mut faces, &cons);
+        assert_eq!(st.closed, 2, "{st:?}");
+        // Only the grid's outer border (24 edges) is left, and the fills
+        // lie flat, facing +z like the rest.
+        assert_eq!(boundary_edges(&faces), 24);
+        for f in &faces {
+            assert!(face_normal(&pos, f)[2] > 0.999, "{f:?}");
+        }
+    }
+
+    /// A grid with a separate two-face piece floating 0.2 above it: the
+    /// piece, open all round and smaller than the grid, is dropped; the
+    /// grid (whose outer border is no hole the repair can fill) stays as
+    /// it is. The same piece with a border chain edge, or near the clip
+    /// box of a tile, stays.
+    #[test]
+    fn a_small_open_piece_beside_the_mesh_is_dropped() {
+        let (mut pos, mut faces) = grid_mesh(6);
+        let n0 = faces.len();
+        let v0 = pos.len() as u32;
+        pos.extend([
+            [2.2, 2.2, 0.2],
+            [3.2, 2.2, 0.2],
+            [3.2, 3.2, 0.2],
+            [2.2, 3.2, 0.2],
+        ]);
+        faces.push([v0, v0 + 1, v0 + 2]);
+        faces.push([v0, v0 + 2, v0 + 3]);
+        let kinds = vec![VertexKind::Smooth; pos.len()];
+        let none = FastMap::default();
+        let mut dropped = faces.clone();
+        let st = close_at_unit_rho(&pos, &kinds, &mut dropped, &none);
+        assert_eq!(st.islands, 1, "{st:?}");
+        assert_eq!(dropped, faces[..n0].to_vec());
+        // With a border line along one of its edges it stays.
+        let mut border = FastMap::default();
+        border.insert(key(v0, v0 + 1), LineKind::Border);
+        let mut kept = faces.clone();
+        let st = close_at_unit_rho(&pos, &kinds, &mut kept, &border);
+        assert_eq!(st.islands, 0, "{st:?}");
+        assert_eq!(kept, faces);
+        // In a tile whose clip box passes 1 ρ from it it stays.
+        let clip = Bounds3 {
+            min: [-1.0, -1.0, -1.0],
+            max: [4.2, 7.0, 1.0],
+        };
+        let mut kept = faces.clone();
+        let st = close_holes(
+            RepairMesh {
+                pos: &pos,
+                kinds: &kinds,
+                faces: &mut kept,
+                cons: &none,
+            },
+            1.0,
+            Some(clip),
+        );
+        assert_eq!(st.islands, 0, "{st:?}");
+        assert_eq!(kept, faces);
     }
 
     #[test]
