@@ -31,9 +31,15 @@
 //!    (the judge's self-intersection test).
 //!
 //! The first `k` that passes wins. Holes touching the clip box (a tile's
-//! seams, which are open on purpose) are left alone. Holes still open after
-//! that are tried once more without the faces bridging two of them
-//! ([`flaps`]), a fold no region of one hole can remove.
+//! seams, which are open on purpose) are left alone. The holes still open
+//! are tried again while a round closes one (a hole whose region reached a
+//! neighbouring hole may pass once that one is closed), then once more
+//! without the faces bridging two of them ([`flaps`]), a fold no region of
+//! one hole can remove, and last with folds up to
+//! [`LAST_MAX_DIHEDRAL_DEG`], the fill with the shortest folded length
+//! winning (a hole across a crease the feature lines missed). Small open
+//! components beside the mesh are removed before and after
+//! ([`drop_islands`]).
 
 use std::collections::BTreeSet;
 
@@ -83,6 +89,21 @@ const MAX_ROUNDS: usize = 4;
 /// A fill whose largest dihedral off the crease chains exceeds this is a
 /// fold, refused.
 const MAX_DIHEDRAL_DEG: f64 = 60.0;
+/// The largest fold of a last round over the holes every fill within
+/// [`MAX_DIHEDRAL_DEG`] left open. They sit where the feature lines missed
+/// a crease (the judge's stairs, 0.2 %, seed 1, patch seed 12: most of a
+/// step's nosing, 0.29 m, and of the riser edge below it without a line;
+/// block seed 2, patch seed 11: a stretch of a drilled hole's rim, true rim
+/// points up to 0.14 m from any line), so the surface folds by the
+/// crease's 90° off any chain; the fills that closed them folded 85° and
+/// 90°. A crack through a closed solid costs more than a fold. (Ranked by
+/// the largest dihedral, as the other rounds, the block's fill added 1.0 m
+/// of false sharp edges, precision 0.861 → 0.829 on that draw; by folded
+/// length 0.38 m, 0.847.)
+const LAST_MAX_DIHEDRAL_DEG: f64 = 100.0;
+/// An edge whose weighted dihedral exceeds this shows as a sharp edge (the
+/// judge's threshold); what the last round's fills keep short.
+const FOLD_DEG: f64 = 25.0;
 /// The dihedral across a crease chain edge (or a chord between two feature
 /// vertices) counts this much: a crease is meant to fold.
 const CREASE_WEIGHT: f64 = 0.1;
@@ -163,7 +184,21 @@ pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) ->
     // Islands go first, so no hole's region grows into one, and last:
     // removing the rings around holes can cut one off.
     let (n0, removed0) = drop_islands(pos, faces, cons, rho, clip.as_ref());
-    let mut st = close_and_unflap(pos, kinds, faces, cons, rho, clip.as_ref());
+    let (mut st, open) = close_and_unflap(pos, kinds, faces, cons, rho, clip.as_ref());
+    if !open.is_empty() {
+        let (st2, _) = close_round(
+            pos,
+            kinds,
+            faces,
+            cons,
+            rho,
+            clip.as_ref(),
+            LAST_MAX_DIHEDRAL_DEG,
+        );
+        st.closed += st2.closed;
+        st.removed_faces += st2.removed_faces;
+        st.added_faces += st2.added_faces;
+    }
     let (n1, removed1) = drop_islands(pos, faces, cons, rho, clip.as_ref());
     st.islands = n0 + n1;
     st.removed_faces += removed0 + removed1;
@@ -171,7 +206,7 @@ pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) ->
 }
 
 /// [`close_round`] until a round closes nothing, then the flap round of
-/// [`close_holes`].
+/// [`close_holes`]; the stats and the holes left open.
 fn close_and_unflap(
     pos: &[V3],
     kinds: &[VertexKind],
@@ -179,8 +214,8 @@ fn close_and_unflap(
     cons: &FastMap<u64, LineKind>,
     rho: f64,
     clip: Option<&Bounds3>,
-) -> RepairStats {
-    let (mut st, mut open) = close_round(pos, kinds, faces, cons, rho, clip);
+) -> (RepairStats, Vec<Vec<u32>>) {
+    let (mut st, mut open) = close_round(pos, kinds, faces, cons, rho, clip, MAX_DIHEDRAL_DEG);
     // A hole whose region grew into a neighbouring hole was refused
     // ([`Repair::region_loop`]); once that neighbour is closed, its fill
     // faces are ordinary faces the region may take. (The judge's stairs,
@@ -191,7 +226,7 @@ fn close_and_unflap(
         if open.is_empty() || closed == 0 {
             break;
         }
-        let (st2, open2) = close_round(pos, kinds, faces, cons, rho, clip);
+        let (st2, open2) = close_round(pos, kinds, faces, cons, rho, clip, MAX_DIHEDRAL_DEG);
         closed = st2.closed;
         st.closed += st2.closed;
         st.removed_faces += st2.removed_faces;
@@ -199,11 +234,11 @@ fn close_and_unflap(
         open = open2;
     }
     if open.len() < 2 {
-        return st;
+        return (st, open);
     }
     let flap = flaps(faces, &open);
     if flap.is_empty() {
-        return st;
+        return (st, open);
     }
     let mut trial: Vec<[u32; 3]> = faces
         .iter()
@@ -211,7 +246,7 @@ fn close_and_unflap(
         .filter(|(fi, _)| !flap.contains(&(*fi as u32)))
         .map(|(_, f)| *f)
         .collect();
-    let (st2, open2) = close_round(pos, kinds, &mut trial, cons, rho, clip);
+    let (st2, open2) = close_round(pos, kinds, &mut trial, cons, rho, clip, MAX_DIHEDRAL_DEG);
     // Fewer holes, and no more open edges: two holes merged into a bigger
     // one that stays open are not a gain.
     let edges = |h: &[Vec<u32>]| h.iter().map(Vec::len).sum::<usize>();
@@ -220,20 +255,21 @@ fn close_and_unflap(
         st.closed += open.len() - open2.len();
         st.removed_faces += flap.len() + st2.removed_faces;
         st.added_faces += st2.added_faces;
+        open = open2;
     }
-    st
+    (st, open)
 }
 
 /// Removes the small open components of `faces` beside a bigger one:
 /// pieces of at most [`ISLAND_MAX_FACES`] faces (connected through edges)
 /// with an edge no other face holds, none of whose edges is a border line
 /// and none of whose vertices lies within [`CLIP_MARGIN`]·ρ of the clip
-/// box. The front leaves them where a new sheet started beside the main
-/// surface and stopped after a face or two (the judge's stairs, 0.2 %,
-/// seed 1, patch seed 11: two faces 1 ρ across, 1 ρ from a corner, whose
-/// open quad was the mesh's only boundary loop). Such a piece covers no
-/// surface the main mesh lacks (the rest closes without it) and no fill
-/// can close it: its own hole is its rim. A tile's pieces near the clip
+/// box. The judge's stairs, 0.2 %, seed 1, patch seed 11: the front left
+/// a 9-face piece beside a cluster of holes at a corner, and the repair of
+/// those holes cut off another of two faces, 1 ρ across, whose open quad
+/// was then the mesh's only boundary loop. Such a piece covers no surface
+/// the main mesh lacks (the rest closes without it) and no fill can close
+/// it: its own hole is its rim. A tile's pieces near the clip
 /// box go on in the next tile and stay. Returns (components, faces)
 /// removed; the kept faces keep their order.
 fn drop_islands(
@@ -365,6 +401,7 @@ fn close_round(
     cons: &FastMap<u64, LineKind>,
     rho: f64,
     clip: Option<&Bounds3>,
+    max_dihedral_deg: f64,
 ) -> (RepairStats, Vec<Vec<u32>>) {
     let mut st = RepairStats::default();
     let mut open = Vec::new();
@@ -381,6 +418,9 @@ fn close_round(
     }
     let mut r = Repair::new(pos, kinds, cons, std::mem::take(faces), he, rho);
     r.max_rings = HOLE_MAX_RINGS;
+    r.max_dihedral = max_dihedral_deg.to_radians();
+    // The last round, beyond the ordinary limit, ranks by folded length.
+    r.min_folds = max_dihedral_deg > MAX_DIHEDRAL_DEG;
     for lp in loops {
         if opens_border(pos, kinds, cons, &lp, rho) {
             continue;
@@ -651,6 +691,7 @@ impl<'a> Repair<'a> {
             max_rad: 0.0,
             max_dihedral: MAX_DIHEDRAL_DEG.to_radians(),
             max_rings: MAX_RINGS,
+            min_folds: false,
         };
         r.removed = vec![false; r.faces.len()];
         for (&k, &kind) in cons {
@@ -808,6 +849,11 @@ struct Repair<'a> {
     max_dihedral: f64,
     /// Rings of faces a region grows by before giving up.
     max_rings: usize,
+    /// Rank fills within `max_dihedral` by their folded length (the
+    /// length of their edges, loop edges included, whose weighted dihedral
+    /// exceeds [`FOLD_DEG`]) instead of their largest dihedral (the last
+    /// round of [`close_holes`]).
+    min_folds: bool,
 }
 
 /// How a hole's region grows by one ring: the faces across the loop's
@@ -821,10 +867,12 @@ enum Grow {
 }
 
 /// The best triangulation of a sub-polygon: (largest weighted dihedral,
-/// area, apex index).
+/// folded length, area, apex index).
 #[derive(Clone, Copy)]
 struct Cell {
     dih: f64,
+    /// Folded length (see [`Repair::min_folds`]).
+    fold: f64,
     area: f64,
     apex: u32,
 }
@@ -1210,14 +1258,14 @@ impl Repair<'_> {
                     }
                     let (l, r) = (
                         if m == i + 1 {
-                            Some((0.0, 0.0))
+                            Some((0.0, 0.0, 0.0))
                         } else {
-                            w[idx(i, m)].map(|c| (c.dih, c.area))
+                            w[idx(i, m)].map(|c| (c.dih, c.fold, c.area))
                         },
                         if j == m + 1 {
-                            Some((0.0, 0.0))
+                            Some((0.0, 0.0, 0.0))
                         } else {
-                            w[idx(m, j)].map(|c| (c.dih, c.area))
+                            w[idx(m, j)].map(|c| (c.dih, c.fold, c.area))
                         },
                     );
                     let (Some(l), Some(r)) = (l, r) else { continue };
@@ -1228,24 +1276,43 @@ impl Repair<'_> {
                         continue;
                     }
                     let mut dih = l.0.max(r.0);
-                    for (x, y) in [(i, m), (m, j)] {
-                        if let Some(no) = sub_normal(&w, x, y) {
-                            dih = dih.max(self.dihedral(nt, no, lp[x], lp[y]));
+                    let mut fold = l.1 + r.1;
+                    // The closing loop edge n−1 → 0 belongs to the top cell.
+                    let edges = [(i, m), (m, j), (n - 1, 0)];
+                    let k = if i == 0 && j == n - 1 { 3 } else { 2 };
+                    for &(x, y) in &edges[..k] {
+                        let no = if (x, y) == (n - 1, 0) {
+                            outer[n - 1]
+                        } else {
+                            sub_normal(&w, x, y)
+                        };
+                        if let Some(no) = no {
+                            let d = self.dihedral(nt, no, lp[x], lp[y]);
+                            dih = dih.max(d);
+                            if d > FOLD_DEG.to_radians() {
+                                fold += dist(pts[x], pts[y]);
+                            }
                         }
                     }
-                    if i == 0 && j == n - 1 {
-                        if let Some(no) = outer[n - 1] {
-                            dih = dih.max(self.dihedral(nt, no, lp[n - 1], lp[0]));
-                        }
+                    if self.min_folds && dih > self.max_dihedral {
+                        continue;
                     }
                     let area =
-                        l.1 + r.1 + 0.5 * norm(cross(sub(pts[m], pts[i]), sub(pts[j], pts[i])));
+                        l.2 + r.2 + 0.5 * norm(cross(sub(pts[m], pts[i]), sub(pts[j], pts[i])));
                     let c = Cell {
                         dih,
+                        fold,
                         area,
                         apex: m as u32,
                     };
-                    if best.is_none_or(|b| (c.dih, c.area) < (b.dih, b.area)) {
+                    let rank = |c: &Cell| {
+                        if self.min_folds {
+                            (c.fold, c.area)
+                        } else {
+                            (c.dih, c.area)
+                        }
+                    };
+                    if best.is_none_or(|b| rank(&c) < rank(&b)) {
                         best = Some(c);
                     }
                 }
@@ -1668,6 +1735,17 @@ mod tests {
         )
     }
 
+    /// [`close_and_unflap`] at ρ = 1 without a clip box, with the holes
+    /// it left open.
+    fn close_and_unflap_at_unit_rho(
+        pos: &[V3],
+        kinds: &[VertexKind],
+        faces: &mut Vec<[u32; 3]>,
+        cons: &FastMap<u64, LineKind>,
+    ) -> (RepairStats, Vec<Vec<u32>>) {
+        close_and_unflap(pos, kinds, faces, cons, 1.0, None)
+    }
+
     /// The unit normal of a (non-degenerate) test face.
     fn face_normal(pos: &[V3], f: &[u32; 3]) -> V3 {
         tri_normal(pos[f[0] as usize], pos[f[1] as usize], pos[f[2] as usize]).unwrap()
@@ -1944,6 +2022,48 @@ mod tests {
         );
         assert_eq!(st.islands, 0, "{st:?}");
         assert_eq!(kept, faces);
+    }
+
+    /// A hole across a 90° crease that has no chain (the feature line
+    /// missed it): every fill folds by 90° off a chain, beyond
+    /// [`MAX_DIHEDRAL_DEG`], so the ordinary rounds leave it open; the last
+    /// round closes it within [`LAST_MAX_DIHEDRAL_DEG`] and keeps its
+    /// folded length to about the hole's width along the crease.
+    #[test]
+    fn a_hole_across_a_crease_without_chain_closes_in_the_last_round() {
+        let (pos, _, mut faces) = crease_strips(0.0);
+        let kinds = vec![VertexKind::Smooth; pos.len()];
+        let idx = strip_index;
+        let gone: Vec<u32> = (0..2)
+            .flat_map(|sheet| (6..=8).map(move |col| idx(sheet, 1, col)))
+            .collect();
+        faces.retain(|f| !f.iter().any(|v| gone.contains(v)));
+        let open0 = boundary_edges(&faces);
+        let none = FastMap::default();
+        let mut first = faces.clone();
+        let (st, open) = close_and_unflap_at_unit_rho(&pos, &kinds, &mut first, &none);
+        assert_eq!(st.closed, 0, "{st:?}");
+        // The hole, and the strips' outer border (50 edges).
+        let inner: Vec<&Vec<u32>> = open.iter().filter(|lp| lp.len() < 30).collect();
+        assert_eq!(inner.len(), 1, "{open:?}");
+        let st = close_at_unit_rho(&pos, &kinds, &mut faces, &none);
+        assert_eq!(st.closed, 1, "{st:?}");
+        let open1 = boundary_edges(&faces);
+        assert!(open1 < open0, "{open0} -> {open1}");
+        let dihedral = edge_dihedrals(&pos, &faces);
+        let mut folded = 0.0;
+        for (&(a, b), &ang) in &dihedral {
+            let (p, q) = (pos[a as usize], pos[b as usize]);
+            let on_line = [p, q]
+                .iter()
+                .all(|x| x[1].abs() < 1e-12 && x[2].abs() < 1e-12);
+            assert!(ang <= LAST_MAX_DIHEDRAL_DEG + 1e-9, "{a}-{b}: {ang}");
+            if !on_line && ang > FOLD_DEG {
+                folded += dist(p, q);
+            }
+        }
+        // The gap in the crease line is 4 ρ long (columns 5 to 9).
+        assert!(folded <= 6.0, "{folded}");
     }
 
     #[test]
