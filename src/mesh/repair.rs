@@ -60,6 +60,10 @@ const MAX_PERIMETER: f64 = 40.0;
 /// merge's band fill accepts past [`MAX_LOOP`] and [`MAX_PERIMETER`]),
 /// grown by rings included: the fill's DP is cubic, 160³ steps are few.
 pub(crate) const BAND_LONG_MAX_LOOP: usize = 160;
+/// ... and folds at most this much: past the perimeter cap only flat
+/// fills are taken, so a wide hole the slit test takes for a slit (a rim
+/// that zigzags passes it) is never closed with long folding triangles.
+const BAND_LONG_MAX_DIHEDRAL_DEG: f64 = 25.0;
 /// ... and in a whole mesh ([`close_holes`]), where the holes the front
 /// leaves at three-face corners reach 45–57 ρ (the judge's stairs, 0.2 %,
 /// seeds 2 and 3) and openings meant to stay open are border lines, which
@@ -633,6 +637,12 @@ pub(crate) fn fill_band_holes(
         .map(|(i, lp)| {
             let long = long.get(i).copied().unwrap_or(false);
             r.max_loop = if long { BAND_LONG_MAX_LOOP } else { MAX_LOOP };
+            r.max_dihedral = if long {
+                BAND_LONG_MAX_DIHEDRAL_DEG.min(max_dihedral_deg)
+            } else {
+                max_dihedral_deg
+            }
+            .to_radians();
             let big = if long {
                 lp.len() > BAND_LONG_MAX_LOOP
             } else {
