@@ -3251,13 +3251,15 @@ mod tests {
         );
     }
 
-    /// A flat grid z = 0 of unit cells, `n` columns by `m` rows, one seam
-    /// at x = 20 between two tiles, the cells `missing(i, j)` left out: the
-    /// band faces (one window), the seam vertices and the band.
+    /// A grid of unit cells, `n` columns by `m` rows, flat (z = 0) up to
+    /// x = 21 and rising `bend` per cell beyond, one seam at x = 20 between
+    /// two tiles, the cells `missing(i, j)` left out: the band faces (one
+    /// window), the seam vertices and the band.
     #[allow(clippy::type_complexity)]
     fn grid_band(
         n: i32,
         m: i32,
+        bend: f64,
         missing: impl Fn(i32, i32) -> bool,
     ) -> (Vec<BandFace>, Vec<(u32, [f64; 3])>, HashSet<u32>, FillBand) {
         let fill = FillBand {
@@ -3269,7 +3271,9 @@ mod tests {
         };
         let id = |i: i32, j: i32| (i * (m + 1) + j) as u32;
         let pos: Vec<[f64; 3]> = (0..=n)
-            .flat_map(|i| (0..=m).map(move |j| [i as f64, j as f64, 0.0]))
+            .flat_map(|i| {
+                (0..=m).map(move |j| [i as f64, j as f64, bend * f64::from((i - 20).max(0))])
+            })
             .collect();
         let mut faces: Vec<([u32; 3], u32)> = Vec::new();
         for i in 0..n {
@@ -3330,11 +3334,15 @@ mod tests {
         };
         assert!(is_slit(&ring(1, 24), 1.0));
         assert!(!is_slit(&ring(8, 10), 1.0));
-        for (name, missing, holes) in [
-            ("slit", &slit as &dyn Fn(i32, i32) -> bool, 1),
-            ("wide", &wide, 0),
+        // The same slit where the surface bends by 45° along its far side:
+        // any fill of it folds 45° against the flat side, and a slit past
+        // the perimeter cap is only filled flat.
+        for (name, missing, bend, holes) in [
+            ("slit", &slit as &dyn Fn(i32, i32) -> bool, 0.0, 1),
+            ("wide", &wide, 0.0, 0),
+            ("folded slit", &slit, 1.0, 0),
         ] {
-            let (band, vpos, seam, fill) = grid_band(40, 44, missing);
+            let (band, vpos, seam, fill) = grid_band(40, 44, bend, missing);
             let mut sweep = BandSweep::new(&fill, &seam, 2f64.sqrt());
             sweep.add(band, vpos);
             let res = sweep.finish();
