@@ -3,7 +3,7 @@
 
 use nalgebra::{Matrix6, Vector6};
 use patchgraph::geom::FeatureSet;
-use patchgraph::mesh::seam::{trace_seams, Seam};
+use patchgraph::mesh::seam::{trace_seams, Seam, SeamSet};
 use patchgraph::mesh::topology::check;
 use patchgraph::mesh::{seeds_from_patch_graph, triangulate, MeshOptions, PatchSurface, Surface};
 use patchgraph::patch::{Frame, Lsf, Patch, PatchGraph};
@@ -469,6 +469,15 @@ fn a_seam_curve_is_traced_through_a_strip_free_of_patch_centres() {
     let rho = 0.05;
     let (g, at, _) = plane_with_a_strip_graph(sigma);
     let (lo, hi) = (0.1, 1.0);
+    let set = trace_one(&g, at, (lo, hi), rho);
+    // One curve over the whole range at ≈ ρ (it used to be none at all:
+    // no point of the strip projected, so the tiles met at no vertex).
+    assert_one_curve_over(&set, at, (lo, hi), 1e-6, rho);
+}
+
+/// The seam curves of `g` on the plane x = `at` between tiles 0 and 1,
+/// over `lo..hi` in y.
+fn trace_one(g: &PatchGraph, at: f64, (lo, hi): (f64, f64), rho: f64) -> SeamSet {
     let seam = Seam {
         axis: 0,
         at,
@@ -476,14 +485,17 @@ fn a_seam_curve_is_traced_through_a_strip_free_of_patch_centres() {
         hi,
         tiles: [0, 1],
     };
-    let set = trace_seams(&g, &[seam], &[], rho);
-    // One curve over the whole range at ≈ ρ (it used to be none at all:
-    // no point of the strip projected, so the tiles met at no vertex).
+    trace_seams(g, &[seam], &[], rho)
+}
+
+/// `set` is one seam curve on the plane x = `at`, within `tol` of z = 0.3,
+/// stepping 0.4–1.5 ρ and covering `lo..hi` in y to within ρ.
+fn assert_one_curve_over(set: &SeamSet, at: f64, (lo, hi): (f64, f64), tol: f64, rho: f64) {
     assert_eq!(set.curves.len(), 1, "{:?}", set.stats);
     let pts = &set.curves[0].points;
     for p in pts {
         assert_eq!(p[0].to_bits(), at.to_bits());
-        assert!((p[2] - 0.3).abs() < 1e-6, "{p:?}");
+        assert!((p[2] - 0.3).abs() < tol, "{p:?}");
     }
     for w in pts.windows(2) {
         let d = ((w[1][1] - w[0][1]).powi(2) + (w[1][2] - w[0][2]).powi(2)).sqrt();
@@ -538,27 +550,6 @@ fn a_seam_curve_is_traced_where_the_projection_drifts_along_it() {
     assert!(y[1] - x[1] > 0.1 * rho, "drift {}", (y[1] - x[1]) / rho);
     let at = 0.55;
     let (lo, hi) = (0.1, 1.2);
-    let seam = Seam {
-        axis: 0,
-        at,
-        lo,
-        hi,
-        tiles: [0, 1],
-    };
-    let set = trace_seams(&g, &[seam], &[], rho);
-    assert_eq!(set.curves.len(), 1, "{:?}", set.stats);
-    let pts = &set.curves[0].points;
-    for p in pts {
-        assert_eq!(p[0].to_bits(), at.to_bits());
-        assert!((p[2] - 0.3).abs() < 0.2 * rho, "{p:?}");
-    }
-    for w in pts.windows(2) {
-        let d = ((w[1][1] - w[0][1]).powi(2) + (w[1][2] - w[0][2]).powi(2)).sqrt();
-        assert!(d > 0.4 * rho && d < 1.5 * rho, "step {d}");
-    }
-    let (y0, y1) = (
-        pts[0][1].min(pts[pts.len() - 1][1]),
-        pts[0][1].max(pts[pts.len() - 1][1]),
-    );
-    assert!(y0 < lo + rho && y1 > hi - rho, "covers {y0}..{y1}");
+    let set = trace_one(&g, at, (lo, hi), rho);
+    assert_one_curve_over(&set, at, (lo, hi), 0.2 * rho, rho);
 }

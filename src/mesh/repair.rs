@@ -1801,6 +1801,17 @@ mod tests {
         (pos, faces)
     }
 
+    /// Half-edge → face of `faces`.
+    fn half_edges(faces: &[[u32; 3]]) -> FastMap<u64, u32> {
+        let mut he: FastMap<u64, u32> = FastMap::default();
+        for (fi, f) in faces.iter().enumerate() {
+            for k in 0..3 {
+                he.insert(key(f[k], f[(k + 1) % 3]), fi as u32);
+            }
+        }
+        he
+    }
+
     fn boundary_edges(faces: &[[u32; 3]]) -> usize {
         let mut he: FastMap<u64, ()> = FastMap::default();
         for f in faces {
@@ -1827,12 +1838,7 @@ mod tests {
         faces.retain(|f| *f != a && *f != b);
         let flap = [id(1, 1), id(2, 2), id(1, 2)];
         let fi = faces.iter().position(|f| *f == flap).unwrap() as u32;
-        let mut he: FastMap<u64, u32> = FastMap::default();
-        for (i, f) in faces.iter().enumerate() {
-            for k in 0..3 {
-                he.insert(key(f[k], f[(k + 1) % 3]), i as u32);
-            }
-        }
+        let he = half_edges(&faces);
         let holes: Vec<Vec<u32>> = hole_loops(&faces, &he)
             .into_iter()
             .filter(|lp| lp.len() == 3)
@@ -1909,12 +1915,24 @@ mod tests {
         let kinds = vec![VertexKind::Smooth; pos.len()];
         let cons = FastMap::default();
         let st = close_at_unit_rho(&pos, &kinds, &mut faces, &cons);
-        assert_eq!(st.closed, 2, "{st:?}");
         assert_eq!(st.added_faces, 4, "{st:?}");
         // Only the grid's outer border (32 edges) is left.
-        assert_eq!(boundary_edges(&faces), 32);
-        for f in &faces {
-            assert!(face_normal(&pos, f)[2] > 0.999, "{f:?}");
+        assert_closed_flat(&pos, &faces, &st, 2, 32);
+    }
+
+    /// `closed` holes were closed, `border` edges are left open, and every
+    /// face faces +z as the grid does.
+    fn assert_closed_flat(
+        pos: &[V3],
+        faces: &[[u32; 3]],
+        st: &RepairStats,
+        closed: usize,
+        border: usize,
+    ) {
+        assert_eq!(st.closed, closed, "{st:?}");
+        assert_eq!(boundary_edges(faces), border);
+        for f in faces {
+            assert!(face_normal(pos, f)[2] > 0.999, "{f:?}");
         }
     }
 
@@ -1976,12 +1994,7 @@ mod tests {
         let a = [id(2, 2), id(3, 2), id(3, 3)];
         let b = [id(2, 3), id(3, 3), id(3, 4)];
         faces.retain(|f| *f != a && *f != b);
-        let mut he: FastMap<u64, u32> = FastMap::default();
-        for (fi, f) in faces.iter().enumerate() {
-            for k in 0..3 {
-                he.insert(key(f[k], f[(k + 1) % 3]), fi as u32);
-            }
-        }
+        let he = half_edges(&faces);
         let inner: Vec<Vec<u32>> = hole_loops(&faces, &he)
             .into_iter()
             .filter(|lp| lp.len() == 3)
@@ -1994,13 +2007,9 @@ mod tests {
         let kinds = vec![VertexKind::Smooth; pos.len()];
         let cons = FastMap::default();
         let st = close_at_unit_rho(&pos, &kinds, &mut faces, &cons);
-        assert_eq!(st.closed, 2, "{st:?}");
         // Only the grid's outer border (24 edges) is left, and the fills
         // lie flat, facing +z like the rest.
-        assert_eq!(boundary_edges(&faces), 24);
-        for f in &faces {
-            assert!(face_normal(&pos, f)[2] > 0.999, "{f:?}");
-        }
+        assert_closed_flat(&pos, &faces, &st, 2, 24);
     }
 
     /// A grid with a separate two-face piece floating 0.2 above it: the
