@@ -2067,6 +2067,11 @@ mod tests {
         let v1 = "{\"format\":\"patchgraph-tile-mesh\",\"version\":1,\"tile\":7}\n";
         std::fs::write(&path, zstd::encode_all(v1.as_bytes(), 1).unwrap()).unwrap();
         let e = read_tile_mesh(&path).unwrap_err().to_string();
-        assert!(e.contains("v1 (expected patchgraph-tile-mesh v2)"), "{e}");
+        assert!(
+            e.contains(&format!(
+                "v1 (expected patchgraph-tile-mesh v{MESH_VERSION})"
+            )),
+            "{e}"
+        );
     }
 }
