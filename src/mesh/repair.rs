@@ -167,6 +167,15 @@ pub(crate) struct RepairStats {
     pub islands: usize,
 }
 
+impl RepairStats {
+    /// Counts a further round's closes and face changes in.
+    fn add_round(&mut self, r: &RepairStats) {
+        self.closed += r.closed;
+        self.removed_faces += r.removed_faces;
+        self.added_faces += r.added_faces;
+    }
+}
+
 /// The mesh as the repair sees it.
 pub(super) struct RepairMesh<'a> {
     pub pos: &'a [V3],
@@ -203,9 +212,7 @@ pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) ->
             clip.as_ref(),
             LAST_MAX_DIHEDRAL_DEG,
         );
-        st.closed += st2.closed;
-        st.removed_faces += st2.removed_faces;
-        st.added_faces += st2.added_faces;
+        st.add_round(&st2);
     }
     let (n1, removed1) = drop_islands(pos, faces, cons, rho, clip.as_ref());
     st.islands = n0 + n1;
@@ -236,9 +243,7 @@ fn close_and_unflap(
         }
         let (st2, open2) = close_round(pos, kinds, faces, cons, rho, clip, MAX_DIHEDRAL_DEG);
         closed = st2.closed;
-        st.closed += st2.closed;
-        st.removed_faces += st2.removed_faces;
-        st.added_faces += st2.added_faces;
+        st.add_round(&st2);
         open = open2;
     }
     if open.len() < 2 {
