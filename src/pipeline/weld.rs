@@ -1445,7 +1445,20 @@ impl<'a> BandSweep<'a> {
             let slit = !small
                 && perim <= BAND_FILL_MAX_SLIT_PERIMETER * rho
                 && is_slit(&lp.iter().map(|&v| self.p(v)).collect::<Vec<_>>(), rho);
-            if inside && (at_seam || tiles.len() > 1) && (small || slit) {
+            // A hole of one tile that touches no seam vertex but comes within
+            // the tile's clip margin of a seam plane: the tile's repair and
+            // its seam-side fill leave those to the merge (their rim runs on
+            // into the neighbour's side), so no stage would close them.
+            let by_seam = || {
+                lp.iter().any(|&v| {
+                    let p = self.p(v);
+                    self.fill
+                        .planes
+                        .iter()
+                        .any(|&(ax, at)| (p[ax] - at).abs() < BAND_FILL_CLIP_MARGIN * rho)
+                })
+            };
+            if inside && (at_seam || tiles.len() > 1 || by_seam()) && (small || slit) {
                 holes.push((top, lp, rim, slit));
             }
         }
@@ -1670,6 +1683,13 @@ fn fill_comps(res: &BandFilled, comp: impl Fn(u32) -> u32, dsu: &mut Dsu, nc: u3
 /// Longest boundary loop (edges) the band fill walks: a slit
 /// ([`is_slit`]) the fill may take.
 const BAND_FILL_MAX_LOOP: usize = mesh::BAND_LONG_MAX_LOOP;
+/// A tile leaves to the merge the holes within this (× ρ) of its clip box
+/// (the repair's and the seam-side fill's margin), so the band fill takes
+/// a one-tile hole this near a seam plane even if it touches no seam
+/// vertex. The judge's block at 4×4, halo 2σ, sampling seed 2, patch seed
+/// 11: a 5-edge hole 20 ρ round on the bottom face beside a seam stayed
+/// open, every check of the fill passing.
+const BAND_FILL_CLIP_MARGIN: f64 = 2.0;
 /// Longest hole (perimeter, × ρ) the band fill closes. The fill adds no
 /// vertex, so a big hole gets long triangles that fold against its rim:
 /// the judge's block and room at 4×4, halo 2σ, seeds 1–3 (means, loops
@@ -3314,6 +3334,22 @@ mod tests {
             .map(|v| (v, pos[v as usize]))
             .collect();
         (band, vpos, seam, fill)
+    }
+
+    #[test]
+    fn a_one_tile_hole_within_the_clip_margin_of_a_seam_is_filled_one_farther_is_not() {
+        // Two cells missing in tile 0 (x < 20), their rim 1 ρ from the seam
+        // plane at x = 20 but on no seam vertex: the tile's repair leaves
+        // such holes to the merge. The same hole 4 ρ from the plane is the
+        // tile's own, left as it is.
+        for (x, holes) in [(18, 1), (15, 0)] {
+            let missing = |i: i32, j: i32| i == x && (5..7).contains(&j);
+            let (band, vpos, seam, fill) = grid_band(40, 44, 0.0, missing);
+            let mut sweep = BandSweep::new(&fill, &seam, 2f64.sqrt());
+            sweep.add(band, vpos);
+            let res = sweep.finish();
+            assert_eq!(res.holes, holes, "hole at x = {x}");
+        }
     }
 
     #[test]
