@@ -59,6 +59,14 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Library warnings (tracing) go to stderr as one line each: the
+    // work-directory lock warns there when a file system has no locks.
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_max_level(tracing::Level::WARN)
+        .with_target(false)
+        .without_time()
+        .init();
     // Corrupt LAZ can trip asserts inside the decoder; the reader turns those
     // into errors naming the file, so their panic messages are noise.
     patchgraph::io::las::quiet_decoder_panics();

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use patchgraph::io::open_points;
-use patchgraph::tiling::{self, BucketOptions};
+use patchgraph::tiling::{self, BucketOptions, WorkLock};
 
 use crate::cmd::scan::progress;
 use crate::cmd::Global;
@@ -19,6 +19,7 @@ pub struct Args {
 
 pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let cfg = global.load_config()?;
+    let _lock = WorkLock::exclusive(&args.work)?;
     let workers = global
         .threads
         .unwrap_or_else(|| {

@@ -11,7 +11,7 @@ use patchgraph::io::atomic::AtomicFile;
 use patchgraph::io::{self, MeshWriteOptions};
 use patchgraph::pipeline::RunReport;
 use patchgraph::progress::{Progress, Silent};
-use patchgraph::tiling::Manifest;
+use patchgraph::tiling::{Manifest, WorkLock};
 
 use crate::cmd::bar::Bars;
 use crate::cmd::Global;
@@ -68,6 +68,7 @@ pub fn write_outputs(
 
 pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let cfg = global.load_config()?;
+    let _lock = WorkLock::exclusive(&args.work)?;
     crate::cmd::create_output_dirs(
         std::iter::once(args.output.as_path())
             .chain(args.features.as_deref())

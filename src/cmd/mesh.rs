@@ -7,6 +7,7 @@ use std::path::PathBuf;
 
 use patchgraph::pipeline::tiled_mesh;
 use patchgraph::progress::{Progress, Silent};
+use patchgraph::tiling::WorkLock;
 
 use crate::cmd::bar::Bars;
 use crate::cmd::Global;
@@ -33,6 +34,14 @@ pub struct Args {
 
 pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let cfg = global.load_config()?;
+    // `--prepare` writes the seams every tile reads: alone. The per-tile
+    // forms share the directory (a job array); seams they prepare
+    // themselves are written identically by every racing task.
+    let _lock = if args.prepare {
+        WorkLock::exclusive(&args.work)?
+    } else {
+        WorkLock::shared(&args.work)?
+    };
     global.init_threads()?;
     let bars = Bars::new(global.quiet);
     let progress: &dyn Progress = if global.quiet { &Silent } else { &bars };

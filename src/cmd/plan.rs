@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use patchgraph::io::open_points;
-use patchgraph::tiling::{self, PlanOptions};
+use patchgraph::tiling::{self, PlanOptions, WorkLock};
 
 use crate::cmd::scan::progress;
 use crate::cmd::Global;
@@ -45,6 +45,17 @@ fn mib(bytes: u64) -> String {
 
 pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let cfg = global.load_config()?;
+    // A plan that writes rewrites the directory: alone. A dry run writes
+    // nothing and takes no lock (nor creates the directory). A path that
+    // is a file is left to the plan's own message.
+    let _lock = if args.dry_run || args.work.is_file() {
+        None
+    } else {
+        std::fs::create_dir_all(&args.work).with_context(|| {
+            format!("{}: cannot create the work directory", args.work.display())
+        })?;
+        Some(WorkLock::exclusive(&args.work)?)
+    };
     let opts = PlanOptions {
         tiles: args.tiles,
         dry_run: args.dry_run,

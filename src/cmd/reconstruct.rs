@@ -95,6 +95,18 @@ fn run_tiled(
         tiles: args.tiles,
         order: crate::cmd::tile::parse_order(&args.order)?,
     };
+    // The whole run holds the directory alone (its stages run in this
+    // process and take no directory lock of their own): a second
+    // `reconstruct` or a stage command into the same directory is refused
+    // before it changes anything.
+    // (A path that is a file is left to the plan's own message.)
+    let _lock = if work.is_file() {
+        None
+    } else {
+        std::fs::create_dir_all(&work)
+            .with_context(|| format!("{}: cannot create the work directory", work.display()))?;
+        Some(patchgraph::tiling::WorkLock::exclusive(&work)?)
+    };
     let t = Instant::now();
     let out = patchgraph::pipeline::tiled::reconstruct_tiled_to(
         &args.inputs,

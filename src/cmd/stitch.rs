@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 
 use patchgraph::progress::{Progress, Silent};
+use patchgraph::tiling::WorkLock;
 
 use crate::cmd::bar::Bars;
 use crate::cmd::Global;
@@ -17,6 +18,7 @@ pub struct Args {
 
 pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let cfg = global.load_config()?;
+    let _lock = WorkLock::exclusive(&args.work)?;
     global.init_threads()?;
     let bars = Bars::new(global.quiet);
     let progress: &dyn Progress = if global.quiet { &Silent } else { &bars };

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use patchgraph::pipeline::tiled::{self, TileOrder};
 use patchgraph::progress::{Progress, Silent};
+use patchgraph::tiling::WorkLock;
 
 use crate::cmd::bar::Bars;
 use crate::cmd::Global;
@@ -37,6 +38,9 @@ pub fn parse_order(s: &str) -> anyhow::Result<TileOrder> {
 
 pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let cfg = global.load_config()?;
+    // Shared: the tasks of a job array run side by side; each tile's own
+    // lock is taken by the stage as it computes the tile.
+    let _lock = WorkLock::shared(&args.work)?;
     global.init_threads()?;
     let bars = Bars::new(global.quiet);
     let progress: &dyn Progress = if global.quiet { &Silent } else { &bars };

@@ -53,7 +53,7 @@ use crate::io::atomic::AtomicFile;
 use crate::io::WriteError;
 use crate::patch::{self, Frame, Lsf, Patch, PatchGraph, Primitive};
 use crate::progress::{Progress, Silent};
-use crate::tiling::{self, Manifest, TileIndex};
+use crate::tiling::{self, Manifest, TileIndex, WorkLock};
 
 use super::local::{Reconstruction, RunReport, StageSeconds};
 
@@ -366,6 +366,8 @@ fn zjson_head(path: &Path) -> Option<String> {
 }
 
 /// Runs the tile stage for one tile and writes its result; returns it.
+/// Holds the tile's lock ([`WorkLock::tile`]) meanwhile; the directory lock
+/// is the caller's (the `tile` command holds it shared).
 pub fn run_tile(
     work: &Path,
     id: u32,
@@ -374,6 +376,7 @@ pub fn run_tile(
 ) -> crate::Result<TileResult> {
     let (m, hash) = load_bucketed(work)?;
     let index = TileIndex::new(&m.tiles)?;
+    let _lock = WorkLock::tile(work, id)?;
     let r = compute_tile(work, &m, &hash, &index, id, cfg, progress)?;
     write_zjson(&tile_result_path(work, id), &r)?;
     Ok(r)
@@ -713,7 +716,8 @@ pub fn memory_budget(cfg: &Config) -> u64 {
 
 /// Runs every tile without a finished result, in parallel under the memory
 /// budget (a tile is admitted while the estimates of the tiles in flight
-/// fit; one tile always runs even if alone it exceeds the budget).
+/// fit; one tile always runs even if alone it exceeds the budget). Each
+/// tile's lock is held while it is computed.
 pub fn run_all_tiles(
     work: &Path,
     cfg: &Config,
@@ -746,10 +750,15 @@ pub fn run_all_tiles(
         .map(|&id| {
             let need = estimate(id);
             gate.acquire(need);
-            let r = compute_tile(work, &m, &hash, &index, id, cfg, &Silent).and_then(|r| {
-                write_zjson(&tile_result_path(work, id), &r)?;
-                Ok(r.stats.optimize_converged || r.stats.patches_built == 0)
-            });
+            // The tile's lock while it is computed: another process on it
+            // (a `tile --id` task) fails this tile, not the others.
+            let r = WorkLock::tile(work, id)
+                .map_err(crate::Error::from)
+                .and_then(|_lock| {
+                    let r = compute_tile(work, &m, &hash, &index, id, cfg, &Silent)?;
+                    write_zjson(&tile_result_path(work, id), &r)?;
+                    Ok(r.stats.optimize_converged || r.stats.patches_built == 0)
+                });
             gate.release(need);
             progress.advance(1);
             r

@@ -52,7 +52,7 @@ use crate::mesh::{self, MeshError, MeshOptions, PatchSurface};
 use crate::patch::PatchGraph;
 use crate::progress::{Progress, Silent};
 use crate::stitch::{self, StitchedGraph};
-use crate::tiling::Manifest;
+use crate::tiling::{Manifest, WorkLock};
 
 use super::tiled::{
     self, check_format, read_zjson, write_zjson_level, PatchRecord, TileOrder, TiledError,
@@ -1649,6 +1649,9 @@ fn drop_far_side_faces(
 }
 
 /// Runs the mesh stage for one tile and writes its mesh; returns it.
+/// Holds the tile's lock ([`WorkLock::tile`]) while meshing; the directory
+/// lock is the caller's (the `mesh` command holds it shared: seams it must
+/// prepare first are written as several racing jobs would, identically).
 pub fn run_tile_mesh(
     work: &Path,
     id: u32,
@@ -1672,6 +1675,7 @@ pub fn run_tile_mesh(
         }
     };
     let key = seams_key(work)?;
+    let _lock = WorkLock::tile(work, id)?;
     let r = compute_tile_mesh(&m, &input, &key, progress)?;
     write_tile_mesh(&tile_mesh_path(work, id), &r)?;
     Ok(r)
@@ -1726,8 +1730,12 @@ pub fn run_all_meshes(
                         let need =
                             (input.patches.len() as u64).saturating_mul(MESH_BYTES_PER_PATCH);
                         gate.acquire(need);
-                        let r = compute_tile_mesh(&m, &input, &key, &Silent)
-                            .and_then(|r| Ok(write_tile_mesh(&tile_mesh_path(work, id), &r)?));
+                        let r = WorkLock::tile(work, id)
+                            .map_err(crate::Error::from)
+                            .and_then(|_lock| {
+                                let r = compute_tile_mesh(&m, &input, &key, &Silent)?;
+                                Ok(write_tile_mesh(&tile_mesh_path(work, id), &r)?)
+                            });
                         gate.release(need);
                         r
                     });

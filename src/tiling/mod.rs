@@ -23,6 +23,7 @@
 //! DIR/spill/tNNNNNN.pgspill  one spill file per tile (format: spill module)
 //! DIR/bucket.json         bucket's done marker: per-tile counts and sizes
 //! DIR/.bucket.staging/    bucket's scratch while it runs; discarded on rerun
+//! DIR/.lock, DIR/locks/   the work-directory and tile locks ([`lock`])
 //! ```
 //!
 //! Every file is written under a temporary name and renamed, and the spill
@@ -31,6 +32,7 @@
 
 pub mod bucket;
 pub mod index;
+pub mod lock;
 pub mod manifest;
 pub mod plan;
 pub mod probe;
@@ -43,6 +45,7 @@ use crate::io::{PointSource, ReadError, ReadOptions, WriteError};
 
 pub use bucket::{bucket, BucketOptions, BucketReport};
 pub use index::TileIndex;
+pub use lock::WorkLock;
 pub use manifest::{BucketRecord, Manifest, TileRecord};
 pub use plan::{plan, plan_work_dir, PlanOptions, PlanReport, PlanSummary};
 pub use scan::{scan, DensityGrid, ScanResult};
@@ -161,6 +164,17 @@ pub enum TilingError {
         y: f64,
         z: f64,
         reason: String,
+    },
+    /// Another process holds the work directory (or the tile) in a way
+    /// this stage cannot share ([`lock`]); nothing was changed.
+    #[error("{}: {what} is in use by {holder}; refused before changing anything (lock file {})", work.display(), lock.display())]
+    Busy {
+        work: PathBuf,
+        /// "the work directory" or "tile N".
+        what: String,
+        /// Who holds it: the holder's line ("pid P on host H since T UTC: COMMAND").
+        holder: String,
+        lock: PathBuf,
     },
 }
 
