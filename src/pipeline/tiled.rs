@@ -376,6 +376,8 @@ pub fn run_tile(
 ) -> crate::Result<TileResult> {
     let (m, hash) = load_bucketed(work)?;
     let index = TileIndex::new(&m.tiles)?;
+    // An id outside the plan is refused before a lock file is made for it.
+    m.tile(id)?;
     let _lock = WorkLock::tile(work, id)?;
     let r = compute_tile(work, &m, &hash, &index, id, cfg, progress)?;
     write_zjson(&tile_result_path(work, id), &r)?;

@@ -161,6 +161,7 @@ fn take(
         .create(true)
         .truncate(false)
         .open(path);
+    let mut read_only = false;
     let file = match opened {
         Ok(f) => f,
         // No work directory: the stage reports that in its own words.
@@ -170,7 +171,10 @@ fn take(
         // Not ours to write (or the disk is full): lock read-only if the
         // file exists (flock needs no write access), else go on unlocked.
         Err(e) => match File::open(path) {
-            Ok(f) => f,
+            Ok(f) => {
+                read_only = true;
+                f
+            }
             Err(_) => {
                 warn_unlocked(path, &e);
                 return Ok(unlocked(path, mode));
@@ -196,13 +200,15 @@ fn take(
                 lock: path.to_path_buf(),
             });
         }
-        Err(TryLockError::Error(e)) if locks_unsupported(&e) => {
+        // NFS maps flock to POSIX locks, and an exclusive one of those
+        // needs a descriptor open for writing (EBADF otherwise).
+        Err(TryLockError::Error(e)) if read_only || locks_unsupported(&e) => {
             warn_unlocked(path, &e);
             return Ok(unlocked(path, mode));
         }
         Err(TryLockError::Error(e)) => return Err(TilingError::fs(path, e)),
     }
-    if mode == LockMode::Exclusive {
+    if mode == LockMode::Exclusive && !read_only {
         // Best effort: a full disk must not stop the run, only blur the
         // message a refused process would print.
         let _ = write_holder(&file);
