@@ -486,6 +486,39 @@ mod tests {
     }
 
     #[test]
+    fn going_on_unlocked_warns_once_per_process() {
+        use std::sync::{Arc, Mutex};
+        #[derive(Clone)]
+        struct Capture(Arc<Mutex<Vec<u8>>>);
+        impl std::io::Write for Capture {
+            fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+                self.0.lock().unwrap().extend_from_slice(b);
+                Ok(b.len())
+            }
+            fn flush(&mut self) -> std::io::Result<()> {
+                Ok(())
+            }
+        }
+        let buf = Capture(Arc::new(Mutex::new(Vec::new())));
+        let w = buf.clone();
+        let sub = tracing_subscriber::fmt()
+            .with_writer(move || w.clone())
+            .without_time()
+            .finish();
+        tracing::subscriber::with_default(sub, || {
+            let e = std::io::Error::from(ErrorKind::Unsupported);
+            warn_unlocked(Path::new("/nfs/run1/.lock"), &e);
+            warn_unlocked(Path::new("/nfs/run1/locks/t000001.lock"), &e);
+        });
+        let text = String::from_utf8(buf.0.lock().unwrap().clone()).unwrap();
+        assert_eq!(text.lines().count(), 1, "{text}");
+        assert!(
+            text.contains("WARN") && text.contains("/nfs/run1/.lock: no file lock here"),
+            "{text}"
+        );
+    }
+
+    #[test]
     fn utc_dates_are_civil() {
         assert_eq!(format_utc(0), "1970-01-01 00:00:00 UTC");
         // 2000-02-29 (a leap day of a century year) 12:34:56.
