@@ -208,3 +208,44 @@ fn tile_tasks_share_the_work_dir_and_refuse_only_their_own_tile() {
     drop(shared);
     ok(bin().args(["stitch", "--work"]).arg(&work));
 }
+
+/// A plan or tiled reconstruct that fails on its input before writing
+/// anything leaves no work directory behind if it made it (only the lock
+/// file would be in it); a directory that was there stays.
+#[test]
+fn a_failed_plan_removes_the_work_directory_it_made() {
+    let root = tempfile::tempdir().unwrap();
+    let missing = root.path().join("missing.laz");
+    for (name, args) in [
+        ("plan", vec!["plan".to_string()]),
+        (
+            "reconstruct",
+            ["reconstruct", "-o", "m.ply", "--tiles", "2x2"]
+                .map(String::from)
+                .to_vec(),
+        ),
+    ] {
+        let work = root.path().join(format!("w_{name}"));
+        let out = bin()
+            .current_dir(root.path())
+            .args(&args)
+            .arg(&missing)
+            .arg("--work")
+            .arg(&work)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(1), "{name}");
+        assert!(!work.exists(), "{name} left {}", work.display());
+    }
+    let kept = root.path().join("kept");
+    std::fs::create_dir(&kept).unwrap();
+    let out = bin()
+        .arg("plan")
+        .arg(&missing)
+        .arg("--work")
+        .arg(&kept)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(kept.is_dir());
+}

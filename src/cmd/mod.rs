@@ -87,6 +87,67 @@ pub fn create_output_dirs<'a>(
     Ok(())
 }
 
+/// A work directory locked exclusive by this run, created by it if it was
+/// not there. A run that created the directory and fails before writing
+/// anything into it (a missing or malformed input) removes it again on
+/// drop, so it leaves no empty directory holding only the lock file.
+pub struct LockedWork {
+    lock: Option<patchgraph::tiling::WorkLock>,
+    created: Option<PathBuf>,
+}
+
+impl LockedWork {
+    /// Creates `work` if needed (like `mkdir -p`) and takes its lock
+    /// exclusive.
+    pub fn exclusive(work: &std::path::Path) -> anyhow::Result<LockedWork> {
+        let created = (!work.exists()).then(|| work.to_path_buf());
+        std::fs::create_dir_all(work)
+            .with_context(|| format!("{}: cannot create the work directory", work.display()))?;
+        let lock = match patchgraph::tiling::WorkLock::exclusive(work) {
+            Ok(l) => l,
+            Err(e) => {
+                if let Some(dir) = &created {
+                    remove_if_only_lock(dir);
+                }
+                return Err(e.into());
+            }
+        };
+        Ok(LockedWork {
+            lock: Some(lock),
+            created,
+        })
+    }
+}
+
+impl Drop for LockedWork {
+    fn drop(&mut self) {
+        drop(self.lock.take());
+        if let Some(dir) = &self.created {
+            remove_if_only_lock(dir);
+        }
+    }
+}
+
+/// Removes `dir` if it holds nothing but the lock files.
+fn remove_if_only_lock(dir: &std::path::Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let names: Vec<std::ffi::OsString> = entries
+        .filter_map(|e| e.ok().map(|e| e.file_name()))
+        .collect();
+    let lock_only = names.iter().all(|n| {
+        n == patchgraph::tiling::lock::LOCK_FILE
+            || (n == patchgraph::tiling::lock::LOCKS_DIR
+                && std::fs::read_dir(dir.join(n)).is_ok_and(|mut d| d.next().is_none()))
+    });
+    if lock_only {
+        let _ = std::fs::remove_file(dir.join(patchgraph::tiling::lock::LOCK_FILE));
+        let _ = std::fs::remove_dir(dir.join(patchgraph::tiling::lock::LOCKS_DIR));
+        let _ = std::fs::remove_dir(dir);
+    }
+}
+
 /// An error in how the tool was called (exit code 2).
 #[derive(Debug, thiserror::Error)]
 #[error(transparent)]

@@ -6,10 +6,10 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use patchgraph::io::open_points;
-use patchgraph::tiling::{self, PlanOptions, WorkLock};
+use patchgraph::tiling::{self, PlanOptions};
 
 use crate::cmd::scan::progress;
-use crate::cmd::Global;
+use crate::cmd::{Global, LockedWork};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -51,10 +51,7 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let _lock = if args.dry_run || args.work.is_file() {
         None
     } else {
-        std::fs::create_dir_all(&args.work).with_context(|| {
-            format!("{}: cannot create the work directory", args.work.display())
-        })?;
-        Some(WorkLock::exclusive(&args.work)?)
+        Some(LockedWork::exclusive(&args.work)?)
     };
     let opts = PlanOptions {
         tiles: args.tiles,

@@ -103,9 +103,7 @@ fn run_tiled(
     let _lock = if work.is_file() {
         None
     } else {
-        std::fs::create_dir_all(&work)
-            .with_context(|| format!("{}: cannot create the work directory", work.display()))?;
-        Some(patchgraph::tiling::WorkLock::exclusive(&work)?)
+        Some(crate::cmd::LockedWork::exclusive(&work)?)
     };
     let t = Instant::now();
     let out = patchgraph::pipeline::tiled::reconstruct_tiled_to(
