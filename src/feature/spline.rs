@@ -34,22 +34,27 @@ pub fn hermite_upsample(knots: &[[f64; 3]], closed: bool, step: f64) -> Vec<[f64
         let (m0, m1) = (tangent(s), tangent(s + 1));
         let k = ((dist(p0, p1) / step).ceil() as usize).clamp(1, 1 << 16);
         for j in 0..k {
-            let t = j as f64 / k as f64;
-            let (t2, t3) = (t * t, t * t * t);
-            let h00 = 2.0 * t3 - 3.0 * t2 + 1.0;
-            let h10 = t3 - 2.0 * t2 + t;
-            let h01 = -2.0 * t3 + 3.0 * t2;
-            let h11 = t3 - t2;
-            out.push(add(
-                add(scale(p0, h00), scale(m0, h10)),
-                add(scale(p1, h01), scale(m1, h11)),
-            ));
+            out.push(hermite(p0, m0, p1, m1, j as f64 / k as f64));
         }
     }
     if !closed {
         out.push(knots[n - 1]);
     }
     out
+}
+
+/// The cubic Hermite segment from `p0` (tangent `m0`) to `p1` (tangent
+/// `m1`) at parameter `t` in [0, 1].
+pub fn hermite(p0: [f64; 3], m0: [f64; 3], p1: [f64; 3], m1: [f64; 3], t: f64) -> [f64; 3] {
+    let (t2, t3) = (t * t, t * t * t);
+    let h00 = 2.0 * t3 - 3.0 * t2 + 1.0;
+    let h10 = t3 - 2.0 * t2 + t;
+    let h01 = -2.0 * t3 + 3.0 * t2;
+    let h11 = t3 - t2;
+    add(
+        add(scale(p0, h00), scale(m0, h10)),
+        add(scale(p1, h01), scale(m1, h11)),
+    )
 }
 
 #[cfg(test)]

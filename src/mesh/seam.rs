@@ -1426,15 +1426,7 @@ fn bridge_path(p: V3, tp: Option<V3>, q: V3, tq: Option<V3>) -> Vec<V3> {
     let m1 = tq.map_or(chord, |t| t.map(|c| -c * l));
     const SAMPLES: usize = 64;
     (0..=SAMPLES)
-        .map(|k| {
-            let t = k as f64 / SAMPLES as f64;
-            let (t2, t3) = (t * t, t * t * t);
-            let h00 = 2.0 * t3 - 3.0 * t2 + 1.0;
-            let h10 = t3 - 2.0 * t2 + t;
-            let h01 = -2.0 * t3 + 3.0 * t2;
-            let h11 = t3 - t2;
-            [0, 1, 2].map(|i| h00 * p[i] + h10 * m0[i] + h01 * q[i] + h11 * m1[i])
-        })
+        .map(|k| crate::feature::spline::hermite(p, m0, q, m1, k as f64 / SAMPLES as f64))
         .collect()
 }
 
