@@ -4,7 +4,12 @@
 //! centre, what its vertices are) and the mesher's counters. Writes
 //! `OUT/mesh.ply` and `OUT/lines.ply` (world frame) for the judge.
 //!
-//! `cargo run --release --example mesh_holes -- POINTS OUT [--no-repair] [--set key=value]...`
+//! `cargo run --release --example mesh_holes -- POINTS OUT [--no-repair] [--rims] [--set key=value]...`
+//!
+//! `--rims` also lists, for every loop of fewer than 100 edges, its
+//! vertices in loop order (local position, kind, and whether the edge to
+//! the next one is a feature chain edge), to tell where a hole's rim runs
+//! along a crease or border line and where not.
 
 mod common;
 
@@ -20,8 +25,9 @@ use patchgraph::progress::Silent;
 
 fn main() -> anyhow::Result<()> {
     // `--no-repair` meshes without the repair stage, to see what it does.
-    let (input, out, cfg, flags) = common::parse_args(&["--no-repair"])?;
+    let (input, out, cfg, flags) = common::parse_args(&["--no-repair", "--rims"])?;
     let no_repair = flags[0];
+    let rims = flags[1];
 
     let (local, origin) = common::read_local(&input)?;
 
@@ -89,6 +95,9 @@ fn main() -> anyhow::Result<()> {
                 );
             }
         }
+        if rims && es.len() < 100 {
+            print_rim(&r.mesh, &r.kinds, &features, es, rho);
+        }
         println!(
             "loop {i}: {} edges, length {:.2} rho, local centre [{:.3}, {:.3}, {:.3}], nearest corner {:.2} rho, kinds {kinds:?}",
             es.len(),
@@ -143,6 +152,80 @@ fn main() -> anyhow::Result<()> {
     write_mesh(&out.join("mesh.ply"), &mesh, &opts)?;
     write_features(&out.join("lines.ply"), &fw, &opts)?;
     Ok(())
+}
+
+/// The loop's vertices in order (walked along the loop's edges `es`), each
+/// with its kind, and the feature line nearest the midpoint of the edge to
+/// the next vertex (kind and distance in ρ).
+fn print_rim(
+    mesh: &TriMesh,
+    kinds: &[patchgraph::mesh::VertexKind],
+    features: &FeatureSet,
+    es: &[(u32, u32)],
+    rho: f64,
+) {
+    let mut adj: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
+    for &(a, b) in es {
+        adj.entry(a).or_default().push(b);
+        adj.entry(b).or_default().push(a);
+    }
+    let Some(&(start, _)) = es.first() else {
+        return;
+    };
+    let nearest = |m: [f64; 3]| -> (String, f64) {
+        let mut best = ("-".to_string(), f64::INFINITY);
+        for l in &features.lines {
+            for w in l.points.windows(2) {
+                let d = seg_dist(m, w[0], w[1]);
+                if d < best.1 {
+                    best = (format!("{:?}", l.kind), d);
+                }
+            }
+        }
+        best
+    };
+    let (mut prev, mut v) = (u32::MAX, start);
+    for _ in 0..es.len() {
+        // A pinched loop visits a vertex twice; any unused way on will do.
+        let Some(&w) = adj
+            .get(&v)
+            .and_then(|ns| ns.iter().find(|&&n| n != prev).or(ns.first()))
+        else {
+            break;
+        };
+        let (p, q) = (mesh.vertices[v as usize], mesh.vertices[w as usize]);
+        let m = [
+            (p[0] + q[0]) / 2.0,
+            (p[1] + q[1]) / 2.0,
+            (p[2] + q[2]) / 2.0,
+        ];
+        let (kind, d) = nearest(m);
+        println!(
+            "    {v} [{:.3}, {:.3}, {:.3}] {:?}, edge on: {kind} at {:.2} rho",
+            p[0],
+            p[1],
+            p[2],
+            kinds[v as usize],
+            d / rho
+        );
+        (prev, v) = (v, w);
+        if v == start {
+            break;
+        }
+    }
+}
+
+/// Distance from `p` to the segment [a, b].
+fn seg_dist(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
+    let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let ap = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
+    let l2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
+    let t = if l2 > 0.0 {
+        ((ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    dist(p, [a[0] + t * ab[0], a[1] + t * ab[1], a[2] + t * ab[2]])
 }
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
