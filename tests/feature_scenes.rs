@@ -201,3 +201,66 @@ fn stairs_short_creases_between_steps_are_crease_lines() {
     assert!(rs >= 0.97, "short creases: recall {rs:.3}");
     assert!(r >= 0.95 && p >= 0.95, "recall {r:.3}, precision {p:.3}");
 }
+
+/// Length of the crease lines of `fs` lying farther than `r` from every
+/// true crease of `scene` (sampled every 0.05 % of the diagonal).
+fn length_off_creases(scene: &Scene, fs: &FeatureSet, r: f64) -> f64 {
+    let gt = scene.sharp_segments();
+    let step = 0.0005 * scene.diag;
+    let near = |p: [f64; 3]| {
+        gt.iter().any(|s| {
+            let (a, b) = (s[0], s[1]);
+            let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+            let ap = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
+            let l2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
+            let t = if l2 > 0.0 {
+                ((ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / l2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            dist(p, [a[0] + t * ab[0], a[1] + t * ab[1], a[2] + t * ab[2]]) <= r
+        })
+    };
+    let mut off = 0.0;
+    for s in polyline_segments(fs.lines.iter().filter(|l| l.kind == LineKind::Crease)) {
+        let l = dist(s[0], s[1]);
+        let n = (l / step).ceil().max(1.0) as usize;
+        for k in 0..n {
+            let t = (k as f64 + 0.5) / n as f64;
+            let p = [
+                s[0][0] + t * (s[1][0] - s[0][0]),
+                s[0][1] + t * (s[1][1] - s[0][1]),
+                s[0][2] + t * (s[1][2] - s[0][2]),
+            ];
+            if !near(p) {
+                off += l / n as f64;
+            }
+        }
+    }
+    off
+}
+
+/// Issue #5 item 5: the block's drilled hole (radius 0.15–0.2 m, 2–2.8σ at
+/// 0.2 % noise) turns its wall 30–40° between neighbouring patches. Such
+/// linked pairs passed the normal-break test with their tangent planes,
+/// whose intersection lies 0.1σ outside the wall, and traced 3–6σ spurs
+/// down the wall from the rims, each ending on a rim in a false corner.
+/// The LSFs themselves, curved like the wall, meet there at a few degrees:
+/// no crease. Measured (crease line length farther than 1σ from every true
+/// crease; seeds 1 and 3–7 have none either way): seed 2 11.0σ → 1.5σ,
+/// seed 8 13.6σ → 2.8σ.
+#[test]
+#[ignore]
+fn block_hole_wall_traces_no_crease_lines() {
+    for seed in [2, 8] {
+        let (scene, graph, _, fs) = run(SceneKind::Block, 0.2, seed);
+        let off = length_off_creases(&scene, &fs, graph.sigma) / graph.sigma;
+        eprintln!(
+            "block seed {seed}: {} crease lines, {} corners, {off:.2}σ of line farther than 1σ from every true crease",
+            fs.lines.len(),
+            fs.corners.len(),
+        );
+        // Less than one spur (3–6σ each, two to four per seed before).
+        assert!(off < 4.0, "seed {seed}: {off:.2}σ off the creases");
+    }
+}

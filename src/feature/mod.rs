@@ -23,7 +23,7 @@ pub mod spline;
 mod vec;
 
 pub use border::{border_candidates, borders, borders_in_graph, BorderCandidate};
-pub use crease::crease_points;
+pub use crease::{crease_pair_points, crease_points, PairPoint};
 pub use lines::FeaturePoint;
 pub use metric::{feature_score, polyline_segments, FeatureScore, Segment};
 pub use spline::hermite_upsample;
