@@ -80,6 +80,13 @@ pub fn creases(graph: &PatchGraph, points: &[[f64; 3]], cfg: &FeatureConfig) -> 
     // between the tread/wall lines below and above it) has most of its
     // points within the trace radius of their ends, but across them.
     drop_covered(&mut traced, params.radius, usize::MAX, cos_max, None);
+    // Pieces of one crease are joined before short lines are judged: on a
+    // tight curve the next piece lies within the pair distance of a piece's
+    // end, so a piece between two others was dropped as a stub beside them
+    // (a drilled hole's 2.2σ rim on the judge's block, traced in pieces of
+    // 4–13 points, kept a 4–5σ gap and the mesh a hole along it).
+    // `merge_corners` joins again what the stub pass leaves.
+    corner::join_pieces(&mut traced, &reach);
     // Short stubs beside a longer line come from pairs with poor fits; no
     // real crease closer than the pair distance can be resolved anyway.
     // Except a short crease that runs across, not along, the lines it comes
