@@ -720,13 +720,7 @@ pub(super) fn merge_corners(
     min_length: f64,
 ) -> Vec<[f64; 3]> {
     let radius = reach.radius;
-    join_broken(
-        lines,
-        JOIN_REACH * radius,
-        0.5 * radius,
-        radius,
-        reach.cos_max,
-    );
+    join_pieces(lines, reach);
     // Prune after joining, so fragments of one crease count together.
     prune_short(lines, min_length, radius);
     let e = ends(lines);
