@@ -298,7 +298,10 @@ fn a_hole_both_tiles_leave_at_a_seam_is_filled_by_the_merge() {
     let w = d.path();
     // The cells round seam point (0, 4) are missing in both tiles (both
     // fronts stopped short of it), and those round (-2, 6), a hole of
-    // tile 0 alone beside the seam that holds no seam vertex.
+    // tile 0 alone beside the seam that holds no seam vertex but comes
+    // within the tile's 2 ρ clip margin of the plane: the tile's repair
+    // leaves such a hole to the merge, which fills it too (one farther
+    // from the plane stays the tile's: `weld` unit tests).
     for (id, (vs, fs, seam)) in sheet_tiles(w, &c, &[(0, 4), (-2, 6)])
         .into_iter()
         .enumerate()
@@ -307,16 +310,16 @@ fn a_hole_both_tiles_leave_at_a_seam_is_filled_by_the_merge() {
     }
     let m = streamed_equals_whole(w, &c);
     eprintln!("{:?}\n{:?}", m.weld, m.topology);
-    // The seam hole (a hexagon: the six cells round the point) is closed
-    // by four faces; the tile's own hole and the outer border stay.
-    assert_eq!(m.weld.band_holes_filled, 1);
-    assert_eq!(m.weld.band_fill_faces, 4);
+    // Each hole (a hexagon: the six cells round the point) is closed by
+    // four faces; the outer border stays.
+    assert_eq!(m.weld.band_holes_filled, 2);
+    assert_eq!(m.weld.band_fill_faces, 8);
     let t = &m.topology;
     assert_eq!(
         (t.faces, t.boundary_loops, t.components),
-        (128 - 12 + 4, 2, 1)
+        (128 - 12 + 8, 1, 1)
     );
-    assert_eq!(t.boundary_edges, 2 * (8 + 8) + 6);
+    assert_eq!(t.boundary_edges, 2 * (8 + 8));
     assert_eq!(
         (t.non_manifold_edges, t.non_manifold_vertices),
         (0, 0),
@@ -324,13 +327,13 @@ fn a_hole_both_tiles_leave_at_a_seam_is_filled_by_the_merge() {
     );
     assert_eq!(t.inconsistent_orientation_edges, 0);
     assert_eq!(t.self_intersecting_edges, 0);
-    // Without the seam hole nothing is filled.
+    // Without the seam hole, the one-tile hole alone is filled.
     for (id, (vs, fs, seam)) in sheet_tiles(w, &c, &[(-2, 6)]).into_iter().enumerate() {
         put_tile(w, id as u32, &vs, &fs, &seam);
     }
     let m = streamed_equals_whole(w, &c);
-    assert_eq!(m.weld.band_holes_filled, 0);
-    assert_eq!(m.topology.boundary_loops, 2);
+    assert_eq!(m.weld.band_holes_filled, 1);
+    assert_eq!(m.topology.boundary_loops, 1);
 }
 
 #[test]
