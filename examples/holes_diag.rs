@@ -86,7 +86,7 @@ fn main() -> anyhow::Result<()> {
                 .flat_map(|l| {
                     l.points
                         .windows(2)
-                        .map(|w| point_segment_dist(p, w[0], w[1]))
+                        .map(|w| patchgraph::geom::point_segment_distance(p, w[0], w[1]))
                 })
                 .fold(f64::INFINITY, f64::min);
             let i = usize::from(*convex);
@@ -139,7 +139,12 @@ fn main() -> anyhow::Result<()> {
                 .or_insert(0) += 1;
             let best = gt
                 .iter()
-                .map(|(s, convex)| (point_segment_dist(p, s[0], s[1]), *convex))
+                .map(|(s, convex)| {
+                    (
+                        patchgraph::geom::point_segment_distance(p, s[0], s[1]),
+                        *convex,
+                    )
+                })
                 .min_by(|x, y| x.0.total_cmp(&y.0));
             let label = match best {
                 Some((d, true)) if d < 2.0 * rho => "convex",
@@ -158,7 +163,11 @@ fn main() -> anyhow::Result<()> {
         let mut segs = String::new();
         for (seg, convex) in &gt {
             let near = vs.iter().any(|&v| {
-                point_segment_dist(r.mesh.vertices[v as usize], seg[0], seg[1]) < 2.0 * rho
+                patchgraph::geom::point_segment_distance(
+                    r.mesh.vertices[v as usize],
+                    seg[0],
+                    seg[1],
+                ) < 2.0 * rho
             });
             if !near {
                 continue;
@@ -179,7 +188,7 @@ fn main() -> anyhow::Result<()> {
                     .flat_map(|l| {
                         l.points
                             .windows(2)
-                            .map(|w| point_segment_dist(p, w[0], w[1]))
+                            .map(|w| patchgraph::geom::point_segment_distance(p, w[0], w[1]))
                     })
                     .fold(f64::INFINITY, f64::min);
                 cov += usize::from(d < rho);
@@ -250,7 +259,7 @@ fn dump_loop(
             .flat_map(|l| {
                 l.points
                     .windows(2)
-                    .map(|w| point_segment_dist(p, w[0], w[1]))
+                    .map(|w| patchgraph::geom::point_segment_distance(p, w[0], w[1]))
             })
             .fold(f64::INFINITY, f64::min);
         let (df, fi) = scene
@@ -323,7 +332,7 @@ fn tri_dist(p: [f64; 3], t: [[f64; 3]; 3]) -> f64 {
         }
     }
     (0..3)
-        .map(|k| point_segment_dist(p, t[k], t[(k + 1) % 3]))
+        .map(|k| patchgraph::geom::point_segment_distance(p, t[k], t[(k + 1) % 3]))
         .fold(f64::INFINITY, f64::min)
 }
 
@@ -363,16 +372,4 @@ fn gt_sharp(scene: &Scene) -> Vec<([[f64; 3]; 2], bool)> {
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-}
-
-fn point_segment_dist(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
-    let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-    let ap = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
-    let l2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
-    let t = if l2 > 0.0 {
-        ((ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    dist(p, [a[0] + t * ab[0], a[1] + t * ab[1], a[2] + t * ab[2]])
 }

@@ -176,7 +176,7 @@ fn print_rim(
         let mut best = ("-".to_string(), f64::INFINITY);
         for l in &features.lines {
             for w in l.points.windows(2) {
-                let d = seg_dist(m, w[0], w[1]);
+                let d = patchgraph::geom::point_segment_distance(m, w[0], w[1]);
                 if d < best.1 {
                     best = (format!("{:?}", l.kind), d);
                 }
@@ -213,19 +213,6 @@ fn print_rim(
             break;
         }
     }
-}
-
-/// Distance from `p` to the segment [a, b].
-fn seg_dist(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
-    let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-    let ap = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
-    let l2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
-    let t = if l2 > 0.0 {
-        ((ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    dist(p, [a[0] + t * ab[0], a[1] + t * ab[1], a[2] + t * ab[2]])
 }
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {

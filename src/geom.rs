@@ -4,6 +4,20 @@
 
 use serde::{Deserialize, Serialize};
 
+/// Distance from `p` to the segment a–b (to the nearer end past either).
+pub fn point_segment_distance(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
+    let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let ap = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
+    let l2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
+    let t = if l2 > 0.0 {
+        ((ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let q = [a[0] + t * ab[0], a[1] + t * ab[1], a[2] + t * ab[2]];
+    ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+}
+
 /// An axis-aligned box in f64. `empty()` is the identity for `extend`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Bounds3 {
@@ -142,6 +156,14 @@ pub struct FeatureSet {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn point_segment_distance_is_to_the_segment_not_the_line() {
+        let (a, b) = ([0.0, 0.0, 0.0], [2.0, 0.0, 0.0]);
+        assert_eq!(point_segment_distance([1.0, 3.0, 0.0], a, b), 3.0);
+        assert_eq!(point_segment_distance([5.0, 0.0, 4.0], a, b), 5.0);
+        assert_eq!(point_segment_distance([0.0, 0.0, 2.0], a, a), 2.0);
+    }
     use super::*;
 
     #[test]

@@ -208,18 +208,8 @@ fn length_off_creases(scene: &Scene, fs: &FeatureSet, r: f64) -> f64 {
     let gt = scene.sharp_segments();
     let step = 0.0005 * scene.diag;
     let near = |p: [f64; 3]| {
-        gt.iter().any(|s| {
-            let (a, b) = (s[0], s[1]);
-            let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-            let ap = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
-            let l2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
-            let t = if l2 > 0.0 {
-                ((ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / l2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            dist(p, [a[0] + t * ab[0], a[1] + t * ab[1], a[2] + t * ab[2]]) <= r
-        })
+        gt.iter()
+            .any(|s| patchgraph::geom::point_segment_distance(p, s[0], s[1]) <= r)
     };
     let mut off = 0.0;
     for s in polyline_segments(fs.lines.iter().filter(|l| l.kind == LineKind::Crease)) {
