@@ -140,19 +140,21 @@ fn not_a_las_file() {
 #[test]
 fn corrupt_laz_that_trips_an_assertion_inside_laz() {
     // Flipping this byte of simple.laz makes laz 0.13 hit an internal
-    // `assert!` (out-of-range symbol); it must surface as a read error.
+    // `debug_assert!` (out-of-range symbol) in a debug build; it must
+    // surface as a read error, not a panic. A release build of laz skips
+    // the assertion and runs out of input instead: the same error kind,
+    // another cause, so the cause is checked only where the assertion is.
     let dir = tempfile::tempdir().unwrap();
     let mut bytes = std::fs::read(data("simple.laz")).unwrap();
     bytes[2194] ^= 0xFF;
     let p = dir.path().join("corrupt.laz");
     std::fs::write(&p, &bytes).unwrap();
-    fails(
-        &p,
-        &[
-            "LAZ data is corrupt or truncated",
-            "decoder rejected the data",
-        ],
-    );
+    let cause = if cfg!(debug_assertions) {
+        "decoder rejected the data"
+    } else {
+        "failed to fill whole buffer"
+    };
+    fails(&p, &["LAZ data is corrupt or truncated", "(of 1065)", cause]);
 }
 
 /// Output folders that do not exist yet are created (the README's first
