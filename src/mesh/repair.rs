@@ -30,7 +30,12 @@
 //!    held, and no edge of it crosses a face nor any face's edge crosses it
 //!    (the judge's self-intersection test).
 //!
-//! The first `k` that passes wins. Holes touching the clip box (a tile's
+//! The first `k` that passes wins. A hole no ring closes is tried last
+//! with the smallest set of faces beside it removed (one face, then two,
+//! up to [`FOLD_MAX_FACES`], each set connected to the hole through
+//! edges): a face the front folded over the hole, whose back every fill
+//! would face, goes alone, where a whole ring would also take faces that
+//! hold a corner in place. Holes touching the clip box (a tile's
 //! seams, which are open on purpose) are left alone. The holes still open
 //! are tried again while a round closes one (a hole whose region reached a
 //! neighbouring hole may pass once that one is closed), then once more
@@ -87,9 +92,31 @@ const MAX_RINGS: usize = 2;
 /// 2 rings 4 / 6 / 6, 4 rings 2 / 3 / 5, 6 rings 1 / 3 / 4; 60 ρ: 4 rings
 /// 2 / 2 / 5, 6 rings 1 / 2 / 4, 8 rings 1 / 2 / 4.
 const HOLE_MAX_RINGS: usize = 6;
+/// Most faces [`Repair::fold_search`] removes beside a hole that neither
+/// its own fill nor any ring of faces around it closes. Such a hole sits
+/// behind a face the front folded over it: a face laid across a crease
+/// beside a corner, whose back the hole's fill would face (the judge's
+/// stairs at 0.2 %, seed 3, patch seed 0: a 3-edge hole at a floor
+/// corner, every fill 139-167° off its three rim faces; a ring takes both
+/// faces of the corner vertex with the chamfer, and no fill re-makes the
+/// corner, while the chamfer alone leaves a 4-edge hole that fills flat
+/// along the chains). A face or two suffice for the folds the front
+/// leaves; four bounds the sets tried to a few hundred per hole ...
+const FOLD_MAX_FACES: usize = 4;
+/// ... and so does this cap on the sets of one size.
+const FOLD_MAX_SETS: usize = 4000;
+/// Holes of more edges than this are not searched: the folds seen are
+/// 3- and 4-edge holes, and a long loop has as many faces across it, so
+/// its sets grow as the cube of its length (each set's fill the cube of
+/// its own): the 24-edge open rim of a test grid alone took minutes.
+const FOLD_MAX_HOLE: usize = 8;
 /// Components of at most this many faces may be dropped as islands
-/// ([`drop_islands`]).
-const ISLAND_MAX_FACES: usize = 16;
+/// ([`drop_islands`]). At 16 the judge's block at 0.2 %, seed 2, patch
+/// seed 13, kept a 25-face piece beside a crease: two layers of faces
+/// folded flat onto each other (the fold edges 147-180°), open only at a
+/// zero-area 3-edge crack, a second component and a second boundary loop
+/// no fill could close.
+const ISLAND_MAX_FACES: usize = 32;
 /// Rounds of [`close_holes`] over the holes still open, each after one
 /// that closed at least one (a hole next to another is refused until that
 /// one is closed, see there).
@@ -723,6 +750,7 @@ impl<'a> Repair<'a> {
             max_rad: 0.0,
             max_dihedral: MAX_DIHEDRAL_DEG.to_radians(),
             max_rings: MAX_RINGS,
+            max_fold_faces: FOLD_MAX_FACES,
             max_loop: MAX_LOOP,
             min_folds: false,
         };
@@ -882,6 +910,8 @@ struct Repair<'a> {
     max_dihedral: f64,
     /// Rings of faces a region grows by before giving up.
     max_rings: usize,
+    /// Most faces [`Repair::fold_search`] removes (0: no fold search).
+    max_fold_faces: usize,
     /// Most edges of a loop a fill spans (the hole's, grown by rings).
     max_loop: usize,
     /// Rank fills within `max_dihedral` by their folded length (the
@@ -899,6 +929,14 @@ enum Grow {
     Edges,
     SmoothFans,
     Fans,
+}
+
+/// A fill that passed every check ([`Repair::plan_fill`]), not yet applied.
+struct FillPlan {
+    tris: Vec<[u32; 3]>,
+    /// (largest weighted dihedral, or folded length under
+    /// [`Repair::min_folds`]; area): smaller is better.
+    rank: (f64, f64),
 }
 
 /// The best triangulation of a sub-polygon: (largest weighted dihedral,
@@ -954,7 +992,8 @@ impl Repair<'_> {
     }
 
     /// Tries the hole as it is, then regions grown ring by ring (up to
-    /// `max_rings`) by each [`Grow`] rule; on success applies the fill and
+    /// `max_rings`) by each [`Grow`] rule, then the smallest sets of faces
+    /// beside it ([`Repair::fold_search`]); on success applies the fill and
     /// returns (faces removed, faces added).
     fn repair(&mut self, hole: &[u32]) -> Option<(usize, usize)> {
         let none = BTreeSet::new();
@@ -977,26 +1016,126 @@ impl Repair<'_> {
                 }
             }
         }
+        self.fold_search(hole)
+    }
+
+    /// The smallest set of faces beside the hole whose removal lets the
+    /// enlarged hole be filled (see [`FOLD_MAX_FACES`]), removed and filled;
+    /// (faces removed, faces added). Sets grow one face at a time across
+    /// an edge of the hole or of a face already in the set, so every set
+    /// is connected to the hole; sets of one size are all tried before the
+    /// next, and of one size the best-ranked fill wins (ties: the first in
+    /// face order), so the result is deterministic.
+    fn fold_search(&mut self, hole: &[u32]) -> Option<(usize, usize)> {
+        if hole.len() > FOLD_MAX_HOLE {
+            return None;
+        }
+        let hole_edge: BTreeSet<u64> = hole
+            .iter()
+            .zip(hole.iter().cycle().skip(1))
+            .map(|(&a, &b)| key(a, b))
+            .collect();
+        let live = |f: u32| !self.removed[f as usize];
+        let border = |f: u32| {
+            let fv = self.faces[f as usize];
+            (0..3).any(|k| {
+                let (a, b) = (fv[k], fv[(k + 1) % 3]);
+                self.cons.get(&key(a.min(b), a.max(b))) == Some(&LineKind::Border)
+            })
+        };
+        // Faces across the hole's edges start every set.
+        let mut level: BTreeSet<Vec<u32>> = BTreeSet::new();
+        level.insert(Vec::new());
+        for _k in 0..self.max_fold_faces {
+            let mut next: BTreeSet<Vec<u32>> = BTreeSet::new();
+            for set in &level {
+                let mut adj: BTreeSet<u32> = BTreeSet::new();
+                for (&a, &b) in hole.iter().zip(hole.iter().cycle().skip(1)) {
+                    if let Some(&g) = self.he.get(&key(b, a)) {
+                        adj.insert(g);
+                    }
+                }
+                for &f in set {
+                    let fv = self.faces[f as usize];
+                    for k in 0..3 {
+                        let (a, b) = (fv[k], fv[(k + 1) % 3]);
+                        if hole_edge.contains(&key(b, a)) {
+                            continue;
+                        }
+                        if let Some(&g) = self.he.get(&key(b, a)) {
+                            adj.insert(g);
+                        }
+                    }
+                }
+                for g in adj {
+                    if set.contains(&g) || !live(g) || border(g) {
+                        continue;
+                    }
+                    let mut s2 = set.clone();
+                    s2.push(g);
+                    s2.sort_unstable();
+                    if next.len() < FOLD_MAX_SETS {
+                        next.insert(s2);
+                    }
+                }
+            }
+            let mut best: Option<(FillPlan, BTreeSet<u32>)> = None;
+            for set in &next {
+                let region: BTreeSet<u32> = set.iter().copied().collect();
+                let Some(lp) = self.region_loop(hole, &region) else {
+                    continue;
+                };
+                let Some(plan) = self.plan_fill(&lp, &region) else {
+                    continue;
+                };
+                if best.as_ref().is_none_or(|b| plan.rank < b.0.rank) {
+                    best = Some((plan, region));
+                }
+            }
+            if let Some((plan, region)) = best {
+                self.apply(&region, &plan.tris);
+                return Some((region.len(), plan.tris.len()));
+            }
+            level = next;
+        }
         None
     }
 
     /// Fills loop `lp` of the hole plus `region` and applies the fill if it
     /// passes.
     fn try_fill(&mut self, lp: &[u32], region: &BTreeSet<u32>) -> Option<(usize, usize)> {
+        let tris = self.plan_fill(lp, region)?.tris;
+        self.apply(region, &tris);
+        Some((region.len(), tris.len()))
+    }
+
+    /// The fill of loop `lp` of the hole plus `region` if it passes every
+    /// check, with its rank (as the DP ranks: largest weighted dihedral, or
+    /// folded length under `min_folds`; then area), without applying it.
+    fn plan_fill(&self, lp: &[u32], region: &BTreeSet<u32>) -> Option<FillPlan> {
         if lp.len() > self.max_loop {
             return None;
         }
         let polys = self.split_by_chains(lp, region)?;
         let mut tris = Vec::new();
+        let (mut worst, mut area) = (0.0f64, 0.0);
         for poly in &polys {
-            let t = self.fill(poly, region);
-            tris.extend(t?);
+            let (t, c) = self.fill(poly, region)?;
+            tris.extend(t);
+            worst = if self.min_folds {
+                worst + c.fold
+            } else {
+                worst.max(c.dih)
+            };
+            area += c.area;
         }
         if !self.fill_ok(&tris, region) {
             return None;
         }
-        self.apply(region, &tris);
-        Some((region.len(), tris.len()))
+        Some(FillPlan {
+            tris,
+            rank: (worst, area),
+        })
     }
 
     /// `region` grown by one ring of faces along loop `lp` by rule `grow`,
@@ -1248,7 +1387,7 @@ impl Repair<'_> {
 
     /// Liepa's minimum-weight triangulation of polygon `lp`: triangles in
     /// fill orientation, or `None` if no admissible one exists.
-    fn fill(&self, lp: &[u32], region: &BTreeSet<u32>) -> Option<Vec<[u32; 3]>> {
+    fn fill(&self, lp: &[u32], region: &BTreeSet<u32>) -> Option<(Vec<[u32; 3]>, Cell)> {
         let n = lp.len();
         let pts: Vec<V3> = lp.iter().map(|&v| self.p(v)).collect();
         // Outer normals per polygon edge i → i+1 (n−1 → 0 included).
@@ -1369,7 +1508,7 @@ impl Repair<'_> {
             stack.push((i, m));
             stack.push((m, j));
         }
-        Some(tris)
+        Some((tris, top))
     }
 
     /// Crease chain edges kept, and no self-intersection with the live
@@ -2066,6 +2205,205 @@ mod tests {
         );
         assert_eq!(st.islands, 0, "{st:?}");
         assert_eq!(kept, faces);
+    }
+
+    /// A grid with a separate 24-face sheet floating 0.2 above it (the
+    /// judge's block, seed 2, patch seed 13, kept a 25-face piece of two
+    /// layers folded onto each other, open at one crack): dropped as an
+    /// island; a 40-face sheet stays.
+    #[test]
+    fn an_open_piece_of_two_dozen_faces_is_dropped_and_a_bigger_one_stays() {
+        for (w, h, dropped) in [(4u32, 3u32, true), (5, 4, false)] {
+            let (mut pos, mut faces) = grid_mesh(8);
+            let n0 = faces.len();
+            let v0 = pos.len() as u32;
+            for j in 0..=h {
+                for i in 0..=w {
+                    pos.push([2.1 + i as f64, 2.1 + j as f64, 0.2]);
+                }
+            }
+            let id = |i: u32, j: u32| v0 + j * (w + 1) + i;
+            for j in 0..h {
+                for i in 0..w {
+                    faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                    faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+                }
+            }
+            let piece = faces.len() - n0;
+            let kinds = vec![VertexKind::Smooth; pos.len()];
+            let none = FastMap::default();
+            let mut out = faces.clone();
+            let st = close_at_unit_rho(&pos, &kinds, &mut out, &none);
+            if dropped {
+                assert_eq!(piece, 24);
+                assert_eq!(st.islands, 1, "{st:?}");
+                assert_eq!(out, faces[..n0].to_vec());
+            } else {
+                assert_eq!(piece, 40);
+                assert_eq!(st.islands, 0, "{st:?}");
+                assert_eq!(out, faces);
+            }
+        }
+    }
+
+    /// The faces around one hole of the judge's stairs the repair left
+    /// open (see `tests/data/repair_stairs_fold.txt`).
+    struct Fixture {
+        pos: Vec<V3>,
+        kinds: Vec<VertexKind>,
+        faces: Vec<[u32; 3]>,
+        cons: FastMap<u64, LineKind>,
+        rho: f64,
+    }
+
+    fn stairs_fold_fixture() -> Fixture {
+        let text = include_str!("../../tests/data/repair_stairs_fold.txt");
+        let (mut pos, mut kinds, mut faces) = (Vec::new(), Vec::new(), Vec::new());
+        let mut cons = FastMap::default();
+        let mut rho = 0.0;
+        for line in text.lines().filter(|l| !l.starts_with('#')) {
+            let t: Vec<&str> = line.split_whitespace().collect();
+            match t[0] {
+                "rho" => rho = t[1].parse().unwrap(),
+                "v" => {
+                    pos.push([0, 1, 2].map(|k| t[1 + k].parse::<f64>().unwrap()));
+                    kinds.push(match t[4] {
+                        "Corner" => VertexKind::Corner,
+                        "Crease" => VertexKind::Crease,
+                        "Border" => VertexKind::Border,
+                        _ => VertexKind::Smooth,
+                    });
+                }
+                "f" => faces.push([0, 1, 2].map(|k| t[1 + k].parse::<u32>().unwrap())),
+                "c" => {
+                    let (a, b): (u32, u32) = (t[1].parse().unwrap(), t[2].parse().unwrap());
+                    let kind = if t[3] == "Border" {
+                        LineKind::Border
+                    } else {
+                        LineKind::Crease
+                    };
+                    cons.insert(key(a.min(b), a.max(b)), kind);
+                }
+                _ => panic!("bad fixture line {line}"),
+            }
+        }
+        Fixture {
+            pos,
+            kinds,
+            faces,
+            cons,
+            rho,
+        }
+    }
+
+    /// The 3-edge hole of the fixture: the one loop with an edge that is
+    /// no border chain edge.
+    fn stairs_fold_hole(faces: &[[u32; 3]], cons: &FastMap<u64, LineKind>) -> Vec<u32> {
+        let he = half_edges(faces);
+        let holes: Vec<Vec<u32>> = hole_loops(faces, &he)
+            .into_iter()
+            .filter(|lp| {
+                lp.iter()
+                    .zip(lp.iter().cycle().skip(1))
+                    .any(|(&a, &b)| !cons.contains_key(&key(a.min(b), a.max(b))))
+            })
+            .collect();
+        assert_eq!(holes.len(), 1, "{holes:?}");
+        holes[0].clone()
+    }
+
+    /// The judge's stairs at 0.2 %, sampling seed 3, patch seed 0, as the
+    /// repair without the fold search left it: at a floor corner the front
+    /// laid a face across the floor/wall crease, and the 3-edge hole
+    /// behind it faces against all three of its rim faces (139-167°). No
+    /// ring around it closes it (each takes both faces of the corner
+    /// vertex, and the crease chains then split the fill into pieces that
+    /// fold); with the fold search off the hole stays open.
+    /// The fold search removes the one face across the crease and fills
+    /// the 4-edge hole it leaves: closed, manifold, the corner kept, no
+    /// face crossing another, and no fill face folding more than
+    /// [`MAX_DIHEDRAL_DEG`] off the chains against a neighbour.
+    #[test]
+    fn a_hole_behind_a_face_across_a_crease_closes_without_that_face() {
+        let Fixture {
+            pos,
+            kinds,
+            faces,
+            cons,
+            rho,
+        } = stairs_fold_fixture();
+        let hole = stairs_fold_hole(&faces, &cons);
+        assert_eq!(hole.len(), 3);
+        let corner = *hole
+            .iter()
+            .find(|&&v| kinds[v as usize] == VertexKind::Corner)
+            .unwrap();
+        let repair = |fold: usize| {
+            let mut r = Repair::new(&pos, &kinds, &cons, faces.clone(), half_edges(&faces), rho);
+            r.max_rings = HOLE_MAX_RINGS;
+            r.max_fold_faces = fold;
+            let res = r.repair(&hole);
+            (res, r.into_faces())
+        };
+        assert_eq!(repair(0).0, None);
+        let (res, out) = repair(FOLD_MAX_FACES);
+        assert_eq!(res, Some((1, 2)));
+        // The whole repair gets there too.
+        let mut whole = faces.clone();
+        let st = close_holes(
+            RepairMesh {
+                pos: &pos,
+                kinds: &kinds,
+                faces: &mut whole,
+                cons: &cons,
+            },
+            rho,
+            None,
+        );
+        assert_eq!(st.closed, 1, "{st:?}");
+        assert_eq!(whole, out);
+        // Only the crop's rim (border chain edges) is open; every edge
+        // has at most two faces and each half-edge one.
+        let he = half_edges(&out);
+        let mut count: FastMap<u64, u32> = FastMap::default();
+        for f in &out {
+            for k in 0..3 {
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                *count.entry(key(a.min(b), a.max(b))).or_default() += 1;
+                if !he.contains_key(&key(b, a)) {
+                    assert_eq!(cons.get(&key(a.min(b), a.max(b))), Some(&LineKind::Border));
+                }
+            }
+        }
+        assert!(count.values().all(|&c| c <= 2));
+        assert_eq!(he.len(), 3 * out.len());
+        assert!(out.iter().any(|f| f.contains(&corner)));
+        for (i, f) in out.iter().enumerate() {
+            for g in &out[i + 1..] {
+                assert!(!crosses(f, &pos, g, &pos), "{f:?} crosses {g:?}");
+            }
+        }
+        let fills: Vec<[u32; 3]> = out.iter().filter(|f| !faces.contains(f)).copied().collect();
+        assert_eq!(fills.len(), 2);
+        let normal = |f: &[u32; 3]| face_normal(&pos, f);
+        for t in &fills {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                let &g = he.get(&key(b, a)).unwrap();
+                let ang = dot(normal(t), normal(&out[g as usize]))
+                    .clamp(-1.0, 1.0)
+                    .acos();
+                let on_chain = cons.contains_key(&key(a.min(b), a.max(b)))
+                    || (kinds[a as usize] != VertexKind::Smooth
+                        && kinds[b as usize] != VertexKind::Smooth);
+                assert!(
+                    on_chain || ang < MAX_DIHEDRAL_DEG.to_radians(),
+                    "{t:?}–{:?} folds {}°",
+                    out[g as usize],
+                    ang.to_degrees()
+                );
+            }
+        }
     }
 
     /// A hole across a 90° crease that has no chain (the feature line
