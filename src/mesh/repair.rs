@@ -2246,6 +2246,43 @@ mod tests {
         }
     }
 
+    /// A zero-area crack (a T-junction): on a flat grid, the faces above
+    /// the row y = 2 between x = 1 and 3 are re-laid without the vertex
+    /// (2, 2), so one face spans the edge (1, 2)–(3, 2) while the faces
+    /// below still meet at (2, 2). The 3-edge loop has no fill (its one
+    /// triangle is degenerate); the first ring of faces around it goes and
+    /// the region is re-filled through (2, 2): closed, flat, no sliver, and
+    /// the long edge gone. (The ring growth does it already; the fold
+    /// search would take the face across the long edge alone.)
+    #[test]
+    fn a_t_junction_crack_is_closed_through_its_middle_vertex() {
+        let (pos, mut faces) = grid_mesh(4);
+        let id = |i: u32, j: u32| j * 5 + i;
+        let above = |f: &[u32; 3]| {
+            f.iter().all(|&v| {
+                let (x, y) = (v % 5, v / 5);
+                (1..=3).contains(&x) && (2..=3).contains(&y)
+            })
+        };
+        faces.retain(|f| !above(f));
+        faces.push([id(1, 2), id(3, 2), id(2, 3)]);
+        faces.push([id(1, 2), id(2, 3), id(1, 3)]);
+        faces.push([id(3, 2), id(3, 3), id(2, 3)]);
+        let kinds = vec![VertexKind::Smooth; pos.len()];
+        let cons = FastMap::default();
+        let st = close_at_unit_rho(&pos, &kinds, &mut faces, &cons);
+        assert_closed_flat(&pos, &faces, &st, 1, 16);
+        for f in &faces {
+            assert!(
+                shape_ok(pos[f[0] as usize], pos[f[1] as usize], pos[f[2] as usize]),
+                "{f:?}"
+            );
+        }
+        assert!(faces
+            .iter()
+            .all(|f| !(f.contains(&id(1, 2)) && f.contains(&id(3, 2)))));
+    }
+
     /// The faces around one hole of the judge's stairs the repair left
     /// open (see `tests/data/repair_stairs_fold.txt`).
     struct Fixture {
