@@ -33,8 +33,8 @@ use std::path::{Path, PathBuf};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
-use crate::config::Config;
-use crate::geom::FeatureSet;
+use crate::config::{Config, FeatureConfig};
+use crate::geom::{FeatureSet, LineKind, Polyline};
 use crate::patch::segment::consistency_dot;
 use crate::patch::PatchGraph;
 use crate::pipeline::tiled::{
@@ -71,6 +71,10 @@ pub struct StitchReport {
     pub lines_in: usize,
     pub lines_out: usize,
     pub joins: usize,
+    /// Gaps bridged after that, where a crease still ended at a tile
+    /// border ([`join_gaps`]).
+    #[serde(default)]
+    pub gap_joins: usize,
     /// Always false: no cross-tile re-optimisation (see the module doc).
     pub reoptimised: bool,
 }
@@ -310,8 +314,10 @@ pub fn stitch_results(
     }
     rep.lines_in = lines.len();
     let (joined, joins) = join_lines(&lines, &line_tile, sigma);
+    let (joined, gap_joins) = join_gaps(joined, sigma, &cfg.feature);
     rep.lines_out = joined.len();
     rep.joins = joins;
+    rep.gap_joins = gap_joins;
     rep.patches = patches.len();
 
     // Noise: the point-weighted mean of the tiles' estimates.
@@ -480,6 +486,114 @@ pub fn join_lines(lines: &[LineRecord], tile: &[u32], sigma: f64) -> (Vec<LineRe
     (out, joins)
 }
 
+/// Bit pattern of a point, for exact lookups of line ends.
+fn key(p: [f64; 3]) -> [u64; 3] {
+    p.map(f64::to_bits)
+}
+
+/// Joins crease lines that [`join_lines`] left ending at a tile border
+/// (a cut end) to a line within the tile passes' join reach that continues
+/// them ([`crate::feature::join_crease_gaps`]): the neighbour's trace of the
+/// crease stopped short of the border, so there was no cut end to meet.
+/// The join runs on small groups, each the lines with an end within reach
+/// of a cut end, linked through shared lines, so the cost stays with the
+/// number of such ends, not the square of all lines. Returns the lines
+/// (a joined group in place of its first line) and the number of joins.
+pub fn join_gaps(
+    lines: Vec<LineRecord>,
+    sigma: f64,
+    fcfg: &FeatureConfig,
+) -> (Vec<LineRecord>, usize) {
+    let reach = crate::feature::crease_join_reach(fcfg) * sigma;
+    let open = |l: &LineRecord| l.kind == LineKind::Crease && !l.closed && l.points.len() >= 2;
+    // Ends of open creases: (line, point, cut).
+    let mut ends: Vec<(usize, [f64; 3], bool)> = Vec::new();
+    for (i, l) in lines.iter().enumerate() {
+        if open(l) {
+            ends.push((i, l.points[0], l.cut[0]));
+            ends.push((i, l.points[l.points.len() - 1], l.cut[1]));
+        }
+    }
+    if !ends.iter().any(|e| e.2) {
+        return (lines, 0);
+    }
+    let pts: Vec<[f64; 3]> = ends.iter().map(|e| e.1).collect();
+    let index = KdIndex::new(&pts);
+    let mut parent: Vec<usize> = (0..lines.len()).collect();
+    fn find(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    let mut grouped = vec![false; lines.len()];
+    for &(i, p, cut) in &ends {
+        if !cut {
+            continue;
+        }
+        for (j, _) in index.within(&p, reach) {
+            let other = ends[j].0;
+            if other == i {
+                continue;
+            }
+            grouped[i] = true;
+            grouped[other] = true;
+            let (a, b) = (find(&mut parent, i), find(&mut parent, other));
+            parent[a.max(b)] = a.min(b);
+        }
+    }
+    // Cut flags by end point: joins keep the far ends' points bit for bit.
+    let cut_at: std::collections::BTreeMap<[u64; 3], bool> =
+        ends.iter().map(|&(_, p, c)| (key(p), c)).collect();
+    let mut groups: std::collections::BTreeMap<usize, Vec<usize>> = Default::default();
+    for i in 0..lines.len() {
+        if grouped[i] {
+            let r = find(&mut parent, i);
+            groups.entry(r).or_default().push(i);
+        }
+    }
+    let mut slots: Vec<Option<Vec<LineRecord>>> =
+        lines.into_iter().map(|l| Some(vec![l])).collect();
+    let mut joins = 0;
+    for members in groups.values() {
+        let mut pls: Vec<Polyline> = members
+            .iter()
+            .filter_map(|&i| slots[i].take())
+            .flatten()
+            .map(|l| Polyline {
+                kind: l.kind,
+                points: l.points,
+                closed: l.closed,
+            })
+            .collect();
+        let before = pls.len();
+        crate::feature::join_crease_gaps(&mut pls, sigma, fcfg, |p| {
+            cut_at.get(&key(p)).copied().unwrap_or(false)
+        });
+        joins += before - pls.len();
+        let recs = pls
+            .into_iter()
+            .map(|l| {
+                let cut = if l.closed {
+                    [false, false]
+                } else {
+                    let end = |k: usize| cut_at.get(&key(l.points[k])).copied().unwrap_or(false);
+                    [end(0), end(l.points.len() - 1)]
+                };
+                LineRecord {
+                    kind: l.kind,
+                    points: l.points,
+                    closed: l.closed,
+                    cut,
+                }
+            })
+            .collect();
+        slots[members[0]] = Some(recs);
+    }
+    (slots.into_iter().flatten().flatten().collect(), joins)
+}
+
 fn mid(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [0, 1, 2].map(|i| 0.5 * (a[i] + b[i]))
 }
@@ -612,6 +726,52 @@ mod tests {
         ];
         let (out, joins) = join_lines(&lines, &[0, 1], 0.1);
         assert_eq!(joins, 0);
+        assert_eq!(out.len(), 2);
+    }
+
+    /// Points along x at y = `y` from `x0` to `x1`, `step` apart.
+    fn along_x(x0: f64, x1: f64, y: f64, step: f64) -> Vec<[f64; 2]> {
+        let n = ((x1 - x0) / step).round() as usize;
+        (0..=n).map(|i| [x0 + i as f64 * step, y]).collect()
+    }
+
+    #[test]
+    fn a_crease_cut_at_a_border_joins_the_neighbours_line_that_stops_short() {
+        // σ = 1, upsample step 0.25: tile 0 traced a box edge along y = 1
+        // up to its core border at x = 10 (cut there); tile 1's trace of
+        // it starts 3.9σ past the border (its feature points thinned out
+        // toward its halo face), 0.1σ off to the side.
+        let cfg = FeatureConfig::default();
+        let a = rec(&along_x(0.0, 10.0, 1.0, 0.25), [false, true]);
+        let b = rec(&along_x(13.9, 20.0, 1.1, 0.25), [false, false]);
+        let (out, joins) = join_gaps(vec![a.clone(), b.clone()], 1.0, &cfg);
+        assert_eq!(joins, 1);
+        assert_eq!(out.len(), 1, "{out:?}");
+        let l = &out[0];
+        assert_eq!(l.cut, [false, false]);
+        let (first, last) = (l.points[0], l.points[l.points.len() - 1]);
+        assert_eq!([first, last], [a.points[0], b.points[b.points.len() - 1]]);
+        // The bridge is sampled like the rest of the line.
+        let longest = l
+            .points
+            .windows(2)
+            .map(|w| norm(sub(w[1], w[0])))
+            .fold(0.0, f64::max);
+        assert!(longest <= 0.25 + 1e-9, "segment of {longest}");
+        // Neither end cut: a gap inside one tile is the tile's own pass's
+        // to judge (it saw both ends and kept them apart).
+        let a_uncut = LineRecord {
+            cut: [false, false],
+            ..a.clone()
+        };
+        let (out, joins) = join_gaps(vec![a_uncut, b.clone()], 1.0, &cfg);
+        assert_eq!((out.len(), joins), (2, 0));
+        // Beyond the reach (5 corner radii), or not facing, no join.
+        let far = rec(&along_x(15.5, 20.0, 1.0, 0.25), [false, false]);
+        let (out, _) = join_gaps(vec![a.clone(), far], 1.0, &cfg);
+        assert_eq!(out.len(), 2);
+        let across = rec(&[[12.0, -3.0], [12.0, 0.0], [12.0, 3.0]], [false, false]);
+        let (out, _) = join_gaps(vec![a, across], 1.0, &cfg);
         assert_eq!(out.len(), 2);
     }
 }

@@ -24,7 +24,7 @@ use super::vec::{add, cross, dist, dot, norm, normalize, scale, sub};
 const CENTROID_PULL: f64 = 0.05;
 
 /// Collinear ends join across gaps up to this many corner radii.
-const JOIN_REACH: f64 = 5.0;
+pub(super) const JOIN_REACH: f64 = 5.0;
 
 /// Line ends whose rays meet within this many corner radii ahead of both
 /// form a corner (see [`rays_meet`]).
@@ -357,7 +357,15 @@ fn meets_in_one_point(es: &[End], reach: &Reach) -> bool {
 /// tangent, and two arcs of one rim never face each other (on the judge's
 /// block the rims were traced as two or three arcs each, and every
 /// junction became a false corner).
-fn join_broken(lines: &mut Vec<Traced>, reach: f64, lateral: f64, overlap: f64, cos_max: f64) {
+/// Only pairs `allow` accepts are considered.
+fn join_broken(
+    lines: &mut Vec<Traced>,
+    reach: f64,
+    lateral: f64,
+    overlap: f64,
+    cos_max: f64,
+    allow: impl Fn(&End, &End) -> bool,
+) {
     // Per end: the circle through its last points and its line's length.
     let arcs = |lines: &[Traced], ends: &[End]| -> Vec<(Option<Arc>, f64)> {
         ends.iter()
@@ -386,7 +394,7 @@ fn join_broken(lines: &mut Vec<Traced>, reach: f64, lateral: f64, overlap: f64, 
     join_closest_with(lines, overlap > 0.0, arcs, |a, b, arc_a, arc_b| {
         let g = sub(b.pos, a.pos);
         let d = dist(a.pos, b.pos);
-        if d > reach {
+        if d > reach || !allow(a, b) {
             return None;
         }
         // A line returning to its own start: the whole line, not only its
@@ -700,6 +708,17 @@ fn prune_short(lines: &mut Vec<Traced>, min_length: f64, radius: f64) {
 
 /// Joins lines broken by gaps or overlapping ([`join_broken`]).
 pub(super) fn join_pieces(lines: &mut Vec<Traced>, reach: &Reach) {
+    join_pieces_where(lines, reach, |_, _| true);
+}
+
+/// [`join_pieces`] over the pairs of ends `allow` accepts (given the two
+/// end points): the stitch stage joins only across gaps at which a line
+/// ends where a tile border cut it.
+pub(super) fn join_pieces_where(
+    lines: &mut Vec<Traced>,
+    reach: &Reach,
+    allow: impl Fn([f64; 3], [f64; 3]) -> bool,
+) {
     let radius = reach.radius;
     join_broken(
         lines,
@@ -707,6 +726,7 @@ pub(super) fn join_pieces(lines: &mut Vec<Traced>, reach: &Reach) {
         0.5 * radius,
         radius,
         reach.cos_max,
+        |a, b| allow(a.pos, b.pos),
     );
 }
 
