@@ -74,8 +74,9 @@ pub const SEAMS_FORMAT: &str = "patchgraph-seams";
 pub const SEAMS_VERSION: u32 = 10;
 pub const MESH_FORMAT: &str = "patchgraph-tile-mesh";
 /// 2: binary arrays after a JSON head line (1 was all JSON). 3: no vertex
-/// without a face (a resumed run remeshes tiles written before).
-pub const MESH_VERSION: u32 = 3;
+/// without a face (a resumed run remeshes tiles written before). 4: slivers
+/// along seam curves flipped ([`flip_seam_slivers`]).
+pub const MESH_VERSION: u32 = 4;
 /// zstd level of the mesh stage's files (tile inputs, tile meshes, seams):
 /// they are large and short-lived; level 1 compresses JSON numbers as
 /// well as 3 here, in half the time.
@@ -922,6 +923,7 @@ pub fn compute_tile_mesh(
     let (tried, closed) = close_seam_side_holes(&mut tm, &kinds, &mine, &input.seams, clip, rho);
     out.stats.seam_fill.side_holes = tried;
     out.stats.seam_fill.side_closed = closed;
+    out.stats.seam_fill.slivers_flipped = flip_seam_slivers(&mut tm, &mine);
     out.stats.dropped_vertices = tm.drop_unreferenced();
     for (i, p) in tm.vertices.iter().enumerate() {
         if seam_bits.contains(&p.map(f64::to_bits)) {
@@ -957,6 +959,116 @@ pub struct SeamFillStats {
     /// ... and closed.
     #[serde(default)]
     pub side_closed: usize,
+    /// Slivers along a seam curve replaced (see [`flip_seam_slivers`]).
+    #[serde(default)]
+    pub slivers_flipped: usize,
+}
+
+/// Replaces the slivers a tile mesh has along its seam curves. Where the
+/// front (or the seam fill) joined two seam points across the one between
+/// them, the face over the three of them lies in the seam plane, across
+/// the surface: its dihedral with the face on the chord's other side is
+/// 50–70° on a flat wall (judge's block 4×4: 1.5 m of false sharp edges
+/// over 12 draws, 7 % of all). Such a face (a, b, s), with seam segments
+/// b–s and s–a and a chord a–b that is none, and its neighbour (b, a, x)
+/// across the chord become (a, x, s) and (x, b, s): each seam segment is
+/// then held by a face running into the tile, as the weld expects, and the
+/// chord is gone. Only where x–s is not already an edge and the two new
+/// faces agree better with each other than the old two did and keep the
+/// neighbour's side (so a flip never folds the mesh). Faces in index
+/// order, so the result is a pure function of the mesh. Returns the
+/// number of flips.
+fn flip_seam_slivers(tm: &mut TriMesh, curves: &[&seam::SeamCurve]) -> usize {
+    let hk = |a: u32, b: u32| ((a as u64) << 32) | b as u64;
+    let bits = |p: [f64; 3]| p.map(f64::to_bits);
+    // Seam segments by their end points' bits (unordered).
+    let mut seg: HashSet<([u64; 3], [u64; 3])> = HashSet::new();
+    for c in curves {
+        let n = c.points.len();
+        let nseg = if c.closed && n >= 3 {
+            n
+        } else {
+            n.saturating_sub(1)
+        };
+        for i in 0..nseg {
+            let (a, b) = (bits(c.points[i]), bits(c.points[(i + 1) % n]));
+            seg.insert((a.min(b), a.max(b)));
+        }
+    }
+    if seg.is_empty() {
+        return 0;
+    }
+    let is_seg = |tm: &TriMesh, a: u32, b: u32| {
+        let (pa, pb) = (bits(tm.vertices[a as usize]), bits(tm.vertices[b as usize]));
+        seg.contains(&(pa.min(pb), pa.max(pb)))
+    };
+    let normal = |tm: &TriMesh, f: [u32; 3]| {
+        let [a, b, c] = f.map(|i| tm.vertices[i as usize]);
+        let (u, v) = (
+            [b[0] - a[0], b[1] - a[1], b[2] - a[2]],
+            [c[0] - a[0], c[1] - a[1], c[2] - a[2]],
+        );
+        let n = [
+            u[1] * v[2] - u[2] * v[1],
+            u[2] * v[0] - u[0] * v[2],
+            u[0] * v[1] - u[1] * v[0],
+        ];
+        let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        (l > 0.0).then(|| n.map(|x| x / l))
+    };
+    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    // Half-edge → face.
+    let mut face_of: HashMap<u64, usize> = HashMap::new();
+    for (fi, f) in tm.faces.iter().enumerate() {
+        for k in 0..3 {
+            face_of.insert(hk(f[k], f[(k + 1) % 3]), fi);
+        }
+    }
+    let mut flips = 0;
+    for fi in 0..tm.faces.len() {
+        let f = tm.faces[fi];
+        // Rotate so that the chord is (a, b): b–s and s–a seam segments.
+        let Some(k) = (0..3).find(|&k| {
+            let (a, b, s) = (f[k], f[(k + 1) % 3], f[(k + 2) % 3]);
+            !is_seg(tm, a, b) && is_seg(tm, b, s) && is_seg(tm, s, a)
+        }) else {
+            continue;
+        };
+        let (a, b, s) = (f[k], f[(k + 1) % 3], f[(k + 2) % 3]);
+        let Some(&gi) = face_of.get(&hk(b, a)) else {
+            continue;
+        };
+        let g = tm.faces[gi];
+        let Some(&x) = g.iter().find(|&&v| v != a && v != b) else {
+            continue;
+        };
+        if x == s || face_of.contains_key(&hk(x, s)) || face_of.contains_key(&hk(s, x)) {
+            continue;
+        }
+        let (f1, g1) = ([a, x, s], [x, b, s]);
+        let (Some(nf), Some(ng), Some(n1), Some(n2)) =
+            (normal(tm, f), normal(tm, g), normal(tm, f1), normal(tm, g1))
+        else {
+            continue;
+        };
+        if dot(n1, n2) <= dot(nf, ng) || dot(n1, ng) <= 0.0 || dot(n2, ng) <= 0.0 {
+            continue;
+        }
+        for t in [f, g] {
+            for k in 0..3 {
+                face_of.remove(&hk(t[k], t[(k + 1) % 3]));
+            }
+        }
+        tm.faces[fi] = f1;
+        tm.faces[gi] = g1;
+        for (t, ti) in [(f1, fi), (g1, gi)] {
+            for k in 0..3 {
+                face_of.insert(hk(t[k], t[(k + 1) % 3]), ti);
+            }
+        }
+        flips += 1;
+    }
+    flips
 }
 
 /// Closes the gaps a tile's front left along its seam curves. The tile's
@@ -2081,5 +2193,49 @@ mod tests {
             )),
             "{e}"
         );
+    }
+    #[test]
+    fn a_sliver_over_three_seam_points_is_flipped_into_the_tile() {
+        // Seam plane y = 0, the tile on y > 0, a floor z = 0. The front
+        // joined seam points a and b across s (raised 0.01 by the
+        // surface's noise): the face (a, b, s) stands in the seam plane,
+        // at 90° to the floor face (b, a, x) beside it.
+        let (a, s, b, x) = (
+            [0.0, 0.0, 0.0],
+            [0.5, 0.0, 0.01],
+            [1.0, 0.0, 0.0],
+            [0.5, 0.8, 0.0],
+        );
+        let curve = seam::SeamCurve {
+            seam: 0,
+            points: vec![a, s, b],
+            closed: false,
+        };
+        let mut m = TriMesh {
+            vertices: vec![a, s, b, x],
+            faces: vec![[0, 2, 1], [2, 0, 3]],
+        };
+        assert_eq!(flip_seam_slivers(&mut m, &[&curve]), 1);
+        // Both seam segments are now held by faces running into the tile,
+        // the chord a–b is gone, and the orientation is kept.
+        assert_eq!(m.faces, vec![[0, 3, 1], [3, 2, 1]]);
+        let topo = crate::mesh::topology::check(&m);
+        assert_eq!(topo.non_manifold_edges, 0, "{topo:?}");
+        assert_eq!(unheld_segments(&m, &[&curve]), 0);
+        // Where the seam curve bends in the floor (s beside the chord, not
+        // above it), the face over the three points is part of the floor:
+        // it stays.
+        let bent = seam::SeamCurve {
+            seam: 0,
+            points: vec![a, [0.5, -0.3, 0.0], b],
+            closed: false,
+        };
+        let mut m = TriMesh {
+            vertices: vec![a, [0.5, -0.3, 0.0], b, x],
+            faces: vec![[0, 2, 1], [2, 0, 3]],
+        };
+        let before = m.faces.clone();
+        assert_eq!(flip_seam_slivers(&mut m, &[&bent]), 0);
+        assert_eq!(m.faces, before);
     }
 }
