@@ -307,14 +307,16 @@ pub fn stitch_results(
     let mut lines = Vec::new();
     let mut line_tile = Vec::new();
     let mut corners = Vec::new();
+    let mut halo_lines = Vec::new();
     for r in &mut results {
         line_tile.extend(std::iter::repeat_n(r.tile, r.lines.len()));
         lines.append(&mut r.lines);
         corners.append(&mut r.corners);
+        halo_lines.append(&mut r.halo_lines);
     }
     rep.lines_in = lines.len();
     let (joined, joins) = join_lines(&lines, &line_tile, sigma);
-    let (joined, gap_joins) = join_gaps(joined, sigma, &cfg.feature);
+    let (joined, gap_joins) = join_gaps(joined, &halo_lines, sigma, &cfg.feature);
     rep.lines_out = joined.len();
     rep.joins = joins;
     rep.gap_joins = gap_joins;
@@ -495,27 +497,106 @@ fn key(p: [f64; 3]) -> [u64; 3] {
 /// (a cut end) to a line within the tile passes' join reach that continues
 /// them ([`crate::feature::join_crease_gaps`]): the neighbour's trace of the
 /// crease stopped short of the border, so there was no cut end to meet.
+/// A cut end first runs on along its tile's own trace beyond the border
+/// (`halo`, [`tiled::TileResult::halo_lines`]) up to where that comes within
+/// the trace radius of another line; the neighbour's line may stop farther
+/// from the border than the join reach. An extension that joins nothing is
+/// taken back: a crease only one tile saw, and only in its halo, stays out.
 /// The join runs on small groups, each the lines with an end within reach
 /// of a cut end, linked through shared lines, so the cost stays with the
 /// number of such ends, not the square of all lines. Returns the lines
 /// (a joined group in place of its first line) and the number of joins.
 pub fn join_gaps(
-    lines: Vec<LineRecord>,
+    mut lines: Vec<LineRecord>,
+    halo: &[LineRecord],
     sigma: f64,
     fcfg: &FeatureConfig,
 ) -> (Vec<LineRecord>, usize) {
     let reach = crate::feature::crease_join_reach(fcfg) * sigma;
     let open = |l: &LineRecord| l.kind == LineKind::Crease && !l.closed && l.points.len() >= 2;
-    // Ends of open creases: (line, point, cut).
+    if !lines.iter().any(|l| open(l) && (l.cut[0] || l.cut[1])) {
+        return (lines, 0);
+    }
+    // Halo pieces by their cut end points.
+    let mut halo_at: std::collections::BTreeMap<[u64; 3], (usize, bool)> = Default::default();
+    for (i, h) in halo.iter().enumerate() {
+        if h.kind != LineKind::Crease || h.points.len() < 2 {
+            continue;
+        }
+        if h.cut[0] {
+            halo_at.entry(key(h.points[0])).or_insert((i, true));
+        }
+        if h.cut[1] {
+            halo_at
+                .entry(key(h.points[h.points.len() - 1]))
+                .or_insert((i, false));
+        }
+    }
+    // Every line point with its line, to stop an extension at another line.
+    let mut owner: Vec<usize> = Vec::new();
+    let mut all: Vec<[f64; 3]> = Vec::new();
+    for (i, l) in lines.iter().enumerate() {
+        for &p in &l.points {
+            owner.push(i);
+            all.push(p);
+        }
+    }
+    let pts_index = KdIndex::new(&all);
+    let stop = crate::feature::TRACE_RADIUS * sigma;
+    // Extension tips → the cut point they grew from.
+    let mut tips: std::collections::BTreeMap<[u64; 3], [u64; 3]> = Default::default();
+    for (i, l) in lines.iter_mut().enumerate() {
+        if !open(l) {
+            continue;
+        }
+        for at_start in [true, false] {
+            if !l.cut[if at_start { 0 } else { 1 }] {
+                continue;
+            }
+            let end = if at_start {
+                l.points[0]
+            } else {
+                l.points[l.points.len() - 1]
+            };
+            let Some(&(h, from_start)) = halo_at.get(&key(end)) else {
+                continue;
+            };
+            let mut run: Vec<[f64; 3]> = halo[h].points.clone();
+            if !from_start {
+                run.reverse();
+            }
+            let ext: Vec<[f64; 3]> = run[1..]
+                .iter()
+                .copied()
+                .take_while(|p| {
+                    pts_index
+                        .within(p, stop)
+                        .iter()
+                        .all(|&(j, _)| owner[j] == i)
+                })
+                .collect();
+            let Some(&tip) = ext.last() else {
+                continue;
+            };
+            tips.insert(key(tip), key(end));
+            if at_start {
+                let mut p: Vec<[f64; 3]> = ext.into_iter().rev().collect();
+                p.extend_from_slice(&l.points);
+                l.points = p;
+            } else {
+                l.points.extend(ext);
+            }
+        }
+    }
+    // Ends of open creases: (line, point, loose). A cut end, extended or
+    // not, is loose.
     let mut ends: Vec<(usize, [f64; 3], bool)> = Vec::new();
     for (i, l) in lines.iter().enumerate() {
         if open(l) {
-            ends.push((i, l.points[0], l.cut[0]));
-            ends.push((i, l.points[l.points.len() - 1], l.cut[1]));
+            let (a, b) = (l.points[0], l.points[l.points.len() - 1]);
+            ends.push((i, a, l.cut[0] || tips.contains_key(&key(a))));
+            ends.push((i, b, l.cut[1] || tips.contains_key(&key(b))));
         }
-    }
-    if !ends.iter().any(|e| e.2) {
-        return (lines, 0);
     }
     let pts: Vec<[f64; 3]> = ends.iter().map(|e| e.1).collect();
     let index = KdIndex::new(&pts);
@@ -528,8 +609,8 @@ pub fn join_gaps(
         i
     }
     let mut grouped = vec![false; lines.len()];
-    for &(i, p, cut) in &ends {
-        if !cut {
+    for &(i, p, loose) in &ends {
+        if !loose {
             continue;
         }
         for (j, _) in index.within(&p, reach) {
@@ -544,8 +625,14 @@ pub fn join_gaps(
         }
     }
     // Cut flags by end point: joins keep the far ends' points bit for bit.
-    let cut_at: std::collections::BTreeMap<[u64; 3], bool> =
-        ends.iter().map(|&(_, p, c)| (key(p), c)).collect();
+    let mut cut_at: std::collections::BTreeMap<[u64; 3], bool> = Default::default();
+    for l in &lines {
+        if open(l) {
+            for (k, p) in [(0, l.points[0]), (1, l.points[l.points.len() - 1])] {
+                cut_at.insert(key(p), l.cut[k]);
+            }
+        }
+    }
     let mut groups: std::collections::BTreeMap<usize, Vec<usize>> = Default::default();
     for i in 0..lines.len() {
         if grouped[i] {
@@ -553,6 +640,10 @@ pub fn join_gaps(
             groups.entry(r).or_default().push(i);
         }
     }
+    let loose_at = |p: [f64; 3]| {
+        let k = key(p);
+        tips.contains_key(&k) || cut_at.get(&k).copied().unwrap_or(false)
+    };
     let mut slots: Vec<Option<Vec<LineRecord>>> =
         lines.into_iter().map(|l| Some(vec![l])).collect();
     let mut joins = 0;
@@ -568,30 +659,46 @@ pub fn join_gaps(
             })
             .collect();
         let before = pls.len();
-        crate::feature::join_crease_gaps(&mut pls, sigma, fcfg, |p| {
-            cut_at.get(&key(p)).copied().unwrap_or(false)
-        });
+        crate::feature::join_crease_gaps(&mut pls, sigma, fcfg, loose_at);
         joins += before - pls.len();
-        let recs = pls
-            .into_iter()
-            .map(|l| {
-                let cut = if l.closed {
-                    [false, false]
-                } else {
-                    let end = |k: usize| cut_at.get(&key(l.points[k])).copied().unwrap_or(false);
-                    [end(0), end(l.points.len() - 1)]
-                };
-                LineRecord {
-                    kind: l.kind,
-                    points: l.points,
-                    closed: l.closed,
-                    cut,
-                }
-            })
-            .collect();
-        slots[members[0]] = Some(recs);
+        slots[members[0]] = Some(pls.into_iter().map(|l| record(l, &cut_at)).collect());
     }
-    (slots.into_iter().flatten().flatten().collect(), joins)
+    // Extensions still at an end joined nothing: back to the cut point.
+    let mut out: Vec<LineRecord> = slots.into_iter().flatten().flatten().collect();
+    for l in &mut out {
+        if l.closed || l.kind != LineKind::Crease {
+            continue;
+        }
+        if let Some(cut) = l.points.last().and_then(|p| tips.get(&key(*p))) {
+            if let Some(k) = l.points.iter().rposition(|p| key(*p) == *cut) {
+                l.points.truncate(k + 1);
+                l.cut[1] = true;
+            }
+        }
+        if let Some(cut) = l.points.first().and_then(|p| tips.get(&key(*p))) {
+            if let Some(k) = l.points.iter().position(|p| key(*p) == *cut) {
+                l.points.drain(..k);
+                l.cut[0] = true;
+            }
+        }
+    }
+    (out, joins)
+}
+
+/// A joined line as a record, its ends' cut flags looked up by their points.
+fn record(l: Polyline, cut_at: &std::collections::BTreeMap<[u64; 3], bool>) -> LineRecord {
+    let cut = if l.closed {
+        [false, false]
+    } else {
+        let end = |k: usize| cut_at.get(&key(l.points[k])).copied().unwrap_or(false);
+        [end(0), end(l.points.len() - 1)]
+    };
+    LineRecord {
+        kind: l.kind,
+        points: l.points,
+        closed: l.closed,
+        cut,
+    }
 }
 
 fn mid(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
@@ -640,6 +747,7 @@ mod tests {
             edges: Vec::new(),
             halo_edges,
             lines: Vec::new(),
+            halo_lines: Vec::new(),
             corners: Vec::new(),
             stats: tiled::TileStats::default(),
         }
@@ -744,7 +852,7 @@ mod tests {
         let cfg = FeatureConfig::default();
         let a = rec(&along_x(0.0, 10.0, 1.0, 0.25), [false, true]);
         let b = rec(&along_x(13.9, 20.0, 1.1, 0.25), [false, false]);
-        let (out, joins) = join_gaps(vec![a.clone(), b.clone()], 1.0, &cfg);
+        let (out, joins) = join_gaps(vec![a.clone(), b.clone()], &[], 1.0, &cfg);
         assert_eq!(joins, 1);
         assert_eq!(out.len(), 1, "{out:?}");
         let l = &out[0];
@@ -764,14 +872,48 @@ mod tests {
             cut: [false, false],
             ..a.clone()
         };
-        let (out, joins) = join_gaps(vec![a_uncut, b.clone()], 1.0, &cfg);
+        let (out, joins) = join_gaps(vec![a_uncut, b.clone()], &[], 1.0, &cfg);
         assert_eq!((out.len(), joins), (2, 0));
         // Beyond the reach (5 corner radii), or not facing, no join.
         let far = rec(&along_x(15.5, 20.0, 1.0, 0.25), [false, false]);
-        let (out, _) = join_gaps(vec![a.clone(), far], 1.0, &cfg);
+        let (out, _) = join_gaps(vec![a.clone(), far], &[], 1.0, &cfg);
         assert_eq!(out.len(), 2);
         let across = rec(&[[12.0, -3.0], [12.0, 0.0], [12.0, 3.0]], [false, false]);
-        let (out, _) = join_gaps(vec![a, across], 1.0, &cfg);
+        let (out, _) = join_gaps(vec![a, across], &[], 1.0, &cfg);
         assert_eq!(out.len(), 2);
+    }
+    #[test]
+    fn a_cut_end_runs_on_along_its_tiles_halo_trace_to_a_line_beyond_the_join_reach() {
+        // σ = 1: tile 0 cut a crease at its border x = 10 and traced it on
+        // 2σ into its halo; tile 1's own trace starts 6.5σ past the border,
+        // beyond the join reach (5σ) from the cut end, 4.5σ from the
+        // halo trace's tip.
+        let cfg = FeatureConfig::default();
+        let a = rec(&along_x(0.0, 10.0, 1.0, 0.25), [false, true]);
+        let beyond = rec(&along_x(10.0, 12.0, 1.0, 0.25), [true, false]);
+        let b = rec(&along_x(16.5, 20.0, 1.05, 0.25), [false, false]);
+        let (out, _) = join_gaps(vec![a.clone(), b.clone()], &[], 1.0, &cfg);
+        assert_eq!(out.len(), 2, "without the halo trace: too far");
+        let halo = vec![beyond.clone()];
+        let (out, joins) = join_gaps(vec![a.clone(), b.clone()], &halo, 1.0, &cfg);
+        assert_eq!((out.len(), joins), (1, 1), "{out:?}");
+        let l = &out[0];
+        assert_eq!(l.points[0], a.points[0]);
+        assert_eq!(l.points[l.points.len() - 1], b.points[b.points.len() - 1]);
+        assert_eq!(l.cut, [false, false]);
+        // The halo trace's points are in the line, not doubled back.
+        assert!(l.points.windows(2).all(|w| w[1][0] > w[0][0]));
+        // With nothing to join, the halo trace is taken back: the line
+        // ends at its cut end again.
+        let (out, joins) = join_gaps(vec![a.clone()], &halo, 1.0, &cfg);
+        assert_eq!((out.len(), joins), (1, 0));
+        assert_eq!(out[0], a);
+        // A trace that runs into another line's tube stops there: tile 1's
+        // line starts at 11.5, inside the halo trace; the join of the two
+        // then trims the overlap, and the result is one line.
+        let near = rec(&along_x(11.5, 20.0, 1.05, 0.25), [false, false]);
+        let (out, _) = join_gaps(vec![a.clone(), near.clone()], &halo, 1.0, &cfg);
+        assert_eq!(out.len(), 1, "{out:?}");
+        assert!(out[0].points.windows(2).all(|w| w[1][0] > w[0][0]));
     }
 }

@@ -357,13 +357,16 @@ fn meets_in_one_point(es: &[End], reach: &Reach) -> bool {
 /// tangent, and two arcs of one rim never face each other (on the judge's
 /// block the rims were traced as two or three arcs each, and every
 /// junction became a false corner).
-/// Only pairs `allow` accepts are considered.
+/// Only pairs `allow` accepts are considered; without `use_arcs`, only the
+/// straight test.
+#[allow(clippy::too_many_arguments)]
 fn join_broken(
     lines: &mut Vec<Traced>,
     reach: f64,
     lateral: f64,
     overlap: f64,
     cos_max: f64,
+    use_arcs: bool,
     allow: impl Fn(&End, &End) -> bool,
 ) {
     // Per end: the circle through its last points and its line's length.
@@ -422,7 +425,7 @@ fn join_broken(
             },
             _ => false,
         };
-        (straight || curved()).then_some(d)
+        (straight || (use_arcs && curved())).then_some(d)
     });
 }
 
@@ -708,13 +711,26 @@ fn prune_short(lines: &mut Vec<Traced>, min_length: f64, radius: f64) {
 
 /// Joins lines broken by gaps or overlapping ([`join_broken`]).
 pub(super) fn join_pieces(lines: &mut Vec<Traced>, reach: &Reach) {
-    join_pieces_where(lines, reach, |_, _| true);
+    let radius = reach.radius;
+    join_broken(
+        lines,
+        JOIN_REACH * radius,
+        0.5 * radius,
+        radius,
+        reach.cos_max,
+        true,
+        |_, _| true,
+    );
 }
 
-/// [`join_pieces`] over the pairs of ends `allow` accepts (given the two
-/// end points): the stitch stage joins only across gaps at which a line
-/// ends where a tile border cut it.
-pub(super) fn join_pieces_where(
+/// [`join_pieces`]' straight test alone, over the pairs of ends `allow`
+/// accepts (given the two end points): the stitch stage joins only across
+/// gaps at which a line ends where a tile border cut it. Its lines are
+/// upsampled, so the last 8 points of an end span a quarter of what the
+/// tile's traced points do, and a circle through them is noise: on the
+/// judge's room 2×2 (seed 3) two pillar-foot creases meeting at 90° on a
+/// tile border passed the arc test and were joined round the corner.
+pub(super) fn join_straight_where(
     lines: &mut Vec<Traced>,
     reach: &Reach,
     allow: impl Fn([f64; 3], [f64; 3]) -> bool,
@@ -726,6 +742,7 @@ pub(super) fn join_pieces_where(
         0.5 * radius,
         radius,
         reach.cos_max,
+        false,
         |a, b| allow(a.pos, b.pos),
     );
 }

@@ -155,9 +155,10 @@ pub fn crease_join_reach(cfg: &FeatureConfig) -> f64 {
     corner::JOIN_REACH * cfg.corner_merge
 }
 
-/// Joins crease lines of `lines` broken by a gap, by the rule the tile's
-/// own pass uses before its stub pass (ends facing each other or continuing
-/// each other's arc, up to 5 corner radii apart; see `corner::join_pieces`),
+/// Joins crease lines of `lines` broken by a gap, by the straight rule of
+/// the tile's own pass before its stub pass (ends facing each other, each
+/// within half a corner radius of the other's line, up to 5 corner radii
+/// apart; see `corner::join_straight_where`),
 /// but only where at least one of the two ends is `loose`. Lines of other
 /// kinds and closed lines are left as they are. Each gap a join bridges is
 /// filled with points `upsample_step`·σ apart, as the lines are sampled.
@@ -188,7 +189,7 @@ pub fn join_crease_gaps(
             rest.push(l);
         }
     }
-    corner::join_pieces_where(&mut traced, &reach, |a, b| loose(a) || loose(b));
+    corner::join_straight_where(&mut traced, &reach, |a, b| loose(a) || loose(b));
     let step = cfg.upsample_step * sigma;
     lines.extend(traced.into_iter().map(|t| Polyline {
         kind: LineKind::Crease,

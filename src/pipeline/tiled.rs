@@ -61,7 +61,9 @@ use super::local::{Reconstruction, RunReport, StageSeconds};
 pub const TILES_DIR: &str = "tiles";
 /// Magic line of a tile result's JSON (`format` field).
 pub const TILE_FORMAT: &str = "patchgraph-tile";
-pub const TILE_VERSION: u32 = 2;
+/// 3: `halo_lines`, the tile's lines beyond its core from where the clip cut
+/// them (stitch extends an unjoined cut end along them).
+pub const TILE_VERSION: u32 = 3;
 /// zstd level of tile results and the stitched graph: they are small, so
 /// the level hardly matters for time.
 const ZSTD_LEVEL: i32 = 3;
@@ -221,6 +223,13 @@ pub struct TileResult {
     pub edges: Vec<[u32; 2]>,
     pub halo_edges: Vec<HaloEdge>,
     pub lines: Vec<LineRecord>,
+    /// The parts of the tile's lines outside its core that start or end
+    /// where the clip cut a piece of `lines` (`cut` marks those ends, bit
+    /// for bit the cut ends of `lines`): how the tile saw a crease run on
+    /// into its halo, for stitch to continue a cut end its neighbour did
+    /// not meet ([`crate::stitch::join_gaps`]).
+    #[serde(default)]
+    pub halo_lines: Vec<LineRecord>,
     pub corners: Vec<[f64; 3]>,
     pub stats: TileStats,
 }
@@ -412,6 +421,7 @@ fn compute_tile(
         edges: Vec::new(),
         halo_edges: Vec::new(),
         lines: Vec::new(),
+        halo_lines: Vec::new(),
         corners: Vec::new(),
         stats: TileStats {
             points: tp.len(),
@@ -485,6 +495,14 @@ fn compute_tile(
                 *p = sh(*p);
             }
             out.lines.push(piece);
+        }
+        for mut piece in clip_polyline_outside(l, cx, cy) {
+            if piece.cut[0] || piece.cut[1] {
+                for p in &mut piece.points {
+                    *p = sh(*p);
+                }
+                out.halo_lines.push(piece);
+            }
         }
     }
     out.corners = features
@@ -647,6 +665,82 @@ pub fn clip_polyline(l: &Polyline, x: [f64; 2], y: [f64; 2]) -> Vec<LineRecord> 
             out[last].cut[1] = first.cut[1];
             out.remove(0);
         }
+    }
+    out.retain(|r| r.points.len() >= 2);
+    out
+}
+
+/// The parts of a polyline outside the XY box that [`clip_polyline`] keeps,
+/// each piece with the ends that lie on the box (`cut`); those end points
+/// are computed as [`clip_polyline`] computes its cut ends, so they match
+/// them bit for bit. A closed line's pieces are not joined across its
+/// first point.
+pub fn clip_polyline_outside(l: &Polyline, x: [f64; 2], y: [f64; 2]) -> Vec<LineRecord> {
+    let pts = &l.points;
+    let n = pts.len();
+    if n < 2 {
+        return Vec::new();
+    }
+    let segs = if l.closed { n } else { n - 1 };
+    let mut out: Vec<LineRecord> = Vec::new();
+    let mut cur: Option<LineRecord> = None;
+    for s in 0..segs {
+        let (a, b) = (pts[s], pts[(s + 1) % n]);
+        let at = |t: f64| {
+            if t == 0.0 {
+                a
+            } else if t == 1.0 {
+                b
+            } else {
+                [0, 1, 2].map(|i| a[i] + t * (b[i] - a[i]))
+            }
+        };
+        // Outside intervals of this segment, each with whether its ends
+        // lie on the box.
+        let parts: Vec<(f64, f64, bool, bool)> = match clip_segment(a, b, x, y) {
+            None => vec![(0.0, 1.0, false, false)],
+            Some((t0, t1)) => {
+                let mut v = Vec::new();
+                if t0 > 0.0 {
+                    v.push((0.0, t0, false, true));
+                }
+                if t1 < 1.0 {
+                    v.push((t1, 1.0, true, false));
+                }
+                v
+            }
+        };
+        for (u, w, on_u, on_w) in parts {
+            match cur.as_mut() {
+                Some(c) if u == 0.0 && !on_u => c.points.push(at(w)),
+                _ => {
+                    if let Some(c) = cur.take() {
+                        out.push(c);
+                    }
+                    cur = Some(LineRecord {
+                        kind: l.kind,
+                        points: vec![at(u), at(w)],
+                        closed: false,
+                        cut: [on_u, false],
+                    });
+                }
+            }
+            if on_w {
+                if let Some(mut c) = cur.take() {
+                    c.cut[1] = true;
+                    out.push(c);
+                }
+            }
+        }
+        // A segment ending inside the box ends the piece there.
+        if clip_segment(a, b, x, y).is_some_and(|(_, t1)| t1 == 1.0) {
+            if let Some(c) = cur.take() {
+                out.push(c);
+            }
+        }
+    }
+    if let Some(c) = cur.take() {
+        out.push(c);
     }
     out.retain(|r| r.points.len() >= 2);
     out
@@ -1095,6 +1189,35 @@ mod tests {
         assert_eq!(r[0].cut, [true, true]);
         assert_eq!(r[0].points.first(), Some(&[2.0, 1.5, 0.0]));
         assert_eq!(r[0].points.last(), Some(&[2.0, 0.5, 0.0]));
+    }
+
+    #[test]
+    fn the_outside_pieces_start_where_the_clip_cut_bit_for_bit() {
+        // A line leaving the box [0, 2)² at x = 2 and coming back, and
+        // running out at y = 0.
+        let l = line(
+            &[[1.0, 1.0], [3.0, 1.3], [3.0, 1.7], [1.0, 1.9], [0.5, -1.0]],
+            false,
+        );
+        let inside = clip_polyline(&l, [0.0, 2.0], [0.0, 2.0]);
+        let outside = clip_polyline_outside(&l, [0.0, 2.0], [0.0, 2.0]);
+        assert_eq!(inside.len(), 2, "{inside:?}");
+        assert_eq!(outside.len(), 2, "{outside:?}");
+        // Out at x = 2 and back: both ends on the box, matching the
+        // inside pieces' cut ends exactly.
+        let o = &outside[0];
+        assert_eq!(o.cut, [true, true]);
+        assert_eq!(o.points[0], inside[0].points[inside[0].points.len() - 1]);
+        assert_eq!(o.points[o.points.len() - 1], inside[1].points[0]);
+        assert_eq!(o.points[1..3], [[3.0, 1.3, 0.0], [3.0, 1.7, 0.0]]);
+        // Out at y = 0 to the line's end.
+        let o = &outside[1];
+        assert_eq!(o.cut, [true, false]);
+        assert_eq!(o.points[0], inside[1].points[inside[1].points.len() - 1]);
+        assert_eq!(o.points[1], [0.5, -1.0, 0.0]);
+        // A line inside has no outside piece.
+        let l = line(&[[0.5, 0.5], [1.5, 0.5]], false);
+        assert!(clip_polyline_outside(&l, [0.0, 2.0], [0.0, 2.0]).is_empty());
     }
 
     #[test]
