@@ -154,7 +154,10 @@ fn corrupt_laz_that_trips_an_assertion_inside_laz() {
     } else {
         "failed to fill whole buffer"
     };
-    fails(&p, &["LAZ data is corrupt or truncated", "(of 1065)", cause]);
+    fails(
+        &p,
+        &["LAZ data is corrupt or truncated", "(of 1065)", cause],
+    );
 }
 
 /// Output folders that do not exist yet are created (the README's first
