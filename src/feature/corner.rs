@@ -711,16 +711,7 @@ fn prune_short(lines: &mut Vec<Traced>, min_length: f64, radius: f64) {
 
 /// Joins lines broken by gaps or overlapping ([`join_broken`]).
 pub(super) fn join_pieces(lines: &mut Vec<Traced>, reach: &Reach) {
-    let radius = reach.radius;
-    join_broken(
-        lines,
-        JOIN_REACH * radius,
-        0.5 * radius,
-        radius,
-        reach.cos_max,
-        true,
-        |_, _| true,
-    );
+    join_within_reach(lines, reach, true, |_, _| true);
 }
 
 /// [`join_pieces`]' straight test alone, over the pairs of ends `allow`
@@ -735,6 +726,17 @@ pub(super) fn join_straight_where(
     reach: &Reach,
     allow: impl Fn([f64; 3], [f64; 3]) -> bool,
 ) {
+    join_within_reach(lines, reach, false, allow);
+}
+
+/// [`join_broken`] at the corner radius's join reach, with or without the
+/// arc test, over the pairs of end points `allow` accepts.
+fn join_within_reach(
+    lines: &mut Vec<Traced>,
+    reach: &Reach,
+    arcs: bool,
+    allow: impl Fn([f64; 3], [f64; 3]) -> bool,
+) {
     let radius = reach.radius;
     join_broken(
         lines,
@@ -742,7 +744,7 @@ pub(super) fn join_straight_where(
         0.5 * radius,
         radius,
         reach.cos_max,
-        false,
+        arcs,
         |a, b| allow(a.pos, b.pos),
     );
 }
