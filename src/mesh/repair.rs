@@ -235,7 +235,8 @@ pub(super) struct RepairMesh<'a> {
 ///
 /// Then, if holes are left, a second round after removing the flaps
 /// between them (see [`flaps`]), kept only if it leaves fewer holes and
-/// no more open edges.
+/// no more open edges; then the rounds of [`Round::Folds`] and
+/// [`Round::Final`] over the holes still open.
 pub(super) fn close_holes(m: RepairMesh<'_>, rho: f64, clip: Option<Bounds3>) -> RepairStats {
     let RepairMesh {
         pos,
@@ -1954,6 +1955,17 @@ mod tests {
         faces: &mut Vec<[u32; 3]>,
         cons: &FastMap<u64, LineKind>,
     ) -> RepairStats {
+        close_at(pos, kinds, faces, cons, 1.0)
+    }
+
+    /// [`close_holes`] at ρ = `rho` without a clip box.
+    fn close_at(
+        pos: &[V3],
+        kinds: &[VertexKind],
+        faces: &mut Vec<[u32; 3]>,
+        cons: &FastMap<u64, LineKind>,
+        rho: f64,
+    ) -> RepairStats {
         close_holes(
             RepairMesh {
                 pos,
@@ -1961,7 +1973,7 @@ mod tests {
                 faces,
                 cons,
             },
-            1.0,
+            rho,
             None,
         )
     }
@@ -2436,37 +2448,35 @@ mod tests {
             assert_eq!(st.closed, 0, "{st:?}");
             assert!(open.contains(&hole), "{open:?}");
             let mut out = faces.clone();
-            let st = close_holes(
-                RepairMesh {
-                    pos: &pos,
-                    kinds: &kinds,
-                    faces: &mut out,
-                    cons: &cons,
-                },
-                rho,
-                None,
-            );
+            let st = close_at(&pos, &kinds, &mut out, &cons, rho);
             assert_eq!(st.closed, 1, "{st:?}");
-            let he = half_edges(&out);
-            assert_eq!(he.len(), 3 * out.len());
-            let mut count: FastMap<u64, u32> = FastMap::default();
+            assert_manifold_uncrossed(&pos, &out);
             let mut tris: BTreeSet<[u32; 3]> = BTreeSet::new();
             for f in &out {
                 let mut t = *f;
                 t.sort_unstable();
                 assert!(tris.insert(t), "{f:?} twice");
-                for k in 0..3 {
-                    let (a, b) = (f[k], f[(k + 1) % 3]);
-                    *count.entry(key(a.min(b), a.max(b))).or_default() += 1;
-                }
             }
-            assert!(count.values().all(|&c| c <= 2));
             // Only the crop's rim is open, as before.
             assert_eq!(boundary_edges(&out), boundary_edges(&faces) - 5);
-            for (i, f) in out.iter().enumerate() {
-                for g in &out[i + 1..] {
-                    assert!(!crosses(f, &pos, g, &pos), "{f:?} crosses {g:?}");
-                }
+        }
+    }
+
+    /// One face per half-edge, at most two faces per edge, and no face
+    /// crossing another (the judge's self-intersection test).
+    fn assert_manifold_uncrossed(pos: &[V3], out: &[[u32; 3]]) {
+        assert_eq!(half_edges(out).len(), 3 * out.len());
+        let mut count: FastMap<u64, u32> = FastMap::default();
+        for f in out {
+            for k in 0..3 {
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                *count.entry(key(a.min(b), a.max(b))).or_default() += 1;
+            }
+        }
+        assert!(count.values().all(|&c| c <= 2));
+        for (i, f) in out.iter().enumerate() {
+            for g in &out[i + 1..] {
+                assert!(!crosses(f, pos, g, pos), "{f:?} crosses {g:?}");
             }
         }
     }
@@ -2525,39 +2535,21 @@ mod tests {
         assert_eq!(res, Some((1, 2)));
         // The whole repair gets there too.
         let mut whole = faces.clone();
-        let st = close_holes(
-            RepairMesh {
-                pos: &pos,
-                kinds: &kinds,
-                faces: &mut whole,
-                cons: &cons,
-            },
-            rho,
-            None,
-        );
+        let st = close_at(&pos, &kinds, &mut whole, &cons, rho);
         assert_eq!(st.closed, 1, "{st:?}");
         assert_eq!(whole, out);
-        // Only the crop's rim (border chain edges) is open; every edge
-        // has at most two faces and each half-edge one.
+        // Only the crop's rim (border chain edges) is open.
         let he = half_edges(&out);
-        let mut count: FastMap<u64, u32> = FastMap::default();
         for f in &out {
             for k in 0..3 {
                 let (a, b) = (f[k], f[(k + 1) % 3]);
-                *count.entry(key(a.min(b), a.max(b))).or_default() += 1;
                 if !he.contains_key(&key(b, a)) {
                     assert_eq!(cons.get(&key(a.min(b), a.max(b))), Some(&LineKind::Border));
                 }
             }
         }
-        assert!(count.values().all(|&c| c <= 2));
-        assert_eq!(he.len(), 3 * out.len());
+        assert_manifold_uncrossed(&pos, &out);
         assert!(out.iter().any(|f| f.contains(&corner)));
-        for (i, f) in out.iter().enumerate() {
-            for g in &out[i + 1..] {
-                assert!(!crosses(f, &pos, g, &pos), "{f:?} crosses {g:?}");
-            }
-        }
         let fills: Vec<[u32; 3]> = out.iter().filter(|f| !faces.contains(f)).copied().collect();
         assert_eq!(fills.len(), 2);
         let normal = |f: &[u32; 3]| face_normal(&pos, f);
