@@ -912,8 +912,13 @@ struct Plan {
 /// Faces within this many ρ of a seam plane are the band in which the
 /// merge fills holes after the weld: the fronts of the two tiles stop up
 /// to a few ρ short of a seam curve, and a hole between them has its rim
-/// within about 4 ρ of the plane.
-pub const BAND_FILL_RHO: f64 = 6.0;
+/// within about 4 ρ of the plane, but one that crosses the plane can
+/// reach farther: the judge's room at 2×2, 0.2 %, seed 3, kept a 14-edge
+/// hole across the seam beside its pillar whose rim ran 6.4 ρ from the
+/// plane, so at 6 ρ its loop left the band and was never traced (closed
+/// at 10 ρ, with two rings removed around it). The band's faces, and the
+/// scratch file and window that hold them, grow with this width.
+pub const BAND_FILL_RHO: f64 = 10.0;
 
 /// Where the band fill looks: the seam planes (work frame), the band's
 /// half-width, ρ, and the axis the band is swept along ([`sweep_axis`]).
@@ -3350,6 +3355,23 @@ mod tests {
             let res = sweep.finish();
             assert_eq!(res.holes, holes, "hole at x = {x}");
         }
+    }
+
+    #[test]
+    fn a_hole_across_the_seam_reaching_past_six_rho_from_it_is_filled() {
+        // Cells x = 13..21, rows 5 and 6 missing: a hole across the seam
+        // plane at x = 20 whose rim runs 7 ρ from it on tile 0's side
+        // (perimeter 20 ρ). The band must hold its whole rim, or the loop
+        // is never traced.
+        let missing = |i: i32, j: i32| (13..21).contains(&i) && (5..7).contains(&j);
+        let (band, vpos, seam, fill) = grid_band(40, 44, 0.0, missing);
+        let mut sweep = BandSweep::new(&fill, &seam, 2f64.sqrt());
+        sweep.add(band, vpos);
+        let res = sweep.finish();
+        assert_eq!(res.holes, 1);
+        // 8 × 2 cells: 20 loop vertices, so 18 triangles, none removed.
+        assert_eq!(res.faces.len(), 18);
+        assert!(res.removed.is_empty());
     }
 
     #[test]
