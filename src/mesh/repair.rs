@@ -69,6 +69,15 @@ pub(crate) const BAND_LONG_MAX_LOOP: usize = 160;
 /// fills are taken, so a wide hole the slit test takes for a slit (a rim
 /// that zigzags passes it) is never closed with long folding triangles.
 const BAND_LONG_MAX_DIHEDRAL_DEG: f64 = 25.0;
+/// Band fills ([`fill_band_holes`]) are ranked by their folded length
+/// (see [`Repair::min_folds`]), not by their largest dihedral: a fill
+/// that folds one short edge by 90° beats one that folds many edges by
+/// 40°, each of which the judge counts as a false sharp edge. The judge's
+/// block at 0.2 %, 12 draws (sampling seeds 1–3 × patch seeds 0, 11–13),
+/// crease precision at 4×4 (halo 2σ) 0.927 → 0.933, at 2×2 0.951 →
+/// 0.954; room at 2×2 / 4×4, seeds 1–3: 0.949 → 0.952 / 0.955 → 0.961;
+/// the same holes closed, Chamfer within 0.3 %.
+const BAND_MIN_FOLDS: bool = true;
 /// ... and in a whole mesh ([`close_holes`]), where the holes the front
 /// leaves at three-face corners reach 45–57 ρ (the judge's stairs, 0.2 %,
 /// seeds 2 and 3) and openings meant to stay open are border lines, which
@@ -635,7 +644,8 @@ pub(crate) fn fill_seam_gaps(
 /// 1.0 / 7.0 and 0.848 / 0.890). A loop flagged in `long` (a slit the
 /// caller measured) is filled up to [`BAND_LONG_MAX_LOOP`] edges whatever
 /// its perimeter; the others up to [`MAX_LOOP`] edges and
-/// [`MAX_PERIMETER`] ρ. Adds no vertex and moves none.
+/// [`MAX_PERIMETER`] ρ. Fills are ranked by folded length
+/// ([`BAND_MIN_FOLDS`]). Adds no vertex and moves none.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn fill_band_holes(
     pos: &[V3],
@@ -662,6 +672,7 @@ pub(crate) fn fill_band_holes(
     let no_chains: FastMap<u64, LineKind> = FastMap::default();
     let mut r = Repair::new(pos, kinds, &cons, faces.to_vec(), he, rho);
     r.max_dihedral = max_dihedral_deg.to_radians();
+    r.min_folds = BAND_MIN_FOLDS;
     let n0 = faces.len();
     let filled = loops
         .iter()
@@ -2807,20 +2818,25 @@ mod tests {
     }
 
     #[test]
-    fn band_fill_folds_on_the_crease_chain_when_it_knows_it() {
+    fn band_fill_folds_on_the_crease_line_with_or_without_its_chain() {
         // With the chain vertices as creases the fill's fold lies on a
-        // chord along the crease line and the rest stays flat; with all
-        // vertices smooth (the merge before it knew the chains) the fold
-        // goes beside the line (false sharp edges off the crease).
-        let (off, on) = band_fill_across_crease(true);
-        assert!(off < 1.0, "largest dihedral off the crease {off}");
-        assert!((on - 90.0).abs() < 1.0, "smallest dihedral on it {on}");
-        let (off, on) = band_fill_across_crease(false);
-        assert!(
-            off > 25.0,
-            "all smooth: largest dihedral off the crease {off}"
-        );
-        assert_eq!(on, 180.0, "all smooth: a fill edge on the crease line");
+        // chord along the crease line and the rest stays flat. With all
+        // vertices smooth (the merge's retry without kinds) the fill,
+        // ranked by folded length ([`BAND_MIN_FOLDS`]), folds there too:
+        // one row of edges folded by 90° is shorter than the rows beside
+        // the line that the fill ranked by its largest dihedral folded by
+        // more than 25° (false sharp edges off the crease).
+        for crease_kinds in [true, false] {
+            let (off, on) = band_fill_across_crease(crease_kinds);
+            assert!(
+                off < 1.0,
+                "crease kinds {crease_kinds}: largest dihedral off the crease {off}"
+            );
+            assert!(
+                (on - 90.0).abs() < 1.0,
+                "crease kinds {crease_kinds}: smallest dihedral on it {on}"
+            );
+        }
     }
 
     #[test]
