@@ -1701,8 +1701,16 @@ const BAND_FILL_CLIP_MARGIN: f64 = 2.0;
 /// and crease precision): main 11.7 / 10.3 loops, 0.805 / 0.793; no cap
 /// (the repair's 40 ρ) 0.67 / 6.3 loops, 0.781 / 0.780 (every new false
 /// sharp edge on a fill face); 30 ρ 1.0 / 6.7 loops, 0.791 / 0.784;
-/// 20 ρ 3.0 / 7.7 loops, 0.797 / 0.793.
-const BAND_FILL_MAX_PERIMETER: f64 = 30.0;
+/// 20 ρ 3.0 / 7.7 loops, 0.797 / 0.793. With fills ranked by folded
+/// length (`BAND_MIN_FOLDS` of the repair) the cap is the repair's 40 ρ again:
+/// the block at 4×4 over 12 draws (sampling seeds 1–3 × patch seeds 0,
+/// 11–13) kept two seam holes of 36 and 35 ρ at the drilled hole's rim
+/// (a 31-edge one with a tile's front folded over its crease, a 28-edge
+/// slit whose fill folds 127°); at 40 ρ both close (loops 4 → 2 in 12
+/// runs) and crease precision goes 0.933 → 0.929 (those two draws 0.949
+/// → 0.937 and 0.929 → 0.919 against the previous cap and ranking),
+/// Chamfer +0.3 %; the room and the block at 2×2 are unchanged.
+const BAND_FILL_MAX_PERIMETER: f64 = 40.0;
 /// Longest slit ([`is_slit`], perimeter × ρ) the band fill closes. A
 /// slit's fill spans its width, not its length, so the long triangles the
 /// perimeter cap keeps out do not arise. Slits are what two fronts leave
@@ -1712,7 +1720,7 @@ const BAND_FILL_MAX_PERIMETER: f64 = 30.0;
 /// a tile's crease line runs 1.5-5 ρ off the rim): the 19- and 31-edge
 /// ones close, no fill of the 23-edge one passes the checks, and the
 /// 111 ρ one runs twice through split seam vertices. Half of it bounds how far along the sweep axis a hole reaches
-/// (the window the sweep holds: 30 ρ, twice the 15 ρ of the plain cap;
+/// (the window the sweep holds: 30 ρ, more than the 20 ρ of the plain cap;
 /// the module doc's peak was measured with 15 ρ).
 const BAND_FILL_MAX_SLIT_PERIMETER: f64 = 60.0;
 /// A slit's width (× ρ): most loop vertices have one across it this close.
