@@ -3385,11 +3385,11 @@ mod tests {
     #[test]
     fn a_slit_past_the_perimeter_cap_is_filled_a_wide_hole_is_not() {
         // A slit one cell wide and 24 long (perimeter 50 ρ, over the
-        // 30 ρ cap) beside the seam, its side on seam vertices, as two
+        // 40 ρ cap) beside the seam, its side on seam vertices, as two
         // fronts leave that ran up to a seam side by side without
-        // meeting; and a hole 8 × 10 (perimeter 36 ρ) across the seam.
+        // meeting; and a hole 10 × 12 (perimeter 44 ρ) across the seam.
         let slit = |i: i32, j: i32| i == 20 && (2..26).contains(&j);
-        let wide = |i: i32, j: i32| (15..23).contains(&i) && (30..40).contains(&j);
+        let wide = |i: i32, j: i32| (15..25).contains(&i) && (30..42).contains(&j);
         let ring = |w: i32, h: i32| -> Vec<[f64; 3]> {
             let mut p = Vec::new();
             p.extend((0..w).map(|i| [i as f64, 0.0, 0.0]));
@@ -3399,24 +3399,27 @@ mod tests {
             p
         };
         assert!(is_slit(&ring(1, 24), 1.0));
-        assert!(!is_slit(&ring(8, 10), 1.0));
+        assert!(!is_slit(&ring(10, 12), 1.0));
         // The same slit where the surface bends by 45° along its far side:
         // any fill of it folds 45° against the flat side, and a slit past
         // the perimeter cap is only filled flat.
-        for (name, missing, bend, holes) in [
-            ("slit", &slit as &dyn Fn(i32, i32) -> bool, 0.0, 1),
-            ("wide", &wide, 0.0, 0),
-            ("folded slit", &slit, 1.0, 0),
+        // A hole 8 × 10 (perimeter 36 ρ) across the seam is under the cap.
+        let under = |i: i32, j: i32| (15..23).contains(&i) && (30..40).contains(&j);
+        // (name, cells missing, bend, holes closed, faces made: the slit's
+        // 24 cells of two triangles each, spanning it; the 36-vertex loop
+        // of the hole under the cap, fanned without a ring.)
+        for (name, missing, bend, holes, made) in [
+            ("slit", &slit as &dyn Fn(i32, i32) -> bool, 0.0, 1, 48),
+            ("wide", &wide, 0.0, 0, 0),
+            ("under the cap", &under, 0.0, 1, 34),
+            ("folded slit", &slit, 1.0, 0, 0),
         ] {
             let (band, vpos, seam, fill) = grid_band(40, 44, bend, missing);
             let mut sweep = BandSweep::new(&fill, &seam, 2f64.sqrt());
             sweep.add(band, vpos);
             let res = sweep.finish();
             assert_eq!(res.holes, holes, "{name}");
-            if holes > 0 {
-                // 24 cells of two triangles each, spanning the slit.
-                assert_eq!(res.faces.len(), 48, "{name}");
-            }
+            assert_eq!(res.faces.len(), made, "{name}");
         }
     }
 }
