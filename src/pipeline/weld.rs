@@ -912,8 +912,13 @@ struct Plan {
 /// Faces within this many ρ of a seam plane are the band in which the
 /// merge fills holes after the weld: the fronts of the two tiles stop up
 /// to a few ρ short of a seam curve, and a hole between them has its rim
-/// within about 4 ρ of the plane.
-pub const BAND_FILL_RHO: f64 = 6.0;
+/// within about 4 ρ of the plane, but one that crosses the plane can
+/// reach farther: the judge's room at 2×2, 0.2 %, seed 3, kept a 14-edge
+/// hole across the seam beside its pillar whose rim ran 6.4 ρ from the
+/// plane, so at 6 ρ its loop left the band and was never traced (closed
+/// at 10 ρ, with two rings removed around it). The band's faces, and the
+/// scratch file and window that hold them, grow with this width.
+pub const BAND_FILL_RHO: f64 = 10.0;
 
 /// Where the band fill looks: the seam planes (work frame), the band's
 /// half-width, ρ, and the axis the band is swept along ([`sweep_axis`]).
@@ -1696,8 +1701,16 @@ const BAND_FILL_CLIP_MARGIN: f64 = 2.0;
 /// and crease precision): main 11.7 / 10.3 loops, 0.805 / 0.793; no cap
 /// (the repair's 40 ρ) 0.67 / 6.3 loops, 0.781 / 0.780 (every new false
 /// sharp edge on a fill face); 30 ρ 1.0 / 6.7 loops, 0.791 / 0.784;
-/// 20 ρ 3.0 / 7.7 loops, 0.797 / 0.793.
-const BAND_FILL_MAX_PERIMETER: f64 = 30.0;
+/// 20 ρ 3.0 / 7.7 loops, 0.797 / 0.793. With fills ranked by folded
+/// length (`BAND_MIN_FOLDS` of the repair) the cap is the repair's 40 ρ again:
+/// the block at 4×4 over 12 draws (sampling seeds 1–3 × patch seeds 0,
+/// 11–13) kept two seam holes of 36 and 35 ρ at the drilled hole's rim
+/// (a 31-edge one with a tile's front folded over its crease, a 28-edge
+/// slit whose fill folds 127°); at 40 ρ both close (loops 4 → 2 in 12
+/// runs) and crease precision goes 0.933 → 0.929 (those two draws 0.949
+/// → 0.937 and 0.929 → 0.919 against the previous cap and ranking),
+/// Chamfer +0.3 %; the room and the block at 2×2 are unchanged.
+const BAND_FILL_MAX_PERIMETER: f64 = 40.0;
 /// Longest slit ([`is_slit`], perimeter × ρ) the band fill closes. A
 /// slit's fill spans its width, not its length, so the long triangles the
 /// perimeter cap keeps out do not arise. Slits are what two fronts leave
@@ -1707,7 +1720,7 @@ const BAND_FILL_MAX_PERIMETER: f64 = 30.0;
 /// a tile's crease line runs 1.5-5 ρ off the rim): the 19- and 31-edge
 /// ones close, no fill of the 23-edge one passes the checks, and the
 /// 111 ρ one runs twice through split seam vertices. Half of it bounds how far along the sweep axis a hole reaches
-/// (the window the sweep holds: 30 ρ, twice the 15 ρ of the plain cap;
+/// (the window the sweep holds: 30 ρ, more than the 20 ρ of the plain cap;
 /// the module doc's peak was measured with 15 ρ).
 const BAND_FILL_MAX_SLIT_PERIMETER: f64 = 60.0;
 /// A slit's width (× ρ): most loop vertices have one across it this close.
@@ -3353,13 +3366,30 @@ mod tests {
     }
 
     #[test]
+    fn a_hole_across_the_seam_reaching_past_six_rho_from_it_is_filled() {
+        // Cells x = 13..21, rows 5 and 6 missing: a hole across the seam
+        // plane at x = 20 whose rim runs 7 ρ from it on tile 0's side
+        // (perimeter 20 ρ). The band must hold its whole rim, or the loop
+        // is never traced.
+        let missing = |i: i32, j: i32| (13..21).contains(&i) && (5..7).contains(&j);
+        let (band, vpos, seam, fill) = grid_band(40, 44, 0.0, missing);
+        let mut sweep = BandSweep::new(&fill, &seam, 2f64.sqrt());
+        sweep.add(band, vpos);
+        let res = sweep.finish();
+        assert_eq!(res.holes, 1);
+        // 8 × 2 cells: 20 loop vertices, so 18 triangles, none removed.
+        assert_eq!(res.faces.len(), 18);
+        assert!(res.removed.is_empty());
+    }
+
+    #[test]
     fn a_slit_past_the_perimeter_cap_is_filled_a_wide_hole_is_not() {
         // A slit one cell wide and 24 long (perimeter 50 ρ, over the
-        // 30 ρ cap) beside the seam, its side on seam vertices, as two
+        // 40 ρ cap) beside the seam, its side on seam vertices, as two
         // fronts leave that ran up to a seam side by side without
-        // meeting; and a hole 8 × 10 (perimeter 36 ρ) across the seam.
+        // meeting; and a hole 10 × 12 (perimeter 44 ρ) across the seam.
         let slit = |i: i32, j: i32| i == 20 && (2..26).contains(&j);
-        let wide = |i: i32, j: i32| (15..23).contains(&i) && (30..40).contains(&j);
+        let wide = |i: i32, j: i32| (15..25).contains(&i) && (30..42).contains(&j);
         let ring = |w: i32, h: i32| -> Vec<[f64; 3]> {
             let mut p = Vec::new();
             p.extend((0..w).map(|i| [i as f64, 0.0, 0.0]));
@@ -3369,24 +3399,27 @@ mod tests {
             p
         };
         assert!(is_slit(&ring(1, 24), 1.0));
-        assert!(!is_slit(&ring(8, 10), 1.0));
+        assert!(!is_slit(&ring(10, 12), 1.0));
         // The same slit where the surface bends by 45° along its far side:
         // any fill of it folds 45° against the flat side, and a slit past
         // the perimeter cap is only filled flat.
-        for (name, missing, bend, holes) in [
-            ("slit", &slit as &dyn Fn(i32, i32) -> bool, 0.0, 1),
-            ("wide", &wide, 0.0, 0),
-            ("folded slit", &slit, 1.0, 0),
+        // A hole 8 × 10 (perimeter 36 ρ) across the seam is under the cap.
+        let under = |i: i32, j: i32| (15..23).contains(&i) && (30..40).contains(&j);
+        // (name, cells missing, bend, holes closed, faces made: the slit's
+        // 24 cells of two triangles each, spanning it; the 36-vertex loop
+        // of the hole under the cap, fanned without a ring.)
+        for (name, missing, bend, holes, made) in [
+            ("slit", &slit as &dyn Fn(i32, i32) -> bool, 0.0, 1, 48),
+            ("wide", &wide, 0.0, 0, 0),
+            ("under the cap", &under, 0.0, 1, 34),
+            ("folded slit", &slit, 1.0, 0, 0),
         ] {
             let (band, vpos, seam, fill) = grid_band(40, 44, bend, missing);
             let mut sweep = BandSweep::new(&fill, &seam, 2f64.sqrt());
             sweep.add(band, vpos);
             let res = sweep.finish();
             assert_eq!(res.holes, holes, "{name}");
-            if holes > 0 {
-                // 24 cells of two triangles each, spanning the slit.
-                assert_eq!(res.faces.len(), 48, "{name}");
-            }
+            assert_eq!(res.faces.len(), made, "{name}");
         }
     }
 }
