@@ -613,49 +613,20 @@ pub fn clip_polyline(l: &Polyline, x: [f64; 2], y: [f64; 2]) -> Vec<LineRecord> 
         }];
     }
     let segs = if l.closed { n } else { n - 1 };
-    let mut out: Vec<LineRecord> = Vec::new();
-    let mut cur: Option<LineRecord> = None;
+    let mut pieces = Pieces::new(l.kind);
     for s in 0..segs {
         let (a, b) = (pts[s], pts[(s + 1) % n]);
         let Some((t0, t1)) = clip_segment(a, b, x, y) else {
-            if let Some(c) = cur.take() {
-                out.push(c);
-            }
+            pieces.end(false);
             continue;
         };
-        let at = |t: f64| {
-            if t == 0.0 {
-                a
-            } else if t == 1.0 {
-                b
-            } else {
-                [0, 1, 2].map(|i| a[i] + t * (b[i] - a[i]))
-            }
-        };
-        match cur.as_mut() {
-            Some(c) if t0 == 0.0 => c.points.push(at(t1)),
-            _ => {
-                if let Some(c) = cur.take() {
-                    out.push(c);
-                }
-                cur = Some(LineRecord {
-                    kind: l.kind,
-                    points: vec![at(t0), at(t1)],
-                    closed: false,
-                    cut: [t0 > 0.0 || !inside(&a), false],
-                });
-            }
-        }
+        let cut_start = t0 > 0.0 || !inside(&a);
+        pieces.add(lerp(a, b, t0), lerp(a, b, t1), t0 == 0.0, cut_start);
         if t1 < 1.0 || !inside(&b) {
-            if let Some(mut c) = cur.take() {
-                c.cut[1] = true;
-                out.push(c);
-            }
+            pieces.end(true);
         }
     }
-    if let Some(c) = cur.take() {
-        out.push(c);
-    }
+    let mut out = pieces.finish();
     // A closed line cut open: the piece running through the first point
     // continues the last piece.
     if l.closed && out.len() >= 2 && !out[0].cut[0] && !out[out.len() - 1].cut[1] {
@@ -682,22 +653,13 @@ pub fn clip_polyline_outside(l: &Polyline, x: [f64; 2], y: [f64; 2]) -> Vec<Line
         return Vec::new();
     }
     let segs = if l.closed { n } else { n - 1 };
-    let mut out: Vec<LineRecord> = Vec::new();
-    let mut cur: Option<LineRecord> = None;
+    let mut pieces = Pieces::new(l.kind);
     for s in 0..segs {
         let (a, b) = (pts[s], pts[(s + 1) % n]);
-        let at = |t: f64| {
-            if t == 0.0 {
-                a
-            } else if t == 1.0 {
-                b
-            } else {
-                [0, 1, 2].map(|i| a[i] + t * (b[i] - a[i]))
-            }
-        };
+        let inner = clip_segment(a, b, x, y);
         // Outside intervals of this segment, each with whether its ends
         // lie on the box.
-        let parts: Vec<(f64, f64, bool, bool)> = match clip_segment(a, b, x, y) {
+        let parts: Vec<(f64, f64, bool, bool)> = match inner {
             None => vec![(0.0, 1.0, false, false)],
             Some((t0, t1)) => {
                 let mut v = Vec::new();
@@ -711,39 +673,80 @@ pub fn clip_polyline_outside(l: &Polyline, x: [f64; 2], y: [f64; 2]) -> Vec<Line
             }
         };
         for (u, w, on_u, on_w) in parts {
-            match cur.as_mut() {
-                Some(c) if u == 0.0 && !on_u => c.points.push(at(w)),
-                _ => {
-                    if let Some(c) = cur.take() {
-                        out.push(c);
-                    }
-                    cur = Some(LineRecord {
-                        kind: l.kind,
-                        points: vec![at(u), at(w)],
-                        closed: false,
-                        cut: [on_u, false],
-                    });
-                }
-            }
+            pieces.add(lerp(a, b, u), lerp(a, b, w), u == 0.0 && !on_u, on_u);
             if on_w {
-                if let Some(mut c) = cur.take() {
-                    c.cut[1] = true;
-                    out.push(c);
-                }
+                pieces.end(true);
             }
         }
         // A segment ending inside the box ends the piece there.
-        if clip_segment(a, b, x, y).is_some_and(|(_, t1)| t1 == 1.0) {
-            if let Some(c) = cur.take() {
-                out.push(c);
+        if inner.is_some_and(|(_, t1)| t1 == 1.0) {
+            pieces.end(false);
+        }
+    }
+    let mut out = pieces.finish();
+    out.retain(|r| r.points.len() >= 2);
+    out
+}
+
+/// The pieces [`clip_polyline`] and [`clip_polyline_outside`] build,
+/// segment by segment: the open piece and those already ended.
+struct Pieces {
+    kind: LineKind,
+    out: Vec<LineRecord>,
+    cur: Option<LineRecord>,
+}
+
+impl Pieces {
+    fn new(kind: LineKind) -> Self {
+        Pieces {
+            kind,
+            out: Vec::new(),
+            cur: None,
+        }
+    }
+
+    /// Adds the stretch p→q: onto the open piece if it `joins` it (starts
+    /// where that piece ends), else as a new piece whose start is cut by
+    /// the box if `cut_start`.
+    fn add(&mut self, p: [f64; 3], q: [f64; 3], joins: bool, cut_start: bool) {
+        match self.cur.as_mut() {
+            Some(c) if joins => c.points.push(q),
+            _ => {
+                self.end(false);
+                self.cur = Some(LineRecord {
+                    kind: self.kind,
+                    points: vec![p, q],
+                    closed: false,
+                    cut: [cut_start, false],
+                });
             }
         }
     }
-    if let Some(c) = cur.take() {
-        out.push(c);
+
+    /// Ends the open piece, if any; `cut`: its end lies on the box.
+    fn end(&mut self, cut: bool) {
+        if let Some(mut c) = self.cur.take() {
+            c.cut[1] |= cut;
+            self.out.push(c);
+        }
     }
-    out.retain(|r| r.points.len() >= 2);
-    out
+
+    fn finish(mut self) -> Vec<LineRecord> {
+        self.end(false);
+        self.out
+    }
+}
+
+/// The point at parameter t of segment a→b, exactly a or b at the ends
+/// (so cut points computed from either side of a box match bit for bit).
+fn lerp(a: [f64; 3], b: [f64; 3], t: f64) -> [f64; 3] {
+    if t == 0.0 {
+        a
+    } else if t == 1.0 {
+        b
+    } else {
+        [0, 1, 2].map(|i| a[i] + t * (b[i] - a[i]))
+    }
 }
 
 /// Parameter interval of segment a→b inside the half-open box, or None.
