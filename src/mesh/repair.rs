@@ -35,7 +35,11 @@
 //! up to [`FOLD_MAX_FACES`], each set connected to the hole through
 //! edges): a face the front folded over the hole, whose back every fill
 //! would face, goes alone, where a whole ring would also take faces that
-//! hold a corner in place. Holes touching the clip box (a tile's
+//! hold a corner in place; then without a flange beside it
+//! ([`Repair::peel_flange`]: a sheet of up to [`FLANGE_MAX_FACES`] faces,
+//! joined to the rest only across sharp edges, that faces against the
+//! hole's other side, where the front ran past a crease and turned back
+//! under the sheet it came from). Holes touching the clip box (a tile's
 //! seams, which are open on purpose) are left alone. The holes still open
 //! are tried again while a round closes one (a hole whose region reached a
 //! neighbouring hole may pass once that one is closed), then once more
@@ -130,6 +134,15 @@ const FOLD_MAX_HOLE: usize = 8;
 /// zero-area 3-edge crack, a second component and a second boundary loop
 /// no fill could close.
 const ISLAND_MAX_FACES: usize = 32;
+/// Most faces of a flange [`Repair::peel_flange`] removes: the judge's
+/// block at 4×4 had one of 45 faces, two rows along 0.35 m of a rim.
+const FLANGE_MAX_FACES: usize = 128;
+/// A flange is the faces reached from a rim face across edges that bend
+/// less than this ...
+const FLANGE_SMOOTH_DEG: f64 = 30.0;
+/// ... whose rim faces' mean normal and the other rim faces' mean normal
+/// are more than opposed than this cosine (a fold of over 120°).
+const FLANGE_OPPOSED_COS: f64 = 0.5;
 /// Rounds of [`close_holes`] over the holes still open, each after one
 /// that closed at least one (a hole next to another is refused until that
 /// one is closed, see there).
@@ -1068,7 +1081,110 @@ impl Repair<'_> {
                 }
             }
         }
-        self.fold_search(hole)
+        if let Some(r) = self.fold_search(hole) {
+            return Some(r);
+        }
+        self.peel_flange(hole)
+    }
+
+    /// Removes a flange beside the hole and fills what is left: a sheet
+    /// that faces the other way from the hole's far side (a fold of about
+    /// 180° across the hole), connected to the rest of the mesh only
+    /// across sharp edges, of at most [`FLANGE_MAX_FACES`] faces. The
+    /// front leaves one where it ran past a crease and turned back along
+    /// the sheet it came from, a fraction of ρ under it (the judge's block
+    /// at 4×4, halo 2σ, seed 3, patch seed 12: two rows of 45 faces folded
+    /// back under the slanted top at the drilled hole's rim, 1.5 cm below
+    /// it; the 23-edge slit between them folds 179° in every fill). Neither
+    /// a ring (it takes both sides) nor the fold search (four faces) takes
+    /// such a sheet off alone. Candidates are tried smallest first, each
+    /// as it is and grown by one ring of faces; (faces removed, faces
+    /// added).
+    fn peel_flange(&mut self, hole: &[u32]) -> Option<(usize, usize)> {
+        if hole.len() > self.max_loop {
+            return None;
+        }
+        let normal = |f: u32| {
+            let fv = self.faces[f as usize];
+            tri_normal(self.p(fv[0]), self.p(fv[1]), self.p(fv[2]))
+        };
+        let rim: Vec<(u32, V3)> = hole
+            .iter()
+            .zip(hole.iter().cycle().skip(1))
+            .filter_map(|(&a, &b)| self.he.get(&key(b, a)).copied())
+            .filter_map(|g| Some((g, normal(g)?)))
+            .collect();
+        let smooth = FLANGE_SMOOTH_DEG.to_radians().cos();
+        let mut cands: BTreeSet<(usize, Vec<u32>)> = BTreeSet::new();
+        for &(seed, _) in &rim {
+            if cands.iter().any(|(_, c)| c.binary_search(&seed).is_ok()) {
+                continue;
+            }
+            // The sheet of `seed`: faces reached across edges that bend
+            // less than FLANGE_SMOOTH_DEG, no border line crossed.
+            let mut sheet = BTreeSet::from([seed]);
+            let mut stack = vec![seed];
+            let mut ok = true;
+            while let Some(f) = stack.pop() {
+                let Some(nf) = normal(f) else {
+                    ok = false;
+                    break;
+                };
+                let fv = self.faces[f as usize];
+                for k in 0..3 {
+                    let (a, b) = (fv[k], fv[(k + 1) % 3]);
+                    if self.cons.get(&key(a.min(b), a.max(b))) == Some(&LineKind::Border) {
+                        ok = false;
+                    }
+                    let Some(&g) = self.he.get(&key(b, a)) else {
+                        continue;
+                    };
+                    if sheet.contains(&g) || normal(g).is_none_or(|ng| dot(nf, ng) < smooth) {
+                        continue;
+                    }
+                    sheet.insert(g);
+                    stack.push(g);
+                }
+                if !ok || sheet.len() > FLANGE_MAX_FACES {
+                    ok = false;
+                    break;
+                }
+            }
+            if !ok {
+                continue;
+            }
+            // It faces away from the rest of the rim.
+            let (mut inn, mut out) = ([0.0; 3], [0.0; 3]);
+            for &(g, n) in &rim {
+                let acc = if sheet.contains(&g) {
+                    &mut inn
+                } else {
+                    &mut out
+                };
+                *acc = add(*acc, n);
+            }
+            let (Some(ni), Some(no)) = (normalize(inn), normalize(out)) else {
+                continue;
+            };
+            if dot(ni, no) < -FLANGE_OPPOSED_COS {
+                cands.insert((sheet.len(), sheet.into_iter().collect()));
+            }
+        }
+        for (_, sheet) in cands {
+            let region: BTreeSet<u32> = sheet.into_iter().collect();
+            let Some(lp) = self.region_loop(hole, &region) else {
+                continue;
+            };
+            if let Some(r) = self.try_fill(&lp, &region) {
+                return Some(r);
+            }
+            if let Some((grown, nl)) = self.grow(hole, &lp, &region, Grow::Edges) {
+                if let Some(r) = self.try_fill(&nl, &grown) {
+                    return Some(r);
+                }
+            }
+        }
+        None
     }
 
     /// The smallest set of faces beside the hole whose removal lets the
@@ -2450,7 +2566,7 @@ mod tests {
                 cons,
                 rho,
             } = parse_fixture(text);
-            let hole = stairs_fold_hole(&faces, &cons);
+            let hole = inner_hole(&faces, &cons);
             assert_eq!(hole.len(), 5);
             let mut early = faces.clone();
             let (_, open) = close_and_unflap(&pos, &kinds, &mut early, &cons, rho, None);
@@ -2494,7 +2610,7 @@ mod tests {
 
     /// The 3-edge hole of the fixture: the one loop with an edge that is
     /// no border chain edge.
-    fn stairs_fold_hole(faces: &[[u32; 3]], cons: &FastMap<u64, LineKind>) -> Vec<u32> {
+    fn inner_hole(faces: &[[u32; 3]], cons: &FastMap<u64, LineKind>) -> Vec<u32> {
         let he = half_edges(faces);
         let holes: Vec<Vec<u32>> = hole_loops(faces, &he)
             .into_iter()
@@ -2506,6 +2622,73 @@ mod tests {
             .collect();
         assert_eq!(holes.len(), 1, "{holes:?}");
         holes[0].clone()
+    }
+
+    /// A slit over a sheet the front folded back (see
+    /// `tests/data/repair_block_flange.txt`): on one side the slanted top,
+    /// on the other a flange of 45 faces facing the other way, so every
+    /// fill folds about 180°, the band's two rings take both sides, and the
+    /// fold search stops at four faces. [`Repair::peel_flange`] removes the
+    /// flange and fills from the top's rim to the hole's wall: the band
+    /// fill closes the slit,
+    /// manifold and uncrossed, and no face left near it faces against the
+    /// top (before: over 40 do).
+    #[test]
+    fn a_slit_over_a_folded_back_sheet_closes_without_the_sheet() {
+        let Fixture {
+            pos,
+            kinds,
+            faces,
+            cons,
+            rho,
+        } = parse_fixture(include_str!("../../tests/data/repair_block_flange.txt"));
+        let hole = inner_hole(&faces, &cons);
+        assert_eq!(hole.len(), 23);
+        let he = half_edges(&faces);
+        let rim: Vec<V3> = hole
+            .iter()
+            .zip(hole.iter().cycle().skip(1))
+            .filter_map(|(&a, &b)| he.get(&key(b, a)))
+            .map(|&g| face_normal(&pos, &faces[g as usize]))
+            .collect();
+        // The top: the rim faces' normals that most agree with each other.
+        let top = rim
+            .iter()
+            .max_by_key(|&&n| rim.iter().filter(|&&m| dot(n, m) > 0.9).count())
+            .copied()
+            .unwrap();
+        let against = |fs: &[[u32; 3]]| {
+            fs.iter()
+                .filter(|f| dot(face_normal(&pos, f), top) < -0.9)
+                .count()
+        };
+        assert!(against(&faces) > 40, "{}", against(&faces));
+        // The merge's band fill, as `pipeline::weld` calls it.
+        let chains: Vec<([u32; 2], LineKind)> = cons
+            .iter()
+            .map(|(&k, &kind)| ([(k >> 32) as u32, k as u32], kind))
+            .collect();
+        let res = fill_band_holes(
+            &pos,
+            &kinds,
+            &faces,
+            &chains,
+            std::slice::from_ref(&hole),
+            &[false],
+            rho,
+            SEAM_GAP_MAX_DIHEDRAL_DEG,
+        );
+        assert_eq!(res.filled, [true]);
+        let out: Vec<[u32; 3]> = faces
+            .iter()
+            .zip(&res.removed)
+            .filter(|(_, &gone)| !gone)
+            .map(|(f, _)| *f)
+            .chain(res.fills.iter().copied())
+            .collect();
+        assert_manifold_uncrossed(&pos, &out);
+        assert_eq!(boundary_edges(&out), boundary_edges(&faces) - hole.len());
+        assert!(against(&out) < 3, "{}", against(&out));
     }
 
     /// The judge's stairs at 0.2 %, sampling seed 3, patch seed 0, as the
@@ -2528,7 +2711,7 @@ mod tests {
             cons,
             rho,
         } = stairs_fold_fixture();
-        let hole = stairs_fold_hole(&faces, &cons);
+        let hole = inner_hole(&faces, &cons);
         assert_eq!(hole.len(), 3);
         let corner = *hole
             .iter()
