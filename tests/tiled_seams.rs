@@ -333,7 +333,9 @@ fn block_seams(tiles: &str, crack_bound: usize, loop_bound: usize, edge_bound: u
     // holes over 30 ρ round left open (their fills fold: judge's crease
     // precision): 0 and 3, 3 and 5 loops, 14 and 42 boundary edges. The
     // 2×2 loops left are holes 8–30 ρ from any seam plane (the tiles' own
-    // mesher holes).
+    // mesher holes). Session 16 (the repair's final round, the band's
+    // 10 ρ reach and the flange peel): both watertight, as untiled, so
+    // the bounds are zero: no crack.
     assert_eq!(tm.inconsistent_orientation_edges, 0, "{tm:?}");
     // Measured −1.3 % (2×2) and −2.4 % (4×4) in session 4: holes along
     // the seams; with the band fill +0.05 % and −0.15 % (a doubled sheet
@@ -373,11 +375,11 @@ fn block_seams(tiles: &str, crack_bound: usize, loop_bound: usize, edge_bound: u
 #[test]
 #[ignore]
 fn cli_block_2x2_welds_without_cracks() {
-    block_seams("2x2", 0, 3, 17);
+    block_seams("2x2", 0, 0, 0);
 }
 
 #[test]
 #[ignore]
 fn cli_block_4x4_welds_without_cracks() {
-    block_seams("4x4", 3, 5, 48);
+    block_seams("4x4", 0, 0, 0);
 }
