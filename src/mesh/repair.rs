@@ -2589,6 +2589,17 @@ mod tests {
         }
     }
 
+    /// `faces` after [`fill_band_holes`]: the faces it kept, then its fills.
+    fn band_filled(faces: &[[u32; 3]], res: &BandFillResult) -> Vec<[u32; 3]> {
+        faces
+            .iter()
+            .zip(&res.removed)
+            .filter(|(_, &gone)| !gone)
+            .map(|(f, _)| *f)
+            .chain(res.fills.iter().copied())
+            .collect()
+    }
+
     /// One face per half-edge, at most two faces per edge, and no face
     /// crossing another (the judge's self-intersection test).
     fn assert_manifold_uncrossed(pos: &[V3], out: &[[u32; 3]]) {
@@ -2630,9 +2641,9 @@ mod tests {
     /// fill folds about 180°, the band's two rings take both sides, and the
     /// fold search stops at four faces. [`Repair::peel_flange`] removes the
     /// flange and fills from the top's rim to the hole's wall: the band
-    /// fill closes the slit,
-    /// manifold and uncrossed, and no face left near it faces against the
-    /// top (before: over 40 do).
+    /// fill closes the slit, manifold and uncrossed, and no face left near
+    /// it faces against the top (before: over 40 do; with the step off the
+    /// slit stays open).
     #[test]
     fn a_slit_over_a_folded_back_sheet_closes_without_the_sheet() {
         let Fixture {
@@ -2679,13 +2690,7 @@ mod tests {
             SEAM_GAP_MAX_DIHEDRAL_DEG,
         );
         assert_eq!(res.filled, [true]);
-        let out: Vec<[u32; 3]> = faces
-            .iter()
-            .zip(&res.removed)
-            .filter(|(_, &gone)| !gone)
-            .map(|(f, _)| *f)
-            .chain(res.fills.iter().copied())
-            .collect();
+        let out = band_filled(&faces, &res);
         assert_manifold_uncrossed(&pos, &out);
         assert_eq!(boundary_edges(&out), boundary_edges(&faces) - hole.len());
         assert!(against(&out) < 3, "{}", against(&out));
@@ -3099,13 +3104,7 @@ mod tests {
         let res = fill_band_holes(&pos, &kinds, &faces, &chains, &loops, &[false], 1.0, 100.0);
         assert_eq!(res.filled, vec![true]);
         assert!(!res.fills.is_empty());
-        let live: Vec<[u32; 3]> = faces
-            .iter()
-            .zip(&res.removed)
-            .filter(|(_, &gone)| !gone)
-            .map(|(f, _)| *f)
-            .chain(res.fills.iter().copied())
-            .collect();
+        let live = band_filled(&faces, &res);
         let dihedral = edge_dihedrals(&pos, &live);
         let fill_edges: BTreeSet<(u32, u32)> = res
             .fills
