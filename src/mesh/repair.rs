@@ -39,7 +39,9 @@
 //! ([`Repair::peel_flange`]: a sheet of up to [`FLANGE_MAX_FACES`] faces,
 //! joined to the rest only across sharp edges, that faces against the
 //! hole's other side, where the front ran past a crease and turned back
-//! under the sheet it came from). Holes touching the clip box (a tile's
+//! under the sheet it came from); then without the ears hanging into it
+//! ([`Repair::trim_ears`]: faces with two edges on its loop). Holes
+//! touching the clip box (a tile's
 //! seams, which are open on purpose) are left alone. The holes still open
 //! are tried again while a round closes one (a hole whose region reached a
 //! neighbouring hole may pass once that one is closed), then once more
@@ -1061,13 +1063,32 @@ impl Repair<'_> {
     /// beside it ([`Repair::fold_search`]); on success applies the fill and
     /// returns (faces removed, faces added).
     fn repair(&mut self, hole: &[u32]) -> Option<(usize, usize)> {
-        let none = BTreeSet::new();
-        if let Some(r) = self.try_fill(hole, &none) {
+        if let Some(r) = self.fill_and_rings(hole, &BTreeSet::new(), hole) {
+            return Some(r);
+        }
+        if let Some(r) = self.fold_search(hole) {
+            return Some(r);
+        }
+        if let Some(r) = self.peel_flange(hole) {
+            return Some(r);
+        }
+        self.trim_ears(hole)
+    }
+
+    /// Fills loop `lp` of the hole plus `region`, then regions grown from
+    /// it ring by ring (up to `max_rings`) by each [`Grow`] rule.
+    fn fill_and_rings(
+        &mut self,
+        hole: &[u32],
+        region: &BTreeSet<u32>,
+        lp: &[u32],
+    ) -> Option<(usize, usize)> {
+        if let Some(r) = self.try_fill(lp, region) {
             return Some(r);
         }
         for grow in [Grow::Edges, Grow::SmoothFans, Grow::Fans] {
-            let mut region: BTreeSet<u32> = BTreeSet::new();
-            let mut lp = hole.to_vec();
+            let mut region = region.clone();
+            let mut lp = lp.to_vec();
             for _ring in 0..self.max_rings {
                 let Some((grown, nl)) = self.grow(hole, &lp, &region, grow) else {
                     break;
@@ -1081,10 +1102,46 @@ impl Repair<'_> {
                 }
             }
         }
-        if let Some(r) = self.fold_search(hole) {
-            return Some(r);
+        None
+    }
+
+    /// Removes the ears hanging into the hole, faces with two edges on its
+    /// loop (again, while the shorter loop has any; none holding a border
+    /// chain edge), and fills what is left, ring by ring as
+    /// [`Repair::repair`] does. An ear is where the front's last triangle
+    /// at a hole folded up out of the surface; a ring around the hole takes
+    /// it but also the faces next to it, whose crease or corner vertices
+    /// the fill must then keep. (The judge's room, 60 k points, 4×4 tiles:
+    /// a 14-edge hole at the pillar foot with two ears, open after every
+    /// other step of the tile's repair.)
+    fn trim_ears(&mut self, hole: &[u32]) -> Option<(usize, usize)> {
+        let mut region: BTreeSet<u32> = BTreeSet::new();
+        let mut lp = hole.to_vec();
+        loop {
+            let rim: Vec<u32> = lp
+                .iter()
+                .zip(lp.iter().cycle().skip(1))
+                .map(|(&a, &b)| self.he.get(&key(b, a)).copied().unwrap_or(u32::MAX))
+                .collect();
+            let ears: BTreeSet<u32> = (0..rim.len())
+                .filter(|&i| rim[i] != u32::MAX && rim[i] == rim[(i + 1) % rim.len()])
+                .map(|i| rim[i])
+                .filter(|&g| !region.contains(&g) && !self.holds_border(g))
+                .collect();
+            if ears.is_empty() {
+                break;
+            }
+            let mut grown = region.clone();
+            grown.extend(ears);
+            let Some(nl) = self.region_loop(hole, &grown) else {
+                break;
+            };
+            (region, lp) = (grown, nl);
         }
-        self.peel_flange(hole)
+        if region.is_empty() {
+            return None;
+        }
+        self.fill_and_rings(hole, &region, &lp)
     }
 
     /// Removes a flange beside the hole and fills what is left: a sheet
@@ -1204,13 +1261,6 @@ impl Repair<'_> {
             .map(|(&a, &b)| key(a, b))
             .collect();
         let live = |f: u32| !self.removed[f as usize];
-        let border = |f: u32| {
-            let fv = self.faces[f as usize];
-            (0..3).any(|k| {
-                let (a, b) = (fv[k], fv[(k + 1) % 3]);
-                self.cons.get(&key(a.min(b), a.max(b))) == Some(&LineKind::Border)
-            })
-        };
         // Faces across the hole's edges start every set.
         let mut level: BTreeSet<Vec<u32>> = BTreeSet::new();
         level.insert(Vec::new());
@@ -1236,7 +1286,7 @@ impl Repair<'_> {
                     }
                 }
                 for g in adj {
-                    if set.contains(&g) || !live(g) || border(g) {
+                    if set.contains(&g) || !live(g) || self.holds_border(g) {
                         continue;
                     }
                     let mut s2 = set.clone();
@@ -1340,18 +1390,20 @@ impl Repair<'_> {
             }
         }
         // Never open a border line.
-        let border = grown.iter().any(|&f| {
-            let fv = self.faces[f as usize];
-            (0..3).any(|k| {
-                let (a, b) = (fv[k], fv[(k + 1) % 3]);
-                self.cons.get(&key(a.min(b), a.max(b))) == Some(&LineKind::Border)
-            })
-        });
-        if border {
+        if grown.iter().any(|&f| self.holds_border(f)) {
             return None;
         }
         let nl = self.region_loop(hole, &grown)?;
         Some((grown, nl))
+    }
+
+    /// Does face `f` hold a border chain edge?
+    fn holds_border(&self, f: u32) -> bool {
+        let fv = self.faces[f as usize];
+        (0..3).any(|k| {
+            let (a, b) = (fv[k], fv[(k + 1) % 3]);
+            self.cons.get(&key(a.min(b), a.max(b))) == Some(&LineKind::Border)
+        })
     }
 
     /// Has `v` no live face outside `region`?
@@ -2694,6 +2746,28 @@ mod tests {
         assert_manifold_uncrossed(&pos, &out);
         assert_eq!(boundary_edges(&out), boundary_edges(&faces) - hole.len());
         assert!(against(&out) < 3, "{}", against(&out));
+    }
+
+    /// A hole with two faces hanging into it, each with two edges on its
+    /// loop (see `tests/data/repair_room_ears.txt`): [`Repair::trim_ears`]
+    /// removes them and fills the shorter loop; closed, manifold,
+    /// uncrossed, only the crop's rim left open.
+    #[test]
+    fn a_hole_with_ears_hanging_into_it_closes_without_them() {
+        let Fixture {
+            pos,
+            kinds,
+            faces,
+            cons,
+            rho,
+        } = parse_fixture(include_str!("../../tests/data/repair_room_ears.txt"));
+        let hole = inner_hole(&faces, &cons);
+        assert_eq!(hole.len(), 14);
+        let mut out = faces.clone();
+        let st = close_at(&pos, &kinds, &mut out, &cons, rho);
+        assert_eq!(st.closed, 1, "{st:?}");
+        assert_manifold_uncrossed(&pos, &out);
+        assert_eq!(boundary_edges(&out), boundary_edges(&faces) - hole.len());
     }
 
     /// The judge's stairs at 0.2 %, sampling seed 3, patch seed 0, as the
