@@ -46,8 +46,11 @@
 //!    axis and swept ([`BandSweep`]): a hole is filled once every face it
 //!    can reach is held, and faces no later hole can reach are let go, so
 //!    the band held follows one row of tiles; the result is the fill of
-//!    the whole band in one window (tested). A fill joins the welded
-//!    components on its rim. Closed welded components with negative
+//!    the whole band in one window (tested). A loop that passes a
+//!    pinch-split vertex twice (through two of its copies) and that no
+//!    fill closes as it is, is cut there into pieces with the copies
+//!    joined ([`BandSweep::pieces`]); a copy a piece's fill bridges to
+//!    stays joined. A fill joins the welded components on its rim. Closed welded components with negative
 //!    summed volume (fills included) are turned over.
 //! 2. **Write.** The tiles are read again (one whose vertex, face or
 //!    component count changed since pass 1 is refused: the plan indexes
@@ -1236,6 +1239,10 @@ struct BandFilled {
     /// around them was removed with a ring (sorted). The output drops them
     /// and numbers the others on without gaps.
     orphans: Vec<u32>,
+    /// Pinch-split copies a fill joined back to their vertex (copy,
+    /// vertex; sorted): the faces that used the copy use the vertex, and
+    /// the copy is among the orphans.
+    rejoined: Vec<(u32, u32)>,
 }
 
 /// Half the longest hole perimeter the band fill closes: no hole it fills
@@ -1271,6 +1278,9 @@ struct BandSweep<'a> {
     fill: &'a FillBand,
     /// Seam vertices and their copies.
     seam: &'a HashSet<u32>,
+    /// Pinch-split copy → the vertex it was split from (see
+    /// [`BandSweep::pieces`]).
+    twin: &'a HashMap<u32, u32>,
     reach: f64,
     faces: Vec<BandFace>,
     /// Work-frame positions of the held faces' vertices.
@@ -1285,10 +1295,16 @@ struct BandSweep<'a> {
 }
 
 impl<'a> BandSweep<'a> {
-    fn new(fill: &'a FillBand, seam: &'a HashSet<u32>, max_edge: f64) -> BandSweep<'a> {
+    fn new(
+        fill: &'a FillBand,
+        seam: &'a HashSet<u32>,
+        twin: &'a HashMap<u32, u32>,
+        max_edge: f64,
+    ) -> BandSweep<'a> {
         BandSweep {
             fill,
             seam,
+            twin,
             reach: 4.0 * max_edge + fill.rho,
             faces: Vec::new(),
             pos: HashMap::new(),
@@ -1350,6 +1366,7 @@ impl<'a> BandSweep<'a> {
         out.removed.sort_unstable_by_key(|r| r.0);
         out.orphans.sort_unstable();
         out.orphans.dedup();
+        out.rejoined.sort_unstable();
         out
     }
 
@@ -1468,10 +1485,49 @@ impl<'a> BandSweep<'a> {
             }
         }
         drop(out);
-        if holes.is_empty() {
-            return;
-        }
         holes.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1[0].cmp(&b.1[0])));
+        // The holes in order, in runs that end at a loop through two
+        // copies of a pinch-split vertex: if no fill closes it as it is,
+        // its pieces are tried next, with the copies joined (so the holes
+        // are still filled one by one in order, each seeing the fills
+        // before it).
+        let mut start = 0;
+        for i in 0..holes.len() {
+            let (pieces, join) = self.pieces(&holes[i].1, &holes[i].2);
+            if pieces.is_empty() && i + 1 < holes.len() {
+                continue;
+            }
+            let run: Vec<(Vec<u32>, Vec<u32>, bool)> = holes[start..=i]
+                .iter()
+                .map(|h| (h.1.clone(), h.2.clone(), h.3))
+                .collect();
+            let ok = self.fill_run(&run, &HashMap::new());
+            if !pieces.is_empty() && ok.last() == Some(&false) {
+                let slit = holes[i].3;
+                let run: Vec<(Vec<u32>, Vec<u32>, bool)> = pieces
+                    .into_iter()
+                    .map(|(lp, rim)| (lp, rim, slit))
+                    .collect();
+                self.fill_run(&run, &join);
+            }
+            start = i + 1;
+        }
+    }
+
+    /// Fills `holes` (loop, the face of each step, a slit) in order, with
+    /// the copies in `join` named by the vertex they are joined to; returns
+    /// which closed. A copy a fill then uses the vertex of is joined for
+    /// good ([`BandFilled::rejoined`]).
+    fn fill_run(
+        &mut self,
+        holes: &[(Vec<u32>, Vec<u32>, bool)],
+        join: &HashMap<u32, u32>,
+    ) -> Vec<bool> {
+        let rho = self.fill.rho;
+        if holes.is_empty() {
+            return Vec::new();
+        }
+        let jn = |g: u32| join.get(&g).copied().unwrap_or(g);
         // The fill's input: the held band faces not removed, by global
         // face, then the fills not removed, in order (as one fill over the
         // whole band would see them).
@@ -1485,6 +1541,7 @@ impl<'a> BandSweep<'a> {
             .iter()
             .flat_map(|bf| bf.f)
             .chain(live_fills.iter().flat_map(|&k| self.fills[k]))
+            .map(jn)
             .collect();
         ids.sort_unstable();
         ids.dedup();
@@ -1513,7 +1570,7 @@ impl<'a> BandSweep<'a> {
             .iter()
             .map(|&i| self.faces[i as usize].f)
             .chain(live_fills.iter().map(|&k| self.fills[k]))
-            .map(|f| f.map(|g| local[&g]))
+            .map(|f| f.map(|g| local[&jn(g)]))
             .collect();
         // The chain edges: edges of those faces between two crease
         // vertices (a removed ring re-makes them).
@@ -1528,9 +1585,9 @@ impl<'a> BandSweep<'a> {
         chains.dedup();
         let lloops: Vec<Vec<u32>> = holes
             .iter()
-            .map(|(_, lp, _, _)| lp.iter().map(|g| local[g]).collect())
+            .map(|(lp, _, _)| lp.iter().map(|g| local[g]).collect())
             .collect();
-        let long: Vec<bool> = holes.iter().map(|h| h.3).collect();
+        let long: Vec<bool> = holes.iter().map(|h| h.2).collect();
         let res = mesh::fill_band_holes(
             &pos,
             &kinds,
@@ -1541,7 +1598,7 @@ impl<'a> BandSweep<'a> {
             rho,
             mesh::SEAM_GAP_MAX_DIHEDRAL_DEG,
         );
-        for ((_, _, rim, _), &ok) in holes.iter().zip(&res.filled) {
+        for ((_, rim, _), &ok) in holes.iter().zip(&res.filled) {
             if ok {
                 self.out.holes += 1;
                 self.out
@@ -1581,7 +1638,97 @@ impl<'a> BandSweep<'a> {
             self.fills.push(f);
             self.gone.push(false);
         }
+        if !join.is_empty() {
+            // A copy is joined to its vertex where a fill now uses the
+            // vertex (the fill bridged their fans); the others stay apart,
+            // as the pinch split left them.
+            let used: HashSet<u32> = res
+                .fills
+                .iter()
+                .flatten()
+                .map(|&l| ids[l as usize])
+                .collect();
+            let mut kept: Vec<(u32, u32)> = join
+                .iter()
+                .filter(|e| used.contains(e.1))
+                .map(|(&c, &v)| (c, v))
+                .collect();
+            kept.sort_unstable();
+            let to: HashMap<u32, u32> = kept.iter().copied().collect();
+            let rename = |f: &mut [u32; 3]| {
+                for g in f.iter_mut() {
+                    if let Some(&v) = to.get(g) {
+                        *g = v;
+                    }
+                }
+            };
+            for bf in self.faces.iter_mut() {
+                rename(&mut bf.f);
+            }
+            for f in self.fills.iter_mut() {
+                rename(f);
+            }
+            bare.extend(kept.iter().map(|e| e.0));
+            self.out.rejoined.extend(kept);
+        }
         self.note_orphans(bare);
+        res.filled
+    }
+
+    /// A loop `lp` (`rim`: the face of each step) that comes back to a
+    /// position it passed, as another copy of a vertex the pinch split
+    /// made (two fans meeting there with a gap on either side, both gaps
+    /// on this loop), cut there into pieces that each bridge the gap
+    /// between the two fans: the two copies become one (the lower id) in
+    /// the pieces and in `join` (higher → lower). A fill takes a piece
+    /// where the whole loop, a polygon touching itself, may find no
+    /// triangulation. A copy is joined only where the loop is cut: one
+    /// that comes twice without a cut there keeps its fans apart (a fill
+    /// of a piece closes one fan's own gap, and joining would pinch it).
+    /// A loop that passes no position twice has no pieces.
+    #[allow(clippy::type_complexity)]
+    fn pieces(&self, lp: &[u32], rim: &[u32]) -> (Vec<(Vec<u32>, Vec<u32>)>, HashMap<u32, u32>) {
+        let base = |v: u32| self.twin.get(&v).copied().unwrap_or(v);
+        let mut join: HashMap<u32, u32> = HashMap::new();
+        // Cut off a piece each time the walk comes back to a vertex on it:
+        // the piece runs from the first copy back to the second.
+        let mut out: Vec<Vec<(u32, u32)>> = Vec::new();
+        let mut stack: Vec<(u32, u32, u32)> = Vec::new();
+        for (&v, &r) in lp.iter().zip(rim) {
+            let c = base(v);
+            if let Some(j) = stack.iter().position(|e| e.0 == c) {
+                let first = stack[j].1;
+                join.insert(first.max(v), first.min(v));
+                out.push(stack.split_off(j).into_iter().map(|e| (e.1, e.2)).collect());
+            }
+            stack.push((c, v, r));
+        }
+        if join.is_empty() {
+            return (Vec::new(), join);
+        }
+        out.push(stack.into_iter().map(|e| (e.1, e.2)).collect());
+        // Three copies cut twice: each to the lowest.
+        let keys: Vec<u32> = join.keys().copied().collect();
+        for k in keys {
+            let mut t = join[&k];
+            while let Some(&u) = join.get(&t) {
+                t = u;
+            }
+            join.insert(k, t);
+        }
+        // The smaller pieces first: a fill of one may remove the faces
+        // (a ring round it) that stood in the way of a bigger one.
+        out.retain(|p| p.len() >= 3);
+        out.sort_by_key(|p| p.len());
+        let pieces = out
+            .into_iter()
+            .map(|p| {
+                p.into_iter()
+                    .map(|(v, r)| (join.get(&v).copied().unwrap_or(v), r))
+                    .unzip()
+            })
+            .collect();
+        (pieces, join)
     }
 
     /// Adds to the orphans those of `bare` (vertices of faces just removed)
@@ -2290,9 +2437,13 @@ fn decide(
     // Seam vertices for the band fill: cut copies included.
     let mut seam_ids: HashSet<u32> = seam.global.iter().copied().collect();
     drop(seam);
+    // Pinch-split copy → its vertex, for the band fill (which may join
+    // them again).
+    let mut twin: HashMap<u32, u32> = HashMap::new();
     for (p, pos, at_seam) in &pinches {
         for fan in &p.fans {
             let id = nv + copies.len() as u32;
+            twin.insert(id, p.v);
             copies.push(*pos);
             if *at_seam {
                 ids.push(id);
@@ -2310,7 +2461,7 @@ fn decide(
     // so far (before closed components are turned).
     let cut: HashMap<(u32, u32), u32> = cuts.iter().map(|&(t, g, id)| ((t, g), id)).collect();
     wr.band_faces = spill.faces;
-    let mut sweep = BandSweep::new(fill, &seam_ids, spill.max_edge);
+    let mut sweep = BandSweep::new(fill, &seam_ids, &twin, spill.max_edge);
     let mut order: Vec<usize> = (0..spill.chunks.len()).collect();
     order.sort_by(|&a, &b| {
         spill.chunks[a]
@@ -2358,9 +2509,25 @@ fn decide(
     }
     drop(spill);
     let mut filled = sweep.finish();
+    drop(twin);
     wr.band_holes_filled = filled.holes;
     wr.band_removed_faces = filled.removed.len();
     wr.band_peak_faces = filled.peak;
+    // Copies a fill joined back: their faces take the id they were joined
+    // to (the vertex itself: no substitution), and the copy is an orphan.
+    if !filled.rejoined.is_empty() {
+        let to: HashMap<u32, u32> = filled.rejoined.iter().copied().collect();
+        subs.retain_mut(|e| match to.get(&e.2) {
+            Some(&t) if t == e.1 => false,
+            Some(&t) => {
+                e.2 = t;
+                true
+            }
+            None => true,
+        });
+        subs.sort_unstable();
+        wr.split_vertices -= filled.rejoined.len();
+    }
     // A fill's faces join the welded components they touch: `fr` over
     // roots, then one node per fill face.
     for &c in &filled.rim_comps {
@@ -2824,12 +2991,15 @@ fn split_pinched(
     vertices: &mut Vec<[f64; 3]>,
     faces: &mut [[u32; 3]],
     seam: &mut Vec<bool>,
+    twin: &mut HashMap<u32, u32>,
 ) -> usize {
     let nv = vertices.len();
     crate::mesh::topology::split_pinched_vertices(faces, nv, |v, _| {
         vertices.push(vertices[v as usize]);
         seam.push(seam[v as usize]);
-        vertices.len() as u32 - 1
+        let id = vertices.len() as u32 - 1;
+        twin.insert(id, v);
+        id
     })
 }
 
@@ -2884,7 +3054,8 @@ pub fn merge_whole(
         progress.advance(1);
     }
     drop(welded);
-    wr.split_vertices = split_pinched(&mut vertices, &mut faces, &mut seam_v);
+    let mut twin = HashMap::new();
+    wr.split_vertices = split_pinched(&mut vertices, &mut faces, &mut seam_v, &mut twin);
     let rho = edge_length(cfg, st.sigma);
     let (planes, creases) = seam_planes(work, rho)?;
     let fill = FillBand {
@@ -2894,7 +3065,9 @@ pub fn merge_whole(
         axis: sweep_axis(&m),
         creases,
     };
-    let orphans = orient(&vertices, &mut faces, &face_tile, &seam_v, &fill, &mut wr);
+    let orphans = orient(
+        &vertices, &mut faces, &face_tile, &seam_v, &twin, &fill, &mut wr,
+    );
     wr.band_dropped_vertices = orphans.len();
     if !orphans.is_empty() {
         // The streamed weld's numbering with the orphans left out.
@@ -2941,6 +3114,7 @@ fn orient(
     faces: &mut Vec<[u32; 3]>,
     face_tile: &[u32],
     seam_v: &[bool],
+    twin: &HashMap<u32, u32>,
     fill: &FillBand,
     wr: &mut WeldReport,
 ) -> Vec<u32> {
@@ -3047,9 +3221,22 @@ fn orient(
         .flat_map(|bf| bf.f)
         .map(|v| (v, vertices[v as usize]))
         .collect();
-    let mut sweep = BandSweep::new(fill, &seam, max_edge);
+    let mut sweep = BandSweep::new(fill, &seam, twin, max_edge);
     sweep.add(band, bpos);
     let mut filled = sweep.finish();
+    // Copies the fill joined back ([`BandSweep::pieces`]) are renamed in
+    // every face (all their faces are band faces).
+    if !filled.rejoined.is_empty() {
+        let to: HashMap<u32, u32> = filled.rejoined.iter().copied().collect();
+        for f in faces.iter_mut() {
+            for g in f.iter_mut() {
+                if let Some(&t) = to.get(g) {
+                    *g = t;
+                }
+            }
+        }
+        wr.split_vertices -= filled.rejoined.len();
+    }
     let orphans = std::mem::take(&mut filled.orphans);
     wr.band_holes_filled = filled.holes;
     wr.band_removed_faces = filled.removed.len();
@@ -3251,12 +3438,12 @@ mod tests {
             removed: false,
         };
         let max_edge = 2f64.sqrt();
-        let mut one = BandSweep::new(&fill, &seam, max_edge);
+        let mut one = BandSweep::new(&fill, &seam, no_twins(), max_edge);
         let all: Vec<BandFace> = by_tile.iter().flatten().map(clone).collect();
         let p = vpos(&all);
         one.add(all, p);
         let one = one.finish();
-        let mut swept = BandSweep::new(&fill, &seam, max_edge);
+        let mut swept = BandSweep::new(&fill, &seam, no_twins(), max_edge);
         let low = |t: &[BandFace]| {
             t.iter()
                 .flat_map(|bf| bf.f)
@@ -3282,6 +3469,12 @@ mod tests {
             "held {} of {total} band faces",
             swept.peak
         );
+    }
+
+    /// No pinch-split copies.
+    fn no_twins() -> &'static HashMap<u32, u32> {
+        static NONE: std::sync::OnceLock<HashMap<u32, u32>> = std::sync::OnceLock::new();
+        NONE.get_or_init(HashMap::new)
     }
 
     /// A grid of unit cells, `n` columns by `m` rows, flat (z = 0) up to
@@ -3358,7 +3551,7 @@ mod tests {
         for (x, holes) in [(18, 1), (15, 0)] {
             let missing = |i: i32, j: i32| i == x && (5..7).contains(&j);
             let (band, vpos, seam, fill) = grid_band(40, 44, 0.0, missing);
-            let mut sweep = BandSweep::new(&fill, &seam, 2f64.sqrt());
+            let mut sweep = BandSweep::new(&fill, &seam, no_twins(), 2f64.sqrt());
             sweep.add(band, vpos);
             let res = sweep.finish();
             assert_eq!(res.holes, holes, "hole at x = {x}");
@@ -3373,7 +3566,7 @@ mod tests {
         // is never traced.
         let missing = |i: i32, j: i32| (13..21).contains(&i) && (5..7).contains(&j);
         let (band, vpos, seam, fill) = grid_band(40, 44, 0.0, missing);
-        let mut sweep = BandSweep::new(&fill, &seam, 2f64.sqrt());
+        let mut sweep = BandSweep::new(&fill, &seam, no_twins(), 2f64.sqrt());
         sweep.add(band, vpos);
         let res = sweep.finish();
         assert_eq!(res.holes, 1);
@@ -3415,11 +3608,68 @@ mod tests {
             ("folded slit", &slit, 1.0, 0, 0),
         ] {
             let (band, vpos, seam, fill) = grid_band(40, 44, bend, missing);
-            let mut sweep = BandSweep::new(&fill, &seam, 2f64.sqrt());
+            let mut sweep = BandSweep::new(&fill, &seam, no_twins(), 2f64.sqrt());
             sweep.add(band, vpos);
             let res = sweep.finish();
             assert_eq!(res.holes, holes, "{name}");
             assert_eq!(res.faces.len(), made, "{name}");
         }
+    }
+
+    #[test]
+    fn a_loop_through_two_copies_of_a_split_vertex_is_cut_there_into_pieces() {
+        let fill = FillBand {
+            planes: vec![(0, 0.0)],
+            width: BAND_FILL_RHO,
+            rho: 1.0,
+            axis: 0,
+            creases: CreaseSegs::default(),
+        };
+        let seam = HashSet::new();
+        // 2 was split twice (copies 10 and 11), 3 once (copy 12).
+        let twin: HashMap<u32, u32> = [(10, 2), (11, 2), (12, 3)].into_iter().collect();
+        let sweep = BandSweep::new(&fill, &seam, &twin, 1.0);
+        let rim = |lp: &[u32]| -> Vec<u32> { lp.iter().map(|&v| 100 + v).collect() };
+        // No position twice (3 and its copy not both on the loop): no pieces.
+        let lp = [1, 2, 4, 12, 5];
+        let (pieces, join) = sweep.pieces(&lp, &rim(&lp));
+        assert!(pieces.is_empty() && join.is_empty());
+        // Through 2 and copy 10: cut at 2 into a piece that leaves 2 and
+        // comes back to it as 10, and the rest, which comes to 2 as 1 → 10
+        // ... and leaves it as 10 → 6: both bridge the two fans at 2.
+        let lp = [1, 2, 3, 4, 10, 6, 7];
+        let (pieces, join) = sweep.pieces(&lp, &rim(&lp));
+        assert_eq!(join, [(10, 2)].into_iter().collect());
+        assert_eq!(
+            pieces,
+            [
+                (vec![2, 3, 4], vec![102, 103, 104]),
+                (vec![1, 2, 6, 7], vec![101, 110, 106, 107]),
+            ]
+        );
+        // Two copies of 3 (3 and 12) on two pieces, with no cut between
+        // them, stay apart: joining them would pinch the fan of one.
+        let lp = [1, 2, 3, 4, 10, 12, 6];
+        let (pieces, join) = sweep.pieces(&lp, &rim(&lp));
+        assert_eq!(join, [(10, 2)].into_iter().collect());
+        assert_eq!(
+            pieces,
+            [
+                (vec![2, 3, 4], vec![102, 103, 104]),
+                (vec![1, 2, 12, 6], vec![101, 110, 112, 106]),
+            ]
+        );
+        // Three visits of 2 (2, 10, 11): every copy to the lowest; the
+        // two-vertex stretch between 10 and 11 is no hole and is dropped.
+        let lp = [2, 3, 4, 10, 5, 11, 6, 7];
+        let (pieces, join) = sweep.pieces(&lp, &rim(&lp));
+        assert_eq!(join, [(10, 2), (11, 2)].into_iter().collect());
+        assert_eq!(
+            pieces,
+            [
+                (vec![2, 3, 4], vec![102, 103, 104]),
+                (vec![2, 6, 7], vec![111, 106, 107]),
+            ]
+        );
     }
 }
