@@ -2559,6 +2559,15 @@ mod tests {
         parse_fixture(include_str!("../../tests/data/repair_stairs_fold.txt"))
     }
 
+    /// A fixture and its one hole (see [`inner_hole`]), which has `len`
+    /// edges.
+    fn fixture_hole(text: &str, len: usize) -> (Fixture, Vec<u32>) {
+        let fx = parse_fixture(text);
+        let hole = inner_hole(&fx.faces, &fx.cons);
+        assert_eq!(hole.len(), len);
+        (fx, hole)
+    }
+
     /// A fixture file: see the header of `tests/data/repair_stairs_fold.txt`.
     fn parse_fixture(text: &str) -> Fixture {
         let (mut pos, mut kinds, mut faces) = (Vec::new(), Vec::new(), Vec::new());
@@ -2611,15 +2620,8 @@ mod tests {
             include_str!("../../tests/data/repair_block_final.txt"),
             include_str!("../../tests/data/repair_stairs_final.txt"),
         ] {
-            let Fixture {
-                pos,
-                kinds,
-                faces,
-                cons,
-                rho,
-            } = parse_fixture(text);
-            let hole = inner_hole(&faces, &cons);
-            assert_eq!(hole.len(), 5);
+            let (fx, hole) = fixture_hole(text, 5);
+            let (pos, kinds, faces, cons, rho) = (fx.pos, fx.kinds, fx.faces, fx.cons, fx.rho);
             let mut early = faces.clone();
             let (_, open) = close_and_unflap(&pos, &kinds, &mut early, &cons, rho, None);
             assert!(open.contains(&hole), "{open:?}");
@@ -2698,15 +2700,8 @@ mod tests {
     /// slit stays open).
     #[test]
     fn a_slit_over_a_folded_back_sheet_closes_without_the_sheet() {
-        let Fixture {
-            pos,
-            kinds,
-            faces,
-            cons,
-            rho,
-        } = parse_fixture(include_str!("../../tests/data/repair_block_flange.txt"));
-        let hole = inner_hole(&faces, &cons);
-        assert_eq!(hole.len(), 23);
+        let (fx, hole) = fixture_hole(include_str!("../../tests/data/repair_block_flange.txt"), 23);
+        let (pos, kinds, faces, cons, rho) = (fx.pos, fx.kinds, fx.faces, fx.cons, fx.rho);
         let he = half_edges(&faces);
         let rim: Vec<V3> = hole
             .iter()
@@ -2754,15 +2749,8 @@ mod tests {
     /// uncrossed, only the crop's rim left open.
     #[test]
     fn a_hole_with_ears_hanging_into_it_closes_without_them() {
-        let Fixture {
-            pos,
-            kinds,
-            faces,
-            cons,
-            rho,
-        } = parse_fixture(include_str!("../../tests/data/repair_room_ears.txt"));
-        let hole = inner_hole(&faces, &cons);
-        assert_eq!(hole.len(), 14);
+        let (fx, hole) = fixture_hole(include_str!("../../tests/data/repair_room_ears.txt"), 14);
+        let (pos, kinds, faces, cons, rho) = (fx.pos, fx.kinds, fx.faces, fx.cons, fx.rho);
         let mut out = faces.clone();
         let st = close_at(&pos, &kinds, &mut out, &cons, rho);
         assert_eq!(st.closed, 1, "{st:?}");
