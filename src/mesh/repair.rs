@@ -1183,16 +1183,13 @@ impl Repair<'_> {
             let mut stack = vec![seed];
             let mut ok = true;
             while let Some(f) = stack.pop() {
-                let Some(nf) = normal(f) else {
+                let Some(nf) = normal(f).filter(|_| !self.holds_border(f)) else {
                     ok = false;
                     break;
                 };
                 let fv = self.faces[f as usize];
                 for k in 0..3 {
                     let (a, b) = (fv[k], fv[(k + 1) % 3]);
-                    if self.cons.get(&key(a.min(b), a.max(b))) == Some(&LineKind::Border) {
-                        ok = false;
-                    }
                     let Some(&g) = self.he.get(&key(b, a)) else {
                         continue;
                     };
@@ -1202,7 +1199,7 @@ impl Repair<'_> {
                     sheet.insert(g);
                     stack.push(g);
                 }
-                if !ok || sheet.len() > FLANGE_MAX_FACES {
+                if sheet.len() > FLANGE_MAX_FACES {
                     ok = false;
                     break;
                 }
