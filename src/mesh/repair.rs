@@ -39,10 +39,13 @@
 //! ([`Repair::peel_flange`]: a sheet of up to [`FLANGE_MAX_FACES`] faces,
 //! joined to the rest only across sharp edges, that faces against the
 //! hole's other side, where the front ran past a crease and turned back
-//! under the sheet it came from); then without the ears hanging into it
-//! ([`Repair::trim_ears`]: faces with two edges on its loop). Holes
-//! touching the clip box (a tile's
-//! seams, which are open on purpose) are left alone. The holes still open
+//! under the sheet it came from, or laid a sheet across the hole past a
+//! crease; the faces the sheet leaves hanging by two or three edges go
+//! with it, and where what is left is several simple loops, each is
+//! filled and the fills are checked together); then without the ears
+//! hanging into it ([`Repair::trim_ears`]: faces with two edges on its
+//! loop). Holes touching the clip box (a tile's seams, which are open on
+//! purpose) are left alone. The holes still open
 //! are tried again while a round closes one (a hole whose region reached a
 //! neighbouring hole may pass once that one is closed), then once more
 //! without the faces bridging two of them ([`flaps`]), a fold no region of
@@ -1155,8 +1158,15 @@ impl Repair<'_> {
     /// it; the 23-edge slit between them folds 179° in every fill). Neither
     /// a ring (it takes both sides) nor the fold search (four faces) takes
     /// such a sheet off alone. Candidates are tried smallest first, each
-    /// as it is and grown by one ring of faces; (faces removed, faces
-    /// added).
+    /// as it is and grown by one ring of faces, then without the faces it
+    /// leaves hanging into the hole ([`Repair::with_ears`]), the loops
+    /// left ([`Repair::region_loops`]) filled together: a sheet that
+    /// bridges the hole leaves two (the judge's room, 0.2 %, 2×2 tiles,
+    /// sampling seed 3, patch seed 0: at the pillar foot, 10 faces on the
+    /// plane of one pillar face but past its vertical crease, facing
+    /// against that face across a 10-edge hole; without them a triangle
+    /// and a quad between the face's rim and the crease chain, each filled
+    /// flat). Returns (faces removed, faces added).
     fn peel_flange(&mut self, hole: &[u32]) -> Option<(usize, usize)> {
         if hole.len() > self.max_loop {
             return None;
@@ -1226,19 +1236,81 @@ impl Repair<'_> {
         }
         for (_, sheet) in cands {
             let region: BTreeSet<u32> = sheet.into_iter().collect();
-            let Some(lp) = self.region_loop(hole, &region) else {
-                continue;
-            };
-            if let Some(r) = self.try_fill(&lp, &region) {
-                return Some(r);
-            }
-            if let Some((grown, nl)) = self.grow(hole, &lp, &region, Grow::Edges) {
-                if let Some(r) = self.try_fill(&nl, &grown) {
+            let single = self.region_loop(hole, &region);
+            if let Some(lp) = &single {
+                if let Some(r) = self.try_fill(lp, &region) {
                     return Some(r);
                 }
+                if let Some((grown, nl)) = self.grow(hole, lp, &region, Grow::Edges) {
+                    if let Some(r) = self.try_fill(&nl, &grown) {
+                        return Some(r);
+                    }
+                }
+            }
+            // Without the faces the sheet leaves hanging into the hole,
+            // whose loop may fall apart into several (the sheet bridged
+            // the hole), each filled on its own.
+            let trimmed = self.with_ears(hole, &region);
+            if single.is_some() && trimmed.len() == region.len() {
+                continue;
+            }
+            let Some(loops) = self.region_loops(hole, &trimmed) else {
+                continue;
+            };
+            // Each loop keeps a stretch of the hole's rim: one that does
+            // not runs round faces the sheet enclosed, which a fill would
+            // close into a bubble.
+            if loops.iter().any(|lp| !lp.iter().any(|v| hole.contains(v))) {
+                continue;
+            }
+            if let Some(plan) = self.plan_fill_loops(&loops, &trimmed) {
+                self.apply(&trimmed, &plan.tris);
+                return Some((trimmed.len(), plan.tris.len()));
             }
         }
         None
+    }
+
+    /// `region` with the faces beside the hole plus `region` that have two
+    /// or three edges on its boundary (ears; none holding a border chain
+    /// edge), again while there are any: a face the removed sheet held on
+    /// two sides (the judge's room, 0.2 %, 2×2 tiles, sampling seed 3:
+    /// at the pillar foot a face between the sheet and the pillar face,
+    /// 42° and 58° off the sheet, kept only at its corners once the sheet
+    /// goes, pinching the loop there).
+    fn with_ears(&self, hole: &[u32], region: &BTreeSet<u32>) -> BTreeSet<u32> {
+        let mut region = region.clone();
+        while region.len() <= FLANGE_MAX_FACES {
+            // Outer faces of the boundary edges, each once per edge.
+            let mut count: FastMap<u32, u32> = FastMap::default();
+            let mut tally = |a: u32, b: u32| {
+                if let Some(&g) = self.he.get(&key(b, a)) {
+                    if !region.contains(&g) {
+                        *count.entry(g).or_insert(0) += 1;
+                    }
+                }
+            };
+            for (&a, &b) in hole.iter().zip(hole.iter().cycle().skip(1)) {
+                tally(a, b);
+            }
+            for &f in &region {
+                let fv = self.faces[f as usize];
+                for k in 0..3 {
+                    tally(fv[k], fv[(k + 1) % 3]);
+                }
+            }
+            let mut ears: Vec<u32> = count
+                .into_iter()
+                .filter(|&(g, c)| c >= 2 && !self.holds_border(g))
+                .map(|(g, _)| g)
+                .collect();
+            if ears.is_empty() {
+                break;
+            }
+            ears.sort_unstable();
+            region.extend(ears);
+        }
+        region
     }
 
     /// The smallest set of faces beside the hole whose removal lets the
@@ -1328,10 +1400,17 @@ impl Repair<'_> {
     /// check, with its rank (as the DP ranks: largest weighted dihedral, or
     /// folded length under `min_folds`; then area), without applying it.
     fn plan_fill(&self, lp: &[u32], region: &BTreeSet<u32>) -> Option<FillPlan> {
-        if lp.len() > self.max_loop {
+        self.plan_fill_loops(std::slice::from_ref(&lp.to_vec()), region)
+    }
+
+    /// [`Repair::plan_fill`] of several loops of the hole plus `region`
+    /// (see [`Repair::region_loops`]), each filled on its own and the fills
+    /// checked together.
+    fn plan_fill_loops(&self, loops: &[Vec<u32>], region: &BTreeSet<u32>) -> Option<FillPlan> {
+        if loops.iter().any(|lp| lp.len() > self.max_loop) {
             return None;
         }
-        let polys = self.split_by_chains(lp, region)?;
+        let polys = self.split_by_chains(loops, region)?;
         let mut tris = Vec::new();
         let (mut worst, mut area) = (0.0f64, 0.0);
         for poly in &polys {
@@ -1410,15 +1489,15 @@ impl Repair<'_> {
             .all(|f| self.removed[*f as usize] || region.contains(f))
     }
 
-    /// Splits loop `lp` along the crease chains that cross the hole (paths
+    /// Splits `loops` along the crease chains that cross the hole (paths
     /// of chain edges from one loop vertex through feature vertices inside
     /// the hole, or with no face yet, to another loop vertex), so the fill
     /// re-makes them and crease and corner vertices inside the hole are used
     /// again. `None` if a crease or corner vertex that had faces in the
     /// region is left out (it would vanish from the mesh).
-    fn split_by_chains(&self, lp: &[u32], region: &BTreeSet<u32>) -> Option<Vec<Vec<u32>>> {
-        let mut polys: Vec<Vec<u32>> = vec![lp.to_vec()];
-        let mut on: BTreeSet<u32> = lp.iter().copied().collect();
+    fn split_by_chains(&self, loops: &[Vec<u32>], region: &BTreeSet<u32>) -> Option<Vec<Vec<u32>>> {
+        let mut polys: Vec<Vec<u32>> = loops.to_vec();
+        let mut on: BTreeSet<u32> = loops.iter().flatten().copied().collect();
         let mut pi = 0;
         while pi < polys.len() {
             let mut split = None;
@@ -1517,12 +1596,22 @@ impl Repair<'_> {
     /// The boundary of the hole plus the faces `region`, as one simple loop
     /// in fill orientation; `None` if it is not one.
     fn region_loop(&self, hole: &[u32], region: &BTreeSet<u32>) -> Option<Vec<u32>> {
+        let mut loops = self.region_loops(hole, region)?;
+        if loops.len() == 1 {
+            loops.pop()
+        } else {
+            None
+        }
+    }
+
+    /// The boundary of the hole plus the faces `region`, as simple loops
+    /// in fill orientation that share no vertex, the first through the
+    /// smallest vertex index, each next through the smallest one left;
+    /// `None` if it is not such loops (a vertex with two boundary edges
+    /// out, or the region reaching another hole).
+    fn region_loops(&self, hole: &[u32], region: &BTreeSet<u32>) -> Option<Vec<Vec<u32>>> {
         let mut next: FastMap<u32, u32> = FastMap::default();
-        let mut n_edges = 0usize;
-        let mut add = |a: u32, b: u32| -> bool {
-            n_edges += 1;
-            next.insert(a, b).is_none()
-        };
+        let mut add = |a: u32, b: u32| -> bool { next.insert(a, b).is_none() };
         // Hole edges whose outer face stays.
         for (&a, &b) in hole.iter().zip(hole.iter().cycle().skip(1)) {
             let outer = self.he.get(&key(b, a)).copied();
@@ -1556,21 +1645,28 @@ impl Repair<'_> {
             }
         }
         // The hole's own vertices are usually inside the region now.
-        let &start = next.keys().min()?;
-        let mut lp = vec![start];
-        let mut cur = start;
-        loop {
-            let &n = next.get(&cur)?;
-            if n == start {
-                break;
+        let mut loops = Vec::new();
+        let mut left: BTreeSet<u32> = next.keys().copied().collect();
+        while let Some(start) = left.pop_first() {
+            let mut lp = vec![start];
+            let mut cur = start;
+            loop {
+                let &n = next.get(&cur)?;
+                if n == start {
+                    break;
+                }
+                if !left.remove(&n) {
+                    return None;
+                }
+                lp.push(n);
+                cur = n;
             }
-            if lp.len() > n_edges {
+            if lp.len() < 3 {
                 return None;
             }
-            lp.push(n);
-            cur = n;
+            loops.push(lp);
         }
-        (lp.len() == n_edges && lp.len() >= 3).then_some(lp)
+        (!loops.is_empty()).then_some(loops)
     }
 
     /// Normal of the live face outside `region` across hole edge a→b (the
@@ -2753,6 +2849,50 @@ mod tests {
         assert_eq!(st.closed, 1, "{st:?}");
         assert_manifold_uncrossed(&pos, &out);
         assert_eq!(boundary_edges(&out), boundary_edges(&faces) - hole.len());
+    }
+
+    /// A hole bridged by a sheet the front laid past a crease (see
+    /// `tests/data/repair_room_bridge.txt`): no ring closes it (each ring's
+    /// region pinches or splits), and without the sheet the loop falls
+    /// apart into two, a pinch at the face the sheet held on two sides.
+    /// [`Repair::peel_flange`] removes the sheet and that face and fills
+    /// both loops: the 10 faces of the sheet and the one beside it go,
+    /// three faces come (a triangle and a quad between the pillar face's
+    /// rim and the crease chain); closed, manifold, uncrossed, only the
+    /// crop's rim left open, and no face left on the wrong side of the
+    /// crease facing against the pillar face.
+    #[test]
+    fn a_hole_bridged_by_a_sheet_past_a_crease_closes_without_it() {
+        let (fx, hole) = fixture_hole(include_str!("../../tests/data/repair_room_bridge.txt"), 10);
+        let (pos, kinds, faces, cons, rho) = (fx.pos, fx.kinds, fx.faces, fx.cons, fx.rho);
+        let mut r = Repair::new(&pos, &kinds, &cons, faces.clone(), half_edges(&faces), rho);
+        r.max_rings = HOLE_MAX_RINGS;
+        assert_eq!(r.fill_and_rings(&hole, &BTreeSet::new(), &hole), None);
+        assert_eq!(r.peel_flange(&hole), Some((11, 3)));
+        let mut out = faces.clone();
+        let st = close_at(&pos, &kinds, &mut out, &cons, rho);
+        assert_eq!(st.closed, 1, "{st:?}");
+        assert_manifold_uncrossed(&pos, &out);
+        assert_eq!(boundary_edges(&out), boundary_edges(&faces) - hole.len());
+        // The pillar face's rim faces across the hole face one way; no face
+        // within 2 rho of the hole faces the other way any more.
+        let he = half_edges(&faces);
+        let rim: Vec<V3> = hole
+            .iter()
+            .zip(hole.iter().cycle().skip(1))
+            .map(|(&a, &b)| face_normal(&pos, &faces[he[&key(b, a)] as usize]))
+            .collect();
+        let pillar = rim.iter().copied().find(|n| n[0] < -0.9).unwrap();
+        let c = hole.iter().fold([0.0; 3], |a, &v| add(a, pos[v as usize]));
+        let c = scale(c, 1.0 / hole.len() as f64);
+        let against = |fs: &[[u32; 3]]| {
+            fs.iter()
+                .filter(|f| f.iter().all(|&v| dist(pos[v as usize], c) < 2.0 * rho))
+                .filter(|f| dot(face_normal(&pos, f), pillar) < -0.8)
+                .count()
+        };
+        assert!(against(&faces) >= 5, "{}", against(&faces));
+        assert_eq!(against(&out), 0);
     }
 
     /// The judge's stairs at 0.2 %, sampling seed 3, patch seed 0, as the
