@@ -35,7 +35,10 @@
 //! up to [`FOLD_MAX_FACES`], each set connected to the hole through
 //! edges): a face the front folded over the hole, whose back every fill
 //! would face, goes alone, where a whole ring would also take faces that
-//! hold a corner in place; then without a flange beside it
+//! hold a corner in place; a set that leaves several loops goes with the
+//! faces it leaves hanging and the loops are filled together (a sheet
+//! the front laid under a crease, cutting its corner, leaves a small hole
+//! on each side of the crease); then without a flange beside it
 //! ([`Repair::peel_flange`]: a sheet of up to [`FLANGE_MAX_FACES`] faces,
 //! joined to the rest only across sharp edges, that faces against the
 //! hole's other side, where the front ran past a crease and turned back
@@ -1369,10 +1372,7 @@ impl Repair<'_> {
             let mut best: Option<(FillPlan, BTreeSet<u32>)> = None;
             for set in &next {
                 let region: BTreeSet<u32> = set.iter().copied().collect();
-                let Some(lp) = self.region_loop(hole, &region) else {
-                    continue;
-                };
-                let Some(plan) = self.plan_fill(&lp, &region) else {
+                let Some((plan, region)) = self.plan_fold(hole, region) else {
                     continue;
                 };
                 if best.as_ref().is_none_or(|b| plan.rank < b.0.rank) {
@@ -1386,6 +1386,27 @@ impl Repair<'_> {
             level = next;
         }
         None
+    }
+
+    /// The fill of the hole plus the fold search's set `region`
+    /// ([`Repair::fold_search`]), with the region it removes. Where the
+    /// set's boundary is not one simple loop, the set goes with the faces
+    /// it leaves hanging by two or three edges ([`Repair::with_ears`]), and
+    /// the loops left, each keeping a stretch of the hole's rim, are filled
+    /// together: the hole is the mouth of a pocket between a crease's two
+    /// sheets and a sheet the front laid under the crease, cutting its
+    /// corner, and without that sheet each side of the crease is left with
+    /// its own small hole.
+    fn plan_fold(&self, hole: &[u32], region: BTreeSet<u32>) -> Option<(FillPlan, BTreeSet<u32>)> {
+        if let Some(lp) = self.region_loop(hole, &region) {
+            return Some((self.plan_fill(&lp, &region)?, region));
+        }
+        let trimmed = self.with_ears(hole, &region);
+        let loops = self.region_loops(hole, &trimmed)?;
+        if loops.len() < 2 || loops.iter().any(|lp| !lp.iter().any(|v| hole.contains(v))) {
+            return None;
+        }
+        Some((self.plan_fill_loops(&loops, &trimmed)?, trimmed))
     }
 
     /// Fills loop `lp` of the hole plus `region` and applies the fill if it
@@ -2893,6 +2914,70 @@ mod tests {
         };
         assert!(against(&faces) >= 5, "{}", against(&faces));
         assert_eq!(against(&out), 0);
+    }
+
+    /// The 5-edge hole below a roof's eave crease of the generated terrain
+    /// (see `tests/data/repair_terrain_eave.txt`), open after every round
+    /// before: the front laid a sheet under the crease from one side's
+    /// plane to the other's, and the hole is the mouth of the pocket
+    /// between that sheet and the crease's two sheets. Every fill of the
+    /// loop remakes an edge (four of its five diagonals exist), and of the
+    /// 290 sets of up to four faces beside it, 242 leave no one simple
+    /// loop (the sheet's removal leaves a hole on each side of the crease,
+    /// and part of it leaves faces hanging at its inner vertex); the other
+    /// 48 have no fill that passes in any round. The fold search takes four faces
+    /// with the two they leave hanging and fills the two loops left
+    /// together, in the first round: closed, manifold, uncrossed, only the
+    /// crop's rim left open, no fill folding more than
+    /// [`MAX_DIHEDRAL_DEG`] off the chain against a neighbour, and no
+    /// face near the chain edge with a vertex behind both of the crease's
+    /// sheets (the sheet's inner vertex is 0.4–0.65 ρ behind both).
+    #[test]
+    fn a_pocket_under_a_crease_closes_without_the_sheet_across_its_corner() {
+        let (fx, hole) = fixture_hole(include_str!("../../tests/data/repair_terrain_eave.txt"), 5);
+        let (pos, kinds, faces, cons, rho) = (fx.pos, fx.kinds, fx.faces, fx.cons, fx.rho);
+        let mut out = faces.clone();
+        let st = close_at(&pos, &kinds, &mut out, &cons, rho);
+        assert_eq!(st.closed, 1, "{st:?}");
+        assert_manifold_uncrossed(&pos, &out);
+        assert_eq!(boundary_edges(&out), boundary_edges(&faces) - hole.len());
+        let he = half_edges(&out);
+        let normal = |f: &[u32; 3]| face_normal(&pos, f);
+        for t in out.iter().filter(|f| !faces.contains(f)) {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                let g = out[he[&key(b, a)] as usize];
+                let ang = dot(normal(t), normal(&g)).clamp(-1.0, 1.0).acos();
+                assert!(
+                    cons.contains_key(&key(a.min(b), a.max(b)))
+                        || ang < MAX_DIHEDRAL_DEG.to_radians(),
+                    "{t:?}–{g:?} folds {}°",
+                    ang.to_degrees()
+                );
+            }
+        }
+        // The chain edge across the hole's loop, and its two sheets.
+        let (a, b) = hole
+            .iter()
+            .flat_map(|&a| hole.iter().map(move |&b| (a, b)))
+            .find(|&(a, b)| a < b && cons.get(&key(a, b)) == Some(&LineKind::Crease))
+            .unwrap();
+        let he0 = half_edges(&faces);
+        let sides = [key(a, b), key(b, a)].map(|k| normal(&faces[he0[&k] as usize]));
+        let mid = scale(add(pos[a as usize], pos[b as usize]), 0.5);
+        let off = |fs: &[[u32; 3]]| {
+            fs.iter()
+                .filter(|f| f.iter().all(|&v| dist(pos[v as usize], mid) < 1.5 * rho))
+                .filter(|f| {
+                    f.iter().any(|&v| {
+                        let r = sub(pos[v as usize], pos[a as usize]);
+                        sides.iter().all(|&n| dot(r, n) < -0.3 * rho)
+                    })
+                })
+                .count()
+        };
+        assert!(off(&faces) > 0);
+        assert_eq!(off(&out), 0);
     }
 
     /// The judge's stairs at 0.2 %, sampling seed 3, patch seed 0, as the
