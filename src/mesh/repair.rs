@@ -2682,6 +2682,18 @@ mod tests {
         (fx, hole)
     }
 
+    /// The whole repair ([`close_at`]) on a fixture with one hole: the
+    /// faces after it, asserted closed, manifold, uncrossed, with only the
+    /// fixture's own rim left open.
+    fn closed_whole(fx: &Fixture, hole: &[u32]) -> Vec<[u32; 3]> {
+        let mut out = fx.faces.clone();
+        let st = close_at(&fx.pos, &fx.kinds, &mut out, &fx.cons, fx.rho);
+        assert_eq!(st.closed, 1, "{st:?}");
+        assert_manifold_uncrossed(&fx.pos, &out);
+        assert_eq!(boundary_edges(&out), boundary_edges(&fx.faces) - hole.len());
+        out
+    }
+
     /// A fixture file: see the header of `tests/data/repair_stairs_fold.txt`.
     fn parse_fixture(text: &str) -> Fixture {
         let (mut pos, mut kinds, mut faces) = (Vec::new(), Vec::new(), Vec::new());
@@ -2864,12 +2876,7 @@ mod tests {
     #[test]
     fn a_hole_with_ears_hanging_into_it_closes_without_them() {
         let (fx, hole) = fixture_hole(include_str!("../../tests/data/repair_room_ears.txt"), 14);
-        let (pos, kinds, faces, cons, rho) = (fx.pos, fx.kinds, fx.faces, fx.cons, fx.rho);
-        let mut out = faces.clone();
-        let st = close_at(&pos, &kinds, &mut out, &cons, rho);
-        assert_eq!(st.closed, 1, "{st:?}");
-        assert_manifold_uncrossed(&pos, &out);
-        assert_eq!(boundary_edges(&out), boundary_edges(&faces) - hole.len());
+        closed_whole(&fx, &hole);
     }
 
     /// A hole bridged by a sheet the front laid past a crease (see
@@ -2885,16 +2892,12 @@ mod tests {
     #[test]
     fn a_hole_bridged_by_a_sheet_past_a_crease_closes_without_it() {
         let (fx, hole) = fixture_hole(include_str!("../../tests/data/repair_room_bridge.txt"), 10);
+        let out = closed_whole(&fx, &hole);
         let (pos, kinds, faces, cons, rho) = (fx.pos, fx.kinds, fx.faces, fx.cons, fx.rho);
         let mut r = Repair::new(&pos, &kinds, &cons, faces.clone(), half_edges(&faces), rho);
         r.max_rings = HOLE_MAX_RINGS;
         assert_eq!(r.fill_and_rings(&hole, &BTreeSet::new(), &hole), None);
         assert_eq!(r.peel_flange(&hole), Some((11, 3)));
-        let mut out = faces.clone();
-        let st = close_at(&pos, &kinds, &mut out, &cons, rho);
-        assert_eq!(st.closed, 1, "{st:?}");
-        assert_manifold_uncrossed(&pos, &out);
-        assert_eq!(boundary_edges(&out), boundary_edges(&faces) - hole.len());
         // The pillar face's rim faces across the hole face one way; no face
         // within 2 rho of the hole faces the other way any more.
         let he = half_edges(&faces);
@@ -2935,12 +2938,8 @@ mod tests {
     #[test]
     fn a_pocket_under_a_crease_closes_without_the_sheet_across_its_corner() {
         let (fx, hole) = fixture_hole(include_str!("../../tests/data/repair_terrain_eave.txt"), 5);
-        let (pos, kinds, faces, cons, rho) = (fx.pos, fx.kinds, fx.faces, fx.cons, fx.rho);
-        let mut out = faces.clone();
-        let st = close_at(&pos, &kinds, &mut out, &cons, rho);
-        assert_eq!(st.closed, 1, "{st:?}");
-        assert_manifold_uncrossed(&pos, &out);
-        assert_eq!(boundary_edges(&out), boundary_edges(&faces) - hole.len());
+        let out = closed_whole(&fx, &hole);
+        let (pos, faces, cons, rho) = (fx.pos, fx.faces, fx.cons, fx.rho);
         let he = half_edges(&out);
         let normal = |f: &[u32; 3]| face_normal(&pos, f);
         for t in out.iter().filter(|f| !faces.contains(f)) {
