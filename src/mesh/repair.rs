@@ -1257,16 +1257,7 @@ impl Repair<'_> {
             if single.is_some() && trimmed.len() == region.len() {
                 continue;
             }
-            let Some(loops) = self.region_loops(hole, &trimmed) else {
-                continue;
-            };
-            // Each loop keeps a stretch of the hole's rim: one that does
-            // not runs round faces the sheet enclosed, which a fill would
-            // close into a bubble.
-            if loops.iter().any(|lp| !lp.iter().any(|v| hole.contains(v))) {
-                continue;
-            }
-            if let Some(plan) = self.plan_fill_loops(&loops, &trimmed) {
+            if let Some(plan) = self.plan_rim_loops(hole, &trimmed, 1) {
                 self.apply(&trimmed, &plan.tris);
                 return Some((trimmed.len(), plan.tris.len()));
             }
@@ -1402,11 +1393,25 @@ impl Repair<'_> {
             return Some((self.plan_fill(&lp, &region)?, region));
         }
         let trimmed = self.with_ears(hole, &region);
-        let loops = self.region_loops(hole, &trimmed)?;
-        if loops.len() < 2 || loops.iter().any(|lp| !lp.iter().any(|v| hole.contains(v))) {
+        Some((self.plan_rim_loops(hole, &trimmed, 2)?, trimmed))
+    }
+
+    /// The fill of the loops of the hole plus `region` ([`Repair::region_loops`],
+    /// at least `min_loops` of them), filled and checked together, if each
+    /// keeps a stretch of the hole's rim: one that does not runs round
+    /// faces the removed sheet enclosed, which a fill would close into a
+    /// bubble.
+    fn plan_rim_loops(
+        &self,
+        hole: &[u32],
+        region: &BTreeSet<u32>,
+        min_loops: usize,
+    ) -> Option<FillPlan> {
+        let loops = self.region_loops(hole, region)?;
+        if loops.len() < min_loops || loops.iter().any(|lp| !lp.iter().any(|v| hole.contains(v))) {
             return None;
         }
-        Some((self.plan_fill_loops(&loops, &trimmed)?, trimmed))
+        self.plan_fill_loops(&loops, region)
     }
 
     /// Fills loop `lp` of the hole plus `region` and applies the fill if it
