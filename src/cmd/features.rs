@@ -43,13 +43,14 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
         world.extend_from_slice(&chunk.xyz);
     }
     // Geometry runs in a local frame: survey coordinates (x ≈ 5e5,
-    // y ≈ 5.4e6) would cost digits in every squared distance.
-    let origin = match (info.bounds, world.first()) {
-        (Some(b), _) if !b.is_empty() => b.min,
-        (_, Some(p)) => *p,
-        _ => anyhow::bail!("{}: no points", args.input.display()),
-    };
-    let origin = origin.map(f64::floor);
+    // y ≈ 5.4e6) would cost digits in every squared distance. The frame is
+    // reconstruct's, so the lines are the ones it meshes against (the fits
+    // round differently in another frame, and on the judge's room a foot
+    // crease traced in one frame was missing in the other).
+    if world.is_empty() {
+        anyhow::bail!("{}: no points", args.input.display());
+    }
+    let origin = patchgraph::pipeline::local::local_origin(&world);
     let local: Vec<[f64; 3]> = world
         .iter()
         .map(|p| [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]])
