@@ -256,14 +256,7 @@ fn drop_covered(
     cos_cover: f64,
     across: Option<Across>,
 ) {
-    let mut order: Vec<usize> = (0..lines.len()).collect();
-    order.sort_by(|&a, &b| {
-        lines[b]
-            .points
-            .len()
-            .cmp(&lines[a].points.len())
-            .then(a.cmp(&b))
-    });
+    let order = longest_first(lines);
     let mut keep = vec![true; lines.len()];
     for (rank, &i) in order.iter().enumerate() {
         if lines[i].points.len() > max_points {
@@ -293,8 +286,7 @@ fn drop_covered(
             _ => keep[i] = false,
         }
     }
-    let mut k = keep.into_iter();
-    lines.retain(|_| k.next().unwrap_or(true));
+    retain_kept(lines, keep);
 }
 
 /// Removes a line that runs between the same two corners as a longer one
@@ -318,14 +310,7 @@ fn drop_doubled(lines: &mut Vec<Traced>, radius: f64, cos_along: f64) {
         }
     };
     let open = |l: &Traced| !l.closed && l.points.len() >= 2;
-    let mut order: Vec<usize> = (0..lines.len()).collect();
-    order.sort_by(|&a, &b| {
-        lines[b]
-            .points
-            .len()
-            .cmp(&lines[a].points.len())
-            .then(a.cmp(&b))
-    });
+    let order = longest_first(lines);
     let mut keep = vec![true; lines.len()];
     for (rank, &i) in order.iter().enumerate() {
         if !open(&lines[i]) {
@@ -341,6 +326,25 @@ fn drop_doubled(lines: &mut Vec<Traced>, radius: f64, cos_along: f64) {
             keep[i] = false;
         }
     }
+    retain_kept(lines, keep);
+}
+
+/// Line indices by decreasing point count, ties by index: the order in
+/// which longer lines vouch for (or cover) shorter ones.
+fn longest_first(lines: &[Traced]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..lines.len()).collect();
+    order.sort_by(|&a, &b| {
+        lines[b]
+            .points
+            .len()
+            .cmp(&lines[a].points.len())
+            .then(a.cmp(&b))
+    });
+    order
+}
+
+/// Keeps the lines whose flag in `keep` is set.
+fn retain_kept(lines: &mut Vec<Traced>, keep: Vec<bool>) {
     let mut k = keep.into_iter();
     lines.retain(|_| k.next().unwrap_or(true));
 }
