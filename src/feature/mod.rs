@@ -103,7 +103,7 @@ pub fn creases(graph: &PatchGraph, points: &[[f64; 3]], cfg: &FeatureConfig) -> 
         0.0,
         Some(Across {
             cos_along: cos_max,
-            end_radius: cfg.corner_merge * sigma,
+            reach,
         }),
     );
     for t in traced.iter_mut() {
@@ -118,7 +118,7 @@ pub fn creases(graph: &PatchGraph, points: &[[f64; 3]], cfg: &FeatureConfig) -> 
         params.step,
         cfg.min_line_points as f64 * sigma,
     );
-    drop_doubled(&mut traced, params.radius, cos_max);
+    drop_doubled(&mut traced, params.radius);
     let lines = traced
         .into_iter()
         .map(|t| Polyline {
@@ -233,8 +233,10 @@ struct Across {
     /// Cosine of the largest angle between two lines running along each
     /// other.
     cos_along: f64,
-    /// Each end must lie this close to an end of a different long line.
-    end_radius: f64,
+    /// Each end must meet an end of a different long line
+    /// ([`corner::meets_long_ends`]); the reach's radius also bounds the
+    /// cut of [`corner::trim_to_long_ends`].
+    reach: corner::Reach,
 }
 
 /// Removes lines that mostly run inside the tube of a longer line (parallel
@@ -274,15 +276,16 @@ fn drop_covered(
             continue;
         };
         let is_long = |l: &Traced| l.points.len() > max_points;
-        if corner::links_long_ends(lines, i, a.end_radius, is_long)
-            && !covered(&lines[i].points, a.cos_along)
-        {
+        let along = covered(&lines[i].points, a.cos_along);
+        if corner::links_long_ends(lines, i, a.reach.radius, is_long) && !along {
             continue;
         }
         // A short crease that overshoots the corners it links stays cut
-        // back to them.
-        match corner::trim_to_long_ends(lines, i, a.end_radius, is_long) {
+        // back to them; one whose ends only meet the long lines' ends
+        // (they stop short of the corner) stays as it is.
+        match corner::trim_to_long_ends(lines, i, a.reach.radius, is_long) {
             Some(cut) if !covered(&cut, a.cos_along) => lines[i].points = cut,
+            _ if !along && corner::meets_long_ends(lines, i, &a.reach, is_long) => {}
             _ => keep[i] = false,
         }
     }
@@ -290,7 +293,8 @@ fn drop_covered(
 }
 
 /// Removes a line that runs between the same two corners as a longer one
-/// and along it (covered within `radius`, directions within `cos_along`).
+/// and within `radius` of it (80 % of its points, in whatever direction:
+/// two creases that close between the same corners cannot be told apart).
 /// A short noise crease kept by the stub pass because it linked the ends
 /// of two long lines can be snapped at both ends onto the two corners of
 /// the real crease between them, and then lies on it: on the judge's room
@@ -298,9 +302,11 @@ fn drop_covered(
 /// 57° came out as a second copy of it 3 mm away, and where the tile
 /// border cut the two copies only one of them was joined across, so the
 /// other ended loose beside it and the mesh kept a 9-edge hole there.
+/// Such a copy may also run off in a V between the corners, 0.5σ from the
+/// crease at its apex: along it only in part, it was kept.
 /// Corners share their exact coordinates with every end snapped to them
 /// (see `corner`), so the ends are compared exactly.
-fn drop_doubled(lines: &mut Vec<Traced>, radius: f64, cos_along: f64) {
+fn drop_doubled(lines: &mut Vec<Traced>, radius: f64) {
     let ends = |l: &Traced| {
         let (a, b) = (l.points[0], l.points[l.points.len() - 1]);
         if a <= b {
@@ -322,7 +328,7 @@ fn drop_doubled(lines: &mut Vec<Traced>, radius: f64, cos_along: f64) {
             .copied()
             .filter(|&j| keep[j] && open(&lines[j]) && ends(&lines[j]) == e)
             .collect();
-        if !twins.is_empty() && is_covered(&lines[i].points, lines, &twins, radius, cos_along) {
+        if !twins.is_empty() && is_covered(&lines[i].points, lines, &twins, radius, 0.0) {
             keep[i] = false;
         }
     }
@@ -409,7 +415,7 @@ mod tests {
     fn a_stub_beside_a_line_goes_and_a_short_line_linking_two_ends_stays() {
         let across = Across {
             cos_along: 30f64.to_radians().cos(),
-            end_radius: 0.5,
+            reach: corner::Reach::new(0.5, 1.5, 30f64.to_radians().cos()),
         };
         // Two long creases along x, 1.6 apart, both ending at x = 10 (the
         // two vertical edges of a pillar, say), and a short crease linking
@@ -437,7 +443,7 @@ mod tests {
     fn the_stub_pass_cuts_a_short_crease_back_to_the_corners_it_overshoots() {
         let across = Across {
             cos_along: 30f64.to_radians().cos(),
-            end_radius: 1.0,
+            reach: corner::Reach::new(1.0, 1.5, 30f64.to_radians().cos()),
         };
         // σ = 1, pair distance 1.5: a wall's tread creases below (z = 0,
         // ending at x = 0) and above (z = 1.8, starting at x = 0) a riser,
@@ -484,7 +490,6 @@ mod tests {
 
     #[test]
     fn a_copy_between_the_same_two_corners_goes_and_a_bowed_line_stays() {
-        let cos_max = 30f64.to_radians().cos();
         // σ = 1, trace radius 0.6: a pillar foot's crease from corner
         // (0, 0) to (4, 0), 9 points, and a 4-point stub snapped onto the
         // same two corners running 0.1 beside it.
@@ -494,13 +499,37 @@ mod tests {
             closed: false,
         };
         let mut lines = vec![copy.clone(), crease.clone()];
-        drop_doubled(&mut lines, 0.6, cos_max);
+        drop_doubled(&mut lines, 0.6);
         assert_eq!(lines, vec![crease.clone()]);
         // Reversed, it is the same pair of corners.
         let mut back = copy.clone();
         back.points.reverse();
         let mut lines = vec![crease.clone(), back];
-        drop_doubled(&mut lines, 0.6, cos_max);
+        drop_doubled(&mut lines, 0.6);
+        assert_eq!(lines, vec![crease.clone()]);
+        // A V between the two corners, its apex 0.5 off the crease: its
+        // first leg runs 32° off the crease, past the tangent angle, so
+        // only 3 of its 5 points run along it, yet all lie within the
+        // trace radius.
+        let v = Traced {
+            points: vec![
+                [0.0; 3],
+                [0.4, 0.25, 0.0],
+                [0.8, 0.5, 0.0],
+                [2.4, 0.25, 0.0],
+                [4.0, 0.0, 0.0],
+            ],
+            closed: false,
+        };
+        assert!(!is_covered(
+            &v.points,
+            std::slice::from_ref(&crease),
+            &[0],
+            0.6,
+            30f64.to_radians().cos()
+        ));
+        let mut lines = vec![crease.clone(), v];
+        drop_doubled(&mut lines, 0.6);
         assert_eq!(lines, vec![crease.clone()]);
         // A second crease between the same corners bowed 1.5 away (the
         // two arcs of a lens) is an edge of its own.
@@ -509,14 +538,43 @@ mod tests {
             closed: false,
         };
         let mut lines = vec![crease.clone(), bowed.clone()];
-        drop_doubled(&mut lines, 0.6, cos_max);
+        drop_doubled(&mut lines, 0.6);
         assert_eq!(lines, vec![crease.clone(), bowed]);
         // The copy ending anywhere but at the crease's corner stays: it
         // is not between the same two corners.
         let mut off = copy;
         off.points[3] = [4.0, 0.05, 0.0];
         let mut lines = vec![crease.clone(), off.clone()];
-        drop_doubled(&mut lines, 0.6, cos_max);
+        drop_doubled(&mut lines, 0.6);
         assert_eq!(lines, vec![crease, off]);
+    }
+
+    #[test]
+    fn the_stub_pass_keeps_a_short_crease_whose_ends_meet_two_long_lines_short_of_it() {
+        let cos_max = 30f64.to_radians().cos();
+        let across = Across {
+            cos_along: cos_max,
+            reach: corner::Reach::new(1.0, 1.5, cos_max),
+        };
+        // σ = 1, corner radius 1, pair distance 1.5: a pillar's 2σ foot
+        // crease along x between its two vertical edges; the second edge's
+        // feature points thin out near the floor and its line stops 1.1
+        // above the crease's end, beyond the corner radius, running
+        // straight into it.
+        let foot = line([0.0; 3], [1.0, 0.0, 0.0], 5, 0.5);
+        let up = [0.0, 0.0, 1.0];
+        let near_edge = line([0.0, 0.0, 0.1], up, 20, 0.5);
+        let short_edge = line([2.0, 0.0, 1.1], up, 18, 0.5);
+        let mut lines = vec![near_edge.clone(), short_edge.clone(), foot.clone()];
+        drop_covered(&mut lines, 1.5, SHORT_LINE_POINTS, 0.0, Some(across));
+        assert_eq!(lines, vec![near_edge.clone(), short_edge, foot.clone()]);
+        // An edge that stops as far above but 1.2 to the side, its end
+        // line passing 1.2 from the crease's end (beyond the radius),
+        // vouches for nothing. (Pair distance 2 here, so the crease still
+        // counts as covered by the two edges.)
+        let beside = line([2.0, 1.2, 1.1], up, 18, 0.5);
+        let mut lines = vec![near_edge.clone(), beside.clone(), foot];
+        drop_covered(&mut lines, 2.0, SHORT_LINE_POINTS, 0.0, Some(across));
+        assert_eq!(lines, vec![near_edge, beside]);
     }
 }
