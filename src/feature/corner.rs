@@ -608,28 +608,9 @@ pub(super) fn links_long_ends(
     radius: f64,
     long: impl Fn(&Traced) -> bool,
 ) -> bool {
-    let l = &lines[i];
-    if l.closed || l.points.len() < 2 {
-        return false;
-    }
-    let near_long = |p: [f64; 3]| -> Vec<usize> {
-        lines
-            .iter()
-            .enumerate()
-            .filter(|&(j, m)| {
-                j != i
-                    && !m.closed
-                    && m.points.len() >= 2
-                    && long(m)
-                    && (dist(p, m.points[0]) <= radius
-                        || dist(p, m.points[m.points.len() - 1]) <= radius)
-            })
-            .map(|(j, _)| j)
-            .collect()
-    };
-    let a = near_long(l.points[0]);
-    let b = near_long(l.points[l.points.len() - 1]);
-    a.iter().any(|&x| b.iter().any(|&y| x != y))
+    links_long_ends_by(lines, i, long, |p, _, m| {
+        dist(p, m.points[0]) <= radius || dist(p, m.points[m.points.len() - 1]) <= radius
+    })
 }
 
 /// [`links_long_ends`] where an end may also be linked to a long line
@@ -646,26 +627,36 @@ pub(super) fn meets_long_ends(
     reach: &Reach,
     long: impl Fn(&Traced) -> bool,
 ) -> bool {
-    let l = &lines[i];
-    if l.closed || l.points.len() < 2 {
-        return false;
-    }
-    let linked = |p: [f64; 3], f: &End| {
+    let on_ray = |p: [f64; 3], f: &End| {
         let w = sub(p, f.pos);
         let t = dot(w, f.dir);
         dist(p, f.pos) <= reach.radius
             || ((0.0..=reach.ahead).contains(&t) && norm(sub(w, scale(f.dir, t))) <= reach.radius)
     };
+    links_long_ends_by(lines, i, long, |p, j, m| {
+        line_ends(j, m).iter().any(|f| on_ray(p, f))
+    })
+}
+
+/// Whether each end point of open line `i` is `linked` to a long line
+/// (given the point, the long line's index and the line), a different
+/// long line at each end.
+fn links_long_ends_by(
+    lines: &[Traced],
+    i: usize,
+    long: impl Fn(&Traced) -> bool,
+    linked: impl Fn([f64; 3], usize, &Traced) -> bool,
+) -> bool {
+    let l = &lines[i];
+    if l.closed || l.points.len() < 2 {
+        return false;
+    }
     let near_long = |p: [f64; 3]| -> Vec<usize> {
         lines
             .iter()
             .enumerate()
             .filter(|&(j, m)| {
-                j != i
-                    && !m.closed
-                    && m.points.len() >= 2
-                    && long(m)
-                    && line_ends(j, m).iter().any(|f| linked(p, f))
+                j != i && !m.closed && m.points.len() >= 2 && long(m) && linked(p, j, m)
             })
             .map(|(j, _)| j)
             .collect()
