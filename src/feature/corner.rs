@@ -169,6 +169,15 @@ fn ends(lines: &[Traced]) -> Vec<End> {
     out
 }
 
+/// [`line_ends`] of every open line of at least two points, by line index.
+pub(super) fn open_line_ends(lines: &[Traced]) -> Vec<Option<[End; 2]>> {
+    lines
+        .iter()
+        .enumerate()
+        .map(|(i, l)| (!l.closed && l.points.len() >= 2).then(|| line_ends(i, l)))
+        .collect()
+}
+
 /// The start and end of open line `l` (index `i`, at least two points),
 /// with directions fitted to their last [`END_FIT_POINTS`] points.
 fn line_ends(i: usize, l: &Traced) -> [End; 2] {
@@ -621,8 +630,11 @@ pub(super) fn links_long_ends(
 /// the floor, 0.213 m from the end of the 2σ foot crease below it against
 /// a corner radius of 0.212 m: the foot crease was dropped as short and
 /// the mesh kept a 38-edge hole round that side of the pillar's foot.
+/// `ends` holds the lines' ends as [`open_line_ends`] gives them, fitted
+/// once for all the short lines a pass asks about.
 pub(super) fn meets_long_ends(
     lines: &[Traced],
+    ends: &[Option<[End; 2]>],
     i: usize,
     reach: &Reach,
     long: impl Fn(&Traced) -> bool,
@@ -633,8 +645,10 @@ pub(super) fn meets_long_ends(
         dist(p, f.pos) <= reach.radius
             || ((0.0..=reach.ahead).contains(&t) && norm(sub(w, scale(f.dir, t))) <= reach.radius)
     };
-    links_long_ends_by(lines, i, long, |p, j, m| {
-        line_ends(j, m).iter().any(|f| on_ray(p, f))
+    links_long_ends_by(lines, i, long, |p, j, _| {
+        ends.get(j)
+            .and_then(Option::as_ref)
+            .is_some_and(|e| e.iter().any(|f| on_ray(p, f)))
     })
 }
 
@@ -739,12 +753,13 @@ pub(super) fn trim_to_long_ends(
 /// between two of its vertical edges. Only long lines vouch for a short
 /// one, so a web of short noise lines does not keep itself.
 fn prune_short(lines: &mut Vec<Traced>, min_length: f64, reach: &Reach) {
+    let ends = open_line_ends(lines);
     let keep: Vec<bool> = (0..lines.len())
         .map(|i| {
             let l = &lines[i];
             l.closed
                 || length(&l.points) > min_length
-                || meets_long_ends(lines, i, reach, |m| length(&m.points) > min_length)
+                || meets_long_ends(lines, &ends, i, reach, |m| length(&m.points) > min_length)
         })
         .collect();
     let mut it = keep.into_iter();

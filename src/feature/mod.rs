@@ -259,6 +259,11 @@ fn drop_covered(
     across: Option<Across>,
 ) {
     let order = longest_first(lines);
+    // Only lines longer than `max_points` vouch, and only shorter ones are
+    // cut below, so the long lines' ends fitted here stay valid.
+    let ends = across
+        .map(|_| corner::open_line_ends(lines))
+        .unwrap_or_default();
     let mut keep = vec![true; lines.len()];
     for (rank, &i) in order.iter().enumerate() {
         if lines[i].points.len() > max_points {
@@ -285,7 +290,7 @@ fn drop_covered(
         // (they stop short of the corner) stays as it is.
         match corner::trim_to_long_ends(lines, i, a.reach.radius, is_long) {
             Some(cut) if !covered(&cut, a.cos_along) => lines[i].points = cut,
-            _ if !along && corner::meets_long_ends(lines, i, &a.reach, is_long) => {}
+            _ if !along && corner::meets_long_ends(lines, &ends, i, &a.reach, is_long) => {}
             _ => keep[i] = false,
         }
     }
