@@ -195,6 +195,68 @@ fn room_keeps_open_top_and_window_as_mesh_borders() {
     assert!(recall >= 0.9, "border recall {recall}");
 }
 
+/// The room's bench stands 5 cm off two walls, a slot narrower than ρ:
+/// every patch in it is fitted through both walls' points, and the front
+/// meshes their medial sheet as a piece of its own under the sheet that
+/// closes over the slot. That piece reads as two layers (its patches'
+/// residuals against the noise) and comes out as a closed thin shell, so
+/// the only open components are the room's own surface: every other
+/// component is watertight, and the room keeps exactly its two borders
+/// plus at most one loop where the slot meets the main sheet.
+#[test]
+#[ignore]
+fn room_bench_slot_comes_out_as_a_closed_thin_shell() {
+    let (_, m) = mesh_scene(SceneKind::Room, 0.2);
+    let t = m.topology.clone();
+    report("room", &t, &m);
+    eprintln!(
+        "room: thin shells {} refused {}",
+        m.stats.thin_shells, m.stats.thin_refused
+    );
+    assert!(t.is_clean(), "{t:?}");
+    assert_eq!(t.self_intersecting_edges, 0, "{t:?}");
+    assert!(m.stats.thin_shells >= 1, "{:?}", m.stats);
+    let open = open_components(&m.mesh);
+    assert_eq!(open, 1, "open components: {open}, {t:?}");
+    assert!(t.boundary_loops <= 3, "{t:?}");
+}
+
+/// Components (through edges) that have a boundary edge.
+fn open_components(mesh: &TriMesh) -> usize {
+    let mut count: std::collections::HashMap<(u32, u32), u32> = Default::default();
+    for f in &mesh.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            *count.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+        }
+    }
+    let mut parent: Vec<usize> = (0..mesh.vertices.len()).collect();
+    fn find(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    for f in &mesh.faces {
+        for k in 1..3 {
+            let (a, b) = (
+                find(&mut parent, f[0] as usize),
+                find(&mut parent, f[k] as usize),
+            );
+            parent[a.max(b)] = a.min(b);
+        }
+    }
+    let mut open: Vec<usize> = count
+        .iter()
+        .filter(|&(_, &c)| c == 1)
+        .map(|(&(a, _), _)| find(&mut parent, a as usize))
+        .collect();
+    open.sort_unstable();
+    open.dedup();
+    open.len()
+}
+
 /// Where a crease runs into an open border (the room's four vertical wall
 /// corners at its open top), the crease line ends on a corner that the
 /// border line passes through, so the mesh boundary follows the wall tops

@@ -151,6 +151,11 @@ pub struct MeshStats {
     /// Smooth vertices beside crease chains moved by the relaxation that
     /// follows the repair.
     pub relaxed_vertices: usize,
+    /// Open components that read as two layers of data closer than ρ and
+    /// were closed into thin shells, and those left open (see
+    /// [`super::thin`]).
+    pub thin_shells: usize,
+    pub thin_refused: usize,
 }
 
 /// The mesher's output.
@@ -1645,6 +1650,7 @@ impl<'s> Mesher<'s> {
             }
         }
         self.split_pinched_vertices();
+        self.close_thin_sheets();
         self.orient_closed_components();
         // Drop vertices no face uses (feature vertices never reached).
         let mut remap = vec![NONE; self.verts.len()];
@@ -1773,6 +1779,59 @@ impl<'s> Mesher<'s> {
         self.stats.relaxed_vertices += n;
         for (v, p) in self.verts.iter_mut().zip(pos) {
             v.p = p;
+        }
+    }
+
+    /// Closes the open components that are two layers of data closer than
+    /// ρ into thin shells ([`super::thin`]). Runs after pinched vertices
+    /// are split (each vertex one fan) and before closed components are
+    /// oriented (the new shells are).
+    fn close_thin_sheets(&mut self) {
+        if !self.repair {
+            return;
+        }
+        let offset: Vec<Option<f64>> = self
+            .verts
+            .iter()
+            .map(|v| (v.piece != NONE && v.nfaces > 0).then(|| self.surf.layer_offset(v.piece)))
+            .collect();
+        if !offset
+            .iter()
+            .flatten()
+            .any(|&h| h >= super::thin::MIN_OFFSET * self.rho)
+        {
+            return;
+        }
+        let mut pos: Vec<V3> = self.verts.iter().map(|v| v.p).collect();
+        let mut copied_from = Vec::new();
+        let st = super::thin::close_thin_sheets(
+            super::thin::ThinMesh {
+                pos: &mut pos,
+                kinds: &mut self.kind,
+                faces: &mut self.faces,
+                copied_from: &mut copied_from,
+                offset: &offset,
+            },
+            self.rho,
+            self.clip.as_ref(),
+        );
+        self.stats.thin_shells += st.shells;
+        self.stats.thin_refused += st.refused;
+        if st.shells == 0 {
+            return;
+        }
+        for &src in &copied_from {
+            let copy = self.verts[src as usize];
+            self.verts.push(copy);
+        }
+        for (v, p) in self.verts.iter_mut().zip(pos) {
+            v.p = p;
+            v.nfaces = 0;
+        }
+        for f in &self.faces {
+            for &v in f {
+                self.verts[v as usize].nfaces += 1;
+            }
         }
     }
 

@@ -20,6 +20,7 @@ mod grid;
 mod projection;
 mod repair;
 pub mod seam;
+mod thin;
 pub mod topology;
 mod vec3;
 
@@ -58,5 +59,12 @@ pub trait Surface: Sync {
     /// `None` (the default) where there is none.
     fn oriented(&self, _piece: u32) -> Option<(u32, [f64; 3])> {
         None
+    }
+    /// Half the separation of two facing layers of data the piece was
+    /// fitted through at once, as far as its fit shows them: zero for a
+    /// piece fitted to one layer, and on an analytic surface (see
+    /// `thin`, which closes a sheet of such pieces into a thin shell).
+    fn layer_offset(&self, _piece: u32) -> f64 {
+        0.0
     }
 }

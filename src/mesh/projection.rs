@@ -250,6 +250,21 @@ impl Surface for PatchSurface<'_> {
         Some((c, self.graph.patches[piece as usize].frame.n))
     }
 
+    /// √(r² − s²) for the patch's residual r and the graph's noise s: two
+    /// layers ±h about the fitted sheet, each with noise s, leave a
+    /// residual of √(s² + h²).
+    fn layer_offset(&self, piece: u32) -> f64 {
+        let s = self.graph.noise;
+        self.graph.patches.get(piece as usize).map_or(0.0, |p| {
+            let d = p.residual * p.residual - s * s;
+            if d > 0.0 && d.is_finite() {
+                d.sqrt()
+            } else {
+                0.0
+            }
+        })
+    }
+
     /// The distance to the patch centre, which stands for its points (they
     /// lie within ~0.7 σ of it; the graph keeps no point positions).
     fn data_distance(&self, p: V3, piece: u32) -> f64 {

@@ -223,7 +223,7 @@ pub(super) const RELAX_PASSES: usize = 5;
 const RELAX_CLIP_KEEP: f64 = 0.25;
 const RELAX_CLIP_FIXED: f64 = 0.05;
 /// Holes within this (× ρ) of the clip box are left open.
-const CLIP_MARGIN: f64 = 2.0;
+pub(crate) const CLIP_MARGIN: f64 = 2.0;
 
 /// What [`close_holes`] did.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]

@@ -58,6 +58,10 @@ pub struct RunReport {
     pub boundary_loops: usize,
     pub components: usize,
     pub open_front_edges: usize,
+    /// Open pieces of the mesh that were two layers of data closer than ρ
+    /// (a slot behind a bench, a panel scanned from both sides), closed
+    /// into thin shells.
+    pub thin_shells: usize,
     pub seconds: StageSeconds,
 }
 
@@ -146,6 +150,7 @@ pub fn reconstruct_points(
         boundary_loops: topo.boundary_loops,
         components: topo.components,
         open_front_edges: m.stats.open_edges,
+        thin_shells: m.stats.thin_shells,
         seconds: StageSeconds {
             init: ps.init_seconds,
             segment: ps.segment_seconds,

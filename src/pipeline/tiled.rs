@@ -945,6 +945,7 @@ pub fn mesh_stitched(
         boundary_loops: topo.boundary_loops,
         components: topo.components,
         open_front_edges: mg.stats.open_edges,
+        thin_shells: mg.stats.thin_shells,
         seconds: StageSeconds {
             triangulate: mg.seconds,
             total: t0.elapsed().as_secs_f64(),

@@ -146,6 +146,10 @@ pub struct TileMeshStats {
     /// Vertices the mesher duplicated where two holes touch (same position,
     /// kept apart on purpose).
     pub split_vertices: usize,
+    /// Open pieces closed into thin shells (two layers of data closer
+    /// than ρ, see `mesh::thin`).
+    #[serde(default)]
+    pub thin_shells: usize,
     /// The seam-gap fill (see `fill_seam_gaps`).
     #[serde(default)]
     pub seam_fill: SeamFillStats,
@@ -916,6 +920,7 @@ pub fn compute_tile_mesh(
     out.stats.open_edges = result.stats.open_edges;
     out.stats.border_edges = result.stats.border_edges;
     out.stats.split_vertices = result.stats.split_vertices;
+    out.stats.thin_shells = result.stats.thin_shells;
     let mut tm = result.mesh;
     let mut kinds = result.kinds;
     out.stats.dropped_faces = drop_far_side_faces(&mut tm, &mut kinds, &mine, &input.seams);

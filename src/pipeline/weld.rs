@@ -125,6 +125,9 @@ pub struct WeldReport {
     pub split_vertices: usize,
     /// The same, done by the mesher inside the tiles.
     pub tile_split_vertices: usize,
+    /// Thin shells the mesher closed inside the tiles (see
+    /// `mesh::thin`).
+    pub tile_thin_shells: usize,
     /// Seam vertices unwelded again (a tile's copy given its own vertex)
     /// to cut a weld whose orientations conflict.
     pub unwelded_vertices: usize,
@@ -2112,7 +2115,8 @@ fn weld<'s, S: Sink + 's>(
     let topology = finish_topology(&plan, acc, o, area_eps, &mut wr);
     progress.finish("merge");
 
-    let (features, report) = run_report(&m, &st, cfg, &topology, open_edges, t0);
+    let (features, mut report) = run_report(&m, &st, cfg, &topology, open_edges, t0);
+    report.thin_shells = wr.tile_thin_shells;
     Ok(Merged {
         features,
         report,
@@ -2214,6 +2218,7 @@ fn decide(
         let tm = load_tile(work, t.id, key)?;
         *open_edges += tm.stats.open_edges;
         wr.tile_split_vertices += tm.stats.split_vertices;
+        wr.tile_thin_shells += tm.stats.thin_shells;
         wr.largest_tile_faces = wr.largest_tile_faces.max(tm.faces.len());
         let v = view(&tm, &path, &mut welded, &mut next)?;
         drop(tm);
@@ -3034,6 +3039,7 @@ pub fn merge_whole(
         let is_seam = checked_seam(&tm, &tile_mesh_path(work, t.id))?;
         open_edges += tm.stats.open_edges;
         wr.tile_split_vertices += tm.stats.split_vertices;
+        wr.tile_thin_shells += tm.stats.thin_shells;
         let mut map: Vec<u32> = vec![u32::MAX; tm.vertices.len()];
         for (i, p) in tm.vertices.iter().enumerate() {
             if is_seam[i] {
@@ -3093,7 +3099,8 @@ pub fn merge_whole(
         faces,
     };
     let topo = mesh::topology::check(&mesh);
-    let (features, report) = run_report(&m, &st, cfg, &topo, open_edges, t0);
+    let (features, mut report) = run_report(&m, &st, cfg, &topo, open_edges, t0);
+    report.thin_shells = wr.tile_thin_shells;
     Ok((
         Reconstruction {
             mesh,

@@ -1,0 +1,643 @@
+//! Thin sheets: an open piece of the mesh that the data show to be two
+//! facing layers closer than the mesher can resolve, closed into a thin
+//! shell.
+//!
+//! Owns: [`close_thin_sheets`], run on the mesher's finished faces after
+//! pinched vertices are split and before closed components are oriented.
+//! It does not own the front, the hole repair or the patch fits it reads
+//! the layer offset from ([`super::Surface::layer_offset`]).
+//!
+//! Why: where two surfaces face each other across a gap narrower than
+//! about ρ (a slot between a bench and the wall behind it, a door ajar, a
+//! panel scanned from both sides), every patch there is fitted through both
+//! layers of points at once: the blended surface is their medial sheet and
+//! the front meshes it as one open sheet. Its rim is no border of the
+//! scanned surface (the two real surfaces go on into the sheets around),
+//! and the one sheet stands half the gap off each of them with a single
+//! normal. The patches' residuals measure the gap: two layers ±h with
+//! noise s give a residual of √(s² + h²) about their medial plane, so
+//! h = √(r² − s²). An open component whose patches read a layer offset
+//! of at least [`MIN_OFFSET`] ρ (median over its vertices) becomes a
+//! closed shell: each inner vertex moves h along its normal and gets a
+//! copy h the other way, the copy carries the faces reversed, and the rim
+//! vertices stay shared, so the two sheets meet there as a lens. The
+//! result is a closed two-manifold component and each sheet lies on its
+//! layer. What is not done: zipping the shell into the sheet that closes
+//! over the gap's mouth (the gap stays a body of its own under it).
+//!
+//! The largest component is never closed: the fin lies beside the surface
+//! it hangs from, while a whole surface that reads as two layers is
+//! likelier one whose noise was read too low (a real scan of eight
+//! patches, PCL's min-cut tutorial cloud, came out as one 120-face sheet
+//! that did). An inner edge joining two rim vertices (a face across a rim corner,
+//! a strip one face wide) is split at its midpoint first: its copy would
+//! give that edge a third and a fourth face. A component is left open when
+//! a feature vertex of it lies within [`super::repair::CLIP_MARGIN`] ρ of
+//! the clip box: in a tile, the seam curves are border chains of such
+//! vertices, and a piece that reaches one is welded to the next tile's
+//! part of it by the merge (a piece that only comes near a seam plane, with
+//! no seam curve on it, shares nothing with the next tile and is closed on
+//! its own). It is also left open when a face of the shell would cross a
+//! face nearby (the judge's self-intersection test) even at a quarter of
+//! the offset (half and a quarter are tried after the full one).
+
+use super::front::VertexKind;
+use super::grid::{key, FastMap};
+use super::topology::{self_intersecting_edges, Dsu};
+use super::vec3::*;
+use crate::geom::{Bounds3, TriMesh};
+
+/// Least median layer offset (× ρ) for a component to be two layers. At
+/// 0.2 % noise on the judge's room a 5 cm slot reads about 0.3 ρ; single
+/// layers read 0 (their residual is the noise the estimate came from).
+pub(crate) const MIN_OFFSET: f64 = 0.1;
+/// Largest offset used (× ρ): past half ρ the gap is wide enough for the
+/// front to mesh both walls, and the residual then measures something else.
+const MAX_OFFSET: f64 = 0.5;
+
+/// Fractions of the measured offset tried in turn until the shell crosses
+/// no face nearby.
+const THINNER: [f64; 3] = [1.0, 0.5, 0.25];
+
+/// What [`close_thin_sheets`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(crate) struct ThinStats {
+    /// Components closed into shells.
+    pub shells: usize,
+    /// Components that read as two layers but stayed open (a seam curve
+    /// near, or a shell that would cross a face nearby).
+    pub refused: usize,
+}
+
+/// The mesher's output as this stage needs it.
+pub(crate) struct ThinMesh<'a> {
+    pub pos: &'a mut Vec<V3>,
+    pub kinds: &'a mut Vec<VertexKind>,
+    pub faces: &'a mut Vec<[u32; 3]>,
+    /// For every vertex appended here, the vertex it copies.
+    pub copied_from: &'a mut Vec<u32>,
+    /// Layer offset (see [`super::Surface::layer_offset`]) per vertex;
+    /// `None` where the vertex has no patch (feature vertices).
+    pub offset: &'a [Option<f64>],
+}
+
+/// Closes the open components that read as two layers (module docs).
+/// New vertices are appended; faces of a closed component are replaced in
+/// place and its copies appended, so the other faces keep their order.
+pub(crate) fn close_thin_sheets(mut m: ThinMesh, rho: f64, clip: Option<&Bounds3>) -> ThinStats {
+    let mut st = ThinStats::default();
+    let nf = m.faces.len();
+    if nf == 0 {
+        return st;
+    }
+    // Components through shared edges, and how many faces hold each edge.
+    let mut dsu = Dsu::new(nf);
+    let mut edge: FastMap<u64, (u32, u32)> = FastMap::default();
+    for (fi, f) in m.faces.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            let e = edge
+                .entry(key(a.min(b), a.max(b)))
+                .or_insert((fi as u32, 0));
+            e.1 += 1;
+            let first = e.0;
+            dsu.union(first, fi as u32);
+        }
+    }
+    let mut members: FastMap<u32, Vec<u32>> = FastMap::default();
+    for fi in 0..nf as u32 {
+        members.entry(dsu.find(fi)).or_default().push(fi);
+    }
+    let mut roots: Vec<u32> = members.keys().copied().collect();
+    roots.sort_unstable();
+    let largest = members.values().map(Vec::len).max().unwrap_or(0);
+    for r in roots {
+        let fs = &members[&r];
+        if fs.len() == largest {
+            continue;
+        }
+        let Some(h) = component_offset(&m, fs, &edge, rho) else {
+            continue;
+        };
+        let near_clip = clip.is_some_and(|c| {
+            fs.iter().any(|&f| {
+                m.faces[f as usize].iter().any(|&v| {
+                    let p = m.pos[v as usize];
+                    m.kinds[v as usize] != VertexKind::Smooth
+                        && (0..3).any(|i| {
+                            p[i] - c.min[i] < super::repair::CLIP_MARGIN * rho
+                                || c.max[i] - p[i] < super::repair::CLIP_MARGIN * rho
+                        })
+                })
+            })
+        });
+        // A shell that crosses a sheet nearby (where the piece runs under
+        // the floor or into another piece) may still fit thinner.
+        if near_clip || !THINNER.iter().any(|&k| shell(&mut m, fs, k * h, rho)) {
+            st.refused += 1;
+        } else {
+            st.shells += 1;
+        }
+    }
+    st
+}
+
+/// The layer offset to use for the component of faces `fs`, if it is open
+/// and reads as two layers.
+fn component_offset(
+    m: &ThinMesh,
+    fs: &[u32],
+    edge: &FastMap<u64, (u32, u32)>,
+    rho: f64,
+) -> Option<f64> {
+    let open = fs.iter().any(|&f| {
+        let t = m.faces[f as usize];
+        (0..3).any(|k| {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            edge[&key(a.min(b), a.max(b))].1 == 1
+        })
+    });
+    if !open {
+        return None;
+    }
+    let mut vs: Vec<u32> = fs.iter().flat_map(|&f| m.faces[f as usize]).collect();
+    vs.sort_unstable();
+    vs.dedup();
+    let mut hs: Vec<f64> = vs
+        .iter()
+        .filter_map(|&v| m.offset.get(v as usize).copied().flatten())
+        .collect();
+    if hs.len() < 3 {
+        return None;
+    }
+    hs.sort_unstable_by(f64::total_cmp);
+    let h = hs[hs.len() / 2];
+    (h >= MIN_OFFSET * rho).then_some(h.min(MAX_OFFSET * rho))
+}
+
+/// Makes the component of faces `fs` a closed shell of half-thickness `h`,
+/// or leaves everything as it was and returns false.
+fn shell(m: &mut ThinMesh, fs: &[u32], h: f64, rho: f64) -> bool {
+    let nv = m.pos.len() as u32;
+    let mut comp: Vec<[u32; 3]> = fs.iter().map(|&f| m.faces[f as usize]).collect();
+    // Vertices made here: ids from `nv` on, with the vertex each copies.
+    let mut new_pos: Vec<V3> = Vec::new();
+    let mut new_from: Vec<u32> = Vec::new();
+    let mut new_kind: Vec<VertexKind> = Vec::new();
+    let edge_count = |comp: &[[u32; 3]]| {
+        let mut c: FastMap<u64, u32> = FastMap::default();
+        for t in comp {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                *c.entry(key(a.min(b), a.max(b))).or_insert(0) += 1;
+            }
+        }
+        c
+    };
+    let count = edge_count(&comp);
+    let mut rim: FastMap<u32, ()> = FastMap::default();
+    for (&e, &n) in &count {
+        if n == 1 {
+            rim.insert((e >> 32) as u32, ());
+            rim.insert(e as u32, ());
+        }
+    }
+    // An inner edge between two rim vertices (a face at a rim corner, a
+    // strip one face wide) would get a third and a fourth face from the
+    // copy: it is split at its midpoint first, which is an inner vertex.
+    let mut chords: Vec<u64> = count
+        .iter()
+        .filter(|&(&e, &n)| {
+            n == 2 && rim.contains_key(&((e >> 32) as u32)) && rim.contains_key(&(e as u32))
+        })
+        .map(|(&e, _)| e)
+        .collect();
+    chords.sort_unstable();
+    for e in chords {
+        let (a, b) = ((e >> 32) as u32, e as u32);
+        let mid_id = nv + new_pos.len() as u32;
+        new_pos.push(mid(m.pos[a as usize], m.pos[b as usize]));
+        new_from.push(a);
+        new_kind.push(VertexKind::Smooth);
+        let mut halves = Vec::new();
+        for t in comp.iter_mut() {
+            for k in 0..3 {
+                let (x, y, z) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
+                if (x, y) == (a, b) || (x, y) == (b, a) {
+                    *t = [x, mid_id, z];
+                    halves.push([mid_id, y, z]);
+                    break;
+                }
+            }
+        }
+        comp.extend(halves);
+    }
+    let at = |v: u32| {
+        if v < nv {
+            m.pos[v as usize]
+        } else {
+            new_pos[(v - nv) as usize]
+        }
+    };
+    // Area-weighted vertex normals; the component is consistently oriented.
+    let mut vn: FastMap<u32, V3> = FastMap::default();
+    for t in &comp {
+        let p = t.map(at);
+        let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+        for v in *t {
+            let e = vn.entry(v).or_insert([0.0; 3]);
+            *e = add(*e, n);
+        }
+    }
+    let mut inner: Vec<u32> = vn
+        .keys()
+        .copied()
+        .filter(|v| !rim.contains_key(v))
+        .collect();
+    if inner.is_empty() {
+        return false;
+    }
+    inner.sort_unstable();
+    let mut copy: FastMap<u32, u32> = FastMap::default();
+    let mut moved: Vec<(u32, V3)> = Vec::with_capacity(inner.len());
+    let mut copies: Vec<(u32, V3)> = Vec::with_capacity(inner.len());
+    for &v in &inner {
+        let Some(n) = normalize(vn[&v]) else {
+            return false;
+        };
+        let p = at(v);
+        moved.push((v, axpy(p, h, n)));
+        copies.push((v, axpy(p, -h, n)));
+    }
+    for (i, &(v, _)) in copies.iter().enumerate() {
+        copy.insert(v, nv + (new_pos.len() + i) as u32);
+    }
+    for &(v, p) in &moved {
+        if v >= nv {
+            new_pos[(v - nv) as usize] = p;
+        }
+    }
+    for &(v, p) in &copies {
+        new_pos.push(p);
+        new_from.push(if v < nv {
+            v
+        } else {
+            new_from[(v - nv) as usize]
+        });
+        new_kind.push(if v < nv {
+            m.kinds[v as usize]
+        } else {
+            VertexKind::Smooth
+        });
+    }
+    let c = |v: u32| copy.get(&v).copied().unwrap_or(v);
+    let added: Vec<[u32; 3]> = comp.iter().map(|t| [c(t[0]), c(t[2]), c(t[1])]).collect();
+    // Positions after: the mesh's with the component's vertices moved,
+    // then the new ones.
+    let mut after_pos = m.pos.clone();
+    for &(v, p) in &moved {
+        if v < nv {
+            after_pos[v as usize] = p;
+        }
+    }
+    after_pos.extend_from_slice(&new_pos);
+    let mut after_faces = comp;
+    after_faces.extend(added);
+    if !crossing_free(m, fs, &after_pos, &after_faces, h + rho) {
+        return false;
+    }
+    *m.pos = after_pos;
+    m.kinds.extend(new_kind);
+    m.copied_from.extend(new_from);
+    for (&f, t) in fs.iter().zip(&after_faces) {
+        m.faces[f as usize] = *t;
+    }
+    m.faces.extend_from_slice(&after_faces[fs.len()..]);
+    true
+}
+
+/// Whether the shell (vertex positions `after_pos`, the component's faces
+/// `fs` replaced by `after`) crosses no more faces nearby than the open
+/// component did: the faces within `reach` of the component's box are
+/// checked before and after with the judge's test.
+fn crossing_free(
+    m: &ThinMesh,
+    fs: &[u32],
+    after_pos: &[V3],
+    after: &[[u32; 3]],
+    reach: f64,
+) -> bool {
+    let mut b = Bounds3::empty();
+    for &f in fs {
+        for v in m.faces[f as usize] {
+            b.extend(m.pos[v as usize]);
+        }
+    }
+    for i in 0..3 {
+        b.min[i] -= reach;
+        b.max[i] += reach;
+    }
+    let mine: FastMap<u32, ()> = fs.iter().map(|&f| (f, ())).collect();
+    let near: Vec<[u32; 3]> = m
+        .faces
+        .iter()
+        .enumerate()
+        .filter(|(f, t)| {
+            !mine.contains_key(&(*f as u32)) && t.iter().any(|&v| b.contains(m.pos[v as usize]))
+        })
+        .map(|(_, t)| *t)
+        .collect();
+    let mut before_faces = near.clone();
+    before_faces.extend(fs.iter().map(|&f| m.faces[f as usize]));
+    let before = self_intersecting_edges(&local(m.pos, &before_faces)).len();
+    let mut after_faces = near;
+    after_faces.extend_from_slice(after);
+    let after = self_intersecting_edges(&local(after_pos, &after_faces)).len();
+    after <= before
+}
+
+/// The faces `faces` of a mesh with vertices `pos`, renumbered compactly.
+fn local(pos: &[V3], faces: &[[u32; 3]]) -> TriMesh {
+    let mut id: FastMap<u32, u32> = FastMap::default();
+    let mut vertices = Vec::new();
+    let faces = faces
+        .iter()
+        .map(|t| {
+            t.map(|v| {
+                *id.entry(v).or_insert_with(|| {
+                    vertices.push(pos[v as usize]);
+                    vertices.len() as u32 - 1
+                })
+            })
+        })
+        .collect();
+    TriMesh { vertices, faces }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::topology::check;
+
+    /// An n × n grid of unit squares in z = 0, two faces each, oriented +z.
+    fn sheet(n: u32) -> (Vec<V3>, Vec<[u32; 3]>) {
+        let mut pos = Vec::new();
+        for j in 0..=n {
+            for i in 0..=n {
+                pos.push([i as f64, j as f64, 0.0]);
+            }
+        }
+        let id = |i: u32, j: u32| j * (n + 1) + i;
+        let mut faces = Vec::new();
+        for j in 0..n {
+            for i in 0..n {
+                faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+            }
+        }
+        (pos, faces)
+    }
+
+    /// Runs the stage at ρ = 1 with every vertex reading offset `h`.
+    fn run(
+        pos: &mut Vec<V3>,
+        faces: &mut Vec<[u32; 3]>,
+        h: f64,
+        clip: Option<&Bounds3>,
+    ) -> (ThinStats, Vec<u32>) {
+        let mut kinds = vec![VertexKind::Smooth; pos.len()];
+        let offset = vec![Some(h); pos.len()];
+        run_with(pos, faces, &mut kinds, &offset, clip)
+    }
+
+    /// Runs the stage at ρ = 1 beside a bigger sheet reading one layer
+    /// (the largest component is never closed), 50 below, that is taken
+    /// out again afterwards: ids are as if it had never been there.
+    fn run_with(
+        pos: &mut Vec<V3>,
+        faces: &mut Vec<[u32; 3]>,
+        kinds: &mut Vec<VertexKind>,
+        offset: &[Option<f64>],
+        clip: Option<&Bounds3>,
+    ) -> (ThinStats, Vec<u32>) {
+        let (nv, nf) = (pos.len() as u32, faces.len());
+        let (main_pos, main_faces) = sheet(12);
+        let nm = main_pos.len() as u32;
+        pos.extend(main_pos.iter().map(|p| [p[0] - 3.0, p[1] - 3.0, -50.0]));
+        faces.extend(main_faces.iter().map(|t| t.map(|v| v + nv)));
+        kinds.extend(std::iter::repeat_n(VertexKind::Smooth, nm as usize));
+        let mut offset = offset.to_vec();
+        offset.extend(std::iter::repeat_n(Some(0.0), nm as usize));
+        let mut copied_from = Vec::new();
+        let st = close_thin_sheets(
+            ThinMesh {
+                pos,
+                kinds,
+                faces,
+                copied_from: &mut copied_from,
+                offset: &offset,
+            },
+            1.0,
+            clip,
+        );
+        assert_eq!(kinds.len(), pos.len());
+        // Take the big sheet out again.
+        let back = |v: u32| if v >= nv + nm { v - nm } else { v };
+        faces.drain(nf..nf + main_faces.len());
+        assert!(faces.iter().flatten().all(|&v| v < nv || v >= nv + nm));
+        for t in faces.iter_mut() {
+            *t = t.map(back);
+        }
+        pos.drain(nv as usize..(nv + nm) as usize);
+        kinds.drain(nv as usize..(nv + nm) as usize);
+        (st, copied_from.into_iter().map(back).collect())
+    }
+
+    #[test]
+    fn a_two_layer_sheet_becomes_a_closed_lens_on_both_layers() {
+        let (mut pos, mut faces) = sheet(6);
+        let (nv, nf) = (pos.len(), faces.len());
+        let (st, copied) = run(&mut pos, &mut faces, 0.3, None);
+        assert_eq!(
+            st,
+            ThinStats {
+                shells: 1,
+                refused: 0
+            }
+        );
+        // Two rim corners have a diagonal between rim vertices: split
+        // first (2 midpoints, 4 more faces); then 5 × 5 + 2 inner vertices
+        // copied and every face copied.
+        assert_eq!(copied.len(), 2 + 27);
+        assert_eq!(pos.len(), nv + 29);
+        assert_eq!(faces.len(), 2 * (nf + 4));
+        assert_clean_shell(&pos, &faces);
+        // Rim vertices stay, inner ones (and the midpoints) sit on the
+        // layers ±h.
+        for (v, p) in pos.iter().enumerate() {
+            let rim = v < nv && {
+                let (i, j) = (v % 7, v / 7);
+                i == 0 || j == 0 || i == 6 || j == 6
+            };
+            let want = if rim {
+                0.0
+            } else if v < nv + 2 {
+                0.3
+            } else {
+                -0.3
+            };
+            assert!((p[2] - want).abs() < 1e-12, "vertex {v} at {p:?}");
+        }
+    }
+
+    fn assert_clean_shell(pos: &[V3], faces: &[[u32; 3]]) {
+        let r = check(&TriMesh {
+            vertices: pos.to_vec(),
+            faces: faces.to_vec(),
+        });
+        assert_eq!(r.boundary_edges, 0, "{r:?}");
+        assert_eq!(r.non_manifold_edges + r.non_manifold_vertices, 0, "{r:?}");
+        assert_eq!(r.inconsistent_orientation_edges, 0, "{r:?}");
+        assert_eq!(r.degenerate_faces + r.self_intersecting_edges, 0, "{r:?}");
+        assert!(r.watertight && r.components == 1, "{r:?}");
+    }
+
+    #[test]
+    fn the_largest_component_stays_open() {
+        // Alone, the sheet is the mesh's main surface: a surface that is
+        // all two layers is likelier a noise level read too low than a
+        // thin body.
+        let (mut pos, mut faces) = sheet(6);
+        let before = (pos.clone(), faces.clone());
+        let mut kinds = vec![VertexKind::Smooth; pos.len()];
+        let offset = vec![Some(0.3); pos.len()];
+        let st = close_thin_sheets(
+            ThinMesh {
+                pos: &mut pos,
+                kinds: &mut kinds,
+                faces: &mut faces,
+                copied_from: &mut Vec::new(),
+                offset: &offset,
+            },
+            1.0,
+            None,
+        );
+        assert_eq!(st, ThinStats::default());
+        assert_eq!((pos, faces), before);
+    }
+
+    #[test]
+    fn a_single_layer_sheet_stays_open() {
+        let (mut pos, mut faces) = sheet(6);
+        let before = (pos.clone(), faces.clone());
+        let (st, _) = run(&mut pos, &mut faces, 0.05, None);
+        assert_eq!(st, ThinStats::default());
+        assert_eq!((pos, faces), before);
+    }
+
+    #[test]
+    fn a_sheet_reaching_a_seam_stays_open_and_one_only_near_it_closes() {
+        let clip = Bounds3 {
+            min: [-10.0, -10.0, f64::NEG_INFINITY],
+            max: [7.5, 10.0, f64::INFINITY],
+        };
+        // Its rim at x = 6 runs 1.5 from the clip box: a seam curve there
+        // (border-chain vertices) is welded to the next tile's piece.
+        let (mut pos, mut faces) = sheet(6);
+        let mut kinds = vec![VertexKind::Smooth; pos.len()];
+        for j in 0..7 {
+            kinds[j * 7 + 6] = VertexKind::Border;
+        }
+        let offset = vec![Some(0.3); pos.len()];
+        let before = (pos.clone(), faces.clone());
+        let (st, _) = run_with(&mut pos, &mut faces, &mut kinds, &offset, Some(&clip));
+        assert_eq!(
+            st,
+            ThinStats {
+                shells: 0,
+                refused: 1
+            }
+        );
+        assert_eq!((&pos, &faces), (&before.0, &before.1));
+        // The same piece with no seam curve on it shares nothing with the
+        // next tile: closed.
+        let (st, _) = run(&mut pos, &mut faces, 0.3, Some(&clip));
+        assert_eq!(st.shells, 1);
+        assert_clean_shell(&pos, &faces);
+    }
+
+    #[test]
+    fn a_strip_one_face_wide_closes_through_its_split_chords() {
+        // 1 × 4 squares: every vertex is on the rim, and every inner edge
+        // joins two rim vertices.
+        let mut pos = Vec::new();
+        for i in 0..5 {
+            pos.push([i as f64, 0.0, 0.0]);
+            pos.push([i as f64, 1.0, 0.0]);
+        }
+        let mut faces = Vec::new();
+        for i in 0..4u32 {
+            faces.push([2 * i, 2 * i + 2, 2 * i + 3]);
+            faces.push([2 * i, 2 * i + 3, 2 * i + 1]);
+        }
+        let (st, copied) = run(&mut pos, &mut faces, 0.3, None);
+        assert_eq!(
+            st,
+            ThinStats {
+                shells: 1,
+                refused: 0
+            }
+        );
+        // 7 inner edges split, each midpoint copied.
+        assert_eq!(copied.len(), 14);
+        assert_clean_shell(&pos, &faces);
+    }
+
+    /// The sheet of [`sheet`] with a vertical triangle standing over its
+    /// middle from `z0` to 2 above it (clear of the sheet, a component of
+    /// its own that reads as one layer), the stage run with offset 0.3.
+    fn under_a_standing_face(z0: f64) -> (ThinStats, Vec<V3>, Vec<[u32; 3]>) {
+        let (mut pos, mut faces) = sheet(6);
+        let t = pos.len() as u32;
+        pos.extend([[2.5, 3.2, z0], [3.5, 3.2, z0], [3.0, 3.2, 2.0]]);
+        faces.push([t, t + 1, t + 2]);
+        let mut kinds = vec![VertexKind::Smooth; pos.len()];
+        let mut offset = vec![Some(0.3); 49];
+        offset.extend([Some(0.0); 3]);
+        let (st, _) = run_with(&mut pos, &mut faces, &mut kinds, &offset, None);
+        (st, pos, faces)
+    }
+
+    #[test]
+    fn a_shell_that_would_cross_a_face_nearby_is_refused_or_made_thinner() {
+        // At 0.02 above the sheet even a quarter of the offset cuts it.
+        let (st, pos, faces) = under_a_standing_face(0.02);
+        assert_eq!(
+            st,
+            ThinStats {
+                shells: 0,
+                refused: 1
+            }
+        );
+        assert!(pos.len() == 52 && faces.len() == 73);
+        assert!(pos.iter().all(|p| p[2] == 0.0 || p[2] >= 0.02));
+        // At 0.2 the full offset cuts it and half of it passes.
+        let (st, pos, faces) = under_a_standing_face(0.2);
+        assert_eq!(
+            st,
+            ThinStats {
+                shells: 1,
+                refused: 0
+            }
+        );
+        let top = pos[..49].iter().map(|p| p[2]).fold(0.0, f64::max);
+        assert!((top - 0.15).abs() < 1e-12, "upper layer at {top}");
+        let r = check(&TriMesh {
+            vertices: pos,
+            faces,
+        });
+        assert_eq!(r.self_intersecting_edges + r.non_manifold_edges, 0, "{r:?}");
+        // Only the standing triangle's own three edges are open.
+        assert_eq!(r.boundary_edges, 3, "{r:?}");
+    }
+}
