@@ -2242,7 +2242,7 @@ fn shape_ok(a: V3, b: V3, c: V3) -> bool {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
 
     /// [`close_holes`] at ρ = 1 without a clip box, the set-up of most
@@ -2293,8 +2293,8 @@ mod tests {
     }
 
     /// A unit grid of n × n squares in z = 0, two triangles each,
-    /// counter-clockwise seen from +z.
-    fn grid_mesh(n: u32) -> (Vec<V3>, Vec<[u32; 3]>) {
+    /// counter-clockwise seen from +z (also the thin-shell tests' sheet).
+    pub(in crate::mesh) fn grid_mesh(n: u32) -> (Vec<V3>, Vec<[u32; 3]>) {
         let mut pos = Vec::new();
         for j in 0..=n {
             for i in 0..=n {

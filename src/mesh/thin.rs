@@ -380,23 +380,13 @@ mod tests {
     use crate::mesh::topology::check;
 
     /// An n × n grid of unit squares in z = 0, two faces each, oriented +z.
-    fn sheet(n: u32) -> (Vec<V3>, Vec<[u32; 3]>) {
-        let mut pos = Vec::new();
-        for j in 0..=n {
-            for i in 0..=n {
-                pos.push([i as f64, j as f64, 0.0]);
-            }
-        }
-        let id = |i: u32, j: u32| j * (n + 1) + i;
-        let mut faces = Vec::new();
-        for j in 0..n {
-            for i in 0..n {
-                faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
-                faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
-            }
-        }
-        (pos, faces)
-    }
+    use crate::mesh::repair::tests::grid_mesh as sheet;
+
+    /// One component closed, none refused.
+    const SHELLED: ThinStats = ThinStats {
+        shells: 1,
+        refused: 0,
+    };
 
     /// Runs the stage at ρ = 1 with every vertex reading offset `h`.
     fn run(
@@ -458,13 +448,7 @@ mod tests {
         let (mut pos, mut faces) = sheet(6);
         let (nv, nf) = (pos.len(), faces.len());
         let (st, copied) = run(&mut pos, &mut faces, 0.3, None);
-        assert_eq!(
-            st,
-            ThinStats {
-                shells: 1,
-                refused: 0
-            }
-        );
+        assert_eq!(st, SHELLED);
         // Two rim corners have a diagonal between rim vertices: split
         // first (2 midpoints, 4 more faces); then 5 × 5 + 2 inner vertices
         // copied and every face copied.
@@ -581,13 +565,7 @@ mod tests {
             faces.push([2 * i, 2 * i + 3, 2 * i + 1]);
         }
         let (st, copied) = run(&mut pos, &mut faces, 0.3, None);
-        assert_eq!(
-            st,
-            ThinStats {
-                shells: 1,
-                refused: 0
-            }
-        );
+        assert_eq!(st, SHELLED);
         // 7 inner edges split, each midpoint copied.
         assert_eq!(copied.len(), 14);
         assert_clean_shell(&pos, &faces);
@@ -623,13 +601,7 @@ mod tests {
         assert!(pos.iter().all(|p| p[2] == 0.0 || p[2] >= 0.02));
         // At 0.2 the full offset cuts it and half of it passes.
         let (st, pos, faces) = under_a_standing_face(0.2);
-        assert_eq!(
-            st,
-            ThinStats {
-                shells: 1,
-                refused: 0
-            }
-        );
+        assert_eq!(st, SHELLED);
         let top = pos[..49].iter().map(|p| p[2]).fold(0.0, f64::max);
         assert!((top - 0.15).abs() < 1e-12, "upper layer at {top}");
         let r = check(&TriMesh {
