@@ -734,6 +734,7 @@ mod tests {
             frame: [center, u, v, n],
             lsf: [0.0; 6],
             residual: 0.0,
+            kurtosis: 3.0,
             primitive: None,
             points: 50,
         }

@@ -101,6 +101,7 @@ fn graph(
             lsf,
             points: Vec::new(),
             residual,
+            kurtosis: 3.0,
             origin_patch: i as u32,
             primitive: None,
         });

@@ -16,7 +16,8 @@
 //! and the one sheet stands half the gap off each of them with a single
 //! normal. The patches' residuals measure the gap: two layers ±h with
 //! noise s give a residual of √(s² + h²) about their medial plane, so
-//! h = √(r² − s²). An open component whose patches read a layer offset
+//! h = √(r² − s²), where the residuals' kurtosis says two layers (below
+//! 2.7; one Gaussian layer, however noisy, gives 3). An open component whose patches read a layer offset
 //! of at least [`MIN_OFFSET`] ρ (median over its vertices) becomes a
 //! closed shell: each inner vertex moves h along its normal and gets a
 //! copy h the other way, the copy carries the faces reversed, and the rim

@@ -26,6 +26,10 @@ pub struct LsfFit {
     pub count: usize,
     /// Sum of squared residuals along the frame normal.
     pub ssr: f64,
+    /// Kurtosis of those residuals, m₄/m₂² (weighted where the fit is):
+    /// 3 for one layer of Gaussian noise, less for points spread over two
+    /// layers (see [`crate::patch::Patch::kurtosis`]).
+    pub kurtosis: f64,
 }
 
 impl LsfFit {
@@ -211,18 +215,32 @@ pub fn fit_lsf_weighted(
     let lsf = Lsf { c: unscale(cs, s) };
     // Residuals by a second pass: cᵀAc − 2cᵀr + q cancels catastrophically
     // for near-exact fits, and the exact-fit tests need 1e-9.
-    let mut ssr = 0.0;
+    let (mut ssr, mut ss4, mut sw) = (0.0, 0.0, 0.0);
     for (j, &i) in idx.iter().enumerate() {
         let w = weights.map_or(1.0, |w| w[j]);
         let l = frame.to_local(points[i as usize]);
         let d = lsf.eval(l[0], l[1]) - l[2];
         ssr += w * d * d;
+        ss4 += w * d * d * d * d;
+        sw += w;
     }
     LsfFit {
         lsf,
         params,
         count: idx.len(),
         ssr,
+        kurtosis: kurtosis(sw, ssr, ss4),
+    }
+}
+
+/// m₄/m₂² from Σw, Σw·d² and Σw·d⁴; 3 (one Gaussian layer, the value
+/// that claims nothing) where it is undefined.
+pub fn kurtosis(sw: f64, ssr: f64, ss4: f64) -> f64 {
+    let k = sw * ss4 / (ssr * ssr);
+    if k.is_finite() && ssr > 0.0 {
+        k
+    } else {
+        3.0
     }
 }
 
@@ -275,6 +293,46 @@ fn well_conditioned<const D: usize>(a: &SMatrix<f64, D, D>) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A plane patch (z = 0 in its own frame) of n points, each offset by
+    /// ±`h` (alternately) plus Gaussian noise `s`: its fit's kurtosis.
+    fn layers_kurtosis(n: usize, h: f64, s: f64) -> f64 {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let noise = Normal::new(0.0, s).expect("normal");
+        let frame = frame_from_normal([0.0; 3], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]);
+        let side = (n as f64).sqrt() as usize;
+        let mut pts = Vec::new();
+        for k in 0..side * side {
+            let (u, v) = (
+                (k % side) as f64 / side as f64,
+                (k / side) as f64 / side as f64,
+            );
+            let layer = if k % 2 == 0 { h } else { -h };
+            pts.push([u, v, layer + noise.sample(&mut rng)]);
+        }
+        let idx: Vec<u32> = (0..pts.len() as u32).collect();
+        fit_lsf(&frame, &pts, &idx, 1.0).kurtosis
+    }
+
+    #[test]
+    fn kurtosis_tells_two_layers_from_one_noisier_layer() {
+        // One layer: 3 (the sampling spread at 2 500 points is ±0.1).
+        let one = layers_kurtosis(2500, 0.0, 0.02);
+        assert!((one - 3.0).abs() < 0.25, "one layer: {one}");
+        // Twice the noise, one layer: still 3, though its residual reads
+        // like two layers ±1.7 s.
+        let noisy = layers_kurtosis(2500, 0.0, 0.04);
+        assert!((noisy - 3.0).abs() < 0.25, "noisier layer: {noisy}");
+        // Two layers ±1.1 s: (3 + 6·1.21 + 1.46)/2.21² = 2.40.
+        let two = layers_kurtosis(2500, 0.022, 0.02);
+        assert!((two - 2.40).abs() < 0.2, "two layers: {two}");
+        // Two noise-free layers: every residual is ±h, m₄/m₂² = 1 (the
+        // quadratic takes up a little of the alternation).
+        let exact = layers_kurtosis(2500, 0.01, 0.0);
+        assert!((exact - 1.0).abs() < 0.01, "exact layers: {exact}");
+    }
 
     #[test]
     fn exact_quadratic_is_recovered() {

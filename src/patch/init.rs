@@ -816,6 +816,7 @@ pub fn init(
             lsf: start[k].unwrap_or(fits[k].lsf),
             points: pts,
             residual: fits[k].sigma(),
+            kurtosis: fits[k].kurtosis,
             origin_patch: k as u32,
             primitive: None,
         })

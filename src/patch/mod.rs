@@ -233,6 +233,12 @@ pub struct Patch {
     /// sqrt(SSR / (n − p)) with p the fitted basis functions (the unbiased
     /// estimate; the plain RMS when n ≤ p).
     pub residual: f64,
+    /// Kurtosis m₄/m₂² of the same residuals: about 3 for one layer of
+    /// Gaussian noise, lower for points spread over two layers (two layers
+    /// ±h with noise s: (3s⁴ + 6s²h² + h⁴)/(s² + h²)², 2.4 at h = 1.1 s),
+    /// which a residual alone cannot tell from a noisier layer. 3 where
+    /// unknown.
+    pub kurtosis: f64,
     /// Index in the initial graph (after [`init::init`]) of the patch this
     /// one comes from: its own initial index if it was not split, the
     /// parent's for a sub-patch. Segmentation renumbers patches, so this is

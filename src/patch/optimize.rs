@@ -847,20 +847,24 @@ pub fn optimize_frozen(
             for i in 0..6 {
                 patch.lsf.c[i] = x[6 * k + i] * w[i];
             }
-            let mut ssr = 0.0;
+            let (mut ssr, mut ss4) = (0.0, 0.0);
             for &i in &patch.points {
                 let l = patch.frame.to_local(points[i as usize]);
                 let r = patch.lsf.eval(l[0], l[1]) - l[2];
                 ssr += r * r;
+                ss4 += r * r * r * r;
             }
             let params = if patch.points.len() > 6 { 6 } else { 1 };
-            patch.residual = LsfFit {
+            let n = patch.points.len() as f64;
+            let fit = LsfFit {
                 lsf: patch.lsf,
                 params,
                 count: patch.points.len(),
                 ssr,
-            }
-            .sigma();
+                kurtosis: super::fit::kurtosis(n, ssr, ss4),
+            };
+            patch.residual = fit.sigma();
+            patch.kurtosis = fit.kurtosis;
         });
     stats.gap_after = consistency_gap(graph);
     stats.evaluations = p.evals.load(Ordering::Relaxed);

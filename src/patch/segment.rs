@@ -466,6 +466,7 @@ fn sub_patch(
         lsf: fit.lsf,
         points: pts,
         residual: fit.sigma(),
+        kurtosis: fit.kurtosis,
         origin_patch: parent.origin_patch,
         primitive: Some(shape.primitive()),
     }

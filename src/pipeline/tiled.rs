@@ -107,6 +107,10 @@ pub enum PrimitiveRecord {
     Sphere { radius: f64 },
 }
 
+fn one_layer_kurtosis() -> f64 {
+    3.0
+}
+
 /// One patch in the work frame.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PatchRecord {
@@ -115,6 +119,10 @@ pub struct PatchRecord {
     pub frame: [[f64; 3]; 4],
     pub lsf: [f64; 6],
     pub residual: f64,
+    /// See [`Patch::kurtosis`]; 3 (claims nothing) in tile files written
+    /// before it was recorded.
+    #[serde(default = "one_layer_kurtosis")]
+    pub kurtosis: f64,
     pub primitive: Option<PrimitiveRecord>,
     /// Points assigned to the patch in its tile.
     pub points: u32,
@@ -128,6 +136,7 @@ impl PatchRecord {
             frame: [s(p.frame.origin), p.frame.u, p.frame.v, p.frame.n],
             lsf: p.lsf.c,
             residual: p.residual,
+            kurtosis: p.kurtosis,
             primitive: p.primitive.map(|pr| match pr {
                 Primitive::Plane => PrimitiveRecord::Plane,
                 Primitive::Cylinder { radius } => PrimitiveRecord::Cylinder { radius },
@@ -151,6 +160,7 @@ impl PatchRecord {
             lsf: Lsf { c: self.lsf },
             points: Vec::new(),
             residual: self.residual,
+            kurtosis: self.kurtosis,
             origin_patch: id,
             primitive: self.primitive.map(|pr| match pr {
                 PrimitiveRecord::Plane => Primitive::Plane,

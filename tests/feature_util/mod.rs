@@ -219,6 +219,7 @@ pub fn oracle_graph(scene: &Scene, sigma: f64, with_normals: bool) -> PatchGraph
             lsf,
             points: ids,
             residual,
+            kurtosis: 3.0,
             origin_patch: idx,
             primitive: None,
         });
