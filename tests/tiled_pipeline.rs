@@ -747,3 +747,58 @@ fn cli_terrain_houses_are_not_meshed_inside_out() {
         );
     }
 }
+
+/// A floor 2.4 × 1.6 m with a slab 1 × 0.5 m floating 0.4 m above it,
+/// scanned on both faces 2.5 cm apart with 1.1 cm of noise (the judge's
+/// room bench slot at 0.2 %: σ = 0.1 fits both layers as one sheet),
+/// lying across the 2 × 1 plan's split at x = 0.
+fn floor_and_thin_slab(seed: u64) -> Vec<[f64; 3]> {
+    use rand::rngs::StdRng;
+    use rand::{RngExt, SeedableRng};
+    use rand_distr::{Distribution, Normal};
+    let mut rng = StdRng::seed_from_u64(seed);
+    let noise = Normal::new(0.0, 0.011).unwrap();
+    let mut out = Vec::new();
+    let mut put = |rng: &mut StdRng, n: usize, (x, y): (f64, f64), z: f64| {
+        for _ in 0..n {
+            let p = [rng.random_range(-x..x), rng.random_range(-y..y), z];
+            out.push(p.map(|c| c + noise.sample(rng)));
+        }
+    };
+    put(&mut rng, 60_000, (1.2, 0.8), 0.0);
+    put(&mut rng, 8_000, (0.5, 0.25), 0.3875);
+    put(&mut rng, 8_000, (0.5, 0.25), 0.4125);
+    out
+}
+
+/// The slab's patches fit the medial sheet of its two faces; a tile's
+/// mesher leaves its half open (it reaches the seam curve), and the tile
+/// closes it into half a thin shell once it knows its seam vertices,
+/// moving them by the seam file's layer offsets, so the merge welds the
+/// two halves into one closed shell: the floor's border is the only loop
+/// left, and nothing crosses or is non-manifold. Without the tile stage's
+/// pass the slab is an open sheet with a loop of its own.
+#[test]
+fn a_two_layer_slab_across_a_seam_comes_out_as_one_closed_shell() {
+    let pts = floor_and_thin_slab(1);
+    let c = tiled_util::cfg(0.1);
+    let dir = tempfile::tempdir().unwrap();
+    let rec = run_tiled(&pts, dir.path(), &c, (2, 1));
+    let (m, _) = patchgraph::tiling::Manifest::load(dir.path()).unwrap();
+    let split = m.tiles[0].core.max[0].min(m.tiles[1].core.max[0]);
+    assert!(split.abs() < 0.3, "split at x = {split}");
+    let t = topology::check(&rec.mesh);
+    eprintln!("slab: {t:?}, thin shells {}", rec.report.thin_shells);
+    assert_eq!(rec.report.thin_shells, 2, "one half per tile");
+    assert_eq!(t.components, 2, "{t:?}");
+    assert_eq!(t.boundary_loops, 1, "{t:?}");
+    assert_eq!(t.non_manifold_edges + t.non_manifold_vertices, 0, "{t:?}");
+    assert_eq!(t.self_intersecting_edges, 0, "{t:?}");
+    assert_eq!(t.inconsistent_orientation_edges, 0, "{t:?}");
+    // The shell: both faces of the slab, on both sides of the split.
+    let above = |p: [f64; 3]| p[2] > 0.2;
+    let shell = area_where(&rec.mesh, above);
+    assert!((shell - 1.0).abs() < 0.15, "shell area {shell}");
+    let left = area_where(&rec.mesh, |p| above(p) && p[0] < split);
+    assert!(left > 0.3 && shell - left > 0.3, "{left} of {shell}");
+}

@@ -165,6 +165,12 @@ pub struct MeshResult {
     /// One per mesh vertex.
     pub kinds: Vec<VertexKind>,
     pub stats: MeshStats,
+    /// The layer offset ([`super::Surface::layer_offset`]) of every mesh
+    /// vertex's patch (`None` for feature vertices), kept only when a
+    /// piece that reads as two layers was left open
+    /// ([`MeshStats::thin_refused`]) and empty otherwise: the tiled mesh
+    /// stage closes such a piece once it knows its seam vertices.
+    pub layer_offset: Vec<Option<f64>>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -1656,11 +1662,16 @@ impl<'s> Mesher<'s> {
         let mut remap = vec![NONE; self.verts.len()];
         let mut vertices = Vec::new();
         let mut kinds = Vec::new();
+        let mut layer_offset = Vec::new();
+        let keep_offsets = self.stats.thin_refused > 0;
         for (i, v) in self.verts.iter().enumerate() {
             if v.nfaces > 0 {
                 remap[i] = vertices.len() as u32;
                 vertices.push(v.p);
                 kinds.push(self.kind[i]);
+                if keep_offsets {
+                    layer_offset.push((v.piece != NONE).then(|| self.surf.layer_offset(v.piece)));
+                }
             } else if v.feat {
                 self.stats.unused_feature_vertices += 1;
             }
@@ -1674,6 +1685,7 @@ impl<'s> Mesher<'s> {
             mesh: TriMesh { vertices, faces },
             kinds,
             stats: self.stats,
+            layer_offset,
         }
     }
 
@@ -1811,6 +1823,7 @@ impl<'s> Mesher<'s> {
                 faces: &mut self.faces,
                 copied_from: &mut copied_from,
                 offset: &offset,
+                seams: None,
             },
             self.rho,
             self.clip.as_ref(),

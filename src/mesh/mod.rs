@@ -29,6 +29,7 @@ pub use projection::{seeds_from_patch_graph, PatchSurface};
 pub(crate) use repair::{
     fill_band_holes, fill_seam_gaps, BAND_LONG_MAX_LOOP, SEAM_GAP_MAX_DIHEDRAL_DEG,
 };
+pub(crate) use thin::{close_thin_sheets, Seams as ThinSeams, ThinMesh};
 
 use crate::geom::Bounds3;
 

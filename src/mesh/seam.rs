@@ -91,7 +91,7 @@ use crate::spatial::KdIndex;
 
 use super::grid::Grid;
 use super::projection::PatchSurface;
-use super::vec3::{cross, dist, normalize, sub, V3};
+use super::vec3::{cross, dist, norm, normalize, sub, V3};
 use super::Surface;
 
 /// The slide back onto the seam plane is refused where the surface normal's
@@ -1783,9 +1783,135 @@ fn thin(curves: &mut [SeamCurve], junctions: &[V3], crossings: &[Crossing], rho:
     dropped
 }
 
+/// A seam vertex over two layers of data closer than ρ (see
+/// `super::thin`): `offset` is the layer offset along the surface normal
+/// at `point`, so both tiles of the seam make the same two copies
+/// `point ± offset` of the vertex, bit for bit, when each closes its half
+/// of the piece into a thin shell. The copies leave the seam plane by up
+/// to the offset (at most half a ρ; the merge's crossing test and band
+/// reach farther), where an offset kept within the plane would slide
+/// along a piece crossing the plane at a slant by many times that.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SeamLayer {
+    pub point: [f64; 3],
+    pub offset: [f64; 3],
+}
+
+/// The seam vertices of `set` whose patch reads two layers at least
+/// [`super::thin::MIN_OFFSET`] ρ apart from the middle (capped like the
+/// thin shells), in curve order, each once. On a curve with any such
+/// vertex every vertex gets an offset, of the curve's median length: one
+/// that reads one layer takes its direction from the nearest that read
+/// two before and after it along the curve, interpolated by index (the
+/// nearest one's at the ends). A
+/// plane section of a piece in a slot reads two layers only in part (its
+/// patches' residuals vary, a point may project onto the wall beside it),
+/// and a piece with one inner seam vertex without an offset stays open in
+/// both tiles; a seam vertex's offset is used only where it is inner to a
+/// piece that reads two layers as a whole.
+pub fn seam_layers(graph: &PatchGraph, set: &SeamSet, rho: f64) -> Vec<SeamLayer> {
+    let surface = PatchSurface::new(graph);
+    let offset = |n: [f64; 3], piece: u32| {
+        let h = surface.layer_offset(piece);
+        (h >= super::thin::MIN_OFFSET * rho)
+            .then(|| n.map(|x| x * h.min(super::thin::MAX_OFFSET * rho)))
+    };
+    // Each point projected without a hint: one walked from the curve's
+    // first point can stay on the sheet a slot's piece hangs from and read
+    // that sheet's normal along the piece.
+    let read = |pts: &[[f64; 3]]| -> Vec<Option<[f64; 3]>> {
+        pts.iter()
+            .map(|&p| {
+                let (_, n, piece) = surface.project(p, None)?;
+                offset(n, piece)
+            })
+            .collect()
+    };
+    // A point on several curves (where a curve ends on another's crossing)
+    // takes the first offset any of them gives it.
+    let mut at: std::collections::HashMap<[u64; 3], usize> = Default::default();
+    let mut out: Vec<([f64; 3], Option<[f64; 3]>)> = Vec::new();
+    for c in &set.curves {
+        let raw = read(&c.points);
+        // One offset per curve, the median reading, each point's along its
+        // own normal: single readings swing between a fraction of the gap
+        // and the cap (a shell as thick as the cap reaches into the walls
+        // beside it; the tiles cannot thin a seam vertex's offset, both
+        // must agree on it).
+        let mut hs: Vec<f64> = raw.iter().flatten().map(|d| norm(*d)).collect();
+        hs.sort_unstable_by(f64::total_cmp);
+        let filled: Vec<Option<[f64; 3]>> = match hs.get(hs.len() / 2) {
+            Some(&h) => fill_gaps(&raw)
+                .into_iter()
+                .map(|d| normalize(d?).map(|n| n.map(|x| x * h)))
+                .collect(),
+            None => vec![None; raw.len()],
+        };
+        for (k, &p) in c.points.iter().enumerate() {
+            let slot = *at.entry(p.map(f64::to_bits)).or_insert_with(|| {
+                out.push((p, None));
+                out.len() - 1
+            });
+            if out[slot].1.is_some() {
+                continue;
+            }
+            out[slot].1 = filled[k];
+        }
+    }
+    out.into_iter()
+        .filter_map(|(point, offset)| {
+            Some(SeamLayer {
+                point,
+                offset: offset?,
+            })
+        })
+        .collect()
+}
+
+/// `raw` with every `None` replaced from the nearest `Some` on either side,
+/// interpolated by index between two (points along a seam curve are about
+/// ρ apart); all `None` stays all `None`.
+fn fill_gaps(raw: &[Option<[f64; 3]>]) -> Vec<Option<[f64; 3]>> {
+    let known: Vec<usize> = (0..raw.len()).filter(|&k| raw[k].is_some()).collect();
+    (0..raw.len())
+        .map(|k| {
+            if raw[k].is_some() {
+                return raw[k];
+            }
+            let after = known.partition_point(|&i| i < k);
+            let lo = after.checked_sub(1).map(|i| known[i]);
+            let hi = known.get(after).copied();
+            match (lo, hi) {
+                (Some(a), Some(b)) => {
+                    let (da, db) = (raw[a]?, raw[b]?);
+                    let t = (k - a) as f64 / (b - a) as f64;
+                    Some([0, 1, 2].map(|i| da[i] + t * (db[i] - da[i])))
+                }
+                (Some(a), None) => raw[a],
+                (None, Some(b)) => raw[b],
+                (None, None) => None,
+            }
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn seam_layer_gaps_are_interpolated_between_readings_and_held_at_the_ends() {
+        let d = |z: f64| Some([0.0, 0.0, z]);
+        let raw = [None, d(0.2), None, None, d(0.5), None];
+        let got = fill_gaps(&raw);
+        let want = [0.2, 0.2, 0.3, 0.4, 0.5, 0.5];
+        for (g, w) in got.iter().zip(want) {
+            assert!((g.unwrap()[2] - w).abs() < 1e-12, "{got:?}");
+        }
+        // A curve with no reading gets none.
+        assert_eq!(fill_gaps(&[None, None]), vec![None, None]);
+        assert!(fill_gaps(&[]).is_empty());
+    }
 
     fn b(x0: f64, y0: f64, x1: f64, y1: f64) -> Bounds3 {
         Bounds3 {

@@ -17,7 +17,7 @@
 //! normal. The patches' residuals measure the gap: two layers ±h with
 //! noise s give a residual of √(s² + h²) about their medial plane, so
 //! h = √(r² − s²), where the residuals' kurtosis says two layers (below
-//! 2.7; one Gaussian layer, however noisy, gives 3). An open component whose patches read a layer offset
+//! 2.8; one Gaussian layer, however noisy, gives 3). An open component whose patches read a layer offset
 //! of at least [`MIN_OFFSET`] ρ (median over its vertices) becomes a
 //! closed shell: each inner vertex moves h along its normal and gets a
 //! copy h the other way, the copy carries the faces reversed, and the rim
@@ -32,15 +32,20 @@
 //! patches, PCL's min-cut tutorial cloud, came out as one 120-face sheet
 //! that did). An inner edge joining two rim vertices (a face across a rim corner,
 //! a strip one face wide) is split at its midpoint first: its copy would
-//! give that edge a third and a fourth face. A component is left open when
-//! a feature vertex of it lies within [`super::repair::CLIP_MARGIN`] ρ of
-//! the clip box: in a tile, the seam curves are border chains of such
-//! vertices, and a piece that reaches one is welded to the next tile's
-//! part of it by the merge (a piece that only comes near a seam plane, with
-//! no seam curve on it, shares nothing with the next tile and is closed on
-//! its own). It is also left open when a face of the shell would cross a
+//! give that edge a third and a fourth face. In the mesher's own pass a
+//! component is left open when a feature vertex of it lies within
+//! [`super::repair::CLIP_MARGIN`] ρ of the clip box: in a tile, the seam
+//! curves are border chains of such vertices, and a piece that reaches one
+//! is welded to the next tile's part of it by the merge. The tiled mesh
+//! stage runs the stage again on such pieces once its seam work is done
+//! and it knows its seam vertices ([`Seams`]): a piece with none is closed
+//! on its own, one with seam vertices as its tile's half of one shell,
+//! each inner seam vertex moved by the offset the seam file gives it, so
+//! the neighbour's half makes the same copies and the merge welds them.
+//! A component is also left open when a face of the shell would cross a
 //! face nearby (the judge's self-intersection test) even at a quarter of
-//! the offset (half and a quarter are tried after the full one).
+//! the offset (half and a quarter are tried after the full one; a seam
+//! vertex's offset is never made thinner, both halves must agree on it).
 
 use super::front::VertexKind;
 use super::grid::{key, FastMap};
@@ -54,7 +59,7 @@ use crate::geom::{Bounds3, TriMesh};
 pub(crate) const MIN_OFFSET: f64 = 0.1;
 /// Largest offset used (× ρ): past half ρ the gap is wide enough for the
 /// front to mesh both walls, and the residual then measures something else.
-const MAX_OFFSET: f64 = 0.5;
+pub(crate) const MAX_OFFSET: f64 = 0.5;
 
 /// Fractions of the measured offset tried in turn until the shell crosses
 /// no face nearby.
@@ -80,6 +85,33 @@ pub(crate) struct ThinMesh<'a> {
     /// Layer offset (see [`super::Surface::layer_offset`]) per vertex;
     /// `None` where the vertex has no patch (feature vertices).
     pub offset: &'a [Option<f64>],
+    /// A tile's seam vertices, once the tile's seam work is done: given,
+    /// the exact seam edges replace the clip-box rule (see [`Seams`]).
+    pub seams: Option<Seams<'a>>,
+}
+
+/// The seam vertices of a tile mesh and the layer offsets the seam file
+/// gives them. A piece with seam edges is half of a piece the merge welds
+/// from two tiles: its seam edges are inner edges of the welded piece, so
+/// they do not make rim, and an inner seam vertex moves by the seam file's
+/// offset `d` (towards the side its faces face, the copy the other way),
+/// which both tiles compute from the same bits, so the two halves' offset
+/// copies weld as the seam vertices did. A piece with an inner seam vertex
+/// the seam file gives no offset (one layer there) stays open, and so does
+/// one with a seam edge between two rim vertices (the welded edge would get
+/// four faces).
+#[derive(Clone, Copy)]
+pub(crate) struct Seams<'a> {
+    /// Per vertex (of the mesh as given): whether it is a seam vertex.
+    pub is_seam: &'a [bool],
+    /// Offset of the seam vertices that lie over two layers.
+    pub layer: &'a std::collections::HashMap<u32, V3>,
+}
+
+impl Seams<'_> {
+    fn seam(&self, v: u32) -> bool {
+        self.is_seam.get(v as usize).copied().unwrap_or(false)
+    }
 }
 
 /// Closes the open components that read as two layers (module docs).
@@ -120,18 +152,21 @@ pub(crate) fn close_thin_sheets(mut m: ThinMesh, rho: f64, clip: Option<&Bounds3
         let Some(h) = component_offset(&m, fs, &edge, rho) else {
             continue;
         };
-        let near_clip = clip.is_some_and(|c| {
-            fs.iter().any(|&f| {
-                m.faces[f as usize].iter().any(|&v| {
-                    let p = m.pos[v as usize];
-                    m.kinds[v as usize] != VertexKind::Smooth
-                        && (0..3).any(|i| {
-                            p[i] - c.min[i] < super::repair::CLIP_MARGIN * rho
-                                || c.max[i] - p[i] < super::repair::CLIP_MARGIN * rho
-                        })
+        // Without the seam vertices at hand (the mesher's own pass), a
+        // feature vertex near the clip box may be one: the piece waits.
+        let near_clip = m.seams.is_none()
+            && clip.is_some_and(|c| {
+                fs.iter().any(|&f| {
+                    m.faces[f as usize].iter().any(|&v| {
+                        let p = m.pos[v as usize];
+                        m.kinds[v as usize] != VertexKind::Smooth
+                            && (0..3).any(|i| {
+                                p[i] - c.min[i] < super::repair::CLIP_MARGIN * rho
+                                    || c.max[i] - p[i] < super::repair::CLIP_MARGIN * rho
+                            })
+                    })
                 })
-            })
-        });
+            });
         // A shell that crosses a sheet nearby (where the piece runs under
         // the floor or into another piece) may still fit thinner.
         if near_clip || !THINNER.iter().any(|&k| shell(&mut m, fs, k * h, rho)) {
@@ -196,11 +231,28 @@ fn shell(m: &mut ThinMesh, fs: &[u32], h: f64, rho: f64) -> bool {
         c
     };
     let count = edge_count(&comp);
+    let seams = m.seams;
+    let seam_edge = |e: u64| seams.is_some_and(|s| s.seam((e >> 32) as u32) && s.seam(e as u32));
     let mut rim: FastMap<u32, ()> = FastMap::default();
     for (&e, &n) in &count {
-        if n == 1 {
+        if n == 1 && !seam_edge(e) {
             rim.insert((e >> 32) as u32, ());
             rim.insert(e as u32, ());
+        }
+    }
+    if let Some(s) = seams {
+        let rim_to_rim = count.iter().any(|(&e, &n)| {
+            n == 1
+                && seam_edge(e)
+                && rim.contains_key(&((e >> 32) as u32))
+                && rim.contains_key(&(e as u32))
+        });
+        let bare = count
+            .keys()
+            .flat_map(|&e| [(e >> 32) as u32, e as u32])
+            .any(|v| s.seam(v) && !rim.contains_key(&v) && !s.layer.contains_key(&v));
+        if rim_to_rim || bare {
+            return false;
         }
     }
     // An inner edge between two rim vertices (a face at a rim corner, a
@@ -267,8 +319,17 @@ fn shell(m: &mut ThinMesh, fs: &[u32], h: f64, rho: f64) -> bool {
             return false;
         };
         let p = at(v);
-        moved.push((v, axpy(p, h, n)));
-        copies.push((v, axpy(p, -h, n)));
+        match seams.and_then(|s| s.layer.get(&v)) {
+            Some(&d) => {
+                let d = if dot(d, n) < 0.0 { scale(d, -1.0) } else { d };
+                moved.push((v, add(p, d)));
+                copies.push((v, sub(p, d)));
+            }
+            None => {
+                moved.push((v, axpy(p, h, n)));
+                copies.push((v, axpy(p, -h, n)));
+            }
+        }
     }
     for (i, &(v, _)) in copies.iter().enumerate() {
         copy.insert(v, nv + (new_pos.len() + i) as u32);
@@ -379,6 +440,7 @@ fn local(pos: &[V3], faces: &[[u32; 3]]) -> TriMesh {
 mod tests {
     use super::*;
     use crate::mesh::topology::check;
+    use std::collections::HashMap;
 
     /// An n × n grid of unit squares in z = 0, two faces each, oriented +z.
     use crate::mesh::repair::tests::grid_mesh as sheet;
@@ -398,7 +460,7 @@ mod tests {
     ) -> (ThinStats, Vec<u32>) {
         let mut kinds = vec![VertexKind::Smooth; pos.len()];
         let offset = vec![Some(h); pos.len()];
-        run_with(pos, faces, &mut kinds, &offset, clip)
+        run_with(pos, faces, &mut kinds, &offset, clip, None)
     }
 
     /// Runs the stage at ρ = 1 beside a bigger sheet reading one layer
@@ -410,6 +472,7 @@ mod tests {
         kinds: &mut Vec<VertexKind>,
         offset: &[Option<f64>],
         clip: Option<&Bounds3>,
+        seams: Option<Seams>,
     ) -> (ThinStats, Vec<u32>) {
         let (nv, nf) = (pos.len() as u32, faces.len());
         let (main_pos, main_faces) = sheet(12);
@@ -427,6 +490,7 @@ mod tests {
                 faces,
                 copied_from: &mut copied_from,
                 offset: &offset,
+                seams,
             },
             1.0,
             clip,
@@ -503,6 +567,7 @@ mod tests {
                 faces: &mut faces,
                 copied_from: &mut Vec::new(),
                 offset: &offset,
+                seams: None,
             },
             1.0,
             None,
@@ -535,7 +600,7 @@ mod tests {
         }
         let offset = vec![Some(0.3); pos.len()];
         let before = (pos.clone(), faces.clone());
-        let (st, _) = run_with(&mut pos, &mut faces, &mut kinds, &offset, Some(&clip));
+        let (st, _) = run_with(&mut pos, &mut faces, &mut kinds, &offset, Some(&clip), None);
         assert_eq!(
             st,
             ThinStats {
@@ -583,7 +648,7 @@ mod tests {
         let mut kinds = vec![VertexKind::Smooth; pos.len()];
         let mut offset = vec![Some(0.3); 49];
         offset.extend([Some(0.0); 3]);
-        let (st, _) = run_with(&mut pos, &mut faces, &mut kinds, &offset, None);
+        let (st, _) = run_with(&mut pos, &mut faces, &mut kinds, &offset, None, None);
         (st, pos, faces)
     }
 
@@ -612,5 +677,111 @@ mod tests {
         assert_eq!(r.self_intersecting_edges + r.non_manifold_edges, 0, "{r:?}");
         // Only the standing triangle's own three edges are open.
         assert_eq!(r.boundary_edges, 3, "{r:?}");
+    }
+    /// One tile's half of the 6 × 6 sheet cut by the seam plane x = 3
+    /// (`lo`: the columns below it), renumbered, with its seam flags; seam
+    /// vertices are border vertices without a patch, as a tile's mesher
+    /// gives them, and inner ones between the sheet's two edges get the
+    /// seam file's offset 0.3 (`bare`: all but the middle one).
+    /// A tile's half: positions, faces, seam flags, seam layer offsets.
+    type Half = (Vec<V3>, Vec<[u32; 3]>, Vec<bool>, HashMap<u32, V3>);
+
+    fn half(lo: bool, bare: bool) -> Half {
+        let (all, faces) = sheet(6);
+        let mut id: FastMap<u32, u32> = FastMap::default();
+        let mut pos = Vec::new();
+        let faces: Vec<[u32; 3]> = faces
+            .iter()
+            .filter(|t| (t.iter().map(|&v| all[v as usize][0]).sum::<f64>() < 9.0) == lo)
+            .map(|t| {
+                t.map(|v| {
+                    *id.entry(v).or_insert_with(|| {
+                        pos.push(all[v as usize]);
+                        pos.len() as u32 - 1
+                    })
+                })
+            })
+            .collect();
+        let is_seam: Vec<bool> = pos.iter().map(|p| p[0] == 3.0).collect();
+        let layer = pos
+            .iter()
+            .enumerate()
+            .filter(|&(i, p)| is_seam[i] && p[1] > 0.0 && p[1] < 6.0 && !(bare && p[1] == 3.0))
+            .map(|(i, _)| (i as u32, [0.0, 0.0, 0.3]))
+            .collect();
+        (pos, faces, is_seam, layer)
+    }
+
+    fn run_half(
+        pos: &mut Vec<V3>,
+        faces: &mut Vec<[u32; 3]>,
+        is_seam: &[bool],
+        layer: &HashMap<u32, V3>,
+    ) -> ThinStats {
+        let mut kinds: Vec<VertexKind> = is_seam
+            .iter()
+            .map(|&s| {
+                if s {
+                    VertexKind::Border
+                } else {
+                    VertexKind::Smooth
+                }
+            })
+            .collect();
+        let offset: Vec<Option<f64>> = is_seam.iter().map(|&s| (!s).then_some(0.3)).collect();
+        let seams = Seams { is_seam, layer };
+        run_with(pos, faces, &mut kinds, &offset, None, Some(seams)).0
+    }
+
+    #[test]
+    fn two_tiles_halves_of_a_two_layer_sheet_weld_into_one_closed_lens() {
+        let (mut pos, mut faces) = (Vec::new(), Vec::new());
+        for lo in [true, false] {
+            let (mut p, mut f, is_seam, layer) = half(lo, false);
+            if !lo {
+                // The other tile's front turned its half the other way.
+                for t in &mut f {
+                    t.swap(1, 2);
+                }
+            }
+            assert_eq!(run_half(&mut p, &mut f, &is_seam, &layer), SHELLED);
+            let base = pos.len() as u32;
+            pos.extend(p);
+            faces.extend(f.iter().map(|t| t.map(|v| v + base)));
+        }
+        // The merge's weld: equal bits, one vertex.
+        let mut first: HashMap<[u64; 3], u32> = HashMap::new();
+        let mut welded = Vec::new();
+        let id: Vec<u32> = pos
+            .iter()
+            .map(|p| {
+                *first.entry(p.map(f64::to_bits)).or_insert_with(|| {
+                    welded.push(*p);
+                    welded.len() as u32 - 1
+                })
+            })
+            .collect();
+        let faces: Vec<[u32; 3]> = faces.iter().map(|t| t.map(|v| id[v as usize])).collect();
+        assert_clean_shell(&welded, &faces);
+        for p in &welded {
+            let rim = p[0] == 0.0 || p[0] == 6.0 || p[1] == 0.0 || p[1] == 6.0;
+            let want: &[f64] = if rim { &[0.0] } else { &[0.3, -0.3] };
+            assert!(want.iter().any(|z| (p[2] - z).abs() < 1e-12), "{p:?}");
+        }
+    }
+
+    #[test]
+    fn a_half_with_an_inner_seam_vertex_over_one_layer_stays_open() {
+        let (mut pos, mut faces, is_seam, layer) = half(true, true);
+        let before = (pos.clone(), faces.clone());
+        let st = run_half(&mut pos, &mut faces, &is_seam, &layer);
+        assert_eq!(
+            st,
+            ThinStats {
+                shells: 0,
+                refused: 1
+            }
+        );
+        assert_eq!((pos, faces), before);
     }
 }

@@ -30,7 +30,11 @@
 //!   core; no new vertex outside the core ([`MeshOptions::clip`]; faces of
 //!   the plan's outer bounds do not clip). The gaps its front left on the
 //!   seam curves are filled (`fill_seam_gaps`), then the holes beside the
-//!   seams the mesher's repair leaves open (`close_seam_side_holes`). The
+//!   seams the mesher's repair leaves open (`close_seam_side_holes`), then
+//!   the pieces over two layers that the mesher left open because they
+//!   may reach a seam are closed into thin shells, a piece across a seam
+//!   as two halves whose seam vertices both tiles offset alike
+//!   ([`close_thin_at_seams`], the offsets in the seam file). The
 //!   file records which vertices are seam vertices.
 //! - **Merge.** The weld of the tile meshes is [`super::weld`].
 //!
@@ -70,13 +74,15 @@ pub const SEAMS_FORMAT: &str = "patchgraph-seams";
 /// patch centres on both sides of it projected
 /// ([`crate::mesh::PatchSurface::project_across`]). 10: lone crease
 /// crossings bridged, bridges at a crossing reach
-/// `seam::MAX_BRIDGE_CROSSING`.
-pub const SEAMS_VERSION: u32 = 10;
+/// `seam::MAX_BRIDGE_CROSSING`. 11: seam vertices over two layers carry
+/// their layer offset ([`seam::SeamLayer`]).
+pub const SEAMS_VERSION: u32 = 11;
 pub const MESH_FORMAT: &str = "patchgraph-tile-mesh";
 /// 2: binary arrays after a JSON head line (1 was all JSON). 3: no vertex
 /// without a face (a resumed run remeshes tiles written before). 4: slivers
-/// along seam curves flipped ([`flip_seam_slivers`]).
-pub const MESH_VERSION: u32 = 4;
+/// along seam curves flipped ([`flip_seam_slivers`]). 5: pieces over two
+/// layers that reach a seam closed into thin shells ([`close_thin_at_seams`]).
+pub const MESH_VERSION: u32 = 5;
 /// zstd level of the mesh stage's files (tile inputs, tile meshes, seams):
 /// they are large and short-lived; level 1 compresses JSON numbers as
 /// well as 3 here, in half the time.
@@ -126,6 +132,9 @@ pub struct SeamsRecord {
     pub lines: Vec<OwnedLine>,
     /// The stitched corners with their tiles.
     pub corners: Vec<(u32, [f64; 3])>,
+    /// Seam vertices over two layers ([`seam::seam_layers`]).
+    #[serde(default)]
+    pub layers: Vec<seam::SeamLayer>,
 }
 
 /// Counts of one tile's mesh.
@@ -524,10 +533,14 @@ pub struct TileMeshInput {
     pub curves: Vec<seam::SeamCurve>,
     pub lines: Vec<OwnedLine>,
     pub corners: Vec<[f64; 3]>,
+    /// The seam file's [`seam::SeamLayer`]s on this tile's curves.
+    #[serde(default)]
+    pub layers: Vec<seam::SeamLayer>,
 }
 
 pub const INPUT_FORMAT: &str = "patchgraph-tile-mesh-input";
-pub const INPUT_VERSION: u32 = 1;
+/// 2: seam layers.
+pub const INPUT_VERSION: u32 = 2;
 
 pub fn tile_input_path(work: &Path, id: u32) -> PathBuf {
     work.join(MESH_DIR).join(format!("t{id:06}.pgmin"))
@@ -640,7 +653,7 @@ impl TileSlices {
                 my_seams.push(*sm);
             }
         }
-        let curves = seams
+        let curves: Vec<seam::SeamCurve> = seams
             .set
             .curves
             .iter()
@@ -651,6 +664,16 @@ impl TileSlices {
                     ..c.clone()
                 })
             })
+            .collect();
+        let on_curves: HashSet<[u64; 3]> = curves
+            .iter()
+            .flat_map(|c| c.points.iter().map(|p| p.map(f64::to_bits)))
+            .collect();
+        let layers = seams
+            .layers
+            .iter()
+            .filter(|l| on_curves.contains(&l.point.map(f64::to_bits)))
+            .copied()
             .collect();
         TileMeshInput {
             format: INPUT_FORMAT.into(),
@@ -679,6 +702,7 @@ impl TileSlices {
                 .filter(|(t, _)| *t == id)
                 .map(|(_, c)| *c)
                 .collect(),
+            layers,
         }
     }
 }
@@ -772,6 +796,7 @@ fn compute_seams(
     let seams = seam::seams_of(&cores);
     let (pieces, crossings) = seam::split_lines(&features.lines, &seams);
     let set = seam::trace_seams(&graph, &seams, &crossings, rho);
+    let layers = seam::seam_layers(&graph, &set, rho);
     let owner = |p: [f64; 3]| seam::owner(&cores, p);
     let lines = pieces
         .into_iter()
@@ -799,6 +824,7 @@ fn compute_seams(
         set,
         lines,
         corners,
+        layers,
     })
 }
 
@@ -921,6 +947,16 @@ pub fn compute_tile_mesh(
     out.stats.border_edges = result.stats.border_edges;
     out.stats.split_vertices = result.stats.split_vertices;
     out.stats.thin_shells = result.stats.thin_shells;
+    // The layer offsets of the mesher's vertices, by position (the seam
+    // work below adds vertices), only when it left two-layer pieces open.
+    let offsets: HashMap<[u64; 3], f64> = result
+        .mesh
+        .vertices
+        .iter()
+        .zip(&result.layer_offset)
+        .filter_map(|(p, h)| Some((p.map(f64::to_bits), (*h)?)))
+        .collect();
+    let refused = !result.layer_offset.is_empty();
     let mut tm = result.mesh;
     let mut kinds = result.kinds;
     out.stats.dropped_faces = drop_far_side_faces(&mut tm, &mut kinds, &mine, &input.seams);
@@ -929,6 +965,16 @@ pub fn compute_tile_mesh(
     out.stats.seam_fill.side_holes = tried;
     out.stats.seam_fill.side_closed = closed;
     out.stats.seam_fill.slivers_flipped = flip_seam_slivers(&mut tm, &mine);
+    if refused {
+        out.stats.thin_shells += close_thin_at_seams(
+            &mut tm,
+            &mut kinds,
+            &offsets,
+            &input.layers,
+            &mut seam_bits,
+            rho,
+        );
+    }
     out.stats.dropped_vertices = tm.drop_unreferenced();
     for (i, p) in tm.vertices.iter().enumerate() {
         if seam_bits.contains(&p.map(f64::to_bits)) {
@@ -939,6 +985,74 @@ pub fn compute_tile_mesh(
     out.vertices = tm.vertices;
     out.faces = tm.faces;
     Ok(out)
+}
+
+/// Closes the pieces of a tile mesh that read as two layers and that the
+/// mesher left open because they may reach a seam curve
+/// ([`mesh::close_thin_sheets`] with the tile's seam vertices, which the
+/// mesher does not know): a piece with no seam vertex is closed on its
+/// own, one with seam vertices as this tile's half of a shell, its seam
+/// vertices moved by the seam file's `layers` (the neighbour tile, reading
+/// the same offsets, makes the other half with the same copies). The
+/// copies' positions join `seam_bits`, so the tile file lists them as seam
+/// vertices and the merge welds them. Returns the shells made.
+fn close_thin_at_seams(
+    tm: &mut TriMesh,
+    kinds: &mut Vec<mesh::VertexKind>,
+    offsets: &HashMap<[u64; 3], f64>,
+    layers: &[seam::SeamLayer],
+    seam_bits: &mut HashSet<[u64; 3]>,
+    rho: f64,
+) -> usize {
+    let bits = |p: &[f64; 3]| p.map(f64::to_bits);
+    // The seam-gap fill adds seam points without extending the kinds.
+    kinds.resize(tm.vertices.len(), mesh::VertexKind::Corner);
+    let offset: Vec<Option<f64>> = tm
+        .vertices
+        .iter()
+        .zip(kinds.iter())
+        .map(|(p, k)| {
+            (*k == mesh::VertexKind::Smooth)
+                .then(|| offsets.get(&bits(p)).copied())
+                .flatten()
+        })
+        .collect();
+    let is_seam: Vec<bool> = tm
+        .vertices
+        .iter()
+        .map(|p| seam_bits.contains(&bits(p)))
+        .collect();
+    let by_point: HashMap<[u64; 3], [f64; 3]> =
+        layers.iter().map(|l| (bits(&l.point), l.offset)).collect();
+    let layer: HashMap<u32, [f64; 3]> = tm
+        .vertices
+        .iter()
+        .enumerate()
+        .filter(|&(i, _)| is_seam[i])
+        .filter_map(|(i, p)| Some((i as u32, *by_point.get(&bits(p))?)))
+        .collect();
+    let mut copied_from = Vec::new();
+    let st = mesh::close_thin_sheets(
+        mesh::ThinMesh {
+            pos: &mut tm.vertices,
+            kinds,
+            faces: &mut tm.faces,
+            copied_from: &mut copied_from,
+            offset: &offset,
+            seams: Some(mesh::ThinSeams {
+                is_seam: &is_seam,
+                layer: &layer,
+            }),
+        },
+        rho,
+        None,
+    );
+    for l in layers {
+        let (p, d) = (l.point, l.offset);
+        seam_bits.insert(bits(&[0, 1, 2].map(|i| p[i] + d[i])));
+        seam_bits.insert(bits(&[0, 1, 2].map(|i| p[i] - d[i])));
+    }
+    st.shells
 }
 
 /// What [`fill_seam_gaps`] found along a tile's seam curves and did.
