@@ -1899,6 +1899,102 @@ fn fill_gaps(raw: &[Option<[f64; 3]>]) -> Vec<Option<[f64; 3]>> {
 mod tests {
     use super::*;
 
+    /// A wall y = 0 of flat patches σ = 0.3 apart over x, z ∈ [−1.2, 1.2]
+    /// with noise 0.01, whose patches with |x| < 0.5 read two layers 0.04
+    /// from the middle (residual √(0.01² + 0.04²), kurtosis 2.4), but for
+    /// the one at `dip` (one layer).
+    fn wall_graph(dip: [f64; 3]) -> PatchGraph {
+        use crate::patch::{Frame, Lsf, Patch};
+        let mut patches = Vec::new();
+        for i in -4..=4 {
+            for j in -4..=4 {
+                let c = [0.3 * i as f64, 0.0, 0.3 * j as f64];
+                let two = c[0].abs() < 0.5 && c != dip;
+                patches.push(Patch {
+                    center: c,
+                    frame: Frame {
+                        origin: c,
+                        u: [0.0, 0.0, 1.0],
+                        v: [1.0, 0.0, 0.0],
+                        n: [0.0, 1.0, 0.0],
+                    },
+                    lsf: Lsf { c: [0.0; 6] },
+                    points: Vec::new(),
+                    residual: if two {
+                        (0.01f64.powi(2) + 0.04f64.powi(2)).sqrt()
+                    } else {
+                        0.01
+                    },
+                    kurtosis: if two { 2.4 } else { 3.0 },
+                    origin_patch: patches.len() as u32,
+                    primitive: None,
+                });
+            }
+        }
+        let adjacency = (0..patches.len())
+            .map(|a| {
+                (0..patches.len() as u32)
+                    .filter(|&b| {
+                        b as usize != a
+                            && dist(patches[a].center, patches[b as usize].center) < 0.45
+                    })
+                    .collect()
+            })
+            .collect();
+        PatchGraph {
+            sigma: 0.3,
+            noise: 0.01,
+            patches,
+            adjacency,
+            point_normals: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn seam_vertices_over_two_layers_get_the_curves_median_offset_along_the_normal() {
+        let rho = 0.1;
+        // A section through the two-layer strip, one patch of it reading
+        // one layer, and one through the single-layer part.
+        let graph = wall_graph([0.0, 0.0, 0.3]);
+        let strip = SeamCurve {
+            seam: 0,
+            points: (0..=10)
+                .map(|k| [0.0, 0.0, -0.5 + 0.1 * k as f64])
+                .collect(),
+            closed: false,
+        };
+        let plain = SeamCurve {
+            seam: 1,
+            points: (0..=10)
+                .map(|k| [0.9, 0.0, -0.5 + 0.1 * k as f64])
+                .collect(),
+            closed: false,
+        };
+        let set = SeamSet {
+            curves: vec![strip.clone(), plain],
+            junctions: Vec::new(),
+            stats: SeamStats::default(),
+        };
+        let layers = seam_layers(&graph, &set, rho);
+        // Every point of the strip's section, none of the other.
+        let points: Vec<[f64; 3]> = layers.iter().map(|l| l.point).collect();
+        assert_eq!(points, strip.points);
+        for l in &layers {
+            let d = l.offset;
+            assert!(
+                (d[1].abs() - 0.04).abs() < 1e-9 && d[0] == 0.0 && d[2] == 0.0,
+                "{l:?}"
+            );
+        }
+        // A wall that reads one layer everywhere gives none.
+        let mut flat = wall_graph([0.0; 3]);
+        for p in &mut flat.patches {
+            p.residual = 0.01;
+            p.kurtosis = 3.0;
+        }
+        assert!(seam_layers(&flat, &set, rho).is_empty());
+    }
+
     #[test]
     fn seam_layer_gaps_are_interpolated_between_readings_and_held_at_the_ends() {
         let d = |z: f64| Some([0.0, 0.0, z]);
