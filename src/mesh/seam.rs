@@ -1956,20 +1956,12 @@ mod tests {
         // A section through the two-layer strip, one patch of it reading
         // one layer, and one through the single-layer part.
         let graph = wall_graph([0.0, 0.0, 0.3]);
-        let strip = SeamCurve {
-            seam: 0,
-            points: (0..=10)
-                .map(|k| [0.0, 0.0, -0.5 + 0.1 * k as f64])
-                .collect(),
+        let section = |seam: u32, x: f64| SeamCurve {
+            seam,
+            points: (0..=10).map(|k| [x, 0.0, -0.5 + 0.1 * k as f64]).collect(),
             closed: false,
         };
-        let plain = SeamCurve {
-            seam: 1,
-            points: (0..=10)
-                .map(|k| [0.9, 0.0, -0.5 + 0.1 * k as f64])
-                .collect(),
-            closed: false,
-        };
+        let (strip, plain) = (section(0, 0.0), section(1, 0.9));
         let set = SeamSet {
             curves: vec![strip.clone(), plain],
             junctions: Vec::new(),

@@ -960,7 +960,7 @@ pub fn compute_tile_mesh(
     let mut tm = result.mesh;
     let mut kinds = result.kinds;
     out.stats.dropped_faces = drop_far_side_faces(&mut tm, &mut kinds, &mine, &input.seams);
-    out.stats.seam_fill = fill_seam_gaps(&mut tm, &kinds, &mine, rho);
+    out.stats.seam_fill = fill_seam_gaps(&mut tm, &mut kinds, &mine, rho);
     let (tried, closed) = close_seam_side_holes(&mut tm, &kinds, &mine, &input.seams, clip, rho);
     out.stats.seam_fill.side_holes = tried;
     out.stats.seam_fill.side_closed = closed;
@@ -1005,8 +1005,6 @@ fn close_thin_at_seams(
     rho: f64,
 ) -> usize {
     let bits = |p: &[f64; 3]| p.map(f64::to_bits);
-    // The seam-gap fill adds seam points without extending the kinds.
-    kinds.resize(tm.vertices.len(), mesh::VertexKind::Corner);
     let offset: Vec<Option<f64>> = tm
         .vertices
         .iter()
@@ -1047,6 +1045,8 @@ fn close_thin_at_seams(
         rho,
         None,
     );
+    // The shell puts a seam vertex at p + d' and p − d' with d' = ±d: as
+    // bits these are p + d and p − d either way (x − (−d) is x + d exactly).
     for l in layers {
         let (p, d) = (l.point, l.offset);
         seam_bits.insert(bits(&[0, 1, 2].map(|i| p[i] + d[i])));
@@ -1204,7 +1204,7 @@ fn flip_seam_slivers(tm: &mut TriMesh, curves: &[&seam::SeamCurve]) -> usize {
 /// tile mesh and its curves.
 fn fill_seam_gaps(
     tm: &mut TriMesh,
-    kinds: &[mesh::VertexKind],
+    kinds_out: &mut Vec<mesh::VertexKind>,
     curves: &[&seam::SeamCurve],
     rho: f64,
 ) -> SeamFillStats {
@@ -1347,7 +1347,7 @@ fn fill_seam_gaps(
         }
         None
     };
-    let mut kinds: Vec<mesh::VertexKind> = kinds.to_vec();
+    let mut kinds: Vec<mesh::VertexKind> = kinds_out.clone();
     kinds.resize(nv0, mesh::VertexKind::Smooth);
     let mut chains: Vec<([u32; 2], LineKind)> = Vec::new();
     let mut loops: Vec<Vec<u32>> = Vec::new();
@@ -1399,6 +1399,7 @@ fn fill_seam_gaps(
     }
     if loops.is_empty() {
         tm.vertices.truncate(nv0);
+        kinds_out.resize(nv0, mesh::VertexKind::Smooth);
         stats.left = stats.unheld;
         return stats;
     }
@@ -1455,6 +1456,9 @@ fn fill_seam_gaps(
     }
     tm.vertices.truncate(nv0);
     tm.vertices.extend(keep);
+    // The points kept are seam points, corners to the stages after.
+    kinds_out.resize(nv0, mesh::VertexKind::Smooth);
+    kinds_out.resize(tm.vertices.len(), mesh::VertexKind::Corner);
     for f in &mut tm.faces {
         for v in f.iter_mut() {
             if *v as usize >= nv0 {
@@ -1512,9 +1516,7 @@ fn close_seam_side_holes(
         (Some(pa), Some(pb)) => pa.iter().any(|x| pb.contains(x)),
         _ => false,
     };
-    let mut kinds: Vec<mesh::VertexKind> = kinds.to_vec();
-    // Vertices the seam-gap fill added are seam points.
-    kinds.resize(tm.vertices.len(), mesh::VertexKind::Corner);
+    // The seam-gap fill has given the points it added their kind (corner).
     let true_border =
         |v: u32| kinds[v as usize] == mesh::VertexKind::Border && planes[v as usize].is_none();
     let near_clip = |v: u32| {
@@ -1596,7 +1598,7 @@ fn close_seam_side_holes(
             })
         })
     };
-    let closed = fill_loops_one_by_one(tm, &kinds, &chains, &loops, rho, None, no_chord);
+    let closed = fill_loops_one_by_one(tm, kinds, &chains, &loops, rho, None, no_chord);
     (tried, closed)
 }
 
@@ -2231,12 +2233,14 @@ mod tests {
     #[test]
     fn seam_gap_fill_runs_through_a_junction_and_splits_where_the_mesh_touches() {
         for touch in [false, true] {
-            let (mut m, kinds, curves) = short_of_the_seam(touch);
+            let (mut m, mut kinds, curves) = short_of_the_seam(touch);
             let (nv, nf) = (m.vertices.len(), m.faces.len());
             let before = faces_per_segment(&m, &curves);
             assert_eq!(before.iter().filter(|&&n| n == 0).count(), 4, "{before:?}");
             let refs: Vec<&seam::SeamCurve> = curves.iter().collect();
-            let st = fill_seam_gaps(&mut m, &kinds, &refs, 0.1);
+            let st = fill_seam_gaps(&mut m, &mut kinds, &refs, 0.1);
+            // The kinds follow the vertices the fill keeps.
+            assert_eq!(kinds.len(), m.vertices.len());
             let runs = if touch { 2 } else { 1 };
             assert_eq!(
                 st,
