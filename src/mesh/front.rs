@@ -1824,6 +1824,7 @@ impl<'s> Mesher<'s> {
                 copied_from: &mut copied_from,
                 offset: &offset,
                 seams: None,
+                cons: Some(&self.cset),
             },
             self.rho,
             self.clip.as_ref(),

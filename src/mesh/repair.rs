@@ -938,6 +938,41 @@ fn hole_loops(faces: &[[u32; 3]], he: &FastMap<u64, u32>) -> Vec<Vec<u32>> {
     loops
 }
 
+/// The boundary loops of `faces` (in fill orientation, as [`hole_loops`]
+/// traces them) through any vertex of `through`, or `None` if some
+/// boundary edge at such a vertex is on no loop [`hole_loops`] can trace
+/// (a vertex of three fans, a loop longer than it follows).
+pub(crate) fn hole_loops_through(faces: &[[u32; 3]], through: &[u32]) -> Option<Vec<Vec<u32>>> {
+    let mut he: FastMap<u64, u32> = FastMap::default();
+    he.reserve(faces.len() * 3);
+    for (fi, f) in faces.iter().enumerate() {
+        for k in 0..3 {
+            he.insert(key(f[k], f[(k + 1) % 3]), fi as u32);
+        }
+    }
+    let wanted: FastMap<u32, ()> = through.iter().map(|&v| (v, ())).collect();
+    let mut open_at = 0usize;
+    for f in faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            if !he.contains_key(&key(b, a)) && wanted.contains_key(&a) {
+                open_at += 1;
+            }
+        }
+    }
+    let loops: Vec<Vec<u32>> = hole_loops(faces, &he)
+        .into_iter()
+        .filter(|lp| lp.iter().any(|v| wanted.contains_key(v)))
+        .collect();
+    // Each step u → w of a loop is the reverse of the open half-edge w → u.
+    let covered = loops
+        .iter()
+        .flat_map(|lp| lp.iter().zip(lp.iter().cycle().skip(1)))
+        .filter(|&(_, w)| wanted.contains_key(w))
+        .count();
+    (covered == open_at).then_some(loops)
+}
+
 /// Cuts a closed vertex cycle (last → first closes it) at every vertex it
 /// visits twice into simple cycles.
 fn simple_loops(cyc: &[u32]) -> Vec<Vec<u32>> {

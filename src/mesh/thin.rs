@@ -46,12 +46,22 @@
 //! face nearby (the judge's self-intersection test) even at a quarter of
 //! the offset (half and a quarter are tried after the full one; a seam
 //! vertex's offset is never made thinner, both halves must agree on it).
+//!
+//! A fin the front grew onto a bigger sheet (its foot joined to the floor
+//! at the slot's open end, bits of it running under the floor) is part of
+//! that sheet's component and its rim one of the sheet's loops. Last, such
+//! fins are taken off ([`detach_fins`]): a piece of an open component
+//! between sharp edges (where the fin stands on the sheet) whose vertices
+//! read two layers (median), whose open rim is at least twice as long as
+//! its joins to the rest, is cut off, closed as a shell whose rim runs
+//! along the cut, and the opening it leaves in the sheet is closed by the
+//! repair, or nothing is done.
 
 use super::front::VertexKind;
 use super::grid::{key, FastMap};
 use super::topology::{self_intersecting_edges, Dsu};
 use super::vec3::*;
-use crate::geom::{Bounds3, TriMesh};
+use crate::geom::{Bounds3, LineKind, TriMesh};
 
 /// Least median layer offset (× ρ) for a component to be two layers. At
 /// 0.2 % noise on the judge's room a 5 cm slot reads about 0.3 ρ; single
@@ -88,6 +98,11 @@ pub(crate) struct ThinMesh<'a> {
     /// A tile's seam vertices, once the tile's seam work is done: given,
     /// the exact seam edges replace the clip-box rule (see [`Seams`]).
     pub seams: Option<Seams<'a>>,
+    /// The mesher's feature-chain edges by `key(min, max)`: given, the
+    /// opening a detached fin leaves ([`detach_fins`]) is closed by the
+    /// mesher's whole repair; in a tile's seam pass (not given) by the
+    /// fill of the seam gaps, loop by loop.
+    pub cons: Option<&'a FastMap<u64, LineKind>>,
 }
 
 /// The seam vertices of a tile mesh and the layer offsets the seam file
@@ -159,11 +174,7 @@ pub(crate) fn close_thin_sheets(mut m: ThinMesh, rho: f64, clip: Option<&Bounds3
                 fs.iter().any(|&f| {
                     m.faces[f as usize].iter().any(|&v| {
                         let p = m.pos[v as usize];
-                        m.kinds[v as usize] != VertexKind::Smooth
-                            && (0..3).any(|i| {
-                                p[i] - c.min[i] < super::repair::CLIP_MARGIN * rho
-                                    || c.max[i] - p[i] < super::repair::CLIP_MARGIN * rho
-                            })
+                        m.kinds[v as usize] != VertexKind::Smooth && near_box(c, p, rho)
                     })
                 })
             });
@@ -175,7 +186,378 @@ pub(crate) fn close_thin_sheets(mut m: ThinMesh, rho: f64, clip: Option<&Bounds3
             st.shells += 1;
         }
     }
+    detach_fins(&mut m, rho, clip, &mut st);
     st
+}
+
+/// Least faces of a two-layer region inside a component for
+/// [`detach_fins`] to take it off (fewer are one layer's noise read high).
+const MIN_FIN_FACES: usize = 12;
+/// A region is taken off only if its open rim is at least this many times
+/// as long as its attachment to the rest (a fin grown onto the sheet at a
+/// short foot, not a stretch of the sheet itself that reads two layers).
+const MIN_RIM_PER_ATTACHMENT: f64 = 2.0;
+/// Faces meeting at more than this bend (degrees) bound the regions
+/// [`detach_fins`] looks at.
+const FIN_SHARP_DEG: f64 = 45.0;
+
+/// Two-layer fins grown onto a bigger open component: where the front
+/// reached the fin's foot from the sheet beside it (the floor at the open
+/// end of a slot), the fin is part of that sheet and its rim a loop of the
+/// sheet's, which no shell of a whole component can close. A region of
+/// the component whose faces all read two layers, of at least
+/// [`MIN_FIN_FACES`] faces, whose open rim is at least
+/// [`MIN_RIM_PER_ATTACHMENT`] times its attachment, is cut off (the
+/// vertices it shares with the rest get copies), closed as a shell whose
+/// rim runs along the cut, and the opening the cut leaves in the sheet is
+/// filled by the repair's fill ([`super::repair::fill_seam_gaps`]). All of
+/// it or nothing: a region whose shell crosses a face, or whose opening the
+/// fill cannot close, stays as it was (counted refused). As for whole
+/// components, a region with a feature vertex near the clip box waits for
+/// the tile's seam pass, and there a region that would cut at a seam
+/// vertex stays (the copy would weld back onto it).
+fn detach_fins(m: &mut ThinMesh, rho: f64, clip: Option<&Bounds3>, st: &mut ThinStats) {
+    // Regions by their vertices, which neither a cut (it appends vertices)
+    // nor a fill (it adds none) renumbers.
+    let mut tried: Vec<Vec<u32>> = Vec::new();
+    'again: loop {
+        for (fs, vs, h) in fin_regions(m, rho) {
+            if tried.contains(&vs) {
+                continue;
+            }
+            tried.push(vs);
+            let near_clip = m.seams.is_none()
+                && clip.is_some_and(|c| {
+                    fs.iter().any(|&f| {
+                        m.faces[f as usize].iter().any(|&v| {
+                            m.kinds[v as usize] != VertexKind::Smooth
+                                && near_box(c, m.pos[v as usize], rho)
+                        })
+                    })
+                });
+            if !near_clip && detach(m, &fs, h, rho, clip) {
+                st.shells += 1;
+                // The fill may renumber faces: find the regions again.
+                continue 'again;
+            }
+            st.refused += 1;
+        }
+        return;
+    }
+}
+
+/// The faces that the cut of region `mine` would leave as pieces of fewer
+/// than [`MIN_FIN_FACES`] faces (joined through edges, outside the region)
+/// holding no seam vertex: bits of the fin's foot the sharp edges kept out
+/// of it, which go with it (a piece running under the floor left four
+/// faces and a hole of six edges).
+fn debris_beside(m: &ThinMesh, mine: &FastMap<u32, ()>) -> FastMap<u32, ()> {
+    let mut at: FastMap<u32, ()> = FastMap::default();
+    for &f in mine.keys() {
+        for v in m.faces[f as usize] {
+            at.insert(v, ());
+        }
+    }
+    let mut ef: FastMap<u64, Vec<u32>> = FastMap::default();
+    let mut starts = Vec::new();
+    for (fi, t) in m.faces.iter().enumerate() {
+        if mine.contains_key(&(fi as u32)) {
+            continue;
+        }
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            ef.entry(key(a.min(b), a.max(b)))
+                .or_default()
+                .push(fi as u32);
+        }
+        if t.iter().any(|v| at.contains_key(v)) {
+            starts.push(fi as u32);
+        }
+    }
+    let mut seen: FastMap<u32, ()> = FastMap::default();
+    let mut debris: FastMap<u32, ()> = FastMap::default();
+    for s in starts {
+        if seen.insert(s, ()).is_some() {
+            continue;
+        }
+        let mut piece = vec![s];
+        let mut i = 0;
+        while i < piece.len() {
+            let t = m.faces[piece[i] as usize];
+            i += 1;
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                for &g in &ef[&key(a.min(b), a.max(b))] {
+                    if seen.insert(g, ()).is_none() {
+                        piece.push(g);
+                    }
+                }
+            }
+        }
+        let big = piece.len() >= MIN_FIN_FACES;
+        let seam = piece
+            .iter()
+            .flat_map(|&f| m.faces[f as usize])
+            .any(|v| m.seams.is_some_and(|s| s.seam(v)));
+        if !big && !seam {
+            debris.extend(piece.into_iter().map(|f| (f, ())));
+        }
+    }
+    debris
+}
+
+/// Is `p` within [`super::repair::CLIP_MARGIN`] ρ of the faces of `c`?
+fn near_box(c: &Bounds3, p: V3, rho: f64) -> bool {
+    (0..3).any(|i| {
+        p[i] - c.min[i] < super::repair::CLIP_MARGIN * rho
+            || c.max[i] - p[i] < super::repair::CLIP_MARGIN * rho
+    })
+}
+
+/// The fin candidates of [`detach_fins`]: per region its faces, its
+/// vertices and their median layer offset, by first face.
+/// Regions are the pieces of the open components between sharp edges
+/// (faces meeting at more than [`FIN_SHARP_DEG`]): a fin stands on the
+/// sheet it grew onto at about a right angle, and not every patch of a fin
+/// reads two layers (one whose points came from one side reads one), so
+/// the region is told by the median reading of its vertices.
+fn fin_regions(m: &ThinMesh, rho: f64) -> Vec<(Vec<u32>, Vec<u32>, f64)> {
+    let nf = m.faces.len();
+    let reading = |v: u32| m.offset.get(v as usize).copied().flatten();
+    if !m
+        .faces
+        .iter()
+        .flatten()
+        .any(|&v| reading(v).is_some_and(|h| h >= MIN_OFFSET * rho))
+    {
+        return Vec::new();
+    }
+    // Faces per undirected edge; components.
+    let mut ef: FastMap<u64, Vec<u32>> = FastMap::default();
+    let mut dsu = Dsu::new(nf);
+    for (fi, t) in m.faces.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            let e = ef.entry(key(a.min(b), a.max(b))).or_default();
+            if let Some(&g) = e.first() {
+                dsu.union(g, fi as u32);
+            }
+            e.push(fi as u32);
+        }
+    }
+    let mut comp_size: FastMap<u32, usize> = FastMap::default();
+    for fi in 0..nf as u32 {
+        *comp_size.entry(dsu.find(fi)).or_insert(0) += 1;
+    }
+    let normal: Vec<Option<V3>> = m
+        .faces
+        .iter()
+        .map(|t| {
+            let p = t.map(|v| m.pos[v as usize]);
+            normalize(cross(sub(p[1], p[0]), sub(p[2], p[0])))
+        })
+        .collect();
+    let cos_sharp = FIN_SHARP_DEG.to_radians().cos();
+    let smooth = |f: u32, g: u32| match (normal[f as usize], normal[g as usize]) {
+        (Some(a), Some(b)) => dot(a, b) > cos_sharp,
+        _ => true,
+    };
+    let seam_edge = |a: u32, b: u32| m.seams.is_some_and(|s| s.seam(a) && s.seam(b));
+    // Smooth pieces (flood fill within the sharp edges), each kept if the
+    // median reading of its vertices says two layers.
+    let mut piece = vec![u32::MAX; nf];
+    let mut two: FastMap<u32, ()> = FastMap::default();
+    for seed in 0..nf {
+        if piece[seed] != u32::MAX {
+            continue;
+        }
+        piece[seed] = seed as u32;
+        let mut fs = vec![seed as u32];
+        let mut i = 0;
+        while i < fs.len() {
+            let f = fs[i];
+            let t = m.faces[f as usize];
+            i += 1;
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                let e = &ef[&key(a.min(b), a.max(b))];
+                if e.len() != 2 {
+                    continue;
+                }
+                for &g in e {
+                    if piece[g as usize] == u32::MAX && smooth(f, g) {
+                        piece[g as usize] = seed as u32;
+                        fs.push(g);
+                    }
+                }
+            }
+        }
+        let mut vs: Vec<u32> = fs.iter().flat_map(|&f| m.faces[f as usize]).collect();
+        vs.sort_unstable();
+        vs.dedup();
+        let mut hs: Vec<f64> = vs.iter().filter_map(|&v| reading(v)).collect();
+        hs.sort_unstable_by(f64::total_cmp);
+        if hs.len() >= 3 && hs[hs.len() / 2] >= MIN_OFFSET * rho {
+            two.insert(seed as u32, ());
+        }
+    }
+    // Regions: two-layer pieces joined where they meet (a fin folded
+    // sharper than the bound is one fin).
+    let mut joined = Dsu::new(nf);
+    for e in ef.values() {
+        if let [f, g] = e[..] {
+            let (pf, pg) = (piece[f as usize], piece[g as usize]);
+            if pf != pg && two.contains_key(&pf) && two.contains_key(&pg) {
+                joined.union(pf, pg);
+            }
+        }
+    }
+    let label: Vec<u32> = piece
+        .iter()
+        .map(|&p| {
+            if two.contains_key(&p) {
+                joined.find(p)
+            } else {
+                u32::MAX
+            }
+        })
+        .collect();
+    let mut regions: FastMap<u32, Vec<u32>> = FastMap::default();
+    for (f, &l) in label.iter().enumerate() {
+        if l != u32::MAX {
+            regions.entry(l).or_default().push(f as u32);
+        }
+    }
+    let mut out = Vec::new();
+    for (r, fs) in regions {
+        let size = comp_size[&dsu.find(fs[0])];
+        if fs.len() < MIN_FIN_FACES || fs.len() == size {
+            continue;
+        }
+        let inside = |g: u32| label[g as usize] == r;
+        let (mut rim, mut attached) = (0.0, 0.0);
+        for &f in &fs {
+            let t = m.faces[f as usize];
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                let e = &ef[&key(a.min(b), a.max(b))];
+                let len = dist(m.pos[a as usize], m.pos[b as usize]);
+                if e.len() == 1 && !seam_edge(a, b) {
+                    rim += len;
+                } else if e.iter().any(|&g| !inside(g)) {
+                    attached += len;
+                }
+            }
+        }
+        if rim < MIN_RIM_PER_ATTACHMENT * attached {
+            continue;
+        }
+        let mut vs: Vec<u32> = fs.iter().flat_map(|&f| m.faces[f as usize]).collect();
+        vs.sort_unstable();
+        vs.dedup();
+        let mut hs: Vec<f64> = vs.iter().filter_map(|&v| reading(v)).collect();
+        hs.sort_unstable_by(f64::total_cmp);
+        let h = hs[hs.len() / 2];
+        out.push((fs, vs, h.min(MAX_OFFSET * rho)));
+    }
+    // Faces are listed in order; regions are disjoint, so their first
+    // faces order them.
+    out.sort_unstable_by_key(|r| r.0[0]);
+    out
+}
+
+/// Cuts the region of faces `fs` off the rest, closes it as a shell of
+/// half-thickness `h` (or thinner) and fills the opening left beside it;
+/// all or nothing (see [`detach_fins`]).
+fn detach(m: &mut ThinMesh, fs: &[u32], h: f64, rho: f64, clip: Option<&Bounds3>) -> bool {
+    let mine: FastMap<u32, ()> = fs.iter().map(|&f| (f, ())).collect();
+    let debris = debris_beside(m, &mine);
+    let mut used_outside: FastMap<u32, ()> = FastMap::default();
+    for (f, t) in m.faces.iter().enumerate() {
+        if !mine.contains_key(&(f as u32)) && !debris.contains_key(&(f as u32)) {
+            for &v in t {
+                used_outside.insert(v, ());
+            }
+        }
+    }
+    let mut cut: Vec<u32> = fs
+        .iter()
+        .flat_map(|&f| m.faces[f as usize])
+        .filter(|v| used_outside.contains_key(v))
+        .collect();
+    cut.sort_unstable();
+    cut.dedup();
+    if cut.iter().any(|&v| m.seams.is_some_and(|s| s.seam(v))) {
+        return false;
+    }
+    let mut pos = m.pos.clone();
+    let mut kinds = m.kinds.clone();
+    let mut faces = m.faces.clone();
+    let mut copied_from = m.copied_from.clone();
+    let mut copy: FastMap<u32, u32> = FastMap::default();
+    for &v in &cut {
+        copy.insert(v, pos.len() as u32);
+        pos.push(pos[v as usize]);
+        kinds.push(kinds[v as usize]);
+        copied_from.push(v);
+    }
+    for &f in fs {
+        let t = &mut faces[f as usize];
+        *t = t.map(|v| copy.get(&v).copied().unwrap_or(v));
+    }
+    let closed = {
+        let mut t = ThinMesh {
+            pos: &mut pos,
+            kinds: &mut kinds,
+            faces: &mut faces,
+            copied_from: &mut copied_from,
+            offset: m.offset,
+            seams: m.seams,
+            cons: m.cons,
+        };
+        THINNER.iter().any(|&k| shell(&mut t, fs, k * h, rho))
+    };
+    if !closed {
+        return false;
+    }
+    if !debris.is_empty() {
+        // Debris ids are below the shell's appended faces.
+        let mut f = 0u32;
+        faces.retain(|_| {
+            f += 1;
+            !debris.contains_key(&(f - 1))
+        });
+    }
+    match m.cons {
+        // The mesher's own pass: its whole repair, which also takes the
+        // flaps and flanges a cut leaves at the fin's foot.
+        Some(cons) => {
+            super::repair::close_holes(
+                super::repair::RepairMesh {
+                    pos: &pos,
+                    kinds: &kinds,
+                    faces: &mut faces,
+                    cons,
+                },
+                rho,
+                clip.copied(),
+            );
+        }
+        None => {
+            let Some(loops) = super::repair::hole_loops_through(&faces, &cut) else {
+                return false;
+            };
+            super::repair::fill_seam_gaps(&pos, &kinds, &mut faces, &[], &loops, rho, None);
+        }
+    }
+    if super::repair::hole_loops_through(&faces, &cut).is_none_or(|l| !l.is_empty()) {
+        return false;
+    }
+    *m.pos = pos;
+    *m.kinds = kinds;
+    *m.faces = faces;
+    *m.copied_from = copied_from;
+    true
 }
 
 /// The layer offset to use for the component of faces `fs`, if it is open
@@ -491,6 +873,7 @@ mod tests {
                 copied_from: &mut copied_from,
                 offset: &offset,
                 seams,
+                cons: None,
             },
             1.0,
             clip,
@@ -568,6 +951,7 @@ mod tests {
                 copied_from: &mut Vec::new(),
                 offset: &offset,
                 seams: None,
+                cons: None,
             },
             1.0,
             None,
@@ -635,6 +1019,185 @@ mod tests {
         // 7 inner edges split, each midpoint copied.
         assert_eq!(copied.len(), 14);
         assert_clean_shell(&pos, &faces);
+    }
+
+    /// A floor of 8 × 8 unit squares in z = 0 (facing +z, its outer rim a
+    /// border line) with the square at (3, 4) missing, and a fin in the
+    /// plane y = 4 (x 0..7, z 1..3) that stands on the missing square's
+    /// lower edge by a stem one square wide (x 3..4, z 0..1): one
+    /// consistently oriented open component. The fin reads layer offset
+    /// `h`, the floor none.
+    fn fin_on_a_floor(h: f64) -> FinScene {
+        let fv = |i: u32, j: u32| i + 9 * j;
+        let mut pos: Vec<V3> = Vec::new();
+        for j in 0..9 {
+            for i in 0..9 {
+                pos.push([i as f64, j as f64, 0.0]);
+            }
+        }
+        let mut faces = Vec::new();
+        for j in 0..8 {
+            for i in 0..8 {
+                if (i, j) != (3, 4) {
+                    faces.push([fv(i, j), fv(i + 1, j), fv(i + 1, j + 1)]);
+                    faces.push([fv(i, j), fv(i + 1, j + 1), fv(i, j + 1)]);
+                }
+            }
+        }
+        let nfloor = pos.len() as u32;
+        let pv = |i: u32, k: u32| nfloor + i + 8 * (k - 1);
+        for k in 1..4 {
+            for i in 0..8 {
+                pos.push([i as f64, 4.0, k as f64]);
+            }
+        }
+        for k in 1..3 {
+            for i in 0..7 {
+                faces.push([pv(i, k), pv(i + 1, k), pv(i + 1, k + 1)]);
+                faces.push([pv(i, k), pv(i + 1, k + 1), pv(i, k + 1)]);
+            }
+        }
+        // The stem: the floor's faces below hold b → a, so it holds a → b.
+        let (a, b) = (fv(3, 4), fv(4, 4));
+        faces.push([a, b, pv(4, 1)]);
+        faces.push([a, pv(4, 1), pv(3, 1)]);
+        let mut kinds = vec![VertexKind::Smooth; pos.len()];
+        let mut cons: FastMap<u64, LineKind> = FastMap::default();
+        let rim: Vec<u32> = (0..8)
+            .map(|i| fv(i, 0))
+            .chain((0..8).map(|j| fv(8, j)))
+            .chain((1..9).rev().map(|i| fv(i, 8)))
+            .chain((1..9).rev().map(|j| fv(0, j)))
+            .collect();
+        for (k, &v) in rim.iter().enumerate() {
+            kinds[v as usize] = VertexKind::Border;
+            let w = rim[(k + 1) % rim.len()];
+            cons.insert(key(v.min(w), v.max(w)), LineKind::Border);
+        }
+        let offset = (0..pos.len() as u32)
+            .map(|v| Some(if v < nfloor { 0.0 } else { h }))
+            .collect();
+        FinScene {
+            pos,
+            faces,
+            kinds,
+            cons,
+            offset,
+        }
+    }
+
+    struct FinScene {
+        pos: Vec<V3>,
+        faces: Vec<[u32; 3]>,
+        kinds: Vec<VertexKind>,
+        cons: FastMap<u64, LineKind>,
+        offset: Vec<Option<f64>>,
+    }
+
+    fn run_fin(sc: &mut FinScene) -> ThinStats {
+        close_thin_sheets(
+            ThinMesh {
+                pos: &mut sc.pos,
+                kinds: &mut sc.kinds,
+                faces: &mut sc.faces,
+                copied_from: &mut Vec::new(),
+                offset: &sc.offset,
+                seams: None,
+                cons: Some(&sc.cons),
+            },
+            1.0,
+            None,
+        )
+    }
+
+    #[test]
+    fn a_fin_grown_onto_the_floor_is_cut_off_closed_and_the_floor_mended() {
+        let mut sc = fin_on_a_floor(0.3);
+        let before = check(&TriMesh {
+            vertices: sc.pos.clone(),
+            faces: sc.faces.clone(),
+        });
+        assert_eq!(before.components, 1, "{before:?}");
+        // The floor's 32 rim edges, the missing square's three free edges
+        // and the fin's 19.
+        assert_eq!(before.boundary_edges, 32 + 3 + 19, "{before:?}");
+        assert_eq!(
+            run_fin(&mut sc),
+            ThinStats {
+                shells: 1,
+                refused: 0
+            }
+        );
+        let r = check(&TriMesh {
+            vertices: sc.pos.clone(),
+            faces: sc.faces.clone(),
+        });
+        // The floor keeps only its border; the fin is a closed lens of its
+        // own; nothing crosses, folds or pinches.
+        assert_eq!(r.components, 2, "{r:?}");
+        assert_eq!(r.boundary_edges, 32, "{r:?}");
+        assert_eq!(r.non_manifold_edges + r.non_manifold_vertices, 0, "{r:?}");
+        assert_eq!(r.inconsistent_orientation_edges, 0, "{r:?}");
+        assert_eq!(r.degenerate_faces + r.self_intersecting_edges, 0, "{r:?}");
+        // The floor's faces all lie in z = 0 and cover its 64 squares.
+        let floor: Vec<&[u32; 3]> = sc
+            .faces
+            .iter()
+            .filter(|t| t.iter().all(|&v| sc.pos[v as usize][2] == 0.0))
+            .collect();
+        let area: f64 = floor
+            .iter()
+            .map(|t| {
+                let p = t.map(|v| sc.pos[v as usize]);
+                0.5 * cross(sub(p[1], p[0]), sub(p[2], p[0]))[2]
+            })
+            .sum();
+        assert!((area - 64.0).abs() < 1e-9, "floor area {area}");
+        // Every fin vertex off its rim sits on one of the layers y = 4 ± h.
+        for p in &sc.pos {
+            if p[2] > 0.0 {
+                let off = (p[1] - 4.0).abs();
+                assert!(off < 1e-12 || (off - 0.3).abs() < 1e-12, "{p:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_fin_over_one_layer_or_held_along_most_of_its_rim_stays() {
+        let mut sc = fin_on_a_floor(0.05);
+        let before = (sc.pos.clone(), sc.faces.clone());
+        assert_eq!(run_fin(&mut sc), ThinStats::default());
+        assert_eq!((sc.pos.clone(), sc.faces.clone()), before);
+        // Two layers, but the fin's top joined to a ceiling two squares
+        // deep along its whole length: held along 7 + 1 (the stem), its
+        // rim (6 + 2 + 2 + 2) is shorter than twice that: a wall.
+        let mut sc = fin_on_a_floor(0.3);
+        let top: Vec<u32> = (0..8).map(|i| 81 + i + 16).collect();
+        let n = sc.pos.len() as u32;
+        for y in [5.0, 6.0] {
+            for i in 0..8 {
+                sc.pos.push([i as f64, y, 3.0]);
+            }
+        }
+        sc.kinds.resize(sc.pos.len(), VertexKind::Smooth);
+        sc.offset.resize(sc.pos.len(), Some(0.0));
+        let row = |r: u32, i: u32| {
+            if r == 0 {
+                top[i as usize]
+            } else {
+                n + 8 * (r - 1) + i
+            }
+        };
+        for r in 0..2 {
+            for i in 0..7u32 {
+                sc.faces.push([row(r, i + 1), row(r, i), row(r + 1, i)]);
+                sc.faces
+                    .push([row(r, i + 1), row(r + 1, i), row(r + 1, i + 1)]);
+            }
+        }
+        let before = (sc.pos.clone(), sc.faces.clone());
+        assert_eq!(run_fin(&mut sc), ThinStats::default());
+        assert_eq!((sc.pos.clone(), sc.faces.clone()), before);
     }
 
     /// The sheet of [`sheet`] with a vertical triangle standing over its

@@ -1041,6 +1041,7 @@ fn close_thin_at_seams(
                 is_seam: &is_seam,
                 layer: &layer,
             }),
+            cons: None,
         },
         rho,
         None,
