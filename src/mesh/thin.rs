@@ -159,6 +159,7 @@ pub(crate) fn close_thin_sheets(mut m: ThinMesh, rho: f64, clip: Option<&Bounds3
     let mut roots: Vec<u32> = members.keys().copied().collect();
     roots.sort_unstable();
     let largest = members.values().map(Vec::len).max().unwrap_or(0);
+    let mut shelled: Vec<u32> = Vec::new();
     for r in roots {
         let fs = &members[&r];
         if fs.len() == largest {
@@ -180,13 +181,23 @@ pub(crate) fn close_thin_sheets(mut m: ThinMesh, rho: f64, clip: Option<&Bounds3
             });
         // A shell that crosses a sheet nearby (where the piece runs under
         // the floor or into another piece) may still fit thinner.
+        let nv = m.pos.len() as u32;
         if near_clip || !THINNER.iter().any(|&k| shell(&mut m, fs, k * h, rho)) {
             st.refused += 1;
         } else {
             st.shells += 1;
+            shelled.extend(fs.iter().flat_map(|&f| m.faces[f as usize]));
+            shelled.extend(nv..m.pos.len() as u32);
         }
     }
-    detach_fins(&mut m, rho, clip, &mut st);
+    // The component maps go before the fins' own (a survey tile's mesh
+    // has millions of edges).
+    drop((edge, members, dsu));
+    // A shell made here may be a tile's half, open along its seam edges:
+    // never a fin to take off.
+    shelled.sort_unstable();
+    shelled.dedup();
+    detach_fins(&mut m, rho, clip, &shelled, &mut st);
     st
 }
 
@@ -216,13 +227,19 @@ const FIN_SHARP_DEG: f64 = 45.0;
 /// components, a region with a feature vertex near the clip box waits for
 /// the tile's seam pass, and there a region that would cut at a seam
 /// vertex stays (the copy would weld back onto it).
-fn detach_fins(m: &mut ThinMesh, rho: f64, clip: Option<&Bounds3>, st: &mut ThinStats) {
+fn detach_fins(
+    m: &mut ThinMesh,
+    rho: f64,
+    clip: Option<&Bounds3>,
+    shelled: &[u32],
+    st: &mut ThinStats,
+) {
     // Regions by their vertices, which neither a cut (it appends vertices)
     // nor a fill (it adds none) renumbers.
     let mut tried: Vec<Vec<u32>> = Vec::new();
     'again: loop {
         for (fs, vs, h) in fin_regions(m, rho) {
-            if tried.contains(&vs) {
+            if tried.contains(&vs) || vs.iter().any(|v| shelled.binary_search(v).is_ok()) {
                 continue;
             }
             tried.push(vs);
@@ -258,26 +275,15 @@ fn debris_beside(m: &ThinMesh, mine: &FastMap<u32, ()>) -> FastMap<u32, ()> {
             at.insert(v, ());
         }
     }
-    let mut ef: FastMap<u64, Vec<u32>> = FastMap::default();
-    let mut starts = Vec::new();
-    for (fi, t) in m.faces.iter().enumerate() {
-        if mine.contains_key(&(fi as u32)) {
-            continue;
-        }
-        for k in 0..3 {
-            let (a, b) = (t[k], t[(k + 1) % 3]);
-            ef.entry(key(a.min(b), a.max(b)))
-                .or_default()
-                .push(fi as u32);
-        }
-        if t.iter().any(|v| at.contains_key(v)) {
-            starts.push(fi as u32);
-        }
-    }
-    let mut seen: FastMap<u32, ()> = FastMap::default();
+    let vf = VertexFaces::new(m.pos.len(), m.faces);
+    let starts: Vec<u32> = (0..m.faces.len() as u32)
+        .filter(|f| !mine.contains_key(f))
+        .filter(|&f| m.faces[f as usize].iter().any(|v| at.contains_key(v)))
+        .collect();
+    let mut seen = vec![false; m.faces.len()];
     let mut debris: FastMap<u32, ()> = FastMap::default();
     for s in starts {
-        if seen.insert(s, ()).is_some() {
+        if std::mem::replace(&mut seen[s as usize], true) {
             continue;
         }
         let mut piece = vec![s];
@@ -287,8 +293,11 @@ fn debris_beside(m: &ThinMesh, mine: &FastMap<u32, ()>) -> FastMap<u32, ()> {
             i += 1;
             for k in 0..3 {
                 let (a, b) = (t[k], t[(k + 1) % 3]);
-                for &g in &ef[&key(a.min(b), a.max(b))] {
-                    if seen.insert(g, ()).is_none() {
+                for &g in vf.around(a) {
+                    if m.faces[g as usize].contains(&b)
+                        && !mine.contains_key(&g)
+                        && !std::mem::replace(&mut seen[g as usize], true)
+                    {
                         piece.push(g);
                     }
                 }
@@ -304,6 +313,52 @@ fn debris_beside(m: &ThinMesh, mine: &FastMap<u32, ()>) -> FastMap<u32, ()> {
         }
     }
     debris
+}
+
+/// The faces around each vertex, in one flat list (4 bytes a corner).
+struct VertexFaces {
+    start: Vec<u32>,
+    faces: Vec<u32>,
+}
+
+impl VertexFaces {
+    fn new(nv: usize, tris: &[[u32; 3]]) -> VertexFaces {
+        let mut start = vec![0u32; nv + 1];
+        for &v in tris.iter().flatten() {
+            start[v as usize + 1] += 1;
+        }
+        for i in 0..nv {
+            start[i + 1] += start[i];
+        }
+        let mut at = start.clone();
+        let mut faces = vec![0u32; 3 * tris.len()];
+        for (f, t) in tris.iter().enumerate() {
+            for &v in t {
+                faces[at[v as usize] as usize] = f as u32;
+                at[v as usize] += 1;
+            }
+        }
+        VertexFaces { start, faces }
+    }
+
+    fn around(&self, v: u32) -> &[u32] {
+        &self.faces[self.start[v as usize] as usize..self.start[v as usize + 1] as usize]
+    }
+
+    /// How many faces hold edge a–b, and the first two.
+    fn on_edge(&self, tris: &[[u32; 3]], a: u32, b: u32) -> (usize, [u32; 2]) {
+        let mut n = 0;
+        let mut e = [u32::MAX; 2];
+        for &g in self.around(a) {
+            if tris[g as usize].contains(&b) {
+                if n < 2 {
+                    e[n] = g;
+                }
+                n += 1;
+            }
+        }
+        (n, e)
+    }
 }
 
 /// Is `p` within [`super::repair::CLIP_MARGIN`] ρ of the faces of `c`?
@@ -332,33 +387,28 @@ fn fin_regions(m: &ThinMesh, rho: f64) -> Vec<(Vec<u32>, Vec<u32>, f64)> {
     {
         return Vec::new();
     }
-    // Faces per undirected edge; components.
-    let mut ef: FastMap<u64, Vec<u32>> = FastMap::default();
+    // Faces per vertex (4 bytes a corner: tiles of a large survey hold
+    // millions of faces); components.
+    let vf = VertexFaces::new(m.pos.len(), m.faces);
     let mut dsu = Dsu::new(nf);
     for (fi, t) in m.faces.iter().enumerate() {
         for k in 0..3 {
-            let (a, b) = (t[k], t[(k + 1) % 3]);
-            let e = ef.entry(key(a.min(b), a.max(b))).or_default();
-            if let Some(&g) = e.first() {
+            let (n, e) = vf.on_edge(m.faces, t[k], t[(k + 1) % 3]);
+            for &g in &e[..n.min(2)] {
                 dsu.union(g, fi as u32);
             }
-            e.push(fi as u32);
         }
     }
     let mut comp_size: FastMap<u32, usize> = FastMap::default();
     for fi in 0..nf as u32 {
         *comp_size.entry(dsu.find(fi)).or_insert(0) += 1;
     }
-    let normal: Vec<Option<V3>> = m
-        .faces
-        .iter()
-        .map(|t| {
-            let p = t.map(|v| m.pos[v as usize]);
-            normalize(cross(sub(p[1], p[0]), sub(p[2], p[0])))
-        })
-        .collect();
+    let normal = |f: u32| {
+        let p = m.faces[f as usize].map(|v| m.pos[v as usize]);
+        normalize(cross(sub(p[1], p[0]), sub(p[2], p[0])))
+    };
     let cos_sharp = FIN_SHARP_DEG.to_radians().cos();
-    let smooth = |f: u32, g: u32| match (normal[f as usize], normal[g as usize]) {
+    let smooth = |f: u32, g: u32| match (normal(f), normal(g)) {
         (Some(a), Some(b)) => dot(a, b) > cos_sharp,
         _ => true,
     };
@@ -379,12 +429,11 @@ fn fin_regions(m: &ThinMesh, rho: f64) -> Vec<(Vec<u32>, Vec<u32>, f64)> {
             let t = m.faces[f as usize];
             i += 1;
             for k in 0..3 {
-                let (a, b) = (t[k], t[(k + 1) % 3]);
-                let e = &ef[&key(a.min(b), a.max(b))];
-                if e.len() != 2 {
+                let (n, e) = vf.on_edge(m.faces, t[k], t[(k + 1) % 3]);
+                if n != 2 {
                     continue;
                 }
-                for &g in e {
+                for g in e {
                     if piece[g as usize] == u32::MAX && smooth(f, g) {
                         piece[g as usize] = seed as u32;
                         fs.push(g);
@@ -404,11 +453,13 @@ fn fin_regions(m: &ThinMesh, rho: f64) -> Vec<(Vec<u32>, Vec<u32>, f64)> {
     // Regions: two-layer pieces joined where they meet (a fin folded
     // sharper than the bound is one fin).
     let mut joined = Dsu::new(nf);
-    for e in ef.values() {
-        if let [f, g] = e[..] {
-            let (pf, pg) = (piece[f as usize], piece[g as usize]);
-            if pf != pg && two.contains_key(&pf) && two.contains_key(&pg) {
-                joined.union(pf, pg);
+    for t in m.faces.iter() {
+        for k in 0..3 {
+            if let (2, [f, g]) = vf.on_edge(m.faces, t[k], t[(k + 1) % 3]) {
+                let (pf, pg) = (piece[f as usize], piece[g as usize]);
+                if pf != pg && two.contains_key(&pf) && two.contains_key(&pg) {
+                    joined.union(pf, pg);
+                }
             }
         }
     }
@@ -440,11 +491,11 @@ fn fin_regions(m: &ThinMesh, rho: f64) -> Vec<(Vec<u32>, Vec<u32>, f64)> {
             let t = m.faces[f as usize];
             for k in 0..3 {
                 let (a, b) = (t[k], t[(k + 1) % 3]);
-                let e = &ef[&key(a.min(b), a.max(b))];
+                let (n, e) = vf.on_edge(m.faces, a, b);
                 let len = dist(m.pos[a as usize], m.pos[b as usize]);
-                if e.len() == 1 && !seam_edge(a, b) {
+                if n == 1 && !seam_edge(a, b) {
                     rim += len;
-                } else if e.iter().any(|&g| !inside(g)) {
+                } else if n > 2 || e[..n].iter().any(|&g| !inside(g)) {
                     attached += len;
                 }
             }
