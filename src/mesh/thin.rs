@@ -1251,6 +1251,54 @@ mod tests {
         assert_eq!((sc.pos.clone(), sc.faces.clone()), before);
     }
 
+    #[test]
+    fn small_pieces_a_cut_leaves_hanging_go_with_the_fin_unless_on_a_seam() {
+        // The fin of `fin_on_a_floor` with a flap of two faces on its end
+        // (x = 7, turned 90° into y > 4): cut off the fin, the flap would
+        // hang alone; the floor is no debris.
+        let mut sc = fin_on_a_floor(0.3);
+        let nfin = 81u32;
+        let (top, bottom) = (nfin + 7 + 8, nfin + 7);
+        let n = sc.pos.len() as u32;
+        sc.pos.push([7.0, 5.0, 1.0]);
+        sc.pos.push([7.0, 5.0, 2.0]);
+        sc.kinds.resize(sc.pos.len(), VertexKind::Smooth);
+        sc.offset.resize(sc.pos.len(), Some(0.0));
+        sc.faces.push([bottom, n, n + 1]);
+        sc.faces.push([bottom, n + 1, top]);
+        let nf = sc.faces.len() as u32;
+        let fin: FastMap<u32, ()> = (0..nf - 2)
+            .filter(|&f| sc.faces[f as usize].iter().any(|&v| v >= nfin))
+            .filter(|&f| !sc.faces[f as usize].contains(&n))
+            .map(|f| (f, ()))
+            .collect();
+        assert_eq!(fin.len(), 28 + 2);
+        let debris = |is_seam: &[bool]| {
+            let layer = std::collections::HashMap::new();
+            let m = ThinMesh {
+                pos: &mut sc.pos.clone(),
+                kinds: &mut sc.kinds.clone(),
+                faces: &mut sc.faces.clone(),
+                copied_from: &mut Vec::new(),
+                offset: &sc.offset,
+                seams: Some(Seams {
+                    is_seam,
+                    layer: &layer,
+                }),
+                cons: None,
+            };
+            let mut d: Vec<u32> = debris_beside(&m, &fin).into_keys().collect();
+            d.sort_unstable();
+            d
+        };
+        let mut is_seam = vec![false; sc.pos.len()];
+        assert_eq!(debris(&is_seam), vec![nf - 2, nf - 1]);
+        // A flap holding a seam vertex is the tile's part of something
+        // the neighbour tile goes on with: it stays.
+        is_seam[n as usize] = true;
+        assert!(debris(&is_seam).is_empty());
+    }
+
     /// The sheet of [`sheet`] with a vertical triangle standing over its
     /// middle from `z0` to 2 above it (clear of the sheet, a component of
     /// its own that reads as one layer), the stage run with offset 0.3.
