@@ -55,11 +55,11 @@
 //! read two layers (median), whose open rim is at least twice as long as
 //! its joins to the rest, is cut off, closed as a shell whose rim runs
 //! along the cut, and the opening it leaves in the sheet is closed by the
-//! repair, or nothing is done.
+//! repair, or nothing is done (also where a vertex would be left pinched).
 
 use super::front::VertexKind;
 use super::grid::{key, FastMap};
-use super::topology::{self_intersecting_edges, Dsu};
+use super::topology::{pinched_vertex_count, self_intersecting_edges, Dsu};
 use super::vec3::*;
 use crate::geom::{Bounds3, LineKind, TriMesh};
 
@@ -215,18 +215,23 @@ const FIN_SHARP_DEG: f64 = 45.0;
 /// Two-layer fins grown onto a bigger open component: where the front
 /// reached the fin's foot from the sheet beside it (the floor at the open
 /// end of a slot), the fin is part of that sheet and its rim a loop of the
-/// sheet's, which no shell of a whole component can close. A region of
-/// the component whose faces all read two layers, of at least
-/// [`MIN_FIN_FACES`] faces, whose open rim is at least
-/// [`MIN_RIM_PER_ATTACHMENT`] times its attachment, is cut off (the
-/// vertices it shares with the rest get copies), closed as a shell whose
-/// rim runs along the cut, and the opening the cut leaves in the sheet is
-/// filled by the repair's fill ([`super::repair::fill_seam_gaps`]). All of
-/// it or nothing: a region whose shell crosses a face, or whose opening the
-/// fill cannot close, stays as it was (counted refused). As for whole
-/// components, a region with a feature vertex near the clip box waits for
-/// the tile's seam pass, and there a region that would cut at a seam
-/// vertex stays (the copy would weld back onto it).
+/// sheet's, which no shell of a whole component can close. A region (see
+/// [`fin_regions`]: pieces between sharp edges whose vertices read two
+/// layers by their median) of at least [`MIN_FIN_FACES`] faces, whose
+/// open rim is at least [`MIN_RIM_PER_ATTACHMENT`] times its attachment,
+/// is cut off (the vertices it shares with the rest get copies; pieces the
+/// cut would leave hanging go with it, [`debris_beside`]), closed as a
+/// shell whose rim runs along the cut, and the opening the cut leaves in
+/// the sheet is closed: by the mesher's whole repair in its own pass
+/// (`cons` given), by the fill of the seam gaps
+/// ([`super::repair::fill_seam_gaps`]) in a tile's seam pass. All of it
+/// or nothing: a region whose shell crosses a face, whose opening stays
+/// open, or whose cut leaves a vertex with two fans stays as it was
+/// (counted refused). As for whole components, a region with a feature
+/// vertex near the clip box waits for the tile's seam pass, and there a
+/// region that would cut at a seam vertex stays (the copy would weld back
+/// onto it). Shells made of whole components before (`shelled`, their
+/// vertices, sorted) are left alone.
 fn detach_fins(
     m: &mut ThinMesh,
     rho: f64,
@@ -602,6 +607,11 @@ fn detach(m: &mut ThinMesh, fs: &[u32], h: f64, rho: f64, clip: Option<&Bounds3>
         }
     }
     if super::repair::hole_loops_through(&faces, &cut).is_none_or(|l| !l.is_empty()) {
+        return false;
+    }
+    // The mesher splits pinched vertices before this stage; a cut and its
+    // fill must not make one (a building scan's fin left two).
+    if pinched_vertex_count(pos.len(), &faces) > pinched_vertex_count(m.pos.len(), m.faces) {
         return false;
     }
     *m.pos = pos;

@@ -260,7 +260,7 @@ pub fn check(mesh: &TriMesh) -> TopologyReport {
         .filter(|&v| referenced[v as usize] && cdsu.find(v) == v)
         .count();
 
-    r.non_manifold_vertices = count_non_manifold_vertices(mesh, &valid);
+    r.non_manifold_vertices = count_non_manifold_vertices(nv, &mesh.faces, &valid);
     r.euler = r.referenced_vertices as i64 - r.edges as i64 + r.faces as i64;
     r.watertight = r.boundary_edges == 0 && r.non_manifold_edges == 0;
     let mut edge_list: Vec<(u32, u32)> = edges.into_keys().collect();
@@ -610,13 +610,18 @@ pub(crate) fn segment_crosses_triangle(
     bu > eps && bv > eps && bw > eps
 }
 
+/// Vertices of the faces `faces` (over `nv` vertices) whose faces form
+/// more than one fan (see [`check`]).
+pub(crate) fn pinched_vertex_count(nv: usize, faces: &[[u32; 3]]) -> usize {
+    count_non_manifold_vertices(nv, faces, &vec![true; faces.len()])
+}
+
 /// A vertex is manifold when its incident faces, linked through the edges
 /// they share at that vertex, form a single fan.
-fn count_non_manifold_vertices(mesh: &TriMesh, valid: &[bool]) -> usize {
-    let nv = mesh.vertices.len();
+fn count_non_manifold_vertices(nv: usize, faces: &[[u32; 3]], valid: &[bool]) -> usize {
     // CSR vertex → incident faces.
     let mut start = vec![0u32; nv + 1];
-    for (f, ok) in mesh.faces.iter().zip(valid) {
+    for (f, ok) in faces.iter().zip(valid) {
         if *ok {
             for &v in f {
                 start[v as usize + 1] += 1;
@@ -628,7 +633,7 @@ fn count_non_manifold_vertices(mesh: &TriMesh, valid: &[bool]) -> usize {
     }
     let mut fill = start.clone();
     let mut inc = vec![0u32; start[nv] as usize];
-    for (fi, (f, ok)) in mesh.faces.iter().zip(valid).enumerate() {
+    for (fi, (f, ok)) in faces.iter().zip(valid).enumerate() {
         if *ok {
             for &v in f {
                 inc[fill[v as usize] as usize] = fi as u32;
@@ -650,7 +655,7 @@ fn count_non_manifold_vertices(mesh: &TriMesh, valid: &[bool]) -> usize {
         local.extend(0..fs.len() as u32);
         seen.clear();
         for (k, &fi) in fs.iter().enumerate() {
-            let f = mesh.faces[fi as usize];
+            let f = faces[fi as usize];
             for &x in &f {
                 if x as usize == v {
                     continue;
