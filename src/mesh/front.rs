@@ -151,9 +151,9 @@ pub struct MeshStats {
     /// Smooth vertices beside crease chains moved by the relaxation that
     /// follows the repair.
     pub relaxed_vertices: usize,
-    /// Open components that read as two layers of data closer than ρ and
-    /// were closed into thin shells, and those left open (see
-    /// [`super::thin`]).
+    /// Open components (and fins grown onto bigger ones) that read as two
+    /// layers of data closer than ρ and were closed into thin shells, and
+    /// those left open (see [`super::thin`]).
     pub thin_shells: usize,
     pub thin_refused: usize,
 }

@@ -78,10 +78,12 @@ const THINNER: [f64; 3] = [1.0, 0.5, 0.25];
 /// What [`close_thin_sheets`] did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub(crate) struct ThinStats {
-    /// Components closed into shells.
+    /// Components closed into shells, and fins cut off a bigger component
+    /// and closed ([`detach_fins`]).
     pub shells: usize,
-    /// Components that read as two layers but stayed open (a seam curve
-    /// near, or a shell that would cross a face nearby).
+    /// Components and fins that read as two layers but stayed open (a
+    /// seam curve near, a shell that would cross a face nearby, an
+    /// opening the repair could not close).
     pub refused: usize,
 }
 
