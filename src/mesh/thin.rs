@@ -59,7 +59,7 @@
 
 use super::front::VertexKind;
 use super::grid::{key, FastMap};
-use super::topology::{pinched_vertex_count, self_intersecting_edges, Dsu};
+use super::topology::{pinched_vertex_count, self_intersecting_edges, Dsu, VertexFaces};
 use super::vec3::*;
 use crate::geom::{Bounds3, LineKind, TriMesh};
 
@@ -300,7 +300,7 @@ fn debris_beside(m: &ThinMesh, mine: &FastMap<u32, ()>) -> FastMap<u32, ()> {
             i += 1;
             for k in 0..3 {
                 let (a, b) = (t[k], t[(k + 1) % 3]);
-                for &g in vf.around(a) {
+                for &g in vf.around(a as usize) {
                     if m.faces[g as usize].contains(&b)
                         && !mine.contains_key(&g)
                         && !std::mem::replace(&mut seen[g as usize], true)
@@ -320,52 +320,6 @@ fn debris_beside(m: &ThinMesh, mine: &FastMap<u32, ()>) -> FastMap<u32, ()> {
         }
     }
     debris
-}
-
-/// The faces around each vertex, in one flat list (4 bytes a corner).
-struct VertexFaces {
-    start: Vec<u32>,
-    faces: Vec<u32>,
-}
-
-impl VertexFaces {
-    fn new(nv: usize, tris: &[[u32; 3]]) -> VertexFaces {
-        let mut start = vec![0u32; nv + 1];
-        for &v in tris.iter().flatten() {
-            start[v as usize + 1] += 1;
-        }
-        for i in 0..nv {
-            start[i + 1] += start[i];
-        }
-        let mut at = start.clone();
-        let mut faces = vec![0u32; 3 * tris.len()];
-        for (f, t) in tris.iter().enumerate() {
-            for &v in t {
-                faces[at[v as usize] as usize] = f as u32;
-                at[v as usize] += 1;
-            }
-        }
-        VertexFaces { start, faces }
-    }
-
-    fn around(&self, v: u32) -> &[u32] {
-        &self.faces[self.start[v as usize] as usize..self.start[v as usize + 1] as usize]
-    }
-
-    /// How many faces hold edge a–b, and the first two.
-    fn on_edge(&self, tris: &[[u32; 3]], a: u32, b: u32) -> (usize, [u32; 2]) {
-        let mut n = 0;
-        let mut e = [u32::MAX; 2];
-        for &g in self.around(a) {
-            if tris[g as usize].contains(&b) {
-                if n < 2 {
-                    e[n] = g;
-                }
-                n += 1;
-            }
-        }
-        (n, e)
-    }
 }
 
 /// Is `p` within [`super::repair::CLIP_MARGIN`] ρ of the faces of `c`?

@@ -348,56 +348,14 @@ pub fn split_pinched_vertices(
     nv: usize,
     mut copy: impl FnMut(u32, usize) -> u32,
 ) -> usize {
-    // Vertex → incident faces (CSR).
-    let mut start = vec![0u32; nv + 1];
-    for f in faces.iter() {
-        for &v in f {
-            start[v as usize + 1] += 1;
-        }
-    }
-    for i in 0..nv {
-        start[i + 1] += start[i];
-    }
-    let mut fill = start.clone();
-    let mut inc = vec![0u32; start[nv] as usize];
-    for (fi, f) in faces.iter().enumerate() {
-        for &v in f {
-            inc[fill[v as usize] as usize] = fi as u32;
-            fill[v as usize] += 1;
-        }
-    }
-    fn root(p: &mut [usize], mut x: usize) -> usize {
-        while p[x] != x {
-            p[x] = p[p[x]];
-            x = p[x];
-        }
-        x
-    }
+    let vf = VertexFaces::new(nv, faces);
     let mut copies = 0;
     for v in 0..nv as u32 {
-        let fs = &inc[start[v as usize] as usize..start[v as usize + 1] as usize];
+        let fs = vf.around(v as usize);
         if fs.len() < 2 {
             continue;
         }
-        // Union the faces around v through the other vertex of each edge at v.
-        let mut parent: Vec<usize> = (0..fs.len()).collect();
-        let mut by_other: HashMap<u32, usize> = HashMap::new();
-        for (k, &fi) in fs.iter().enumerate() {
-            for &x in &faces[fi as usize] {
-                if x == v {
-                    continue;
-                }
-                if let Some(&j) = by_other.get(&x) {
-                    let (a, b) = (root(&mut parent, k), root(&mut parent, j));
-                    if a != b {
-                        parent[a.max(b)] = a.min(b);
-                    }
-                } else {
-                    by_other.insert(x, k);
-                }
-            }
-        }
-        let label: Vec<usize> = (0..fs.len()).map(|k| root(&mut parent, k)).collect();
+        let label = fan_labels(v, fs, |fi| faces[fi as usize]);
         let roots: Vec<usize> = (0..fs.len()).filter(|&k| label[k] == k).collect();
         for &r in roots.iter().skip(1) {
             let moved = label.iter().filter(|&&l| l == r).count();
@@ -619,72 +577,124 @@ pub(crate) fn pinched_vertex_count(nv: usize, faces: &[[u32; 3]]) -> usize {
 /// A vertex is manifold when its incident faces, linked through the edges
 /// they share at that vertex, form a single fan.
 fn count_non_manifold_vertices(nv: usize, faces: &[[u32; 3]], valid: &[bool]) -> usize {
-    // CSR vertex → incident faces.
-    let mut start = vec![0u32; nv + 1];
-    for (f, ok) in faces.iter().zip(valid) {
-        if *ok {
-            for &v in f {
-                start[v as usize + 1] += 1;
+    let vf = VertexFaces::build(nv, faces, |f| valid[f], |v| Some(v as usize));
+    (0..nv)
+        .filter(|&v| {
+            let fs = vf.around(v);
+            fs.len() > 1 && {
+                let label = fan_labels(v as u32, fs, |fi| faces[fi as usize]);
+                (0..fs.len()).any(|k| label[k] != 0)
             }
-        }
+        })
+        .count()
+}
+
+/// The faces around each vertex in one flat list (CSR, 4 bytes a corner;
+/// a face that repeats a vertex is listed once per occurrence). Shared by
+/// the pinch split and count here, the thin-shell pass and the weld.
+pub(crate) struct VertexFaces {
+    start: Vec<u32>,
+    faces: Vec<u32>,
+}
+
+impl VertexFaces {
+    /// Every face of `tris`, around vertices `0..nv`.
+    pub(crate) fn new(nv: usize, tris: &[[u32; 3]]) -> VertexFaces {
+        VertexFaces::build(nv, tris, |_| true, |v| Some(v as usize))
     }
-    for i in 0..nv {
-        start[i + 1] += start[i];
-    }
-    let mut fill = start.clone();
-    let mut inc = vec![0u32; start[nv] as usize];
-    for (fi, (f, ok)) in faces.iter().zip(valid).enumerate() {
-        if *ok {
-            for &v in f {
-                inc[fill[v as usize] as usize] = fi as u32;
-                fill[v as usize] += 1;
-            }
-        }
-    }
-    let mut count = 0;
-    let mut local: Vec<u32> = Vec::new();
-    let mut seen: HashMap<u32, usize> = HashMap::new();
-    for v in 0..nv {
-        let fs = &inc[start[v] as usize..start[v + 1] as usize];
-        if fs.len() <= 1 {
-            continue;
-        }
-        // Local union-find over this vertex's faces, joined by the opposite
-        // vertex of each edge at v.
-        local.clear();
-        local.extend(0..fs.len() as u32);
-        seen.clear();
-        for (k, &fi) in fs.iter().enumerate() {
-            let f = faces[fi as usize];
-            for &x in &f {
-                if x as usize == v {
-                    continue;
-                }
-                match seen.get(&x) {
-                    Some(&j) => {
-                        let (mut a, mut b) = (k as u32, j as u32);
-                        while local[a as usize] != a {
-                            a = local[a as usize];
-                        }
-                        while local[b as usize] != b {
-                            b = local[b as usize];
-                        }
-                        if a != b {
-                            local[a.max(b) as usize] = a.min(b);
-                        }
-                    }
-                    None => {
-                        seen.insert(x, k);
-                    }
+
+    /// The faces `keep` accepts, around the vertices `slot` maps to `0..n`
+    /// (others are left out).
+    pub(crate) fn build(
+        n: usize,
+        tris: &[[u32; 3]],
+        keep: impl Fn(usize) -> bool,
+        slot: impl Fn(u32) -> Option<usize>,
+    ) -> VertexFaces {
+        let mut start = vec![0u32; n + 1];
+        for (f, t) in tris.iter().enumerate() {
+            if keep(f) {
+                for l in t.iter().filter_map(|&v| slot(v)) {
+                    start[l + 1] += 1;
                 }
             }
         }
-        let roots = (0..fs.len()).filter(|&k| local[k] == k as u32).count();
-        if roots > 1 {
-            count += 1;
+        for i in 0..n {
+            start[i + 1] += start[i];
+        }
+        let mut at = start.clone();
+        let mut faces = vec![0u32; start[n] as usize];
+        for (f, t) in tris.iter().enumerate() {
+            if keep(f) {
+                for l in t.iter().filter_map(|&v| slot(v)) {
+                    faces[at[l] as usize] = f as u32;
+                    at[l] += 1;
+                }
+            }
+        }
+        VertexFaces { start, faces }
+    }
+
+    /// The faces around slot `l`, in face order.
+    pub(crate) fn around(&self, l: usize) -> &[u32] {
+        &self.faces[self.start[l] as usize..self.start[l + 1] as usize]
+    }
+
+    /// How many faces of `tris` hold edge a–b (vertex ids are slots), and
+    /// the first two.
+    pub(crate) fn on_edge(&self, tris: &[[u32; 3]], a: u32, b: u32) -> (usize, [u32; 2]) {
+        let mut n = 0;
+        let mut e = [u32::MAX; 2];
+        for &g in self.around(a as usize) {
+            if tris[g as usize].contains(&b) {
+                if n < 2 {
+                    e[n] = g;
+                }
+                n += 1;
+            }
+        }
+        (n, e)
+    }
+}
+
+/// The fans of the faces `around` vertex `v` (`face` gives a face's
+/// vertices): faces are one fan when joined through edges at `v`. Each
+/// face's label is the position of the first face of its fan, so the
+/// first fan is labelled 0 and a vertex is pinched when any label is not.
+pub(crate) fn fan_labels(v: u32, around: &[u32], face: impl Fn(u32) -> [u32; 3]) -> Vec<usize> {
+    fn root(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    // Faces meeting at the same other vertex share an edge at v: sort the
+    // (other vertex, face) pairs so that they sit side by side (a vertex of
+    // high valence costs k log k, not k²).
+    let mut by_other: Vec<(u32, usize)> = around
+        .iter()
+        .enumerate()
+        .flat_map(|(k, &fi)| {
+            face(fi)
+                .into_iter()
+                .filter(move |&x| x != v)
+                .map(move |x| (x, k))
+        })
+        .collect();
+    by_other.sort_unstable();
+    let mut parent: Vec<usize> = (0..around.len()).collect();
+    for w in by_other.windows(2) {
+        if w[0].0 == w[1].0 {
+            let (a, b) = (root(&mut parent, w[0].1), root(&mut parent, w[1].1));
+            if a != b {
+                // The smaller root wins, so a fan's label is its first face
+                // whatever the order of the unions.
+                parent[a.max(b)] = a.min(b);
+            }
         }
     }
-    count
+    (0..around.len()).map(|k| root(&mut parent, k)).collect()
 }
 
 fn tri_area(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {

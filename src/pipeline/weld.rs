@@ -92,7 +92,7 @@ use crate::geom::{Bounds3, FeatureSet, LineKind, TriMesh};
 use crate::io::atomic::AtomicFile;
 use crate::io::{MeshWriteOptions, MeshWriter, WriteError};
 use crate::mesh;
-use crate::mesh::topology::{Dsu, EdgeTally, EdgeUse, TopologyReport};
+use crate::mesh::topology::{fan_labels, Dsu, EdgeTally, EdgeUse, TopologyReport, VertexFaces};
 use crate::progress::Progress;
 use crate::stitch;
 use crate::tiling::Manifest;
@@ -446,69 +446,6 @@ fn local_orient(
 fn det(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
     a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
         + a[2] * (b[0] * c[1] - b[1] * c[0])
-}
-
-/// The fans of the faces around `v` (`inc`: its incident faces, one entry
-/// per occurrence of `v`, in face order): a label per entry, the lowest
-/// entry of its fan. Faces are one fan when they share another vertex (an
-/// edge at `v`), as in [`mesh::topology`].
-fn fan_labels(v: u32, inc: &[u32], face: impl Fn(u32) -> [u32; 3]) -> Vec<usize> {
-    fn root(p: &mut [usize], mut x: usize) -> usize {
-        while p[x] != x {
-            p[x] = p[p[x]];
-            x = p[x];
-        }
-        x
-    }
-    let mut parent: Vec<usize> = (0..inc.len()).collect();
-    let mut by_other: Vec<(u32, usize)> = Vec::new();
-    for (k, &fi) in inc.iter().enumerate() {
-        for x in face(fi) {
-            if x == v {
-                continue;
-            }
-            if let Some(&(_, j)) = by_other.iter().find(|(y, _)| *y == x) {
-                let (a, b) = (root(&mut parent, k), root(&mut parent, j));
-                if a != b {
-                    parent[a.max(b)] = a.min(b);
-                }
-            } else {
-                by_other.push((x, k));
-            }
-        }
-    }
-    (0..inc.len()).map(|k| root(&mut parent, k)).collect()
-}
-
-/// Vertex → incident faces (one entry per occurrence) of `faces`, for the
-/// vertices `lid` maps to `0..n`; CSR.
-fn incidence(
-    faces: &[[u32; 3]],
-    n: usize,
-    lid: impl Fn(u32) -> Option<usize>,
-) -> (Vec<u32>, Vec<u32>) {
-    let mut start = vec![0u32; n + 1];
-    for f in faces {
-        for &v in f {
-            if let Some(l) = lid(v) {
-                start[l + 1] += 1;
-            }
-        }
-    }
-    for i in 0..n {
-        start[i + 1] += start[i];
-    }
-    let mut fill = start.clone();
-    let mut inc = vec![0u32; start[n] as usize];
-    for (fi, f) in faces.iter().enumerate() {
-        for &v in f {
-            if let Some(l) = lid(v) {
-                inc[fill[l] as usize] = fi as u32;
-                fill[l] += 1;
-            }
-        }
-    }
-    (start, inc)
 }
 
 /// A vertex whose faces form several fans: the faces (global index) of
@@ -2259,11 +2196,14 @@ fn decide(
         }
         // Pinched vertices that are not seam vertices: all their faces are here.
         let n = v.global.len();
-        let (start, inc) = incidence(&v.faces, n, |l| {
-            (!v.shared[l as usize]).then_some(l as usize)
-        });
+        let vf = VertexFaces::build(
+            n,
+            &v.faces,
+            |_| true,
+            |l| (!v.shared[l as usize]).then_some(l as usize),
+        );
         for l in 0..n {
-            let fs = &inc[start[l] as usize..start[l + 1] as usize];
+            let fs = vf.around(l);
             if let Some(p) = pinch_of(l as u32, fs, |fi| v.faces[fi as usize], |fi| face_base + fi)
             {
                 pinches.push((
@@ -2835,9 +2775,14 @@ fn tile_topology(
         }
     }
     // Fans of the vertices that are not seam vertices (all faces here).
-    let (start, inc) = incidence(&lf, n, |l| sh[l as usize].is_none().then_some(l as usize));
+    let vf = VertexFaces::build(
+        n,
+        &lf,
+        |_| true,
+        |l| sh[l as usize].is_none().then_some(l as usize),
+    );
     for l in 0..n {
-        let fs = &inc[start[l] as usize..start[l + 1] as usize];
+        let fs = vf.around(l);
         if fs.len() > 1 {
             let label = fan_labels(l as u32, fs, |fi| lf[fi as usize]);
             if (0..fs.len()).filter(|&k| label[k] == k).count() > 1 {
