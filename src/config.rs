@@ -148,6 +148,13 @@ pub struct PatchConfig {
     /// Seed for every random choice (RANSAC), combined with tile and patch
     /// ids. Default 0.
     pub seed: u64,
+    /// Points with fewer than `outlier_neighbours` others within this many
+    /// median nearest-neighbour spacings are dropped before the graph is
+    /// built (scattered returns: see `patch::outliers`). 0 keeps every
+    /// point. Default 6.
+    pub outlier_radius: f64,
+    /// See `outlier_radius`; 0 keeps every point. Default 4.
+    pub outlier_neighbours: usize,
 }
 
 impl Default for PatchConfig {
@@ -158,6 +165,8 @@ impl Default for PatchConfig {
             sigma_noise_factor: 10.0,
             connect_radius: 2.0,
             seed: 0,
+            outlier_radius: 6.0,
+            outlier_neighbours: 4,
         }
     }
 }
@@ -506,6 +515,13 @@ impl Config {
                 field: "patch.sigma_noise_factor",
                 value: self.patch.sigma_noise_factor.to_string(),
                 reason: "must be a non-negative finite number",
+            });
+        }
+        if !(self.patch.outlier_radius.is_finite() && self.patch.outlier_radius >= 0.0) {
+            return Err(ConfigError::Invalid {
+                field: "patch.outlier_radius",
+                value: self.patch.outlier_radius.to_string(),
+                reason: "must be a non-negative finite number (0 keeps every point)",
             });
         }
         positive("segment.split_ratio", self.segment.split_ratio)?;

@@ -500,6 +500,52 @@ fn auto_sigma_matches_the_in_memory_rule_and_resumes() {
     assert!(std::fs::read(tiled::tile_result_path(dir.path(), 0)).unwrap() == before);
 }
 
+#[test]
+fn tiles_drop_scattered_points_as_the_whole_input_does() {
+    // The roof and 60 points scattered 0.3–1 above it, some in the overlap
+    // of the two tiles' halos. Without the rule (checked) the tiled mesh
+    // has 7 components and a vertex 1.2 off the roof.
+    let mut pts = roof(0.04, 5);
+    let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(9);
+    for _ in 0..60 {
+        use rand::RngExt;
+        let (x, y) = (rng.random_range(0.0..4.0), rng.random_range(-1.0..1.0));
+        pts.push([x, y, 1.0 - f64::abs(y) + rng.random_range(0.3..1.0)]);
+    }
+    let mut c = tiled_util::cfg(0.3);
+    c.patch.sigma = patchgraph::config::Length::Auto;
+    let dir = tempfile::tempdir().unwrap();
+    let rec = run_tiled(&pts, dir.path(), &c, (2, 1));
+    let untiled = patchgraph::pipeline::reconstruct_points(&pts, &c, &Silent).unwrap();
+    assert_eq!(untiled.report.isolated_points, 60, "{:?}", untiled.report);
+    // The plan keeps the probe's spacing, so both tiles use one radius.
+    let (m, _) = patchgraph::tiling::Manifest::load(dir.path()).unwrap();
+    assert!(
+        m.spacing.is_some_and(|s| s > 0.01 && s < 0.04),
+        "{:?}",
+        m.spacing
+    );
+    let dropped: usize = (0..2)
+        .map(|id| {
+            tiled::read_tile_result(&tiled::tile_result_path(dir.path(), id))
+                .unwrap()
+                .stats
+                .isolated_points
+        })
+        .sum();
+    // Each outlier goes in every tile whose core or halo holds it.
+    assert!(dropped >= 60, "{dropped}");
+    // No scrap of mesh above the roof: every vertex within 2 cm of it.
+    let worst = rec
+        .mesh
+        .vertices
+        .iter()
+        .map(|p| (p[2] - (1.0 - p[1].abs())).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 0.02, "a vertex {worst} off the roof");
+    assert_eq!(topology::check(&rec.mesh).components, 1);
+}
+
 /// RMS height error, against the true roof z = 1 − |y|, of the stitched
 /// patches' LSFs at their centres, over the patches away from the ridge and
 /// the roof's outer edges, split into those within 3σ of the tile border

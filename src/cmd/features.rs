@@ -56,6 +56,8 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
         .map(|p| [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]])
         .collect();
     drop(world);
+    // As `reconstruct` does, so both see the same graph.
+    let (local, _) = patchgraph::patch::outliers::drop_isolated(local, &cfg, None);
     let t_read = t0.elapsed().as_secs_f64();
     let t = Instant::now();
     let (graph, stats) = patchgraph::patch::build(&local, &cfg, cfg.patch.seed, &Silent)

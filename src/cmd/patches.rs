@@ -53,6 +53,8 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
             p[i] -= origin[i];
         }
     }
+    // As `reconstruct` does, so both see the same graph.
+    let (pts, iso) = patchgraph::patch::outliers::drop_isolated(pts, &cfg, None);
     let bars = Bars::new(global.quiet);
     let (graph, stats) = build(&pts, &cfg, cfg.patch.seed, &bars)
         .with_context(|| format!("{}: patch graph", args.input.display()))?;
@@ -62,6 +64,7 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
         let energy: Vec<f64> = stats.energy.clone();
         let v = serde_json::json!({
             "points": stats.points,
+            "isolated_points": iso.removed,
             "sigma": stats.sigma,
             "median_spacing": stats.median_spacing,
             "noise": stats.noise,

@@ -16,6 +16,7 @@ pub mod fit;
 mod grid;
 pub mod init;
 pub mod optimize;
+pub mod outliers;
 pub mod ransac;
 pub mod render;
 pub mod segment;

@@ -34,6 +34,9 @@ pub struct Reconstruction {
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct RunReport {
     pub input_points: usize,
+    /// Input points dropped as isolated before the graph was built
+    /// ([`crate::patch::outliers`]).
+    pub isolated_points: usize,
     /// The world point subtracted before any geometry (tile-local frame).
     pub origin: [f64; 3],
     pub sigma: f64,
@@ -69,6 +72,7 @@ pub struct RunReport {
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct StageSeconds {
     pub read: f64,
+    /// The isolated-point rule and the patch graph's initialisation.
     pub init: f64,
     pub segment: f64,
     pub optimize: f64,
@@ -107,6 +111,11 @@ pub fn reconstruct_points(
         .map(|p| [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]])
         .collect();
 
+    let t = Instant::now();
+    progress.start("outliers", None);
+    let (local, iso) = patch::outliers::drop_isolated(local, cfg, None);
+    progress.finish("outliers");
+    let outliers_s = t.elapsed().as_secs_f64();
     let (graph, ps) = patch::build(&local, cfg, cfg.patch.seed, progress)?;
 
     let t = Instant::now();
@@ -120,6 +129,7 @@ pub fn reconstruct_points(
 
     let report = RunReport {
         input_points: points_world.len(),
+        isolated_points: iso.removed,
         origin,
         sigma: ps.sigma,
         noise: ps.noise,
@@ -152,7 +162,7 @@ pub fn reconstruct_points(
         open_front_edges: m.stats.open_edges,
         thin_shells: m.stats.thin_shells,
         seconds: StageSeconds {
-            init: ps.init_seconds,
+            init: outliers_s + ps.init_seconds,
             segment: ps.segment_seconds,
             optimize: ps.optimize_seconds,
             features: features_s,

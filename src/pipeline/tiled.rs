@@ -195,6 +195,10 @@ pub struct LineRecord {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct TileStats {
     pub points: usize,
+    /// Points of the tile (core and halo) dropped as isolated
+    /// ([`crate::patch::outliers`]); `core_points` counts those kept.
+    #[serde(default)]
+    pub isolated_points: usize,
     pub core_points: usize,
     /// Patches of the whole tile graph (core and halo).
     pub patches_built: usize,
@@ -412,12 +416,22 @@ fn compute_tile(
     cfg: &Config,
     progress: &dyn Progress,
 ) -> crate::Result<TileResult> {
-    let tp = tiling::read_tile(work, id)?;
+    let mut tp = tiling::read_tile(work, id)?;
     let frame_origin = work_frame_origin(m);
     let shift = [0, 1, 2].map(|a| tp.origin[a] - frame_origin[a]);
     // Every tile uses the plan's σ so patches agree across borders.
     let mut cfg = cfg.clone();
     cfg.patch.sigma = Length::Value(m.sigma);
+    // Isolated points, by the plan's spacing when it has one: at the
+    // defaults the rule's ball (6 spacings) is far inside the halo (2σ or
+    // more, σ ≥ 8 spacings), so a core point is judged on all of its
+    // neighbours and every tile keeps or drops it as the whole input would.
+    let points_read = tp.len();
+    let (keep, iso) = patch::outliers::isolated_mask(&tp.points_local, &cfg, m.spacing);
+    if iso.removed > 0 {
+        tp.retain(&keep);
+    }
+    drop(keep);
     let core_points = tp.is_core.iter().filter(|&&c| c).count();
     let mut out = TileResult {
         format: TILE_FORMAT.into(),
@@ -434,7 +448,8 @@ fn compute_tile(
         halo_lines: Vec::new(),
         corners: Vec::new(),
         stats: TileStats {
-            points: tp.len(),
+            points: points_read,
+            isolated_points: iso.removed,
             core_points,
             ..TileStats::default()
         },

@@ -97,6 +97,12 @@ pub struct Manifest {
     pub crs: Option<Crs>,
     pub sigma: f64,
     pub sigma_source: String,
+    /// The median nearest-neighbour spacing measured with a probed σ; the
+    /// tiles scale the isolated-point rule by it
+    /// ([`crate::patch::outliers`]). Absent otherwise: each tile measures
+    /// its own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spacing: Option<f64>,
     pub halo: f64,
     pub max_tile_points: u64,
     /// `"kd"` (refined from the density grid) or `"regular NxM"`.

@@ -63,6 +63,10 @@ pub struct PlanOptions {
     /// [`plan_work_dir`] fills it in, [`plan`] falls back to the density
     /// rule without it.
     pub sigma_probe: Option<f64>,
+    /// The median nearest-neighbour spacing the probe measured, kept in
+    /// the manifest with a probed σ so every tile drops isolated points by
+    /// one radius ([`crate::patch::outliers`]).
+    pub spacing_probe: Option<f64>,
 }
 
 /// What plan reports before any heavy work.
@@ -467,6 +471,11 @@ pub fn plan(
         crs,
         sigma,
         sigma_source: sigma_source.into(),
+        spacing: if sigma_source == "probe" {
+            opts.spacing_probe
+        } else {
+            None
+        },
         halo,
         max_tile_points: budget,
         layout: layout_name.clone(),
@@ -617,8 +626,10 @@ pub fn plan_work_dir(
         let ropts = ReadOptions {
             classes: cfg.input.classes.clone(),
         };
-        opts.sigma_probe =
+        let probe =
             super::probe::probe_sigma(&paths, open, &ropts, &scan_result.grid, cfg, progress)?;
+        opts.sigma_probe = probe.map(|p| p.sigma);
+        opts.spacing_probe = probe.and_then(|p| p.spacing);
     }
     let opts = &opts;
     let (manifest, summary) = plan(&scan_result, cfg, opts)?;

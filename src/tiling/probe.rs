@@ -91,7 +91,7 @@ pub fn probe_sigma(
     grid: &DensityGrid,
     cfg: &Config,
     progress: &dyn Progress,
-) -> Result<Option<f64>, TilingError> {
+) -> Result<Option<Probe>, TilingError> {
     let Some(w) = probe_window(grid) else {
         return Ok(None);
     };
@@ -123,10 +123,26 @@ pub fn probe_sigma(
     if kept.len() < PROBE_MIN_POINTS {
         return Ok(None);
     }
+    // The in-memory rule drops isolated points before σ: so does the probe,
+    // and it keeps the spacing it scaled by for the tiles to share.
+    let (kept, iso) = crate::patch::outliers::drop_isolated(kept, cfg, None);
     let index = KdIndex::new(&kept);
     Ok(crate::patch::init::choose_sigma(&kept, &index, cfg)
         .ok()
-        .map(|(s, _)| s))
+        .map(|(s, m)| Probe {
+            sigma: s,
+            spacing: (iso.spacing > 0.0).then_some(iso.spacing).or(m),
+        }))
+}
+
+/// What the probe measured.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Probe {
+    /// σ by the in-memory rule.
+    pub sigma: f64,
+    /// The median nearest-neighbour spacing the isolated-point rule
+    /// scaled by (`None` when it could not be measured).
+    pub spacing: Option<f64>,
 }
 
 #[cfg(test)]

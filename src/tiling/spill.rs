@@ -445,6 +445,20 @@ impl TilePoints {
         self.points_local.is_empty()
     }
 
+    /// Keeps the points `keep` marks, with their attributes, in order.
+    pub fn retain(&mut self, keep: &[bool]) {
+        fn sieve<T: Copy>(v: &mut Vec<T>, keep: &[bool]) {
+            if v.len() == keep.len() {
+                let mut k = keep.iter();
+                v.retain(|_| k.next().copied().unwrap_or(true));
+            }
+        }
+        sieve(&mut self.points_local, keep);
+        sieve(&mut self.is_core, keep);
+        sieve(&mut self.classification, keep);
+        sieve(&mut self.normals, keep);
+    }
+
     /// Point `i` as integers from the global origin (the exact stored value).
     pub fn quantized(&self, i: usize) -> [i64; 3] {
         let p = self.points_local[i];
