@@ -69,13 +69,14 @@ pub fn isolated_mask(
     if k == 0 || factor <= 0.0 || points.len() <= k {
         return (keep, Isolated::default());
     }
-    // Morton-sorted for the k-d tree's locality, as the patch init does.
+    // The tree over the points as they are (a sorted copy would cost 24 B
+    // a point on top of the tile's own), queried in Morton order so that
+    // consecutive queries walk nearby leaves.
     let order = morton_order(points);
-    let sorted: Vec<[f64; 3]> = order.iter().map(|&i| points[i as usize]).collect();
-    let index = KdIndex::new(&sorted);
+    let index = KdIndex::new(points);
     let m = match spacing {
         Some(m) => m,
-        None => match median_spacing(&sorted, &index) {
+        None => match median_spacing(points, &index) {
             Some(m) => m,
             None => return (keep, Isolated::default()),
         },
@@ -86,20 +87,18 @@ pub fn isolated_mask(
     let radius = factor * m;
     // The query returns the point itself (or a coincident copy) first, so
     // the k-th other point is the (k + 1)-th result.
-    let isolated: Vec<bool> = sorted
+    let isolated: Vec<u32> = order
         .par_iter()
-        .map(|p| {
-            let nb = index.nearest_k(p, k + 1);
+        .filter(|&&i| {
+            let nb = index.nearest_k(&points[i as usize], k + 1);
             nb.len() <= k || nb[k].1 > radius
         })
+        .copied()
         .collect();
-    let mut removed = 0;
-    for (s, &i) in order.iter().enumerate() {
-        if isolated[s] {
-            keep[i as usize] = false;
-            removed += 1;
-        }
+    for &i in &isolated {
+        keep[i as usize] = false;
     }
+    let removed = isolated.len();
     (
         keep,
         Isolated {
