@@ -58,6 +58,10 @@ pub const JOIN_MAX_ANGLE_DEG: f64 = 45.0;
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StitchReport {
     pub tiles: usize,
+    /// Input points the tiles dropped as isolated (each counted by the
+    /// tile whose core holds it; [`crate::patch::outliers`]).
+    #[serde(default)]
+    pub isolated_points: usize,
     pub patches: usize,
     pub edges_within_tiles: usize,
     /// Halo edges recorded by all tiles.
@@ -248,6 +252,7 @@ pub fn stitch_results(
 ) -> StitchedGraph {
     let mut rep = StitchReport {
         tiles: results.len(),
+        isolated_points: results.iter().map(|r| r.stats.isolated_points).sum(),
         ..StitchReport::default()
     };
     let mut patches = Vec::new();

@@ -533,8 +533,10 @@ fn tiles_drop_scattered_points_as_the_whole_input_does() {
                 .isolated_points
         })
         .sum();
-    // Each outlier goes in every tile whose core or halo holds it.
-    assert!(dropped >= 60, "{dropped}");
+    // Each outlier is dropped by every tile whose core or halo holds it,
+    // and counted by the one whose core does.
+    assert_eq!(dropped, 60);
+    assert_eq!(rec.report.isolated_points, 60);
     // No scrap of mesh above the roof: every vertex within 2 cm of it.
     let worst = rec
         .mesh

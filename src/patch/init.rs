@@ -101,14 +101,20 @@ pub fn check_points(points: &[[f64; 3]]) -> Result<(), PatchError> {
 /// nearest point at a positive distance counts), so doubled scans do not
 /// drive the estimate to zero.
 pub fn median_spacing(points: &[[f64; 3]], index: &KdIndex) -> Option<f64> {
+    let n = points.len() as u32;
+    median_spacing_in_order(points, index, (0..n).collect::<Vec<_>>().as_slice())
+}
+
+/// [`median_spacing`] with the subsample taken along `order` (a
+/// permutation of the points; `index` is over `points`).
+pub fn median_spacing_in_order(points: &[[f64; 3]], index: &KdIndex, order: &[u32]) -> Option<f64> {
     let step = points.len().div_ceil(SIGMA_SAMPLES).max(1);
-    let mut d: Vec<f64> = (0..points.len())
-        .step_by(step)
-        .collect::<Vec<_>>()
+    let mut d: Vec<f64> = order
         .par_iter()
+        .step_by(step)
         .filter_map(|&i| {
             index
-                .nearest_k(&points[i], 8)
+                .nearest_k(&points[i as usize], 8)
                 .into_iter()
                 .map(|(_, d)| d)
                 .find(|&d| d > 0.0)

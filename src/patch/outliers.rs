@@ -29,14 +29,14 @@
 //! `shared/data/real/scans` at most 0.7 % (a 1 300-point roof) and
 //! typically 0.05 %.
 //!
-//! "Fewer than k within r" is tested as "the k-th nearest other point is
-//! farther than r", one k-nearest query per point; the result depends only
-//! on the point set and m, not on the thread count or the point order.
+//! "Fewer than k within r" is counted on a grid of cells of side r,
+//! stopping at k; the result depends only on the point set and m, not on
+//! the thread count or the point order.
 
 use rayon::prelude::*;
 
-use super::grid::morton_order;
-use super::init::median_spacing;
+use super::grid::{block27, cell_map, cell_of, morton_order, Cell, CellMap};
+use super::init::median_spacing_in_order;
 use crate::config::Config;
 use crate::spatial::KdIndex;
 
@@ -69,14 +69,12 @@ pub fn isolated_mask(
     if k == 0 || factor <= 0.0 || points.len() <= k {
         return (keep, Isolated::default());
     }
-    // The tree over the points as they are (a sorted copy would cost 24 B
-    // a point on top of the tile's own), queried in Morton order so that
-    // consecutive queries walk nearby leaves.
-    let order = morton_order(points);
-    let index = KdIndex::new(points);
     let m = match spacing {
         Some(m) => m,
-        None => match median_spacing(points, &index) {
+        // Sampled in Morton order, as the patch init samples for σ, but
+        // without a sorted copy of the points.
+        None => match median_spacing_in_order(points, &KdIndex::new(points), &morton_order(points))
+        {
             Some(m) => m,
             None => return (keep, Isolated::default()),
         },
@@ -85,16 +83,9 @@ pub fn isolated_mask(
         return (keep, Isolated::default());
     }
     let radius = factor * m;
-    // The query returns the point itself (or a coincident copy) first, so
-    // the k-th other point is the (k + 1)-th result.
-    let isolated: Vec<u32> = order
-        .par_iter()
-        .filter(|&&i| {
-            let nb = index.nearest_k(&points[i as usize], k + 1);
-            nb.len() <= k || nb[k].1 > radius
-        })
-        .copied()
-        .collect();
+    let Some(isolated) = isolated_points(points, radius, k) else {
+        return (keep, Isolated::default());
+    };
     for &i in &isolated {
         keep[i as usize] = false;
     }
@@ -107,6 +98,69 @@ pub fn isolated_mask(
             spacing: m,
         },
     )
+}
+
+/// The points with fewer than `k` others within `radius`, in index order;
+/// `None` if the grid's cell index overflows (a radius absurdly small for
+/// the extent). A grid of cells of side `radius` holds every neighbour of
+/// a point in the 27 cells round its own; the count stops at `k`, and the
+/// own cell is searched first, where on a surface it usually ends (a k-d
+/// tree's k-nearest query per point cost as much again as the rest of a
+/// tile's patch graph: 3.1 µs a point, against the grid's fraction).
+fn isolated_points(points: &[[f64; 3]], radius: f64, k: usize) -> Option<Vec<u32>> {
+    let cells: Vec<Cell> = points
+        .par_iter()
+        .map(|&p| cell_of(p, radius))
+        .collect::<Option<_>>()?;
+    // Points grouped by cell (in index order within one), and each cell's
+    // range in that list.
+    let mut by_cell: Vec<u32> = (0..points.len() as u32).collect();
+    by_cell.par_sort_unstable_by_key(|&i| (cells[i as usize], i));
+    let mut ranges: CellMap<(u32, u32)> = cell_map(points.len() / 8 + 16);
+    let mut start = 0;
+    for e in 1..=by_cell.len() {
+        let c = cells[by_cell[start] as usize];
+        if e == by_cell.len() || cells[by_cell[e] as usize] != c {
+            ranges.insert(c, (start as u32, e as u32));
+            start = e;
+        }
+    }
+    let within = |i: u32, c: Cell, found: &mut usize| {
+        let Some(&(a, b)) = ranges.get(&c) else {
+            return;
+        };
+        let p = points[i as usize];
+        for &j in &by_cell[a as usize..b as usize] {
+            if *found >= k {
+                return;
+            }
+            let q = points[j as usize];
+            let d = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
+            if j != i && (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() <= radius {
+                *found += 1;
+            }
+        }
+    };
+    let mut isolated: Vec<u32> = by_cell
+        .par_iter()
+        .filter(|&&i| {
+            let own = cells[i as usize];
+            let mut found = 0;
+            within(i, own, &mut found);
+            for c in block27(own) {
+                if found >= k {
+                    break;
+                }
+                if c != own {
+                    within(i, c, &mut found);
+                }
+            }
+            found < k
+        })
+        .copied()
+        .collect();
+    isolated.sort_unstable();
+    Some(isolated)
 }
 
 /// `points` without the isolated ones (see the module doc), in their

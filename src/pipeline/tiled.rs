@@ -195,8 +195,9 @@ pub struct LineRecord {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct TileStats {
     pub points: usize,
-    /// Points of the tile (core and halo) dropped as isolated
-    /// ([`crate::patch::outliers`]); `core_points` counts those kept.
+    /// Core points dropped as isolated ([`crate::patch::outliers`]; the
+    /// halo's are dropped too, and counted by their own tile);
+    /// `core_points` counts the core points kept.
     #[serde(default)]
     pub isolated_points: usize,
     pub core_points: usize,
@@ -428,6 +429,7 @@ fn compute_tile(
     // neighbours and every tile keeps or drops it as the whole input would.
     let points_read = tp.len();
     let (keep, iso) = patch::outliers::isolated_mask(&tp.points_local, &cfg, m.spacing);
+    let isolated_core = (0..tp.len()).filter(|&i| !keep[i] && tp.is_core[i]).count();
     if iso.removed > 0 {
         tp.retain(&keep);
     }
@@ -449,7 +451,7 @@ fn compute_tile(
         corners: Vec::new(),
         stats: TileStats {
             points: points_read,
-            isolated_points: iso.removed,
+            isolated_points: isolated_core,
             core_points,
             ..TileStats::default()
         },
@@ -953,6 +955,7 @@ pub fn mesh_stitched(
     let count = |k: LineKind| features.lines.iter().filter(|l| l.kind == k).count();
     let report = RunReport {
         input_points: m.total_points as usize,
+        isolated_points: st.report.isolated_points,
         origin: o,
         sigma: graph.sigma,
         noise: graph.noise,

@@ -2094,6 +2094,7 @@ fn run_report(
     let count = |k: LineKind| features.lines.iter().filter(|l| l.kind == k).count();
     let report = RunReport {
         input_points: m.total_points as usize,
+        isolated_points: st.report.isolated_points,
         origin: o,
         sigma: st.sigma,
         noise: st.noise,
