@@ -18,8 +18,10 @@
 //! scrap of mesh (534 components, Chamfer 150 times the filtered run's,
 //! crease precision 0.04; filtered: one closed component, precision
 //! 0.96). Outliers within the ball of a surface stay and act as
-//! heavy-tailed noise on its fits. Why a global scale and not one local to each point:
-//! outliers scattered through a volume have each other as neighbours at
+//! heavy-tailed noise on its fits.
+//!
+//! Why a global scale and not one local to each point: outliers
+//! scattered through a volume have each other as neighbours at
 //! about their own mean distance, so a ratio to the neighbours' spacing
 //! (a local outlier factor) reads them as an ordinary sparse surface. The
 //! cost of the global scale is on surfaces sampled far below the median
@@ -104,9 +106,10 @@ pub fn isolated_mask(
 /// `None` if the grid's cell index overflows (a radius absurdly small for
 /// the extent). A grid of cells of side `radius` holds every neighbour of
 /// a point in the 27 cells round its own; the count stops at `k`, and the
-/// own cell is searched first, where on a surface it usually ends (a k-d
-/// tree's k-nearest query per point cost as much again as the rest of a
-/// tile's patch graph: 3.1 µs a point, against the grid's fraction).
+/// own cell is searched first, where on a surface it usually ends. A k-d
+/// tree's k-nearest query per point doubled a tile's time (a 100 M
+/// terrain tile on one thread: 20.3 s, 10.5 s without the rule; with the
+/// grid 13.0 s).
 fn isolated_points(points: &[[f64; 3]], radius: f64, k: usize) -> Option<Vec<u32>> {
     let cells: Vec<Cell> = points
         .par_iter()
