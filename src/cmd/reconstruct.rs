@@ -231,8 +231,13 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     io::atomic::AtomicFile::commit_together(files)?;
     if !global.quiet {
         let r = &rec.report;
+        let dropped = if r.isolated_points > 0 {
+            format!(" ({} dropped as isolated)", r.isolated_points)
+        } else {
+            String::new()
+        };
         eprintln!(
-            "{} points -> {} patches ({} split), {} crease lines, {} border lines, {} corners -> {} vertices, {} faces in {:.1} s",
+            "{} points{dropped} -> {} patches ({} split), {} crease lines, {} border lines, {} corners -> {} vertices, {} faces in {:.1} s",
             r.input_points, r.patches, r.patches_split, r.crease_lines, r.border_lines, r.corners, r.vertices, r.faces,
             r.seconds.total + read_s + r.seconds.write
         );
