@@ -531,7 +531,17 @@ fn close_round(
         if opens_border(pos, kinds, cons, &lp, rho) {
             continue;
         }
-        if too_big(pos, &lp, rho, HOLE_MAX_PERIMETER) {
+        // A slit past the size caps (two fronts that ran side by side
+        // without meeting, or one that stopped a row short of a crease
+        // chain) is filled, flat only, as the merge's band fill does.
+        let big = too_big(pos, &lp, rho, HOLE_MAX_PERIMETER);
+        let slit = big
+            && lp.len() <= BAND_LONG_MAX_LOOP
+            && is_slit(
+                &lp.iter().map(|&v| pos[v as usize]).collect::<Vec<_>>(),
+                rho,
+            );
+        if big && !slit {
             continue;
         }
         if let Some(c) = clip {
@@ -550,7 +560,14 @@ fn close_round(
         if !r.still_open(&lp) {
             continue;
         }
-        if let Some((nr, na)) = r.repair(&lp) {
+        let (max_loop, max_dihedral) = (r.max_loop, r.max_dihedral);
+        if slit {
+            r.max_loop = BAND_LONG_MAX_LOOP;
+            r.max_dihedral = max_dihedral.min(BAND_LONG_MAX_DIHEDRAL_DEG.to_radians());
+        }
+        let done = r.repair(&lp);
+        (r.max_loop, r.max_dihedral) = (max_loop, max_dihedral);
+        if let Some((nr, na)) = done {
             st.closed += 1;
             st.removed_faces += nr;
             st.added_faces += na;
@@ -781,6 +798,49 @@ pub(crate) struct BandFillResult {
     pub removed: Vec<bool>,
     /// The fills' faces that remain, in order.
     pub fills: Vec<[u32; 3]>,
+}
+
+/// A slit's width (× ρ): most loop vertices have one across it this close.
+const SLIT_WIDTH: f64 = 3.0;
+/// ... that many of them (the rest lie around its two ends, or where it
+/// widens a little).
+const SLIT_SHARE: f64 = 0.8;
+
+/// Whether the closed loop `p` is a slit: at least
+/// [`SLIT_SHARE`] of its vertices have another loop vertex
+/// within [`SLIT_WIDTH`] ρ *across* the loop, one that lies at
+/// least 1.5 times as far along the loop as in space (a neighbour along a
+/// side lies about as far along it as in space; one across a slit lies
+/// around its end). A round hole's vertices have their nearest vertex
+/// across it a diameter away; the vertices at a slit's ends have none.
+pub(crate) fn is_slit(p: &[[f64; 3]], rho: f64) -> bool {
+    let n = p.len();
+    if n < 3 {
+        return false;
+    }
+    let d = |a: [f64; 3], b: [f64; 3]| {
+        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    };
+    // Arc length from vertex 0 to each vertex, and the whole loop.
+    let mut s = Vec::with_capacity(n);
+    let mut acc = 0.0;
+    for i in 0..n {
+        s.push(acc);
+        acc += d(p[i], p[(i + 1) % n]);
+    }
+    let total = acc;
+    let width = SLIT_WIDTH * rho;
+    let across = (0..n)
+        .filter(|&i| {
+            (0..n).any(|j| {
+                let e = d(p[i], p[j]);
+                let along = (s[i] - s[j]).abs();
+                let arc = along.min(total - along);
+                i != j && e <= width && arc >= 1.5 * e
+            })
+        })
+        .count();
+    across as f64 >= SLIT_SHARE * n as f64
 }
 
 /// Is loop `lp` beyond what the fill handles (too many edges, or a
@@ -2521,6 +2581,62 @@ pub(super) mod tests {
             let n = face_normal(&pos, f);
             // Either the floor (+z) or the wall (−y): never across both.
             assert!(n[2] > 0.999 || n[1] < -0.999, "{f:?} {n:?}");
+        }
+    }
+
+    /// A grid folded up along y = 40 (crease chain there), the floor's
+    /// last row of faces before the crease gone for x in 5..75: a slit of
+    /// 142 edges, 1 ρ wide, past the hole caps (72 edges, 60 ρ), as a front
+    /// leaves that stops a row short of a crease chain. It closes, flat
+    /// and re-making the chain edges; a 20 × 20 square hole in the floor
+    /// (80 edges, no slit) stays open. Before slits were taken, both did.
+    #[test]
+    fn a_slit_beside_a_crease_chain_closes_and_a_wide_hole_stays() {
+        let n = 80;
+        let (mut pos, mut faces) = grid_mesh(n);
+        for p in &mut pos {
+            if p[1] > 40.0 {
+                *p = [p[0], 40.0, p[1] - 40.0];
+            }
+        }
+        let id = |i: u32, j: u32| j * (n + 1) + i;
+        let mut kinds = vec![VertexKind::Smooth; pos.len()];
+        let mut cons = FastMap::default();
+        for i in 0..=n {
+            kinds[id(i, 40) as usize] = VertexKind::Crease;
+            if i < n {
+                cons.insert(key(id(i, 40), id(i + 1, 40)), LineKind::Crease);
+            }
+        }
+        // Faces of cell (i, j) are 2 (j n + i) and the one after.
+        let cell = |f: &[u32; 3]| {
+            let i = f.iter().map(|&v| v % (n + 1)).min().unwrap();
+            let j = f.iter().map(|&v| v / (n + 1)).min().unwrap();
+            (i, j)
+        };
+        faces.retain(|f| {
+            let (i, j) = cell(f);
+            let slit = j == 39 && (5..75).contains(&i);
+            let square = (30..50).contains(&i) && (5..25).contains(&j);
+            !slit && !square
+        });
+        let outer = 4 * n as usize;
+        assert_eq!(boundary_edges(&faces), outer + 142 + 80);
+        let st = close_at_unit_rho(&pos, &kinds, &mut faces, &cons);
+        assert_eq!(st.closed, 1, "{st:?}");
+        assert_eq!(boundary_edges(&faces), outer + 80);
+        let has = |a: u32, b: u32| {
+            faces
+                .iter()
+                .any(|f| (0..3).any(|k| f[k] == a && f[(k + 1) % 3] == b))
+        };
+        for i in 5..75 {
+            let (a, b) = (id(i, 40), id(i + 1, 40));
+            assert!(has(a, b) && has(b, a), "crease edge {a}-{b} not re-made");
+        }
+        for f in &faces {
+            let nrm = face_normal(&pos, f);
+            assert!(nrm[2] > 0.999 || nrm[1] < -0.999, "{f:?} {nrm:?}");
         }
     }
 

@@ -1200,7 +1200,7 @@ const BAND_FILL_MAX_EXTENT: f64 = BAND_FILL_MAX_SLIT_PERIMETER / 2.0;
 /// band that reach a seam vertex or run through the faces of two tiles,
 /// with at most [`BAND_FILL_MAX_LOOP`] edges and
 /// [`BAND_FILL_MAX_PERIMETER`] ρ of perimeter, or a slit
-/// ([`is_slit`]) up to [`BAND_FILL_MAX_SLIT_PERIMETER`] ρ; each is filled by
+/// ([`mesh::is_slit`]) up to [`BAND_FILL_MAX_SLIT_PERIMETER`] ρ; each is filled by
 /// [`mesh::fill_band_holes`] (the repair stage's fill and checks, folds up
 /// to [`mesh::SEAM_GAP_MAX_DIHEDRAL_DEG`] as for the tiles' seam-gap
 /// fills; at the repair's own 60° the judge's block at 4×4 kept 7 of its 9
@@ -1406,7 +1406,7 @@ impl<'a> BandSweep<'a> {
             let small = perim <= BAND_FILL_MAX_PERIMETER * rho;
             let slit = !small
                 && perim <= BAND_FILL_MAX_SLIT_PERIMETER * rho
-                && is_slit(&lp.iter().map(|&v| self.p(v)).collect::<Vec<_>>(), rho);
+                && mesh::is_slit(&lp.iter().map(|&v| self.p(v)).collect::<Vec<_>>(), rho);
             // A hole of one tile that touches no seam vertex but comes within
             // the tile's clip margin of a seam plane: the tile's repair and
             // its seam-side fill leave those to the merge (their rim runs on
@@ -1773,7 +1773,7 @@ fn fill_comps(res: &BandFilled, comp: impl Fn(u32) -> u32, dsu: &mut Dsu, nc: u3
 }
 
 /// Longest boundary loop (edges) the band fill walks: a slit
-/// ([`is_slit`]) the fill may take.
+/// ([`mesh::is_slit`]) the fill may take.
 const BAND_FILL_MAX_LOOP: usize = mesh::BAND_LONG_MAX_LOOP;
 /// A tile leaves to the merge the holes within this (× ρ) of its clip box
 /// (the repair's and the seam-side fill's margin), so the band fill takes
@@ -1798,7 +1798,7 @@ const BAND_FILL_CLIP_MARGIN: f64 = 2.0;
 /// → 0.937 and 0.929 → 0.919 against the previous cap and ranking),
 /// Chamfer +0.3 %; the room and the block at 2×2 are unchanged.
 const BAND_FILL_MAX_PERIMETER: f64 = 40.0;
-/// Longest slit ([`is_slit`], perimeter × ρ) the band fill closes. A
+/// Longest slit ([`mesh::is_slit`], perimeter × ρ) the band fill closes. A
 /// slit's fill spans its width, not its length, so the long triangles the
 /// perimeter cap keeps out do not arise. Slits are what two fronts leave
 /// that ran side by side up to a seam without meeting: the judge's block
@@ -1810,49 +1810,6 @@ const BAND_FILL_MAX_PERIMETER: f64 = 40.0;
 /// (the window the sweep holds: 30 ρ, more than the 20 ρ of the plain cap;
 /// the module doc's peak was measured with 15 ρ).
 const BAND_FILL_MAX_SLIT_PERIMETER: f64 = 60.0;
-/// A slit's width (× ρ): most loop vertices have one across it this close.
-const BAND_FILL_SLIT_WIDTH: f64 = 3.0;
-/// ... that many of them (the rest lie around its two ends, or where it
-/// widens a little).
-const BAND_FILL_SLIT_SHARE: f64 = 0.8;
-
-/// Whether the closed loop `p` is a slit: at least
-/// [`BAND_FILL_SLIT_SHARE`] of its vertices have another loop vertex
-/// within [`BAND_FILL_SLIT_WIDTH`] ρ *across* the loop, one that lies at
-/// least 1.5 times as far along the loop as in space (a neighbour along a
-/// side lies about as far along it as in space; one across a slit lies
-/// around its end). A round hole's vertices have their nearest vertex
-/// across it a diameter away; the vertices at a slit's ends have none.
-fn is_slit(p: &[[f64; 3]], rho: f64) -> bool {
-    let n = p.len();
-    if n < 3 {
-        return false;
-    }
-    let d = |a: [f64; 3], b: [f64; 3]| {
-        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-    };
-    // Arc length from vertex 0 to each vertex, and the whole loop.
-    let mut s = Vec::with_capacity(n);
-    let mut acc = 0.0;
-    for i in 0..n {
-        s.push(acc);
-        acc += d(p[i], p[(i + 1) % n]);
-    }
-    let total = acc;
-    let width = BAND_FILL_SLIT_WIDTH * rho;
-    let across = (0..n)
-        .filter(|&i| {
-            (0..n).any(|j| {
-                let e = d(p[i], p[j]);
-                let along = (s[i] - s[j]).abs();
-                let arc = along.min(total - along);
-                i != j && e <= width && arc >= 1.5 * e
-            })
-        })
-        .count();
-    across as f64 >= BAND_FILL_SLIT_SHARE * n as f64
-}
-
 impl Plan {
     /// Faces written: the tiles' less those the band fill removed, and its own.
     fn faces_out(&self) -> usize {
@@ -3544,8 +3501,8 @@ mod tests {
             p.extend((0..h).map(|j| [0.0, (h - j) as f64, 0.0]));
             p
         };
-        assert!(is_slit(&ring(1, 24), 1.0));
-        assert!(!is_slit(&ring(10, 12), 1.0));
+        assert!(mesh::is_slit(&ring(1, 24), 1.0));
+        assert!(!mesh::is_slit(&ring(10, 12), 1.0));
         // The same slit where the surface bends by 45° along its far side:
         // any fill of it folds 45° against the flat side, and a slit past
         // the perimeter cap is only filled flat.
