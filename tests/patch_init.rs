@@ -5,8 +5,9 @@
 mod patch_util;
 
 use patchgraph::config::{Config, Length};
-use patchgraph::patch::init::init;
+use patchgraph::patch::init::{init, probe_noise};
 use patchgraph::progress::Silent;
+use patchgraph::spatial::KdIndex;
 
 fn cfg_sigma(s: f64) -> Config {
     let mut c = Config::default();
@@ -237,4 +238,25 @@ fn auto_sigma_rises_with_the_noise() {
         g0.noise,
         g0.sigma
     );
+}
+
+#[test]
+fn noise_probe_reads_the_same_from_other_probe_points() {
+    // A noisy cube: probes straddling its edges read high, so single
+    // probes scatter and their median moves with the probe draw. Rotating
+    // the point order by fewer places than the probe step puts every probe
+    // on another point; the reading must stay within 1 % (with 128 probes
+    // it moved by 3.4 % here).
+    let noise = 0.01;
+    let (pts, _) = patch_util::cube(40_000, 1.0, noise, 7);
+    let read = |shift: usize| {
+        let mut p = pts.clone();
+        p.rotate_left(shift);
+        probe_noise(&p, &KdIndex::new(&p), 10.0 * noise).unwrap()
+    };
+    let r: Vec<f64> = [0, 7, 13, 29].into_iter().map(read).collect();
+    let lo = r.iter().cloned().fold(f64::INFINITY, f64::min);
+    let hi = r.iter().cloned().fold(0.0, f64::max);
+    assert!((lo / noise - 1.0).abs() < 0.15, "readings {r:?}");
+    assert!(hi / lo < 1.01, "readings {r:?}");
 }
