@@ -134,14 +134,15 @@ pub struct PatchConfig {
     /// Multiple of the median nearest-neighbour spacing used when
     /// `sigma = "auto"`. Default 8.
     pub sigma_factor: f64,
-    /// With `sigma = "auto"`, σ is also at least this multiple of the noise
-    /// level, estimated beforehand by quadratic fits in a few probe
-    /// neighbourhoods. Spacing alone ignores noise: on a dense 1 M-point
-    /// part with 0.2 % noise, 8 × spacing is only ~4 × σ_noise, patch PCA
-    /// frames then absorb the noise (σ_noise read 25 % low) and noisy LSFs
-    /// cut a third of all topology edges by the normal test; at 10 × σ_noise
-    /// the graph is sound. 0 disables. Default 10.
-    pub sigma_noise_factor: f64,
+    /// With `sigma = "auto"`, σ is also at least this multiple of
+    /// √(noise × median spacing), the noise level estimated beforehand by
+    /// quadratic fits in probe neighbourhoods (see
+    /// `patch::init::choose_sigma` for why the geometric mean). Spacing
+    /// alone ignores noise: on a dense 1 M-point part with 0.2 % noise,
+    /// 8 × spacing is only ~4 × σ_noise, patch PCA frames then absorb the
+    /// noise (σ_noise read 25 % low) and noisy LSFs cut a third of all
+    /// topology edges by the normal test. 0 disables. Default 10.7.
+    pub sigma_noise_spacing_factor: f64,
     /// Patches are connected when their centres are closer than this many σ.
     /// Default 2 (the paper's value).
     pub connect_radius: f64,
@@ -162,7 +163,7 @@ impl Default for PatchConfig {
         PatchConfig {
             sigma: Length::Auto,
             sigma_factor: 8.0,
-            sigma_noise_factor: 10.0,
+            sigma_noise_spacing_factor: 10.7,
             connect_radius: 2.0,
             seed: 0,
             outlier_radius: 6.0,
@@ -510,10 +511,12 @@ impl Config {
         }
         positive("patch.sigma_factor", self.patch.sigma_factor)?;
         positive("patch.connect_radius", self.patch.connect_radius)?;
-        if !(self.patch.sigma_noise_factor.is_finite() && self.patch.sigma_noise_factor >= 0.0) {
+        if !(self.patch.sigma_noise_spacing_factor.is_finite()
+            && self.patch.sigma_noise_spacing_factor >= 0.0)
+        {
             return Err(ConfigError::Invalid {
-                field: "patch.sigma_noise_factor",
-                value: self.patch.sigma_noise_factor.to_string(),
+                field: "patch.sigma_noise_spacing_factor",
+                value: self.patch.sigma_noise_spacing_factor.to_string(),
                 reason: "must be a non-negative finite number",
             });
         }

@@ -191,33 +191,34 @@ fn bad_input_is_refused() {
 }
 
 #[test]
-fn auto_sigma_rises_with_the_noise() {
-    // Dense and noisy: 8 × spacing is well below 10 × the noise. The rule
-    // lifts σ to ≥ 10 × σ_noise, and the noise estimate is then unbiased.
+fn auto_sigma_rises_with_the_noise_and_falls_with_the_density() {
+    // Dense and noisy: 8 × spacing is well below the noise rule, which
+    // lifts σ to 10.7 × √(noise × spacing), and the noise estimate is then
+    // unbiased.
     let noise = 0.006;
-    let pts = patch_util::plane(
-        50_000,
-        [0.0; 3],
-        [0.6, 0.8, 0.0],
-        [0.0, 0.0, 1.0],
-        1.0,
-        noise,
-        12,
-    );
-    let (g, st) = init(&pts, &Config::default(), &Silent).unwrap();
+    let plane = |n| {
+        patch_util::plane(
+            n,
+            [0.0; 3],
+            [0.6, 0.8, 0.0],
+            [0.0, 0.0, 1.0],
+            1.0,
+            noise,
+            12,
+        )
+    };
+    let dense = plane(50_000);
+    let (g, st) = init(&dense, &Config::default(), &Silent).unwrap();
     let spacing = st.median_spacing.unwrap();
     assert!(
-        8.0 * spacing < 7.0 * noise,
-        "test premise: spacing {spacing}"
-    );
-    assert!(
-        g.sigma >= 9.0 * noise,
-        "sigma {} for noise {noise}",
+        8.0 * spacing < 0.7 * g.sigma,
+        "test premise: spacing {spacing}, sigma {}",
         g.sigma
     );
+    let rule = 10.7 * (noise * spacing).sqrt();
     assert!(
-        g.sigma <= 14.0 * noise,
-        "sigma {} for noise {noise}",
+        (g.sigma / rule - 1.0).abs() < 0.1,
+        "sigma {} against the rule's {rule} (noise {noise}, spacing {spacing})",
         g.sigma
     );
     assert!(
@@ -225,10 +226,22 @@ fn auto_sigma_rises_with_the_noise() {
         "noise {} vs {noise}",
         g.noise
     );
+    // A quarter of the points: twice the spacing, each patch holds as many
+    // points at √2 × σ, so σ grows by about √2 (a fixed multiple of the
+    // noise would not move).
+    let (g4, st4) = init(&plane(12_500), &Config::default(), &Silent).unwrap();
+    let ratio = g4.sigma / g.sigma;
+    assert!(
+        (ratio / 2f64.sqrt() - 1.0).abs() < 0.1,
+        "sigma {} at 12.5 k points, {} at 50 k (spacing {} and {spacing})",
+        g4.sigma,
+        g.sigma,
+        st4.median_spacing.unwrap()
+    );
     // Without the rule, σ is the spacing multiple and the noise reads lower.
     let mut cfg = Config::default();
-    cfg.patch.sigma_noise_factor = 0.0;
-    let (g0, _) = init(&pts, &cfg, &Silent).unwrap();
+    cfg.patch.sigma_noise_spacing_factor = 0.0;
+    let (g0, _) = init(&dense, &cfg, &Silent).unwrap();
     assert_eq!(g0.sigma, 8.0 * spacing);
     assert!(
         (g.noise - noise).abs() < (g0.noise - noise).abs(),

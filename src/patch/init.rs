@@ -180,9 +180,16 @@ pub fn probe_noise(points: &[[f64; 3]], index: &KdIndex, radius: f64) -> Option<
 /// data; on noisy scans the noise rule below raises σ, typically to a few
 /// hundred points per patch).
 ///
-/// With `sigma_noise_factor` > 0, σ is then raised to at least that many
-/// times the noise seen by [`probe_noise`] at the current σ (repeated up to
-/// three times, since a too-small probe radius reads the noise low).
+/// With `sigma_noise_spacing_factor` k > 0, σ is then raised to at least
+/// k·√(noise · spacing), the noise as seen by [`probe_noise`] at the
+/// current σ (repeated up to three times, since a too-small probe radius
+/// reads the noise low). Why the geometric mean: the error of a patch's
+/// fitted normal is about noise / (σ·√N), and a patch holds N ∝ (σ /
+/// spacing)² points, so the error is ∝ noise · spacing / σ²; holding it
+/// fixed makes σ² ∝ noise · spacing. A fixed multiple of the noise instead
+/// (10 × noise, the rule before) ignores how many points average it: on
+/// 100 k-point CAD samples with 0.5 % noise it made σ 6 % of the diagonal
+/// and the meshes blobs, while patches half that size hold enough points.
 pub fn choose_sigma(
     points: &[[f64; 3]],
     index: &KdIndex,
@@ -196,13 +203,13 @@ pub fn choose_sigma(
                 samples: points.len().min(SIGMA_SAMPLES),
             })?;
             let mut sigma = cfg.patch.sigma_factor * m;
-            let k = cfg.patch.sigma_noise_factor;
+            let k = cfg.patch.sigma_noise_spacing_factor;
             if k > 0.0 {
                 for _ in 0..3 {
                     let Some(noise) = probe_noise(points, index, sigma) else {
                         break;
                     };
-                    let want = k * noise;
+                    let want = k * (noise * m).sqrt();
                     if want <= 1.05 * sigma {
                         break;
                     }
