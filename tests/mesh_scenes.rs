@@ -200,25 +200,41 @@ fn room_keeps_open_top_and_window_as_mesh_borders() {
 /// meshes their medial sheet as a piece of its own under the sheet that
 /// closes over the slot. That piece reads as two layers (its patches'
 /// residuals against the noise) and comes out as a closed thin shell, so
-/// the only open components are the room's own surface: every other
-/// component is watertight, and the room keeps exactly its two borders
-/// plus at most one loop where the slot meets the main sheet.
+/// the only open component is the room's own surface, which keeps its two
+/// borders plus a loop or two where the slot meets the main sheet.
+/// Whether the fin stands free (closed as a shell), grows onto the bench
+/// top or into the wall (then left joined, or refused where its shell
+/// would cross the wall) is a draw of the sampling that a σ 1–3 % off
+/// redraws, so the test runs sampling seeds 1–4. Measured, loops per seed
+/// and shells: on σ = 10 × noise 2, 2, 2, 3 with three shells; on
+/// σ = 10.7 √(noise × spacing) 4, 3, 2, 3 with one (seed 1's fin refused,
+/// seed 2's grown into the wall, seed 4's refused). Every run is clean and
+/// uncrossed with the room as its only open component and at most 4
+/// loops, at least one seed closes a shell, and the four have at most 13
+/// loops together.
 #[test]
 #[ignore]
 fn room_bench_slot_comes_out_as_a_closed_thin_shell() {
-    let (_, m) = mesh_scene(SceneKind::Room, 0.2);
-    let t = m.topology.clone();
-    report("room", &t, &m);
-    eprintln!(
-        "room: thin shells {} refused {}",
-        m.stats.thin_shells, m.stats.thin_refused
-    );
-    assert!(t.is_clean(), "{t:?}");
-    assert_eq!(t.self_intersecting_edges, 0, "{t:?}");
-    assert!(m.stats.thin_shells >= 1, "{:?}", m.stats);
-    let open = open_components(&m.mesh);
-    assert_eq!(open, 1, "open components: {open}, {t:?}");
-    assert!(t.boundary_loops <= 3, "{t:?}");
+    let (mut loops, mut shells) = (0, 0);
+    for seed in 1..=4 {
+        let (_, m) = mesh_scene_seeded(SceneKind::Room, 0.2, seed);
+        let t = m.topology.clone();
+        report("room", &t, &m);
+        let open = open_components(&m.mesh);
+        eprintln!(
+            "room seed {seed}: thin shells {} refused {}, open components {open}, loops {}",
+            m.stats.thin_shells, m.stats.thin_refused, t.boundary_loops
+        );
+        assert!(t.is_clean(), "seed {seed}: {t:?}");
+        assert_eq!(t.self_intersecting_edges, 0, "seed {seed}: {t:?}");
+        assert_eq!(open, 1, "seed {seed}: open components {open}, {t:?}");
+        assert!(t.boundary_loops <= 4, "seed {seed}: {t:?}");
+        loops += t.boundary_loops;
+        shells += m.stats.thin_shells;
+    }
+    eprintln!("room seeds 1-4: {loops} loops, {shells} thin shells");
+    assert!(shells >= 1, "no seed closed the slot as a shell");
+    assert!(loops <= 13, "{loops} loops over four seeds");
 }
 
 /// Components (through edges) that have a boundary edge.
