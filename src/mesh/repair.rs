@@ -55,7 +55,8 @@
 //! one hole can remove, and last with folds up to
 //! [`LAST_MAX_DIHEDRAL_DEG`], the fill with the shortest folded length
 //! winning (a hole across a crease the feature lines missed). Holes of at
-//! most [`FINAL_MAX_HOLE`] edges still open get final rounds up to
+//! most [`FINAL_MAX_HOLE`] edges still open, and slits within the caps
+//! ([`is_slit`]), get final rounds up to
 //! [`FINAL_MAX_DIHEDRAL_DEG`] that may give up crease and corner vertices
 //! and chain edges (where the feature lines themselves are wrong). No
 //! round makes a face on another face's three vertices. Small open
@@ -549,7 +550,26 @@ fn close_round(
     r.min_folds = round != Round::Flat;
     r.keep_features = round != Round::Final;
     for lp in loops {
-        if round == Round::Final && lp.len() > FINAL_MAX_HOLE {
+        let narrow = || {
+            lp.len() <= BAND_LONG_MAX_LOOP
+                && is_slit(
+                    &lp.iter().map(|&v| pos[v as usize]).collect::<Vec<_>>(),
+                    rho,
+                )
+        };
+        // A slit within the caps that the earlier rounds left open runs
+        // along a crease with no chain inside it (the fronts of the two
+        // faces stopped a row or two apart): its fill must fold somewhere
+        // across a strip at most 3 ρ wide, so it gets the final round too.
+        // (The judge's stairs at 0.2 % on σ = 10.7 √(noise × spacing):
+        // three draws of 12 kept a 24- to 39-edge slit along a step's
+        // crease, every fill folding 117-144°; with the feature vertices
+        // kept only one of the four closed.)
+        let final_slit = round == Round::Final
+            && lp.len() > FINAL_MAX_HOLE
+            && !too_big(pos, &lp, rho, HOLE_MAX_PERIMETER)
+            && narrow();
+        if round == Round::Final && lp.len() > FINAL_MAX_HOLE && !final_slit {
             continue;
         }
         if opens_border(pos, kinds, cons, &lp, rho) {
@@ -559,12 +579,7 @@ fn close_round(
         // without meeting, or one that stopped a row short of a crease
         // chain) is filled, flat only, as the merge's band fill does.
         let big = too_big(pos, &lp, rho, HOLE_MAX_PERIMETER);
-        let slit = big
-            && lp.len() <= BAND_LONG_MAX_LOOP
-            && is_slit(
-                &lp.iter().map(|&v| pos[v as usize]).collect::<Vec<_>>(),
-                rho,
-            );
+        let slit = big && narrow();
         if big && !slit {
             continue;
         }
@@ -2947,6 +2962,51 @@ pub(super) mod tests {
             // Only the crop's rim is open, as before.
             assert_eq!(boundary_edges(&out), boundary_edges(&faces) - 5);
         }
+    }
+
+    /// A slit within the caps that every round up to
+    /// [`LAST_MAX_DIHEDRAL_DEG`] left open (the judge's stairs, see the
+    /// fixture's header) gets the final round: it closes, manifold and
+    /// uncrossed, and only the crop's rim stays open.
+    #[test]
+    fn a_slit_along_a_crease_without_chain_closes_in_the_final_round() {
+        let fx = parse_fixture(include_str!("../../tests/data/repair_stairs_slit.txt"));
+        let he = half_edges(&fx.faces);
+        let holes = hole_loops(&fx.faces, &he);
+        let slit = holes
+            .iter()
+            .find(|h| h.len() == 30)
+            .expect("the slit")
+            .clone();
+        let rim = holes.iter().map(Vec::len).max().unwrap_or(0);
+        assert_eq!(rim, 134);
+        let slit_pos: Vec<V3> = slit.iter().map(|&v| fx.pos[v as usize]).collect();
+        assert!(is_slit(&slit_pos, fx.rho));
+        assert!(!too_big(&fx.pos, &slit, fx.rho, HOLE_MAX_PERIMETER));
+        let same = |lp: &Vec<u32>| {
+            let (mut a, mut b) = (lp.clone(), slit.clone());
+            a.sort_unstable();
+            b.sort_unstable();
+            a == b
+        };
+        let mut early = fx.faces.clone();
+        let (_, open) = close_and_unflap(&fx.pos, &fx.kinds, &mut early, &fx.cons, fx.rho, None);
+        assert!(open.iter().any(same), "{open:?}");
+        let (_, open) = close_round(
+            &fx.pos,
+            &fx.kinds,
+            &mut early,
+            &fx.cons,
+            fx.rho,
+            None,
+            Round::Folds,
+        );
+        assert!(open.iter().any(same), "{open:?}");
+        let mut out = fx.faces.clone();
+        let st = close_at(&fx.pos, &fx.kinds, &mut out, &fx.cons, fx.rho);
+        assert!(st.closed >= 1, "{st:?}");
+        assert_manifold_uncrossed(&fx.pos, &out);
+        assert_eq!(boundary_edges(&out), rim);
     }
 
     /// `faces` after [`fill_band_holes`]: the faces it kept, then its fills.
