@@ -78,10 +78,12 @@
 //!
 //! Ill-conditioned planes: a wall or a crease running along a plane of
 //! the plan makes the intersection meaningless (a curve 2 cm beside a
-//! crease, slivers on both sides). [`move_seams`] moves each interior plane
+//! crease, slivers on both sides), and so does a tile corner whose
+//! vertical runs along a wall (the two planes' curves go up it side by
+//! side and never meet). [`move_seams`] moves each interior plane
 //! within the halo to where the surface and its feature lines cross it most
-//! transversally, before anything else; the moved planes are what the mesh
-//! stage partitions by.
+//! transversally and no corner stands at a wall, before anything else; the
+//! moved planes are what the mesh stage partitions by.
 
 use rayon::prelude::*;
 
@@ -104,6 +106,19 @@ use super::Surface;
 /// 0.893). Walls running nearer along a plane are what [`move_seams`]
 /// moves the plane away from.
 pub const MAX_NORMAL_ALONG: f64 = 0.985;
+
+/// A tile corner whose two planes cross a steep wall less than this many
+/// ρ apart counts against both planes ([`move_seams`]): the vertical
+/// through the corner runs along the wall instead of crossing it, so the
+/// two seams' curves go up the wall side by side, never meet, and the
+/// corner tile gets a strip between them too narrow to mesh (the judge's
+/// room at 4×4, seed 3: curves 1.1 ρ apart left a slit the wall's full
+/// 3.1 m height on either long wall).
+pub const CORNER_WALL_RHO: f64 = 6.0;
+
+/// Patches steeper than this (|n_z| below it, more than 60° from level)
+/// are the walls [`CORNER_WALL_RHO`] looks for.
+pub const CORNER_WALL_MAX_NZ: f64 = 0.5;
 
 /// A piece of a vertical plane `x[axis] = at` separating two tile cores,
 /// limited to `lo ≤ x[1 - axis] ≤ hi`. `tiles[0]` lies on the low side.
@@ -238,8 +253,13 @@ pub struct SeamShift {
 /// segment within 2 ρ of the plane counts its length × (1 − |t·axis|)
 /// × (1 − d / 2ρ) (a crease or border running along the plane), and every
 /// patch within σ counts σ · max(0, |n·axis| − 0.8) × (1 − d / σ) (a wall
-/// nearly parallel to it). A plane moves only if its badness exceeds ρ/2
-/// and the move at least halves it; the smallest badness wins, then the
+/// nearly parallel to it), and at each tile corner on the plane every
+/// steep patch (|n_z| < [`CORNER_WALL_MAX_NZ`]) within 1.5 σ of the
+/// corner's vertical counts σ × (1 − w / [`CORNER_WALL_RHO`] ρ), where w
+/// is how far apart its plane crosses the two planes of the corner (the
+/// corner tile's strip of that wall). Planes move in order, x before y,
+/// and a corner sits where its other plane went. A plane moves only if its
+/// badness exceeds ρ/2 and the move at least halves it; the smallest badness wins, then the
 /// smallest shift, then the negative one. Outer faces never move.
 pub fn move_seams(
     cores: &[Bounds3],
@@ -262,16 +282,51 @@ pub fn move_seams(
     } else {
         0
     };
-    let mut shifts = Vec::new();
-    for &(axis, at) in &planes {
-        let a = axis as usize;
-        let o = 1 - a;
-        let ranges: Vec<(f64, f64)> = seams
+    let ranges_of = |axis: u8, at: f64| -> Vec<(f64, f64)> {
+        seams
             .iter()
             .filter(|s| s.axis == axis && s.at == at)
             .map(|s| (s.lo, s.hi))
+            .collect()
+    };
+    let covers = |r: &[(f64, f64)], v: f64| r.iter().any(|&(lo, hi)| v >= lo && v <= hi);
+    // Where each plane went, in plane order: a plane's junctions with the
+    // perpendicular planes sit where those were moved (axis 0 is moved
+    // first, so axis 1 sees its final positions).
+    let mut moved_to: Vec<f64> = planes.iter().map(|&(_, at)| at).collect();
+    let mut shifts = Vec::new();
+    for (pi, &(axis, at)) in planes.iter().enumerate() {
+        let a = axis as usize;
+        let o = 1 - a;
+        let ranges = ranges_of(axis, at);
+        let in_range = |p: V3| covers(&ranges, p[o]);
+        // Tile corners on this plane (where a perpendicular plane's seams
+        // meet its seams): that plane's position now.
+        let corners: Vec<f64> = planes
+            .iter()
+            .enumerate()
+            .filter(|&(_, &(ax, v))| {
+                ax != axis && covers(&ranges, v) && covers(&ranges_of(ax, v), at)
+            })
+            .map(|(k, _)| moved_to[k])
             .collect();
-        let in_range = |p: V3| ranges.iter().any(|&(lo, hi)| p[o] >= lo && p[o] <= hi);
+        // The steep patches that may pass near one of those corners.
+        let corner_reach = CORNER_WALL_RHO * rho;
+        let near_corner: Vec<(V3, [f64; 2])> = graph
+            .patches
+            .iter()
+            .filter(|p| p.frame.n[2].abs() < CORNER_WALL_MAX_NZ)
+            .filter(|p| (p.center[a] - at).abs() <= max_shift + 1.5 * sigma)
+            .filter(|p| {
+                corners
+                    .iter()
+                    .any(|&v| (p.center[o] - v).abs() <= 1.5 * sigma)
+            })
+            .map(|p| {
+                let h = (p.frame.n[0] * p.frame.n[0] + p.frame.n[1] * p.frame.n[1]).sqrt();
+                (p.center, [p.frame.n[0] / h, p.frame.n[1] / h])
+            })
+            .collect();
         let badness = |c: f64| -> f64 {
             let mut b = 0.0;
             let reach = 2.0 * rho;
@@ -302,6 +357,25 @@ pub fn move_seams(
                 let na = patch.frame.n[a].abs();
                 b += sigma * (na - 0.8).max(0.0) * (1.0 - d / sigma);
             }
+            for &v in &corners {
+                let mut j = [0.0; 2];
+                j[a] = c;
+                j[o] = v;
+                for (cp, nh) in &near_corner {
+                    let r = [j[0] - cp[0], j[1] - cp[1]];
+                    if r[0] * r[0] + r[1] * r[1] > (1.5 * sigma).powi(2) {
+                        continue;
+                    }
+                    // The wall at distance d from the corner crosses the
+                    // two planes d / |n_x n_y| apart along itself: the
+                    // width of the corner tile's strip.
+                    let d = (r[0] * nh[0] + r[1] * nh[1]).abs();
+                    let strip = d / (nh[0] * nh[1]).abs().max(1e-3);
+                    if strip < corner_reach {
+                        b += sigma * (1.0 - strip / corner_reach);
+                    }
+                }
+            }
             b
         };
         let b0 = badness(at);
@@ -320,6 +394,7 @@ pub fn move_seams(
         if best.0 > 0.5 * b0 {
             best = (b0, at);
         }
+        moved_to[pi] = best.1;
         shifts.push(SeamShift {
             axis,
             at,
@@ -2396,5 +2471,87 @@ mod tests {
         }));
         let mut curves = vec![arc(0.0, 50.0), away];
         assert_eq!(bridges_of(&mut curves, &[], rho), 0);
+    }
+
+    /// A vertical wall 2 m tall of patches σ = 0.2 apart, through `at`
+    /// (XY) at 45° to both axes, so it runs at no plane of a tiling (no
+    /// patch reads |n·axis| > 0.8) and holds no feature line.
+    fn slanted_wall(at: [f64; 2]) -> PatchGraph {
+        use crate::patch::{Frame, Lsf, Patch};
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        let mut patches = Vec::new();
+        for i in -8..=8 {
+            for j in 0..=10 {
+                let t = 0.2 * i as f64;
+                let c = [at[0] + h * t, at[1] + h * t, 0.2 * j as f64];
+                patches.push(Patch {
+                    center: c,
+                    frame: Frame {
+                        origin: c,
+                        u: [h, h, 0.0],
+                        v: [0.0, 0.0, 1.0],
+                        n: [h, -h, 0.0],
+                    },
+                    lsf: Lsf { c: [0.0; 6] },
+                    points: Vec::new(),
+                    residual: 0.01,
+                    kurtosis: 3.0,
+                    origin_patch: patches.len() as u32,
+                    primitive: None,
+                });
+            }
+        }
+        let adjacency = vec![Vec::new(); patches.len()];
+        PatchGraph {
+            sigma: 0.2,
+            noise: 0.01,
+            patches,
+            adjacency,
+            point_normals: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn a_tile_corner_beside_a_steep_wall_moves_until_the_strip_between_its_seams_is_wide() {
+        let rho = 0.07;
+        let core = |x: [f64; 2], y: [f64; 2]| Bounds3 {
+            min: [x[0], y[0], -1.0],
+            max: [x[1], y[1], 3.0],
+        };
+        // 2×2 tiles meeting at the origin.
+        let cores = [
+            core([-2.0, 0.0], [-2.0, 0.0]),
+            core([0.0, 2.0], [-2.0, 0.0]),
+            core([-2.0, 0.0], [0.0, 2.0]),
+            core([0.0, 2.0], [0.0, 2.0]),
+        ];
+        // The wall crosses x = 0 and y = 0 0.03 m apart along itself: the
+        // corner tile would get a 0.4 ρ strip of it.
+        let near = slanted_wall([0.03, 0.0]);
+        let (moved, shifts) = move_seams(&cores, &near, &[], rho, 0.4);
+        let (x, y) = (shifts[0].moved, shifts[1].moved);
+        assert_eq!((shifts[0].axis, shifts[1].axis), (0, 1));
+        // Distance of the moved corner from the wall, and the strip.
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        let d = ((x - 0.03) * h - y * h).abs();
+        let strip = d / 0.5;
+        // 6 ρ: on the room a strip of 3.1 ρ still left a slit.
+        assert!(strip >= 6.0 * rho - 1e-9, "{shifts:?}: strip {strip}");
+        assert_eq!(moved[3].min[0], x);
+        assert_eq!(moved[3].min[1], y);
+        // Moves stay within the shift allowed and on the ρ/2 lattice.
+        for sh in &shifts {
+            let k = (sh.moved - sh.at) / (0.5 * rho);
+            assert!(
+                sh.moved.abs() <= 0.4 && (k - k.round()).abs() < 1e-9,
+                "{sh:?}"
+            );
+        }
+        // The same wall 1 m off the corner (a strip of 2 m) moves nothing.
+        let far = slanted_wall([1.0, 0.0]);
+        let (_, shifts) = move_seams(&cores, &far, &[], rho, 0.4);
+        for sh in &shifts {
+            assert_eq!((sh.moved, sh.badness), (sh.at, [0.0, 0.0]), "{sh:?}");
+        }
     }
 }
