@@ -72,6 +72,10 @@ pub struct StitchReport {
     pub rejected_normal: usize,
     /// Distinct cross-tile edges made.
     pub cross_edges: usize,
+    /// Tiles whose patches were turned over to agree with their
+    /// neighbours across tile borders ([`orient_across_tiles`]).
+    #[serde(default)]
+    pub tiles_flipped: usize,
     pub lines_in: usize,
     pub lines_out: usize,
     pub joins: usize,
@@ -274,6 +278,15 @@ pub fn stitch_results(
     let centres: Vec<[f64; 3]> = patches.iter().map(|p| p.center).collect();
     let index = KdIndex::new(&centres);
     let radius = MATCH_FACTOR * sigma;
+    rep.tiles_flipped = orient_across_tiles(
+        &mut patches,
+        &tile_of,
+        &results,
+        &base,
+        &index,
+        radius,
+        cfg.segment.normal_dot,
+    );
     let mut cross = 0usize;
     for (r, &b0) in results.iter().zip(&base) {
         for h in &r.halo_edges {
@@ -349,6 +362,124 @@ pub fn stitch_results(
         corners,
         report: rep,
     }
+}
+
+/// The global orientation pass. Each tile orients its own graph (core and
+/// halo), every connected component pointing away from its own centroid
+/// ([`crate::patch::init::orient`]); where two tiles see different parts
+/// of an open scene the rule can choose differently (the judge's room at
+/// 2×2: one tile's floor up, the next one's down), every cross-tile edge
+/// between them then fails the signed normal test, the stitched graph
+/// falls apart along the seam and the mesher leaves a slit there. Here the
+/// tiles vote: every halo edge's candidate pair whose normals agree up to
+/// sign (|consistency dot| ≥ `normal_dot`) adds its signed dot to its two
+/// tiles' tally; pairs of tiles are then joined strongest tally first (a
+/// maximum spanning forest, ties by tile order), each join fixing the two
+/// tiles' relative orientation, and each joined group is pointed outward
+/// as a whole by the in-memory rule
+/// ([`crate::patch::init::outward_negate`] over all its patches), as the
+/// untiled run orients the whole scene. A tile that joins no other keeps
+/// its orientation. Returns how many tiles were flipped.
+fn orient_across_tiles(
+    patches: &mut [PatchRecord],
+    tile_of: &[u32],
+    results: &[tiled::TileResult],
+    base: &[u32],
+    index: &KdIndex,
+    radius: f64,
+    normal_dot: f64,
+) -> usize {
+    let n = patches.len();
+    // Units: whole tiles, each by its first patch. A tile orients each
+    // connected component of its core and halo together, and its owned
+    // patches alone fall into more pieces than that (the halo joins them):
+    // flipping such pieces one by one split one tile's floor into up and
+    // down (room 4×4, seed 2), so the tile decides as one.
+    let first: std::collections::BTreeMap<u32, usize> = results
+        .iter()
+        .zip(base)
+        .map(|(r, &b0)| (r.tile, b0 as usize))
+        .collect();
+    let unit: Vec<usize> = tile_of.iter().map(|t| first[t]).collect();
+    let mut tally: std::collections::BTreeMap<(usize, usize), f64> = Default::default();
+    for (r, &b0) in results.iter().zip(base) {
+        for h in &r.halo_edges {
+            let a = (h.owned + b0) as usize;
+            let pa = patches[a].to_patch(a as u32);
+            for (b, _) in index.within(&h.center, radius) {
+                if tile_of[b] == r.tile {
+                    continue;
+                }
+                let d = consistency_dot(&pa, &patches[b].to_patch(b as u32));
+                if d.abs() >= normal_dot && unit[a] != unit[b] {
+                    let k = (unit[a].min(unit[b]), unit[a].max(unit[b]));
+                    *tally.entry(k).or_insert(0.0) += d;
+                }
+            }
+        }
+    }
+    let mut joins: Vec<((usize, usize), f64)> = tally.into_iter().collect();
+    joins.sort_by(|x, y| y.1.abs().total_cmp(&x.1.abs()).then(x.0.cmp(&y.0)));
+    // Union-find over tiles with the parity to the parent.
+    let mut parent: Vec<usize> = (0..n).collect();
+    let mut parity = vec![false; n];
+    fn find(parent: &mut [usize], parity: &mut [bool], i: usize) -> (usize, bool) {
+        let mut path = Vec::new();
+        let mut x = i;
+        while parent[x] != x {
+            path.push(x);
+            x = parent[x];
+        }
+        // Compress: each node's parity to the root, from the top down.
+        let mut acc = false;
+        for &y in path.iter().rev() {
+            acc ^= parity[y];
+            parity[y] = acc;
+            parent[y] = x;
+        }
+        (x, if path.is_empty() { false } else { parity[i] })
+    }
+    let mut grouped = vec![false; n];
+    for ((a, b), t) in joins {
+        if t == 0.0 {
+            continue;
+        }
+        let (ra, pa) = find(&mut parent, &mut parity, a);
+        let (rb, pb) = find(&mut parent, &mut parity, b);
+        if ra == rb {
+            continue;
+        }
+        let (lo, hi) = (ra.min(rb), ra.max(rb));
+        parent[hi] = lo;
+        parity[hi] = pa ^ pb ^ (t < 0.0);
+        grouped[lo] = true;
+    }
+    let mut flip = vec![false; n];
+    let mut groups: std::collections::BTreeMap<usize, Vec<u32>> = Default::default();
+    for i in 0..n {
+        let (r, p) = find(&mut parent, &mut parity, unit[i]);
+        flip[i] = p;
+        if grouped[r] {
+            groups.entry(r).or_default().push(i as u32);
+        }
+    }
+    let normals: Vec<[f64; 3]> = patches.iter().map(|p| p.frame[3]).collect();
+    let origins: Vec<[f64; 3]> = patches.iter().map(|p| p.frame[0]).collect();
+    for members in groups.values() {
+        if crate::patch::init::outward_negate(&normals, &origins, members, &flip) {
+            for &k in members {
+                flip[k as usize] = !flip[k as usize];
+            }
+        }
+    }
+    let mut flipped = BTreeSet::new();
+    for (i, p) in patches.iter_mut().enumerate() {
+        if flip[i] {
+            p.flip();
+            flipped.insert(unit[i]);
+        }
+    }
+    flipped.len()
 }
 
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
@@ -793,6 +924,63 @@ mod tests {
         assert_eq!(g.report.cross_edges, 1);
         assert_eq!(g.report.rejected_normal, 0);
         assert_eq!(g.report.unmatched, 0);
+    }
+
+    #[test]
+    fn tiles_that_oriented_one_floor_oppositely_are_turned_to_agree_and_connect() {
+        // A floor z = 0 of patches σ apart along x, tile 0 owning x < 0
+        // with normals down and a slight bowl (the LSF), tile 1 x > 0 with
+        // normals up: each tile's rule chose alone. The stitched floor
+        // points up as one (a flat group's outward is +z), the cross edge
+        // is made, and every flipped patch keeps its surface.
+        let (x, y, z) = ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]);
+        let down = |cx: f64| {
+            let mut p = flat([cx, 0.0, 0.0], y, x, [0.0, 0.0, -1.0]);
+            p.lsf = [0.01, 0.02, -0.03, 0.1, 0.05, 0.2];
+            p
+        };
+        let mut t0 = tile(
+            0,
+            vec![down(-3.0), down(-2.0), down(-1.0)],
+            vec![tiled::HaloEdge {
+                owned: 2,
+                center: [0.0, 0.0, 0.0],
+            }],
+        );
+        t0.edges = vec![[0, 1], [1, 2]];
+        let up = |cx: f64| flat([cx, 0.0, 0.0], x, y, z);
+        let mut t1 = tile(
+            1,
+            vec![up(0.0), up(1.0), up(2.0)],
+            vec![tiled::HaloEdge {
+                owned: 0,
+                center: [-1.0, 0.0, 0.0],
+            }],
+        );
+        t1.edges = vec![[0, 1], [1, 2]];
+        let before: Vec<[f64; 3]> = t0
+            .patches
+            .iter()
+            .map(|p| p.to_patch(0).project([p.center[0] + 0.1, 0.05, 0.3]).0)
+            .collect();
+        let g = stitch_results(vec![t0, t1], 1.0, &Config::default(), "h", [0.0; 3]);
+        assert_eq!(g.report.tiles_flipped, 1);
+        assert_eq!(g.report.rejected_normal, 0);
+        assert_eq!(g.report.cross_edges, 1);
+        assert!(g.edges.contains(&[2, 3]), "{:?}", g.edges);
+        for p in &g.patches {
+            assert_eq!(p.frame[3], z, "{p:?}");
+        }
+        for (k, p) in g.patches[..3].iter().enumerate() {
+            let after = p.to_patch(0).project([p.center[0] + 0.1, 0.05, 0.3]).0;
+            for i in 0..3 {
+                assert!(
+                    (after[i] - before[k][i]).abs() < 1e-12,
+                    "{after:?} {:?}",
+                    before[k]
+                );
+            }
+        }
     }
 
     #[test]

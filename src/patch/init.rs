@@ -545,49 +545,7 @@ pub fn orient(normals: &[[f64; 3]], centres: &[[f64; 3]], adj: &[Vec<u32>]) -> V
             comp.push(e.to);
             push(&mut heap, e.to, &seen);
         }
-        let mut c = [0.0; 3];
-        for &k in &comp {
-            for i in 0..3 {
-                c[i] += centres[k as usize][i] / comp.len() as f64;
-            }
-        }
-        let mut out = 0.0;
-        for &k in &comp {
-            let k = k as usize;
-            let d = [
-                centres[k][0] - c[0],
-                centres[k][1] - c[1],
-                centres[k][2] - c[2],
-            ];
-            let s = if flip[k] { -1.0 } else { 1.0 };
-            out += s * dot(normals[k], d);
-        }
-        // A flat component has no outside: point it up (+z) instead.
-        let up: f64 = comp
-            .iter()
-            .map(|&k| {
-                let s = if flip[k as usize] { -1.0 } else { 1.0 };
-                s * normals[k as usize][2]
-            })
-            .sum();
-        let scale: f64 = comp
-            .iter()
-            .map(|&k| {
-                let k = k as usize;
-                let d = [
-                    centres[k][0] - c[0],
-                    centres[k][1] - c[1],
-                    centres[k][2] - c[2],
-                ];
-                dot(d, d).sqrt()
-            })
-            .sum::<f64>()
-            .max(f64::MIN_POSITIVE);
-        let negate = if out.abs() > 0.05 * scale {
-            out < 0.0
-        } else {
-            up < 0.0
-        };
+        let negate = outward_negate(normals, centres, &comp, &flip);
         if negate {
             for &k in &comp {
                 flip[k as usize] = !flip[k as usize];
@@ -595,6 +553,63 @@ pub fn orient(normals: &[[f64; 3]], centres: &[[f64; 3]], adj: &[Vec<u32>]) -> V
         }
     }
     flip
+}
+
+/// Whether the component `comp`, with normals `normals` negated where
+/// `flip` says, must be negated as a whole so its normals point away from
+/// its centroid on average (outward for closed objects); a component with
+/// no clear outside (|Σ n·(c − centroid)| at most 5 % of Σ |c − centroid|,
+/// a flat one) is pointed up (+z) instead. The last step of [`orient`],
+/// and of the stitch's orientation of tiles against each other.
+pub fn outward_negate(
+    normals: &[[f64; 3]],
+    centres: &[[f64; 3]],
+    comp: &[u32],
+    flip: &[bool],
+) -> bool {
+    let mut c = [0.0; 3];
+    for &k in comp {
+        for i in 0..3 {
+            c[i] += centres[k as usize][i] / comp.len() as f64;
+        }
+    }
+    let mut out = 0.0;
+    for &k in comp {
+        let k = k as usize;
+        let d = [
+            centres[k][0] - c[0],
+            centres[k][1] - c[1],
+            centres[k][2] - c[2],
+        ];
+        let s = if flip[k] { -1.0 } else { 1.0 };
+        out += s * dot(normals[k], d);
+    }
+    // A flat component has no outside: point it up (+z) instead.
+    let up: f64 = comp
+        .iter()
+        .map(|&k| {
+            let s = if flip[k as usize] { -1.0 } else { 1.0 };
+            s * normals[k as usize][2]
+        })
+        .sum();
+    let scale: f64 = comp
+        .iter()
+        .map(|&k| {
+            let k = k as usize;
+            let d = [
+                centres[k][0] - c[0],
+                centres[k][1] - c[1],
+                centres[k][2] - c[2],
+            ];
+            dot(d, d).sqrt()
+        })
+        .sum::<f64>()
+        .max(f64::MIN_POSITIVE);
+    if out.abs() > 0.05 * scale {
+        out < 0.0
+    } else {
+        up < 0.0
+    }
 }
 
 /// The robust global noise level: the median of the per-patch unbiased

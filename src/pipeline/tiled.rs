@@ -148,6 +148,14 @@ impl PatchRecord {
 
     /// The patch (without its point list) in the work frame; `id` becomes
     /// its `origin_patch`.
+    /// The same patch with the opposite normal ([`crate::patch::fit::flip_frame`]).
+    pub fn flip(&mut self) {
+        let f = self.to_patch(0);
+        let (frame, lsf) = crate::patch::fit::flip_frame(&f.frame, &f.lsf);
+        self.frame = [frame.origin, frame.u, frame.v, frame.n];
+        self.lsf = lsf.c;
+    }
+
     pub fn to_patch(&self, id: u32) -> Patch {
         Patch {
             center: self.center,
