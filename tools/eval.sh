@@ -17,7 +17,10 @@
 # than one seed it also writes OUT_DIR/means.md: per scene and noise level
 # the mean and the range over the seeds of the columns that decide the
 # targets. One seed's crease precision swings by ±0.05 on the same scene,
-# so a change smaller than that needs the means.
+# so a change smaller than that needs the means. Boundary edges are there
+# besides the loop count: a slit that reaches a true border joins its loop
+# and adds edges, not loops (the room at 4×4, session 25: 180 edges more
+# per run on the same two loops).
 #
 # PSEEDS reconstructs every scene once per patch seed (`patch.seed`, the
 # random draw of the patch initialisation; default 0 only), patch seed P
@@ -82,7 +85,8 @@ import json, os, sys
 out, scenes, noises, seeds, pseeds = sys.argv[1], *(a.split() for a in sys.argv[2:])
 cols = [("chamfer", "CD", "{:.2e}"), ("normal_consistency", "NC", "{:.4f}"),
         ("feat_recall_t05", "crease R", "{:.3f}"), ("feat_precision_t05", "crease P", "{:.3f}"),
-        ("boundary_loops", "loops", "{:.1f}"), ("nonmanifold_edges", "nm edges", "{:.0f}")]
+        ("boundary_loops", "loops", "{:.1f}"), ("boundary_edges", "border edges", "{:.0f}"),
+        ("nonmanifold_edges", "nm edges", "{:.0f}")]
 def val(r, k):
     v = r.get(k)
     return None if v is None else float(v)
