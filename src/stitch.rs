@@ -1,13 +1,18 @@
 //! Stitch: the tile results of a work directory → one global patch graph
 //! with cross-tile topology edges and joined feature lines.
 //!
-//! Owns: global patch ids, cross-tile edge matching, joining feature lines
+//! Owns: global patch ids, the orientation of tiles against each other,
+//! cross-tile edge matching, joining feature lines
 //! cut by tile borders, and the stitched-graph file `stitch/graph.pgstitch`
 //! (zstd-compressed JSON, work frame; see [`crate::pipeline::tiled`]). Does
 //! not own the per-tile graphs (the tile stage) or meshing.
 //!
 //! - Ids: tiles in id order, then each tile's owned patches in its order, so
 //!   the numbering depends on nothing but the results.
+//! - Orientation: each tile oriented its graph alone; before matching, the
+//!   tiles are turned over where their halo matches say they disagree
+//!   (`orient_across_tiles`), so the normal test below compares normals
+//!   of one orientation.
 //! - Cross-tile edges: a tile records each edge from an owned patch to a
 //!   patch it does not own by that patch's centre. The owner's copies of
 //!   that patch are the patches of other tiles within [`MATCH_FACTOR`]·σ of
@@ -73,7 +78,7 @@ pub struct StitchReport {
     /// Distinct cross-tile edges made.
     pub cross_edges: usize,
     /// Tiles whose patches were turned over to agree with their
-    /// neighbours across tile borders ([`orient_across_tiles`]).
+    /// neighbours across tile borders (`orient_across_tiles`).
     #[serde(default)]
     pub tiles_flipped: usize,
     pub lines_in: usize,
