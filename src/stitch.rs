@@ -283,45 +283,64 @@ pub fn stitch_results(
     let centres: Vec<[f64; 3]> = patches.iter().map(|p| p.center).collect();
     let index = KdIndex::new(&centres);
     let radius = MATCH_FACTOR * sigma;
-    rep.tiles_flipped = orient_across_tiles(
-        &mut patches,
-        &tile_of,
-        &results,
-        &base,
-        &index,
-        radius,
-        cfg.segment.normal_dot,
-    );
-    let mut cross = 0usize;
+    // Every halo edge's candidates in other tiles with their consistency
+    // dots, found once: the orientation pass reads them, and the edge test
+    // then reads them with the sign of the flips between the two tiles
+    // (turning a patch over keeps its surface and negates its normal).
+    let mut matches: Vec<(u32, Vec<(u32, f64)>)> = Vec::new();
     for (r, &b0) in results.iter().zip(&base) {
         for h in &r.halo_edges {
-            rep.halo_edges += 1;
             let a = h.owned + b0;
-            let near: Vec<(usize, f64)> = index
+            let pa = patches[a as usize].to_patch(a);
+            let near = index
                 .within(&h.center, radius)
                 .into_iter()
                 .filter(|&(j, _)| tile_of[j] != r.tile)
+                .map(|(b, _)| {
+                    let pb = patches[b].to_patch(b as u32);
+                    (b as u32, consistency_dot(&pa, &pb))
+                })
                 .collect();
-            if near.is_empty() {
-                rep.unmatched += 1;
+            matches.push((a, near));
+        }
+    }
+    let flip = orient_across_tiles(&patches, &base, &matches, cfg.segment.normal_dot);
+    for (p, &f) in patches.iter_mut().zip(&flip) {
+        if f {
+            p.flip();
+        }
+    }
+    // An empty tile shares its base with the next one.
+    let mut firsts = base.clone();
+    firsts.dedup();
+    rep.tiles_flipped = firsts
+        .iter()
+        .filter(|&&b0| flip.get(b0 as usize) == Some(&true))
+        .count();
+    let mut cross = 0usize;
+    for (a, near) in &matches {
+        rep.halo_edges += 1;
+        if near.is_empty() {
+            rep.unmatched += 1;
+            continue;
+        }
+        let mut any = false;
+        for &(b, d) in near {
+            let d = if flip[*a as usize] != flip[b as usize] {
+                -d
+            } else {
+                d
+            };
+            if d < cfg.segment.normal_dot {
                 continue;
             }
-            let pa = patches[a as usize].to_patch(a);
-            let mut any = false;
-            for (b, _) in near {
-                let b = b as u32;
-                let pb = patches[b as usize].to_patch(b);
-                if consistency_dot(&pa, &pb) < cfg.segment.normal_dot {
-                    continue;
-                }
-                any = true;
-                if edges.insert([a.min(b), a.max(b)]) {
-                    cross += 1;
-                }
+            any = true;
+            if edges.insert([(*a).min(b), (*a).max(b)]) {
+                cross += 1;
             }
-            if !any {
-                rep.rejected_normal += 1;
-            }
+        }
+        if !any {
+            rep.rejected_normal += 1;
         }
     }
     rep.cross_edges = cross;
@@ -384,42 +403,35 @@ pub fn stitch_results(
 /// as a whole by the in-memory rule
 /// ([`crate::patch::init::outward_negate`] over all its patches), as the
 /// untiled run orients the whole scene. A tile that joins no other keeps
-/// its orientation. Returns how many tiles were flipped.
+/// its orientation. Returns per patch whether to turn it over.
 fn orient_across_tiles(
-    patches: &mut [PatchRecord],
-    tile_of: &[u32],
-    results: &[tiled::TileResult],
+    patches: &[PatchRecord],
     base: &[u32],
-    index: &KdIndex,
-    radius: f64,
+    matches: &[(u32, Vec<(u32, f64)>)],
     normal_dot: f64,
-) -> usize {
+) -> Vec<bool> {
     let n = patches.len();
-    // Units: whole tiles, each by its first patch. A tile orients each
-    // connected component of its core and halo together, and its owned
-    // patches alone fall into more pieces than that (the halo joins them):
-    // flipping such pieces one by one split one tile's floor into up and
-    // down (room 4×4, seed 2), so the tile decides as one.
-    let first: std::collections::BTreeMap<u32, usize> = results
-        .iter()
-        .zip(base)
-        .map(|(r, &b0)| (r.tile, b0 as usize))
-        .collect();
-    let unit: Vec<usize> = tile_of.iter().map(|t| first[t]).collect();
+    // Units: whole tiles, each by its first patch (a tile's patches are
+    // contiguous from its base). A tile orients each connected component
+    // of its core and halo together, and its owned patches alone fall into
+    // more pieces than that (the halo joins them): flipping such pieces one
+    // by one split one tile's floor into up and down (room 4×4, seed 2),
+    // so the tile decides as one.
+    let mut unit = vec![0usize; n];
+    for (k, &b0) in base.iter().enumerate() {
+        let end = base.get(k + 1).map_or(n, |&e| e as usize);
+        for u in unit.iter_mut().take(end).skip(b0 as usize) {
+            *u = b0 as usize;
+        }
+    }
     let mut tally: std::collections::BTreeMap<(usize, usize), f64> = Default::default();
-    for (r, &b0) in results.iter().zip(base) {
-        for h in &r.halo_edges {
-            let a = (h.owned + b0) as usize;
-            let pa = patches[a].to_patch(a as u32);
-            for (b, _) in index.within(&h.center, radius) {
-                if tile_of[b] == r.tile {
-                    continue;
-                }
-                let d = consistency_dot(&pa, &patches[b].to_patch(b as u32));
-                if d.abs() >= normal_dot && unit[a] != unit[b] {
-                    let k = (unit[a].min(unit[b]), unit[a].max(unit[b]));
-                    *tally.entry(k).or_insert(0.0) += d;
-                }
+    for (a, near) in matches {
+        let a = *a as usize;
+        for &(b, d) in near {
+            let b = b as usize;
+            if d.abs() >= normal_dot && unit[a] != unit[b] {
+                let k = (unit[a].min(unit[b]), unit[a].max(unit[b]));
+                *tally.entry(k).or_insert(0.0) += d;
             }
         }
     }
@@ -477,14 +489,7 @@ fn orient_across_tiles(
             }
         }
     }
-    let mut flipped = BTreeSet::new();
-    for (i, p) in patches.iter_mut().enumerate() {
-        if flip[i] {
-            p.flip();
-            flipped.insert(unit[i]);
-        }
-    }
-    flipped.len()
+    flip
 }
 
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
