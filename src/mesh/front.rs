@@ -65,6 +65,7 @@
 //! Everything is sequential and deterministic.
 
 use std::collections::VecDeque;
+use std::f64::consts::FRAC_1_SQRT_2;
 
 use crate::geom::{Bounds3, FeatureSet, LineKind, TriMesh};
 use crate::progress::Progress;
@@ -212,6 +213,9 @@ const TURN_LINE_DIST: f64 = 1.0;
 /// An apex more than this (degrees, about the line) off the front's own
 /// sheet is across the line.
 const TURN_LINE_DEG: f64 = 30.0;
+/// A seed this close (× ρ) to a border chain edge is checked against the
+/// side the edge's face is on (see `beyond_border`).
+const SEED_BORDER_DIST: f64 = 2.0;
 /// Holes up to this many edges are closed by ear clipping at the end.
 const SMALL_HOLE: usize = 16;
 /// How far along a feature line (in line vertices) a mesh edge between two
@@ -1520,7 +1524,7 @@ impl<'s> Mesher<'s> {
                 covered = true;
             }
         });
-        if covered {
+        if covered || self.beyond_border(p, n) {
             return false;
         }
         let u = any_perp(n);
@@ -1561,6 +1565,54 @@ impl<'s> Mesher<'s> {
         self.link(e2, e0);
         self.queue.extend([e0, e1, e2]);
         true
+    }
+
+    /// Is a seed at `p` (surface normal `n`) on the far side of a border
+    /// chain whose near side is meshed already? Past the open border of
+    /// the data the patches' LSFs run on, and a lone noise point there can
+    /// become a patch centre and so a seed (the judge's room at 4×4,
+    /// seed 1, patch seed 11: the one point of 200 000 that lay 7 cm, 3.6
+    /// noise σ, above the wall's top edge; its sheet grew 20 cm up the
+    /// wall's extrapolation, a flap on the border chain that doubled the
+    /// run's Hausdorff distance). A border has the surface on one side
+    /// only, so a border chain edge within [`SEED_BORDER_DIST`] ρ whose one
+    /// face lies on the same sheet (normals within 45°) and on the other
+    /// side of it in that face's plane turns the seed away. Good seeds lie
+    /// at least 2 ρ from every line (`seeds_from_patch_graph`), so only the
+    /// patch centres offered last, near lines, meet this test.
+    fn beyond_border(&self, p: V3, n: V3) -> bool {
+        let r = SEED_BORDER_DIST * self.rho;
+        let mut beyond = false;
+        self.cgrid.for_each(p, r + self.rho, |c| {
+            let (a, b, kind) = self.cons[c as usize];
+            if beyond || kind != LineKind::Border {
+                return;
+            }
+            let (pa, pb) = (self.p(a), self.p(b));
+            if point_segment_dist(p, pa, pb) > r {
+                return;
+            }
+            let ab = sub(pb, pa);
+            self.fgrid.for_each(mid(pa, pb), self.max_frad, |f| {
+                let fv = self.faces[f as usize];
+                let Some(k) = (0..3).find(|&k| fv[k] != a && fv[k] != b) else {
+                    return;
+                };
+                if !(fv.contains(&a) && fv.contains(&b)) {
+                    return;
+                }
+                let nf = self.fnorm[f as usize];
+                if dot(nf, n).abs() < FRAC_1_SQRT_2 {
+                    return;
+                }
+                let face_side = dot(cross(ab, sub(self.p(fv[k]), pa)), nf);
+                let seed_side = dot(cross(ab, sub(p, pa)), nf);
+                if face_side * seed_side < 0.0 {
+                    beyond = true;
+                }
+            });
+        });
+        beyond
     }
 
     /// Starts the sheet on the far side of frozen crease edge e = c1→c2.
@@ -2129,5 +2181,54 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_seed_past_a_meshed_border_grows_no_sheet_beyond_it() {
+        // The data ends at the border y = 2; the sheet's surface, like an
+        // LSF, runs on past it. The second seed, 1.3 ρ past the border,
+        // stands for a noise point there that became a patch centre.
+        let s = Sheet {
+            min: [0.0, 0.0],
+            max: [4.0, 4.0],
+            z: 0.0,
+            margin: 0.0,
+        };
+        let rho = 0.25;
+        let features = FeatureSet {
+            lines: vec![crate::geom::Polyline {
+                kind: LineKind::Border,
+                points: vec![[0.0, 2.0, 0.0], [4.0, 2.0, 0.0]],
+                closed: false,
+            }],
+            corners: Vec::new(),
+        };
+        let seeds = [[2.0, 1.0, 0.0], [2.0, 2.0 + 1.3 * rho, 0.0]];
+        let r = triangulate(
+            &s,
+            &features,
+            &seeds,
+            &MeshOptions::new(rho),
+            &crate::progress::Silent,
+        )
+        .unwrap();
+        let m = &r.mesh;
+        let (mut below, mut beyond) = (0.0, 0usize);
+        for f in &m.faces {
+            let [a, b, c] = f.map(|v| m.vertices[v as usize]);
+            if (a[1] + b[1] + c[1]) / 3.0 > 2.0 {
+                beyond += 1;
+            } else {
+                below += 0.5 * norm(cross(sub(b, a), sub(c, a)));
+            }
+        }
+        assert_eq!(beyond, 0, "faces past the border");
+        assert_eq!(r.stats.seeds, 1);
+        // The data side is meshed up to the border: its 4 × 2 (the sheet's
+        // rim is a fraction of ρ ragged).
+        assert!(
+            (7.0..=8.01).contains(&below),
+            "area below the border {below}"
+        );
     }
 }
