@@ -323,6 +323,64 @@ fn crossing_a_concave_crease_stays_on_the_far_sheets_data() {
     }
 }
 
+#[test]
+fn the_data_side_of_a_floor_at_a_wall_foot_is_where_its_centres_are() {
+    // A floor (z = 0, x < 0.5) at the foot of a wall (x = 0.5, z > 0); the
+    // floor's last row of centres 1 cm past the foot, as noise puts a
+    // downsampled point. By that centre alone (the nearer-centre rule) a
+    // point under the wall is on the floor's data; its neighbours say the
+    // floor's data lies at x < 0.5 (a pillar's footprint meshed in the
+    // judge's room, tiled, by the crossing that used the one centre).
+    let sigma = 0.1;
+    let (mut centers, mut normals, mut samples) = (Vec::new(), Vec::new(), Vec::new());
+    for x in [0.05, 0.15, 0.25, 0.35, 0.51] {
+        for j in 0..11 {
+            centers.push([x, j as f64 * sigma, 0.0]);
+            normals.push([0.0, 0.0, 1.0]);
+        }
+    }
+    let floor = centers.len();
+    for k in 0..6 {
+        for j in 0..11 {
+            centers.push([0.5, j as f64 * sigma, 0.05 + k as f64 * sigma]);
+            normals.push([1.0, 0.0, 0.0]);
+        }
+    }
+    for i in 0..=57 {
+        for j in 0..=110 {
+            samples.push([-0.05 + i as f64 * 0.01, j as f64 * 0.01 - 0.05, 0.0]);
+        }
+    }
+    for k in 1..=65 {
+        for j in 0..=110 {
+            samples.push([0.5, j as f64 * 0.01 - 0.05, k as f64 * 0.01]);
+        }
+    }
+    let g = graph(&centers, &normals, &samples, sigma, |i, j| {
+        (i < floor) == (j < floor)
+    });
+    let s = PatchSurface::new(&g);
+    let foot = [0.5, 0.5, 0.0];
+    let past = 4 * 11 + 5; // the centre at (0.51, 0.5)
+    assert!(
+        s.data_distance([0.535, 0.5, 0.0], past as u32)
+            < s.data_distance([0.465, 0.5, 0.0], past as u32)
+    );
+    let side = s
+        .data_side(past as u32, foot, [1.0, 0.0, 0.0])
+        .expect("centres near the foot");
+    assert!(side < -0.2 * sigma, "floor data side {side}");
+    let wall = s
+        .data_side(floor as u32 + 5, foot, [0.0, 0.0, 1.0])
+        .expect("wall centres");
+    assert!(wall > 0.2 * sigma, "wall data side {wall}");
+    // Far from every centre of the piece's sheet: no answer.
+    assert_eq!(
+        s.data_side(past as u32, [5.0, 5.0, 0.0], [1.0, 0.0, 0.0]),
+        None
+    );
+}
+
 /// A floor ending at the foot of a wall (an L, as a floor at a pillar's
 /// foot), with the crease line along the foot. The floor's LSFs run on past
 /// the foot, under the wall's other side, where the floor has no data. The

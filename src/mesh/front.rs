@@ -213,6 +213,9 @@ const TURN_LINE_DIST: f64 = 1.0;
 /// An apex more than this (degrees, about the line) off the front's own
 /// sheet is across the line.
 const TURN_LINE_DEG: f64 = 30.0;
+/// A far sheet's data counts as lying on one side of a crease (see
+/// `try_cross`) when its mean offset there is at least this (× ρ).
+const SIDE_MIN_OFFSET: f64 = 0.25;
 /// A seed this close (× ρ) to a border chain edge is checked against the
 /// side the edge's face is on (see `beyond_border`).
 const SEED_BORDER_DIST: f64 = 2.0;
@@ -1657,16 +1660,31 @@ impl<'s> Mesher<'s> {
                 best[side] = Some((off, p, np, piece));
             }
         }
-        // With an apex on both sides, the one nearer the far piece's own
-        // data; with one, that one (as before the sides were told apart).
+        // With an apex on both sides, the one whose sheet's data near the
+        // crease lies on its side of the near sheet, where exactly one
+        // does; else the one nearer its piece's own data; with one, that
+        // one. (By the nearer centre alone a tile of the judge's room at
+        // 4x4, seed 1, started the floor under the pillar from the foot of
+        // its wall: patch centres are σ apart, so the one centre beside
+        // the foot lies as near the apex under the wall as the one on the
+        // floor.)
+        let on_data = |c: &(f64, V3, V3, u32), side: usize| {
+            self.surf
+                .data_side(c.3, m, na)
+                .is_some_and(|s| s.abs() > SIDE_MIN_OFFSET * rho && (s > 0.0) == (side == 0))
+        };
         let pick = match best {
-            [Some(a), Some(b)] => {
-                if self.surf.data_distance(b.1, b.3) < self.surf.data_distance(a.1, a.3) {
-                    Some(b)
-                } else {
-                    Some(a)
+            [Some(a), Some(b)] => match (on_data(&a, 0), on_data(&b, 1)) {
+                (true, false) => Some(a),
+                (false, true) => Some(b),
+                _ => {
+                    if self.surf.data_distance(b.1, b.3) < self.surf.data_distance(a.1, a.3) {
+                        Some(b)
+                    } else {
+                        Some(a)
+                    }
                 }
-            }
+            },
             [a, b] => a.or(b),
         };
         let Some((_, p, mut np, piece)) = pick else {

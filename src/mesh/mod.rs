@@ -54,6 +54,15 @@ pub trait Surface: Sync {
     fn data_distance(&self, _p: [f64; 3], _piece: u32) -> f64 {
         0.0
     }
+    /// Which side of the plane through `m` with normal `n` the data of
+    /// `piece`'s sheet near `m` lies on: the mean signed offset along `n`
+    /// of that data, `None` where the surface cannot tell (the default: an
+    /// analytic surface has no data beside it). The mesher crossing a
+    /// crease asks it of the far sheet, whose LSF runs on past the crease
+    /// under the near one while its data stops there.
+    fn data_side(&self, _piece: u32, _m: [f64; 3], _n: [f64; 3]) -> Option<f64> {
+        None
+    }
     /// The piece's orientation, where the surface carries one: the id of its
     /// connected component and its normal, oriented consistently across that
     /// component (a patch graph propagates one orientation per component).

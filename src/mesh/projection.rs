@@ -30,6 +30,11 @@ const SUPPORT: f64 = 0.75;
 /// weigh in the blend.
 pub const ACROSS_SUPPORT: f64 = 1.25;
 
+/// Centres within this (× σ) of a crease tell which side of it a sheet's
+/// data lies on ([`PatchSurface::data_side`]): the neighbours of a patch
+/// at the crease reach about one σ out.
+const SIDE_RADIUS: f64 = 1.5;
+
 /// [`Surface`] over a patch graph.
 pub struct PatchSurface<'a> {
     graph: &'a PatchGraph,
@@ -274,6 +279,26 @@ impl Surface for PatchSurface<'_> {
         self.centers
             .get(piece as usize)
             .map_or(f64::INFINITY, |&c| dist(p, c))
+    }
+
+    /// Over the piece's centre and its graph neighbours' (one sheet: the
+    /// topology graph has no edge across a crease) within
+    /// [`SIDE_RADIUS`] σ of `m`. Centres are data points, and σ apart, so
+    /// one centre alone (`data_distance`) cannot tell a point 0.3 σ
+    /// inside a pillar's footprint from one 0.3 σ outside it; the
+    /// neighbourhood's centres all lie outside.
+    fn data_side(&self, piece: u32, m: V3, n: V3) -> Option<f64> {
+        let r2 = (SIDE_RADIUS * self.graph.sigma).powi(2);
+        let adj = self.graph.adjacency.get(piece as usize)?;
+        let (mut sum, mut k) = (0.0, 0usize);
+        for q in std::iter::once(piece).chain(adj.iter().copied()) {
+            let c = self.centers[q as usize];
+            if super::vec3::dist2(c, m) <= r2 {
+                sum += dot(super::vec3::sub(c, m), n);
+                k += 1;
+            }
+        }
+        (k > 0).then(|| sum / k as f64)
     }
 }
 
