@@ -27,6 +27,10 @@
 //!   tangents point against each other (within [`JOIN_MAX_ANGLE_DEG`]);
 //!   pairs are taken closest first, the two end points become their
 //!   midpoint, and chains that close become closed lines.
+//! - Corners: a corner near the border of two cores can be kept by both
+//!   tiles, each at its own estimate; estimates of different tiles within
+//!   the corner radius become one corner their lines end on
+//!   ([`crate::feature::merge_corner_estimates`]).
 //! - Re-optimisation of boundary patches against their neighbours across
 //!   tiles is not done: each tile runs the optimiser (§3.3) inside
 //!   `patch::build` over core + halo, so a boundary patch is optimised with
@@ -77,6 +81,11 @@ pub struct StitchReport {
     pub rejected_normal: usize,
     /// Distinct cross-tile edges made.
     pub cross_edges: usize,
+    /// Corner estimates that went because another tile kept an estimate
+    /// of the same corner: each such group became one corner
+    /// ([`crate::feature::merge_corner_estimates`]).
+    #[serde(default)]
+    pub corners_merged: usize,
     /// Tiles whose patches were turned over to agree with their
     /// neighbours across tile borders (`orient_across_tiles`).
     #[serde(default)]
@@ -349,16 +358,34 @@ pub fn stitch_results(
     let mut lines = Vec::new();
     let mut line_tile = Vec::new();
     let mut corners = Vec::new();
+    let mut corner_tile = Vec::new();
     let mut halo_lines = Vec::new();
     for r in &mut results {
         line_tile.extend(std::iter::repeat_n(r.tile, r.lines.len()));
         lines.append(&mut r.lines);
+        corner_tile.extend(std::iter::repeat_n(r.tile, r.corners.len()));
         corners.append(&mut r.corners);
         halo_lines.append(&mut r.halo_lines);
     }
     rep.lines_in = lines.len();
     let (joined, joins) = join_lines(&lines, &line_tile, sigma);
-    let (joined, gap_joins) = join_gaps(joined, &halo_lines, sigma, &cfg.feature);
+    let (mut joined, gap_joins) = join_gaps(joined, &halo_lines, sigma, &cfg.feature);
+    let mut pts: Vec<Vec<[f64; 3]>> = joined
+        .iter_mut()
+        .map(|l| std::mem::take(&mut l.points))
+        .collect();
+    let closed: Vec<bool> = joined.iter().map(|l| l.closed).collect();
+    rep.corners_merged = crate::feature::merge_corner_estimates(
+        &mut pts,
+        &closed,
+        &mut corners,
+        &corner_tile,
+        sigma,
+        &cfg.feature,
+    );
+    for (l, p) in joined.iter_mut().zip(pts) {
+        l.points = p;
+    }
     rep.lines_out = joined.len();
     rep.joins = joins;
     rep.gap_joins = gap_joins;

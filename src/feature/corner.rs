@@ -587,6 +587,60 @@ pub(super) fn corner_point(es: &[End]) -> [f64; 3] {
     }
 }
 
+/// One corner for the line ends `ends` (line, at its start), which
+/// several estimates of one corner held (the stitch: two tiles each kept
+/// their own estimate of a corner near the border of their cores): the
+/// least-squares point of the ends' line fits, as [`corner_point`] places
+/// a corner here, or `fallback` when that lies more than `reach` from it
+/// (fits nearly parallel); each end is trimmed past the corner and
+/// snapped onto it. `step` is the lines' point spacing.
+pub(crate) fn rejoin_at_corner(
+    lines: &mut [Traced],
+    ends: &[(usize, bool)],
+    fallback: [f64; 3],
+    reach: f64,
+    step: f64,
+) -> [f64; 3] {
+    // Each end is fitted without its end point: that is the estimate
+    // being replaced (a tile's corner placed from its own, partial view).
+    let es: Vec<End> = ends
+        .iter()
+        .filter(|&&(i, _)| lines[i].points.len() >= 3)
+        .map(|&(i, at_start)| {
+            let p = &lines[i].points;
+            let inner = Traced {
+                points: if at_start {
+                    p[1..].to_vec()
+                } else {
+                    p[..p.len() - 1].to_vec()
+                },
+                closed: false,
+            };
+            line_ends(i, &inner)[usize::from(!at_start)]
+        })
+        .collect();
+    let mut c = if es.len() >= 2 {
+        corner_point(&es)
+    } else {
+        fallback
+    };
+    if dist(c, fallback) > reach {
+        c = fallback;
+    }
+    for e in &es {
+        snap(&mut lines[e.line], e.at_start, c, e.dir, step);
+    }
+    // Too short to fit: the end point alone moves.
+    for &(i, at_start) in ends {
+        let p = &mut lines[i].points;
+        if (1..3).contains(&p.len()) {
+            let k = if at_start { 0 } else { p.len() - 1 };
+            p[k] = c;
+        }
+    }
+    c
+}
+
 /// Trims points past the corner off one end and snaps the end to it.
 fn snap(line: &mut Traced, at_start: bool, corner: [f64; 3], dir: [f64; 3], step: f64) {
     if at_start {

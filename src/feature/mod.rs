@@ -150,6 +150,107 @@ pub fn extract(
     fs
 }
 
+/// Makes one corner of the corners that different tiles kept for one
+/// corner of the scene, and returns how many estimates went. A tile keeps
+/// the corners its own estimate puts inside its core; a corner near the
+/// border of two cores can come out inside both (the judge's room at 2×2:
+/// a pillar's foot corner 3.7 cm from the border, one tile's estimate on
+/// each side, 7.6 cm apart), and the lines of each tile end at their own
+/// one: the vertical crease on one, the two foot creases on the other, a
+/// spur between them and the foot chain lifted 5 cm off the floor.
+///
+/// Estimates of different tiles (`corner_tile`) within the corner radius
+/// (`corner_merge` σ) of one another are one corner; the line ends at any
+/// of them (open lines of `lines`, `closed` per line) are refitted to one
+/// point as the corner stage places a corner, trimmed past it and
+/// snapped onto it (`corner::rejoin_at_corner`), and that point replaces
+/// the estimates, at the place of the first.
+pub fn merge_corner_estimates(
+    lines: &mut [Vec<[f64; 3]>],
+    closed: &[bool],
+    corners: &mut Vec<[f64; 3]>,
+    corner_tile: &[u32],
+    sigma: f64,
+    cfg: &FeatureConfig,
+) -> usize {
+    let n = corners.len();
+    let r = cfg.corner_merge * sigma;
+    if n < 2 || corner_tile.len() != n || r.is_nan() || r <= 0.0 {
+        return 0;
+    }
+    let index = crate::spatial::KdIndex::new(corners);
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    for i in 0..n {
+        for (j, _) in index.within(&corners[i], r) {
+            if j > i && corner_tile[j] != corner_tile[i] {
+                let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+                parent[a.max(b)] = a.min(b);
+            }
+        }
+    }
+    let mut members: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for i in 0..n {
+        let g = root(&mut parent, i);
+        members[g].push(i);
+    }
+    // Exact: a line ends on its corner's f64 bits, up to the frame shift.
+    let tol = 1e-9 * sigma.max(1.0);
+    let mut traced: Vec<Traced> = lines
+        .iter_mut()
+        .map(|p| Traced {
+            points: std::mem::take(p),
+            closed: false,
+        })
+        .collect();
+    let mut drop = vec![false; n];
+    let mut merged = 0;
+    for g in members.iter().filter(|m| m.len() >= 2) {
+        let mut ends = Vec::new();
+        for (i, t) in traced.iter().enumerate() {
+            if closed.get(i).copied().unwrap_or(true) || t.points.len() < 2 {
+                continue;
+            }
+            for at_start in [true, false] {
+                let p = if at_start {
+                    t.points[0]
+                } else {
+                    t.points[t.points.len() - 1]
+                };
+                if g.iter().any(|&c| vec::dist(p, corners[c]) <= tol) {
+                    ends.push((i, at_start));
+                }
+            }
+        }
+        let mut mean = [0.0; 3];
+        for &c in g {
+            mean = vec::add(mean, vec::scale(corners[c], 1.0 / g.len() as f64));
+        }
+        let step = cfg.upsample_step * sigma;
+        let c = corner::rejoin_at_corner(&mut traced, &ends, mean, r, step);
+        corners[g[0]] = c;
+        for &k in &g[1..] {
+            drop[k] = true;
+        }
+        merged += g.len() - 1;
+    }
+    for (p, t) in lines.iter_mut().zip(traced) {
+        *p = t.points;
+    }
+    let mut k = 0;
+    corners.retain(|_| {
+        k += 1;
+        !drop[k - 1]
+    });
+    merged
+}
+
 /// How far apart (in σ) two crease ends may be for [`join_crease_gaps`]
 /// to join them.
 pub fn crease_join_reach(cfg: &FeatureConfig) -> f64 {
@@ -581,5 +682,47 @@ mod tests {
         let mut lines = vec![near_edge.clone(), beside.clone(), foot];
         drop_covered(&mut lines, 2.0, SHORT_LINE_POINTS, 0.0, Some(across));
         assert_eq!(lines, vec![near_edge, beside]);
+    }
+
+    #[test]
+    fn two_tiles_estimates_of_one_corner_become_one_corner_all_its_lines_end_on() {
+        // A pillar's foot corner at the origin: a vertical crease and two
+        // foot creases. One tile's estimate (A) holds the foot creases, 5 cm
+        // up; the other's (B), 3.6 cm off to the side, the vertical one.
+        let sigma = 0.2;
+        let cfg = FeatureConfig::default();
+        let s = cfg.upsample_step * sigma;
+        let a = [0.0, -0.03, 0.05];
+        let b = [0.03, 0.02, 0.0];
+        let run = |d: [f64; 3], end: [f64; 3]| -> Vec<[f64; 3]> {
+            let mut v: Vec<[f64; 3]> = (1..=20)
+                .rev()
+                .map(|k| vec::scale(d, k as f64 * s))
+                .collect();
+            v.push(end);
+            v
+        };
+        let mut lines = vec![
+            run([1.0, 0.0, 0.0], a),
+            run([0.0, 1.0, 0.0], a),
+            run([0.0, 0.0, 1.0], b),
+        ];
+        // A same-tile pair 0.1 apart (two corners one tile's corner stage
+        // kept apart) stays as it is.
+        let mut corners = vec![a, [3.0, 0.0, 0.0], b, [3.1, 0.0, 0.0]];
+        let tiles = [0, 1, 1, 1];
+        let n = merge_corner_estimates(&mut lines, &[false; 3], &mut corners, &tiles, sigma, &cfg);
+        assert_eq!(n, 1);
+        assert_eq!(corners.len(), 3);
+        let c = corners[0];
+        assert!(vec::dist(c, [0.0; 3]) < 0.015, "corner {c:?}");
+        assert_eq!(&corners[1..], &[[3.0, 0.0, 0.0], [3.1, 0.0, 0.0]]);
+        for l in &lines {
+            assert_eq!(*l.last().unwrap(), c);
+            // No point past the corner: the vertical crease no longer
+            // reaches down to B beside the foot.
+            let n = l.len();
+            assert!(vec::dist(l[n - 2], c) > 0.4 * s, "{:?}", &l[n - 3..]);
+        }
     }
 }
