@@ -20,7 +20,10 @@
 # so a change smaller than that needs the means. Boundary edges are there
 # besides the loop count: a slit that reaches a true border joins its loop
 # and adds edges, not loops (the room at 4×4, session 25: 180 edges more
-# per run on the same two loops).
+# per run on the same two loops). The Hausdorff distance is there for
+# flaps: a sheet grown a few ρ past the data moves no mean (the room at
+# 4×4, session 26: a 20 cm flap above a wall's top doubled it, Chamfer
+# within 1 %).
 #
 # PSEEDS reconstructs every scene once per patch seed (`patch.seed`, the
 # random draw of the patch initialisation; default 0 only), patch seed P
@@ -83,7 +86,8 @@ if [ "$(echo $seeds $pseeds | wc -w)" -gt 2 ]; then
   python3 - "$out" "$scenes" "$noises" "$seeds" "$pseeds" <<'PY'
 import json, os, sys
 out, scenes, noises, seeds, pseeds = sys.argv[1], *(a.split() for a in sys.argv[2:])
-cols = [("chamfer", "CD", "{:.2e}"), ("normal_consistency", "NC", "{:.4f}"),
+cols = [("chamfer", "CD", "{:.2e}"), ("hausdorff", "Hausdorff", "{:.4f}"),
+        ("normal_consistency", "NC", "{:.4f}"),
         ("feat_recall_t05", "crease R", "{:.3f}"), ("feat_precision_t05", "crease P", "{:.3f}"),
         ("boundary_loops", "loops", "{:.1f}"), ("boundary_edges", "border edges", "{:.0f}"),
         ("nonmanifold_edges", "nm edges", "{:.0f}")]
