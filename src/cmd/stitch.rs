@@ -25,8 +25,8 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let r = patchgraph::stitch::stitch(&args.work, &cfg, progress)?;
     if !global.quiet {
         eprintln!(
-            "{} tiles -> {} patches, {} cross-tile edges ({} halo edges unmatched, {} failed the normal test, {} tiles turned over to agree with their neighbours), {} lines joined into {}, {} corner estimates merged into another tile's",
-            r.tiles, r.patches, r.cross_edges, r.unmatched, r.rejected_normal, r.tiles_flipped, r.lines_in, r.lines_out, r.corners_merged
+            "{} tiles -> {} patches, {} cross-tile edges ({} halo edges unmatched, {} failed the normal test, {} tiles turned over to agree with their neighbours), {} lines joined into {}, {} corner estimates merged into another tile's, {} cut line ends run on to a corner",
+            r.tiles, r.patches, r.cross_edges, r.unmatched, r.rejected_normal, r.tiles_flipped, r.lines_in, r.lines_out, r.corners_merged, r.cut_ends_to_corners
         );
     }
     Ok(())
