@@ -525,6 +525,11 @@ fn cli_block_2x2_streamed_merge_is_oriented_and_reports_what_check_finds() {
     assert_eq!(topo.non_manifold_vertices, 0, "{topo:?}");
     assert_eq!(m.weld.orientation_conflicts, 0, "{:?}", m.weld);
     assert_eq!(m.topology, topo);
+    assert_eq!(
+        m.report.inconsistent_orientation_edges,
+        topo.inconsistent_orientation_edges
+    );
+    assert_eq!(m.report.non_manifold_edges, topo.non_manifold_edges);
     assert!(std::fs::read(d.path().join("again.ply")).unwrap() == std::fs::read(&out).unwrap());
 }
 

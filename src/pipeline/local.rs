@@ -56,6 +56,10 @@ pub struct RunReport {
     pub faces: usize,
     pub non_manifold_edges: usize,
     pub non_manifold_vertices: usize,
+    /// Edges whose two faces run them the same way: the mesh is not
+    /// consistently oriented there (the judge's room at 4×4, seed 1,
+    /// patch seed 11: 2, where the weld unwelded a fin's seam vertices).
+    pub inconsistent_orientation_edges: usize,
     /// Edges that pierce a face they do not belong to (the judge's test).
     pub self_intersecting_edges: usize,
     pub boundary_loops: usize,
@@ -156,6 +160,7 @@ pub fn reconstruct_points(
         faces: mesh.faces.len(),
         non_manifold_edges: topo.non_manifold_edges,
         non_manifold_vertices: topo.non_manifold_vertices,
+        inconsistent_orientation_edges: topo.inconsistent_orientation_edges,
         self_intersecting_edges: topo.self_intersecting_edges,
         boundary_loops: topo.boundary_loops,
         components: topo.components,

@@ -2065,6 +2065,7 @@ fn run_report(
         faces: topo.faces,
         non_manifold_edges: topo.non_manifold_edges,
         non_manifold_vertices: topo.non_manifold_vertices,
+        inconsistent_orientation_edges: topo.inconsistent_orientation_edges,
         self_intersecting_edges: topo.self_intersecting_edges,
         boundary_loops: topo.boundary_loops,
         components: topo.components,
