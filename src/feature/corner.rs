@@ -205,7 +205,8 @@ fn line_ends(i: usize, l: &Traced) -> [End; 2] {
     ]
 }
 
-fn find(parent: &mut [usize], mut i: usize) -> usize {
+/// Union-find root with path halving.
+pub(super) fn find(parent: &mut [usize], mut i: usize) -> usize {
     while parent[i] != i {
         parent[i] = parent[parent[i]];
         i = parent[i];

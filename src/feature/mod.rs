@@ -180,24 +180,17 @@ pub fn merge_corner_estimates(
     }
     let index = crate::spatial::KdIndex::new(corners);
     let mut parent: Vec<usize> = (0..n).collect();
-    fn root(parent: &mut [usize], mut i: usize) -> usize {
-        while parent[i] != i {
-            parent[i] = parent[parent[i]];
-            i = parent[i];
-        }
-        i
-    }
     for i in 0..n {
         for (j, _) in index.within(&corners[i], r) {
             if j > i && corner_tile[j] != corner_tile[i] {
-                let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+                let (a, b) = (corner::find(&mut parent, i), corner::find(&mut parent, j));
                 parent[a.max(b)] = a.min(b);
             }
         }
     }
     let mut members: Vec<Vec<usize>> = vec![Vec::new(); n];
     for i in 0..n {
-        let g = root(&mut parent, i);
+        let g = corner::find(&mut parent, i);
         members[g].push(i);
     }
     // Exact: a line ends on its corner's f64 bits, up to the frame shift.
