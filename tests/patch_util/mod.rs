@@ -11,7 +11,7 @@ pub fn rng(seed: u64) -> StdRng {
     StdRng::seed_from_u64(seed)
 }
 
-fn gauss(r: &mut StdRng) -> f64 {
+pub fn gauss(r: &mut StdRng) -> f64 {
     r.sample::<f64, _>(StandardNormal)
 }
 
