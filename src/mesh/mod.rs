@@ -27,7 +27,8 @@ mod vec3;
 pub use front::{triangulate, MeshError, MeshOptions, MeshResult, MeshStats, VertexKind};
 pub use projection::{seeds_from_patch_graph, PatchSurface};
 pub(crate) use repair::{
-    fill_band_holes, fill_seam_gaps, is_slit, BAND_LONG_MAX_LOOP, SEAM_GAP_MAX_DIHEDRAL_DEG,
+    fill_band_holes, fill_seam_gaps, is_slit, BAND_LONG_MAX_LOOP, CLIP_MARGIN,
+    SEAM_GAP_MAX_DIHEDRAL_DEG,
 };
 pub(crate) use thin::{close_thin_sheets, Seams as ThinSeams, ThinMesh};
 

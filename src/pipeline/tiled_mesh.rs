@@ -1493,13 +1493,13 @@ fn close_seam_side_holes(
     clip: Bounds3,
     rho: f64,
 ) -> (usize, usize) {
-    // The repair's margin (2 ρ) plus 1 ρ: it judged the hole on the
-    // vertices before the crease-ring relaxation, which moves them by a
-    // fraction of ρ, so a hole it left open 2 ρ from the clip box can lie
-    // 2.04 ρ from it here and was then closed by neither (a block at 2×2
-    // in session 27: a 7-edge hole beside a moved seam plane, the run's
-    // only boundary loop).
-    const CLIP_MARGIN: f64 = 3.0;
+    // The repair's margin plus 1 ρ: it judged the hole on the vertices
+    // before the crease-ring relaxation, which moves them by a fraction of
+    // ρ, so a hole it left open within its margin of the clip box can lie
+    // just outside it here and was then closed by neither (a block at 2×2
+    // in session 27: a 7-edge hole 2.04 ρ from a moved seam plane, the
+    // run's only boundary loop).
+    const CLIP_MARGIN: f64 = mesh::CLIP_MARGIN + 1.0;
     let hk = |a: u32, b: u32| ((a as u64) << 32) | b as u64;
     let ek = |a: u32, b: u32| hk(a.min(b), a.max(b));
     // Planes of each seam vertex (by bits: pinch copies share them).
