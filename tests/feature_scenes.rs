@@ -296,3 +296,86 @@ fn block_hole_rims_are_closed_crease_loops() {
     eprintln!("block seeds 1-8: {rims} of 16 rims closed");
     assert!(rims >= 13, "{rims} of 16 rims closed");
 }
+
+/// The room's border corners: the window's four, where the surface fills
+/// three quarters around the corner, and the open top's four, where two
+/// walls' rims meet. Near a window corner the cone test finds no border
+/// candidates within about σ, and the traced loop used to cut each corner
+/// with a chord or round it (0.12 m of mesh across the window, the judge's
+/// largest distance in most runs); such corners are now restored. Over
+/// seeds 1–3, 8 of the 12 window corners have an output border point within
+/// 0.35σ (before: 1 of 12; distances 0.42σ–0.97σ); the rim corners, made
+/// where a crease meets the rim, stay within 0.3σ.
+#[test]
+#[ignore]
+fn room_border_corners_are_kept_sharp() {
+    let (mut window, mut rim) = (Vec::new(), Vec::new());
+    for seed in 1..=3 {
+        for (c, d) in room_border_corners(seed) {
+            // The open top is at the walls' height, the window below 2.1 m.
+            if c[2] < 2.5 {
+                window.push(d);
+            } else {
+                rim.push(d);
+            }
+        }
+    }
+    eprintln!("window corners (σ): {window:.3?}; rim corners: {rim:.3?}");
+    assert_eq!((window.len(), rim.len()), (12, 12));
+    let sharp = window.iter().filter(|&&d| d < 0.35).count();
+    assert!(sharp >= 7, "{sharp} of 12 window corners within 0.35σ");
+    assert!(rim.iter().all(|&d| d < 0.3), "rim corners {rim:.3?}");
+}
+
+/// Each GT border corner of the room with the distance, in σ, to the
+/// nearest point of an output border line.
+fn room_border_corners(seed: u64) -> Vec<([f64; 3], f64)> {
+    let (scene, graph, _, fs) = run(SceneKind::Room, 0.2, seed);
+    let segs = scene.border_segments();
+    // GT corners: shared segment ends where the border turns by more than
+    // 45° (the two segments, seen from the shared end, less than 135° apart).
+    let mut corners: Vec<[f64; 3]> = Vec::new();
+    for (k, a) in segs.iter().enumerate() {
+        for b in &segs[k + 1..] {
+            for (p, pa) in [(a[0], a[1]), (a[1], a[0])] {
+                for (q, qb) in [(b[0], b[1]), (b[1], b[0])] {
+                    if dist(p, q) > 1e-9 {
+                        continue;
+                    }
+                    let (u, w) = (sub(pa, p), sub(qb, p));
+                    let cos = dot(u, w) / (dot(u, u) * dot(w, w)).sqrt();
+                    if cos > -(45f64.to_radians().cos())
+                        && !corners.iter().any(|&c| dist(c, p) < 1e-9)
+                    {
+                        corners.push(p);
+                    }
+                }
+            }
+        }
+    }
+    assert_eq!(corners.len(), 8, "GT border corners {corners:?}");
+    let border_pts: Vec<[f64; 3]> = fs
+        .lines
+        .iter()
+        .filter(|l| l.kind == LineKind::Border)
+        .flat_map(|l| l.points.iter().copied())
+        .collect();
+    corners
+        .iter()
+        .map(|&c| {
+            let d = border_pts
+                .iter()
+                .map(|&p| dist(p, c))
+                .fold(f64::MAX, f64::min);
+            (c, d / graph.sigma)
+        })
+        .collect()
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}

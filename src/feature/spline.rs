@@ -43,6 +43,44 @@ pub fn hermite_upsample(knots: &[[f64; 3]], closed: bool, step: f64) -> Vec<[f64
     out
 }
 
+/// [`hermite_upsample`] with a kink at every knot flagged in `kinks` (same
+/// length as `knots`): the spline is cut there and each piece upsampled as an
+/// open line, so its tangents are one-sided and the turn stays sharp (a
+/// central-difference tangent would round a corner off).
+pub fn hermite_upsample_kinked(
+    knots: &[[f64; 3]],
+    closed: bool,
+    kinks: &[bool],
+    step: f64,
+) -> Vec<[f64; 3]> {
+    let n = knots.len();
+    let first = kinks.iter().take(n).position(|&k| k);
+    let Some(first) = first.filter(|_| n >= 2 && positive(step)) else {
+        return hermite_upsample(knots, closed, step);
+    };
+    let order: Vec<usize> = if closed {
+        (0..=n).map(|k| (first + k) % n).collect()
+    } else {
+        (0..n).collect()
+    };
+    let mut out: Vec<[f64; 3]> = Vec::with_capacity(n * 4);
+    let mut piece = vec![knots[order[0]]];
+    for (pos, &i) in order.iter().enumerate().skip(1) {
+        piece.push(knots[i]);
+        if kinks.get(i).copied().unwrap_or(false) || pos + 1 == order.len() {
+            // Pieces share their end knots.
+            out.pop();
+            out.extend(hermite_upsample(&piece, false, step));
+            piece = vec![knots[i]];
+        }
+    }
+    if closed {
+        // The loop came back to its first kink.
+        out.pop();
+    }
+    out
+}
+
 /// The cubic Hermite segment from `p0` (tangent `m0`) to `p1` (tangent
 /// `m1`) at parameter `t` in [0, 1].
 pub fn hermite(p0: [f64; 3], m0: [f64; 3], p1: [f64; 3], m1: [f64; 3], t: f64) -> [f64; 3] {
