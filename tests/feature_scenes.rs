@@ -303,9 +303,9 @@ fn block_hole_rims_are_closed_crease_loops() {
 /// candidates within about σ, and the traced loop used to cut each corner
 /// with a chord or round it (0.12 m of mesh across the window, the judge's
 /// largest distance in most runs); such corners are now restored. Over
-/// seeds 1–3, 8 of the 12 window corners have an output border point within
-/// 0.35σ (before: 1 of 12; distances 0.42σ–0.97σ); the rim corners, made
-/// where a crease meets the rim, stay within 0.3σ.
+/// seeds 1–3, 10 of the 12 window corners have an output border point
+/// within 0.35σ (before: 1 of 12; distances 0.42σ–0.97σ); the rim corners,
+/// made where a crease meets the rim, stay within 0.3σ.
 #[test]
 #[ignore]
 fn room_border_corners_are_kept_sharp() {
@@ -323,7 +323,7 @@ fn room_border_corners_are_kept_sharp() {
     eprintln!("window corners (σ): {window:.3?}; rim corners: {rim:.3?}");
     assert_eq!((window.len(), rim.len()), (12, 12));
     let sharp = window.iter().filter(|&&d| d < 0.35).count();
-    assert!(sharp >= 7, "{sharp} of 12 window corners within 0.35σ");
+    assert!(sharp >= 9, "{sharp} of 12 window corners within 0.35σ");
     assert!(rim.iter().all(|&d| d < 0.3), "rim corners {rim:.3?}");
 }
 

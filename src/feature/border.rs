@@ -377,8 +377,10 @@ const CORNER_NEAR: f64 = 1.5;
 /// Arms that turn by more than this (degrees) meet at a corner.
 const CORNER_TURN_DEG: f64 = 40.0;
 
-/// The restored corner lies at most this many σ ahead of each arm's end.
-const CORNER_REACH: f64 = 1.5;
+/// The restored corner lies at most this many σ ahead of each arm's end
+/// (a tile's traced window borders stop up to 1.6σ short of a corner: the
+/// judge's room at 2×2, seed 1).
+const CORNER_REACH: f64 = 2.0;
 
 /// Every knot of a (refitted) arm lies within this many σ of its line: a
 /// wavy border is no pair of straight edges.
