@@ -273,3 +273,30 @@ fn noise_probe_reads_the_same_from_other_probe_points() {
     assert!((lo / noise - 1.0).abs() < 0.15, "readings {r:?}");
     assert!(hi / lo < 1.01, "readings {r:?}");
 }
+
+#[test]
+fn auto_sigma_does_not_depend_on_the_point_order() {
+    // The same noisy cube in its own order, reversed, and shuffled: the
+    // σ rule samples spacing and noise probes by position, so it is run on
+    // the points in Morton order, and all three read one σ. (Before, the
+    // tiled path's probe ran the rule in file order and the untiled run in
+    // Morton order: 0.20816 against 0.20882 on the project's room, seed 3.)
+    use patchgraph::patch::init::{choose_sigma, choose_sigma_unordered};
+    use rand::seq::SliceRandom;
+    use rand::SeedableRng;
+    let (pts, _) = patch_util::cube(30_000, 1.0, 0.01, 3);
+    let mut rev = pts.clone();
+    rev.reverse();
+    let mut shuf = pts.clone();
+    shuf.shuffle(&mut rand::rngs::StdRng::seed_from_u64(5));
+    let c = Config::default();
+    let s: Vec<f64> = [&pts, &rev, &shuf]
+        .map(|p| choose_sigma_unordered(p, &c).unwrap().0)
+        .to_vec();
+    assert!(s[0] > 0.0 && s[0] == s[1] && s[0] == s[2], "{s:?}");
+    // The order-dependent rule is what the test guards against.
+    let plain: Vec<f64> = [&pts, &shuf]
+        .map(|p| choose_sigma(p, &KdIndex::new(p), &c).unwrap().0)
+        .to_vec();
+    assert_ne!(plain[0], plain[1], "{plain:?}");
+}

@@ -484,9 +484,12 @@ fn auto_sigma_matches_the_in_memory_rule_and_resumes() {
     let dir = tempfile::tempdir().unwrap();
     let rec = run_tiled(&pts, dir.path(), &c, (2, 1));
     let untiled = patchgraph::pipeline::reconstruct_points(&pts, &c, &Silent).unwrap();
+    // The probe window holds the whole input, and the rule reads the points
+    // in Morton order on both paths whatever order the file gives: one σ,
+    // to rounding of the two frames.
     let r = rec.report.sigma / untiled.report.sigma;
     assert!(
-        (r - 1.0).abs() < 0.1,
+        (r - 1.0).abs() < 1e-9,
         "tiled sigma {} vs untiled {}",
         rec.report.sigma,
         untiled.report.sigma

@@ -39,7 +39,7 @@ use rayon::prelude::*;
 use crate::config::{BorderConfig, FeatureConfig};
 use crate::geom::{LineKind, Polyline};
 use crate::patch::PatchGraph;
-use crate::spatial::KdIndex;
+use crate::spatial::{pca, KdIndex};
 
 use super::lines::{trace, FeaturePoint, TraceParams};
 use super::spline::hermite_upsample_kinked;
@@ -662,26 +662,18 @@ fn meet(ka: &[[f64; 3]], kb: &[[f64; 3]], sigma: f64, straight: bool) -> Option<
 
 /// The least-squares line through `knots` (ordered from the span's end
 /// outward): centroid and unit direction pointing toward the first knot.
+/// Two knots give their chord; more, the principal axis of their
+/// covariance ([`pca`]).
 fn fit_line(knots: &[[f64; 3]]) -> Option<([f64; 3], [f64; 3])> {
-    let k = knots.len() as f64;
-    let c = scale(knots.iter().fold([0.0; 3], |s, &p| add(s, p)), 1.0 / k);
-    let mut cov = [[0.0; 3]; 3];
-    for p in knots {
-        let d = sub(*p, c);
-        for (r, row) in cov.iter_mut().enumerate() {
-            for (col, x) in row.iter_mut().enumerate() {
-                *x += d[r] * d[col];
-            }
-        }
-    }
-    // Power iteration from the chord: the arm is nearly straight, so the
-    // chord is close to the principal direction already.
-    let mut d = normalize(sub(knots[0], knots[knots.len() - 1]))?;
-    for _ in 0..16 {
-        let m = [dot(cov[0], d), dot(cov[1], d), dot(cov[2], d)];
-        d = normalize(m)?;
-    }
-    if dot(d, sub(knots[0], c)) < 0.0 {
+    let (first, last) = (*knots.first()?, *knots.last()?);
+    let (c, mut d) = if knots.len() < 3 {
+        (scale(add(first, last), 0.5), normalize(sub(first, last))?)
+    } else {
+        let (c, _, vecs) = pca(knots)?;
+        let a = vecs.column(2);
+        (c, normalize([a[0], a[1], a[2]])?)
+    };
+    if dot(d, sub(first, c)) < 0.0 {
         d = scale(d, -1.0);
     }
     Some((c, d))

@@ -221,6 +221,35 @@ pub fn choose_sigma(
     }
 }
 
+/// [`choose_sigma`] on `points` taken in Morton order, whatever order they
+/// come in: the σ rule samples by position in the slice, so the same points
+/// in file order (the tiled path's probe) and in bucket order read another
+/// σ, and the pipeline's output is not continuous in σ. The patch init and
+/// the tiled path's probe both call this, so a tiling whose probe sees the
+/// whole input agrees with the untiled run.
+pub fn choose_sigma_unordered(
+    points: &[[f64; 3]],
+    cfg: &Config,
+) -> Result<(f64, Option<f64>), PatchError> {
+    choose_sigma_in_order(points, &morton_order(points), cfg)
+}
+
+/// [`choose_sigma_unordered`] with the Morton order already computed.
+fn choose_sigma_in_order(
+    points: &[[f64; 3]],
+    order: &[u32],
+    cfg: &Config,
+) -> Result<(f64, Option<f64>), PatchError> {
+    match cfg.patch.sigma {
+        Length::Value(_) => choose_sigma(points, &KdIndex::new(&[]), cfg),
+        Length::Auto => {
+            // The k-d tree is built over the sorted copy for locality.
+            let sorted: Vec<[f64; 3]> = order.iter().map(|&i| points[i as usize]).collect();
+            choose_sigma(&sorted, &KdIndex::new(&sorted), cfg)
+        }
+    }
+}
+
 /// Patch centres: Poisson-disc downsampling to spacing σ in the fixed
 /// (Morton) point order. A point becomes a centre when no earlier centre
 /// lies within σ, so every point is within σ of some centre and no two
@@ -742,14 +771,7 @@ pub fn init(
     };
     let order = morton_order(points);
     lap("morton");
-    let (sigma, spacing) = match cfg.patch.sigma {
-        Length::Value(_) => choose_sigma(points, &KdIndex::new(&[]), cfg)?,
-        Length::Auto => {
-            // The k-d tree is built over Morton-sorted points for locality.
-            let sorted: Vec<[f64; 3]> = order.iter().map(|&i| points[i as usize]).collect();
-            choose_sigma(&sorted, &KdIndex::new(&sorted), cfg)?
-        }
-    };
+    let (sigma, spacing) = choose_sigma_in_order(points, &order, cfg)?;
     lap("sigma");
     let centre_ids = downsample(points, &order, sigma)?;
     lap("downsample");

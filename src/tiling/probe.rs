@@ -2,7 +2,8 @@
 //!
 //! Owns: the choice of a probe window from the scan's density grid, the
 //! streaming read that keeps the points inside it, and σ from those points
-//! by [`crate::patch::init::choose_sigma`] (the rule the untiled path uses:
+//! by [`crate::patch::init::choose_sigma_unordered`] (the rule the untiled
+//! path uses, on the points in Morton order whatever order the files give:
 //! `sigma_factor` × median nearest-neighbour spacing, raised by the noise
 //! rule). Does not own either rule.
 //!
@@ -24,7 +25,6 @@ use super::{Opener, TilingError};
 use crate::config::Config;
 use crate::io::{PointChunk, ReadOptions};
 use crate::progress::Progress;
-use crate::spatial::KdIndex;
 
 /// Points the probe window is sized for.
 pub const PROBE_POINTS: f64 = 200_000.0;
@@ -126,8 +126,7 @@ pub fn probe_sigma(
     // The in-memory rule drops isolated points before σ: so does the probe,
     // and it keeps the spacing it scaled by for the tiles to share.
     let (kept, iso) = crate::patch::outliers::drop_isolated(kept, cfg, None);
-    let index = KdIndex::new(&kept);
-    Ok(crate::patch::init::choose_sigma(&kept, &index, cfg)
+    Ok(crate::patch::init::choose_sigma_unordered(&kept, cfg)
         .ok()
         .map(|(s, m)| Probe {
             sigma: s,
