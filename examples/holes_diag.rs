@@ -43,7 +43,7 @@ fn main() -> anyhow::Result<()> {
     let scene = Scene::build(kind, &SceneParams::default())?;
     let points = sample_uniform(&scene, n, noise / 100.0 * scene.diag, seed);
     let cfg = Config::default();
-    let (graph, _) = patchgraph::patch::build(&points, &cfg, cfg.patch.seed, &Silent)?;
+    let (graph, _) = patchgraph::patch::build(&points, [0.0; 3], &cfg, cfg.patch.seed, &Silent)?;
     let features = patchgraph::feature::extract(&graph, &points, &cfg.feature, &cfg.border);
     let rho = match cfg.mesh.edge_length {
         Length::Value(v) => v,

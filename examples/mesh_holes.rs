@@ -32,7 +32,7 @@ fn main() -> anyhow::Result<()> {
     let (local, origin) = common::read_local(&input)?;
 
     let t = Instant::now();
-    let (graph, _) = patchgraph::patch::build(&local, &cfg, cfg.patch.seed, &Silent)?;
+    let (graph, _) = patchgraph::patch::build(&local, origin, &cfg, cfg.patch.seed, &Silent)?;
     let features = patchgraph::feature::extract(&graph, &local, &cfg.feature, &cfg.border);
     let t_graph = t.elapsed().as_secs_f64();
     let rho = match cfg.mesh.edge_length {

@@ -31,7 +31,7 @@ fn main() -> anyhow::Result<()> {
         .collect();
     let cfg = Config::default();
     let t = Instant::now();
-    let (graph, stats) = patchgraph::patch::build(&points, &cfg, 1, &Silent)?;
+    let (graph, stats) = patchgraph::patch::build(&points, [0.0; 3], &cfg, 1, &Silent)?;
     let t_patch = t.elapsed().as_secs_f64();
     let t = Instant::now();
     let features = patchgraph::feature::extract(&graph, &points, &cfg.feature, &cfg.border);

@@ -185,7 +185,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Some(w) => {
             let (wm, _) = Manifest::load(w)?;
             let tp = tiling::read_tile(w, 0)?;
-            let (mut g, _) = init::init(&tp.points_local, &cfg, &Silent)?;
+            let (mut g, _) = init::init(&tp.points_local, tp.origin, &cfg, &Silent)?;
             segment::segment(
                 &mut g,
                 &tp.points_local,
@@ -212,7 +212,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         let tp = tiling::read_tile(&work, rec.id)?;
         let pts = &tp.points_local;
-        let (mut g, st) = init::init(pts, &cfg, &Silent)?;
+        let (mut g, st) = init::init(pts, tp.origin, &cfg, &Silent)?;
         let seed = tile_seed(cfg.patch.seed, rec.id);
         segment::segment(&mut g, pts, &cfg, seed, &Silent);
         let dist: Vec<f64> = g

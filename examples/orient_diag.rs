@@ -54,9 +54,9 @@ fn main() -> anyhow::Result<()> {
 
     let (local, origin) = common::read_local(&input)?;
 
-    let (init, init_stats) = patchgraph::patch::init::init(&local, &cfg, &Silent)?;
+    let (init, init_stats) = patchgraph::patch::init::init(&local, origin, &cfg, &Silent)?;
     dump(&out, "init", &init, origin)?;
-    let (graph, _) = patchgraph::patch::build(&local, &cfg, cfg.patch.seed, &Silent)?;
+    let (graph, _) = patchgraph::patch::build(&local, origin, &cfg, cfg.patch.seed, &Silent)?;
     dump(&out, "final", &graph, origin)?;
     println!(
         "sigma {:.5} noise {:.5} stacked edges removed {} patches {} -> {}",

@@ -26,7 +26,7 @@ use patchgraph::progress::Silent;
 fn main() -> anyhow::Result<()> {
     let (input, out, cfg, _) = common::parse_args(&[])?;
     let (local, origin) = common::read_local(&input)?;
-    let (graph, _) = patchgraph::patch::build(&local, &cfg, cfg.patch.seed, &Silent)?;
+    let (graph, _) = patchgraph::patch::build(&local, origin, &cfg, cfg.patch.seed, &Silent)?;
     let shift = |p: [f64; 3]| [p[0] + origin[0], p[1] + origin[1], p[2] + origin[2]];
 
     let pairs = patchgraph::feature::crease_pair_points(&graph, &local, &cfg.feature);

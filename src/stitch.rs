@@ -129,7 +129,7 @@ pub struct StitchedGraph {
 impl StitchedGraph {
     /// The graph as the mesher's input (patches without point lists).
     pub fn to_patch_graph(&self) -> PatchGraph {
-        let mut g = tiled::empty_graph(self.sigma, self.noise);
+        let mut g = tiled::empty_graph(self.sigma, self.noise, self.frame_origin);
         g.patches = self
             .patches
             .iter()

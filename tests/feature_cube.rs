@@ -108,7 +108,7 @@ fn check_pipeline_cube(noise_pct: f64, seed: u64) {
     .unwrap();
     let points = sample_uniform(&scene, N, noise_pct / 100.0 * scene.diag, seed);
     let cfg = Config::default();
-    let (graph, _) = patchgraph::patch::build(&points, &cfg, seed, &Silent).unwrap();
+    let (graph, _) = patchgraph::patch::build(&points, [0.0; 3], &cfg, seed, &Silent).unwrap();
     let fs = feature::extract(&graph, &points, &cfg.feature, &cfg.border);
     let tol = 0.005 * scene.diag;
     let edges = scene.sharp_segments();

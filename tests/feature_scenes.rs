@@ -26,7 +26,7 @@ fn run(
     .unwrap();
     let points = sample_uniform(&scene, 200_000, noise_pct / 100.0 * scene.diag, seed);
     let cfg = Config::default();
-    let (graph, _) = patchgraph::patch::build(&points, &cfg, seed, &Silent).unwrap();
+    let (graph, _) = patchgraph::patch::build(&points, [0.0; 3], &cfg, seed, &Silent).unwrap();
     let fs = feature::extract(&graph, &points, &cfg.feature, &cfg.border);
     (scene, graph, points, fs)
 }

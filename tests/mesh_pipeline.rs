@@ -12,7 +12,8 @@ fn cube_point_cloud_meshes_to_a_clean_surface() {
     let scene = Scene::build(SceneKind::Cube, &SceneParams::default()).expect("scene");
     let points = sample_uniform(&scene, 40_000, 0.001 * scene.diag, 7);
     let cfg = Config::default();
-    let (graph, _) = patchgraph::patch::build(&points, &cfg, 1, &Silent).expect("patch graph");
+    let (graph, _) =
+        patchgraph::patch::build(&points, [0.0; 3], &cfg, 1, &Silent).expect("patch graph");
     let features = patchgraph::feature::extract(&graph, &points, &cfg.feature, &cfg.border);
     let rho = 0.5 * graph.sigma;
     let surface = PatchSurface::new(&graph);

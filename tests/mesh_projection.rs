@@ -127,6 +127,7 @@ fn graph(
         patches,
         adjacency,
         point_normals: Vec::new(),
+        frame_origin: [0.0; 3],
     }
 }
 

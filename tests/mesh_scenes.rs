@@ -28,8 +28,8 @@ fn mesh_scene_seeded(kind: SceneKind, noise_pct: f64, seed: u64) -> (Scene, Mesh
     let scene = Scene::build(kind, &SceneParams::default()).expect("scene");
     let points = sample_uniform(&scene, 200_000, noise_pct / 100.0 * scene.diag, seed);
     let cfg = Config::default();
-    let (graph, _) =
-        patchgraph::patch::build(&points, &cfg, cfg.patch.seed, &Silent).expect("patch graph");
+    let (graph, _) = patchgraph::patch::build(&points, [0.0; 3], &cfg, cfg.patch.seed, &Silent)
+        .expect("patch graph");
     let features = patchgraph::feature::extract(&graph, &points, &cfg.feature, &cfg.border);
     let m = mesh_graph(&graph, features, [0.0; 3], &cfg, &Silent).expect("mesh");
     (scene, m)
@@ -287,8 +287,8 @@ fn room_wall_corners_meet_the_open_top_in_one_corner() {
     let scene = Scene::build(SceneKind::Room, &SceneParams::default()).expect("scene");
     let points = sample_uniform(&scene, 200_000, 0.002 * scene.diag, 1);
     let cfg = Config::default();
-    let (graph, _) =
-        patchgraph::patch::build(&points, &cfg, cfg.patch.seed, &Silent).expect("patch graph");
+    let (graph, _) = patchgraph::patch::build(&points, [0.0; 3], &cfg, cfg.patch.seed, &Silent)
+        .expect("patch graph");
     let sigma = graph.sigma;
     let features = patchgraph::feature::extract(&graph, &points, &cfg.feature, &cfg.border);
     // Ground-truth points where a sharp edge ends on the border.

@@ -32,7 +32,7 @@ fn build_does_not_depend_on_thread_count() {
             .num_threads(threads)
             .build()
             .unwrap();
-        pool.install(|| build(&pts, &cfg, 99, &Silent).unwrap())
+        pool.install(|| build(&pts, [0.0; 3], &cfg, 99, &Silent).unwrap())
     };
     let (a, sa) = run(1);
     let (b, sb) = run(3);
@@ -40,7 +40,7 @@ fn build_does_not_depend_on_thread_count() {
     assert_eq!(sa.energy, sb.energy);
     assert!(sa.split_patches > 0, "{sa:?}");
     // A different seed may change RANSAC choices but never the init.
-    let (c, sc) = build(&pts, &cfg, 100, &Silent).unwrap();
+    let (c, sc) = build(&pts, [0.0; 3], &cfg, 100, &Silent).unwrap();
     assert_eq!(sc.initial_patches, sa.initial_patches);
     assert_eq!(c.sigma, a.sigma);
 }
@@ -52,7 +52,7 @@ fn freeform_surface_stays_whole() {
     let pts = patch_util::sheet(20_000, 1.0, 0.6, 0.002, 4);
     let mut cfg = Config::default();
     cfg.patch.sigma = Length::Value(0.08);
-    let (g, st) = build(&pts, &cfg, 1, &Silent).unwrap();
+    let (g, st) = build(&pts, [0.0; 3], &cfg, 1, &Silent).unwrap();
     assert_eq!(st.split_patches, 0, "{st:?}");
     assert_eq!(st.edges_removed_normal, 0, "{st:?}");
     assert_eq!(st.edges, st.initial_edges);
@@ -76,7 +76,7 @@ fn folded_freeform_surface_does_not_break() {
         .collect();
     let mut cfg = Config::default();
     cfg.patch.sigma = Length::Value(0.08);
-    let (g, st) = build(&pts, &cfg, 1, &Silent).unwrap();
+    let (g, st) = build(&pts, [0.0; 3], &cfg, 1, &Silent).unwrap();
     let mut seen = vec![0u8; pts.len()];
     for p in &g.patches {
         for &i in &p.points {

@@ -18,7 +18,7 @@ fn cfg_sigma(s: f64) -> Config {
 /// Worst RMS residual over patches with at least 6 points, and the LSF
 /// curvatures (f_uu + f_vv over patches, i.e. mean curvature × 2) seen.
 fn fit_quality(points: &[[f64; 3]], sigma: f64) -> (f64, usize, Vec<f64>) {
-    let (g, _) = init(points, &cfg_sigma(sigma), &Silent).unwrap();
+    let (g, _) = init(points, [0.0; 3], &cfg_sigma(sigma), &Silent).unwrap();
     let mut worst: f64 = 0.0;
     let mut used = 0;
     let mut curv = Vec::new();
@@ -89,7 +89,7 @@ fn noise_free_sphere_is_fitted_to_1e9_of_its_radius() {
 }
 
 fn noise_error(pts: &[[f64; 3]], truth: f64, sigma: f64) -> f64 {
-    let (g, _) = init(pts, &cfg_sigma(sigma), &Silent).unwrap();
+    let (g, _) = init(pts, [0.0; 3], &cfg_sigma(sigma), &Silent).unwrap();
     (g.noise - truth).abs() / truth
 }
 
@@ -120,7 +120,7 @@ fn noise_estimate_on_a_curved_sheet_is_within_15_percent() {
 fn graph_invariants_hold() {
     let pts = patch_util::sphere(10_000, [0.0; 3], 1.0, 0.002, 5);
     let sigma = 0.15;
-    let (g, st) = init(&pts, &cfg_sigma(sigma), &Silent).unwrap();
+    let (g, st) = init(&pts, [0.0; 3], &cfg_sigma(sigma), &Silent).unwrap();
     // Every point in exactly one patch.
     let mut seen = vec![0u8; pts.len()];
     for p in &g.patches {
@@ -172,7 +172,7 @@ fn auto_sigma_follows_the_spacing_rule() {
         0.0,
         7,
     );
-    let (g, st) = init(&pts, &Config::default(), &Silent).unwrap();
+    let (g, st) = init(&pts, [0.0; 3], &Config::default(), &Silent).unwrap();
     let m = st.median_spacing.unwrap();
     // Poisson points of density ρ: median NN distance sqrt(ln 2 / (π ρ)).
     let expect = (2f64.ln() / (std::f64::consts::PI * 20_000.0)).sqrt();
@@ -182,12 +182,12 @@ fn auto_sigma_follows_the_spacing_rule() {
 
 #[test]
 fn bad_input_is_refused() {
-    assert!(init(&[[0.0; 3]; 2], &Config::default(), &Silent).is_err());
+    assert!(init(&[[0.0; 3]; 2], [0.0; 3], &Config::default(), &Silent).is_err());
     let mut pts = patch_util::sphere(100, [0.0; 3], 1.0, 0.0, 1);
     pts[7][1] = f64::NAN;
-    let e = init(&pts, &Config::default(), &Silent).unwrap_err();
+    let e = init(&pts, [0.0; 3], &Config::default(), &Silent).unwrap_err();
     assert!(e.to_string().contains("point 7"), "{e}");
-    assert!(init(&[[1.0; 3]; 50], &Config::default(), &Silent).is_err());
+    assert!(init(&[[1.0; 3]; 50], [0.0; 3], &Config::default(), &Silent).is_err());
 }
 
 #[test]
@@ -208,7 +208,7 @@ fn auto_sigma_rises_with_the_noise_and_falls_with_the_density() {
         )
     };
     let dense = plane(50_000);
-    let (g, st) = init(&dense, &Config::default(), &Silent).unwrap();
+    let (g, st) = init(&dense, [0.0; 3], &Config::default(), &Silent).unwrap();
     let spacing = st.median_spacing.unwrap();
     assert!(
         8.0 * spacing < 0.7 * g.sigma,
@@ -229,7 +229,7 @@ fn auto_sigma_rises_with_the_noise_and_falls_with_the_density() {
     // A quarter of the points: twice the spacing, each patch holds as many
     // points at √2 × σ, so σ grows by about √2 (a fixed multiple of the
     // noise would not move).
-    let (g4, st4) = init(&plane(12_500), &Config::default(), &Silent).unwrap();
+    let (g4, st4) = init(&plane(12_500), [0.0; 3], &Config::default(), &Silent).unwrap();
     let ratio = g4.sigma / g.sigma;
     assert!(
         (ratio / 2f64.sqrt() - 1.0).abs() < 0.1,
@@ -241,7 +241,7 @@ fn auto_sigma_rises_with_the_noise_and_falls_with_the_density() {
     // Without the rule, σ is the spacing multiple and the noise reads lower.
     let mut cfg = Config::default();
     cfg.patch.sigma_noise_spacing_factor = 0.0;
-    let (g0, _) = init(&dense, &cfg, &Silent).unwrap();
+    let (g0, _) = init(&dense, [0.0; 3], &cfg, &Silent).unwrap();
     assert_eq!(g0.sigma, 8.0 * spacing);
     assert!(
         (g.noise - noise).abs() < (g0.noise - noise).abs(),
@@ -299,4 +299,45 @@ fn auto_sigma_does_not_depend_on_the_point_order() {
         .map(|p| choose_sigma(p, &KdIndex::new(p), &c).unwrap().0)
         .to_vec();
     assert_ne!(plain[0], plain[1], "{plain:?}");
+}
+
+#[test]
+fn point_normals_depend_on_the_world_position_not_on_the_frame() {
+    // A noise-free cube of side 1 near survey coordinates, seen from two
+    // local frames whose origins differ by no multiple of any cell size
+    // (a tile's frame and the whole run's). Told where each frame sits, the
+    // normal grid cuts the world into the same cells, so every point gets
+    // the same normal in both (up to sign and rounding); cells aligned to
+    // each frame instead give different normals near the edges.
+    use patchgraph::patch::init::grid_normals;
+    let (pts, _) = patch_util::cube(30_000, 1.0, 0.0, 11);
+    let sigma = 0.1;
+    let world_origin = [500_000.0, 5_400_000.0, 100.0];
+    let frames = [world_origin, [500_000.313_7, 5_399_999.728_2, 100.1414]];
+    let local = |o: [f64; 3]| -> Vec<[f64; 3]> {
+        pts.iter()
+            .map(|p| [0, 1, 2].map(|a| (world_origin[a] + p[a]) - o[a]))
+            .collect()
+    };
+    let order: Vec<u32> = (0..pts.len() as u32).collect();
+    let (la, lb) = (local(frames[0]), local(frames[1]));
+    let agree = |a: &[Option<[f64; 3]>], b: &[Option<[f64; 3]>]| {
+        a.iter()
+            .zip(b)
+            .filter(|(na, nb)| match (na, nb) {
+                (Some(x), Some(y)) => (x[0] * y[0] + x[1] * y[1] + x[2] * y[2]).abs() > 1.0 - 1e-9,
+                _ => false,
+            })
+            .count()
+    };
+    let anchored = agree(
+        &grid_normals(&la, &order, sigma, frames[0]),
+        &grid_normals(&lb, &order, sigma, frames[1]),
+    );
+    assert_eq!(anchored, pts.len());
+    let aligned = agree(
+        &grid_normals(&la, &order, sigma, [0.0; 3]),
+        &grid_normals(&lb, &order, sigma, [0.0; 3]),
+    );
+    assert!(aligned < pts.len() * 99 / 100, "{aligned} of {}", pts.len());
 }

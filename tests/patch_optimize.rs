@@ -18,7 +18,7 @@ fn sphere_graph(noise_frac: f64, seed: u64) -> (Vec<[f64; 3]>, PatchGraph, Confi
     let pts = patch_util::sphere(30_000, [0.0; 3], r, truth, seed);
     let mut cfg = Config::default();
     cfg.patch.sigma = Length::Value(0.15);
-    let (g, _) = init(&pts, &cfg, &Silent).unwrap();
+    let (g, _) = init(&pts, [0.0; 3], &cfg, &Silent).unwrap();
     (pts, g, cfg, truth)
 }
 
@@ -77,7 +77,7 @@ fn curvature_weight_choice() {
         .filter(|(i, p)| p[2] > 0.0 || i % 4 == 0)
         .map(|(_, p)| p)
         .collect();
-    let (g0, _) = init(&pts, &cfg, &Silent).unwrap();
+    let (g0, _) = init(&pts, [0.0; 3], &cfg, &Silent).unwrap();
     let mut res = Vec::new();
     for w in [CurvatureWeight::Paper, CurvatureWeight::Half] {
         let mut g = g0.clone();
@@ -154,7 +154,7 @@ fn thinned_sphere() -> (Vec<[f64; 3]>, PatchGraph, Config, Vec<Lsf>) {
         .filter(|(i, p)| p[2] > 0.0 || i % 4 == 0)
         .map(|(_, p)| p)
         .collect();
-    let (g, st) = init(&pts, &cfg, &Silent).unwrap();
+    let (g, st) = init(&pts, [0.0; 3], &cfg, &Silent).unwrap();
     let own = st.fits.iter().map(|f| f.lsf).collect();
     (pts, g, cfg, own)
 }

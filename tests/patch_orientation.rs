@@ -161,7 +161,7 @@ fn thin_slab_faces_are_not_joined_and_point_outward() {
     let (pts, truth) = box_points(30_000, [1.2, 1.2, 0.15], 0.002, 5);
     let mut cfg = Config::default();
     cfg.patch.sigma = Length::Value(0.1);
-    let (g, stats) = init(&pts, &cfg, &Silent).expect("init");
+    let (g, stats) = init(&pts, [0.0; 3], &cfg, &Silent).expect("init");
     // Faces by their patch's majority true normal: +z top, -z bottom.
     let side: Vec<f64> = g
         .patches
@@ -205,12 +205,13 @@ fn stairs_patches_point_outward() {
     let scene = Scene::build(SceneKind::Stairs, &SceneParams::default()).expect("scene");
     let (pts, truth) = sample_uniform_with_normals(&scene, 200_000, 0.002 * scene.diag, 1);
     let cfg = Config::default();
-    let (g, _) = init(&pts, &cfg, &Silent).expect("init");
+    let (g, _) = init(&pts, [0.0; 3], &cfg, &Silent).expect("init");
     let d = outward_dots(&g, &truth);
     let inward = d.iter().filter(|&&x| x < 0.0).count();
     eprintln!("stairs init: {inward} of {} face patches inward", d.len());
     assert_eq!(inward, 0, "init: {inward} of {} inward", d.len());
-    let (g, _) = patchgraph::patch::build(&pts, &cfg, cfg.patch.seed, &Silent).expect("build");
+    let (g, _) =
+        patchgraph::patch::build(&pts, [0.0; 3], &cfg, cfg.patch.seed, &Silent).expect("build");
     let d = outward_dots(&g, &truth);
     let inward = d.iter().filter(|&&x| x < 0.0).count();
     eprintln!("stairs build: {inward} of {} face patches inward", d.len());

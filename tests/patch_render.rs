@@ -13,7 +13,7 @@ fn build_renders_and_writes_in_world_coordinates() {
     let (pts, _) = patch_util::cube(20_000, 1.0, 0.002 * 3f64.sqrt(), 3);
     let mut cfg = Config::default();
     cfg.patch.sigma = Length::Value(0.15);
-    let (g, st) = build(&pts, &cfg, 5, &Silent).unwrap();
+    let (g, st) = build(&pts, [0.0; 3], &cfg, 5, &Silent).unwrap();
     assert_eq!(st.patches, g.patches.len());
     assert!(st.split_patches > 0 && st.sub_patches >= 2 * st.split_patches);
     assert_eq!(

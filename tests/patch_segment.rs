@@ -38,7 +38,7 @@ fn cube_crease_patches_split_and_face_patches_do_not() {
     let (pts, face) = patch_util::cube(60_000, side, noise, 42);
     let cfg = cfg_sigma(0.1);
     let t = std::time::Instant::now();
-    let (g0, _) = init(&pts, &cfg, &Silent).unwrap();
+    let (g0, _) = init(&pts, [0.0; 3], &cfg, &Silent).unwrap();
     eprintln!("init {:?}", t.elapsed());
     assert!(
         (g0.noise / noise - 1.0).abs() < 0.15,
@@ -125,7 +125,7 @@ fn cube_crease_patches_split_and_face_patches_do_not() {
 fn smooth_sphere_is_not_split() {
     let pts = patch_util::sphere(30_000, [0.0; 3], 1.0, 0.002 * 2.0 * 3f64.sqrt(), 9);
     let cfg = cfg_sigma(0.15);
-    let (mut g, _) = init(&pts, &cfg, &Silent).unwrap();
+    let (mut g, _) = init(&pts, [0.0; 3], &cfg, &Silent).unwrap();
     let n0 = g.patches.len();
     let e0: usize = g.adjacency.iter().map(|l| l.len()).sum();
     let st = segment(&mut g, &pts, &cfg, 1, &Silent);
@@ -141,7 +141,7 @@ fn ransac_recovers_a_cylinder_radius_within_2_percent() {
     let noise = 0.002 * patch_util::diagonal(&pts);
     let pts = patch_util::cylinder(40_000, r, 1.0, noise, 4);
     let cfg = cfg_sigma(0.08);
-    let (g, _) = init(&pts, &cfg, &Silent).unwrap();
+    let (g, _) = init(&pts, [0.0; 3], &cfg, &Silent).unwrap();
     let mut tested = 0;
     for k in (0..g.patches.len()).step_by(7).take(10) {
         let mut cand = g.patches[k].points.clone();
@@ -186,7 +186,7 @@ fn segmentation_is_deterministic() {
     let (pts, _) = patch_util::cube(20_000, 1.0, 0.003, 5);
     let cfg = cfg_sigma(0.15);
     let run = || {
-        let (mut g, _) = init(&pts, &cfg, &Silent).unwrap();
+        let (mut g, _) = init(&pts, [0.0; 3], &cfg, &Silent).unwrap();
         segment(&mut g, &pts, &cfg, 11, &Silent);
         g
     };

@@ -81,7 +81,7 @@ fn floor_rows(graph: &PatchGraph, own: &[Lsf]) -> Vec<(usize, f64, f64)> {
 /// patches' own least-squares fits.
 fn floor_heights(points: &[[f64; 3]]) -> (Vec<(usize, f64, f64)>, f64) {
     let cfg = Config::default();
-    let (graph, stats) = init(points, &cfg, &Silent).expect("init");
+    let (graph, stats) = init(points, [0.0; 3], &cfg, &Silent).expect("init");
     let own: Vec<Lsf> = stats.fits.iter().map(|f| f.lsf).collect();
     (floor_rows(&graph, &own), graph.sigma)
 }
@@ -157,7 +157,7 @@ fn sparse_floor_patches_start_from_smooth_fits() {
 fn optimiser_keeps_the_neighbourhood_start_of_sparse_patches() {
     let (_, points) = tls_room();
     let mut cfg = Config::default();
-    let (graph, stats) = init(&points, &cfg, &Silent).expect("init");
+    let (graph, stats) = init(&points, [0.0; 3], &cfg, &Silent).expect("init");
     let own: Vec<Lsf> = stats.fits.iter().map(|f| f.lsf).collect();
     let start = floor_rows(&graph, &own);
     let mut counts: Vec<usize> = start.iter().map(|f| f.0).collect();

@@ -828,28 +828,42 @@ fn floor_and_thin_slab(seed: u64) -> Vec<[f64; 3]> {
 /// moving them by the seam file's layer offsets, so the merge welds the
 /// two halves into one closed shell: the floor's border is the only loop
 /// left, and nothing crosses or is non-manifold. Without the tile stage's
-/// pass the slab is an open sheet with a loop of its own.
+/// pass the slab is an open sheet with a loop of its own. The point
+/// normals' grid lies at world multiples of σ/2, so the result depends on
+/// where the scene sits modulo σ/2: three placements are checked (their
+/// shells measured 1.167, 1.053 and 1.069 m² against the true 1.075).
 #[test]
 fn a_two_layer_slab_across_a_seam_comes_out_as_one_closed_shell() {
-    let pts = floor_and_thin_slab(1);
-    let c = tiled_util::cfg(0.1);
-    let dir = tempfile::tempdir().unwrap();
-    let rec = run_tiled(&pts, dir.path(), &c, (2, 1));
-    let (m, _) = patchgraph::tiling::Manifest::load(dir.path()).unwrap();
-    let split = m.tiles[0].core.max[0].min(m.tiles[1].core.max[0]);
-    assert!(split.abs() < 0.3, "split at x = {split}");
-    let t = topology::check(&rec.mesh);
-    eprintln!("slab: {t:?}, thin shells {}", rec.report.thin_shells);
-    assert_eq!(rec.report.thin_shells, 2, "one half per tile");
-    assert_eq!(t.components, 2, "{t:?}");
-    assert_eq!(t.boundary_loops, 1, "{t:?}");
-    assert_eq!(t.non_manifold_edges + t.non_manifold_vertices, 0, "{t:?}");
-    assert_eq!(t.self_intersecting_edges, 0, "{t:?}");
-    assert_eq!(t.inconsistent_orientation_edges, 0, "{t:?}");
-    // The shell: both faces of the slab, on both sides of the split.
-    let above = |p: [f64; 3]| p[2] > 0.2;
-    let shell = area_where(&rec.mesh, above);
-    assert!((shell - 1.0).abs() < 0.15, "shell area {shell}");
-    let left = area_where(&rec.mesh, |p| above(p) && p[0] < split);
-    assert!(left > 0.3 && shell - left > 0.3, "{left} of {shell}");
+    for shift in [[0.0, 0.0, 0.0], [0.37, 0.11, 0.23], [0.013, 0.029, 0.041]] {
+        let pts: Vec<[f64; 3]> = floor_and_thin_slab(1)
+            .into_iter()
+            .map(|p| [0, 1, 2].map(|a| p[a] + shift[a]))
+            .collect();
+        let c = tiled_util::cfg(0.1);
+        let dir = tempfile::tempdir().unwrap();
+        let rec = run_tiled(&pts, dir.path(), &c, (2, 1));
+        let (m, _) = patchgraph::tiling::Manifest::load(dir.path()).unwrap();
+        let split = m.tiles[0].core.max[0].min(m.tiles[1].core.max[0]);
+        assert!((split - shift[0]).abs() < 0.3, "split at x = {split}");
+        let t = topology::check(&rec.mesh);
+        eprintln!(
+            "slab {shift:?}: {t:?}, thin shells {}",
+            rec.report.thin_shells
+        );
+        assert_eq!(rec.report.thin_shells, 2, "one half per tile");
+        assert_eq!(t.components, 2, "{t:?}");
+        assert_eq!(t.boundary_loops, 1, "{t:?}");
+        assert_eq!(t.non_manifold_edges + t.non_manifold_vertices, 0, "{t:?}");
+        assert_eq!(t.self_intersecting_edges, 0, "{t:?}");
+        assert_eq!(t.inconsistent_orientation_edges, 0, "{t:?}");
+        // The shell: both faces of the slab on both sides of the split, and
+        // its four sides 2.5 cm high, 1.075 m² in all (one open sheet would
+        // be about half that, a sheet left inside the shell half as much
+        // again).
+        let above = |p: [f64; 3]| p[2] > 0.2 + shift[2];
+        let shell = area_where(&rec.mesh, above);
+        assert!((shell - 1.075).abs() < 0.15, "shell area {shell}");
+        let left = area_where(&rec.mesh, |p| above(p) && p[0] < split);
+        assert!(left > 0.3 && shell - left > 0.3, "{left} of {shell}");
+    }
 }

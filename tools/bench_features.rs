@@ -116,7 +116,7 @@ fn main() -> anyhow::Result<()> {
         cfg.patch.sigma = patchgraph::config::Length::Value(sigma);
     }
     let t = Instant::now();
-    let (graph, stats) = patchgraph::patch::build(&points, &cfg, seed, &Silent)?;
+    let (graph, stats) = patchgraph::patch::build(&points, [0.0; 3], &cfg, seed, &Silent)?;
     println!(
         "patch graph: sigma {:.4} m, {} patches, {} edges, built in {:.2} s",
         stats.sigma,

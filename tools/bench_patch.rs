@@ -146,7 +146,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let t0 = Instant::now();
     let c0 = cpu_seconds();
-    let (mut g, st) = init::init(&pts, &cfg, &Silent)?;
+    let (mut g, st) = init::init(&pts, [0.0; 3], &cfg, &Silent)?;
     let t_init = t0.elapsed().as_secs_f64();
     let c_init = cpu_seconds() - c0;
     println!(

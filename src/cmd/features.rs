@@ -60,7 +60,7 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let (local, _) = patchgraph::patch::outliers::drop_isolated(local, &cfg, None);
     let t_read = t0.elapsed().as_secs_f64();
     let t = Instant::now();
-    let (graph, stats) = patchgraph::patch::build(&local, &cfg, cfg.patch.seed, &Silent)
+    let (graph, stats) = patchgraph::patch::build(&local, origin, &cfg, cfg.patch.seed, &Silent)
         .with_context(|| format!("{}: patch graph", args.input.display()))?;
     let t_graph = t.elapsed().as_secs_f64();
     let t = Instant::now();

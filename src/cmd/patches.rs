@@ -7,7 +7,6 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use patchgraph::geom::Bounds3;
 use patchgraph::io::{open_points, PointChunk, ReadOptions};
 use patchgraph::patch::{build, render};
 
@@ -41,13 +40,9 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     while src.read_chunk(&mut chunk, cfg.input.chunk_points)? {
         pts.extend_from_slice(&chunk.xyz);
     }
-    // Tile-local frame: subtract the bounding-box centre, so UTM-sized
-    // coordinates keep their precision through the geometry.
-    let mut b = Bounds3::empty();
-    for p in &pts {
-        b.extend(*p);
-    }
-    let origin = if b.is_empty() { [0.0; 3] } else { b.center() };
+    // Local frame: reconstruct's (so UTM-sized coordinates keep their
+    // precision, and the graph is the one reconstruct builds).
+    let origin = patchgraph::pipeline::local::local_origin(&pts);
     for p in &mut pts {
         for i in 0..3 {
             p[i] -= origin[i];
@@ -56,7 +51,7 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     // As `reconstruct` does, so both see the same graph.
     let (pts, iso) = patchgraph::patch::outliers::drop_isolated(pts, &cfg, None);
     let bars = Bars::new(global.quiet);
-    let (graph, stats) = build(&pts, &cfg, cfg.patch.seed, &bars)
+    let (graph, stats) = build(&pts, origin, &cfg, cfg.patch.seed, &bars)
         .with_context(|| format!("{}: patch graph", args.input.display()))?;
     let (mesh, colors) = render::render_patches(&graph);
     render::write_colored_ply(&args.output, &mesh, &colors, origin)?;

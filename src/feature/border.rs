@@ -48,21 +48,24 @@ use super::vec::{
 };
 
 /// One representative point per grid cell of `cell`: the lowest index in the
-/// cell, returned in increasing index order (deterministic).
-pub fn grid_subsample(points: &[[f64; 3]], cell: f64) -> Vec<u32> {
+/// cell, returned in increasing index order (deterministic). Cells lie at
+/// world multiples of `cell` for points in a frame whose origin sits at
+/// `frame_origin` ([`crate::patch::world_phase`]).
+pub fn grid_subsample(points: &[[f64; 3]], cell: f64, frame_origin: [f64; 3]) -> Vec<u32> {
     if points.is_empty() || !positive(cell) {
         return Vec::new();
     }
     let inv = 1.0 / cell;
+    let ph = crate::patch::world_phase(frame_origin, cell);
     let mut first: HashMap<[i64; 3], u32> = HashMap::with_capacity(points.len() / 8 + 16);
     for (i, p) in points.iter().enumerate() {
         if !p.iter().all(|c| c.is_finite()) {
             continue;
         }
         let key = [
-            (p[0] * inv).floor() as i64,
-            (p[1] * inv).floor() as i64,
-            (p[2] * inv).floor() as i64,
+            ((p[0] + ph[0]) * inv).floor() as i64,
+            ((p[1] + ph[1]) * inv).floor() as i64,
+            ((p[2] + ph[2]) * inv).floor() as i64,
         ];
         first.entry(key).or_insert(i as u32);
     }
@@ -81,7 +84,8 @@ pub struct BorderCandidate {
 }
 
 /// Border candidates among a grid subsample of the points, isolated ones
-/// removed. `normals` are per point (unoriented).
+/// removed. `normals` are per point (unoriented). The subsample's cells are
+/// aligned to the points' own frame.
 pub fn border_candidates(
     points: &[[f64; 3]],
     normals: &[[f64; 3]],
@@ -89,17 +93,19 @@ pub fn border_candidates(
     cfg: &BorderConfig,
 ) -> Vec<BorderCandidate> {
     let all: Vec<u32> = (0..points.len() as u32).collect();
-    border_candidates_among(points, normals, sigma, cfg, &all, &all)
+    border_candidates_among(points, normals, sigma, cfg, [0.0; 3], &all, &all)
 }
 
 /// Border candidates among `test` (point ids), counting neighbours among
 /// `context` (point ids; must include the test points' σ-neighbourhoods).
-/// Both are grid-subsampled at `test_spacing`·σ first.
+/// Both are grid-subsampled at `test_spacing`·σ first, on cells at world
+/// multiples for a frame whose origin sits at `frame_origin`.
 pub fn border_candidates_among(
     points: &[[f64; 3]],
     normals: &[[f64; 3]],
     sigma: f64,
     cfg: &BorderConfig,
+    frame_origin: [f64; 3],
     test: &[u32],
     context: &[u32],
 ) -> Vec<BorderCandidate> {
@@ -109,7 +115,7 @@ pub fn border_candidates_among(
     let cell = cfg.test_spacing * sigma;
     let thin = |ids: &[u32]| -> Vec<u32> {
         let pts: Vec<[f64; 3]> = ids.iter().map(|&i| points[i as usize]).collect();
-        grid_subsample(&pts, cell)
+        grid_subsample(&pts, cell, frame_origin)
             .into_iter()
             .map(|k| ids[k as usize])
             .collect()
@@ -122,7 +128,7 @@ pub fn border_candidates_among(
     // so the factor is 1 (same grid) for now.
     let tested: Vec<u32> = {
         let pts: Vec<[f64; 3]> = test.iter().map(|&i| points[i as usize]).collect();
-        grid_subsample(&pts, TEST_GRID_FACTOR * cell)
+        grid_subsample(&pts, TEST_GRID_FACTOR * cell, frame_origin)
             .into_iter()
             .map(|k| test[k as usize])
             .collect()
@@ -290,7 +296,15 @@ pub fn borders_in_graph(
     }
     test.sort_unstable();
     context.sort_unstable();
-    let cand = border_candidates_among(points, &graph.point_normals, sigma, cfg, &test, &context);
+    let cand = border_candidates_among(
+        points,
+        &graph.point_normals,
+        sigma,
+        cfg,
+        graph.frame_origin,
+        &test,
+        &context,
+    );
     let onto_lsf = |p: [f64; 3]| -> [f64; 3] {
         match index.nearest(&p) {
             Some((k, _)) => {

@@ -2022,6 +2022,7 @@ mod tests {
             patches,
             adjacency,
             point_normals: Vec::new(),
+            frame_origin: [0.0; 3],
         }
     }
 
@@ -2381,7 +2382,7 @@ mod tests {
     /// Bridges on a surface that projects nothing: bridge points stay on
     /// their path (chord or Hermite curve), so the test sees the path.
     fn bridges_of(curves: &mut Vec<SeamCurve>, crossings: &[Crossing], rho: f64) -> usize {
-        let graph = crate::pipeline::tiled::empty_graph(0.3, 0.0);
+        let graph = crate::pipeline::tiled::empty_graph(0.3, 0.0, [0.0; 3]);
         let surf = PatchSurface::new(&graph);
         bridge_loose_ends(&surf, curves, &[seam_x0()], &[], crossings, rho)
     }
@@ -2508,6 +2509,7 @@ mod tests {
             patches,
             adjacency,
             point_normals: Vec::new(),
+            frame_origin: [0.0; 3],
         }
     }
 

@@ -44,6 +44,28 @@ pub fn cell_map<V>(n: usize) -> CellMap<V> {
     HashMap::with_capacity_and_hasher(n, BuildHasherDefault::default())
 }
 
+/// The offset that, added to a local coordinate, puts the boundaries of a
+/// grid of cell size `h` at world multiples of `h`, for a local frame whose
+/// origin sits at `origin` in the world. Grids whose cells decide something
+/// (the point normals, the border test's subsample) use it so a tile and the
+/// whole input, each in its own frame, cut the world into the same cells:
+/// with cells aligned to the frame instead, where a cell block straddles a
+/// crease depended on the frame, and a one-tile run differed from the
+/// untiled one by as much as a 2×2 tiling did (project room, 12 draws:
+/// Hausdorff 0.0071 against 0.0089). `%` on floats is exact, so UTM-sized
+/// origins lose nothing.
+pub fn world_phase(origin: [f64; 3], h: f64) -> [f64; 3] {
+    origin.map(|o| {
+        let r = o.rem_euclid(h);
+        // rem_euclid may round up to h itself for a tiny negative remainder.
+        if r.is_finite() && r < h {
+            r
+        } else {
+            0.0
+        }
+    })
+}
+
 /// The cell holding `p` for cell size `h`, or `None` if the cell index
 /// overflows i32 (a cell size absurdly small for the extent).
 #[inline]
@@ -127,5 +149,29 @@ mod tests {
         assert_eq!(cell_of([-0.5, 0.5, 2.0], 1.0), Some([-1, 0, 2]));
         assert_eq!(cell_of([1e300, 0.0, 0.0], 1.0), None);
         assert_eq!(block27([0, 0, 0]).count(), 27);
+    }
+
+    #[test]
+    fn world_phase_puts_cells_at_world_multiples() {
+        let h = 0.1;
+        // One world point seen from two frames falls in cells whose world
+        // boundaries coincide.
+        let world = [500_123.456_7, 5_400_987.654_3, 12.345];
+        for origin in [
+            [500_000.0, 5_400_000.0, 0.0],
+            [500_117.3, 5_400_981.9, -3.7],
+        ] {
+            let ph = world_phase(origin, h);
+            let local = [0, 1, 2].map(|a| world[a] - origin[a]);
+            let c = cell_of([0, 1, 2].map(|a| local[a] + ph[a]), h).unwrap();
+            let lower = [0, 1, 2].map(|a| origin[a] - ph[a] + c[a] as f64 * h);
+            for a in 0..3 {
+                let k = lower[a] / h;
+                assert!((k - k.round()).abs() < 1e-6, "axis {a}: {k}");
+                assert!(lower[a] <= world[a] + 1e-6 && world[a] < lower[a] + h + 1e-6);
+            }
+        }
+        assert_eq!(world_phase([0.0; 3], h), [0.0; 3]);
+        assert!(world_phase([-0.25, 0.0, 0.0], h)[0] > 0.0);
     }
 }

@@ -13,7 +13,7 @@ use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use rayon::prelude::*;
 
 use super::fit::{fit_lsf, frame_from_normal, pca_frame, LsfFit};
-use super::grid::{block27, cell_map, cell_of, morton_order, CellMap};
+use super::grid::{block27, cell_map, cell_of, morton_order, world_phase, CellMap};
 use super::{dot, Frame, Lsf, Patch, PatchError, PatchGraph};
 use crate::config::{Config, Length};
 use crate::progress::Progress;
@@ -406,15 +406,27 @@ struct CellMoments {
 /// neighbours: this is the stage that dominated the budget. Normals are
 /// therefore constant per cell of size σ/2, which is what "roughly
 /// approximated" (§3.1) allows. Cells whose block holds fewer than 3 points
-/// or no plane-like spread get `None`.
-pub fn grid_normals(points: &[[f64; 3]], order: &[u32], sigma: f64) -> Vec<Option<[f64; 3]>> {
+/// or no plane-like spread get `None`. Cells lie at world multiples of h
+/// ([`super::world_phase`] of `frame_origin`, the frame's world position):
+/// where a block straddles a crease then depends on the scene, not on
+/// where a tile's frame happens to start.
+pub fn grid_normals(
+    points: &[[f64; 3]],
+    order: &[u32],
+    sigma: f64,
+    frame_origin: [f64; 3],
+) -> Vec<Option<[f64; 3]>> {
     let h = NORMAL_CELL * sigma;
+    let ph = world_phase(frame_origin, h);
     let mut cells: CellMap<u32> = cell_map(points.len() / 16 + 16);
     let mut moments: Vec<CellMoments> = Vec::new();
     let mut keys: Vec<[i32; 3]> = Vec::new();
     let mut point_cell = vec![u32::MAX; points.len()];
     for &i in order {
-        let p = points[i as usize];
+        let q = points[i as usize];
+        // Moments are taken in the phase-shifted frame; a shift changes no
+        // covariance.
+        let p = [q[0] + ph[0], q[1] + ph[1], q[2] + ph[2]];
         let Some(c) = cell_of(p, h) else { continue };
         let id = *cells.entry(c).or_insert_with(|| {
             moments.push(CellMoments::default());
@@ -755,9 +767,11 @@ pub fn initial_lsfs(
 
 /// Builds the initial patch graph (§3.1): σ, centres, assignment, topology,
 /// point normals, oriented frames, LSF fits and σ_noise. Point normals are
-/// oriented to agree with their patch's frame normal.
+/// oriented to agree with their patch's frame normal. `frame_origin` is the
+/// world position of the points' frame ([`PatchGraph::frame_origin`]).
 pub fn init(
     points: &[[f64; 3]],
+    frame_origin: [f64; 3],
     cfg: &Config,
     progress: &dyn Progress,
 ) -> Result<(PatchGraph, InitStats), PatchError> {
@@ -780,7 +794,7 @@ pub fn init(
     lap("assign");
     let mut adjacency = connect(&centres, cfg.patch.connect_radius * sigma);
     lap("connect");
-    let normals = grid_normals(points, &order, sigma);
+    let normals = grid_normals(points, &order, sigma, frame_origin);
     lap("normals");
 
     // PCA frame per patch; tiny or degenerate patches borrow their
@@ -899,6 +913,7 @@ pub fn init(
             patches,
             adjacency,
             point_normals,
+            frame_origin,
         },
         stats,
     ))

@@ -14,6 +14,7 @@
 
 pub mod fit;
 mod grid;
+pub use grid::world_phase;
 pub mod init;
 pub mod optimize;
 pub mod outliers;
@@ -90,17 +91,20 @@ pub struct PatchStats {
 
 /// Builds the patch graph of one tile: [`init::init`] (§3.1), then
 /// segmentation (§3.2) and optimisation (§3.3). `points` are in a
-/// tile-local frame; `seed` seeds every random choice together with the
-/// patch id. The result depends only on (points, cfg, seed), not on the
-/// thread count.
+/// tile-local frame whose origin sits at `frame_origin` in the world (see
+/// [`PatchGraph::frame_origin`]; `[0.0; 3]` for points that are not part of
+/// a larger whole); `seed` seeds every random choice together with the patch
+/// id. The result depends only on (points, frame_origin, cfg, seed), not on
+/// the thread count.
 pub fn build(
     points: &[[f64; 3]],
+    frame_origin: [f64; 3],
     cfg: &Config,
     seed: u64,
     progress: &dyn Progress,
 ) -> Result<(PatchGraph, PatchStats), PatchError> {
     let t = Instant::now();
-    let (mut graph, init) = init::init(points, cfg, progress)?;
+    let (mut graph, init) = init::init(points, frame_origin, cfg, progress)?;
     let init_seconds = t.elapsed().as_secs_f64();
     let t = Instant::now();
     let seg = segment::segment(&mut graph, points, cfg, seed, progress);
@@ -274,6 +278,11 @@ pub struct PatchGraph {
     /// PCA normal per input point, oriented to agree with the frame normal
     /// of the patch the point was first assigned to.
     pub point_normals: Vec<[f64; 3]>,
+    /// World position of the local frame's origin. The grids that decide
+    /// something (point normals here, the border test's subsample in
+    /// [`crate::feature`]) put their cells at world multiples of their size
+    /// ([`world_phase`]), so a tile and the untiled run see the same cells.
+    pub frame_origin: [f64; 3],
 }
 
 impl PatchGraph {

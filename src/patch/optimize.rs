@@ -935,7 +935,8 @@ mod tests {
         let mut cfg = Config::default();
         cfg.patch.sigma = crate::config::Length::Value(0.15);
         cfg.optimize.max_iterations = 0;
-        let (mut g, _) = crate::patch::init::init(&pts, &cfg, &crate::progress::Silent).unwrap();
+        let (mut g, _) =
+            crate::patch::init::init(&pts, [0.0; 3], &cfg, &crate::progress::Silent).unwrap();
         let own: Vec<Lsf> = g.patches.iter().map(|p| p.lsf).collect();
         // Patch 0 starts from something else: the flat plane at its fit's
         // height.
@@ -979,7 +980,8 @@ mod tests {
         }
         let mut cfg = Config::default();
         cfg.patch.sigma = crate::config::Length::Value(0.15);
-        let (g, _) = crate::patch::init::init(&pts, &cfg, &crate::progress::Silent).unwrap();
+        let (g, _) =
+            crate::patch::init::init(&pts, [0.0; 3], &cfg, &crate::progress::Silent).unwrap();
         // Make some patches sparse so the curvature term is active.
         let p = build_problem(&g, &pts, &cfg, CurvatureWeight::Half, &[]);
         let mut x = initial_x(&g);

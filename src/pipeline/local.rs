@@ -120,7 +120,7 @@ pub fn reconstruct_points(
     let (local, iso) = patch::outliers::drop_isolated(local, cfg, None);
     progress.finish("outliers");
     let outliers_s = t.elapsed().as_secs_f64();
-    let (graph, ps) = patch::build(&local, cfg, cfg.patch.seed, progress)?;
+    let (graph, ps) = patch::build(&local, origin, cfg, cfg.patch.seed, progress)?;
 
     let t = Instant::now();
     progress.start("features", None);

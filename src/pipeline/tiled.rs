@@ -575,7 +575,7 @@ fn build_tile_graph(
     progress: &dyn Progress,
 ) -> Result<(PatchGraph, TileGraphStats), patch::PatchError> {
     let pts = &tp.points_local;
-    let (mut graph, init) = patch::init::init(pts, cfg, progress)?;
+    let (mut graph, init) = patch::init::init(pts, tp.origin, cfg, progress)?;
     let seg = patch::segment::segment(&mut graph, pts, cfg, seed, progress);
     let frozen = halo_fringe(&graph, tp, m, cfg.optimize.halo_fringe);
     let opt = patch::optimize::optimize_frozen(
@@ -1178,14 +1178,16 @@ pub(crate) fn lines_to_features(lines: &[LineRecord], corners: &[[f64; 3]]) -> F
     }
 }
 
-/// An empty graph with the given σ, for callers that assemble one.
-pub(crate) fn empty_graph(sigma: f64, noise: f64) -> PatchGraph {
+/// An empty graph with the given σ in the frame at `frame_origin`, for
+/// callers that assemble one.
+pub(crate) fn empty_graph(sigma: f64, noise: f64, frame_origin: [f64; 3]) -> PatchGraph {
     PatchGraph {
         sigma,
         noise,
         patches: Vec::new(),
         adjacency: Vec::new(),
         point_normals: Vec::new(),
+        frame_origin,
     }
 }
 

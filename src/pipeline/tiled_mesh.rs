@@ -751,7 +751,7 @@ fn seam_band_graph(st: &StitchedGraph, cores: &[Bounds3], max_shift: f64, rho: f
         }
     }
     let mut local = vec![u32::MAX; n];
-    let mut g = tiled::empty_graph(st.sigma, st.noise);
+    let mut g = tiled::empty_graph(st.sigma, st.noise, st.frame_origin);
     for (i, p) in st.patches.iter().enumerate() {
         if mark[i] != 0 {
             local[i] = g.patches.len() as u32;
@@ -859,7 +859,8 @@ pub fn compute_tile_mesh(
     let id = input.tile;
     let clip = clip_box(m, input.core, id)?;
     let rho = input.edge_length;
-    let mut graph: PatchGraph = tiled::empty_graph(input.sigma, input.noise);
+    let mut graph: PatchGraph =
+        tiled::empty_graph(input.sigma, input.noise, tiled::work_frame_origin(m));
     graph.patches = input
         .patches
         .iter()

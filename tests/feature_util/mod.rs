@@ -250,5 +250,6 @@ pub fn oracle_graph(scene: &Scene, sigma: f64, with_normals: bool) -> PatchGraph
         patches,
         adjacency,
         point_normals,
+        frame_origin: [0.0; 3],
     }
 }
