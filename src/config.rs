@@ -143,6 +143,14 @@ pub struct PatchConfig {
     /// noise (σ_noise read 25 % low) and noisy LSFs cut a third of all
     /// topology edges by the normal test. 0 disables. Default 10.7.
     pub sigma_noise_spacing_factor: f64,
+    /// The noise level (standard deviation along the normal, metres) the
+    /// patch tests compare against: the split test's χ² score, the RANSAC
+    /// inlier band, the optimisation's data term. `"auto"` = the median of
+    /// the initial patches' residual deviations (`patch::init::estimate_noise`).
+    /// The tiled path sets it to the plan's measurement over the probe
+    /// window, as it does σ, so every tile tests against one level. The σ
+    /// rule above measures its own. Default `"auto"`.
+    pub noise: Length,
     /// Patches are connected when their centres are closer than this many σ.
     /// Default 2 (the paper's value).
     pub connect_radius: f64,
@@ -164,6 +172,7 @@ impl Default for PatchConfig {
             sigma: Length::Auto,
             sigma_factor: 8.0,
             sigma_noise_spacing_factor: 10.7,
+            noise: Length::Auto,
             connect_radius: 2.0,
             seed: 0,
             outlier_radius: 6.0,
@@ -505,6 +514,9 @@ impl Config {
         }
         if let Length::Value(s) = self.patch.sigma {
             positive("patch.sigma", s)?;
+        }
+        if let Length::Value(s) = self.patch.noise {
+            positive("patch.noise", s)?;
         }
         if let Length::Value(s) = self.mesh.edge_length {
             positive("mesh.edge_length", s)?;

@@ -475,8 +475,18 @@ fn cli_tiled_block_2x2_is_manifold_without_cracks_or_double_sheets() {
 }
 
 #[test]
-fn auto_sigma_matches_the_in_memory_rule_and_resumes() {
-    let pts = roof(0.04, 3);
+fn auto_sigma_and_noise_match_the_in_memory_rule_and_resume() {
+    // The roof with ±5 mm of uniform noise along z, so there is a noise
+    // level to measure.
+    let pts: Vec<[f64; 3]> = roof(0.04, 3)
+        .into_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let u =
+                ((i as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 40) as f64 / (1u64 << 24) as f64;
+            [p[0], p[1], p[2] + 0.01 * (u - 0.5)]
+        })
+        .collect();
     let mut c = Config::default();
     c.tiling.zstd_level = 1;
     // σ ≈ 0.3 here: a halo of 3σ fits the two 2-unit tiles.
@@ -493,6 +503,37 @@ fn auto_sigma_matches_the_in_memory_rule_and_resumes() {
         "tiled sigma {} vs untiled {}",
         rec.report.sigma,
         untiled.report.sigma
+    );
+    // The noise level too: the plan measures it over the probe window as
+    // the untiled run does, and both tiles test against that value, not
+    // their own estimates.
+    let (m, _) = patchgraph::tiling::Manifest::load(dir.path()).unwrap();
+    let noise = m.noise.expect("the probe measures the noise");
+    let r = noise / untiled.report.noise;
+    assert!(
+        (r - 1.0).abs() < 1e-9,
+        "plan noise {noise} vs untiled {}",
+        untiled.report.noise
+    );
+    for id in 0..2 {
+        let t = tiled::read_tile_result(&tiled::tile_result_path(dir.path(), id)).unwrap();
+        assert_eq!(t.stats.noise, noise, "tile {id}");
+    }
+    // Left to itself, each tile reads another level from its half.
+    let own: Vec<f64> = (0..2)
+        .map(|id| {
+            let tp = patchgraph::tiling::read_tile(dir.path(), id).unwrap();
+            let mut tc = c.clone();
+            tc.patch.sigma = patchgraph::config::Length::Value(m.sigma);
+            patchgraph::patch::init::init(&tp.points_local, tp.origin, &tc, &Silent)
+                .unwrap()
+                .1
+                .noise
+        })
+        .collect();
+    assert!(
+        own.iter().all(|&n| (n / noise - 1.0).abs() > 1e-6),
+        "tiles' own noise {own:?} vs plan {noise}"
     );
     // A rerun reuses the measured σ, so the plan and every tile are kept.
     let before = std::fs::read(tiled::tile_result_path(dir.path(), 0)).unwrap();

@@ -856,7 +856,10 @@ pub fn init(
         .into_par_iter()
         .map(|k| fit_lsf(&frames[k], points, &lists[k], sigma))
         .collect();
-    let noise = estimate_noise(&fits);
+    let noise = match cfg.patch.noise {
+        Length::Value(v) => v,
+        Length::Auto => estimate_noise(&fits),
+    };
     let start = initial_lsfs(points, &centres, &frames, &lists, &adjacency, sigma);
     lap("frames+fit");
 

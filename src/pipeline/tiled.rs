@@ -365,6 +365,9 @@ pub fn tile_done(work: &Path, id: u32, hash: &str, config_hash: &str) -> bool {
 pub fn tile_config_hash(cfg: &Config, m: &Manifest) -> String {
     let mut patch = cfg.patch.clone();
     patch.sigma = Length::Value(m.sigma);
+    if let Some(n) = m.noise {
+        patch.noise = Length::Value(n);
+    }
     let text = serde_json::to_string(&(
         &patch,
         &cfg.segment,
@@ -428,9 +431,13 @@ fn compute_tile(
     let mut tp = tiling::read_tile(work, id)?;
     let frame_origin = work_frame_origin(m);
     let shift = [0, 1, 2].map(|a| tp.origin[a] - frame_origin[a]);
-    // Every tile uses the plan's σ so patches agree across borders.
+    // Every tile uses the plan's σ so patches agree across borders, and the
+    // plan's noise level so they test alike.
     let mut cfg = cfg.clone();
     cfg.patch.sigma = Length::Value(m.sigma);
+    if let Some(n) = m.noise {
+        cfg.patch.noise = Length::Value(n);
+    }
     // Isolated points, by the plan's spacing when it has one: at the
     // defaults the rule's ball (6 spacings) is far inside the halo (2σ or
     // more, σ ≥ 8 spacings), so a core point is judged on all of its

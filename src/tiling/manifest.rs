@@ -103,6 +103,11 @@ pub struct Manifest {
     /// its own.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub spacing: Option<f64>,
+    /// The noise level every tile tests against (`patch.noise`, or the
+    /// probe's measurement). Absent when neither gave one: each tile then
+    /// measures its own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise: Option<f64>,
     pub halo: f64,
     pub max_tile_points: u64,
     /// `"kd"` (refined from the density grid) or `"regular NxM"`.

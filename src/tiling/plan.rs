@@ -67,6 +67,9 @@ pub struct PlanOptions {
     /// the manifest with a probed σ so every tile drops isolated points by
     /// one radius ([`crate::patch::outliers`]).
     pub spacing_probe: Option<f64>,
+    /// The noise level the probe measured, kept in the manifest for every
+    /// tile to test against (`patch.noise`).
+    pub noise_probe: Option<f64>,
 }
 
 /// What plan reports before any heavy work.
@@ -476,6 +479,10 @@ pub fn plan(
         } else {
             None
         },
+        noise: match cfg.patch.noise {
+            Length::Value(v) => Some(v),
+            Length::Auto => opts.noise_probe,
+        },
         halo,
         max_tile_points: budget,
         layout: layout_name.clone(),
@@ -630,6 +637,7 @@ pub fn plan_work_dir(
             super::probe::probe_sigma(&paths, open, &ropts, &scan_result.grid, cfg, progress)?;
         opts.sigma_probe = probe.map(|p| p.sigma);
         opts.spacing_probe = probe.and_then(|p| p.spacing);
+        opts.noise_probe = probe.and_then(|p| p.noise);
     }
     let opts = &opts;
     let (manifest, summary) = plan(&scan_result, cfg, opts)?;

@@ -5,7 +5,8 @@
 //! by [`crate::patch::init::choose_sigma_unordered`] (the rule the untiled
 //! path uses, on the points in Morton order whatever order the files give:
 //! `sigma_factor` × median nearest-neighbour spacing, raised by the noise
-//! rule). Does not own either rule.
+//! rule), and the noise level the tiles share, by the untiled path's
+//! estimate (the initial patch fits at that σ). Does not own either rule.
 //!
 //! Why a window of full-density points and not the density grid alone: the
 //! grid counts points per unit of XY area, so walls and overhangs read as
@@ -22,7 +23,7 @@ use std::path::PathBuf;
 
 use super::scan::DensityGrid;
 use super::{Opener, TilingError};
-use crate::config::Config;
+use crate::config::{Config, Length};
 use crate::io::{PointChunk, ReadOptions};
 use crate::progress::Progress;
 
@@ -126,12 +127,32 @@ pub fn probe_sigma(
     // The in-memory rule drops isolated points before σ: so does the probe,
     // and it keeps the spacing it scaled by for the tiles to share.
     let (kept, iso) = crate::patch::outliers::drop_isolated(kept, cfg, None);
-    Ok(crate::patch::init::choose_sigma_unordered(&kept, cfg)
-        .ok()
-        .map(|(s, m)| Probe {
-            sigma: s,
-            spacing: (iso.spacing > 0.0).then_some(iso.spacing).or(m),
-        }))
+    let Ok((sigma, m)) = crate::patch::init::choose_sigma_unordered(&kept, cfg) else {
+        return Ok(None);
+    };
+    // The noise level as the untiled run measures it (the initial patch
+    // fits at this σ), for every tile to test against; with the whole
+    // input inside the window it is the untiled run's own. Each tile's own
+    // estimate differed from it by up to 1.3 % (room 2×2: 0.01924–0.01945
+    // against 0.01920), and with it every split test, RANSAC band and
+    // optimisation weight, differently on the two sides of a seam.
+    let noise = match cfg.patch.noise {
+        Length::Value(v) => Some(v),
+        Length::Auto => {
+            let mut at = cfg.clone();
+            at.patch.sigma = Length::Value(sigma);
+            let z0 = oz.unwrap_or(0.0);
+            crate::patch::init::init(&kept, [ox, oy, z0], &at, progress)
+                .ok()
+                .map(|(_, st)| st.noise)
+                .filter(|n| n.is_finite() && *n > 0.0)
+        }
+    };
+    Ok(Some(Probe {
+        sigma,
+        spacing: (iso.spacing > 0.0).then_some(iso.spacing).or(m),
+        noise,
+    }))
 }
 
 /// What the probe measured.
@@ -142,6 +163,10 @@ pub struct Probe {
     /// The median nearest-neighbour spacing the isolated-point rule
     /// scaled by (`None` when it could not be measured).
     pub spacing: Option<f64>,
+    /// The noise level of the initial patch fits at σ
+    /// ([`crate::patch::init::estimate_noise`]), or `patch.noise` when it is
+    /// set; `None` when the fit failed (each tile then measures its own).
+    pub noise: Option<f64>,
 }
 
 #[cfg(test)]
