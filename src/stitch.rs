@@ -99,8 +99,8 @@ pub struct StitchReport {
     pub lines_in: usize,
     pub lines_out: usize,
     pub joins: usize,
-    /// Gaps bridged after that, where a crease still ended at a tile
-    /// border ([`join_gaps`]).
+    /// Gaps bridged after that, where a crease or border line still ended
+    /// at a tile border ([`join_gaps`]).
     #[serde(default)]
     pub gap_joins: usize,
     /// Always false: no cross-tile re-optimisation (see the module doc).
@@ -756,7 +756,7 @@ fn key(p: [f64; 3]) -> [u64; 3] {
     p.map(f64::to_bits)
 }
 
-/// Joins crease lines that [`join_lines`] left ending at a tile border
+/// Joins crease and border lines that [`join_lines`] left ending at a tile border
 /// (a cut end) to a line within the tile passes' join reach that continues
 /// them ([`crate::feature::join_crease_gaps`]): the neighbour's trace of the
 /// crease stopped short of the border, so there was no cut end to meet.
@@ -765,7 +765,8 @@ fn key(p: [f64; 3]) -> [u64; 3] {
 /// the trace radius of another line; the neighbour's line may stop farther
 /// from the border than the join reach. An extension that joins nothing is
 /// taken back: a crease only one tile saw, and only in its halo, stays out.
-/// The join runs on small groups, each the lines with an end within reach
+/// Border lines get the same extension and join another border end within
+/// one corner radius ([`join_border_gaps`]). The join runs on small groups, each the lines with an end within reach
 /// of a cut end, linked through shared lines, so the cost stays with the
 /// number of such ends, not the square of all lines. Returns the lines
 /// (a joined group in place of its first line) and the number of joins.
@@ -776,14 +777,19 @@ pub fn join_gaps(
     fcfg: &FeatureConfig,
 ) -> (Vec<LineRecord>, usize) {
     let reach = crate::feature::crease_join_reach(fcfg) * sigma;
-    let open = |l: &LineRecord| l.kind == LineKind::Crease && !l.closed && l.points.len() >= 2;
+    // Border ends join only as close as two line ends that meet in one
+    // corner: a border has no straight-continuation test to confirm a
+    // longer bridge, and two openings can run close.
+    let border_reach = fcfg.corner_merge * sigma;
+    let joins_gaps = |k: LineKind| matches!(k, LineKind::Crease | LineKind::Border);
+    let open = |l: &LineRecord| joins_gaps(l.kind) && !l.closed && l.points.len() >= 2;
     if !lines.iter().any(|l| open(l) && (l.cut[0] || l.cut[1])) {
         return (lines, 0);
     }
     // Halo pieces by their cut end points.
     let mut halo_at: std::collections::BTreeMap<[u64; 3], (usize, bool)> = Default::default();
     for (i, h) in halo.iter().enumerate() {
-        if h.kind != LineKind::Crease || h.points.len() < 2 {
+        if !joins_gaps(h.kind) || h.points.len() < 2 {
             continue;
         }
         if h.cut[0] {
@@ -824,6 +830,9 @@ pub fn join_gaps(
             let Some(&(h, from_start)) = halo_at.get(&key(end)) else {
                 continue;
             };
+            if halo[h].kind != l.kind {
+                continue;
+            }
             let mut run: Vec<[f64; 3]> = halo[h].points.clone();
             if !from_start {
                 run.reverse();
@@ -872,13 +881,27 @@ pub fn join_gaps(
         i
     }
     let mut grouped = vec![false; lines.len()];
-    for &(i, p, loose) in &ends {
+    let kinds: Vec<LineKind> = lines.iter().map(|l| l.kind).collect();
+    for (e, &(i, p, loose)) in ends.iter().enumerate() {
         if !loose {
             continue;
         }
-        for (j, _) in index.within(&p, reach) {
+        let r = if kinds[i] == LineKind::Border {
+            border_reach
+        } else {
+            reach
+        };
+        for (j, _) in index.within(&p, r) {
             let other = ends[j].0;
+            if kinds[other] != kinds[i] || j == e {
+                continue;
+            }
             if other == i {
+                // A border whose own two ends meet: an opening traced
+                // round across the seams but for a corner.
+                if kinds[i] == LineKind::Border && lines[i].points.len() >= 3 {
+                    grouped[i] = true;
+                }
                 continue;
             }
             grouped[i] = true;
@@ -921,15 +944,17 @@ pub fn join_gaps(
                 closed: l.closed,
             })
             .collect();
-        let before = pls.len();
+        let (before, closed_before) = (pls.len(), pls.iter().filter(|l| l.closed).count());
         crate::feature::join_crease_gaps(&mut pls, sigma, fcfg, loose_at);
-        joins += before - pls.len();
+        join_border_gaps(&mut pls, border_reach, fcfg.upsample_step * sigma, loose_at);
+        let closed_after = pls.iter().filter(|l| l.closed).count();
+        joins += before - pls.len() + closed_after.saturating_sub(closed_before);
         slots[members[0]] = Some(pls.into_iter().map(|l| record(l, &cut_at)).collect());
     }
     // Extensions still at an end joined nothing: back to the cut point.
     let mut out: Vec<LineRecord> = slots.into_iter().flatten().flatten().collect();
     for l in &mut out {
-        if l.closed || l.kind != LineKind::Crease {
+        if l.closed || !joins_gaps(l.kind) {
             continue;
         }
         if let Some(cut) = l.points.last().and_then(|p| tips.get(&key(*p))) {
@@ -946,6 +971,72 @@ pub fn join_gaps(
         }
     }
     (out, joins)
+}
+
+/// Joins the open border lines of `lines` whose ends lie within `reach`
+/// of each other, at least one of the two `loose` (a cut end, or the tip of
+/// a halo trace it ran on along): the closest pair first, a line's own two
+/// ends closing it into a loop. A border has no direction to follow past
+/// a corner, so where a tile's trace of an opening stops short of the
+/// corner next to a seam and the neighbour's halo trace runs round it, the
+/// two ends meet at the corner (the room at 4×4, seed 3: a window's lower
+/// corner 9 cm from a seam, the jamb's trace 12 cm short of it; the
+/// opening stayed open on one side only and the mesh grew into it). The
+/// bridge is sampled every `step`, as the lines are.
+fn join_border_gaps(
+    lines: &mut Vec<Polyline>,
+    reach: f64,
+    step: f64,
+    loose: impl Fn([f64; 3]) -> bool,
+) {
+    let is_open = |l: &Polyline| l.kind == LineKind::Border && !l.closed && l.points.len() >= 2;
+    loop {
+        // (distance, line a, a's end is its last point, line b, b's end is its first point)
+        let mut best: Option<(f64, usize, bool, usize, bool)> = None;
+        for a in (0..lines.len()).filter(|&a| is_open(&lines[a])) {
+            for b in (a..lines.len()).filter(|&b| is_open(&lines[b])) {
+                for ea in [false, true] {
+                    for eb in [false, true] {
+                        if a == b && (ea == eb || lines[a].points.len() < 3) {
+                            continue;
+                        }
+                        let end = |l: &Polyline, last: bool| {
+                            l.points[if last { l.points.len() - 1 } else { 0 }]
+                        };
+                        let (pa, pb) = (end(&lines[a], ea), end(&lines[b], eb));
+                        if !(loose(pa) || loose(pb)) {
+                            continue;
+                        }
+                        let d = norm(sub(pa, pb));
+                        if d <= reach && best.is_none_or(|x| d < x.0) {
+                            best = Some((d, a, ea, b, eb));
+                        }
+                    }
+                }
+            }
+        }
+        let Some((_, a, ea, b, eb)) = best else {
+            break;
+        };
+        if a == b {
+            let l = &mut lines[a];
+            l.closed = true;
+            l.points = crate::feature::fill_gaps(&l.points, true, step);
+            continue;
+        }
+        // a's joined end last, b's joined end first.
+        let mut pa = std::mem::take(&mut lines[a].points);
+        if !ea {
+            pa.reverse();
+        }
+        let mut pb = std::mem::take(&mut lines[b].points);
+        if eb {
+            pb.reverse();
+        }
+        pa.extend(pb);
+        lines[a].points = crate::feature::fill_gaps(&pa, false, step);
+        lines.remove(b);
+    }
 }
 
 /// A joined line as a record, its ends' cut flags looked up by their points.
@@ -1267,6 +1358,71 @@ mod tests {
         assert_eq!(out.len(), 1, "{out:?}");
         assert!(out[0].points.windows(2).all(|w| w[1][0] > w[0][0]));
     }
+    #[test]
+    fn a_border_cut_at_a_seam_meets_the_neighbours_trace_round_a_corner() {
+        // σ = 1: an opening's sill runs along y = 1 in tile 0 up to its
+        // border x = 10 (cut), and tile 0 traced it on into its halo to the
+        // opening's corner at (12, 1). Tile 1 traced the jamb up from
+        // (12, 1.6): its trace stopped 0.6σ short of the corner.
+        let cfg = FeatureConfig::default();
+        let border = |pts: &[[f64; 2]], cut: [bool; 2]| LineRecord {
+            kind: LineKind::Border,
+            ..rec(pts, cut)
+        };
+        let sill = border(&along_x(0.0, 10.0, 1.0, 0.25), [false, true]);
+        let beyond = border(&along_x(10.0, 12.0, 1.0, 0.25), [true, false]);
+        let up = |y0: f64| -> Vec<[f64; 2]> {
+            let n = ((8.0 - y0) / 0.25).round() as usize;
+            (0..=n).map(|i| [12.0, y0 + i as f64 * 0.25]).collect()
+        };
+        let jamb = border(&up(1.6), [false, false]);
+        let halo = vec![beyond.clone()];
+        let (out, joins) = join_gaps(vec![sill.clone(), jamb.clone()], &halo, 1.0, &cfg);
+        assert_eq!((out.len(), joins), (1, 1), "{out:?}");
+        let l = &out[0];
+        assert_eq!(l.kind, LineKind::Border);
+        assert_eq!(l.cut, [false, false]);
+        assert_eq!(l.points[0], sill.points[0]);
+        assert_eq!(
+            l.points[l.points.len() - 1],
+            jamb.points[jamb.points.len() - 1]
+        );
+        // It runs through the corner, sampled like the rest.
+        assert!(l.points.contains(&[12.0, 1.0, 0.0]));
+        let longest = l
+            .points
+            .windows(2)
+            .map(|w| norm(sub(w[1], w[0])))
+            .fold(0.0, f64::max);
+        assert!(longest <= 0.25 + 1e-9, "segment of {longest}");
+        // Without the halo trace the cut end is 2.1σ from the jamb: a
+        // border bridges no more than the corner radius (1σ).
+        let (out, joins) = join_gaps(vec![sill.clone(), jamb.clone()], &[], 1.0, &cfg);
+        assert_eq!((out.len(), joins), (2, 0));
+        // A jamb 2σ above the corner stays apart, and the halo trace is
+        // taken back.
+        let short = border(&up(3.0), [false, false]);
+        let (out, joins) = join_gaps(vec![sill.clone(), short.clone()], &halo, 1.0, &cfg);
+        assert_eq!((out.len(), joins), (2, 0));
+        assert!(out.contains(&sill) && out.contains(&short), "{out:?}");
+        // Nor does a border join a crease's end.
+        let crease_jamb = LineRecord {
+            kind: LineKind::Crease,
+            ..jamb.clone()
+        };
+        let (out, _) = join_gaps(vec![sill.clone(), crease_jamb], &halo, 1.0, &cfg);
+        assert_eq!(out.len(), 2);
+        // The whole opening traced round but for that corner (the tiles'
+        // lines already joined at the seams) closes into a loop.
+        let mut round: Vec<[f64; 2]> = up(1.6);
+        round.extend([[8.0, 8.0], [4.0, 8.0], [0.0, 8.0], [0.0, 4.0]]);
+        round.extend(along_x(0.0, 10.0, 1.0, 0.25));
+        let (out, joins) = join_gaps(vec![border(&round, [false, true])], &halo, 1.0, &cfg);
+        assert_eq!((out.len(), joins), (1, 1), "{out:?}");
+        assert!(out[0].closed && out[0].cut == [false, false]);
+        assert!(out[0].points.contains(&[12.0, 1.0, 0.0]));
+    }
+
     #[test]
     fn a_closed_line_inside_one_tile_stays_closed() {
         // A drilled hole's rim traced round inside one tile's core.

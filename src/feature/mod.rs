@@ -296,7 +296,7 @@ pub fn join_crease_gaps(
 
 /// `pts` with every segment longer than 1.5 `step` split evenly into
 /// pieces of at most `step` (a bridged gap between two joined lines).
-fn fill_gaps(pts: &[[f64; 3]], closed: bool, step: f64) -> Vec<[f64; 3]> {
+pub(crate) fn fill_gaps(pts: &[[f64; 3]], closed: bool, step: f64) -> Vec<[f64; 3]> {
     let n = pts.len();
     if n < 2 || step <= 0.0 {
         return pts.to_vec();

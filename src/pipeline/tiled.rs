@@ -248,7 +248,7 @@ pub struct TileResult {
     pub lines: Vec<LineRecord>,
     /// The parts of the tile's lines outside its core that start or end
     /// where the clip cut a piece of `lines` (`cut` marks those ends, bit
-    /// for bit the cut ends of `lines`): how the tile saw a crease run on
+    /// for bit the cut ends of `lines`): how the tile saw a crease or border run on
     /// into its halo, for stitch to continue a cut end its neighbour did
     /// not meet ([`crate::stitch::join_gaps`]).
     #[serde(default)]
