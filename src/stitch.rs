@@ -1279,6 +1279,14 @@ mod tests {
         assert_eq!(out.len(), 2);
     }
 
+    /// The longest segment of a polyline.
+    fn longest_step(points: &[[f64; 3]]) -> f64 {
+        points
+            .windows(2)
+            .map(|w| norm(sub(w[1], w[0])))
+            .fold(0.0, f64::max)
+    }
+
     /// Points along x at y = `y` from `x0` to `x1`, `step` apart.
     fn along_x(x0: f64, x1: f64, y: f64, step: f64) -> Vec<[f64; 2]> {
         let n = ((x1 - x0) / step).round() as usize;
@@ -1302,11 +1310,7 @@ mod tests {
         let (first, last) = (l.points[0], l.points[l.points.len() - 1]);
         assert_eq!([first, last], [a.points[0], b.points[b.points.len() - 1]]);
         // The bridge is sampled like the rest of the line.
-        let longest = l
-            .points
-            .windows(2)
-            .map(|w| norm(sub(w[1], w[0])))
-            .fold(0.0, f64::max);
+        let longest = longest_step(&l.points);
         assert!(longest <= 0.25 + 1e-9, "segment of {longest}");
         // Neither end cut: a gap inside one tile is the tile's own pass's
         // to judge (it saw both ends and kept them apart).
@@ -1389,11 +1393,7 @@ mod tests {
         );
         // It runs through the corner, sampled like the rest.
         assert!(l.points.contains(&[12.0, 1.0, 0.0]));
-        let longest = l
-            .points
-            .windows(2)
-            .map(|w| norm(sub(w[1], w[0])))
-            .fold(0.0, f64::max);
+        let longest = longest_step(&l.points);
         assert!(longest <= 0.25 + 1e-9, "segment of {longest}");
         // Without the halo trace the cut end is 2.1σ from the jamb: a
         // border bridges no more than the corner radius (1σ).
