@@ -248,9 +248,9 @@ pub struct TileResult {
     pub lines: Vec<LineRecord>,
     /// The parts of the tile's lines outside its core that start or end
     /// where the clip cut a piece of `lines` (`cut` marks those ends, bit
-    /// for bit the cut ends of `lines`): how the tile saw a crease or border run on
-    /// into its halo, for stitch to continue a cut end its neighbour did
-    /// not meet ([`crate::stitch::join_gaps`]).
+    /// for bit the cut ends of `lines`): how the tile saw a crease or a
+    /// border run on into its halo, for stitch to continue a cut end its
+    /// neighbour did not meet ([`crate::stitch::join_gaps`]).
     #[serde(default)]
     pub halo_lines: Vec<LineRecord>,
     pub corners: Vec<[f64; 3]>,
@@ -359,17 +359,12 @@ pub fn tile_done(work: &Path, id: u32, hash: &str, config_hash: &str) -> bool {
 }
 
 /// Hash of every configuration field that shapes a tile result: the patch,
-/// segment, optimize, feature and border sections, with σ as the plan fixed
-/// it. Input, mesh and tiling settings do not enter (they are the plan's,
-/// or later stages').
+/// segment, optimize, feature and border sections, with σ and the noise as
+/// the plan fixed them ([`tile_patch_config`]). Input, mesh and tiling
+/// settings do not enter (they are the plan's, or later stages').
 pub fn tile_config_hash(cfg: &Config, m: &Manifest) -> String {
-    let mut patch = cfg.patch.clone();
-    patch.sigma = Length::Value(m.sigma);
-    if let Some(n) = m.noise {
-        patch.noise = Length::Value(n);
-    }
     let text = serde_json::to_string(&(
-        &patch,
+        &tile_patch_config(cfg, m),
         &cfg.segment,
         &cfg.optimize,
         &cfg.feature,
@@ -377,6 +372,18 @@ pub fn tile_config_hash(cfg: &Config, m: &Manifest) -> String {
     ))
     .unwrap_or_default();
     format!("fnv1a64:{:016x}", crate::tiling::fnv1a64(text.as_bytes()))
+}
+
+/// The patch section a tile runs with: the configured one with the plan's
+/// σ, so patches agree across borders, and the plan's noise level when it
+/// measured one, so every tile tests alike.
+fn tile_patch_config(cfg: &Config, m: &Manifest) -> crate::config::PatchConfig {
+    let mut patch = cfg.patch.clone();
+    patch.sigma = Length::Value(m.sigma);
+    if let Some(n) = m.noise {
+        patch.noise = Length::Value(n);
+    }
+    patch
 }
 
 /// The first few KiB of a zstd JSON file's text: enough for the leading
@@ -431,13 +438,8 @@ fn compute_tile(
     let mut tp = tiling::read_tile(work, id)?;
     let frame_origin = work_frame_origin(m);
     let shift = [0, 1, 2].map(|a| tp.origin[a] - frame_origin[a]);
-    // Every tile uses the plan's σ so patches agree across borders, and the
-    // plan's noise level so they test alike.
     let mut cfg = cfg.clone();
-    cfg.patch.sigma = Length::Value(m.sigma);
-    if let Some(n) = m.noise {
-        cfg.patch.noise = Length::Value(n);
-    }
+    cfg.patch = tile_patch_config(&cfg, m);
     // Isolated points, by the plan's spacing when it has one: at the
     // defaults the rule's ball (6 spacings) is far inside the halo (2σ or
     // more, σ ≥ 8 spacings), so a core point is judged on all of its
