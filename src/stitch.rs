@@ -160,6 +160,7 @@ impl StitchedGraph {
 pub struct StitchSummary {
     pub format: String,
     pub version: u32,
+    pub manifest_hash: String,
     pub frame_origin: [f64; 3],
     pub sigma: f64,
     pub noise: f64,
@@ -201,8 +202,10 @@ fn count_seq<'de, D: serde::Deserializer<'de>>(d: D) -> Result<usize, D::Error> 
 }
 
 /// Reads [`StitchSummary`] from `stitch/graph.pgstitch`.
-pub fn load_summary(work: &Path) -> Result<StitchSummary, TiledError> {
-    read_graph(work, |g: &StitchSummary| (&g.format, g.version))
+pub fn load_summary(work: &Path) -> crate::Result<StitchSummary> {
+    read_graph(work, |g: &StitchSummary| {
+        (&g.format, g.version, &g.manifest_hash)
+    })
 }
 
 pub fn graph_path(work: &Path) -> PathBuf {
@@ -210,26 +213,66 @@ pub fn graph_path(work: &Path) -> PathBuf {
 }
 
 /// Loads `stitch/graph.pgstitch`.
-pub fn load(work: &Path) -> Result<StitchedGraph, TiledError> {
-    read_graph(work, |g: &StitchedGraph| (&g.format, g.version))
+pub fn load(work: &Path) -> crate::Result<StitchedGraph> {
+    read_graph(work, |g: &StitchedGraph| {
+        (&g.format, g.version, &g.manifest_hash)
+    })
 }
 
 /// Reads `stitch/graph.pgstitch` as `T` (the whole graph or its summary)
-/// and checks the format and version `tag` finds in it.
+/// and checks the format, version and plan `tag` finds in it: a graph
+/// stitched for an earlier plan of the directory (another input, another
+/// tiling) is refused, or the mesh and merge stages would write that
+/// plan's survey under this one's name.
 fn read_graph<T: DeserializeOwned>(
     work: &Path,
-    tag: impl Fn(&T) -> (&str, u32),
-) -> Result<T, TiledError> {
+    tag: impl Fn(&T) -> (&str, u32, &str),
+) -> crate::Result<T> {
+    let path = graph_path(work);
+    let hash = check_plan(work)?;
+    let g: T = tiled::read_zjson(&path)?;
+    let (format, version, plan) = tag(&g);
+    tiled::check_format(&path, (format, version), (STITCH_FORMAT, STITCH_VERSION))?;
+    if plan != hash {
+        return Err(stale(work));
+    }
+    Ok(g)
+}
+
+/// Checks, from the head of `stitch/graph.pgstitch` alone, that the
+/// stitched graph is of the directory's current plan, and returns the
+/// plan's hash. The mesh stage's own files are keyed by the graph's bytes,
+/// so this is what keeps a directory planned again (another input,
+/// another tiling) from meshing and merging the old plan's graph.
+pub fn check_plan(work: &Path) -> crate::Result<String> {
+    let (_, hash) = crate::tiling::Manifest::load(work)?;
     let path = graph_path(work);
     if !path.exists() {
         return Err(TiledError::Stage {
             work: work.to_path_buf(),
             message: "no stitched graph: run `patchgraph stitch` first".into(),
-        });
+        }
+        .into());
     }
-    let g: T = tiled::read_zjson(&path)?;
-    tiled::check_format(&path, tag(&g), (STITCH_FORMAT, STITCH_VERSION))?;
-    Ok(g)
+    match tiled::zjson_head(&path) {
+        Some(head) if head.contains(&format!("\"manifest_hash\":\"{hash}\"")) => Ok(hash),
+        Some(_) => Err(stale(work)),
+        None => Err(TiledError::Corrupt {
+            path,
+            message: "not a zstd JSON stitched graph: rerun `patchgraph stitch`".into(),
+        }
+        .into()),
+    }
+}
+
+fn stale(work: &Path) -> crate::Error {
+    TiledError::Stage {
+        work: work.to_path_buf(),
+        message: "the stitched graph is of an earlier plan: run `patchgraph bucket`, \
+                  `tile --all` and `stitch` for this one first"
+            .into(),
+    }
+    .into()
 }
 
 /// Stitches every tile result of `work` and writes the stitched graph.

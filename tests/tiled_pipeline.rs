@@ -265,6 +265,46 @@ fn tile_results_resume_and_do_not_depend_on_order() {
     );
 }
 
+/// A directory planned again (here: another tiling) after stitch has a
+/// stitched graph of the old plan: the mesh and merge stages refuse it
+/// instead of writing the old plan's survey, and after bucket, tile and
+/// stitch of the new plan they run.
+#[test]
+fn a_stitched_graph_of_an_earlier_plan_is_refused() {
+    let pts = roof(0.04, 2);
+    let mut c = cfg(0.2);
+    c.tiling.halo_factor = 2.0;
+    let d = tempfile::tempdir().unwrap();
+    run_tiled(&pts, d.path(), &c, (2, 2));
+    assert!(patchgraph::stitch::load(d.path()).is_ok());
+    let pts2 = pts.clone();
+    let open = move |p: &Path, _: &ReadOptions| -> Result<Box<dyn PointSource>, ReadError> {
+        Ok(Box::new(MemorySource::new(
+            &p.display().to_string(),
+            pts2.clone(),
+        )))
+    };
+    let inputs = [PathBuf::from("scene.mem")];
+    let opts = patchgraph::tiling::PlanOptions {
+        tiles: Some((2, 1)),
+        ..Default::default()
+    };
+    let rep =
+        patchgraph::tiling::plan_work_dir(d.path(), &inputs, &open, &c, &opts, &Silent).unwrap();
+    assert!(rep.wrote_manifest);
+    for e in [
+        patchgraph::stitch::load(d.path()).err(),
+        patchgraph::stitch::load_summary(d.path()).err(),
+        tiled::mesh_and_merge(d.path(), &c, TileOrder::LargestFirst, &Silent).err(),
+    ] {
+        let msg = e.expect("a stale stitched graph was accepted").to_string();
+        assert!(msg.contains("earlier plan"), "{msg}");
+    }
+    let r = run_tiled(&pts, d.path(), &c, (2, 1));
+    assert!(!r.mesh.faces.is_empty());
+    assert!(patchgraph::stitch::load(d.path()).is_ok());
+}
+
 // ---- CLI tests on generated scenes (release) ----
 
 fn gen(scene: &str, n: u32, dir: &Path) -> PathBuf {

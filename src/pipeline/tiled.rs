@@ -391,7 +391,7 @@ fn tile_patch_config(cfg: &Config, m: &Manifest) -> crate::config::PatchConfig {
 /// [`TileResult`] serialises first), so done checks over thousands of
 /// tiles do not decode whole results. The file is complete whenever it
 /// exists (written by rename), so the head decides.
-fn zjson_head(path: &Path) -> Option<String> {
+pub(crate) fn zjson_head(path: &Path) -> Option<String> {
     let file = std::fs::File::open(path).ok()?;
     let mut d = zstd::stream::read::Decoder::new(file).ok()?;
     let mut buf = vec![0u8; 4096];

@@ -457,6 +457,7 @@ fn corrupt_seam(path: &Path, what: String) -> TiledError {
 /// computed and written unless an up-to-date one exists. Returns it with
 /// its key ([`seams_key`]).
 pub fn prepare_seams(work: &Path, cfg: &Config) -> crate::Result<(SeamsRecord, String)> {
+    stitch::check_plan(work)?;
     let stitch_hash = fnv_hex_file(&stitch::graph_path(work))?;
     let chash = config_hash(cfg);
     let path = seams_path(work);
@@ -497,6 +498,7 @@ pub fn prepare_seams(work: &Path, cfg: &Config) -> crate::Result<(SeamsRecord, S
 /// stitched graph and `cfg`, checked without loading the graph (it is
 /// hashed in blocks).
 fn fresh_input(work: &Path, cfg: &Config, id: u32) -> crate::Result<Option<TileMeshInput>> {
+    stitch::check_plan(work)?;
     if !seams_path(work).exists() {
         return Ok(None);
     }
