@@ -210,3 +210,113 @@ fn missing_output_folders_are_created_and_impossible_ones_named() {
     );
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
 }
+
+/// Output paths are checked before the input is read, and refused with
+/// exit code 2 when they cannot be right: a mesh output without a mesh
+/// extension, an output that names the input (through another spelling
+/// or a link too) or another output, a directory. A folder that takes no
+/// files is a run error (1), also before any work. Nothing is written.
+/// Where the input does not matter the cases name one that does not
+/// exist: an error about the output, not the input, shows the order.
+#[test]
+fn impossible_outputs_are_refused_before_the_run() {
+    let d = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_patchgraph"))
+            .arg("-q")
+            .args(args)
+            .current_dir(d.path())
+            .output()
+            .unwrap()
+    };
+    let o = run(&[
+        "gen",
+        "cube",
+        "--n",
+        "3000",
+        "--formats",
+        "ply",
+        "--out",
+        "scene",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let input = d.path().join("scene/points.ply");
+    let before = std::fs::read(&input).unwrap();
+    std::fs::create_dir(d.path().join("adir.ply")).unwrap();
+    let mut cases = vec![
+        (
+            "reconstruct absent.ply -o mesh.stl",
+            2,
+            "mesh.stl: unknown output extension",
+        ),
+        (
+            "reconstruct absent.ply -o m.ply --features l.txt",
+            2,
+            "l.txt: unknown output extension",
+        ),
+        (
+            "reconstruct scene/points.ply -o scene/points.ply",
+            2,
+            "as an input",
+        ),
+        (
+            "reconstruct scene/points.ply -o scene/../scene/points.ply",
+            2,
+            "as an input",
+        ),
+        (
+            "reconstruct absent.ply -o m.ply --features m.ply",
+            2,
+            "as another output",
+        ),
+        (
+            "reconstruct absent.ply -o m.ply --report m.ply",
+            2,
+            "as another output",
+        ),
+        (
+            "reconstruct absent.ply -o adir.ply",
+            2,
+            "adir.ply: is a directory",
+        ),
+        (
+            "features scene/points.ply -o scene/points.ply",
+            2,
+            "as an input",
+        ),
+        (
+            "reconstruct absent.ply -o /proc/m.ply",
+            1,
+            "/proc: cannot write into the output folder",
+        ),
+        (
+            "reconstruct absent.ply -o m.ply --report /proc/r.json",
+            1,
+            "/proc: cannot write into",
+        ),
+    ];
+    let mut expect_left = vec!["adir.ply", "scene"];
+    #[cfg(unix)]
+    {
+        std::os::unix::fs::symlink("scene/points.ply", d.path().join("link.ply")).unwrap();
+        cases.push(("reconstruct scene/points.ply -o link.ply", 2, "as an input"));
+        expect_left.insert(1, "link.ply");
+    }
+    for (args, code, want) in cases {
+        let args: Vec<&str> = args.split(' ').collect();
+        let o = run(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(code), "{args:?}: {err}");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+    assert!(
+        std::fs::read(&input).unwrap() == before,
+        "the input was touched"
+    );
+    let mut left: Vec<String> = std::fs::read_dir(d.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    left.sort();
+    assert_eq!(left, expect_left, "files left behind");
+}

@@ -69,11 +69,11 @@ pub fn write_outputs(
 pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let cfg = global.load_config()?;
     let _lock = WorkLock::exclusive(&args.work)?;
-    crate::cmd::create_output_dirs(
-        std::iter::once(args.output.as_path())
-            .chain(args.features.as_deref())
-            .chain(args.report.as_deref()),
-    )?;
+    let meshes: Vec<&Path> = std::iter::once(args.output.as_path())
+        .chain(args.features.as_deref())
+        .collect();
+    let others: Vec<&Path> = args.report.as_deref().into_iter().collect();
+    crate::cmd::prepare_outputs(&[], &meshes, &others)?;
     global.init_threads()?;
     let bars = Bars::new(global.quiet);
     let progress: &dyn Progress = if global.quiet { &Silent } else { &bars };

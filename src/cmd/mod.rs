@@ -72,19 +72,89 @@ impl Global {
     }
 }
 
-/// Creates the folders the output files go into (like `mkdir -p`), before
-/// any heavy work, so a run never ends in "no such directory" and an
-/// unwritable location is reported at once.
-pub fn create_output_dirs<'a>(
-    paths: impl IntoIterator<Item = &'a std::path::Path>,
+/// Checks a run's output paths before any heavy work, so a mistake costs
+/// seconds and not the whole run: every mesh or lines output has a
+/// format's extension (`.ply`, `.obj`), no output names an input or
+/// another output (the run would overwrite the scan it reads, or one
+/// output the other), and each output's folder exists (created like
+/// `mkdir -p`) and takes a file. `meshes` are mesh and feature-line
+/// outputs; `others` any further files (a JSON report, a PNG).
+pub fn prepare_outputs(
+    inputs: &[&std::path::Path],
+    meshes: &[&std::path::Path],
+    others: &[&std::path::Path],
 ) -> anyhow::Result<()> {
-    for p in paths {
-        if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("{}: cannot create the output folder", dir.display()))?;
+    for m in meshes {
+        patchgraph::io::check_mesh_output(m).map_err(UsageError::from)?;
+    }
+    let outputs: Vec<&std::path::Path> = meshes.iter().chain(others).copied().collect();
+    for o in &outputs {
+        if o.is_dir() {
+            return Err(
+                UsageError::Output(format!("{}: is a directory, not a file", o.display())).into(),
+            );
         }
     }
+    let ids: Vec<PathBuf> = inputs
+        .iter()
+        .chain(&outputs)
+        .map(|p| file_identity(p))
+        .collect();
+    for (i, o) in outputs.iter().enumerate() {
+        let k = inputs.len() + i;
+        if let Some(j) = (0..k).find(|&j| ids[j] == ids[k]) {
+            let what = if j < inputs.len() {
+                "an input"
+            } else {
+                "another output"
+            };
+            return Err(UsageError::Output(format!(
+                "{}: given as an output and as {what} ({}); the run would overwrite it",
+                o.display(),
+                if j < inputs.len() {
+                    inputs[j]
+                } else {
+                    outputs[j - inputs.len()]
+                }
+                .display()
+            ))
+            .into());
+        }
+    }
+    for p in &outputs {
+        let dir = match p.parent().filter(|d| !d.as_os_str().is_empty()) {
+            Some(d) => d,
+            None => std::path::Path::new("."),
+        };
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create the output folder", dir.display()))?;
+        // A file made and removed at once: a folder that exists but takes
+        // no files (read-only, /proc) fails here, not after the run.
+        let probe = dir.join(format!(".patchgraph-probe-{}", std::process::id()));
+        std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&probe)
+            .with_context(|| format!("{}: cannot write into the output folder", dir.display()))?;
+        let _ = std::fs::remove_file(&probe);
+    }
     Ok(())
+}
+
+/// A path as the file system names it: the file itself if it exists
+/// (links resolved), else its folder's canonical path and its name.
+fn file_identity(p: &std::path::Path) -> PathBuf {
+    if let Ok(c) = p.canonicalize() {
+        return c;
+    }
+    let dir = p
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
+    match (dir.canonicalize(), p.file_name()) {
+        (Ok(d), Some(n)) => d.join(n),
+        _ => std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf()),
+    }
 }
 
 /// A work directory locked exclusive by this run, created by it if it was
@@ -150,8 +220,16 @@ fn remove_if_only_lock(dir: &std::path::Path) {
 
 /// An error in how the tool was called (exit code 2).
 #[derive(Debug, thiserror::Error)]
-#[error(transparent)]
-pub struct UsageError(#[from] pub patchgraph::config::ConfigError);
+pub enum UsageError {
+    #[error(transparent)]
+    Config(#[from] patchgraph::config::ConfigError),
+    /// An output path that cannot be right (no mesh format's extension,
+    /// an input's name, another output's name, a directory).
+    #[error("{0}")]
+    Output(String),
+    #[error(transparent)]
+    Write(#[from] patchgraph::io::WriteError),
+}
 
 /// The error and its causes on one line.
 pub fn one_line(e: &anyhow::Error) -> String {

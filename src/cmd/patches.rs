@@ -27,7 +27,7 @@ pub struct Args {
 
 pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let cfg = global.load_config()?;
-    crate::cmd::create_output_dirs([args.output.as_path()])?;
+    crate::cmd::prepare_outputs(&[args.input.as_path()], &[], &[args.output.as_path()])?;
     global.init_threads()?;
     let mut src = open_points(
         &args.input,

@@ -145,11 +145,12 @@ fn run_tiled(
 
 pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let mut cfg = global.load_config()?;
-    crate::cmd::create_output_dirs(
-        std::iter::once(args.output.as_path())
-            .chain(args.features.as_deref())
-            .chain(args.report.as_deref()),
-    )?;
+    let inputs: Vec<&std::path::Path> = args.inputs.iter().map(PathBuf::as_path).collect();
+    let meshes: Vec<&std::path::Path> = std::iter::once(args.output.as_path())
+        .chain(args.features.as_deref())
+        .collect();
+    let others: Vec<&std::path::Path> = args.report.as_deref().into_iter().collect();
+    crate::cmd::prepare_outputs(&inputs, &meshes, &others)?;
     if let Some(c) = &args.classes {
         cfg.input.classes = c.clone();
     }

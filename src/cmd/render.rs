@@ -30,7 +30,10 @@ pub struct Args {
 }
 
 pub fn run(args: Args, _global: &Global) -> anyhow::Result<()> {
-    crate::cmd::create_output_dirs([args.output.as_path()])?;
+    let inputs: Vec<&std::path::Path> = std::iter::once(args.mesh.as_path())
+        .chain(args.features.as_deref())
+        .collect();
+    crate::cmd::prepare_outputs(&inputs, &[], &[args.output.as_path()])?;
     let mesh = patchgraph::io::read_mesh(&args.mesh)?;
     let features = match &args.features {
         Some(f) => Some(patchgraph::io::read_features(f)?),

@@ -45,6 +45,12 @@ fn ext(path: &Path) -> String {
         .unwrap_or_default()
 }
 
+/// Checks that `path` names a mesh or feature-line output this crate
+/// writes (by extension: `.ply`, `.obj`), before any work is done.
+pub fn check_mesh_output(path: &Path) -> Result<(), WriteError> {
+    out_format(path).map(|_| ())
+}
+
 fn out_format(path: &Path) -> Result<MeshFormat, WriteError> {
     match ext(path).as_str() {
         "ply" => Ok(MeshFormat::Ply),

@@ -25,8 +25,8 @@ use std::path::{Path, PathBuf};
 
 pub use describe::{describe, ClassCount, FileReport};
 pub use mesh_io::{
-    features_file, mesh_file, read_features, read_mesh, write_features, write_mesh,
-    MeshWriteOptions, MeshWriter,
+    check_mesh_output, features_file, mesh_file, read_features, read_mesh, write_features,
+    write_mesh, MeshWriteOptions, MeshWriter,
 };
 
 use crate::geom::Bounds3;
