@@ -46,7 +46,7 @@ pub struct Image {
 impl Image {
     /// Writes the image as PNG, atomically.
     pub fn write_png(&self, path: &Path) -> Result<(), WriteError> {
-        let mut f = AtomicFile::create(path)?;
+        let mut f = AtomicFile::create_hidden(path)?;
         {
             let mut enc = png::Encoder::new(&mut f, self.width, self.height);
             enc.set_color(png::ColorType::Rgb);

@@ -120,7 +120,7 @@ pub fn write_colored_ply(
             ),
         });
     }
-    let mut f = AtomicFile::create(path)?;
+    let mut f = AtomicFile::create_hidden(path)?;
     let head = format!(
         "ply\nformat binary_little_endian 1.0\ncomment written by patchgraph (patch graph)\n\
          element vertex {}\nproperty double x\nproperty double y\nproperty double z\n\

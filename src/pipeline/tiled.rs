@@ -277,7 +277,7 @@ pub(crate) fn write_zjson_level<T: Serialize>(
             source,
         })?;
     }
-    let f = AtomicFile::create(path)?;
+    let f = AtomicFile::create_hidden(path)?;
     let err = |e: std::io::Error| WriteError::Io {
         path: path.to_path_buf(),
         source: e,

@@ -391,7 +391,7 @@ pub fn write_tile_mesh(path: &Path, m: &TileMesh) -> Result<(), crate::io::Write
         faces: m.faces.len() as u64,
         seam: m.seam.len() as u64,
     };
-    let f = crate::io::atomic::AtomicFile::create(path)?;
+    let f = crate::io::atomic::AtomicFile::create_hidden(path)?;
     let mut z = zstd::stream::write::Encoder::new(f, MESH_ZSTD_LEVEL).map_err(err)?;
     let mut w = std::io::BufWriter::with_capacity(1 << 16, &mut z);
     serde_json::to_writer(&mut w, &head).map_err(|e| err(e.into()))?;

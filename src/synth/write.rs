@@ -499,7 +499,7 @@ impl PointWriters {
             let path = dir.join("points.ply");
             Some(match expected {
                 Some(n) => {
-                    let mut file = AtomicFile::create(&path)?;
+                    let mut file = AtomicFile::create_hidden(&path)?;
                     file.write_all(&ply_header(n)).map_err(|e| file.err(e))?;
                     PlySink::Direct { file, expected: n }
                 }
@@ -517,7 +517,7 @@ impl PointWriters {
             None
         };
         let xyz = if formats.contains(&PointFormat::Xyz) {
-            Some(AtomicFile::create(&dir.join("points.xyz"))?)
+            Some(AtomicFile::create_hidden(&dir.join("points.xyz"))?)
         } else {
             None
         };
@@ -654,7 +654,7 @@ impl PointWriters {
                     .into_inner()
                     .map_err(|e| io_err(&path)(e.into_error()))?;
                 drop(f);
-                let mut out = AtomicFile::create(&path)?;
+                let mut out = AtomicFile::create_hidden(&path)?;
                 out.write_all(&ply_header(self.n)).map_err(|e| out.err(e))?;
                 let mut src = File::open(&tmp.tmp).map_err(io_err(&path))?;
                 std::io::copy(&mut src, &mut out).map_err(|e| out.err(e))?;
