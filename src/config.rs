@@ -65,29 +65,47 @@ pub fn parse_memory_mib(text: &str) -> Result<u64, ConfigError> {
 
 /// A length that is either derived from the data (`"auto"`) or given in
 /// input units (metres for survey data).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Default)]
 #[serde(untagged)]
 pub enum Length {
     #[default]
-    #[serde(with = "auto_str")]
+    #[serde(serialize_with = "auto_str")]
     Auto,
     Value(f64),
 }
 
-mod auto_str {
-    use serde::{Deserialize, Deserializer, Serializer};
-    pub fn serialize<S: Serializer>(s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str("auto")
-    }
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<(), D::Error> {
-        let s = String::deserialize(d)?;
-        if s == "auto" {
-            Ok(())
-        } else {
-            Err(serde::de::Error::custom(format!(
-                "expected \"auto\" or a number, got \"{s}\""
-            )))
+fn auto_str<S: serde::Serializer>(s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str("auto")
+}
+
+/// By hand rather than untagged, so a wrong value is named as such
+/// (serde's untagged error names neither the value nor what is wanted).
+impl<'de> Deserialize<'de> for Length {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Length, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = Length;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("\"auto\" or a length in input units (metres), e.g. 0.05")
+            }
+            fn visit_str<E: serde::de::Error>(self, s: &str) -> Result<Length, E> {
+                if s == "auto" {
+                    Ok(Length::Auto)
+                } else {
+                    Err(E::invalid_value(serde::de::Unexpected::Str(s), &self))
+                }
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<Length, E> {
+                Ok(Length::Value(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Length, E> {
+                Ok(Length::Value(v as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Length, E> {
+                Ok(Length::Value(v as f64))
+            }
         }
+        d.deserialize_any(V)
     }
 }
 
@@ -491,6 +509,18 @@ impl Config {
                 });
             }
             section.insert(parts[1].to_string(), value);
+            // Each value on its own, so a wrong one is named by its key
+            // (the whole table's error points into text the user never saw).
+            let text = toml::to_string(&table).map_err(|e| ConfigError::Parse {
+                origin: format!("--set {s}"),
+                message: e.to_string(),
+            })?;
+            if let Err(e) = toml::from_str::<Config>(&text) {
+                return Err(ConfigError::Parse {
+                    origin: format!("--set {s}"),
+                    message: e.message().to_string(),
+                });
+            }
         }
         let text = toml::to_string(&table).map_err(|e| ConfigError::Parse {
             origin: "--set".into(),
@@ -699,6 +729,37 @@ mod tests {
             .with_overrides(&["segment.normal_dot=2"])
             .is_err());
         assert!(Config::default().with_overrides(&["patch.sigma"]).is_err());
+    }
+
+    /// A value of the wrong type is named by its assignment and says what
+    /// the key takes, from `--set` and from a file alike; integers are
+    /// lengths too.
+    #[test]
+    fn wrong_values_are_named_with_what_the_key_takes() {
+        let e = Config::default()
+            .with_overrides(&["patch.seed=3", "patch.sigma=abc"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("--set patch.sigma=abc: "), "{e}");
+        assert!(e.contains("\"auto\" or a length"), "{e}");
+        let e = Config::default()
+            .with_overrides(&["segment.ransac_iterations=-3"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("--set segment.ransac_iterations=-3: "), "{e}");
+        let e = Config::from_toml_str("[patch]\nsigma = \"big\"\n", "my.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("my.toml: ") && e.contains("\"auto\" or a length"),
+            "{e}"
+        );
+        let c = Config::from_toml_str("[patch]\nsigma = 2\n", "my.toml").unwrap();
+        assert_eq!(c.patch.sigma, Length::Value(2.0));
+        let c = Config::default()
+            .with_overrides(&["patch.sigma=auto"])
+            .unwrap();
+        assert_eq!(c.patch.sigma, Length::Auto);
     }
 }
 

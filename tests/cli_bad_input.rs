@@ -320,3 +320,19 @@ fn impossible_outputs_are_refused_before_the_run() {
     left.sort();
     assert_eq!(left, expect_left, "files left behind");
 }
+
+/// `--threads` takes 0 (one per core) to 1024; more is refused at once
+/// (5 000 threads made a 60 k-point run take minutes).
+#[test]
+fn thread_counts_past_the_limit_are_refused() {
+    for (n, code) in [("5000", 2), ("1025", 2), ("many", 2)] {
+        let o = Command::new(env!("CARGO_BIN_EXE_patchgraph"))
+            .args(["-q", "--threads", n, "reconstruct", "absent.ply", "-o"])
+            .arg(std::env::temp_dir().join("never-written.ply"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(code), "{n}: {err}");
+        assert!(err.contains("--threads"), "{n}: {err}");
+    }
+}

@@ -31,8 +31,8 @@ pub struct Global {
     /// Override one configuration value, e.g. --set patch.sigma=0.05.
     #[arg(long = "set", global = true, value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// Worker threads (default: all cores).
-    #[arg(long, global = true)]
+    /// Worker threads, 1 to 1024 (default, or 0: all cores).
+    #[arg(long, global = true, value_parser = parse_threads)]
     pub threads: Option<usize>,
     /// Print no progress.
     #[arg(long, short, global = true)]
@@ -62,14 +62,33 @@ impl Global {
     /// Sets the global rayon pool size once.
     #[allow(dead_code)]
     pub fn init_threads(&self) -> anyhow::Result<()> {
+        // 0 is rayon's own default: one thread per core.
         if let Some(n) = self.threads {
             rayon::ThreadPoolBuilder::new()
-                .num_threads(n.max(1))
+                .num_threads(n)
                 .build_global()
                 .context("cannot set up the thread pool")?;
         }
         Ok(())
     }
+}
+
+/// Most worker threads `--threads` takes: past this a pool only costs
+/// (each thread's stack and scratch; 5 000 threads made a 60 k-point run
+/// take minutes), and no machine this runs on has more cores.
+const MAX_THREADS: usize = 1024;
+
+fn parse_threads(s: &str) -> Result<usize, String> {
+    let n: usize = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s}: expected a whole number of threads"))?;
+    if n > MAX_THREADS {
+        return Err(format!(
+            "{n}: at most {MAX_THREADS} threads (0: one per core)"
+        ));
+    }
+    Ok(n)
 }
 
 /// Checks a run's output paths before any heavy work, so a mistake costs
