@@ -74,6 +74,58 @@ fn exceeds_budget(
     Ok(need > patchgraph::pipeline::tiled::memory_budget(cfg))
 }
 
+/// What a surveyor should hear about the inputs' coordinate systems before
+/// a run: inputs in different CRSs (merged as they are, the output carries
+/// the first one's), and a geographic CRS (x and y in degrees, while σ, the
+/// edge length and every distance rule are lengths in the same units as z).
+fn crs_warnings(inputs: &[PathBuf], opts: &ReadOptions) -> anyhow::Result<Vec<String>> {
+    let mut out = Vec::new();
+    let mut first: Option<(&PathBuf, io::Crs)> = None;
+    for path in inputs {
+        let src = io::open_points(path, opts)?;
+        let Some(crs) = src.info().crs.clone() else {
+            continue;
+        };
+        if is_geographic(&crs) {
+            out.push(format!(
+                "{}: its CRS is geographic (x and y in degrees): lengths such as sigma \
+                 and the edge length mix degrees and z units; reproject to a projected \
+                 CRS (e.g. UTM) first",
+                path.display()
+            ));
+        }
+        match &first {
+            None => first = Some((path, crs)),
+            Some((p0, c0)) if *c0 != crs => out.push(format!(
+                "{} and {} carry different CRSs; the points are merged as they are and \
+                 the output carries the first one's",
+                p0.display(),
+                path.display()
+            )),
+            Some(_) => {}
+        }
+    }
+    Ok(out)
+}
+
+/// A geographic CRS: WKT whose root is GEOGCS / GEOGCRS, or GeoTIFF keys
+/// with GTModelTypeGeoKey (1024) = 2 (ModelTypeGeographic).
+fn is_geographic(crs: &io::Crs) -> bool {
+    if let Some(w) = &crs.wkt {
+        let w = w.trim_start().to_ascii_uppercase();
+        if w.starts_with("GEOGCS") || w.starts_with("GEOGCRS") || w.starts_with("GEOGRAPHICCRS") {
+            return true;
+        }
+    }
+    crs.geotiff_keys.as_ref().is_some_and(|k| {
+        // Header of 4 words, then entries (key, location, count, value).
+        k.get(4..)
+            .unwrap_or(&[])
+            .chunks_exact(4)
+            .any(|e| e[0] == 1024 && e[1] == 0 && e[3] == 2)
+    })
+}
+
 fn run_tiled(
     args: &Args,
     cfg: &patchgraph::Config,
@@ -162,6 +214,9 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let opts = ReadOptions {
         classes: cfg.input.classes.clone(),
     };
+    for w in crs_warnings(&args.inputs, &opts)? {
+        eprintln!("patchgraph: warning: {w}");
+    }
     if args.tiles.is_some() || args.work.is_some() || exceeds_budget(&args, &cfg, &opts)? {
         return run_tiled(&args, &cfg, global, progress);
     }
@@ -244,4 +299,36 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn data(name: &str) -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data")
+            .join(name)
+    }
+
+    /// Real files: two UTM zones' CRSs together, a lon/lat file, and
+    /// files in one CRS (or none) that draw no warning.
+    #[test]
+    fn mixed_and_geographic_crs_are_warned_about() {
+        let opts = ReadOptions::default();
+        let w = crs_warnings(
+            &[data("autzen-utm.las"), data("32-1-472-150-76.laz")],
+            &opts,
+        )
+        .unwrap();
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(w[0].contains("carry different CRSs"), "{w:?}");
+        let w = crs_warnings(&[data("epsg_4326.las")], &opts).unwrap();
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(w[0].contains("geographic"), "{w:?}");
+        let w = crs_warnings(&[data("autzen-utm.las"), data("autzen-utm.las")], &opts).unwrap();
+        assert!(w.is_empty(), "{w:?}");
+        let w = crs_warnings(&[data("simple.laz")], &opts).unwrap();
+        assert!(w.is_empty(), "{w:?}");
+    }
 }
