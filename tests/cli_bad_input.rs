@@ -336,3 +336,74 @@ fn thread_counts_past_the_limit_are_refused() {
         assert!(err.contains("--threads"), "{n}: {err}");
     }
 }
+
+/// `render` draws meshes into PNG files: a point cloud (no faces), a point
+/// format, an output that is not .png and a camera or size it cannot use
+/// are refused with what is wrong, and nothing is written.
+#[test]
+fn render_refuses_what_it_cannot_draw() {
+    let d = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_patchgraph"))
+            .arg("-q")
+            .args(args)
+            .current_dir(d.path())
+            .output()
+            .unwrap()
+    };
+    let o = run(&[
+        "gen",
+        "cube",
+        "--n",
+        "2000",
+        "--formats",
+        "ply,las",
+        "--out",
+        "s",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let cases = [
+        (
+            "render s/points.ply -o a.png",
+            1,
+            "holds no faces (2000 vertices)",
+        ),
+        (
+            "render s/points.las -o a.png",
+            1,
+            "unknown mesh file extension \"las\" (expected .ply or .obj)",
+        ),
+        (
+            "render s/gt_mesh.ply -o a.jpg",
+            2,
+            "render writes PNG images",
+        ),
+        (
+            "render s/gt_mesh.ply -o a.png --azimuth nan",
+            2,
+            "expected a finite number",
+        ),
+        ("render s/gt_mesh.ply -o a.png --width 0", 2, "16..=8192"),
+    ];
+    for (args, code, want) in cases {
+        let args: Vec<&str> = args.split(' ').collect();
+        let o = run(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(code), "{args:?}: {err}");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+    assert!(!d.path().join("a.png").exists() && !d.path().join("a.jpg").exists());
+    let o = run(&[
+        "render",
+        "s/gt_mesh.ply",
+        "-o",
+        "a.png",
+        "--width",
+        "64",
+        "--height",
+        "48",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let png = std::fs::read(d.path().join("a.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+}

@@ -241,10 +241,14 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
         progress.finish("read");
     }
     if points.is_empty() {
+        let filter = if cfg.input.classes.is_empty() {
+            String::new()
+        } else {
+            format!(" (after the class filter {:?})", cfg.input.classes)
+        };
         anyhow::bail!(
-            "{}: no points to reconstruct (after the class filter {:?})",
-            args.inputs[0].display(),
-            cfg.input.classes
+            "{}: no points to reconstruct{filter}",
+            args.inputs[0].display()
         );
     }
     let read_s = t.elapsed().as_secs_f64();

@@ -66,7 +66,7 @@ fn in_format(path: &Path) -> Result<MeshFormat, ReadError> {
     match ext(path).as_str() {
         "ply" => Ok(MeshFormat::Ply),
         "obj" => Ok(MeshFormat::Obj),
-        e => Err(ReadError::UnknownFormat {
+        e => Err(ReadError::UnknownMeshFormat {
             path: path.to_path_buf(),
             extension: e.to_string(),
         }),

@@ -120,6 +120,8 @@ pub enum ReadError {
         "{path}: unknown file extension {extension:?} (expected .las, .laz, .ply, .pcd, .xyz, .txt or .pts)"
     )]
     UnknownFormat { path: PathBuf, extension: String },
+    #[error("{path}: unknown mesh file extension {extension:?} (expected .ply or .obj)")]
+    UnknownMeshFormat { path: PathBuf, extension: String },
     #[error("{path}: bad header: {reason}")]
     BadHeader { path: PathBuf, reason: String },
     #[error("{path}: truncated: header says {promised} points, file holds {found}")]
