@@ -179,7 +179,11 @@ pub struct MeshResult {
 pub enum MeshError {
     #[error("mesh edge length must be positive and finite, got {0}")]
     EdgeLength(f64),
-    #[error("none of the {tried} seed points projects onto the surface")]
+    #[error(
+        "none of the {tried} seed points projects onto the surface: the patches do not \
+         make one (too few points, points on a line, or patch.sigma too small or too large \
+         for the point spacing; see `patchgraph info` and set patch.sigma)"
+    )]
     NoSeed { tried: usize },
     #[error("face limit of {limit} reached; is the surface unbounded or ρ too small?")]
     TooManyFaces { limit: usize },
