@@ -34,6 +34,46 @@ fn fails(path: &Path, want: &[&str]) -> String {
     err
 }
 
+/// `patchgraph -q ARGS` run in `dir`.
+fn run_in(dir: &Path, args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_patchgraph"))
+        .arg("-q")
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .unwrap()
+}
+
+/// The judge-style cube scene of `n` points in `formats` under `dir/out`.
+fn gen_cube(dir: &Path, n: u32, formats: &str, out: &str) {
+    let o = run_in(
+        dir,
+        &[
+            "gen",
+            "cube",
+            "--n",
+            &n.to_string(),
+            "--formats",
+            formats,
+            "--out",
+            out,
+        ],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Runs each `(args, exit code, message part)` in `dir` (args split at
+/// spaces) and checks it fails with that code and says that.
+fn expect_failures(dir: &Path, cases: &[(&str, i32, &str)]) {
+    for &(args, code, want) in cases {
+        let args: Vec<&str> = args.split(' ').collect();
+        let o = run_in(dir, &args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(code), "{args:?}: {err}");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+}
+
 fn truncated_copy(dir: &Path, name: &str, keep: usize) -> PathBuf {
     let bytes = std::fs::read(data(name)).unwrap();
     let p = dir.join(format!("cut-{name}"));
@@ -166,25 +206,8 @@ fn corrupt_laz_that_trips_an_assertion_inside_laz() {
 #[test]
 fn missing_output_folders_are_created_and_impossible_ones_named() {
     let d = tempfile::tempdir().unwrap();
-    let run = |args: &[&str]| {
-        Command::new(env!("CARGO_BIN_EXE_patchgraph"))
-            .arg("-q")
-            .args(args)
-            .current_dir(d.path())
-            .output()
-            .unwrap()
-    };
-    let o = run(&[
-        "gen",
-        "cube",
-        "--n",
-        "3000",
-        "--formats",
-        "xyz",
-        "--out",
-        "scene",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let run = |args: &[&str]| run_in(d.path(), args);
+    gen_cube(d.path(), 3000, "xyz", "scene");
     let o = run(&[
         "reconstruct",
         "scene/points.xyz",
@@ -221,25 +244,7 @@ fn missing_output_folders_are_created_and_impossible_ones_named() {
 #[test]
 fn impossible_outputs_are_refused_before_the_run() {
     let d = tempfile::tempdir().unwrap();
-    let run = |args: &[&str]| {
-        Command::new(env!("CARGO_BIN_EXE_patchgraph"))
-            .arg("-q")
-            .args(args)
-            .current_dir(d.path())
-            .output()
-            .unwrap()
-    };
-    let o = run(&[
-        "gen",
-        "cube",
-        "--n",
-        "3000",
-        "--formats",
-        "ply",
-        "--out",
-        "scene",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    gen_cube(d.path(), 3000, "ply", "scene");
     let input = d.path().join("scene/points.ply");
     let before = std::fs::read(&input).unwrap();
     std::fs::create_dir(d.path().join("adir.ply")).unwrap();
@@ -302,13 +307,7 @@ fn impossible_outputs_are_refused_before_the_run() {
         cases.push(("reconstruct scene/points.ply -o link.ply", 2, "as an input"));
         expect_left.insert(1, "link.ply");
     }
-    for (args, code, want) in cases {
-        let args: Vec<&str> = args.split(' ').collect();
-        let o = run(&args);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(code), "{args:?}: {err}");
-        assert!(err.contains(want), "{args:?}: {err}");
-    }
+    expect_failures(d.path(), &cases);
     assert!(
         std::fs::read(&input).unwrap() == before,
         "the input was touched"
@@ -343,25 +342,8 @@ fn thread_counts_past_the_limit_are_refused() {
 #[test]
 fn render_refuses_what_it_cannot_draw() {
     let d = tempfile::tempdir().unwrap();
-    let run = |args: &[&str]| {
-        Command::new(env!("CARGO_BIN_EXE_patchgraph"))
-            .arg("-q")
-            .args(args)
-            .current_dir(d.path())
-            .output()
-            .unwrap()
-    };
-    let o = run(&[
-        "gen",
-        "cube",
-        "--n",
-        "2000",
-        "--formats",
-        "ply,las",
-        "--out",
-        "s",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let run = |args: &[&str]| run_in(d.path(), args);
+    gen_cube(d.path(), 2000, "ply,las", "s");
     let cases = [
         (
             "render s/points.ply -o a.png",
@@ -385,13 +367,7 @@ fn render_refuses_what_it_cannot_draw() {
         ),
         ("render s/gt_mesh.ply -o a.png --width 0", 2, "16..=8192"),
     ];
-    for (args, code, want) in cases {
-        let args: Vec<&str> = args.split(' ').collect();
-        let o = run(&args);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(code), "{args:?}: {err}");
-        assert!(err.contains(want), "{args:?}: {err}");
-    }
+    expect_failures(d.path(), &cases);
     assert!(!d.path().join("a.png").exists() && !d.path().join("a.jpg").exists());
     let o = run(&[
         "render",

@@ -7,13 +7,12 @@
 //! --test tiled_pipeline -- --ignored`).
 
 mod tiled_util;
-use tiled_util::{area, area_where, bin, ok, roof, run_tiled};
+use tiled_util::{area, area_where, bin, mem_opener, ok, roof, run_tiled};
 
 use std::path::{Path, PathBuf};
 
 use patchgraph::config::MeshMode;
 use patchgraph::geom::{LineKind, TriMesh};
-use patchgraph::io::{MemorySource, PointSource, ReadError, ReadOptions};
 use patchgraph::mesh::topology;
 use patchgraph::pipeline::tiled::{self, TileOrder, TiledOptions};
 use patchgraph::progress::Silent;
@@ -189,13 +188,7 @@ fn tile_results_resume_and_do_not_depend_on_order() {
     let d2 = tempfile::tempdir().unwrap();
     let r1 = run_tiled(&pts, d1.path(), &c, (2, 2));
     // Same plan, tiles run in reverse order.
-    let pts2 = pts.clone();
-    let open = move |p: &Path, _: &ReadOptions| -> Result<Box<dyn PointSource>, ReadError> {
-        Ok(Box::new(MemorySource::new(
-            &p.display().to_string(),
-            pts2.clone(),
-        )))
-    };
+    let open = mem_opener(&pts);
     let inputs = [PathBuf::from("scene.mem")];
     let opts = TiledOptions {
         tiles: Some((2, 2)),
@@ -277,13 +270,7 @@ fn a_stitched_graph_of_an_earlier_plan_is_refused() {
     let d = tempfile::tempdir().unwrap();
     run_tiled(&pts, d.path(), &c, (2, 2));
     assert!(patchgraph::stitch::load(d.path()).is_ok());
-    let pts2 = pts.clone();
-    let open = move |p: &Path, _: &ReadOptions| -> Result<Box<dyn PointSource>, ReadError> {
-        Ok(Box::new(MemorySource::new(
-            &p.display().to_string(),
-            pts2.clone(),
-        )))
-    };
+    let open = mem_opener(&pts);
     let inputs = [PathBuf::from("scene.mem")];
     let opts = patchgraph::tiling::PlanOptions {
         tiles: Some((2, 1)),

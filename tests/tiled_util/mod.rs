@@ -40,6 +40,20 @@ pub fn cfg(sigma: f64) -> Config {
     c
 }
 
+/// An opener that serves `points` for any path, as the tiled stages open
+/// their inputs.
+pub fn mem_opener(
+    points: &[[f64; 3]],
+) -> impl Fn(&Path, &ReadOptions) -> Result<Box<dyn PointSource>, ReadError> {
+    let pts = points.to_vec();
+    move |p: &Path, _: &ReadOptions| -> Result<Box<dyn PointSource>, ReadError> {
+        Ok(Box::new(MemorySource::new(
+            &p.display().to_string(),
+            pts.clone(),
+        )))
+    }
+}
+
 /// Every stage over `points` with a forced `tiles` layout, in `work`.
 pub fn run_tiled(
     points: &[[f64; 3]],
@@ -47,13 +61,7 @@ pub fn run_tiled(
     c: &Config,
     tiles: (u32, u32),
 ) -> Reconstruction {
-    let pts = points.to_vec();
-    let open = move |p: &Path, _: &ReadOptions| -> Result<Box<dyn PointSource>, ReadError> {
-        Ok(Box::new(MemorySource::new(
-            &p.display().to_string(),
-            pts.clone(),
-        )))
-    };
+    let open = mem_opener(points);
     let inputs = [PathBuf::from("scene.mem")];
     let opts = TiledOptions {
         tiles: Some(tiles),
