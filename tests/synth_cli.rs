@@ -1,5 +1,5 @@
 //! `patchgraph gen` end to end: a scene directory the `info` of which
-//! matches, and usage errors that name the bad value.
+//! matches, and usage errors (exit code 2) that name the bad value.
 
 use std::process::Command;
 
@@ -75,9 +75,16 @@ fn gen_refuses_bad_arguments_by_name() {
         ),
         (vec!["cube", "--formats", "las,e57", "--out", &out], "e57"),
         (vec!["cube", "--sharp-deg", "200", "--out", &out], "200"),
+        (vec!["cube", "--noise=-1", "--out", &out], "--noise -1"),
+        (vec!["cube", "--noise", "nan", "--out", &out], "--noise NaN"),
+        (
+            vec!["cube", "--noise-abs=-0.5", "--out", &out],
+            "--noise-abs -0.5",
+        ),
     ] {
         let o = gen(&args);
-        assert!(!o.status.success(), "{args:?}");
+        // Usage errors, as the README's exit codes say.
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(err.contains(needle), "{args:?}: {err}");
     }

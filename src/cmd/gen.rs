@@ -3,14 +3,13 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
 use patchgraph::progress::Silent;
 use patchgraph::synth::write::Mode;
 use patchgraph::synth::{
     generate, GenOptions, NoiseDir, PointFormat, Scene, SceneKind, SceneParams, TlsParams,
 };
 
-use crate::cmd::Global;
+use crate::cmd::{Global, UsageError};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
 pub enum ModeArg {
@@ -83,23 +82,28 @@ pub struct Args {
     pub chunk: usize,
 }
 
-fn parse_offset(s: &str) -> anyhow::Result<[f64; 3]> {
+fn parse_offset(s: &str) -> Result<[f64; 3], UsageError> {
     let v: Vec<f64> = s
         .split(',')
         .map(|t| t.trim().parse::<f64>())
         .collect::<Result<_, _>>()
-        .with_context(|| format!("--offset {s}: expected X,Y,Z numbers"))?;
+        .map_err(|e| UsageError::Arg(format!("--offset {s}: expected X,Y,Z numbers: {e}")))?;
     match v.as_slice() {
         [x, y, z] => Ok([*x, *y, *z]),
-        _ => anyhow::bail!("--offset {s}: expected three numbers X,Y,Z"),
+        _ => Err(UsageError::Arg(format!(
+            "--offset {s}: expected three numbers X,Y,Z"
+        ))),
     }
 }
 
-fn parse_formats(s: &str) -> anyhow::Result<Vec<PointFormat>> {
+fn parse_formats(s: &str) -> Result<Vec<PointFormat>, UsageError> {
     let mut out = Vec::new();
     for t in s.split(',').filter(|t| !t.trim().is_empty()) {
-        let f = PointFormat::parse(t)
-            .with_context(|| format!("--formats: unknown format {t:?} (las, laz, ply, xyz)"))?;
+        let f = PointFormat::parse(t).ok_or_else(|| {
+            UsageError::Arg(format!(
+                "--formats: unknown format {t:?} (las, laz, ply, xyz)"
+            ))
+        })?;
         if !out.contains(&f) {
             out.push(f);
         }
@@ -107,11 +111,40 @@ fn parse_formats(s: &str) -> anyhow::Result<Vec<PointFormat>> {
     Ok(out)
 }
 
+/// A parameter out of range is a usage error (exit 2), like the options
+/// checked here; everything else (a write that fails) is a run error.
+fn usage_if_param(e: patchgraph::synth::SynthError) -> anyhow::Error {
+    match e {
+        e @ patchgraph::synth::SynthError::InvalidParam { .. } => {
+            anyhow::Error::new(UsageError::Arg(e.to_string()))
+        }
+        e => anyhow::Error::new(e),
+    }
+}
+
 pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     global.init_threads()?;
-    let kind: SceneKind = args.scene.parse()?;
+    let kind: SceneKind = args
+        .scene
+        .parse()
+        .map_err(|e: patchgraph::synth::SynthError| UsageError::Arg(e.to_string()))?;
     if !(args.n >= 1.0 && args.n <= 1e12 && args.n.fract() == 0.0) {
-        anyhow::bail!("--n {}: expected a whole number of points >= 1", args.n);
+        return Err(UsageError::Arg(format!(
+            "--n {}: expected a whole number of points >= 1",
+            args.n
+        ))
+        .into());
+    }
+    // In the units the user gave (the library checks the converted sigma).
+    if !(args.noise.is_finite() && args.noise >= 0.0) {
+        return Err(UsageError::Arg(format!(
+            "--noise {}: expected a percentage of the diagonal >= 0",
+            args.noise
+        ))
+        .into());
+    }
+    if let Some(a) = args.noise_abs.filter(|a| !(a.is_finite() && *a >= 0.0)) {
+        return Err(UsageError::Arg(format!("--noise-abs {a}: expected metres >= 0")).into());
     }
     let offset = parse_offset(&args.offset)?;
     let formats = parse_formats(&args.formats)?;
@@ -122,7 +155,8 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
             rotate: !args.no_rotate,
             sharp_deg: args.sharp_deg,
         },
-    )?;
+    )
+    .map_err(usage_if_param)?;
     let opts = GenOptions {
         mode: match args.mode {
             ModeArg::Uniform => Mode::Uniform,
@@ -151,10 +185,11 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
         argv: std::env::args().skip(1).collect(),
     };
     let report = if global.quiet {
-        generate(&scene, &opts, &args.out, &Silent)?
+        generate(&scene, &opts, &args.out, &Silent)
     } else {
-        generate(&scene, &opts, &args.out, &crate::cmd::bar::Bars::new(false))?
-    };
+        generate(&scene, &opts, &args.out, &crate::cmd::bar::Bars::new(false))
+    }
+    .map_err(usage_if_param)?;
     println!("{}", serde_json::to_string(&report)?);
     Ok(())
 }

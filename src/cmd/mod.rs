@@ -246,6 +246,10 @@ pub enum UsageError {
     /// an input's name, another output's name, a directory).
     #[error("{0}")]
     Output(String),
+    /// A command-line value that cannot be used (out of range, unknown
+    /// name, malformed).
+    #[error("{0}")]
+    Arg(String),
     #[error(transparent)]
     Write(#[from] patchgraph::io::WriteError),
 }
