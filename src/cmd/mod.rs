@@ -147,15 +147,11 @@ pub fn prepare_outputs(
         };
         std::fs::create_dir_all(dir)
             .with_context(|| format!("{}: cannot create the output folder", dir.display()))?;
-        // A file made and removed at once: a folder that exists but takes
-        // no files (read-only, /proc) fails here, not after the run.
-        let probe = dir.join(format!(".patchgraph-probe-{}", std::process::id()));
-        std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&probe)
+        // A scratch file that never has a name (O_TMPFILE) or loses it at
+        // once: a folder that exists but takes no files (read-only, /proc)
+        // fails here, not after the run, and a kill leaves nothing.
+        patchgraph::io::atomic::anonymous_temp(dir)
             .with_context(|| format!("{}: cannot write into the output folder", dir.display()))?;
-        let _ = std::fs::remove_file(&probe);
     }
     Ok(())
 }
