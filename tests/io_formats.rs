@@ -309,3 +309,36 @@ fn unknown_extension_missing_file_directory_and_empty_file() {
         assert!(matches!(e, ReadError::Empty { .. }), "{e}");
     }
 }
+
+/// A text file written with decimal commas is refused on its first data
+/// line, naming it; comma-separated files with '.' decimals, or with a
+/// space after each comma, still read.
+#[test]
+fn xyz_with_decimal_commas_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = write(
+        dir.path(),
+        "euro.xyz",
+        b"# x y z\n499999,949014 5400000,551537 0,823455\n499999,5 5400000,5 -1,25\n",
+    );
+    let Err(e) = read_all(&p, 100) else {
+        panic!("decimal commas were read");
+    };
+    let msg = e.to_string();
+    assert!(
+        msg.contains("line 2") && msg.contains("decimal commas"),
+        "{msg}"
+    );
+    for (name, text, first) in [
+        (
+            "csv.xyz",
+            &b"499999.949,5400000.551,0.823\n1.5,2.5,3.5\n"[..],
+            [499999.949, 5400000.551, 0.823],
+        ),
+        ("spaced.xyz", b"1, 2, 3\n4, 5, 6\n", [1.0, 2.0, 3.0]),
+        ("semi.xyz", b"1.5;2.5;3.5\n", [1.5, 2.5, 3.5]),
+    ] {
+        let c = read_all(&write(dir.path(), name, text), 100).unwrap();
+        assert_eq!(c.xyz[0], first, "{name}");
+    }
+}

@@ -6,7 +6,9 @@
 //! `x y z nx ny nz` files give normals while `x y z intensity r g b` (PTS)
 //! files do not. Lines starting with `#` or `//` and blank lines are skipped;
 //! so is a first line that holds no number at all (a column-name header) and
-//! a lone integer on the first data line (the PTS point count). The file is
+//! a lone integer on the first data line (the PTS point count). A first
+//! data line written with decimal commas is refused by name (read with ','
+//! as a separator it would give twice the numbers, all wrong). The file is
 //! streamed; nothing is known about it before it is read.
 
 use std::fs::File;
@@ -82,6 +84,17 @@ impl XyzSource {
                 return Ok(false);
             }
         }
+        if !self.seen_data && decimal_commas(t) {
+            return Err(ReadError::line(
+                path,
+                self.line,
+                format!(
+                    "{t:?} has decimal commas; this reader takes ',' as a separator \
+                     (the line would read as {} numbers): write '.' decimals",
+                    self.vals.len()
+                ),
+            ));
+        }
         self.seen_data = true;
         if let Some(tok) = bad {
             return Err(ReadError::line(
@@ -122,6 +135,24 @@ impl XyzSource {
         }
         Ok(true)
     }
+}
+
+/// A data line written with decimal commas (`499999,949 5400000,551
+/// 0,823`): at least three fields apart by whitespace or ';', each digits, one
+/// comma, digits, and no '.' anywhere. Read with ',' as a separator it
+/// would give six integers and a survey far from where it is.
+fn decimal_commas(t: &str) -> bool {
+    let fields: Vec<&str> = t
+        .split(|c: char| c.is_ascii_whitespace() || c == ';')
+        .filter(|s| !s.is_empty())
+        .collect();
+    let int = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    !t.contains('.')
+        && fields.len() >= 3
+        && fields.iter().all(|f| {
+            let f = f.strip_prefix('-').unwrap_or(f);
+            f.split_once(',').is_some_and(|(a, b)| int(a) && int(b))
+        })
 }
 
 impl PointSource for XyzSource {
