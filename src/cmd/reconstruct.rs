@@ -55,34 +55,33 @@ fn parse_tiles(s: &str) -> Result<(u32, u32), String> {
     Ok((n, m))
 }
 
-/// True if the inputs' header counts say the in-memory path would exceed
-/// the memory budget.
-fn exceeds_budget(
-    args: &Args,
-    cfg: &patchgraph::Config,
-    opts: &ReadOptions,
-) -> anyhow::Result<bool> {
-    let mut total = 0u64;
-    for path in &args.inputs {
-        let src = io::open_points(path, opts)?;
-        match src.info().count {
-            Some(c) => total += c,
-            None => return Ok(false),
-        }
-    }
-    let need = total.saturating_mul(patchgraph::pipeline::local::IN_MEMORY_BYTES_PER_POINT);
-    Ok(need > patchgraph::pipeline::tiled::memory_budget(cfg))
+/// True if the inputs' header counts (`None` where some input has none)
+/// say the in-memory path would exceed the memory budget.
+fn exceeds_budget(count: Option<u64>, cfg: &patchgraph::Config) -> bool {
+    count.is_some_and(|n| {
+        n.saturating_mul(patchgraph::pipeline::local::IN_MEMORY_BYTES_PER_POINT)
+            > patchgraph::pipeline::tiled::memory_budget(cfg)
+    })
 }
 
 /// What a surveyor should hear about the inputs' coordinate systems before
 /// a run: inputs in different CRSs (merged as they are, the output carries
 /// the first one's), and a geographic CRS (x and y in degrees, while σ, the
 /// edge length and every distance rule are lengths in the same units as z).
-fn crs_warnings(inputs: &[PathBuf], opts: &ReadOptions) -> anyhow::Result<Vec<String>> {
+/// One pass over the inputs' headers also sums their point counts (`None`
+/// if some input's header has none) for [`exceeds_budget`].
+fn crs_warnings(
+    inputs: &[PathBuf],
+    opts: &ReadOptions,
+) -> anyhow::Result<(Vec<String>, Option<u64>)> {
     let mut out = Vec::new();
+    let mut count = Some(0u64);
     let mut first: Option<(&PathBuf, io::Crs)> = None;
     for path in inputs {
         let src = io::open_points(path, opts)?;
+        count = count
+            .zip(src.info().count)
+            .map(|(a, b)| a.saturating_add(b));
         let Some(crs) = src.info().crs.clone() else {
             continue;
         };
@@ -105,7 +104,7 @@ fn crs_warnings(inputs: &[PathBuf], opts: &ReadOptions) -> anyhow::Result<Vec<St
             Some(_) => {}
         }
     }
-    Ok(out)
+    Ok((out, count))
 }
 
 /// A geographic CRS: WKT whose root is GEOGCS / GEOGCRS, or GeoTIFF keys
@@ -214,10 +213,11 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let opts = ReadOptions {
         classes: cfg.input.classes.clone(),
     };
-    for w in crs_warnings(&args.inputs, &opts)? {
+    let (warnings, count) = crs_warnings(&args.inputs, &opts)?;
+    for w in warnings {
         eprintln!("patchgraph: warning: {w}");
     }
-    if args.tiles.is_some() || args.work.is_some() || exceeds_budget(&args, &cfg, &opts)? {
+    if args.tiles.is_some() || args.work.is_some() || exceeds_budget(count, &cfg) {
         return run_tiled(&args, &cfg, global, progress);
     }
     let mut points: Vec<[f64; 3]> = Vec::new();
@@ -324,15 +324,24 @@ mod tests {
             &[data("autzen-utm.las"), data("32-1-472-150-76.laz")],
             &opts,
         )
-        .unwrap();
+        .unwrap()
+        .0;
         assert_eq!(w.len(), 1, "{w:?}");
         assert!(w[0].contains("carry different CRSs"), "{w:?}");
-        let w = crs_warnings(&[data("epsg_4326.las")], &opts).unwrap();
+        let w = crs_warnings(&[data("epsg_4326.las")], &opts).unwrap().0;
         assert_eq!(w.len(), 1, "{w:?}");
         assert!(w[0].contains("geographic"), "{w:?}");
-        let w = crs_warnings(&[data("autzen-utm.las"), data("autzen-utm.las")], &opts).unwrap();
+        let w = crs_warnings(&[data("autzen-utm.las"), data("autzen-utm.las")], &opts)
+            .unwrap()
+            .0;
         assert!(w.is_empty(), "{w:?}");
-        let w = crs_warnings(&[data("simple.laz")], &opts).unwrap();
+        let (w, n) = crs_warnings(&[data("simple.laz"), data("simple.laz")], &opts).unwrap();
         assert!(w.is_empty(), "{w:?}");
+        // The same pass sums the header counts for the memory check.
+        let one = crs_warnings(&[data("simple.laz")], &opts).unwrap().1;
+        assert!(
+            one.is_some_and(|c| c > 0) && n == one.map(|c| 2 * c),
+            "{one:?} {n:?}"
+        );
     }
 }
