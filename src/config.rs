@@ -628,6 +628,52 @@ impl Config {
                 reason: "must be at least 1",
             });
         }
+        for (field, v) in [
+            ("optimize.tolerance", self.optimize.tolerance),
+            ("feature.corner_merge", self.feature.corner_merge),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ConfigError::Invalid {
+                    field,
+                    value: v.to_string(),
+                    reason: "must be a non-negative finite number",
+                });
+            }
+        }
+        // Angles between two directions: past 180° a threshold means
+        // nothing (every pair passes, or none does).
+        for (field, v) in [
+            ("feature.max_tangent_angle", self.feature.max_tangent_angle),
+            ("feature.min_crease_angle", self.feature.min_crease_angle),
+            (
+                "feature.linked_crease_angle",
+                self.feature.linked_crease_angle,
+            ),
+        ] {
+            if !(v > 0.0 && v < 180.0) {
+                return Err(ConfigError::Invalid {
+                    field,
+                    value: v.to_string(),
+                    reason: "must be an angle in degrees between 0 and 180",
+                });
+            }
+        }
+        if self.segment.ransac_iterations == 0 {
+            return Err(ConfigError::Invalid {
+                field: "segment.ransac_iterations",
+                value: "0".into(),
+                reason: "must be at least 1 (no hypothesis finds no primitive)",
+            });
+        }
+        // zstd's own range; checked here so every command refuses it, not
+        // only the tiled path that spills.
+        if !(-7..=22).contains(&self.tiling.zstd_level) {
+            return Err(ConfigError::Invalid {
+                field: "tiling.zstd_level",
+                value: self.tiling.zstd_level.to_string(),
+                reason: "zstd levels run from -7 (fastest) to 22",
+            });
+        }
         if self.tiling.max_tile_points < 1000 {
             return Err(ConfigError::Invalid {
                 field: "tiling.max_tile_points",
@@ -729,6 +775,31 @@ mod tests {
             .with_overrides(&["segment.normal_dot=2"])
             .is_err());
         assert!(Config::default().with_overrides(&["patch.sigma"]).is_err());
+        // Each is named in its error; the edge of each range still loads.
+        for bad in [
+            "optimize.tolerance=-1",
+            "feature.corner_merge=-5",
+            "feature.max_tangent_angle=0",
+            "feature.min_crease_angle=200",
+            "feature.linked_crease_angle=nan",
+            "segment.ransac_iterations=0",
+            "tiling.zstd_level=99",
+            "tiling.zstd_level=-8",
+        ] {
+            let e = Config::default().with_overrides(&[bad]).unwrap_err();
+            let key = bad.split('=').next().unwrap();
+            assert!(e.to_string().contains(key), "{bad}: {e}");
+        }
+        for good in [
+            "optimize.tolerance=0",
+            "feature.corner_merge=0",
+            "feature.max_tangent_angle=179",
+            "segment.ransac_iterations=1",
+            "tiling.zstd_level=22",
+            "tiling.zstd_level=-7",
+        ] {
+            assert!(Config::default().with_overrides(&[good]).is_ok(), "{good}");
+        }
     }
 
     /// A value of the wrong type is named by its assignment and says what
