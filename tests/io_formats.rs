@@ -342,3 +342,35 @@ fn xyz_with_decimal_commas_is_refused_by_name() {
         assert_eq!(c.xyz[0], first, "{name}");
     }
 }
+
+/// A LAS 1.2 file whose header counts 10 points fewer than it holds (a
+/// writer that did not update the count): the reader reads what the
+/// header promises, as PDAL and LAStools do, and reports the 10 it left.
+#[test]
+fn las_with_records_past_its_header_count_reports_them() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/autzen-utm.las");
+    let mut b = std::fs::read(src).unwrap();
+    assert_eq!((b[24], b[25]), (1, 2), "a LAS 1.2 file: one count field");
+    let n = u32::from_le_bytes(b[107..111].try_into().unwrap());
+    b[107..111].copy_from_slice(&(n - 10).to_le_bytes());
+    let dir = tempfile::tempdir().unwrap();
+    let p = write(dir.path(), "undercount.las", &b);
+    let src = open_points(&p, &ReadOptions::default()).unwrap();
+    assert_eq!(src.info().count, Some(u64::from(n - 10)));
+    assert_eq!(src.info().uncounted, 10);
+    assert_eq!(read_all(&p, 100).unwrap().xyz.len(), (n - 10) as usize);
+    let w = patchgraph::io::uncounted_warning(&p, src.info().count, src.info().uncounted);
+    assert!(
+        w.contains("undercount.las") && w.contains("10 more records"),
+        "{w}"
+    );
+    // The file as written: nothing left over.
+    let whole = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/autzen-utm.las");
+    assert_eq!(
+        open_points(&whole, &ReadOptions::default())
+            .unwrap()
+            .info()
+            .uncounted,
+        0
+    );
+}

@@ -33,6 +33,7 @@ impl Adversarial {
                     scale: [0.001; 3],
                     offset: [500_000.0, 5_400_000.0, 0.0],
                 }),
+                uncounted: 0,
                 crs: None,
             },
             k: 0,

@@ -51,6 +51,7 @@ impl QSource {
                 count: Some(data.ints.len() as u64),
                 bounds: Some(b),
                 quantization: Some(data.q),
+                uncounted: 0,
                 crs: Some(patchgraph::io::Crs {
                     wkt: Some("PROJCS[\"test\"]".into()),
                     geotiff_keys: None,

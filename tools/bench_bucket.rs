@@ -50,6 +50,7 @@ impl Terrain {
                     scale: [0.001; 3],
                     offset: OFFSET,
                 }),
+                uncounted: 0,
                 crs: None,
             },
             total,

@@ -64,13 +64,14 @@ fn exceeds_budget(count: Option<u64>, cfg: &patchgraph::Config) -> bool {
     })
 }
 
-/// What a surveyor should hear about the inputs' coordinate systems before
-/// a run: inputs in different CRSs (merged as they are, the output carries
-/// the first one's), and a geographic CRS (x and y in degrees, while σ, the
-/// edge length and every distance rule are lengths in the same units as z).
+/// What a surveyor should hear about the inputs before a run: a LAS file
+/// holding records past its header's count (they are not read), inputs in
+/// different CRSs (merged as they are, the output carries the first
+/// one's), and a geographic CRS (x and y in degrees, while σ, the edge
+/// length and every distance rule are lengths in the same units as z).
 /// One pass over the inputs' headers also sums their point counts (`None`
 /// if some input's header has none) for [`exceeds_budget`].
-fn crs_warnings(
+fn input_warnings(
     inputs: &[PathBuf],
     opts: &ReadOptions,
 ) -> anyhow::Result<(Vec<String>, Option<u64>)> {
@@ -79,6 +80,13 @@ fn crs_warnings(
     let mut first: Option<(&PathBuf, io::Crs)> = None;
     for path in inputs {
         let src = io::open_points(path, opts)?;
+        if src.info().uncounted > 0 {
+            out.push(io::uncounted_warning(
+                path,
+                src.info().count,
+                src.info().uncounted,
+            ));
+        }
         count = count
             .zip(src.info().count)
             .map(|(a, b)| a.saturating_add(b));
@@ -213,7 +221,7 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let opts = ReadOptions {
         classes: cfg.input.classes.clone(),
     };
-    let (warnings, count) = crs_warnings(&args.inputs, &opts)?;
+    let (warnings, count) = input_warnings(&args.inputs, &opts)?;
     for w in warnings {
         eprintln!("patchgraph: warning: {w}");
     }
@@ -320,7 +328,7 @@ mod tests {
     #[test]
     fn mixed_and_geographic_crs_are_warned_about() {
         let opts = ReadOptions::default();
-        let w = crs_warnings(
+        let w = input_warnings(
             &[data("autzen-utm.las"), data("32-1-472-150-76.laz")],
             &opts,
         )
@@ -328,17 +336,27 @@ mod tests {
         .0;
         assert_eq!(w.len(), 1, "{w:?}");
         assert!(w[0].contains("carry different CRSs"), "{w:?}");
-        let w = crs_warnings(&[data("epsg_4326.las")], &opts).unwrap().0;
+        let w = input_warnings(&[data("epsg_4326.las")], &opts).unwrap().0;
         assert_eq!(w.len(), 1, "{w:?}");
         assert!(w[0].contains("geographic"), "{w:?}");
-        let w = crs_warnings(&[data("autzen-utm.las"), data("autzen-utm.las")], &opts)
+        let w = input_warnings(&[data("autzen-utm.las"), data("autzen-utm.las")], &opts)
             .unwrap()
             .0;
         assert!(w.is_empty(), "{w:?}");
-        let (w, n) = crs_warnings(&[data("simple.laz"), data("simple.laz")], &opts).unwrap();
+        // A header that counts 5 records fewer than the file holds.
+        let mut b = std::fs::read(data("autzen-utm.las")).unwrap();
+        let n = u32::from_le_bytes(b[107..111].try_into().unwrap());
+        b[107..111].copy_from_slice(&(n - 5).to_le_bytes());
+        let dir = tempfile::tempdir().unwrap();
+        let short = dir.path().join("short.las");
+        std::fs::write(&short, b).unwrap();
+        let w = input_warnings(&[short], &opts).unwrap().0;
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(w[0].contains("5 more records"), "{w:?}");
+        let (w, n) = input_warnings(&[data("simple.laz"), data("simple.laz")], &opts).unwrap();
         assert!(w.is_empty(), "{w:?}");
         // The same pass sums the header counts for the memory check.
-        let one = crs_warnings(&[data("simple.laz")], &opts).unwrap().1;
+        let one = input_warnings(&[data("simple.laz")], &opts).unwrap().1;
         assert!(
             one.is_some_and(|c| c > 0) && n == one.map(|c| 2 * c),
             "{one:?} {n:?}"

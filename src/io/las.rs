@@ -353,6 +353,7 @@ impl LasSource {
         let len = crate::io::check_file(path)?;
         let mut file = File::open(path).map_err(|e| ReadError::io(path, e))?;
         let facts = raw_facts(path, &mut file, len)?;
+        let mut found = facts.promised;
         if !facts.compressed {
             let mut end = len;
             if let Some((start, _)) = facts.evlr {
@@ -360,7 +361,7 @@ impl LasSource {
                     end = start;
                 }
             }
-            let found = end.saturating_sub(facts.offset_to_points) / facts.record_len.max(1);
+            found = end.saturating_sub(facts.offset_to_points) / facts.record_len.max(1);
             if found < facts.promised {
                 return Err(ReadError::Truncated {
                     path: path.to_path_buf(),
@@ -430,6 +431,7 @@ impl LasSource {
             }),
             quantization: Some(Quantization { scale, offset }),
             crs,
+            uncounted: found.saturating_sub(facts.promised),
         };
         let promised = header.number_of_points();
         let (class_offset, class_mask) = if format.is_extended {

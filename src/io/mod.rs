@@ -90,6 +90,23 @@ pub struct SourceInfo {
     pub bounds: Option<Bounds3>,
     pub quantization: Option<Quantization>,
     pub crs: Option<Crs>,
+    /// Whole records the file holds past the header's point count
+    /// (uncompressed LAS, before any EVLRs): a writer that did not update
+    /// the count. The reader reads what the header promises, as PDAL and
+    /// LAStools do, and says so through this; 0 elsewhere.
+    pub uncounted: u64,
+}
+
+/// The warning for a file holding `uncounted` whole records past the
+/// `header_count` its header gives ([`SourceInfo::uncounted`]).
+pub fn uncounted_warning(path: &Path, header_count: Option<u64>, uncounted: u64) -> String {
+    let n = header_count.unwrap_or(0);
+    format!(
+        "{}: its header counts {n} points but the file holds {uncounted} more records after them; \
+         only the {n} are read (the writer did not update the count; to use them, repair the \
+         header, e.g. with LAStools' lasinfo -repair)",
+        path.display()
+    )
 }
 
 /// A streaming source of points in chunks of bounded size. Memory held by a
@@ -334,6 +351,7 @@ impl MemorySource {
                 count: Some(xyz.len() as u64),
                 bounds: Some(b),
                 quantization: None,
+                uncounted: 0,
                 crs: None,
             },
             xyz,

@@ -440,6 +440,7 @@ impl PcdSource {
             count: Some(h.points),
             bounds: None,
             quantization: None,
+            uncounted: 0,
             crs: None,
         };
         Ok(PcdSource {

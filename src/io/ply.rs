@@ -635,6 +635,7 @@ impl PlySource {
             count: Some(el.count),
             bounds: None,
             quantization: None,
+            uncounted: 0,
             crs: h.crs(),
         };
         Ok(PlySource {

@@ -43,6 +43,7 @@ impl XyzSource {
                 count: None,
                 bounds: None,
                 quantization: None,
+                uncounted: 0,
                 crs: None,
             },
             rd: BufReader::with_capacity(1 << 20, f),

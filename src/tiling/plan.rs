@@ -418,6 +418,12 @@ pub fn plan(
     if scan.inputs.iter().any(|i| i.crs.is_some() && i.crs != crs) {
         warnings.push("inputs carry different CRSs; the first one is kept".into());
     }
+    warnings.extend(
+        scan.inputs
+            .iter()
+            .filter(|i| i.uncounted > 0)
+            .map(|i| crate::io::uncounted_warning(&i.path, i.header_count, i.uncounted)),
+    );
     let columns = Columns {
         normals: scan.inputs.iter().any(|i| i.has_normals),
         classification: scan.inputs.iter().any(|i| i.has_classification),

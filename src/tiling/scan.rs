@@ -70,6 +70,10 @@ pub struct InputScan {
     pub header_count: Option<u64>,
     /// Points actually delivered (after the reader's class filter).
     pub count: u64,
+    /// Records the file holds past its header's count, left unread (see
+    /// [`crate::io::SourceInfo::uncounted`]).
+    #[serde(default)]
+    pub uncounted: u64,
     /// Observed bounds; `None` if the input delivered no point.
     pub bounds: Option<Bounds3>,
     pub quantization: Option<Quantization>,
@@ -426,6 +430,7 @@ impl<'p> Scanner<'p> {
             point_format: info.point_format,
             header_count: info.count,
             count: 0,
+            uncounted: info.uncounted,
             bounds: None,
             quantization: info.quantization,
             crs: info.crs.clone(),
