@@ -237,7 +237,8 @@ fn missing_output_folders_are_created_and_impossible_ones_named() {
 /// Output paths are checked before the input is read, and refused with
 /// exit code 2 when they cannot be right: a mesh output without a mesh
 /// extension, an output that names the input (through another spelling
-/// or a link too) or another output, a directory. A folder that takes no
+/// or a link too) or another output, a directory; an input given twice
+/// (reconstruct, plan) likewise. A folder that takes no
 /// files is a run error (1), also before any work. Nothing is written.
 /// Where the input does not matter the cases name one that does not
 /// exist: an error about the output, not the input, shows the order.
@@ -288,6 +289,16 @@ fn impossible_outputs_are_refused_before_the_run() {
             "features scene/points.ply -o scene/points.ply",
             2,
             "as an input",
+        ),
+        (
+            "reconstruct scene/points.ply ./scene/points.ply -o m.ply",
+            2,
+            "given twice as an input",
+        ),
+        (
+            "plan scene/points.ply scene/../scene/points.ply --work w --dry-run",
+            2,
+            "given twice as an input",
         ),
         (
             "reconstruct absent.ply -o /proc/m.ply",

@@ -106,6 +106,7 @@ pub fn prepare_outputs(
     for m in meshes {
         patchgraph::io::check_mesh_output(m).map_err(UsageError::from)?;
     }
+    check_distinct_inputs(inputs)?;
     let outputs: Vec<&std::path::Path> = meshes.iter().chain(others).copied().collect();
     for o in &outputs {
         if o.is_dir() {
@@ -152,6 +153,25 @@ pub fn prepare_outputs(
         // fails here, not after the run, and a kill leaves nothing.
         patchgraph::io::atomic::anonymous_temp(dir)
             .with_context(|| format!("{}: cannot write into the output folder", dir.display()))?;
+    }
+    Ok(())
+}
+
+/// Refuses an input given twice under any spelling (a link, `./a.las`
+/// and `a.las`, overlapping shell globs): its points would be read twice,
+/// and the doubled density would halve σ's spacing estimate and put two
+/// samples on every surface point. Exit 2.
+pub fn check_distinct_inputs(inputs: &[&std::path::Path]) -> anyhow::Result<()> {
+    let ids: Vec<PathBuf> = inputs.iter().map(|p| file_identity(p)).collect();
+    for k in 1..ids.len() {
+        if let Some(j) = (0..k).find(|&j| ids[j] == ids[k]) {
+            return Err(UsageError::Arg(format!(
+                "{}: given twice as an input (also as {}); its points would be read twice",
+                inputs[k].display(),
+                inputs[j].display()
+            ))
+            .into());
+        }
     }
     Ok(())
 }

@@ -45,6 +45,8 @@ fn mib(bytes: u64) -> String {
 
 pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let cfg = global.load_config()?;
+    let inputs: Vec<&std::path::Path> = args.inputs.iter().map(|p| p.as_path()).collect();
+    crate::cmd::check_distinct_inputs(&inputs)?;
     // A plan that writes rewrites the directory: alone. A dry run writes
     // nothing and takes no lock (nor creates the directory). A path that
     // is a file is left to the plan's own message.
