@@ -238,7 +238,8 @@ fn missing_output_folders_are_created_and_impossible_ones_named() {
 /// exit code 2 when they cannot be right: a mesh output without a mesh
 /// extension, an output that names the input (through another spelling
 /// or a link too) or another output, a directory; an input given twice
-/// (reconstruct, plan) likewise. A folder that takes no
+/// (reconstruct, plan) likewise. Output folders a failed run made are
+/// removed again. A folder that takes no
 /// files is a run error (1), also before any work. Nothing is written.
 /// Where the input does not matter the cases name one that does not
 /// exist: an error about the output, not the input, shows the order.
@@ -289,6 +290,13 @@ fn impossible_outputs_are_refused_before_the_run() {
             "features scene/points.ply -o scene/points.ply",
             2,
             "as an input",
+        ),
+        // Its folders are made before the input is read, and removed again
+        // when the run fails (the check of files left below).
+        (
+            "reconstruct absent.ply -o new/deep/m.ply --report new/r.json",
+            1,
+            "absent.ply",
         ),
         (
             "reconstruct scene/points.ply ./scene/points.ply -o m.ply",

@@ -29,7 +29,8 @@ pub struct Args {
 
 pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let cfg = global.load_config()?;
-    crate::cmd::prepare_outputs(&[args.input.as_path()], &[args.output.as_path()], &[])?;
+    let _made =
+        crate::cmd::prepare_outputs(&[args.input.as_path()], &[args.output.as_path()], &[])?;
     global.init_threads()?;
     let t0 = Instant::now();
     let opts = ReadOptions {

@@ -73,7 +73,7 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
         .chain(args.features.as_deref())
         .collect();
     let others: Vec<&Path> = args.report.as_deref().into_iter().collect();
-    crate::cmd::prepare_outputs(&[], &meshes, &others)?;
+    let _made = crate::cmd::prepare_outputs(&[], &meshes, &others)?;
     global.init_threads()?;
     let bars = Bars::new(global.quiet);
     let progress: &dyn Progress = if global.quiet { &Silent } else { &bars };

@@ -102,7 +102,7 @@ pub fn prepare_outputs(
     inputs: &[&std::path::Path],
     meshes: &[&std::path::Path],
     others: &[&std::path::Path],
-) -> anyhow::Result<()> {
+) -> anyhow::Result<MadeDirs> {
     for m in meshes {
         patchgraph::io::check_mesh_output(m).map_err(UsageError::from)?;
     }
@@ -141,11 +141,18 @@ pub fn prepare_outputs(
             .into());
         }
     }
+    let mut made = MadeDirs(Vec::new());
     for p in &outputs {
         let dir = match p.parent().filter(|d| !d.as_os_str().is_empty()) {
             Some(d) => d,
             None => std::path::Path::new("."),
         };
+        // The folders this call makes, deepest first.
+        let mut missing = Some(dir);
+        while let Some(d) = missing.filter(|d| !d.as_os_str().is_empty() && !d.exists()) {
+            made.0.push(d.to_path_buf());
+            missing = d.parent();
+        }
         std::fs::create_dir_all(dir)
             .with_context(|| format!("{}: cannot create the output folder", dir.display()))?;
         // A scratch file that never has a name (O_TMPFILE) or loses it at
@@ -154,7 +161,23 @@ pub fn prepare_outputs(
         patchgraph::io::atomic::anonymous_temp(dir)
             .with_context(|| format!("{}: cannot write into the output folder", dir.display()))?;
     }
-    Ok(())
+    Ok(made)
+}
+
+/// The output folders [`prepare_outputs`] made, removed again when the
+/// run ends with them still empty: a failed run leaves no trace of its
+/// outputs, not even their folders. Hold it until the outputs are written.
+#[must_use = "the folders are removed when this is dropped"]
+pub struct MadeDirs(Vec<PathBuf>);
+
+impl Drop for MadeDirs {
+    fn drop(&mut self) {
+        // Deepest first; a folder that got a file (or that a parallel run
+        // filled) is not empty and stays.
+        for d in &self.0 {
+            let _ = std::fs::remove_dir(d);
+        }
+    }
 }
 
 /// Refuses an input given twice under any spelling (a link, `./a.las`

@@ -209,7 +209,7 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
         .chain(args.features.as_deref())
         .collect();
     let others: Vec<&std::path::Path> = args.report.as_deref().into_iter().collect();
-    crate::cmd::prepare_outputs(&inputs, &meshes, &others)?;
+    let _made = crate::cmd::prepare_outputs(&inputs, &meshes, &others)?;
     if let Some(c) = &args.classes {
         cfg.input.classes = c.clone();
     }

@@ -53,7 +53,7 @@ pub fn run(args: Args, _global: &Global) -> anyhow::Result<()> {
         ))
         .into());
     }
-    crate::cmd::prepare_outputs(&inputs, &[], &[args.output.as_path()])?;
+    let _made = crate::cmd::prepare_outputs(&inputs, &[], &[args.output.as_path()])?;
     let mesh = patchgraph::io::read_mesh(&args.mesh)?;
     if mesh.faces.is_empty() {
         anyhow::bail!(
