@@ -765,6 +765,28 @@ pub fn initial_lsfs(
         .collect()
 }
 
+/// Fewest points a patch should hold on average: a quadratic height
+/// field has six coefficients, and the default σ rule gives about 20.
+const MIN_MEAN_PATCH_POINTS: f64 = 6.0;
+
+/// What to tell a user whose σ leaves patches too few points to fit (a
+/// configured σ in the wrong units, or far below the point spacing): the
+/// run goes on, but makes a patch per point or two, fits noise and meshes
+/// at an edge length tied to that σ (a σ of 1e-9 on 60 k points ran a
+/// minute and wrote 1.3 M faces). `None` when patches hold enough, or the
+/// input is too small to tell.
+fn sparse_patches(points: usize, patches: usize, sigma: f64) -> Option<String> {
+    let mean = points as f64 / patches.max(1) as f64;
+    (points >= 100 && mean < MIN_MEAN_PATCH_POINTS).then(|| {
+        format!(
+            "sigma {sigma:e} leaves {mean:.1} points per patch on average ({patches} patches \
+             for {points} points; a fit needs at least {MIN_MEAN_PATCH_POINTS}): sigma is too \
+             small for this point spacing (is it in the input's units?); patch.sigma = \"auto\" \
+             picks one from the spacing"
+        )
+    })
+}
+
 /// Builds the initial patch graph (§3.1): σ, centres, assignment, topology,
 /// point normals, oriented frames, LSF fits and σ_noise. Point normals are
 /// oriented to agree with their patch's frame normal. `frame_origin` is the
@@ -789,6 +811,9 @@ pub fn init(
     lap("sigma");
     let centre_ids = downsample(points, &order, sigma)?;
     lap("downsample");
+    if let Some(w) = sparse_patches(points.len(), centre_ids.len(), sigma) {
+        tracing::warn!("{w}");
+    }
     let centres: Vec<[f64; 3]> = centre_ids.iter().map(|&i| points[i as usize]).collect();
     let lists = assign(points, &order, &centres);
     lap("assign");
@@ -935,4 +960,31 @@ pub(crate) fn centroid(pts: &[[f64; 3]]) -> Option<[f64; 3]> {
     }
     let n = pts.len() as f64;
     Some([r[0] + s[0] / n, r[1] + s[1] / n, r[2] + s[2] / n])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 30 × 30 grid of spacing 0.1 m: σ = 0.05 m (a σ meant in another
+    /// unit, or far below the spacing) gives a patch per point and the
+    /// warning; the σ the auto rule picks does not.
+    #[test]
+    fn a_sigma_below_the_point_spacing_is_warned_about() {
+        let points: Vec<[f64; 3]> = (0..900)
+            .map(|i| [(i % 30) as f64 * 0.1, (i / 30) as f64 * 0.1, 0.0])
+            .collect();
+        let order = morton_order(&points);
+        let centres = |sigma: f64| downsample(&points, &order, sigma).unwrap().len();
+        let w = sparse_patches(points.len(), centres(0.05), 0.05).expect("a warning");
+        assert!(
+            w.contains("1.0 points per patch") && w.contains("900 points"),
+            "{w}"
+        );
+        let (auto, _) = choose_sigma_in_order(&points, &order, &Config::default()).unwrap();
+        assert!(auto > 0.5, "auto sigma {auto}");
+        assert_eq!(sparse_patches(points.len(), centres(auto), auto), None);
+        // Too few points to tell.
+        assert_eq!(sparse_patches(50, 50, 0.05), None);
+    }
 }
