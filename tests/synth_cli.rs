@@ -89,3 +89,55 @@ fn gen_refuses_bad_arguments_by_name() {
         assert!(err.contains(needle), "{args:?}: {err}");
     }
 }
+
+/// `kill -9` while gen writes its point files leaves no temporary behind
+/// and no partial point file: LAS, LAZ and PLY are written to unnamed
+/// files (`O_TMPFILE`) that get their names only when complete (the LAS
+/// and LAZ sinks had named `.points.las.PID.tmp` files, left by a kill).
+#[cfg(target_os = "linux")]
+#[test]
+fn a_killed_gen_leaves_no_temporary() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("scene");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_patchgraph"))
+        .args([
+            "-q",
+            "gen",
+            "cube",
+            "--n",
+            "3000000",
+            "--formats",
+            "las,laz,ply",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // The ground-truth files come first; the point files take seconds
+    // more (three million points into three formats).
+    let t0 = std::time::Instant::now();
+    while !out.join("scene.json").exists() && !out.join("gt_mesh.ply").exists() {
+        assert!(t0.elapsed().as_secs() < 120, "gen never started");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    child.kill().unwrap();
+    let status = child.wait().unwrap();
+    assert!(!status.success(), "gen finished before the kill");
+    let names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(
+        !out.join("scene.json").exists(),
+        "gen finished before the kill: {names:?}"
+    );
+    assert!(
+        names
+            .iter()
+            .all(|n| !n.starts_with('.') && !n.starts_with("points.")),
+        "left behind: {names:?}"
+    );
+}

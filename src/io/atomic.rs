@@ -167,6 +167,17 @@ impl Write for AtomicFile {
     }
 }
 
+/// Seeking flushes the buffer first (as `BufWriter` does), so a writer
+/// that goes back to patch a header (LAS) sees its own bytes.
+impl std::io::Seek for AtomicFile {
+    fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+        self.out
+            .as_mut()
+            .expect("writer present until commit")
+            .seek(pos)
+    }
+}
+
 impl Drop for AtomicFile {
     fn drop(&mut self) {
         if !self.renamed {

@@ -9,7 +9,7 @@
 //! `scene.json` is written last, so its presence means the directory is whole.
 
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
@@ -19,7 +19,7 @@ use serde::Serialize;
 use serde_json::json;
 
 use crate::geom::TriMesh;
-use crate::io::atomic::{write_atomic, AtomicFile};
+use crate::io::atomic::{anonymous_temp, write_atomic, AtomicFile};
 use crate::io::ply_write::{write_mesh_ply, PlyOptions};
 use crate::io::WriteError;
 use crate::progress::Progress;
@@ -317,59 +317,19 @@ pub fn write_ground_truth(scene: &Scene, dir: &Path, offset: [f64; 3]) -> Result
 
 // ---------------------------------------------------------------- point files
 
-/// A file written under a temporary name that the caller seeks in (LAS
-/// headers are rewritten at close); renamed into place by `commit`, removed
-/// if dropped.
-struct TempPath {
-    tmp: PathBuf,
-    path: PathBuf,
-    done: bool,
-}
-
-impl TempPath {
-    fn new(path: PathBuf) -> TempPath {
-        let name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "out".into());
-        TempPath {
-            tmp: path.with_file_name(format!(".{name}.{}.tmp", std::process::id())),
-            path,
-            done: false,
-        }
-    }
-
-    fn commit(mut self, file: File) -> Result<(), SynthError> {
-        file.sync_all().map_err(io_err(&self.path))?;
-        drop(file);
-        std::fs::rename(&self.tmp, &self.path).map_err(io_err(&self.path))?;
-        self.done = true;
-        Ok(())
-    }
-}
-
-impl Drop for TempPath {
-    fn drop(&mut self) {
-        if !self.done {
-            let _ = std::fs::remove_file(&self.tmp);
-        }
-    }
-}
-
+/// A LAS or LAZ file being written: through an [`AtomicFile`] (the
+/// writer seeks back to patch the header at close), so a killed run leaves
+/// no temporary and the file appears only complete.
 struct LasSink {
-    writer: Option<las::Writer<BufWriter<File>>>,
-    tmp: Option<TempPath>,
+    writer: Option<las::Writer<AtomicFile>>,
+    path: PathBuf,
 }
 
 impl LasSink {
     fn commit(mut self) -> Result<(), SynthError> {
-        if let (Some(w), Some(tmp)) = (self.writer.take(), self.tmp.take()) {
-            let path = tmp.path.clone();
-            let buf = w.into_inner().map_err(las_err(&path))?;
-            let file = buf
-                .into_inner()
-                .map_err(|e| io_err(&path)(e.into_error()))?;
-            tmp.commit(file)?;
+        if let Some(w) = self.writer.take() {
+            let file = w.into_inner().map_err(las_err(&self.path))?;
+            file.commit()?;
         }
         Ok(())
     }
@@ -378,7 +338,7 @@ impl LasSink {
 impl Drop for LasSink {
     fn drop(&mut self) {
         // Close explicitly (las::Writer's own Drop panics if closing fails);
-        // the temporary is removed when `tmp` drops after this.
+        // the temporary goes with the AtomicFile, uncommitted.
         if let Some(mut w) = self.writer.take() {
             let _ = w.close();
         }
@@ -391,8 +351,8 @@ enum PlySink {
     /// The count is known at the end: the body goes to a temporary, the
     /// final file is header + body.
     Spooled {
+        /// An unnamed scratch file ([`anonymous_temp`]).
         body: BufWriter<File>,
-        tmp: TempPath,
         path: PathBuf,
     },
 }
@@ -486,13 +446,11 @@ impl PointWriters {
             header
                 .set_wkt_crs(WKT_EPSG_25832.as_bytes().to_vec())
                 .map_err(las_err(&path))?;
-            let tmp = TempPath::new(path.clone());
-            let file = File::create(&tmp.tmp).map_err(io_err(&path))?;
-            let writer = las::Writer::new(BufWriter::with_capacity(1 << 20, file), header)
-                .map_err(las_err(&path))?;
+            let file = AtomicFile::create_hidden(&path)?;
+            let writer = las::Writer::new(file, header).map_err(las_err(&path))?;
             las_sinks.push(LasSink {
                 writer: Some(writer),
-                tmp: Some(tmp),
+                path,
             });
         }
         let ply = if formats.contains(&PointFormat::Ply) {
@@ -504,11 +462,9 @@ impl PointWriters {
                     PlySink::Direct { file, expected: n }
                 }
                 None => {
-                    let tmp = TempPath::new(path.with_file_name("points.ply.body"));
-                    let f = File::create(&tmp.tmp).map_err(io_err(&path))?;
+                    let f = anonymous_temp(dir).map_err(io_err(&path))?;
                     PlySink::Spooled {
                         body: BufWriter::with_capacity(1 << 20, f),
-                        tmp,
                         path,
                     }
                 }
@@ -597,11 +553,7 @@ impl Encoder {
 
 impl PointWriters {
     fn las_path(&self, i: usize) -> PathBuf {
-        self.las[i]
-            .tmp
-            .as_ref()
-            .map(|t| t.path.clone())
-            .unwrap_or_default()
+        self.las[i].path.clone()
     }
 
     fn write(&mut self, e: &Encoded) -> Result<(), SynthError> {
@@ -649,17 +601,15 @@ impl PointWriters {
                 }
                 file.commit()?;
             }
-            Some(PlySink::Spooled { body, tmp, path }) => {
-                let f = body
+            Some(PlySink::Spooled { body, path }) => {
+                let mut src = body
                     .into_inner()
                     .map_err(|e| io_err(&path)(e.into_error()))?;
-                drop(f);
+                src.seek(SeekFrom::Start(0)).map_err(io_err(&path))?;
                 let mut out = AtomicFile::create_hidden(&path)?;
                 out.write_all(&ply_header(self.n)).map_err(|e| out.err(e))?;
-                let mut src = File::open(&tmp.tmp).map_err(io_err(&path))?;
                 std::io::copy(&mut src, &mut out).map_err(|e| out.err(e))?;
                 out.commit()?;
-                drop(tmp);
             }
             None => {}
         }
