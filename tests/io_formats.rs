@@ -364,13 +364,13 @@ fn las_with_records_past_its_header_count_reports_them() {
         w.contains("undercount.las") && w.contains("10 more records"),
         "{w}"
     );
-    // The file as written: nothing left over.
-    let whole = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/autzen-utm.las");
-    assert_eq!(
-        open_points(&whole, &ReadOptions::default())
-            .unwrap()
-            .info()
-            .uncounted,
-        0
-    );
+    // The files as written: nothing left over, also where an internal
+    // waveform packet (LAS 1.3, 160 bytes) or EVLRs (1.4) follow the points.
+    for name in ["autzen-utm.las", "simple1_3.las", "1_4_w_evlr.las"] {
+        let whole = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data")
+            .join(name);
+        let src = open_points(&whole, &ReadOptions::default()).unwrap();
+        assert_eq!(src.info().uncounted, 0, "{name}");
+    }
 }

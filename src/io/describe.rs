@@ -47,6 +47,9 @@ pub struct FileReport {
     /// Points skipped as invalid (PCD: NaN coordinates of organised clouds);
     /// `None` for formats that never skip.
     pub skipped_invalid: Option<u64>,
+    /// Whole records past the header's count, not read (LAS; see
+    /// [`crate::io::SourceInfo::uncounted`]).
+    pub uncounted: u64,
     /// Whether points carry normals.
     pub normals: bool,
     /// Classification histogram (LAS/LAZ only), by code.
@@ -125,6 +128,7 @@ pub fn describe(path: &Path) -> Result<FileReport, ReadError> {
         crs: info.crs.as_ref().and_then(|c| c.summary()),
         skipped_invalid: (info.format == "PCD")
             .then(|| info.count.unwrap_or(0).saturating_sub(count)),
+        uncounted: info.uncounted,
         normals,
         classes,
     })
@@ -192,6 +196,12 @@ impl FileReport {
         ));
         if let Some(k) = self.skipped_invalid.filter(|&k| k > 0) {
             s.push_str(&format!("  skipped      {k} invalid (NaN) points\n"));
+        }
+        if self.uncounted > 0 {
+            s.push_str(&format!(
+                "  unread       {} records past the header's count\n",
+                self.uncounted
+            ));
         }
         if self.normals {
             s.push_str("  normals      yes\n");

@@ -68,6 +68,9 @@ struct RawFacts {
     offset_to_points: u64,
     record_len: u64,
     evlr: Option<(u64, u32)>,
+    /// Start of the internal waveform data packet record (LAS 1.3+), 0 if
+    /// none: it may follow the point records.
+    waveform: u64,
     /// As stored: `las` upgrades the version it reports to the minimum that
     /// supports the file's features, which is not what the file says.
     version: (u8, u8),
@@ -109,6 +112,7 @@ fn raw_facts(path: &Path, file: &mut File, len: u64) -> Result<RawFacts, ReadErr
         offset_to_points: u64::from(raw.offset_to_point_data),
         record_len: u64::from(raw.point_data_record_length),
         evlr: raw.evlr.map(|e| (e.start_of_first_evlr, e.number_of_evlrs)),
+        waveform: raw.start_of_waveform_data_packet_record.unwrap_or(0),
         version: (raw.version.major, raw.version.minor),
     })
 }
@@ -355,9 +359,16 @@ impl LasSource {
         let facts = raw_facts(path, &mut file, len)?;
         let mut found = facts.promised;
         if !facts.compressed {
+            // The point records end where the first record after them
+            // starts: EVLRs (1.4) or an internal waveform packet (1.3+).
             let mut end = len;
-            if let Some((start, _)) = facts.evlr {
-                if start >= facts.offset_to_points && start < len {
+            let after = facts
+                .evlr
+                .map(|(start, _)| start)
+                .into_iter()
+                .chain([facts.waveform]);
+            for start in after {
+                if start >= facts.offset_to_points && start < end {
                     end = start;
                 }
             }
