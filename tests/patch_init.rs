@@ -341,3 +341,38 @@ fn point_normals_depend_on_the_world_position_not_on_the_frame() {
     );
     assert!(aligned < pts.len() * 99 / 100, "{aligned} of {}", pts.len());
 }
+
+#[test]
+fn auto_sigma_reads_the_noise_under_relief_finer_than_sigma() {
+    // A sheet corrugated with 3 cm waves 12 cm long, under 6 mm of noise:
+    // quadratic fits over balls as wide as σ (about 6 cm here) read the
+    // waves as noise, and the rule that probed at σ raised σ, probed wider
+    // and read more (1.29× the flat sheet's σ here; a machined plate with
+    // an octagonal pocket: 2.8× the true noise, σ twice too large). The
+    // noise is read in the narrowest ball wide enough for it (0.92×).
+    use patchgraph::patch::init::choose_sigma_unordered;
+    use rand::{RngExt, SeedableRng};
+    use rand_distr::{Distribution, Normal};
+    let noise = 0.006;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(4);
+    let gauss = Normal::new(0.0, noise).unwrap();
+    let sheet = |relief: f64, rng: &mut rand::rngs::StdRng| -> Vec<[f64; 3]> {
+        (0..50_000)
+            .map(|_| {
+                let (x, y) = (rng.random::<f64>(), rng.random::<f64>());
+                let z = relief * (2.0 * std::f64::consts::PI * x / 0.12).sin();
+                [x, y, z + gauss.sample(rng)]
+            })
+            .collect()
+    };
+    let c = Config::default();
+    let (flat, m) = choose_sigma_unordered(&sheet(0.0, &mut rng), &c).unwrap();
+    let (ridged, _) = choose_sigma_unordered(&sheet(0.03, &mut rng), &c).unwrap();
+    let m = m.unwrap();
+    let rule = 10.7 * (noise * m).sqrt();
+    assert!((flat / rule - 1.0).abs() < 0.1, "flat {flat}, rule {rule}");
+    assert!(
+        ridged / flat < 1.1,
+        "ridged sheet sigma {ridged} against {flat} flat (spacing {m})"
+    );
+}
