@@ -587,6 +587,8 @@ impl Config {
             ("optimize.lambda_cur", self.optimize.lambda_cur),
             ("optimize.lambda_con", self.optimize.lambda_con),
             ("optimize.halo_fringe", self.optimize.halo_fringe),
+            ("optimize.tolerance", self.optimize.tolerance),
+            ("feature.corner_merge", self.feature.corner_merge),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError::Invalid {
@@ -627,18 +629,6 @@ impl Config {
                 value: "0".into(),
                 reason: "must be at least 1",
             });
-        }
-        for (field, v) in [
-            ("optimize.tolerance", self.optimize.tolerance),
-            ("feature.corner_merge", self.feature.corner_merge),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(ConfigError::Invalid {
-                    field,
-                    value: v.to_string(),
-                    reason: "must be a non-negative finite number",
-                });
-            }
         }
         // Angles between two directions: past 180° a threshold means
         // nothing (every pair passes, or none does).
