@@ -294,7 +294,7 @@ fn impossible_outputs_are_refused_before_the_run() {
         // Its folders are made before the input is read, and removed again
         // when the run fails (the check of files left below).
         (
-            "reconstruct absent.ply -o new/deep/m.ply --report new/r.json",
+            "reconstruct absent.ply -o new/deep/m.ply --report new/other/r.json",
             1,
             "absent.ply",
         ),

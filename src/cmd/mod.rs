@@ -172,8 +172,11 @@ pub struct MadeDirs(Vec<PathBuf>);
 
 impl Drop for MadeDirs {
     fn drop(&mut self) {
-        // Deepest first; a folder that got a file (or that a parallel run
-        // filled) is not empty and stays.
+        // Deepest first (outputs in sibling folders made them in any
+        // order); a folder that got a file (or that a parallel run filled)
+        // is not empty and stays.
+        self.0
+            .sort_by_key(|d| std::cmp::Reverse(d.components().count()));
         for d in &self.0 {
             let _ = std::fs::remove_dir(d);
         }
