@@ -373,7 +373,12 @@ fn forced_grid_and_bad_options() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("--tiles"), "{e}");
-    let cz = c.with_overrides(&["tiling.zstd_level=40"]).unwrap();
+    // A zstd level past zstd's range: refused when the configuration
+    // loads, and by plan for a configuration built in code.
+    let e = c.with_overrides(&["tiling.zstd_level=40"]).unwrap_err();
+    assert!(e.to_string().contains("tiling.zstd_level"), "{e}");
+    let mut cz = c.clone();
+    cz.tiling.zstd_level = 40;
     let e = tiling::plan(&s, &cz, &PlanOptions::default()).unwrap_err();
     assert!(e.to_string().contains("tiling.zstd_level = 40"), "{e}");
     // A budget the halo alone cannot meet is refused with the tile named.

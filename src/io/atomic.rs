@@ -276,9 +276,11 @@ pub fn anonymous_temp(dir: &Path) -> std::io::Result<File> {
     Ok(f)
 }
 
-/// Writes `bytes` to `path` atomically.
+/// Writes `bytes` to `path` atomically, through an unnamed temporary
+/// where the platform has one ([`AtomicFile::create_hidden`]), so a kill
+/// leaves no `.tmp` even for reports and manifests.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
-    let mut f = AtomicFile::create(path)?;
+    let mut f = AtomicFile::create_hidden(path)?;
     f.write_all(bytes).map_err(|e| f.err(e))?;
     f.commit()
 }
