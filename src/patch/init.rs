@@ -841,7 +841,7 @@ const MIN_MEAN_PATCH_POINTS: f64 = 6.0;
 /// at an edge length tied to that σ (a σ of 1e-9 on 60 k points ran a
 /// minute and wrote 1.3 M faces). `None` when patches hold enough, or the
 /// input is too small to tell.
-fn sparse_patches(points: usize, patches: usize, sigma: f64) -> Option<String> {
+pub fn sparse_patches(points: usize, patches: usize, sigma: f64) -> Option<String> {
     let mean = points as f64 / patches.max(1) as f64;
     (points >= 100 && mean < MIN_MEAN_PATCH_POINTS).then(|| {
         format!(
@@ -877,9 +877,6 @@ pub fn init(
     lap("sigma");
     let centre_ids = downsample(points, &order, sigma)?;
     lap("downsample");
-    if let Some(w) = sparse_patches(points.len(), centre_ids.len(), sigma) {
-        tracing::warn!("{w}");
-    }
     let centres: Vec<[f64; 3]> = centre_ids.iter().map(|&i| points[i as usize]).collect();
     let lists = assign(points, &order, &centres);
     lap("assign");

@@ -121,6 +121,11 @@ pub fn reconstruct_points(
     progress.finish("outliers");
     let outliers_s = t.elapsed().as_secs_f64();
     let (graph, ps) = patch::build(&local, origin, cfg, cfg.patch.seed, progress)?;
+    // Once per run, here and not per tile: a tile's few points say nothing
+    // of the σ the plan chose for the whole survey.
+    if let Some(w) = patch::init::sparse_patches(local.len(), ps.initial_patches, graph.sigma) {
+        tracing::warn!("{w}");
+    }
 
     let t = Instant::now();
     progress.start("features", None);
