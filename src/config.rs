@@ -574,11 +574,6 @@ impl Config {
         positive("segment.split_z", self.segment.split_z)?;
         positive("feature.pair_distance", self.feature.pair_distance)?;
         positive("feature.upsample_step", self.feature.upsample_step)?;
-        positive("feature.min_crease_angle", self.feature.min_crease_angle)?;
-        positive(
-            "feature.linked_crease_angle",
-            self.feature.linked_crease_angle,
-        )?;
         positive("border.test_spacing", self.border.test_spacing)?;
         positive("mesh.edge_factor", self.mesh.edge_factor)?;
         positive("tiling.halo_factor", self.tiling.halo_factor)?;
@@ -630,8 +625,9 @@ impl Config {
                 reason: "must be at least 1",
             });
         }
-        // Angles between two directions: past 180° a threshold means
-        // nothing (every pair passes, or none does).
+        // Angles between two directions (this is their positivity check
+        // too): past 180° a threshold means nothing (every pair passes, or
+        // none does).
         for (field, v) in [
             ("feature.max_tangent_angle", self.feature.max_tangent_angle),
             ("feature.min_crease_angle", self.feature.min_crease_angle),
