@@ -134,12 +134,11 @@ fn main() -> anyhow::Result<()> {
     // Exactly what `feature::extract` (the pipeline's feature stage) runs:
     // creases, then borders of the suspect patches.
     let (t, c) = (Instant::now(), cpu_seconds());
-    let fp = feature::crease_points(&graph, &points, &cfg.feature);
-    let fs = feature::creases_from(&fp, graph.sigma, &cfg.feature);
+    let fs = feature::creases(&graph, &points, &cfg.feature);
     let (t_crease, c_crease) = (t.elapsed().as_secs_f64(), cpu_seconds() - c);
     let (t, c) = (Instant::now(), cpu_seconds());
     let bl = if borders {
-        feature::borders_in_graph(&graph, &points, &fp, &cfg.border, &cfg.feature)
+        feature::borders_in_graph(&graph, &points, &cfg.border, &cfg.feature)
     } else {
         Vec::new()
     };

@@ -28,15 +28,6 @@
 //! corner back where the straight borders on its two sides meet, and the
 //! spline keeps it sharp ([`hermite_upsample_kinked`]).
 //!
-//! Knife edges: across a crease sharper than a right angle the far face
-//! leans back over the near one, its points project onto the near side
-//! and the sectors beyond the crease read empty: a closed part's sharpest
-//! creases read as open borders. Where crease feature points (linked
-//! patch pairs) run by a tested point, the faces of the patches in its
-//! σ-ball that meet its own patch's plane at such a crease are unfolded
-//! about it into that plane ([`Folds`]) and the cone test is read again;
-//! a point is a candidate only if both readings leave the cones empty.
-//!
 //! Candidates are moved onto the surface: onto the plane of their
 //! σ-neighbourhood here, and onto the nearest patch's LSF by
 //! [`crate::feature::extract`] when a patch graph is at hand.
@@ -102,297 +93,7 @@ pub fn border_candidates(
     cfg: &BorderConfig,
 ) -> Vec<BorderCandidate> {
     let all: Vec<u32> = (0..points.len() as u32).collect();
-    let among = Among {
-        test: &all,
-        context: &all,
-        frame_origin: [0.0; 3],
-        folds: None,
-    };
-    border_candidates_among(points, normals, sigma, cfg, &among)
-}
-
-/// Which points [`border_candidates_among`] tests and against what.
-pub struct Among<'a> {
-    /// Point ids to test.
-    pub test: &'a [u32],
-    /// Point ids the neighbours are counted among (must include the test
-    /// points' σ-neighbourhoods).
-    pub context: &'a [u32],
-    /// World position of the points' frame origin (the subsample's cells
-    /// lie at world multiples).
-    pub frame_origin: [f64; 3],
-    /// Patches and creases to unfold faces across, if any.
-    pub folds: Option<&'a Folds>,
-}
-
-/// The patches' planes and which patch owns each point: what the cone test
-/// needs to unfold a face across a sharp crease (see [`Fold::between`]),
-/// and the crease feature points found before it.
-pub struct Folds {
-    /// Patch index per point; `u32::MAX` for a point in no patch.
-    owner: Vec<u32>,
-    centres: Vec<[f64; 3]>,
-    /// Unit plane normal per patch (its frame normal).
-    normals: Vec<[f64; 3]>,
-    /// The crease feature points' unit tangents (indexed): a fold
-    /// is only taken where one runs ([`FOLD_CREASE_NEAR`]), along its line
-    /// ([`FOLD_CREASE_DEG`]).
-    crease_tangents: Vec<[f64; 3]>,
-    crease_index: KdIndex,
-}
-
-/// Faces turning by more than this (degrees) at a crease are unfolded for
-/// the cone test: past a right angle the far face leans back over the
-/// near one. Below it the far face's points project beyond the crease and
-/// fill the sectors there by themselves, and an unfolding could only be
-/// wrong.
-pub const FOLD_TURN_DEG: f64 = 100.0;
-
-/// Two planes closer than this (degrees) have no crease line worth the
-/// name: nearly parallel sheets, or neighbours on one curved face.
-const FOLD_MIN_ANGLE_DEG: f64 = 20.0;
-
-/// The crease line two patches' planes meet in passes within this many σ
-/// of the tested point, or the patches do not meet there.
-const FOLD_REACH: f64 = 1.0;
-
-/// A fold is only taken within this many σ of a crease feature point (two
-/// patches' planes always meet somewhere; on one smooth face, at high
-/// noise, often within reach of a border point)...
-const FOLD_CREASE_NEAR: f64 = 0.75;
-
-/// ... and its line runs within this angle (degrees) of that point's
-/// tangent.
-const FOLD_CREASE_DEG: f64 = 30.0;
-
-/// A patch's points in a σ-ball give their own plane from this many on.
-const FOLD_LOCAL_MIN: usize = 6;
-
-/// ... when their second covariance eigenvalue is this many times the
-/// smallest (a strip along the crease gives no plane).
-const FOLD_FLATNESS: f64 = 4.0;
-
-/// A rigid unfolding of one patch's plane into another's about the line
-/// where they meet.
-#[derive(Clone, Copy, Debug)]
-struct Fold {
-    origin: [f64; 3],
-    along: [f64; 3],
-    /// In the far patch's plane, away from the crease toward its centre.
-    from_across: [f64; 3],
-    from_normal: [f64; 3],
-    /// In the near patch's plane, away from the crease and its centre.
-    to_across: [f64; 3],
-    to_normal: [f64; 3],
-}
-
-impl Fold {
-    fn apply(&self, q: [f64; 3]) -> [f64; 3] {
-        let r = sub(q, self.origin);
-        let mut out = add(self.origin, scale(self.along, dot(r, self.along)));
-        out = add(out, scale(self.to_across, dot(r, self.from_across)));
-        add(out, scale(self.to_normal, dot(r, self.from_normal)))
-    }
-}
-
-impl Folds {
-    /// Owners and planes of a patch graph's patches, and its crease
-    /// feature points.
-    pub fn of_graph(graph: &PatchGraph, n_points: usize, creases: &[FeaturePoint]) -> Folds {
-        let mut crease_pts = Vec::with_capacity(creases.len());
-        let mut crease_tangents = Vec::with_capacity(creases.len());
-        for c in creases {
-            if let Some(t) = normalize(c.tangent) {
-                crease_pts.push(c.pos);
-                crease_tangents.push(t);
-            }
-        }
-        let crease_index = KdIndex::new(&crease_pts);
-        let mut owner = vec![u32::MAX; n_points];
-        for (k, p) in graph.patches.iter().enumerate() {
-            for &i in &p.points {
-                if let Some(o) = owner.get_mut(i as usize) {
-                    *o = k as u32;
-                }
-            }
-        }
-        Folds {
-            owner,
-            centres: graph.patches.iter().map(|p| p.center).collect(),
-            normals: graph.patches.iter().map(|p| p.frame.n).collect(),
-            crease_tangents,
-            crease_index,
-        }
-    }
-
-    /// The σ-ball `nb` (ids into `ctx`, positions `rp`) of point `i` at
-    /// `p`, with the points of every patch that meets `i`'s patch at a
-    /// sharp crease unfolded into its plane (see [`Fold::between`]), and
-    /// that plane's normal; `None` when no patch in the ball folds.
-    fn unfolded(
-        &self,
-        i: u32,
-        p: [f64; 3],
-        nb: &[(usize, f64)],
-        ctx: &[u32],
-        rp: &[[f64; 3]],
-        sigma: f64,
-    ) -> Option<([f64; 3], Vec<[f64; 3]>)> {
-        let a = self.owner_of(i)?;
-        let near = self.crease_index.within(&p, FOLD_CREASE_NEAR * sigma);
-        if near.is_empty() {
-            return None;
-        }
-        let tangents: Vec<[f64; 3]> = near.iter().map(|&(k, _)| self.crease_tangents[k]).collect();
-        let mut groups: Vec<(usize, Vec<[f64; 3]>)> = Vec::new();
-        for &(j, _) in nb {
-            let Some(b) = self.owner_of(ctx[j]) else {
-                continue;
-            };
-            match groups.iter_mut().find(|(k, _)| *k == b) {
-                Some((_, g)) => g.push(rp[j]),
-                None => groups.push((b, vec![rp[j]])),
-            }
-        }
-        let mine = groups
-            .iter()
-            .find(|(k, _)| *k == a)
-            .map_or(&[][..], |g| &g.1[..]);
-        let pa = self.local_plane(a, mine)?;
-        let folds: Vec<(usize, Fold)> = groups
-            .iter()
-            .filter(|(b, _)| *b != a)
-            .filter_map(|(b, g)| {
-                let pb = self.local_plane(*b, g)?;
-                let t = Fold::between(pa, pb, p, sigma)?;
-                let on_crease = tangents
-                    .iter()
-                    .any(|&c| dot(c, t.along).abs() >= FOLD_CREASE_DEG.to_radians().cos());
-                on_crease.then_some((*b, t))
-            })
-            .collect();
-        if folds.is_empty() {
-            return None;
-        }
-        let pts = nb
-            .iter()
-            .map(|&(j, _)| {
-                let fold = self
-                    .owner_of(ctx[j])
-                    .and_then(|b| folds.iter().find(|(k, _)| *k == b));
-                match fold {
-                    Some((_, t)) => t.apply(rp[j]),
-                    None => rp[j],
-                }
-            })
-            .collect();
-        Some((pa.1, pts))
-    }
-
-    fn owner_of(&self, i: u32) -> Option<usize> {
-        let o = *self.owner.get(i as usize)?;
-        (o != u32::MAX && (o as usize) < self.centres.len()).then_some(o as usize)
-    }
-
-    /// The plane of patch `k`'s points among `pts` (a σ-ball's), or the
-    /// patch's own plane when those are too few or lie along a line: a
-    /// patch's plane fits its whole disc, which on a twisted face is not
-    /// the surface next to the tested point.
-    fn local_plane(&self, k: usize, pts: &[[f64; 3]]) -> Option<([f64; 3], [f64; 3])> {
-        if pts.len() >= FOLD_LOCAL_MIN {
-            if let Some((c, vals, vecs)) = pca(pts) {
-                if vals[1] > FOLD_FLATNESS * vals[0].max(0.0) {
-                    let n = vecs.column(0);
-                    return Some((c, normalize([n[0], n[1], n[2]])?));
-                }
-            }
-        }
-        let c = if pts.is_empty() {
-            self.centres[k]
-        } else {
-            let s = pts.iter().fold([0.0; 3], |s, &q| add(s, q));
-            scale(s, 1.0 / pts.len() as f64)
-        };
-        Some((c, normalize(self.normals[k])?))
-    }
-}
-
-impl Fold {
-    /// The unfolding of plane `b` (a point on the far face, its unit normal)
-    /// into plane `a` about the line where they meet, for a point `p` on `a`:
-    /// when that line passes within [`FOLD_REACH`]·σ of `p` and the two
-    /// points lie on either side of it as half-planes that turn by more than
-    /// [`FOLD_TURN_DEG`] (a crease, convex or concave, whose far face leans
-    /// back over the near one).
-    fn between(
-        a: ([f64; 3], [f64; 3]),
-        b: ([f64; 3], [f64; 3]),
-        p: [f64; 3],
-        sigma: f64,
-    ) -> Option<Fold> {
-        let ((ca, na), (cb, nb)) = (a, b);
-        let c = dot(na, nb);
-        if c.abs() > FOLD_MIN_ANGLE_DEG.to_radians().cos() {
-            return None;
-        }
-        let along = normalize(cross(na, nb))?;
-        let (da, db) = (dot(na, ca), dot(nb, cb));
-        let det = 1.0 - c * c;
-        let origin = scale(
-            add(scale(na, da - db * c), scale(nb, db - da * c)),
-            1.0 / det,
-        );
-        let off_line = |q: [f64; 3]| {
-            let off = sub(q, origin);
-            norm(sub(off, scale(along, dot(off, along))))
-        };
-        if off_line(p) > FOLD_REACH * sigma {
-            return None;
-        }
-        let side = |n: [f64; 3], centre: [f64; 3]| -> Option<[f64; 3]> {
-            let w = cross(along, n);
-            let s = dot(sub(centre, origin), w);
-            (s != 0.0).then(|| scale(w, s.signum()))
-        };
-        let (wa, wb) = (side(na, ca)?, side(nb, cb)?);
-        // Half-planes at the angle φ turn by 180° − φ.
-        if dot(wa, wb) <= -FOLD_TURN_DEG.to_radians().cos() {
-            return None;
-        }
-        Some(Fold {
-            origin,
-            along,
-            from_across: wb,
-            from_normal: nb,
-            to_across: scale(wa, -1.0),
-            to_normal: na,
-        })
-    }
-}
-
-/// Bit s set when a point of `pts` falls in sector s of `cones` equal
-/// angular sectors around `n` at `p` (the tangent-plane projection).
-fn filled_sectors(
-    p: [f64; 3],
-    n: [f64; 3],
-    pts: impl Iterator<Item = [f64; 3]>,
-    cones: usize,
-) -> u64 {
-    let u = orthogonal(n);
-    let v = cross(n, u);
-    let width = std::f64::consts::TAU / cones as f64;
-    let mut filled = 0u64;
-    for q in pts {
-        let d = sub(q, p);
-        let (x, y) = (dot(d, u), dot(d, v));
-        if x == 0.0 && y == 0.0 {
-            continue;
-        }
-        let a = y.atan2(x) + std::f64::consts::PI;
-        let s = ((a / width) as usize).min(cones - 1);
-        filled |= 1 << s;
-    }
-    filled
+    border_candidates_among(points, normals, sigma, cfg, [0.0; 3], &all, &all)
 }
 
 /// Border candidates among `test` (point ids), counting neighbours among
@@ -404,14 +105,10 @@ pub fn border_candidates_among(
     normals: &[[f64; 3]],
     sigma: f64,
     cfg: &BorderConfig,
-    among: &Among,
+    frame_origin: [f64; 3],
+    test: &[u32],
+    context: &[u32],
 ) -> Vec<BorderCandidate> {
-    let Among {
-        test,
-        context,
-        frame_origin,
-        folds,
-    } = *among;
     if points.is_empty() || normals.len() != points.len() || !positive(sigma) || cfg.cones < 3 {
         return Vec::new();
     }
@@ -445,27 +142,23 @@ pub fn border_candidates_among(
             let n = normalize(normals[i as usize])?;
             let u = orthogonal(n);
             let v = cross(n, u);
+            let mut filled = 0u64;
+            let mut centroid = [0.0; 3];
             let nb = index.within(&p, sigma);
-            let filled = filled_sectors(p, n, nb.iter().map(|&(j, _)| rp[j]), cones);
+            for &(j, _) in &nb {
+                centroid = add(centroid, rp[j]);
+                let d = sub(rp[j], p);
+                let (x, y) = (dot(d, u), dot(d, v));
+                if x == 0.0 && y == 0.0 {
+                    continue;
+                }
+                let a = y.atan2(x) + std::f64::consts::PI;
+                let s = ((a / width) as usize).min(cones - 1);
+                filled |= 1 << s;
+            }
             let empty = cones - filled.count_ones() as usize;
             if empty < cfg.empty_cones {
                 return None;
-            }
-            // Across a crease sharper than a right angle the other face
-            // leans over this one and its points project back onto this
-            // side, so the sectors beyond the crease read empty. Unfolded
-            // about the crease into this patch's plane they fill them, as
-            // the surface does; a point is a candidate only if it reads
-            // empty both ways, so a misjudged fold cannot add one.
-            if let Some((own, pts)) = folds.and_then(|f| f.unfolded(i, p, &nb, &ctx, &rp, sigma)) {
-                let refilled = filled_sectors(p, own, pts.into_iter(), cones);
-                if cones - (refilled.count_ones() as usize) < cfg.empty_cones {
-                    return None;
-                }
-            }
-            let mut centroid = [0.0; 3];
-            for &(j, _) in &nb {
-                centroid = add(centroid, rp[j]);
             }
             // Outward: the sum of the empty sectors' bisectors.
             let mut o = [0.0; 3];
@@ -573,7 +266,6 @@ pub fn suspect_patches(graph: &PatchGraph) -> Vec<bool> {
 pub fn borders_in_graph(
     graph: &PatchGraph,
     points: &[[f64; 3]],
-    creases: &[FeaturePoint],
     cfg: &BorderConfig,
     fcfg: &FeatureConfig,
 ) -> Vec<Polyline> {
@@ -604,14 +296,15 @@ pub fn borders_in_graph(
     }
     test.sort_unstable();
     context.sort_unstable();
-    let folds = Folds::of_graph(graph, points.len(), creases);
-    let among = Among {
-        test: &test,
-        context: &context,
-        frame_origin: graph.frame_origin,
-        folds: Some(&folds),
-    };
-    let cand = border_candidates_among(points, &graph.point_normals, sigma, cfg, &among);
+    let cand = border_candidates_among(
+        points,
+        &graph.point_normals,
+        sigma,
+        cfg,
+        graph.frame_origin,
+        &test,
+        &context,
+    );
     let onto_lsf = |p: [f64; 3]| -> [f64; 3] {
         match index.nearest(&p) {
             Some((k, _)) => {
