@@ -379,3 +379,168 @@ fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
+
+/// A closed prism whose cross-section is a right triangle with a 35° angle:
+/// along that edge the faces turn by 145°, the knife edges of machined
+/// parts (the shared CAD set's sharp_sphere, twirl, angle block). Points
+/// uniform over the five faces, isotropic noise of 0.2 % of the diagonal,
+/// the prism turned off the axes.
+fn knife_prism(n: usize, seed: u64) -> Vec<[f64; 3]> {
+    use rand::{RngExt, SeedableRng};
+    use rand_distr::{Distribution, Normal};
+    let (len, w) = (2.0, 1.0);
+    let h = w * 35f64.to_radians().tan();
+    let hyp = (w * w + h * h).sqrt();
+    // Areas: bottom, back, slanted face, two triangular ends.
+    let areas = [len * w, len * h, len * hyp, w * h / 2.0, w * h / 2.0];
+    let total: f64 = areas.iter().sum();
+    let diag = (len * len + w * w + h * h).sqrt();
+    let noise = Normal::new(0.0, 0.002 * diag).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let (ca, sa) = (0.7f64.cos(), 0.7f64.sin());
+    let (cb, sb) = (0.4f64.cos(), 0.4f64.sin());
+    (0..n)
+        .map(|_| {
+            let mut r = rng.random::<f64>() * total;
+            let mut face = 0;
+            while face < 4 && r > areas[face] {
+                r -= areas[face];
+                face += 1;
+            }
+            let (s, t) = (rng.random::<f64>(), rng.random::<f64>());
+            // (x along the prism, y across, z up); the knife edge is x's axis.
+            let p = match face {
+                0 => [s * len, t * w, 0.0],
+                1 => [s * len, w, t * h],
+                2 => [s * len, t * w, t * h],
+                _ => {
+                    // Uniform in the end triangle (0,0), (w,0), (w,h).
+                    let (a, b) = if s + t > 1.0 {
+                        (1.0 - s, 1.0 - t)
+                    } else {
+                        (s, t)
+                    };
+                    let y = (a + b) * w;
+                    let z = b * h;
+                    [if face == 3 { 0.0 } else { len }, y, z]
+                }
+            };
+            // Turned about z, then about x.
+            let q = [p[0] * ca - p[1] * sa, p[0] * sa + p[1] * ca, p[2]];
+            let q = [q[0], q[1] * cb - q[2] * sb, q[1] * sb + q[2] * cb];
+            [
+                q[0] + noise.sample(&mut rng),
+                q[1] + noise.sample(&mut rng),
+                q[2] + noise.sample(&mut rng),
+            ]
+        })
+        .collect()
+}
+
+/// The prism is closed: no border line. Its knife edge used to read as
+/// one: the slanted face leans over the bottom, its points project back
+/// onto the bottom's side, and the sectors beyond the edge read empty. The
+/// cone test now also reads each point near a sharp crease pair's line
+/// with the far face unfolded into the near face's plane. Over several
+/// sampling draws: where crease pairs leave gaps along the edge, one draw
+/// in two kept a short border line when only pairs within 0.75σ counted.
+#[test]
+#[ignore]
+fn a_knife_edge_is_no_border() {
+    let cfg = Config::default();
+    for seed in 1..=4 {
+        let points = knife_prism(100_000, seed);
+        let (graph, _) = patchgraph::patch::build(&points, [0.0; 3], &cfg, 0, &Silent).unwrap();
+        let fs = feature::extract(&graph, &points, &cfg.feature, &cfg.border);
+        let borders: Vec<usize> = fs
+            .lines
+            .iter()
+            .filter(|l| l.kind == LineKind::Border)
+            .map(|l| l.points.len())
+            .collect();
+        let creases = fs
+            .lines
+            .iter()
+            .filter(|l| l.kind == LineKind::Crease)
+            .count();
+        eprintln!(
+            "knife prism, seed {seed}: {creases} crease lines, border lines of {borders:?} points"
+        );
+        assert!(
+            borders.is_empty(),
+            "border lines on a closed prism (seed {seed}): {borders:?}"
+        );
+    }
+}
+
+/// Two 2 m × 1 m sheets meeting at a knife edge (a 145° turn), open
+/// everywhere else: the sheets' free edges stay border lines, and the
+/// knife edge keeps little of its false border (only where no crease
+/// pair says a fold is there). The unfolding may only take the misreading
+/// away, never a true border beside the crease.
+#[test]
+#[ignore]
+fn an_open_wedge_keeps_its_free_borders_and_loses_the_knife_edge() {
+    use rand::{RngExt, SeedableRng};
+    use rand_distr::{Distribution, Normal};
+    let (len, w) = (2.0f64, 1.0f64);
+    let open = 35f64.to_radians();
+    let noise = Normal::new(0.0, 0.002 * (len * len + 4.0 * w * w).sqrt()).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+    let points: Vec<[f64; 3]> = (0..80_000)
+        .map(|k| {
+            let (s, t) = (rng.random::<f64>() * len, rng.random::<f64>() * w);
+            let p = if k % 2 == 0 {
+                [s, t, 0.0]
+            } else {
+                [s, t * open.cos(), t * open.sin()]
+            };
+            [
+                p[0] + noise.sample(&mut rng),
+                p[1] + noise.sample(&mut rng),
+                p[2] + noise.sample(&mut rng),
+            ]
+        })
+        .collect();
+    let cfg = Config::default();
+    let (graph, _) = patchgraph::patch::build(&points, [0.0; 3], &cfg, 0, &Silent).unwrap();
+    let sigma = graph.sigma;
+    let fs = feature::extract(&graph, &points, &cfg.feature, &cfg.border);
+    let border: Vec<[f64; 3]> = fs
+        .lines
+        .iter()
+        .filter(|l| l.kind == LineKind::Border)
+        .flat_map(|l| l.points.iter().copied())
+        .collect();
+    // Away from the ends, the knife edge is the x axis.
+    let on_knife = border
+        .iter()
+        .filter(|p| p[0] > 2.0 * sigma && p[0] < len - 2.0 * sigma)
+        .filter(|p| (p[1] * p[1] + p[2] * p[2]).sqrt() < 0.5 * sigma)
+        .count();
+    // The free long edges: each sheet's far side, sampled every σ.
+    let free = |x: f64, e: [f64; 3]| {
+        border.iter().any(|p| {
+            ((p[0] - x).powi(2) + (p[1] - e[1]).powi(2) + (p[2] - e[2]).powi(2)).sqrt() < sigma
+        })
+    };
+    let stations: Vec<f64> = (1..(len / sigma) as usize)
+        .map(|k| k as f64 * sigma)
+        .collect();
+    let covered = |e: [f64; 3]| {
+        stations.iter().filter(|&&x| free(x, e)).count() as f64 / stations.len() as f64
+    };
+    let (c0, c1) = (
+        covered([0.0, w, 0.0]),
+        covered([0.0, w * open.cos(), w * open.sin()]),
+    );
+    eprintln!(
+        "open wedge: {} border points, {on_knife} on the knife edge, free edges covered {c0:.2} and {c1:.2}",
+        border.len()
+    );
+    // 141 before the unfolding; 28 with the faces taken from the ball's
+    // patches (where crease pairs left gaps); 8 with the pair's own faces
+    // carried 2σ along the crease.
+    assert!(on_knife <= 20, "{on_knife} border points on the knife edge");
+    assert!(c0 > 0.9 && c1 > 0.9, "free edges covered {c0:.2}, {c1:.2}");
+}

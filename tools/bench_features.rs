@@ -134,11 +134,13 @@ fn main() -> anyhow::Result<()> {
     // Exactly what `feature::extract` (the pipeline's feature stage) runs:
     // creases, then borders of the suspect patches.
     let (t, c) = (Instant::now(), cpu_seconds());
-    let fs = feature::creases(&graph, &points, &cfg.feature);
+    let pairs = feature::crease_pair_points(&graph, &points, &cfg.feature);
+    let fp: Vec<feature::FeaturePoint> = pairs.iter().map(|p| p.point).collect();
+    let fs = feature::creases_from(&fp, graph.sigma, &cfg.feature);
     let (t_crease, c_crease) = (t.elapsed().as_secs_f64(), cpu_seconds() - c);
     let (t, c) = (Instant::now(), cpu_seconds());
     let bl = if borders {
-        feature::borders_in_graph(&graph, &points, &cfg.border, &cfg.feature)
+        feature::borders_in_graph(&graph, &points, &pairs, &cfg.border, &cfg.feature)
     } else {
         Vec::new()
     };

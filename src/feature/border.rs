@@ -28,6 +28,19 @@
 //! corner back where the straight borders on its two sides meet, and the
 //! spline keeps it sharp ([`hermite_upsample_kinked`]).
 //!
+//! Knife edges: across a crease sharper than a right angle the far face
+//! leans back over the near one, its points project onto the near side
+//! and the sectors beyond the crease read empty: a closed part's sharpest
+//! creases read as open borders. Where the line of a crease feature point
+//! (a patch pair's surfaces meeting) passes by a tested point, its σ-ball
+//! is split between the pair's two faces, the far face is unfolded about
+//! the line into the near face's plane ([`Folds`]) and the cone test is
+//! read again; a point is a candidate only if both readings leave the
+//! cones empty. The pair's faces, not the patches the ball's points
+//! belong to: patches straddling a knife edge fit a plane between its
+//! faces, and on a twisted face a whole patch's plane is not the surface
+//! next to the point.
+//!
 //! Candidates are moved onto the surface: onto the plane of their
 //! σ-neighbourhood here, and onto the nearest patch's LSF by
 //! [`crate::feature::extract`] when a patch graph is at hand.
@@ -38,9 +51,10 @@ use rayon::prelude::*;
 
 use crate::config::{BorderConfig, FeatureConfig};
 use crate::geom::{LineKind, Polyline};
-use crate::patch::PatchGraph;
+use crate::patch::{Patch, PatchGraph};
 use crate::spatial::{pca, KdIndex};
 
+use super::crease::{PairPoint, Surface};
 use super::lines::{trace, FeaturePoint, TraceParams};
 use super::spline::hermite_upsample_kinked;
 use super::vec::{
@@ -93,7 +107,282 @@ pub fn border_candidates(
     cfg: &BorderConfig,
 ) -> Vec<BorderCandidate> {
     let all: Vec<u32> = (0..points.len() as u32).collect();
-    border_candidates_among(points, normals, sigma, cfg, [0.0; 3], &all, &all)
+    let among = Among {
+        test: &all,
+        context: &all,
+        frame_origin: [0.0; 3],
+        folds: None,
+    };
+    border_candidates_among(points, normals, sigma, cfg, &among)
+}
+
+/// Which points [`border_candidates_among`] tests and against what.
+pub struct Among<'a> {
+    /// Point ids to test.
+    pub test: &'a [u32],
+    /// Point ids the neighbours are counted among (must include the test
+    /// points' σ-neighbourhoods).
+    pub context: &'a [u32],
+    /// World position of the points' frame origin (the subsample's cells
+    /// lie at world multiples).
+    pub frame_origin: [f64; 3],
+    /// Patches and creases to unfold faces across, if any.
+    pub folds: Option<&'a Folds>,
+}
+
+/// The crease feature points (linked or not, before tracing) with the
+/// planes of their patch pair at each: what the cone test needs to unfold
+/// a face across a sharp crease (see [`Fold::at`]).
+pub struct Folds {
+    creases: Vec<Crease>,
+    index: KdIndex,
+}
+
+/// One crease feature point and its two faces there.
+#[derive(Clone, Copy, Debug)]
+struct Crease {
+    pos: [f64; 3],
+    along: [f64; 3],
+    /// Per face: unit normal of its surface at `pos`, and the unit
+    /// direction within it away from the crease (toward its patch).
+    faces: [([f64; 3], [f64; 3]); 2],
+}
+
+/// Faces turning by more than this (degrees) at a crease are unfolded for
+/// the cone test: past a right angle the far face leans back over the
+/// near one. Below it the far face's points project beyond the crease and
+/// fill the sectors there by themselves, and an unfolding could only be
+/// wrong.
+pub const FOLD_TURN_DEG: f64 = 100.0;
+
+/// A fold is only taken within this many σ of a crease feature point's
+/// line ...
+const FOLD_CREASE_NEAR: f64 = 0.75;
+
+/// ... from a crease point within this many σ: its faces are the surface
+/// there.
+const FOLD_CREASE_ALONG: f64 = 2.0;
+
+/// A rigid unfolding of one face's plane into another's about the crease
+/// line where they meet.
+#[derive(Clone, Copy, Debug)]
+struct Fold {
+    origin: [f64; 3],
+    along: [f64; 3],
+    /// In the far face, away from the crease.
+    from_across: [f64; 3],
+    from_normal: [f64; 3],
+    /// In the near face's plane, away from the crease and the near face.
+    to_across: [f64; 3],
+    to_normal: [f64; 3],
+}
+
+impl Fold {
+    fn apply(&self, q: [f64; 3]) -> [f64; 3] {
+        let r = sub(q, self.origin);
+        let mut out = add(self.origin, scale(self.along, dot(r, self.along)));
+        out = add(out, scale(self.to_across, dot(r, self.from_across)));
+        add(out, scale(self.to_normal, dot(r, self.from_normal)))
+    }
+
+    /// The unfolding at crease `c` whose near face is `near` (0 or 1).
+    fn at(c: &Crease, near: usize) -> Fold {
+        let (to_normal, to_face) = c.faces[near];
+        let (from_normal, from_across) = c.faces[1 - near];
+        Fold {
+            origin: c.pos,
+            along: c.along,
+            from_across,
+            from_normal,
+            to_across: scale(to_face, -1.0),
+            to_normal,
+        }
+    }
+}
+
+impl Crease {
+    /// The crease between patches `pa` and `pb` at feature point `fp`, if
+    /// its half-planes turn by more than [`FOLD_TURN_DEG`] (convex or
+    /// concave: the far face leans back over the near one).
+    fn sharp(fp: &FeaturePoint, pa: &Patch, pb: &Patch, linear: bool) -> Option<Crease> {
+        let along = normalize(fp.tangent)?;
+        let face = |p: &Patch| -> Option<([f64; 3], [f64; 3])> {
+            let (_, n) = Surface::of(p, linear).project(fp.pos);
+            let n = normalize(n)?;
+            let w = normalize(cross(along, n))?;
+            // Toward the patch's points: its centre's side of the line.
+            let s = dot(sub(p.center, fp.pos), w);
+            (s != 0.0).then(|| (n, scale(w, s.signum())))
+        };
+        let (fa, fb) = (face(pa)?, face(pb)?);
+        // Half-planes at the angle φ turn by 180° − φ.
+        if dot(fa.1, fb.1) <= -FOLD_TURN_DEG.to_radians().cos() {
+            return None;
+        }
+        Some(Crease {
+            pos: fp.pos,
+            along,
+            faces: [fa, fb],
+        })
+    }
+
+    /// Distance of `q` from the crease's line.
+    fn line_distance(&self, q: [f64; 3]) -> f64 {
+        let r = sub(q, self.pos);
+        norm(sub(r, scale(self.along, dot(r, self.along))))
+    }
+
+    /// Which face (0 or 1) `q` lies nearer: its distance to each
+    /// half-plane, across the line.
+    fn side_of(&self, q: [f64; 3]) -> usize {
+        let r = sub(q, self.pos);
+        let r = sub(r, scale(self.along, dot(r, self.along)));
+        let d = |(n, w): ([f64; 3], [f64; 3])| {
+            if dot(r, w) > 0.0 {
+                dot(r, n).abs()
+            } else {
+                norm(r)
+            }
+        };
+        usize::from(d(self.faces[1]) < d(self.faces[0]))
+    }
+}
+
+impl Folds {
+    /// The sharp creases among a patch graph's crease pair points.
+    pub fn of_graph(graph: &PatchGraph, pairs: &[PairPoint], linear: bool) -> Folds {
+        let creases: Vec<Crease> = pairs
+            .iter()
+            .filter_map(|pp| {
+                let pa = graph.patches.get(pp.a as usize)?;
+                let pb = graph.patches.get(pp.b as usize)?;
+                Crease::sharp(&pp.point, pa, pb, linear)
+            })
+            .collect();
+        let pos: Vec<[f64; 3]> = creases.iter().map(|c| c.pos).collect();
+        Folds {
+            index: KdIndex::new(&pos),
+            creases,
+        }
+    }
+
+    /// The σ-ball `nb` (positions `rp`) of a point at `p` of unit normal
+    /// `n`, with the far face of the nearest sharp crease within
+    /// [`FOLD_CREASE_NEAR`]·σ unfolded into the near face's plane, and that
+    /// plane's normal; `None` when no crease is near or its far face does
+    /// not stand off the near one ([`stands_off`]).
+    fn unfolded(
+        &self,
+        p: [f64; 3],
+        n: [f64; 3],
+        nb: &[(usize, f64)],
+        rp: &[[f64; 3]],
+        sigma: f64,
+    ) -> Option<([f64; 3], Vec<[f64; 3]>)> {
+        // Crease points have gaps of a σ or two along a knife edge, where
+        // the patches straddling it pair with neither face: the crease
+        // nearest the point is the one whose line passes nearest, from
+        // a crease point within a few σ.
+        let c = self
+            .index
+            .within(&p, FOLD_CREASE_ALONG * sigma)
+            .into_iter()
+            .map(|(k, d)| (&self.creases[k], d))
+            .map(|(c, d)| (c, c.line_distance(p), d))
+            .filter(|&(_, l, _)| l <= FOLD_CREASE_NEAR * sigma)
+            .min_by(|a, b| a.1.total_cmp(&b.1).then(a.2.total_cmp(&b.2)))?
+            .0;
+        // The near face: the one the point's normal reads.
+        let near = usize::from(dot(n, c.faces[1].0).abs() > dot(n, c.faces[0].0).abs());
+        let sides: Vec<usize> = nb.iter().map(|&(j, _)| c.side_of(rp[j])).collect();
+        let group = |s: usize| -> Vec<[f64; 3]> {
+            nb.iter()
+                .zip(&sides)
+                .filter(|&(_, &side)| side == s)
+                .map(|(&(j, _), _)| rp[j])
+                .collect()
+        };
+        let plane = (c.pos, c.faces[near].0);
+        let far = group(1 - near);
+        if !stands_off(&far, &group(near), plane)
+            || !lies_on(&far, (c.pos, c.faces[1 - near].0), plane)
+        {
+            return None;
+        }
+        let fold = Fold::at(c, near);
+        let pts = nb
+            .iter()
+            .zip(&sides)
+            .map(|(&(j, _), &s)| if s == near { rp[j] } else { fold.apply(rp[j]) })
+            .collect();
+        Some((plane.1, pts))
+    }
+}
+
+/// The far face's points rise off the near face's plane `pa` (a point,
+/// unit normal) well beyond the near points' own spread: the
+/// [`STAND_OFF_QUANTILE`] of their heights exceeds [`STAND_OFF`] times
+/// the near points' RMS height. Two layers of one thin body (a slab fitted
+/// as one medial sheet, its rim and a tile's cut through it) read the same
+/// spread on both sides; a knife edge's far face rises to about σ·sin of
+/// the angle between the faces.
+fn stands_off(far: &[[f64; 3]], near: &[[f64; 3]], pa: ([f64; 3], [f64; 3])) -> bool {
+    if far.is_empty() || near.len() < STAND_OFF_MIN_NEAR {
+        return false;
+    }
+    let h = |q: [f64; 3]| dot(sub(q, pa.0), pa.1).abs();
+    let rms = (near.iter().map(|&q| h(q) * h(q)).sum::<f64>() / near.len() as f64).sqrt();
+    let mut far_h: Vec<f64> = far.iter().map(|&q| h(q)).collect();
+    far_h.sort_by(f64::total_cmp);
+    let k = ((far_h.len() - 1) as f64 * STAND_OFF_QUANTILE).round() as usize;
+    far_h[k] > STAND_OFF * rms
+}
+
+/// The far face's points lie on its own plane `pb`, well apart from the
+/// near plane `pa`: their RMS distance to `pa` exceeds [`LIES_ON`] times
+/// their RMS distance to `pb`. Along a noisy open border a patch at the
+/// rim tilts and pairs with its neighbour in a false crease: the points
+/// split off as its face are the one surface's, no nearer its plane than
+/// the other's.
+fn lies_on(far: &[[f64; 3]], pb: ([f64; 3], [f64; 3]), pa: ([f64; 3], [f64; 3])) -> bool {
+    let rms = |pl: ([f64; 3], [f64; 3])| {
+        let s: f64 = far.iter().map(|&q| dot(sub(q, pl.0), pl.1).powi(2)).sum();
+        (s / far.len().max(1) as f64).sqrt()
+    };
+    rms(pa) > LIES_ON * rms(pb)
+}
+
+/// See [`lies_on`].
+const LIES_ON: f64 = 2.0;
+
+/// See [`stands_off`].
+const STAND_OFF_QUANTILE: f64 = 0.9;
+const STAND_OFF: f64 = 2.0;
+/// The near face's spread is read from this many of its points on.
+const STAND_OFF_MIN_NEAR: usize = 6;
+/// Bit s set when a point of `pts` falls in sector s of `cones` equal
+/// angular sectors around `n` at `p` (the tangent-plane projection).
+fn filled_sectors(
+    p: [f64; 3],
+    n: [f64; 3],
+    pts: impl Iterator<Item = [f64; 3]>,
+    cones: usize,
+) -> u64 {
+    let u = orthogonal(n);
+    let v = cross(n, u);
+    let width = std::f64::consts::TAU / cones as f64;
+    let mut filled = 0u64;
+    for q in pts {
+        let d = sub(q, p);
+        let (x, y) = (dot(d, u), dot(d, v));
+        if x == 0.0 && y == 0.0 {
+            continue;
+        }
+        let a = y.atan2(x) + std::f64::consts::PI;
+        let s = ((a / width) as usize).min(cones - 1);
+        filled |= 1 << s;
+    }
+    filled
 }
 
 /// Border candidates among `test` (point ids), counting neighbours among
@@ -105,10 +394,14 @@ pub fn border_candidates_among(
     normals: &[[f64; 3]],
     sigma: f64,
     cfg: &BorderConfig,
-    frame_origin: [f64; 3],
-    test: &[u32],
-    context: &[u32],
+    among: &Among,
 ) -> Vec<BorderCandidate> {
+    let Among {
+        test,
+        context,
+        frame_origin,
+        folds,
+    } = *among;
     if points.is_empty() || normals.len() != points.len() || !positive(sigma) || cfg.cones < 3 {
         return Vec::new();
     }
@@ -142,23 +435,27 @@ pub fn border_candidates_among(
             let n = normalize(normals[i as usize])?;
             let u = orthogonal(n);
             let v = cross(n, u);
-            let mut filled = 0u64;
-            let mut centroid = [0.0; 3];
             let nb = index.within(&p, sigma);
-            for &(j, _) in &nb {
-                centroid = add(centroid, rp[j]);
-                let d = sub(rp[j], p);
-                let (x, y) = (dot(d, u), dot(d, v));
-                if x == 0.0 && y == 0.0 {
-                    continue;
-                }
-                let a = y.atan2(x) + std::f64::consts::PI;
-                let s = ((a / width) as usize).min(cones - 1);
-                filled |= 1 << s;
-            }
+            let filled = filled_sectors(p, n, nb.iter().map(|&(j, _)| rp[j]), cones);
             let empty = cones - filled.count_ones() as usize;
             if empty < cfg.empty_cones {
                 return None;
+            }
+            // Across a crease sharper than a right angle the other face
+            // leans over this one and its points project back onto this
+            // side, so the sectors beyond the crease read empty. Unfolded
+            // about the crease into this patch's plane they fill them, as
+            // the surface does; a point is a candidate only if it reads
+            // empty both ways, so a misjudged fold cannot add one.
+            if let Some((own, pts)) = folds.and_then(|f| f.unfolded(p, n, &nb, &rp, sigma)) {
+                let refilled = filled_sectors(p, own, pts.into_iter(), cones);
+                if cones - (refilled.count_ones() as usize) < cfg.empty_cones {
+                    return None;
+                }
+            }
+            let mut centroid = [0.0; 3];
+            for &(j, _) in &nb {
+                centroid = add(centroid, rp[j]);
             }
             // Outward: the sum of the empty sectors' bisectors.
             let mut o = [0.0; 3];
@@ -262,10 +559,13 @@ pub fn suspect_patches(graph: &PatchGraph) -> Vec<bool> {
 /// patches (see [`suspect_patches`]) are tested, with neighbours from the
 /// patches around them, and border points are moved onto the LSF of their
 /// nearest patch. Much faster than [`borders`] on large tiles: interior
-/// patches, the vast majority, are skipped.
+/// patches, the vast majority, are skipped. `creases` are the graph's
+/// crease pair points ([`crate::feature::crease_pair_points`]), where
+/// faces are unfolded for the cone test (see [`Folds`]).
 pub fn borders_in_graph(
     graph: &PatchGraph,
     points: &[[f64; 3]],
+    creases: &[PairPoint],
     cfg: &BorderConfig,
     fcfg: &FeatureConfig,
 ) -> Vec<Polyline> {
@@ -296,15 +596,14 @@ pub fn borders_in_graph(
     }
     test.sort_unstable();
     context.sort_unstable();
-    let cand = border_candidates_among(
-        points,
-        &graph.point_normals,
-        sigma,
-        cfg,
-        graph.frame_origin,
-        &test,
-        &context,
-    );
+    let folds = Folds::of_graph(graph, creases, fcfg.linear_lsf);
+    let among = Among {
+        test: &test,
+        context: &context,
+        frame_origin: graph.frame_origin,
+        folds: Some(&folds),
+    };
+    let cand = border_candidates_among(points, &graph.point_normals, sigma, cfg, &among);
     let onto_lsf = |p: [f64; 3]| -> [f64; 3] {
         match index.nearest(&p) {
             Some((k, _)) => {

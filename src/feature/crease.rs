@@ -108,7 +108,7 @@ impl<'a> Surface<'a> {
     }
 
     /// (surface point, unit normal) for `x`, as [`Patch::project`].
-    fn project(&self, x: [f64; 3]) -> ([f64; 3], [f64; 3]) {
+    pub(crate) fn project(&self, x: [f64; 3]) -> ([f64; 3], [f64; 3]) {
         match *self {
             Surface::Quadratic(p) => p.project(x),
             Surface::Plane { point, normal } => {

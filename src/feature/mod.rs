@@ -59,8 +59,12 @@ const COVERED_FRACTION: f64 = 0.8;
 /// Crease lines and corners of a patch graph. `points` are the tile points the
 /// graph was built from (patch point indices refer to them).
 pub fn creases(graph: &PatchGraph, points: &[[f64; 3]], cfg: &FeatureConfig) -> FeatureSet {
-    let sigma = graph.sigma;
-    let fp = crease_points(graph, points, cfg);
+    creases_from(&crease_points(graph, points, cfg), graph.sigma, cfg)
+}
+
+/// Crease lines and corners traced from crease feature points `fp`
+/// ([`crease_points`]) of a graph of patch spacing `sigma`.
+pub fn creases_from(fp: &[FeaturePoint], sigma: f64, cfg: &FeatureConfig) -> FeatureSet {
     let cos_max = cfg.max_tangent_angle.to_radians().cos();
     let params = TraceParams {
         step: TRACE_STEP * sigma,
@@ -73,7 +77,7 @@ pub fn creases(graph: &PatchGraph, points: &[[f64; 3]], cfg: &FeatureConfig) -> 
     // Lines sharing a corner may stop short of it or run past it by up to
     // the pair distance (see `corner::Reach`).
     let reach = corner::Reach::new(cfg.corner_merge * sigma, cfg.pair_distance * sigma, cos_max);
-    let mut traced = trace(&fp, &params);
+    let mut traced = trace(fp, &params);
     // A duplicate runs along the line it duplicates: only points whose
     // direction agrees with the longer line's count. A short crease meeting
     // two longer ones at its ends (a riser's 1.8σ edge against a wall,
@@ -138,9 +142,13 @@ pub fn extract(
     fcfg: &FeatureConfig,
     bcfg: &BorderConfig,
 ) -> FeatureSet {
-    let mut fs = creases(graph, points, fcfg);
-    fs.lines
-        .extend(border::borders_in_graph(graph, points, bcfg, fcfg));
+    // The border test unfolds faces across creases where crease points
+    // are, traced into a line or not (a knife edge's line has gaps).
+    let pairs = crease_pair_points(graph, points, fcfg);
+    let fp: Vec<FeaturePoint> = pairs.iter().map(|p| p.point).collect();
+    let mut fs = creases_from(&fp, graph.sigma, fcfg);
+    let borders = border::borders_in_graph(graph, points, &pairs, bcfg, fcfg);
+    fs.lines.extend(borders);
     junction::attach_crease_ends(
         &mut fs.lines,
         &mut fs.corners,
