@@ -238,6 +238,34 @@ fn hint_keeps_projection_on_its_own_sheet() {
     );
 }
 
+/// The front's orientation guards read the patch frames' orientation
+/// (`Surface::oriented`). The graph orients its frames along a spanning
+/// tree, and one tree edge of the wrong sign leaves a patch turned against
+/// every neighbour it has; the surface reads such a frame turned back.
+#[test]
+fn a_frame_turned_against_all_its_neighbours_is_read_turned_back() {
+    let centers = fibonacci(400);
+    let turned = |i: usize| i % 37 == 5;
+    let normals: Vec<[f64; 3]> = centers
+        .iter()
+        .enumerate()
+        .map(|(i, &c)| if turned(i) { [-c[0], -c[1], -c[2]] } else { c })
+        .collect();
+    let sigma = (4.0 * std::f64::consts::PI / 400.0).sqrt();
+    let g = graph(&centers, &normals, &fibonacci(40_000), sigma, |_, _| true);
+    assert_eq!((0..400).filter(|&i| turned(i)).count(), 11);
+    let s = PatchSurface::new(&g);
+    for (i, &c) in centers.iter().enumerate() {
+        let (comp, n) = s.oriented(i as u32).expect("a patch graph is oriented");
+        assert_eq!(comp, 0);
+        assert!(
+            dot(n, c) > 0.99,
+            "patch {i} (turned: {}) reads {n:?}",
+            turned(i)
+        );
+    }
+}
+
 #[test]
 fn mesher_on_the_sphere_patch_graph() {
     let g = sphere_graph();

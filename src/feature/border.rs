@@ -226,17 +226,21 @@ impl Crease {
         })
     }
 
+    /// The component of `q − pos` across the crease's line.
+    fn across(&self, q: [f64; 3]) -> [f64; 3] {
+        let r = sub(q, self.pos);
+        sub(r, scale(self.along, dot(r, self.along)))
+    }
+
     /// Distance of `q` from the crease's line.
     fn line_distance(&self, q: [f64; 3]) -> f64 {
-        let r = sub(q, self.pos);
-        norm(sub(r, scale(self.along, dot(r, self.along))))
+        norm(self.across(q))
     }
 
     /// Which face (0 or 1) `q` lies nearer: its distance to each
     /// half-plane, across the line.
     fn side_of(&self, q: [f64; 3]) -> usize {
-        let r = sub(q, self.pos);
-        let r = sub(r, scale(self.along, dot(r, self.along)));
+        let r = self.across(q);
         let d = |(n, w): ([f64; 3], [f64; 3])| {
             if dot(r, w) > 0.0 {
                 dot(r, n).abs()
@@ -269,8 +273,9 @@ impl Folds {
     /// The σ-ball `nb` (positions `rp`) of a point at `p` of unit normal
     /// `n`, with the far face of the nearest sharp crease within
     /// [`FOLD_CREASE_NEAR`]·σ unfolded into the near face's plane, and that
-    /// plane's normal; `None` when no crease is near or its far face does
-    /// not stand off the near one ([`stands_off`]).
+    /// plane's normal; `None` when no crease is near, or its far face does
+    /// not stand off the near one ([`stands_off`]), or the far face's
+    /// points do not lie on a plane of their own ([`lies_on`]).
     fn unfolded(
         &self,
         p: [f64; 3],

@@ -908,6 +908,17 @@ impl<'s> Mesher<'s> {
             self.refuse(lvl, "apex against orientation");
             return false;
         }
+        // Where two sheets face apart closer than the projection's reach
+        // (a wall about σ thick, the tip of an acute wedge whose crease
+        // went unseen) the apex can project onto the opposite sheet, whose
+        // frame normal is then turned to match the front, and every later
+        // test passes because the sheets are nearly parallel: the sheet
+        // grown from there faces inward (the CAD set's sharp_sphere: one
+        // such apex roots 7.5 % of the area inside out, 9 % in all).
+        if self.swaps_orientation(ed.piece, ed.n, piece, np) {
+            self.refuse(lvl, "apex swaps orientation");
+            return false;
+        }
         if dist(p, p0) > 0.5 * self.rho {
             // The surface is not where the front expects it.
             self.refuse(lvl, "projection far");
@@ -1083,6 +1094,26 @@ impl<'s> Mesher<'s> {
         };
         let d = dot(n, f);
         d.abs() > 0.5 && (d > 0.0) != agree
+    }
+
+    /// True when the front, with normal `na` on piece `pa` and `nb` on
+    /// `pb`, relates to the two pieces' oriented normals differently
+    /// (both clearly, within 60° of the axis, on one component): the step
+    /// from `pa` to `pb` turns the front over against the surface's own
+    /// orientation, as it does onto the opposite sheet of a thin wall.
+    /// Relative, so a front that entered a region of wrongly oriented
+    /// frames (the component's orientation is propagated, not known) still
+    /// grows through it.
+    fn swaps_orientation(&self, pa: u32, na: V3, pb: u32, nb: V3) -> bool {
+        if pa == NONE || pb == NONE {
+            return false;
+        }
+        let (Some((ca, fa)), Some((cb, fb))) = (self.surf.oriented(pa), self.surf.oriented(pb))
+        else {
+            return false;
+        };
+        let (da, db) = (dot(na, fa), dot(nb, fb));
+        ca == cb && da.abs() > 0.5 && db.abs() > 0.5 && (da > 0.0) != (db > 0.0)
     }
 
     fn refuse(&mut self, lvl: usize, why: &'static str) {
