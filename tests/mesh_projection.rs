@@ -641,3 +641,59 @@ fn a_seam_curve_is_traced_where_the_projection_drifts_along_it() {
     let set = trace_one(&g, at, (lo, hi), rho);
     assert_one_curve_over(&set, at, (lo, hi), 0.2 * rho, rho);
 }
+
+/// An acute wedge whose tip no feature line marks (its crease went
+/// unseen): sheets A (z = x·tan 10°) and B (z = −x·tan 10°) for x ≥ 0,
+/// frames oriented outward, and near the tip, where the sheets are closer
+/// than σ, topology edges between them (patches straddling a thin wall do
+/// the same). The front grown on one sheet reaches the tip, where an apex
+/// can project onto the other sheet; the projection turns that sheet's
+/// normal to match the front, so a sheet grown from there faces inward.
+/// Every face must face out of the wedge.
+#[test]
+fn the_front_does_not_step_onto_the_opposite_sheet_of_an_acute_wedge() {
+    let sigma = 0.1;
+    let t = 10f64.to_radians().tan();
+    let na = unit([-t, 0.0, 1.0]);
+    let nb = unit([-t, 0.0, -1.0]);
+    let (mut centers, mut normals, mut samples) = (Vec::new(), Vec::new(), Vec::new());
+    for (sgn, n) in [(1.0, na), (-1.0, nb)] {
+        for i in 0..10 {
+            for j in 0..10 {
+                let x = (i as f64 + 0.5) * sigma;
+                centers.push([x, j as f64 * sigma, sgn * x * t]);
+                normals.push(n);
+            }
+        }
+        for i in 0..=100 {
+            for j in 0..100 {
+                let x = i as f64 * 0.01;
+                samples.push([x, j as f64 * 0.01 - 0.05, sgn * x * t]);
+            }
+        }
+    }
+    let g = graph(&centers, &normals, &samples, sigma, |_, _| true);
+    let s = PatchSurface::new(&g);
+    let f = FeatureSet::default();
+    let seeds = seeds_from_patch_graph(&g, &f, 0.04);
+    let r = triangulate(&s, &f, &seeds, &MeshOptions::new(0.04), &Silent).expect("mesh");
+    let m = &r.mesh;
+    let (mut inward, mut total) = (0.0, 0.0);
+    for face in &m.faces {
+        let [a, b, c] = face.map(|v| m.vertices[v as usize]);
+        let nf = cross(
+            [b[0] - a[0], b[1] - a[1], b[2] - a[2]],
+            [c[0] - a[0], c[1] - a[1], c[2] - a[2]],
+        );
+        let z = (a[2] + b[2] + c[2]) / 3.0;
+        let area = 0.5 * norm(nf);
+        total += area;
+        if dot(nf, if z >= 0.0 { na } else { nb }) < 0.0 {
+            inward += area;
+        }
+    }
+    eprintln!("{:?} inward {inward:.4} of {total:.4}", r.stats);
+    // Each sheet is 1.02 × 1.0; the front leaves a band at the tip.
+    assert!(total > 1.2, "both sheets meshed: area {total}");
+    assert!(inward < 0.01 * total, "inward area {inward} of {total}");
+}
