@@ -647,9 +647,13 @@ fn a_seam_curve_is_traced_where_the_projection_drifts_along_it() {
 /// frames oriented outward, and near the tip, where the sheets are closer
 /// than σ, topology edges between them (patches straddling a thin wall do
 /// the same). The front grown on one sheet reaches the tip, where an apex
-/// can project onto the other sheet; the projection turns that sheet's
-/// normal to match the front, so a sheet grown from there faces inward.
-/// Every face must face out of the wedge.
+/// can project onto patches whose frames face the other way (near the
+/// tip they are fitted to both sheets' samples), and the projection
+/// turns their normal to match the front. Without the refusal the front
+/// grows on there, into a band facing like A below the mid-plane (most of
+/// the 6 % inward area it then leaves). Every face must face out of the
+/// wedge. (This is a guard for the refusal, not a replay of the CAD set's
+/// sharp_sphere, where each sheet's patches lie on that sheet.)
 #[test]
 fn the_front_does_not_step_onto_the_opposite_sheet_of_an_acute_wedge() {
     let sigma = 0.1;
