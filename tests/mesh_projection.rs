@@ -645,15 +645,14 @@ fn a_seam_curve_is_traced_where_the_projection_drifts_along_it() {
 /// An acute wedge whose tip no feature line marks (its crease went
 /// unseen): sheets A (z = x·tan 10°) and B (z = −x·tan 10°) for x ≥ 0,
 /// frames oriented outward, and near the tip, where the sheets are closer
-/// than σ, topology edges between them (patches straddling a thin wall do
-/// the same). The front grown on one sheet reaches the tip, where an apex
-/// can project onto patches whose frames face the other way (near the
-/// tip they are fitted to both sheets' samples), and the projection
-/// turns their normal to match the front. Without the refusal the front
-/// grows on there, into a band facing like A below the mid-plane (most of
-/// the 6 % inward area it then leaves). Every face must face out of the
-/// wedge. (This is a guard for the refusal, not a replay of the CAD set's
-/// sharp_sphere, where each sheet's patches lie on that sheet.)
+/// than σ, topology edges between them (as the two faces of a wall
+/// thinner than σ get). The mesher's view of the graph must not join the
+/// sheets (their frames face apart), must keep every edge within a sheet,
+/// and every face off the tip must face out of the wedge. Faces nearer
+/// the mid-plane than either sheet are not counted: there the patches fit
+/// both sheets' samples and no sheet can be told (without the cut and the
+/// refusal such a band, facing like A below the mid-plane, is most of
+/// the inward area, 6 % of the wedge).
 #[test]
 fn the_front_does_not_step_onto_the_opposite_sheet_of_an_acute_wedge() {
     let sigma = 0.1;
@@ -678,6 +677,21 @@ fn the_front_does_not_step_onto_the_opposite_sheet_of_an_acute_wedge() {
     }
     let g = graph(&centers, &normals, &samples, sigma, |_, _| true);
     let s = PatchSurface::new(&g);
+    // Near the tip the graph joins the sheets; the mesher's view does not.
+    let across = (0..100u32)
+        .flat_map(|a| (100..200u32).map(move |b| (a, b)))
+        .filter(|&(a, b)| g.connected(a, b))
+        .count();
+    assert!(across > 0, "the wedge's graph joins its sheets");
+    for a in 0..200u32 {
+        for b in 0..200u32 {
+            let same = (a < 100) == (b < 100);
+            assert!(same || !s.connected(a, b), "{a} and {b} on opposite sheets");
+            if same && g.connected(a, b) {
+                assert!(s.connected(a, b), "{a} and {b} on one sheet");
+            }
+        }
+    }
     let f = FeatureSet::default();
     let seeds = seeds_from_patch_graph(&g, &f, 0.04);
     let r = triangulate(&s, &f, &seeds, &MeshOptions::new(0.04), &Silent).expect("mesh");
@@ -690,9 +704,15 @@ fn the_front_does_not_step_onto_the_opposite_sheet_of_an_acute_wedge() {
             [c[0] - a[0], c[1] - a[1], c[2] - a[2]],
         );
         let z = (a[2] + b[2] + c[2]) / 3.0;
+        let x = (a[0] + b[0] + c[0]) / 3.0;
         let area = 0.5 * norm(nf);
         total += area;
-        if dot(nf, if z >= 0.0 { na } else { nb }) < 0.0 {
+        // Nearer the mid-plane than either sheet: the tip, where patches
+        // fit both sheets' points and no sheet can be told.
+        if z.abs() < 0.5 * x * t {
+            continue;
+        }
+        if dot(nf, if z > 0.0 { na } else { nb }) < 0.0 {
             inward += area;
         }
     }

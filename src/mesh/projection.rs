@@ -46,7 +46,10 @@ pub struct PatchSurface<'a> {
     iterations: usize,
     support: f64,
     bounds: Bounds3,
-    /// Connected component of the topology graph per patch (see
+    /// The topology graph as the mesher sees it: the graph's, less the
+    /// edges between opposite sheets ([`sheet_adjacency`]).
+    adjacency: Vec<Vec<u32>>,
+    /// Connected component of `adjacency` per patch (see
     /// [`Surface::oriented`]).
     component: Vec<u32>,
     /// Per patch whether [`Surface::oriented`] reads its frame normal
@@ -79,6 +82,8 @@ impl<'a> PatchSurface<'a> {
                 bounds.max[i] += graph.sigma;
             }
         }
+        let flip = consistent_flips(graph);
+        let adjacency = sheet_adjacency(graph, &flip);
         PatchSurface {
             graph,
             index: KdIndex::new(&centers),
@@ -88,8 +93,9 @@ impl<'a> PatchSurface<'a> {
             iterations: iterations.max(1),
             support: SUPPORT * graph.sigma,
             bounds,
-            component: components(graph),
-            flip: consistent_flips(graph),
+            component: components(&graph.adjacency),
+            adjacency,
+            flip,
         }
     }
 
@@ -103,7 +109,7 @@ impl<'a> PatchSurface<'a> {
         // Greedy descent; bounded so a pathological graph cannot spin.
         for _ in 0..256 {
             let mut best = (cur, dc);
-            for &q in &self.graph.adjacency[cur as usize] {
+            for &q in &self.adjacency[cur as usize] {
                 let d = dist(x, self.centers[q as usize]);
                 if d < best.1 || (d == best.1 && q < best.0) {
                     best = (q, d);
@@ -151,7 +157,7 @@ impl<'a> PatchSurface<'a> {
         }
         let r2 = (ACROSS_SUPPORT * self.graph.sigma).powi(2);
         let (mut below, mut above) = (Vec::new(), Vec::new());
-        for q in std::iter::once(prim).chain(self.graph.adjacency[prim as usize].iter().copied()) {
+        for q in std::iter::once(prim).chain(self.adjacency[prim as usize].iter().copied()) {
             let c = self.centers[q as usize];
             if super::vec3::dist2(x, c) <= r2 {
                 if c[axis] < at {
@@ -233,7 +239,7 @@ impl<'a> PatchSurface<'a> {
     fn supported(&self, x: V3, prim: u32) -> bool {
         let s2 = self.support * self.support;
         std::iter::once(prim)
-            .chain(self.graph.adjacency[prim as usize].iter().copied())
+            .chain(self.adjacency[prim as usize].iter().copied())
             .any(|q| super::vec3::dist2(x, self.centers[q as usize]) <= s2)
     }
 }
@@ -246,9 +252,10 @@ impl Surface for PatchSurface<'_> {
 
     fn connected(&self, a: u32, b: u32) -> bool {
         a == b
-            || ((a as usize) < self.graph.adjacency.len()
-                && (b as usize) < self.graph.adjacency.len()
-                && self.graph.connected(a, b))
+            || self
+                .adjacency
+                .get(a as usize)
+                .is_some_and(|n| n.binary_search(&b).is_ok())
     }
 
     fn bounds(&self) -> Bounds3 {
@@ -296,7 +303,7 @@ impl Surface for PatchSurface<'_> {
     /// neighbourhood's centres all lie outside.
     fn data_side(&self, piece: u32, m: V3, n: V3) -> Option<f64> {
         let r2 = (SIDE_RADIUS * self.graph.sigma).powi(2);
-        let adj = self.graph.adjacency.get(piece as usize)?;
+        let adj = self.adjacency.get(piece as usize)?;
         let (mut sum, mut k) = (0.0, 0usize);
         for q in std::iter::once(piece).chain(adj.iter().copied()) {
             let c = self.centers[q as usize];
@@ -379,10 +386,51 @@ fn consistent_flips(graph: &PatchGraph) -> Vec<bool> {
 /// parts and the judge's terrain the sweeps settle after 2–8.
 const CONSISTENT_SWEEPS: usize = 10;
 
-/// Connected component id per patch of the topology graph, numbered in
-/// order of their lowest patch index.
-fn components(graph: &PatchGraph) -> Vec<u32> {
-    let n = graph.patches.len();
+/// The graph's topology edges less those whose two frames, read after
+/// [`consistent_flips`], point apart by more than 120°
+/// ([`OPPOSITE_SHEET_COS`]). No sheet turns that far between patches σ
+/// apart (a crease that sharp has no topology edge across it), but the
+/// two sheets of a wall thinner than σ are neighbours, and the sweep
+/// cannot separate them: facing apart across a wall is what a closed
+/// thin object looks like ([`orientation_agreement`] calls it
+/// consistent). Joined, the projection walks from one sheet onto the
+/// other and the front follows, inside out. On the CAD set's
+/// sharp_sphere 290 edges join opposite sheets of the true surface; this
+/// cuts 293, 273 of them among those (featuretype 361, 271 of 352;
+/// fandisk 1 of 1). Lists stay sorted.
+fn sheet_adjacency(graph: &PatchGraph, flip: &[bool]) -> Vec<Vec<u32>> {
+    let k = graph.patches.len();
+    let normal = |i: usize| {
+        let n = graph.patches[i].frame.n;
+        if flip.get(i).copied().unwrap_or(false) {
+            scale(n, -1.0)
+        } else {
+            n
+        }
+    };
+    (0..k)
+        .map(|i| {
+            let ni = normal(i);
+            graph
+                .adjacency
+                .get(i)
+                .map_or(&[][..], |a| &a[..])
+                .iter()
+                .copied()
+                .filter(|&j| (j as usize) < k && dot(ni, normal(j as usize)) >= OPPOSITE_SHEET_COS)
+                .collect()
+        })
+        .collect()
+}
+
+/// Topology neighbours whose oriented frames meet at a cosine below this
+/// lie on opposite sheets (see [`sheet_adjacency`]).
+const OPPOSITE_SHEET_COS: f64 = -0.5;
+
+/// Connected component id per patch of `adjacency`, numbered in order of
+/// their lowest patch index.
+fn components(adjacency: &[Vec<u32>]) -> Vec<u32> {
+    let n = adjacency.len();
     let mut comp = vec![u32::MAX; n];
     let mut next = 0u32;
     let mut stack = Vec::new();
@@ -393,7 +441,7 @@ fn components(graph: &PatchGraph) -> Vec<u32> {
         comp[s] = next;
         stack.push(s as u32);
         while let Some(p) = stack.pop() {
-            for &q in graph.adjacency.get(p as usize).map_or(&[][..], |a| &a[..]) {
+            for &q in adjacency.get(p as usize).map_or(&[][..], |a| &a[..]) {
                 if (q as usize) < n && comp[q as usize] == u32::MAX {
                     comp[q as usize] = next;
                     stack.push(q);
@@ -453,7 +501,7 @@ pub fn seeds_from_patch_graph(
     let far = |c: V3| -> bool { feature_distance(c) >= 2.0 * edge_length };
 
     // Components, members in index order (the first is the lowest).
-    let comp = components(graph);
+    let comp = components(&graph.adjacency);
     let mut comps: Vec<Vec<u32>> = Vec::new();
     for (p, &c) in comp.iter().enumerate() {
         if c as usize == comps.len() {
