@@ -49,7 +49,9 @@ pub struct PatchSurface<'a> {
     /// The topology graph as the mesher sees it: the graph's, less the
     /// edges between opposite sheets ([`sheet_adjacency`]).
     adjacency: Vec<Vec<u32>>,
-    /// Connected component of `adjacency` per patch (see
+    /// Connected component of the graph's topology (not of `adjacency`:
+    /// the two sheets of a thin wall stay one component, so the front's
+    /// orientation on one is still related to the other's) per patch (see
     /// [`Surface::oriented`]).
     component: Vec<u32>,
     /// Per patch whether [`Surface::oriented`] reads its frame normal
@@ -264,9 +266,7 @@ impl Surface for PatchSurface<'_> {
 
     fn oriented(&self, piece: u32) -> Option<(u32, [f64; 3])> {
         let c = *self.component.get(piece as usize)?;
-        let n = self.graph.patches[piece as usize].frame.n;
-        let flip = self.flip.get(piece as usize).copied().unwrap_or(false);
-        Some((c, if flip { scale(n, -1.0) } else { n }))
+        Some((c, oriented_normal(self.graph, &self.flip, piece as usize)))
     }
 
     /// √(r² − s²) for the patch's residual r and the graph's noise s: two
@@ -400,14 +400,7 @@ const CONSISTENT_SWEEPS: usize = 10;
 /// fandisk 1 of 1). Lists stay sorted.
 fn sheet_adjacency(graph: &PatchGraph, flip: &[bool]) -> Vec<Vec<u32>> {
     let k = graph.patches.len();
-    let normal = |i: usize| {
-        let n = graph.patches[i].frame.n;
-        if flip.get(i).copied().unwrap_or(false) {
-            scale(n, -1.0)
-        } else {
-            n
-        }
-    };
+    let normal = |i: usize| oriented_normal(graph, flip, i);
     (0..k)
         .map(|i| {
             let ni = normal(i);
@@ -421,6 +414,17 @@ fn sheet_adjacency(graph: &PatchGraph, flip: &[bool]) -> Vec<Vec<u32>> {
                 .collect()
         })
         .collect()
+}
+
+/// Patch `i`'s frame normal, negated where [`consistent_flips`] says.
+/// `i` must be a patch index.
+fn oriented_normal(graph: &PatchGraph, flip: &[bool], i: usize) -> [f64; 3] {
+    let n = graph.patches[i].frame.n;
+    if flip.get(i).copied().unwrap_or(false) {
+        scale(n, -1.0)
+    } else {
+        n
+    }
 }
 
 /// Topology neighbours whose oriented frames meet at a cosine below this
