@@ -194,6 +194,42 @@ fn thin_slab_faces_are_not_joined_and_point_outward() {
     );
 }
 
+/// A slab 8 cm thick at σ = 0.1 (0.8σ, 40 noise levels): the stacked
+/// test removes the edges between top and bottom patches lying over each
+/// other, and the edges left between the faces (24 of 1075) join
+/// patches 2σ apart along the slab, where the chord reads the faces'
+/// facing apart as a flip. Every face patch must still point outward:
+/// the patches lying over each other relate the two faces as facing
+/// apart. Without that relation 82 of 170 are inward.
+#[test]
+fn a_slab_thinner_than_sigma_has_both_faces_outward() {
+    let (pts, truth) = box_points(30_000, [1.2, 1.2, 0.08], 0.002, 5);
+    let mut cfg = Config::default();
+    cfg.patch.sigma = Length::Value(0.1);
+    let (g, _) = init(&pts, [0.0; 3], &cfg, &Silent).expect("init");
+    let d = outward_dots(&g, &truth);
+    let top = g
+        .patches
+        .iter()
+        .filter(|p| p.points.iter().all(|&i| truth[i as usize][2] > 0.5))
+        .count();
+    let bottom = g
+        .patches
+        .iter()
+        .filter(|p| p.points.iter().all(|&i| truth[i as usize][2] < -0.5))
+        .count();
+    let inward = d.iter().filter(|&&x| x < 0.0).count();
+    eprintln!(
+        "slab 0.08: {inward} of {} face patches inward ({top} top, {bottom} bottom)",
+        d.len()
+    );
+    assert!(
+        top > 50 && bottom > 50,
+        "{top} top, {bottom} bottom patches"
+    );
+    assert_eq!(inward, 0, "{inward} of {} face patches inward", d.len());
+}
+
 /// The project's stairs at the judge's sampling (200 000 points, 0.2 %
 /// noise): every patch on a face points outward after initialisation and
 /// after the whole build (segmentation orients sub-patches like their

@@ -429,9 +429,9 @@ pub fn stacked(a: &Frame, b: &Frame) -> bool {
 
 /// Removes the edges between stacked patches (see [`stacked`]) from the
 /// distance graph; patches with fewer than [`STACKED_MIN_POINTS`] points
-/// keep theirs. Returns the number of edges removed. Symmetric: each pair
-/// is decided once, from the lower index.
-pub fn prune_stacked(adj: &mut [Vec<u32>], frames: &[Frame], sizes: &[usize]) -> usize {
+/// keep theirs. Returns the pairs removed, lower index first. Symmetric:
+/// each pair is decided once, from the lower index.
+pub fn prune_stacked(adj: &mut [Vec<u32>], frames: &[Frame], sizes: &[usize]) -> Vec<(u32, u32)> {
     let drop: Vec<(u32, u32)> = adj
         .par_iter()
         .enumerate()
@@ -451,7 +451,53 @@ pub fn prune_stacked(adj: &mut [Vec<u32>], frames: &[Frame], sizes: &[usize]) ->
         adj[k as usize].retain(|&x| x != j);
         adj[j as usize].retain(|&x| x != k);
     }
-    drop.len()
+    drop
+}
+
+/// Of the stacked pairs `pairs`, those lying over each other rather than
+/// side by side: the in-plane distance between their origins, in either
+/// frame, below half the sum of their reaches (`reach`: the RMS in-plane
+/// distance of a patch's points from its origin, [`plane_reach`]). The
+/// faces of a thin wall have a patch across for every patch; the treads
+/// of a step, stacked too, lie side by side, a reach or two apart
+/// in-plane, and keep no relation (their frames agree rather than face
+/// apart). Per patch, sorted.
+pub fn facing_pairs(pairs: &[(u32, u32)], frames: &[Frame], reach: &[f64]) -> Vec<Vec<u32>> {
+    let mut facing = vec![Vec::new(); frames.len()];
+    for &(k, j) in pairs {
+        let (a, b) = (&frames[k as usize], &frames[j as usize]);
+        let d = [
+            b.origin[0] - a.origin[0],
+            b.origin[1] - a.origin[1],
+            b.origin[2] - a.origin[2],
+        ];
+        let in_plane = |n: [f64; 3]| (dot(d, d) - dot(d, n) * dot(d, n)).max(0.0).sqrt();
+        let r = 0.5 * (reach[k as usize] + reach[j as usize]);
+        if in_plane(a.n).max(in_plane(b.n)) < r {
+            facing[k as usize].push(j);
+            facing[j as usize].push(k);
+        }
+    }
+    for l in &mut facing {
+        l.sort_unstable();
+    }
+    facing
+}
+
+/// RMS in-plane distance of `pts` from the origin of `f`.
+pub fn plane_reach(f: &Frame, pts: impl ExactSizeIterator<Item = [f64; 3]>) -> f64 {
+    let n = pts.len();
+    if n == 0 {
+        return 0.0;
+    }
+    let s: f64 = pts
+        .map(|p| {
+            let d = [p[0] - f.origin[0], p[1] - f.origin[1], p[2] - f.origin[2]];
+            let h = dot(d, f.n);
+            dot(d, d) - h * h
+        })
+        .sum();
+    (s.max(0.0) / n as f64).sqrt()
 }
 
 /// First and second moments of the points in one cell, about the cell's
@@ -617,7 +663,35 @@ pub fn orientation_agreement(na: [f64; 3], pa: [f64; 3], nb: [f64; 3], pb: [f64;
 /// are the patch positions the chords run between. Returns per patch
 /// whether its normal must be negated.
 pub fn orient(normals: &[[f64; 3]], centres: &[[f64; 3]], adj: &[Vec<u32>]) -> Vec<bool> {
+    orient_facing(normals, centres, adj, &vec![Vec::new(); adj.len()])
+}
+
+/// [`orient`], with `facing`: per patch, sorted, the patches of a sheet
+/// stacked over its own that it faces away from or toward (the two faces
+/// of a thin wall, see [`facing_pairs`]). They are no topology edges, but
+/// their relation is clear: the two frames point apart or toward each
+/// other, −n_a·n_b, whichever way the chord between them runs. They take
+/// part in the spanning tree and in the components. Without them the
+/// two faces of a wall thinner than σ are oriented alike: the stacked
+/// test removes the edges between patches across the wall, and the
+/// edges left between them run mostly along it, where
+/// [`orientation_agreement`] reads facing apart as a flip (a tube with a
+/// 9 cm wall at σ 0.11 m: 918 of 927 inner patches inward, the inner face
+/// meshed inside out and 64 loops left open).
+pub fn orient_facing(
+    normals: &[[f64; 3]],
+    centres: &[[f64; 3]],
+    adj: &[Vec<u32>],
+    facing: &[Vec<u32>],
+) -> Vec<bool> {
     let n = normals.len();
+    let relation = |k: usize, j: usize| {
+        if facing[k].binary_search(&(j as u32)).is_ok() {
+            -dot(normals[k], normals[j])
+        } else {
+            orientation_agreement(normals[k], centres[k], normals[j], centres[j])
+        }
+    };
     let mut flip = vec![false; n];
     let mut seen = vec![false; n];
     for root in 0..n {
@@ -628,12 +702,11 @@ pub fn orient(normals: &[[f64; 3]], centres: &[[f64; 3]], adj: &[Vec<u32>]) -> V
         seen[root] = true;
         let mut heap = BinaryHeap::new();
         let push = |heap: &mut BinaryHeap<HeapEdge>, k: u32, seen: &[bool]| {
-            for &j in &adj[k as usize] {
+            for &j in adj[k as usize].iter().chain(&facing[k as usize]) {
                 if !seen[j as usize] {
                     let (k, j) = (k as usize, j as usize);
                     heap.push(HeapEdge {
-                        w: orientation_agreement(normals[k], centres[k], normals[j], centres[j])
-                            .abs(),
+                        w: relation(k, j).abs(),
                         to: j as u32,
                         from: k as u32,
                     });
@@ -647,7 +720,7 @@ pub fn orient(normals: &[[f64; 3]], centres: &[[f64; 3]], adj: &[Vec<u32>]) -> V
             }
             seen[e.to as usize] = true;
             let (a, b) = (e.from as usize, e.to as usize);
-            let s = orientation_agreement(normals[a], centres[a], normals[b], centres[b]);
+            let s = relation(a, b);
             flip[e.to as usize] = flip[e.from as usize] ^ (s < 0.0);
             comp.push(e.to);
             push(&mut heap, e.to, &seen);
@@ -922,13 +995,20 @@ pub fn init(
         })
         .collect();
     let sizes: Vec<usize> = lists.iter().map(Vec::len).collect();
-    let edges_removed_stacked = prune_stacked(&mut adjacency, &frames, &sizes);
+    let stacked_pairs = prune_stacked(&mut adjacency, &frames, &sizes);
+    let edges_removed_stacked = stacked_pairs.len();
+    let reach: Vec<f64> = frames
+        .par_iter()
+        .zip(&lists)
+        .map(|(f, l)| plane_reach(f, l.iter().map(|&i| points[i as usize])))
+        .collect();
+    let facing = facing_pairs(&stacked_pairs, &frames, &reach);
     let fnormals: Vec<[f64; 3]> = frames.iter().map(|f| f.n).collect();
     // Frame origins (patch centroids) rather than the centre samples: the
     // chord's rise between neighbours is what the orientation relation
     // reads, and a centroid carries far less noise than one sample.
     let origins: Vec<[f64; 3]> = frames.iter().map(|f| f.origin).collect();
-    let flips = orient(&fnormals, &origins, &adjacency);
+    let flips = orient_facing(&fnormals, &origins, &adjacency, &facing);
     let frames: Vec<Frame> = frames
         .into_iter()
         .zip(&flips)
