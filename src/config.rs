@@ -182,6 +182,12 @@ pub struct PatchConfig {
     pub outlier_radius: f64,
     /// See `outlier_radius`; 0 keeps every point. Default 4.
     pub outlier_neighbours: usize,
+    /// With `sigma = "auto"`, when the graph finds walls thinner than σ
+    /// and a σ that separates their faces stays clear of the noise
+    /// (`patch::init::thin_walls`), `reconstruct` builds the graph again at
+    /// that σ; false only warns. The tiled path keeps the plan's σ and
+    /// does not. Default true.
+    pub refine_thin_walls: bool,
 }
 
 impl Default for PatchConfig {
@@ -195,6 +201,7 @@ impl Default for PatchConfig {
             seed: 0,
             outlier_radius: 6.0,
             outlier_neighbours: 4,
+            refine_thin_walls: true,
         }
     }
 }

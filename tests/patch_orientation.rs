@@ -12,7 +12,7 @@
 mod patch_util;
 
 use patchgraph::config::{Config, Length};
-use patchgraph::patch::init::{init, orientation_agreement, stacked};
+use patchgraph::patch::init::{init, orientation_agreement, stacked, thin_walls};
 use patchgraph::patch::Frame;
 use patchgraph::progress::Silent;
 use patchgraph::synth::{sample_uniform_with_normals, Scene, SceneKind, SceneParams};
@@ -228,6 +228,153 @@ fn a_slab_thinner_than_sigma_has_both_faces_outward() {
         "{top} top, {bottom} bottom patches"
     );
     assert_eq!(inward, 0, "{inward} of {} face patches inward", d.len());
+}
+
+/// Initialisation measures the walls it finds thinner than σ, and the
+/// warning built from that names their thickness and a σ that separates
+/// their faces: the 8 cm slab at σ 0.1 is one (its facing pairs' planes
+/// lie the slab's thickness apart), a 30 cm slab at σ 0.1 is not.
+#[test]
+fn walls_thinner_than_sigma_are_measured_and_reported() {
+    let mut cfg = Config::default();
+    cfg.patch.sigma = Length::Value(0.1);
+    let (pts, _) = box_points(30_000, [1.2, 1.2, 0.08], 0.002, 5);
+    let (g, st) = init(&pts, [0.0; 3], &cfg, &Silent).expect("init");
+    let gap = st.facing_gap.expect("a gap for the facing pairs");
+    eprintln!(
+        "slab 0.08: {} facing pairs of {} patches, gap {gap:.4}",
+        st.facing_pairs, st.patches
+    );
+    // 3 pairs of 236 patches: few lie right over each other, but enough.
+    assert!(
+        2 * st.facing_pairs * 50 >= st.patches,
+        "{} pairs",
+        st.facing_pairs
+    );
+    assert!((gap - 0.08).abs() < 0.01, "gap {gap}");
+    let w = thin_walls(
+        pts.len(),
+        st.patches,
+        st.facing_pairs,
+        st.facing_gap,
+        g.sigma,
+        g.noise,
+    )
+    .expect("a warning for the 8 cm slab");
+    // 6 of 236 patches: a warning with the σ to try, not a rebuild.
+    assert!(!w.cure(), "{w}");
+    let w = w.to_string();
+    assert!(
+        w.contains("0.080 thick") || w.contains("0.079 thick") || w.contains("0.081 thick"),
+        "{w}"
+    );
+    assert!(w.contains("patch.sigma = 0.06"), "{w}");
+
+    let (pts, _) = box_points(30_000, [1.2, 1.2, 0.3], 0.002, 5);
+    let (g, st) = init(&pts, [0.0; 3], &cfg, &Silent).expect("init");
+    let w = thin_walls(
+        pts.len(),
+        st.patches,
+        st.facing_pairs,
+        st.facing_gap,
+        g.sigma,
+        g.noise,
+    );
+    assert!(w.is_none(), "30 cm slab: {w:?}");
+}
+
+/// The warning's rules on their own: too few pairs or walls as thick as
+/// σ say nothing; a σ under six noise levels, or one that leaves patches
+/// fewer than 20 points, is not offered as the cure.
+#[test]
+fn thin_wall_warning_rules() {
+    let w = thin_walls(100_000, 1000, 20, Some(0.065), 0.1, 0.001).expect("4 % of patches");
+    assert!(!w.cure(), "{w}");
+    assert!(w.to_string().contains("under 5 % of the patches"), "{w}");
+    let w = thin_walls(20_000, 1000, 100, Some(0.065), 0.1, 0.001).expect("thin, sparse");
+    assert!(!w.cure(), "{w}");
+    assert!(w.to_string().contains("would hold about 5 points"), "{w}");
+    assert!(
+        thin_walls(100_000, 1000, 5, Some(0.05), 0.1, 0.001).is_none(),
+        "1 % of patches"
+    );
+    assert!(
+        thin_walls(100_000, 1000, 100, Some(0.12), 0.1, 0.001).is_none(),
+        "wall 1.2 sigma"
+    );
+    assert!(
+        thin_walls(100_000, 1000, 100, None, 0.1, 0.001).is_none(),
+        "no gap"
+    );
+    assert!(
+        thin_walls(100_000, 1000, 100, Some(0.03), 0.1, 0.01).is_none(),
+        "3 noise levels"
+    );
+    let w = thin_walls(100_000, 1000, 100, Some(0.065), 0.1, 0.001).expect("thin");
+    assert!(w.cure());
+    let w = w.to_string();
+    assert!(
+        w.contains("200 of 1000 patches (20.0 %)") && w.contains("patch.sigma = 0.050 or less"),
+        "{w}"
+    );
+    let w = thin_walls(100_000, 1000, 100, Some(0.065), 0.1, 0.0105).expect("thin, noisy");
+    assert!(!w.cure());
+    let w = w.to_string();
+    assert!(w.contains("under 6 times the noise (0.011)"), "{w}");
+}
+
+/// End to end with the automatic σ: a closed slab 2.6 cm thick, 150 k
+/// points at 2 mm noise, gets σ 2.6 cm from the spacing and noise, finds
+/// its walls thinner than that and builds the graph again at σ ≈ 2 cm;
+/// the mesh is watertight, faces out (signed volume within 10 % of the
+/// slab's) and the report says what happened. Release mode: 5 s.
+#[test]
+#[ignore = "release: 150 k points end to end (cargo test --release -- --ignored)"]
+fn reconstruct_refines_sigma_for_walls_thinner_than_sigma() {
+    let t = 0.026;
+    let (pts, _) = box_points(150_000, [1.2, 1.2, t], 0.002, 5);
+    let cfg = Config::default();
+    let r = patchgraph::pipeline::reconstruct_points(&pts, &cfg, &Silent).expect("reconstruct");
+    let first = r.report.sigma_refined_from.expect("sigma refined");
+    eprintln!(
+        "slab {t}: sigma {first:.4} -> {:.4}, {} pairs, gap {:?}, {} loops, {} faces",
+        r.report.sigma,
+        r.report.thin_wall_pairs,
+        r.report.thin_wall_gap,
+        r.report.boundary_loops,
+        r.report.faces
+    );
+    assert!(
+        first > t && r.report.sigma < t,
+        "sigma {first} -> {}",
+        r.report.sigma
+    );
+    let gap = r.report.thin_wall_gap.expect("gap");
+    assert!((gap - t).abs() < 0.1 * t, "gap {gap}");
+    assert_eq!(r.report.boundary_loops, 0);
+    assert_eq!(r.report.non_manifold_edges, 0);
+    let v = &r.mesh.vertices;
+    let vol: f64 = r
+        .mesh
+        .faces
+        .iter()
+        .map(|f| {
+            let (a, b, c) = (v[f[0] as usize], v[f[1] as usize], v[f[2] as usize]);
+            dot(
+                a,
+                [
+                    b[1] * c[2] - b[2] * c[1],
+                    b[2] * c[0] - b[0] * c[2],
+                    b[0] * c[1] - b[1] * c[0],
+                ],
+            ) / 6.0
+        })
+        .sum();
+    let want = 1.2 * 1.2 * t;
+    assert!(
+        (vol - want).abs() < 0.1 * want,
+        "volume {vol} against {want}"
+    );
 }
 
 /// The project's stairs at the judge's sampling (200 000 points, 0.2 %

@@ -62,6 +62,10 @@ pub struct PatchStats {
     pub patches: usize,
     /// Topology edges after initialisation.
     pub initial_edges: usize,
+    /// Facing pairs at initialisation (the two faces of walls thinner
+    /// than σ) and their median distance; see [`init::thin_walls`].
+    pub facing_pairs: usize,
+    pub facing_gap: Option<f64>,
     /// Topology edges in the final graph.
     pub edges: usize,
     /// Patches that segmentation split.
@@ -120,6 +124,8 @@ pub fn build(
         initial_patches: init.patches,
         patches: graph.patches.len(),
         initial_edges: init.edges,
+        facing_pairs: init.facing_pairs,
+        facing_gap: init.facing_gap,
         edges: graph.adjacency.iter().map(|l| l.len()).sum::<usize>() / 2,
         split_candidates: seg.candidates,
         split_patches: seg.split_patches,

@@ -47,6 +47,14 @@ pub struct RunReport {
     pub patches_split: usize,
     pub sub_patches: usize,
     pub topology_edges: usize,
+    /// Patch pairs across walls thinner than σ, and those walls' median
+    /// thickness ([`patch::init::thin_walls`]).
+    pub thin_wall_pairs: usize,
+    pub thin_wall_gap: Option<f64>,
+    /// The automatic σ the graph was first built at, when walls thinner
+    /// than it made `reconstruct` build it again at `sigma`
+    /// (`patch.refine_thin_walls`).
+    pub sigma_refined_from: Option<f64>,
     pub optimize_iterations: usize,
     pub optimize_energy: Vec<f64>,
     pub crease_lines: usize,
@@ -120,12 +128,43 @@ pub fn reconstruct_points(
     let (local, iso) = patch::outliers::drop_isolated(local, cfg, None);
     progress.finish("outliers");
     let outliers_s = t.elapsed().as_secs_f64();
-    let (graph, ps) = patch::build(&local, origin, cfg, cfg.patch.seed, progress)?;
+    let (mut graph, mut ps) = patch::build(&local, origin, cfg, cfg.patch.seed, progress)?;
     // Once per run, here and not per tile: a tile's few points say nothing
     // of the σ the plan chose for the whole survey.
     if let Some(w) = patch::init::sparse_patches(local.len(), ps.initial_patches, graph.sigma) {
         tracing::warn!("{w}");
     }
+    let mut refined_cfg = None;
+    let mut sigma_refined_from = None;
+    // What the first reading found, reported even when the graph is built
+    // again (where the walls are no longer thinner than σ).
+    let (thin_wall_pairs, thin_wall_gap) = (ps.facing_pairs, ps.facing_gap);
+    if let Some(w) = patch::init::thin_walls(
+        local.len(),
+        ps.initial_patches,
+        ps.facing_pairs,
+        ps.facing_gap,
+        graph.sigma,
+        graph.noise,
+    ) {
+        if w.cure() && cfg.patch.refine_thin_walls && cfg.patch.sigma == Length::Auto {
+            // Once: at the new σ the walls are thicker than σ, and a
+            // second reading would only find thinner walls the noise
+            // decides about.
+            tracing::info!(
+                "{w}: building the graph again at sigma {:.4}",
+                w.sigma_wanted
+            );
+            let mut c = cfg.clone();
+            c.patch.sigma = Length::Value(w.sigma_wanted);
+            (graph, ps) = patch::build(&local, origin, &c, c.patch.seed, progress)?;
+            sigma_refined_from = Some(w.sigma);
+            refined_cfg = Some(c);
+        } else {
+            tracing::warn!("{w}");
+        }
+    }
+    let cfg = refined_cfg.as_ref().unwrap_or(cfg);
 
     let t = Instant::now();
     progress.start("features", None);
@@ -148,6 +187,9 @@ pub fn reconstruct_points(
         patches_split: ps.split_patches,
         sub_patches: ps.sub_patches,
         topology_edges: ps.edges,
+        thin_wall_pairs,
+        thin_wall_gap,
+        sigma_refined_from,
         optimize_iterations: ps.iterations,
         optimize_energy: ps.energy.clone(),
         crease_lines: features
