@@ -238,8 +238,20 @@ fn a_slab_thinner_than_sigma_has_both_faces_outward() {
 fn walls_thinner_than_sigma_are_measured_and_reported() {
     let mut cfg = Config::default();
     cfg.patch.sigma = Length::Value(0.1);
-    let (pts, _) = box_points(30_000, [1.2, 1.2, 0.08], 0.002, 5);
-    let (g, st) = init(&pts, [0.0; 3], &cfg, &Silent).expect("init");
+    let slab = |t: f64| {
+        let (pts, _) = box_points(30_000, [1.2, 1.2, t], 0.002, 5);
+        let (g, st) = init(&pts, [0.0; 3], &cfg, &Silent).expect("init");
+        let w = thin_walls(
+            pts.len(),
+            st.patches,
+            st.facing_pairs,
+            st.facing_gap,
+            g.sigma,
+            g.noise,
+        );
+        (st, w)
+    };
+    let (st, w) = slab(0.08);
     let gap = st.facing_gap.expect("a gap for the facing pairs");
     eprintln!(
         "slab 0.08: {} facing pairs of {} patches, gap {gap:.4}",
@@ -252,16 +264,8 @@ fn walls_thinner_than_sigma_are_measured_and_reported() {
         st.facing_pairs
     );
     assert!((gap - 0.08).abs() < 0.01, "gap {gap}");
-    let w = thin_walls(
-        pts.len(),
-        st.patches,
-        st.facing_pairs,
-        st.facing_gap,
-        g.sigma,
-        g.noise,
-    )
-    .expect("a warning for the 8 cm slab");
-    // 6 of 236 patches: a warning with the σ to try, not a rebuild.
+    let w = w.expect("a warning for the 8 cm slab");
+    // Under 5 % of the patches: a warning with the σ to try, no rebuild.
     assert!(!w.cure(), "{w}");
     let w = w.to_string();
     assert!(
@@ -270,16 +274,7 @@ fn walls_thinner_than_sigma_are_measured_and_reported() {
     );
     assert!(w.contains("patch.sigma = 0.06"), "{w}");
 
-    let (pts, _) = box_points(30_000, [1.2, 1.2, 0.3], 0.002, 5);
-    let (g, st) = init(&pts, [0.0; 3], &cfg, &Silent).expect("init");
-    let w = thin_walls(
-        pts.len(),
-        st.patches,
-        st.facing_pairs,
-        st.facing_gap,
-        g.sigma,
-        g.noise,
-    );
+    let (_, w) = slab(0.3);
     assert!(w.is_none(), "30 cm slab: {w:?}");
 }
 
