@@ -85,7 +85,8 @@ pub struct RunReport {
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct StageSeconds {
     pub read: f64,
-    /// The isolated-point rule and the patch graph's initialisation.
+    /// The isolated-point rule and the patch graph's initialisation, with
+    /// the whole of a first graph dropped for a finer σ (thin walls).
     pub init: f64,
     pub segment: f64,
     pub optimize: f64,
@@ -137,6 +138,8 @@ pub fn reconstruct_points(
     }
     let mut refined_cfg = None;
     let mut sigma_refined_from = None;
+    // A first graph built and dropped counts as initialisation time.
+    let mut first_build_s = 0.0;
     // What the first reading found, reported even when the graph is built
     // again (where the walls are no longer thinner than σ).
     let (thin_wall_pairs, thin_wall_gap) = (ps.facing_pairs, ps.facing_gap);
@@ -156,6 +159,7 @@ pub fn reconstruct_points(
                 "{w}: building the graph again at sigma {:.4}",
                 w.sigma_wanted
             );
+            first_build_s = ps.init_seconds + ps.segment_seconds + ps.optimize_seconds;
             let mut c = cfg.clone();
             c.patch.sigma = Length::Value(w.sigma_wanted);
             (graph, ps) = patch::build(&local, origin, &c, c.patch.seed, progress)?;
@@ -215,7 +219,7 @@ pub fn reconstruct_points(
         open_front_edges: m.stats.open_edges,
         thin_shells: m.stats.thin_shells,
         seconds: StageSeconds {
-            init: outliers_s + ps.init_seconds,
+            init: outliers_s + first_build_s + ps.init_seconds,
             segment: ps.segment_seconds,
             optimize: ps.optimize_seconds,
             features: features_s,
