@@ -185,8 +185,8 @@ pub struct PatchConfig {
     /// With `sigma = "auto"`, when the graph finds walls thinner than σ
     /// and a σ that separates their faces stays clear of the noise
     /// (`patch::init::thin_walls`), `reconstruct` builds the graph again at
-    /// that σ; false only warns. The tiled path keeps the plan's σ and
-    /// does not. Default true.
+    /// that σ; false only warns. The tiled path's plan does the same over
+    /// its probe window (`tiling::probe`). Default true.
     pub refine_thin_walls: bool,
 }
 

@@ -16,7 +16,6 @@ use patchgraph::patch::init::{init, orientation_agreement, stacked, thin_walls};
 use patchgraph::patch::Frame;
 use patchgraph::progress::Silent;
 use patchgraph::synth::{sample_uniform_with_normals, Scene, SceneKind, SceneParams};
-use rand::RngExt;
 
 fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
@@ -103,36 +102,6 @@ fn stacked_tells_parallel_sheets_from_surface_neighbours() {
     }
 }
 
-/// Uniform points on the closed box [0, sx] × [0, sy] × [0, sz] with noise
-/// along the normal, and each point's outward normal.
-fn box_points(n: usize, s: [f64; 3], noise: f64, seed: u64) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
-    let mut g = patch_util::rng(seed);
-    let areas = [s[1] * s[2], s[0] * s[2], s[0] * s[1]];
-    let total = 2.0 * (areas[0] + areas[1] + areas[2]);
-    let mut pts = Vec::with_capacity(n);
-    let mut nrm = Vec::with_capacity(n);
-    for _ in 0..n {
-        let mut t = g.random::<f64>() * total;
-        let mut axis = 0;
-        while axis < 2 && t >= 2.0 * areas[axis] {
-            t -= 2.0 * areas[axis];
-            axis += 1;
-        }
-        let high = t >= areas[axis];
-        let mut p = [0.0; 3];
-        let mut nn = [0.0; 3];
-        for (i, pi) in p.iter_mut().enumerate() {
-            *pi = g.random::<f64>() * s[i];
-        }
-        let e: f64 = g.sample(rand_distr::StandardNormal);
-        p[axis] = if high { s[axis] } else { 0.0 } + noise * e;
-        nn[axis] = if high { 1.0 } else { -1.0 };
-        pts.push(p);
-        nrm.push(nn);
-    }
-    (pts, nrm)
-}
-
 /// Per patch: the dot product of its frame normal with the mean true
 /// normal of its points (positive = outward), for patches whose points
 /// agree on one true normal (not straddling an edge).
@@ -158,7 +127,7 @@ fn outward_dots(g: &patchgraph::patch::PatchGraph, truth: &[[f64; 3]]) -> Vec<f6
 /// test: 400 top-bottom edges, and 95 of 203 face patches inward.
 #[test]
 fn thin_slab_faces_are_not_joined_and_point_outward() {
-    let (pts, truth) = box_points(30_000, [1.2, 1.2, 0.15], 0.002, 5);
+    let (pts, truth) = patch_util::box_points(30_000, [1.2, 1.2, 0.15], 0.002, 5);
     let mut cfg = Config::default();
     cfg.patch.sigma = Length::Value(0.1);
     let (g, stats) = init(&pts, [0.0; 3], &cfg, &Silent).expect("init");
@@ -203,7 +172,7 @@ fn thin_slab_faces_are_not_joined_and_point_outward() {
 /// apart. Without that relation 82 of 170 are inward.
 #[test]
 fn a_slab_thinner_than_sigma_has_both_faces_outward() {
-    let (pts, truth) = box_points(30_000, [1.2, 1.2, 0.08], 0.002, 5);
+    let (pts, truth) = patch_util::box_points(30_000, [1.2, 1.2, 0.08], 0.002, 5);
     let mut cfg = Config::default();
     cfg.patch.sigma = Length::Value(0.1);
     let (g, _) = init(&pts, [0.0; 3], &cfg, &Silent).expect("init");
@@ -239,7 +208,7 @@ fn walls_thinner_than_sigma_are_measured_and_reported() {
     let mut cfg = Config::default();
     cfg.patch.sigma = Length::Value(0.1);
     let slab = |t: f64| {
-        let (pts, _) = box_points(30_000, [1.2, 1.2, t], 0.002, 5);
+        let (pts, _) = patch_util::box_points(30_000, [1.2, 1.2, t], 0.002, 5);
         let (g, st) = init(&pts, [0.0; 3], &cfg, &Silent).expect("init");
         let w = thin_walls(
             pts.len(),
@@ -327,7 +296,7 @@ fn thin_wall_warning_rules() {
 #[ignore = "release: 150 k points end to end (cargo test --release -- --ignored)"]
 fn reconstruct_refines_sigma_for_walls_thinner_than_sigma() {
     let t = 0.026;
-    let (pts, _) = box_points(150_000, [1.2, 1.2, t], 0.002, 5);
+    let (pts, _) = patch_util::box_points(150_000, [1.2, 1.2, t], 0.002, 5);
     let cfg = Config::default();
     let r = patchgraph::pipeline::reconstruct_points(&pts, &cfg, &Silent).expect("reconstruct");
     let first = r.report.sigma_refined_from.expect("sigma refined");

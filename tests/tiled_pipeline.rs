@@ -6,6 +6,7 @@
 //! generated scenes are `#[ignore]` (run in release: `cargo test --release
 //! --test tiled_pipeline -- --ignored`).
 
+mod patch_util;
 mod tiled_util;
 use tiled_util::{area, area_where, bin, mem_opener, ok, roof, run_tiled};
 
@@ -499,6 +500,37 @@ fn cli_tiled_block_4x4_is_manifold_without_cracks_or_double_sheets() {
 #[ignore]
 fn cli_tiled_block_2x2_is_manifold_without_cracks_or_double_sheets() {
     block_check("2x2");
+}
+
+/// A slab 2.6 cm thick (150 k points, 2 mm noise) whose walls are thinner
+/// than the automatic σ: the plan's probe reads them as the in-memory run
+/// does and the tiles take the same finer σ (0.0264 → 0.0200).
+#[test]
+#[ignore = "release: 150 k points in memory and over 2 tiles"]
+fn the_plan_refines_sigma_for_thin_walls_as_the_in_memory_run_does() {
+    let (pts, _) = patch_util::box_points(150_000, [1.2, 1.2, 0.026], 0.002, 5);
+    let mut c = Config::default();
+    c.tiling.zstd_level = 1;
+    let untiled = patchgraph::pipeline::reconstruct_points(&pts, &c, &Silent).unwrap();
+    let first = untiled
+        .report
+        .sigma_refined_from
+        .expect("in memory: refined");
+    let dir = tempfile::tempdir().unwrap();
+    let rec = run_tiled(&pts, dir.path(), &c, (2, 1));
+    let (m, _) = patchgraph::tiling::Manifest::load(dir.path()).unwrap();
+    eprintln!(
+        "sigma {first:.5} -> untiled {:.5}, plan {:.5}, tiled report {:.5}",
+        untiled.report.sigma, m.sigma, rec.report.sigma
+    );
+    let r = m.sigma / untiled.report.sigma;
+    assert!(
+        (r - 1.0).abs() < 1e-6,
+        "plan sigma {} vs untiled {}",
+        m.sigma,
+        untiled.report.sigma
+    );
+    assert_eq!(rec.report.boundary_loops, 0);
 }
 
 #[test]

@@ -49,7 +49,8 @@ pub struct RunReport {
     pub topology_edges: usize,
     /// Patch pairs across walls thinner than σ, and those walls' median
     /// thickness ([`patch::init::thin_walls`]), as the first graph found
-    /// them. In-memory runs only: the tiled path leaves 0 and none.
+    /// them. In-memory runs only: the tiled path leaves 0 and none (its
+    /// plan reads them over the probe window and logs them).
     pub thin_wall_pairs: usize,
     pub thin_wall_gap: Option<f64>,
     /// The automatic σ the graph was first built at, when walls thinner

@@ -641,9 +641,15 @@ pub fn plan_work_dir(
         };
         let probe =
             super::probe::probe_sigma(&paths, open, &ropts, &scan_result.grid, cfg, progress)?;
-        opts.sigma_probe = probe.map(|p| p.sigma);
-        opts.spacing_probe = probe.and_then(|p| p.spacing);
-        opts.noise_probe = probe.and_then(|p| p.noise);
+        if let Some(w) = probe.as_ref().and_then(|p| p.thin_walls.as_ref()) {
+            match probe.as_ref().and_then(|p| p.sigma_refined_from) {
+                Some(_) => tracing::info!("{w}: the tiles take sigma {:.4}", w.sigma_wanted),
+                None => tracing::warn!("{w}"),
+            }
+        }
+        opts.sigma_probe = probe.as_ref().map(|p| p.sigma);
+        opts.spacing_probe = probe.as_ref().and_then(|p| p.spacing);
+        opts.noise_probe = probe.as_ref().and_then(|p| p.noise);
     }
     let opts = &opts;
     let (manifest, summary) = plan(&scan_result, cfg, opts)?;

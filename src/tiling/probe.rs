@@ -6,7 +6,10 @@
 //! path uses, on the points in Morton order whatever order the files give:
 //! `sigma_factor` × median nearest-neighbour spacing, raised by the noise
 //! rule), and the noise level the tiles share, by the untiled path's
-//! estimate (the initial patch fits at that σ). Does not own either rule.
+//! estimate (the initial patch fits at that σ), and with them the walls
+//! thinner than σ, which may make it choose a finer σ as the untiled path
+//! does ([`crate::patch::init::thin_walls`]). Does not own any of the
+//! rules.
 //!
 //! Why a window of full-density points and not the density grid alone: the
 //! grid counts points per unit of XY area, so walls and overhangs read as
@@ -136,27 +139,64 @@ pub fn probe_sigma(
     // estimate differed from it by up to 1.3 % (room 2×2: 0.01924–0.01945
     // against 0.01920), and with it every split test, RANSAC band and
     // optimisation weight, differently on the two sides of a seam.
-    let noise = match cfg.patch.noise {
-        Length::Value(v) => Some(v),
-        Length::Auto => {
-            let mut at = cfg.clone();
-            at.patch.sigma = Length::Value(sigma);
-            let z0 = oz.unwrap_or(0.0);
-            crate::patch::init::init(&kept, [ox, oy, z0], &at, progress)
-                .ok()
-                .map(|(_, st)| st.noise)
-                .filter(|n| n.is_finite() && *n > 0.0)
-        }
+    let z0 = oz.unwrap_or(0.0);
+    let initial = |sigma: f64| {
+        let mut at = cfg.clone();
+        at.patch.sigma = Length::Value(sigma);
+        crate::patch::init::init(&kept, [ox, oy, z0], &at, progress)
+            .ok()
+            .map(|(_, st)| st)
     };
+    let read_noise = |st: &Option<crate::patch::init::InitStats>| match cfg.patch.noise {
+        Length::Value(v) => Some(v),
+        Length::Auto => st
+            .as_ref()
+            .map(|st| st.noise)
+            .filter(|n| n.is_finite() && *n > 0.0),
+    };
+    let needs_fits = cfg.patch.noise == Length::Auto || cfg.patch.refine_thin_walls;
+    let mut st = if needs_fits { initial(sigma) } else { None };
+    let mut noise = read_noise(&st);
+    // Walls thinner than σ, read and acted on as the in-memory run does
+    // (`pipeline::local::reconstruct_points`): with the whole input inside
+    // the window, both choose the same σ.
+    let mut sigma = sigma;
+    let mut thin = None;
+    let mut sigma_refined_from = None;
+    if let Some(first) = &st {
+        let w = crate::patch::init::thin_walls(
+            kept.len(),
+            first.patches,
+            first.facing_pairs,
+            first.facing_gap,
+            first.sigma,
+            first.noise,
+        );
+        if let Some(w) = &w {
+            if w.cure() && cfg.patch.refine_thin_walls {
+                sigma_refined_from = Some(sigma);
+                sigma = w.sigma_wanted;
+                st = if cfg.patch.noise == Length::Auto {
+                    initial(sigma)
+                } else {
+                    None
+                };
+                noise = read_noise(&st);
+            }
+        }
+        thin = w;
+    }
     Ok(Some(Probe {
         sigma,
         spacing: (iso.spacing > 0.0).then_some(iso.spacing).or(m),
         noise,
+        thin_walls: thin,
+        sigma_refined_from,
     }))
 }
 
 /// What the probe measured.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Probe {
     /// σ by the in-memory rule.
     pub sigma: f64,
@@ -167,6 +207,12 @@ pub struct Probe {
     /// ([`crate::patch::init::estimate_noise`]), or `patch.noise` when it is
     /// set; `None` when the fit failed (each tile then measures its own).
     pub noise: Option<f64>,
+    /// Walls thinner than σ the window's initial patches found
+    /// ([`crate::patch::init::thin_walls`]).
+    pub thin_walls: Option<crate::patch::init::ThinWalls>,
+    /// σ by the rule, when those walls made the probe choose a finer one
+    /// (`patch.refine_thin_walls`).
+    pub sigma_refined_from: Option<f64>,
 }
 
 #[cfg(test)]

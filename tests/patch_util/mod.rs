@@ -148,3 +148,33 @@ pub fn diagonal(pts: &[[f64; 3]]) -> f64 {
     }
     ((0..3).map(|i| (hi[i] - lo[i]).powi(2)).sum::<f64>()).sqrt()
 }
+
+/// Uniform points on the closed box [0, sx] × [0, sy] × [0, sz] with noise
+/// along the normal, and each point's outward normal.
+pub fn box_points(n: usize, s: [f64; 3], noise: f64, seed: u64) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
+    let mut g = rng(seed);
+    let areas = [s[1] * s[2], s[0] * s[2], s[0] * s[1]];
+    let total = 2.0 * (areas[0] + areas[1] + areas[2]);
+    let mut pts = Vec::with_capacity(n);
+    let mut nrm = Vec::with_capacity(n);
+    for _ in 0..n {
+        let mut t = g.random::<f64>() * total;
+        let mut axis = 0;
+        while axis < 2 && t >= 2.0 * areas[axis] {
+            t -= 2.0 * areas[axis];
+            axis += 1;
+        }
+        let high = t >= areas[axis];
+        let mut p = [0.0; 3];
+        let mut nn = [0.0; 3];
+        for (i, pi) in p.iter_mut().enumerate() {
+            *pi = g.random::<f64>() * s[i];
+        }
+        let e: f64 = g.sample(rand_distr::StandardNormal);
+        p[axis] = if high { s[axis] } else { 0.0 } + noise * e;
+        nn[axis] = if high { 1.0 } else { -1.0 };
+        pts.push(p);
+        nrm.push(nn);
+    }
+    (pts, nrm)
+}
