@@ -568,6 +568,15 @@ impl ThinWalls {
             && self.share() >= THIN_WALL_REFINE_SHARE
     }
 
+    /// The σ to build the graph with again, if any: [`Self::sigma_wanted`]
+    /// where it is a [`Self::cure`], σ is chosen automatically and
+    /// `patch.refine_thin_walls` is on. The in-memory run and the plan's
+    /// probe both decide by this, so they choose the same σ.
+    pub fn refined_sigma(&self, cfg: &crate::config::PatchConfig) -> Option<f64> {
+        (self.cure() && cfg.refine_thin_walls && cfg.sigma == crate::config::Length::Auto)
+            .then_some(self.sigma_wanted)
+    }
+
     /// Share of the patches with a partner across a thin wall.
     pub fn share(&self) -> f64 {
         2.0 * self.pairs as f64 / self.patches.max(1) as f64
@@ -638,11 +647,7 @@ pub fn thin_walls(
     noise: f64,
 ) -> Option<ThinWalls> {
     let gap = gap?;
-    let share = 2.0 * pairs as f64 / patches.max(1) as f64;
-    if share < THIN_WALL_SHARE || gap >= sigma || gap < MIN_WALL_OVER_NOISE * noise {
-        return None;
-    }
-    Some(ThinWalls {
+    let w = ThinWalls {
         points,
         pairs,
         patches,
@@ -650,7 +655,8 @@ pub fn thin_walls(
         sigma,
         noise,
         sigma_wanted: gap / THIN_WALL_SIGMAS,
-    })
+    };
+    (w.share() >= THIN_WALL_SHARE && gap < sigma && gap >= MIN_WALL_OVER_NOISE * noise).then_some(w)
 }
 
 /// Facing pairs whose planes lie fewer noise levels apart than this are

@@ -152,17 +152,14 @@ pub fn reconstruct_points(
         graph.sigma,
         graph.noise,
     ) {
-        if w.cure() && cfg.patch.refine_thin_walls && cfg.patch.sigma == Length::Auto {
+        if let Some(finer) = w.refined_sigma(&cfg.patch) {
             // Once: at the new σ the walls are thicker than σ, and a
             // second reading would only find thinner walls the noise
             // decides about.
-            tracing::info!(
-                "{w}: building the graph again at sigma {:.4}",
-                w.sigma_wanted
-            );
+            tracing::info!("{w}: building the graph again at sigma {finer:.4}");
             first_build_s = ps.init_seconds + ps.segment_seconds + ps.optimize_seconds;
             let mut c = cfg.clone();
-            c.patch.sigma = Length::Value(w.sigma_wanted);
+            c.patch.sigma = Length::Value(finer);
             (graph, ps) = patch::build(&local, origin, &c, c.patch.seed, progress)?;
             sigma_refined_from = Some(w.sigma);
             refined_cfg = Some(c);

@@ -173,9 +173,9 @@ pub fn probe_sigma(
             first.noise,
         );
         if let Some(w) = &w {
-            if w.cure() && cfg.patch.refine_thin_walls {
+            if let Some(finer) = w.refined_sigma(&cfg.patch) {
                 sigma_refined_from = Some(sigma);
-                sigma = w.sigma_wanted;
+                sigma = finer;
                 st = if cfg.patch.noise == Length::Auto {
                     initial(sigma)
                 } else {
