@@ -188,6 +188,14 @@ pub struct PatchConfig {
     /// that σ; false only warns. The tiled path's plan does the same over
     /// its probe window (`tiling::probe`). Default true.
     pub refine_thin_walls: bool,
+    /// With `sigma = "auto"`, when many crease lines come out no longer
+    /// than `feature.min_line_points` σ and are pruned as noise
+    /// (`feature::scale::short_creases`: the part's edges are about as
+    /// short as σ), `reconstruct` builds the graph again at the σ that
+    /// keeps half of them, if that σ stays clear of the noise; false only
+    /// warns. Not after a thin-wall refinement. The tiled path's plan does
+    /// the same over its probe window. Default true.
+    pub refine_short_creases: bool,
 }
 
 impl Default for PatchConfig {
@@ -202,6 +210,7 @@ impl Default for PatchConfig {
             outlier_radius: 6.0,
             outlier_neighbours: 4,
             refine_thin_walls: true,
+            refine_short_creases: true,
         }
     }
 }

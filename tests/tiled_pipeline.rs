@@ -533,6 +533,45 @@ fn the_plan_refines_sigma_for_thin_walls_as_the_in_memory_run_does() {
     assert_eq!(rec.report.boundary_loops, 0);
 }
 
+/// The generated terrain at 0.2 % noise (scene seed 4), whose houses'
+/// creases trace shorter than the prune length: the plan's probe builds
+/// the window's graph, reads them as the in-memory run does, and the
+/// tiles take the same finer σ (5.77 → 4.77).
+#[test]
+#[ignore = "release: 200 k points in memory and over 2x2 tiles"]
+fn the_plan_refines_sigma_for_short_creases_as_the_in_memory_run_does() {
+    use patchgraph::synth::{sample_uniform, Scene, SceneKind, SceneParams};
+    let params = SceneParams {
+        seed: 4,
+        ..SceneParams::default()
+    };
+    let scene = Scene::build(SceneKind::Terrain, &params).unwrap();
+    let pts = sample_uniform(&scene, 200_000, 0.002 * scene.diag, 4);
+    let mut c = Config::default();
+    c.tiling.zstd_level = 1;
+    let untiled = patchgraph::pipeline::reconstruct_points(&pts, &c, &Silent).unwrap();
+    let first = untiled
+        .report
+        .sigma_refined_from
+        .expect("in memory: refined");
+    let dir = tempfile::tempdir().unwrap();
+    let rec = run_tiled(&pts, dir.path(), &c, (2, 2));
+    let (m, _) = patchgraph::tiling::Manifest::load(dir.path()).unwrap();
+    eprintln!(
+        "sigma {first:.5} -> untiled {:.5}, plan {:.5}, tiled report {:.5}",
+        untiled.report.sigma, m.sigma, rec.report.sigma
+    );
+    assert!(untiled.report.sigma < 0.95 * first);
+    let r = m.sigma / untiled.report.sigma;
+    assert!(
+        (r - 1.0).abs() < 1e-6,
+        "plan sigma {} vs untiled {}",
+        m.sigma,
+        untiled.report.sigma
+    );
+    assert_eq!(rec.report.non_manifold_edges, 0);
+}
+
 #[test]
 fn auto_sigma_and_noise_match_the_in_memory_rule_and_resume() {
     // The roof with ±5 mm of uniform noise along z, so there is a noise

@@ -552,7 +552,7 @@ fn trim_overlap(prev: &[[f64; 3]], next: &[[f64; 3]]) -> usize {
         .count()
 }
 
-fn length(p: &[[f64; 3]]) -> f64 {
+pub(super) fn length(p: &[[f64; 3]]) -> f64 {
     p.windows(2).map(|w| dist(w[0], w[1])).sum()
 }
 
@@ -807,7 +807,7 @@ pub(super) fn trim_to_long_ends(
 /// to another's is an edge of the object, e.g. the 2σ top edge of a pillar
 /// between two of its vertical edges. Only long lines vouch for a short
 /// one, so a web of short noise lines does not keep itself.
-fn prune_short(lines: &mut Vec<Traced>, min_length: f64, reach: &Reach) {
+fn prune_short(lines: &mut Vec<Traced>, min_length: f64, reach: &Reach, pruned: &mut Vec<f64>) {
     let ends = open_line_ends(lines);
     let keep: Vec<bool> = (0..lines.len())
         .map(|i| {
@@ -817,6 +817,13 @@ fn prune_short(lines: &mut Vec<Traced>, min_length: f64, reach: &Reach) {
                 || meets_long_ends(lines, &ends, i, reach, |m| length(&m.points) > min_length)
         })
         .collect();
+    pruned.extend(
+        lines
+            .iter()
+            .zip(&keep)
+            .filter(|(_, k)| !**k)
+            .map(|(l, _)| length(&l.points)),
+    );
     let mut it = keep.into_iter();
     lines.retain(|_| it.next().unwrap_or(true));
 }
@@ -861,19 +868,31 @@ fn join_within_reach(
     );
 }
 
-/// Joins broken lines, prunes open lines not longer than `min_length` (see
-/// [`prune_short`]), then
-/// merges end clusters into corners; returns the corners. Lines are modified in place.
+/// [`merge_corners_pruning`], forgetting what was pruned.
+#[cfg(test)]
 pub(super) fn merge_corners(
     lines: &mut Vec<Traced>,
     reach: &Reach,
     step: f64,
     min_length: f64,
 ) -> Vec<[f64; 3]> {
+    merge_corners_pruning(lines, reach, step, min_length, &mut Vec::new())
+}
+
+/// Joins broken lines, prunes open lines not longer than `min_length` (see
+/// [`prune_short`]; their lengths go to `pruned`), then
+/// merges end clusters into corners; returns the corners. Lines are modified in place.
+pub(super) fn merge_corners_pruning(
+    lines: &mut Vec<Traced>,
+    reach: &Reach,
+    step: f64,
+    min_length: f64,
+    pruned: &mut Vec<f64>,
+) -> Vec<[f64; 3]> {
     let radius = reach.radius;
     join_pieces(lines, reach);
     // Prune after joining, so fragments of one crease count together.
-    prune_short(lines, min_length, reach);
+    prune_short(lines, min_length, reach, pruned);
     let e = ends(lines);
     let spans: Vec<f64> = lines.iter().map(|l| length(&l.points)).collect();
     let mut corners = Vec::new();

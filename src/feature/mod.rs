@@ -19,6 +19,7 @@ pub mod crease;
 mod junction;
 mod lines;
 pub mod metric;
+pub mod scale;
 pub mod spline;
 mod vec;
 
@@ -65,6 +66,27 @@ pub fn creases(graph: &PatchGraph, points: &[[f64; 3]], cfg: &FeatureConfig) -> 
 /// Crease lines and corners traced from crease feature points `fp`
 /// ([`crease_points`]) of a graph of patch spacing `sigma`.
 pub fn creases_from(fp: &[FeaturePoint], sigma: f64, cfg: &FeatureConfig) -> FeatureSet {
+    creases_measured(fp, sigma, cfg).0
+}
+
+/// How long the traced creases came out: the lines kept and those pruned
+/// as too short (`feature.min_line_points` σ or less). Where many real
+/// creases are that short, σ is too coarse for the part
+/// ([`scale::short_creases`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CreaseLengths {
+    /// Lengths of the open lines pruned as short, in trace order.
+    pub pruned: Vec<f64>,
+    /// Total length of the crease lines kept.
+    pub kept: f64,
+}
+
+/// [`creases_from`] with the lengths of the lines kept and pruned.
+pub fn creases_measured(
+    fp: &[FeaturePoint],
+    sigma: f64,
+    cfg: &FeatureConfig,
+) -> (FeatureSet, CreaseLengths) {
     let cos_max = cfg.max_tangent_angle.to_radians().cos();
     let params = TraceParams {
         step: TRACE_STEP * sigma,
@@ -116,13 +138,16 @@ pub fn creases_from(fp: &[FeaturePoint], sigma: f64, cfg: &FeatureConfig) -> Fea
     // The paper prunes lines of ≤ min_line_points feature points; its points
     // come one per patch pair, about σ apart, while traced points are
     // TRACE_STEP·σ apart, so the rule is applied as a length.
-    let corners = corner::merge_corners(
+    let mut pruned = Vec::new();
+    let corners = corner::merge_corners_pruning(
         &mut traced,
         &reach,
         params.step,
         cfg.min_line_points as f64 * sigma,
+        &mut pruned,
     );
     drop_doubled(&mut traced, params.radius);
+    let kept = traced.iter().map(|t| corner::length(&t.points)).sum();
     let lines = traced
         .into_iter()
         .map(|t| Polyline {
@@ -131,7 +156,10 @@ pub fn creases_from(fp: &[FeaturePoint], sigma: f64, cfg: &FeatureConfig) -> Fea
             closed: t.closed,
         })
         .collect();
-    FeatureSet { lines, corners }
+    (
+        FeatureSet { lines, corners },
+        CreaseLengths { pruned, kept },
+    )
 }
 
 /// Creases, corners and (if enabled) borders of one tile. Border points are
@@ -142,11 +170,21 @@ pub fn extract(
     fcfg: &FeatureConfig,
     bcfg: &BorderConfig,
 ) -> FeatureSet {
+    extract_measured(graph, points, fcfg, bcfg).0
+}
+
+/// [`extract`] with the lengths of the crease lines kept and pruned.
+pub fn extract_measured(
+    graph: &PatchGraph,
+    points: &[[f64; 3]],
+    fcfg: &FeatureConfig,
+    bcfg: &BorderConfig,
+) -> (FeatureSet, CreaseLengths) {
     // The border test unfolds faces across creases where crease points
     // are, traced into a line or not (a knife edge's line has gaps).
     let pairs = crease_pair_points(graph, points, fcfg);
     let fp: Vec<FeaturePoint> = pairs.iter().map(|p| p.point).collect();
-    let mut fs = creases_from(&fp, graph.sigma, fcfg);
+    let (mut fs, lengths) = creases_measured(&fp, graph.sigma, fcfg);
     let borders = border::borders_in_graph(graph, points, &pairs, bcfg, fcfg);
     fs.lines.extend(borders);
     junction::attach_crease_ends(
@@ -155,7 +193,7 @@ pub fn extract(
         fcfg.corner_merge * graph.sigma,
         fcfg.upsample_step * graph.sigma,
     );
-    fs
+    (fs, lengths)
 }
 
 /// Makes one corner of the corners that different tiles kept for one

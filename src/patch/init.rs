@@ -671,12 +671,12 @@ const MIN_WALL_OVER_NOISE: f64 = 4.0;
 /// [`MIN_MEAN_PATCH_POINTS`]). A 3.3 cm slab of 40 k points over 2.9 m²
 /// refined to 12 per patch went from 1 loop to 6; the CAD set's pocket
 /// and ADIS at 79 and 71 gained crease recall 0.50 → 0.79 and 0.63 → 0.74.
-const MIN_REFINED_PATCH_POINTS: f64 = 20.0;
+pub const MIN_REFINED_PATCH_POINTS: f64 = 20.0;
 
 /// A σ below this many noise levels fits the noise: the judge's terrain
 /// at 0.2 % (noise 0.63 m) with σ 3 m (4.8×) crumpled, patches of 9–13
 /// points sitting 1–2.5 m off the ground; with σ 4 m (6.3×) it did not.
-const MIN_SIGMA_OVER_NOISE: f64 = 6.0;
+pub const MIN_SIGMA_OVER_NOISE: f64 = 6.0;
 
 /// RMS in-plane distance of `pts` from the origin of `f`.
 pub fn plane_reach(f: &Frame, pts: impl ExactSizeIterator<Item = [f64; 3]>) -> f64 {

@@ -53,9 +53,16 @@ pub struct RunReport {
     /// plan reads them over the probe window and logs them).
     pub thin_wall_pairs: usize,
     pub thin_wall_gap: Option<f64>,
+    /// Crease lines longer than σ that the first graph's tracer pruned as
+    /// short, and their total length, where there were enough of them to
+    /// say σ is too coarse for the part (`feature::scale::short_creases`);
+    /// 0 otherwise. In-memory runs only, like the thin-wall fields.
+    pub short_crease_lines: usize,
+    pub short_crease_length: f64,
     /// The automatic σ the graph was first built at, when walls thinner
-    /// than it made `reconstruct` build it again at `sigma`
-    /// (`patch.refine_thin_walls`).
+    /// than it (`patch.refine_thin_walls`) or creases shorter than its
+    /// prune length (`patch.refine_short_creases`) made `reconstruct`
+    /// build it again at `sigma`.
     pub sigma_refined_from: Option<f64>,
     pub optimize_iterations: usize,
     pub optimize_energy: Vec<f64>,
@@ -87,7 +94,8 @@ pub struct RunReport {
 pub struct StageSeconds {
     pub read: f64,
     /// The isolated-point rule and the patch graph's initialisation, with
-    /// the whole of a first graph dropped for a finer σ (thin walls).
+    /// the whole of a first graph dropped for a finer σ (thin walls, short
+    /// creases; the first graph's features count under `features`).
     pub init: f64,
     pub segment: f64,
     pub optimize: f64,
@@ -137,7 +145,10 @@ pub fn reconstruct_points(
     if let Some(w) = patch::init::sparse_patches(local.len(), ps.initial_patches, graph.sigma) {
         tracing::warn!("{w}");
     }
-    let mut refined_cfg = None;
+    // The σ the graph is finally built at may be a finer one than the
+    // automatic choice (thin walls, short creases): the rest of the run
+    // uses the configuration with that σ.
+    let mut run_cfg = std::borrow::Cow::Borrowed(cfg);
     let mut sigma_refined_from = None;
     // A first graph built and dropped counts as initialisation time.
     let mut first_build_s = 0.0;
@@ -162,18 +173,54 @@ pub fn reconstruct_points(
             c.patch.sigma = Length::Value(finer);
             (graph, ps) = patch::build(&local, origin, &c, c.patch.seed, progress)?;
             sigma_refined_from = Some(w.sigma);
-            refined_cfg = Some(c);
+            run_cfg = std::borrow::Cow::Owned(c);
         } else {
             tracing::warn!("{w}");
         }
     }
-    let cfg = refined_cfg.as_ref().unwrap_or(cfg);
 
     let t = Instant::now();
     progress.start("features", None);
-    let features = crate::feature::extract(&graph, &local, &cfg.feature, &cfg.border);
+    let (mut features, lengths) =
+        crate::feature::extract_measured(&graph, &local, &run_cfg.feature, &run_cfg.border);
     progress.finish("features");
-    let features_s = t.elapsed().as_secs_f64();
+    let mut features_s = t.elapsed().as_secs_f64();
+    let short = crate::feature::scale::short_creases(
+        &lengths,
+        local.len(),
+        ps.initial_patches,
+        graph.sigma,
+        graph.noise,
+        run_cfg.feature.min_line_points,
+    );
+    let (short_crease_lines, short_crease_length) = short
+        .as_ref()
+        .map_or((0, 0.0), |s| (s.lines, s.pruned_length));
+    if let Some(s) = short {
+        // Once, and not after a thin-wall refinement: each σ is the
+        // finest its own reading asks for.
+        match s
+            .refined_sigma(&run_cfg.patch)
+            .filter(|_| sigma_refined_from.is_none())
+        {
+            Some(finer) => {
+                tracing::info!("{s}: building the graph again at sigma {finer:.4}");
+                first_build_s += ps.init_seconds + ps.segment_seconds + ps.optimize_seconds;
+                let mut c = cfg.clone();
+                c.patch.sigma = Length::Value(finer);
+                (graph, ps) = patch::build(&local, origin, &c, c.patch.seed, progress)?;
+                let t = Instant::now();
+                progress.start("features", None);
+                features = crate::feature::extract(&graph, &local, &c.feature, &c.border);
+                progress.finish("features");
+                features_s += t.elapsed().as_secs_f64();
+                sigma_refined_from = Some(s.sigma);
+                run_cfg = std::borrow::Cow::Owned(c);
+            }
+            None => tracing::warn!("{s}"),
+        }
+    }
+    let cfg: &Config = &run_cfg;
 
     let m = mesh_graph(&graph, features, origin, cfg, progress)?;
     let (mesh, features, topo) = (m.mesh, m.features, m.topology);
@@ -192,6 +239,8 @@ pub fn reconstruct_points(
         topology_edges: ps.edges,
         thin_wall_pairs,
         thin_wall_gap,
+        short_crease_lines,
+        short_crease_length,
         sigma_refined_from,
         optimize_iterations: ps.iterations,
         optimize_energy: ps.energy.clone(),

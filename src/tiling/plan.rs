@@ -641,10 +641,22 @@ pub fn plan_work_dir(
         };
         let probe =
             super::probe::probe_sigma(&paths, open, &ropts, &scan_result.grid, cfg, progress)?;
-        if let Some(w) = probe.as_ref().and_then(|p| p.thin_walls.as_ref()) {
-            match probe.as_ref().and_then(|p| p.sigma_refined_from) {
-                Some(_) => tracing::info!("{w}: the tiles take sigma {:.4}", w.sigma_wanted),
-                None => tracing::warn!("{w}"),
+        // Each reading says whether it set the tiles' σ (at most one did).
+        if let Some(p) = probe.as_ref() {
+            let chose = |wanted: f64| p.sigma_refined_from.is_some() && p.sigma == wanted;
+            if let Some(w) = &p.thin_walls {
+                if chose(w.sigma_wanted) {
+                    tracing::info!("{w}: the tiles take sigma {:.4}", p.sigma);
+                } else {
+                    tracing::warn!("{w}");
+                }
+            }
+            if let Some(c) = &p.short_creases {
+                if chose(c.sigma_wanted) {
+                    tracing::info!("{c}: the tiles take sigma {:.4}", p.sigma);
+                } else {
+                    tracing::warn!("{c}");
+                }
             }
         }
         opts.sigma_probe = probe.as_ref().map(|p| p.sigma);

@@ -7,8 +7,10 @@
 //! `sigma_factor` × median nearest-neighbour spacing, raised by the noise
 //! rule), and the noise level the tiles share, by the untiled path's
 //! estimate (the initial patch fits at that σ), and with them the walls
-//! thinner than σ, which may make it choose a finer σ as the untiled path
-//! does ([`crate::patch::init::thin_walls`]). Does not own any of the
+//! thinner than σ and the creases shorter than the prune length, which may
+//! make it choose a finer σ as the untiled path does
+//! ([`crate::patch::init::thin_walls`],
+//! [`crate::feature::scale::short_creases`]). Does not own any of the
 //! rules.
 //!
 //! Why a window of full-density points and not the density grid alone: the
@@ -186,11 +188,44 @@ pub fn probe_sigma(
         }
         thin = w;
     }
+    // Creases shorter than the prune length, read and acted on as the
+    // in-memory run does: a whole graph and its creases over the window
+    // (a few seconds for its ≤ 800 k points, once per plan).
+    let mut short = None;
+    if cfg.patch.refine_short_creases && sigma_refined_from.is_none() {
+        let mut at = cfg.clone();
+        at.patch.sigma = Length::Value(sigma);
+        if let Ok((graph, ps)) =
+            crate::patch::build(&kept, [ox, oy, z0], &at, at.patch.seed, progress)
+        {
+            let (_, lengths) =
+                crate::feature::extract_measured(&graph, &kept, &at.feature, &at.border);
+            short = crate::feature::scale::short_creases(
+                &lengths,
+                kept.len(),
+                ps.initial_patches,
+                graph.sigma,
+                graph.noise,
+                at.feature.min_line_points,
+            );
+            if let Some(finer) = short.as_ref().and_then(|s| s.refined_sigma(&cfg.patch)) {
+                sigma_refined_from = Some(sigma);
+                sigma = finer;
+                st = if cfg.patch.noise == Length::Auto {
+                    initial(sigma)
+                } else {
+                    None
+                };
+                noise = read_noise(&st);
+            }
+        }
+    }
     Ok(Some(Probe {
         sigma,
         spacing: (iso.spacing > 0.0).then_some(iso.spacing).or(m),
         noise,
         thin_walls: thin,
+        short_creases: short,
         sigma_refined_from,
     }))
 }
@@ -210,8 +245,12 @@ pub struct Probe {
     /// Walls thinner than σ the window's initial patches found
     /// ([`crate::patch::init::thin_walls`]).
     pub thin_walls: Option<crate::patch::init::ThinWalls>,
-    /// σ by the rule, when those walls made the probe choose a finer one
-    /// (`patch.refine_thin_walls`).
+    /// Creases shorter than the prune length that the window's graph
+    /// traced ([`crate::feature::scale::short_creases`]); read only when
+    /// `patch.refine_short_creases` is on and the walls did not refine σ.
+    pub short_creases: Option<crate::feature::scale::ShortCreases>,
+    /// σ by the rule, when those walls or creases made the probe choose a
+    /// finer one (`patch.refine_thin_walls`, `patch.refine_short_creases`).
     pub sigma_refined_from: Option<f64>,
 }
 
