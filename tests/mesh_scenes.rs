@@ -443,7 +443,7 @@ fn sharp_mesh_edges(m: &TriMesh, deg: f64) -> Vec<[[f64; 3]; 2]> {
 }
 
 /// The generated terrain (scene seed 4) at the judge's 0.2 % noise: its
-/// houses' edges are 8–22 m and σ for the noise 5.7 m, so many of their
+/// houses' edges are 6–22 m and σ for the noise 5.7 m, so many of their
 /// creases trace shorter than the 3σ prune length. The run reads that and
 /// builds the graph again at a finer σ (`patch.refine_short_creases`),
 /// and the mesh's sharp edges (dihedral over 25°) find more of the true

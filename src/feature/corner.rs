@@ -807,7 +807,12 @@ pub(super) fn trim_to_long_ends(
 /// to another's is an edge of the object, e.g. the 2σ top edge of a pillar
 /// between two of its vertical edges. Only long lines vouch for a short
 /// one, so a web of short noise lines does not keep itself.
-fn prune_short(lines: &mut Vec<Traced>, min_length: f64, reach: &Reach, pruned: &mut Vec<f64>) {
+fn prune_short(
+    lines: &mut Vec<Traced>,
+    min_length: f64,
+    reach: &Reach,
+    pruned: &mut Vec<super::PrunedLine>,
+) {
     let ends = open_line_ends(lines);
     let keep: Vec<bool> = (0..lines.len())
         .map(|i| {
@@ -821,8 +826,11 @@ fn prune_short(lines: &mut Vec<Traced>, min_length: f64, reach: &Reach, pruned: 
         lines
             .iter()
             .zip(&keep)
-            .filter(|(_, k)| !**k)
-            .map(|(l, _)| length(&l.points)),
+            .filter(|(l, k)| !**k && !l.points.is_empty())
+            .map(|(l, _)| super::PrunedLine {
+                length: length(&l.points),
+                ends: [l.points[0], l.points[l.points.len() - 1]],
+            }),
     );
     let mut it = keep.into_iter();
     lines.retain(|_| it.next().unwrap_or(true));
@@ -887,7 +895,7 @@ pub(super) fn merge_corners_pruning(
     reach: &Reach,
     step: f64,
     min_length: f64,
-    pruned: &mut Vec<f64>,
+    pruned: &mut Vec<super::PrunedLine>,
 ) -> Vec<[f64; 3]> {
     let radius = reach.radius;
     join_pieces(lines, reach);
@@ -970,6 +978,41 @@ mod tests {
         assert_eq!(lines.len(), 1, "one line, got {}", lines.len());
         assert!(lines[0].closed);
         assert!(corners.is_empty(), "false corners: {corners:?}");
+    }
+
+    #[test]
+    fn pruning_reports_the_open_lines_it_drops_and_only_those() {
+        let (step, cos_max) = (0.5, 30f64.to_radians().cos());
+        let reach = Reach::new(1.0, 1.5, cos_max);
+        // A long crease, a 2σ stub far from it, and a closed loop of 2σ
+        // circumference (closed lines are kept whatever their length).
+        let mut ring = arc(0.32, 0.0, 2.0 * std::f64::consts::PI, 0.1);
+        ring.closed = true;
+        for p in ring.points.iter_mut() {
+            p[0] += 20.0;
+        }
+        let mut lines = vec![
+            line([0.0; 3], [1.0, 0.0, 0.0], 0.0, 10.0, step),
+            line([0.0, 10.0, 0.0], [0.0, 0.0, 1.0], 0.0, 2.0, step),
+            ring,
+        ];
+        let mut pruned = Vec::new();
+        merge_corners_pruning(&mut lines, &reach, step, 3.0, &mut pruned);
+        assert_eq!(lines.len(), 2, "the stub goes");
+        assert_eq!(pruned.len(), 1, "{pruned:?}");
+        assert!((pruned[0].length - 2.0).abs() < 1e-9, "{pruned:?}");
+        assert_eq!(pruned[0].ends, [[0.0, 10.0, 0.0], [0.0, 10.0, 2.0]]);
+        // A short line linking the ends of two long ones is an edge, kept
+        // and not reported.
+        let mut lines = vec![
+            line([0.0; 3], [1.0, 0.0, 0.0], 0.0, 10.0, step),
+            line([10.0, 0.0, 0.0], [0.0, 1.0, 0.0], 0.0, 2.0, step),
+            line([10.0, 2.0, 0.0], [1.0, 0.0, 0.0], 0.0, 10.0, step),
+        ];
+        let mut pruned = Vec::new();
+        merge_corners_pruning(&mut lines, &reach, step, 3.0, &mut pruned);
+        assert_eq!(lines.len(), 3, "kept, not joined");
+        assert!(pruned.is_empty(), "{pruned:?}");
     }
 
     /// Largest turn (degrees) between consecutive segments of a line (a

@@ -75,10 +75,18 @@ pub fn creases_from(fp: &[FeaturePoint], sigma: f64, cfg: &FeatureConfig) -> Fea
 /// ([`scale::short_creases`]).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct CreaseLengths {
-    /// Lengths of the open lines pruned as short, in trace order.
-    pub pruned: Vec<f64>,
+    /// The open lines pruned as short, in trace order.
+    pub pruned: Vec<PrunedLine>,
     /// Total length of the crease lines kept.
     pub kept: f64,
+}
+
+/// A traced crease line pruned as too short: its length and its two end
+/// points (so a reader over a window can tell lines the window cut).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PrunedLine {
+    pub length: f64,
+    pub ends: [[f64; 3]; 2],
 }
 
 /// [`creases_from`] with the lengths of the lines kept and pruned.

@@ -53,10 +53,12 @@ pub struct RunReport {
     /// plan reads them over the probe window and logs them).
     pub thin_wall_pairs: usize,
     pub thin_wall_gap: Option<f64>,
-    /// Crease lines longer than σ that the first graph's tracer pruned as
-    /// short, and their total length, where there were enough of them to
-    /// say σ is too coarse for the part (`feature::scale::short_creases`);
-    /// 0 otherwise. In-memory runs only, like the thin-wall fields.
+    /// Crease lines longer than σ that the tracer pruned as short on the
+    /// graph at the automatic σ, and their total length, where there were
+    /// enough of them to say σ is too coarse for the part
+    /// (`feature::scale::short_creases`); 0 otherwise, and after a
+    /// thin-wall refinement (not read then). In-memory runs only, like the
+    /// thin-wall fields.
     pub short_crease_lines: usize,
     pub short_crease_length: f64,
     /// The automatic σ the graph was first built at, when walls thinner
@@ -185,24 +187,26 @@ pub fn reconstruct_points(
         crate::feature::extract_measured(&graph, &local, &run_cfg.feature, &run_cfg.border);
     progress.finish("features");
     let mut features_s = t.elapsed().as_secs_f64();
-    let short = crate::feature::scale::short_creases(
-        &lengths,
-        local.len(),
-        ps.initial_patches,
-        graph.sigma,
-        graph.noise,
-        run_cfg.feature.min_line_points,
-    );
+    // Read once, on a graph at the automatic σ: after a thin-wall
+    // refinement σ stays (one refinement per run, as the plan's probe
+    // does, which reads the creases only where it may act).
+    let short = if sigma_refined_from.is_none() {
+        crate::feature::scale::short_creases(
+            &lengths,
+            local.len(),
+            ps.initial_patches,
+            graph.sigma,
+            graph.noise,
+            run_cfg.feature.min_line_points,
+        )
+    } else {
+        None
+    };
     let (short_crease_lines, short_crease_length) = short
         .as_ref()
         .map_or((0, 0.0), |s| (s.lines, s.pruned_length));
     if let Some(s) = short {
-        // Once, and not after a thin-wall refinement: each σ is the
-        // finest its own reading asks for.
-        match s
-            .refined_sigma(&run_cfg.patch)
-            .filter(|_| sigma_refined_from.is_none())
-        {
+        match s.refined_sigma(&run_cfg.patch) {
             Some(finer) => {
                 tracing::info!("{s}: building the graph again at sigma {finer:.4}");
                 first_build_s += ps.init_seconds + ps.segment_seconds + ps.optimize_seconds;

@@ -129,6 +129,9 @@ pub fn probe_sigma(
     if kept.len() < PROBE_MIN_POINTS {
         return Ok(None);
     }
+    // Whether the window holds every point the scan counted: then the
+    // probe reads what the in-memory run reads, to the last line.
+    let whole_input = kept.len() as u64 >= grid.counts.iter().sum::<u64>();
     // The in-memory rule drops isolated points before σ: so does the probe,
     // and it keeps the spacing it scaled by for the tiles to share.
     let (kept, iso) = crate::patch::outliers::drop_isolated(kept, cfg, None);
@@ -190,7 +193,11 @@ pub fn probe_sigma(
     }
     // Creases shorter than the prune length, read and acted on as the
     // in-memory run does: a whole graph and its creases over the window
-    // (a few seconds for its ≤ 800 k points, once per plan).
+    // (2 s for the 200 k points it is sized for, on the 2-core dev
+    // machine; it may hold up to 800 k, about 400 MB while it lasts, before
+    // any tile runs). Read only where it may act, as the in-memory run
+    // acts: σ automatic, `patch.refine_short_creases` on, no thin-wall
+    // refinement.
     let mut short = None;
     if cfg.patch.refine_short_creases && sigma_refined_from.is_none() {
         let mut at = cfg.clone();
@@ -198,8 +205,22 @@ pub fn probe_sigma(
         if let Ok((graph, ps)) =
             crate::patch::build(&kept, [ox, oy, z0], &at, at.patch.seed, progress)
         {
-            let (_, lengths) =
+            let (_, mut lengths) =
                 crate::feature::extract_measured(&graph, &kept, &at.feature, &at.border);
+            if !whole_input {
+                // A crease the window's edge cuts is a short line here and
+                // a long one in the survey: only lines with both ends a σ
+                // inside the window count.
+                let inside = |p: [f64; 3]| {
+                    p[0] - (w[0] - ox) >= sigma
+                        && (w[1] - ox) - p[0] >= sigma
+                        && p[1] - (w[2] - oy) >= sigma
+                        && (w[3] - oy) - p[1] >= sigma
+                };
+                lengths
+                    .pruned
+                    .retain(|l| inside(l.ends[0]) && inside(l.ends[1]));
+            }
             short = crate::feature::scale::short_creases(
                 &lengths,
                 kept.len(),
