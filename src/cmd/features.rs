@@ -1,6 +1,7 @@
 //! `patchgraph features INPUT -o lines.ply|lines.obj`: crease lines, corners
 //! and border lines of one point file processed as a single in-memory tile
-//! (patch graph, then `feature::extract`). Lines are written in the input's
+//! (`pipeline::local::build_graph`: the patch graph and its features as
+//! `reconstruct` builds them, refined σ included). Lines are written in the input's
 //! coordinates, tagged by kind (PLY `kind` property; OBJ groups `crease` /
 //! `border`); corners are PLY vertices of kind 2 or OBJ points.
 
@@ -61,12 +62,13 @@ pub fn run(args: Args, global: &Global) -> anyhow::Result<()> {
     let (local, _) = patchgraph::patch::outliers::drop_isolated(local, &cfg, None);
     let t_read = t0.elapsed().as_secs_f64();
     let t = Instant::now();
-    let (graph, stats) = patchgraph::patch::build(&local, origin, &cfg, cfg.patch.seed, &Silent)
+    // The graph `reconstruct` builds, refined σ included, so the lines are
+    // the ones its mesh follows.
+    let b = patchgraph::pipeline::local::build_graph(&local, origin, &cfg, &Silent)
         .with_context(|| format!("{}: patch graph", args.input.display()))?;
-    let t_graph = t.elapsed().as_secs_f64();
-    let t = Instant::now();
-    let mut fs = patchgraph::feature::extract(&graph, &local, &cfg.feature, &cfg.border);
-    let t_feat = t.elapsed().as_secs_f64();
+    let (stats, mut fs) = (b.stats, b.features);
+    let t_feat = b.features_seconds;
+    let t_graph = t.elapsed().as_secs_f64() - t_feat;
     let n_border = fs
         .lines
         .iter()

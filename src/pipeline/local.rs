@@ -141,89 +141,19 @@ pub fn reconstruct_points(
     let (local, iso) = patch::outliers::drop_isolated(local, cfg, None);
     progress.finish("outliers");
     let outliers_s = t.elapsed().as_secs_f64();
-    let (mut graph, mut ps) = patch::build(&local, origin, cfg, cfg.patch.seed, progress)?;
-    // Once per run, here and not per tile: a tile's few points say nothing
-    // of the σ the plan chose for the whole survey.
-    if let Some(w) = patch::init::sparse_patches(local.len(), ps.initial_patches, graph.sigma) {
-        tracing::warn!("{w}");
-    }
-    // The σ the graph is finally built at may be a finer one than the
-    // automatic choice (thin walls, short creases): the rest of the run
-    // uses the configuration with that σ.
-    let mut run_cfg = std::borrow::Cow::Borrowed(cfg);
-    let mut sigma_refined_from = None;
-    // A first graph built and dropped counts as initialisation time.
-    let mut first_build_s = 0.0;
-    // What the first reading found, reported even when the graph is built
-    // again (where the walls are no longer thinner than σ).
-    let (thin_wall_pairs, thin_wall_gap) = (ps.facing_pairs, ps.facing_gap);
-    if let Some(w) = patch::init::thin_walls(
-        local.len(),
-        ps.initial_patches,
-        ps.facing_pairs,
-        ps.facing_gap,
-        graph.sigma,
-        graph.noise,
-    ) {
-        if let Some(finer) = w.refined_sigma(&cfg.patch) {
-            // Once: at the new σ the walls are thicker than σ, and a
-            // second reading would only find thinner walls the noise
-            // decides about.
-            tracing::info!("{w}: building the graph again at sigma {finer:.4}");
-            first_build_s = ps.init_seconds + ps.segment_seconds + ps.optimize_seconds;
-            let mut c = cfg.clone();
-            c.patch.sigma = Length::Value(finer);
-            (graph, ps) = patch::build(&local, origin, &c, c.patch.seed, progress)?;
-            sigma_refined_from = Some(w.sigma);
-            run_cfg = std::borrow::Cow::Owned(c);
-        } else {
-            tracing::warn!("{w}");
-        }
-    }
-
-    let t = Instant::now();
-    progress.start("features", None);
-    let (mut features, lengths) =
-        crate::feature::extract_measured(&graph, &local, &run_cfg.feature, &run_cfg.border);
-    progress.finish("features");
-    let mut features_s = t.elapsed().as_secs_f64();
-    // Read once, on a graph at the automatic σ: after a thin-wall
-    // refinement σ stays (one refinement per run, as the plan's probe
-    // does, which reads the creases only where it may act).
-    let short = if sigma_refined_from.is_none() {
-        crate::feature::scale::short_creases(
-            &lengths,
-            local.len(),
-            ps.initial_patches,
-            graph.sigma,
-            graph.noise,
-            run_cfg.feature.min_line_points,
-        )
-    } else {
-        None
-    };
-    let (short_crease_lines, short_crease_length) = short
-        .as_ref()
-        .map_or((0, 0.0), |s| (s.lines, s.pruned_length));
-    if let Some(s) = short {
-        match s.refined_sigma(&run_cfg.patch) {
-            Some(finer) => {
-                tracing::info!("{s}: building the graph again at sigma {finer:.4}");
-                first_build_s += ps.init_seconds + ps.segment_seconds + ps.optimize_seconds;
-                let mut c = cfg.clone();
-                c.patch.sigma = Length::Value(finer);
-                (graph, ps) = patch::build(&local, origin, &c, c.patch.seed, progress)?;
-                let t = Instant::now();
-                progress.start("features", None);
-                features = crate::feature::extract(&graph, &local, &c.feature, &c.border);
-                progress.finish("features");
-                features_s += t.elapsed().as_secs_f64();
-                sigma_refined_from = Some(s.sigma);
-                run_cfg = std::borrow::Cow::Owned(c);
-            }
-            None => tracing::warn!("{s}"),
-        }
-    }
+    let GraphBuild {
+        graph,
+        stats: ps,
+        features,
+        cfg: run_cfg,
+        sigma_refined_from,
+        first_build_seconds: first_build_s,
+        features_seconds: features_s,
+        thin_wall_pairs,
+        thin_wall_gap,
+        short_crease_lines,
+        short_crease_length,
+    } = build_graph(&local, origin, cfg, progress)?;
     let cfg: &Config = &run_cfg;
 
     let m = mesh_graph(&graph, features, origin, cfg, progress)?;
@@ -295,6 +225,147 @@ pub struct MeshedGraph {
     pub edge_length: f64,
     /// Seconds spent triangulating.
     pub seconds: f64,
+}
+
+/// The patch graph of one in-memory point set and its features, as
+/// `reconstruct` meshes them: built at the configured σ, and once again at
+/// a finer σ where walls thinner than σ ([`patch::init::thin_walls`]) or
+/// creases shorter than the prune length
+/// ([`crate::feature::scale::short_creases`]) ask for it and the
+/// configuration allows (`patch.refine_thin_walls`,
+/// `patch.refine_short_creases`, σ automatic). `local` are the points in
+/// the frame at `origin`, isolated points already dropped. The
+/// `features` command calls this too, so its lines are the ones the mesh
+/// follows.
+pub fn build_graph(
+    local: &[[f64; 3]],
+    origin: [f64; 3],
+    cfg: &Config,
+    progress: &dyn Progress,
+) -> crate::Result<GraphBuild> {
+    let (mut graph, mut ps) = patch::build(local, origin, cfg, cfg.patch.seed, progress)?;
+    // Once per run, here and not per tile: a tile's few points say nothing
+    // of the σ the plan chose for the whole survey.
+    if let Some(w) = patch::init::sparse_patches(local.len(), ps.initial_patches, graph.sigma) {
+        tracing::warn!("{w}");
+    }
+    // The σ the graph is finally built at may be a finer one than the
+    // automatic choice (thin walls, short creases): the rest of the run
+    // uses the configuration with that σ.
+    let mut run_cfg = std::borrow::Cow::Borrowed(cfg);
+    let mut sigma_refined_from = None;
+    // A first graph built and dropped counts as initialisation time.
+    let mut first_build_s = 0.0;
+    // What the first reading found, reported even when the graph is built
+    // again (where the walls are no longer thinner than σ).
+    let (thin_wall_pairs, thin_wall_gap) = (ps.facing_pairs, ps.facing_gap);
+    if let Some(w) = patch::init::thin_walls(
+        local.len(),
+        ps.initial_patches,
+        ps.facing_pairs,
+        ps.facing_gap,
+        graph.sigma,
+        graph.noise,
+    ) {
+        if let Some(finer) = w.refined_sigma(&cfg.patch) {
+            // Once: at the new σ the walls are thicker than σ, and a
+            // second reading would only find thinner walls the noise
+            // decides about.
+            tracing::info!("{w}: building the graph again at sigma {finer:.4}");
+            first_build_s = ps.init_seconds + ps.segment_seconds + ps.optimize_seconds;
+            let mut c = cfg.clone();
+            c.patch.sigma = Length::Value(finer);
+            (graph, ps) = patch::build(local, origin, &c, c.patch.seed, progress)?;
+            sigma_refined_from = Some(w.sigma);
+            run_cfg = std::borrow::Cow::Owned(c);
+        } else {
+            tracing::warn!("{w}");
+        }
+    }
+
+    let t = Instant::now();
+    progress.start("features", None);
+    let (mut features, lengths) =
+        crate::feature::extract_measured(&graph, local, &run_cfg.feature, &run_cfg.border);
+    progress.finish("features");
+    let mut features_s = t.elapsed().as_secs_f64();
+    // Read once, on a graph at the automatic σ: after a thin-wall
+    // refinement σ stays (one refinement per run, as the plan's probe
+    // does, which reads the creases only where it may act).
+    let short = if sigma_refined_from.is_none() {
+        crate::feature::scale::short_creases(
+            &lengths,
+            local.len(),
+            ps.initial_patches,
+            graph.sigma,
+            graph.noise,
+            ps.median_spacing.map(|m| m * run_cfg.patch.sigma_factor),
+            run_cfg.feature.min_line_points,
+        )
+    } else {
+        None
+    };
+    let (short_crease_lines, short_crease_length) = short
+        .as_ref()
+        .map_or((0, 0.0), |s| (s.lines, s.pruned_length));
+    if let Some(s) = short {
+        match s.refined_sigma(&run_cfg.patch) {
+            Some(finer) => {
+                tracing::info!("{s}: building the graph again at sigma {finer:.4}");
+                first_build_s += ps.init_seconds + ps.segment_seconds + ps.optimize_seconds;
+                let mut c = cfg.clone();
+                c.patch.sigma = Length::Value(finer);
+                (graph, ps) = patch::build(local, origin, &c, c.patch.seed, progress)?;
+                let t = Instant::now();
+                progress.start("features", None);
+                features = crate::feature::extract(&graph, local, &c.feature, &c.border);
+                progress.finish("features");
+                features_s += t.elapsed().as_secs_f64();
+                sigma_refined_from = Some(s.sigma);
+                run_cfg = std::borrow::Cow::Owned(c);
+            }
+            // A finer σ the floors refuse is nothing the user can act on
+            // (most real scans have some such lines: 29 of 73 files).
+            None if s.cure() => tracing::warn!("{s}"),
+            None => tracing::info!("{s}"),
+        }
+    }
+    Ok(GraphBuild {
+        graph,
+        stats: ps,
+        features,
+        cfg: run_cfg.into_owned(),
+        sigma_refined_from,
+        first_build_seconds: first_build_s,
+        features_seconds: features_s,
+        thin_wall_pairs,
+        thin_wall_gap,
+        short_crease_lines,
+        short_crease_length,
+    })
+}
+
+/// What [`build_graph`] built and found.
+pub struct GraphBuild {
+    pub graph: PatchGraph,
+    pub stats: patch::PatchStats,
+    pub features: FeatureSet,
+    /// The configuration the graph was finally built with (the input's,
+    /// with `patch.sigma` set where σ was refined).
+    pub cfg: Config,
+    /// The automatic σ of the first graph, where the graph was built again.
+    pub sigma_refined_from: Option<f64>,
+    /// Init, segmentation and optimisation of a first graph dropped for a
+    /// finer σ.
+    pub first_build_seconds: f64,
+    /// Feature extraction, over both graphs where there were two.
+    pub features_seconds: f64,
+    /// See [`RunReport::thin_wall_pairs`].
+    pub thin_wall_pairs: usize,
+    pub thin_wall_gap: Option<f64>,
+    /// See [`RunReport::short_crease_lines`].
+    pub short_crease_lines: usize,
+    pub short_crease_length: f64,
 }
 
 /// Triangulates `graph` (in a local frame) carrying `features` (same frame),

@@ -654,8 +654,10 @@ pub fn plan_work_dir(
             if let Some(c) = &p.short_creases {
                 if chose(c.sigma_wanted) {
                     tracing::info!("{c}: the tiles take sigma {:.4}", p.sigma);
-                } else {
+                } else if c.cure() {
                     tracing::warn!("{c}");
+                } else {
+                    tracing::info!("{c}");
                 }
             }
         }

@@ -160,8 +160,15 @@ pub fn probe_sigma(
             .filter(|n| n.is_finite() && *n > 0.0),
     };
     let needs_fits = cfg.patch.noise == Length::Auto || cfg.patch.refine_thin_walls;
-    let mut st = if needs_fits { initial(sigma) } else { None };
+    let st = if needs_fits { initial(sigma) } else { None };
     let mut noise = read_noise(&st);
+    // The noise at a refined σ, as the tiles will test against it.
+    let noise_at = |sigma: f64| {
+        let st = (cfg.patch.noise == Length::Auto)
+            .then(|| initial(sigma))
+            .flatten();
+        read_noise(&st)
+    };
     // Walls thinner than σ, read and acted on as the in-memory run does
     // (`pipeline::local::reconstruct_points`): with the whole input inside
     // the window, both choose the same σ.
@@ -181,12 +188,7 @@ pub fn probe_sigma(
             if let Some(finer) = w.refined_sigma(&cfg.patch) {
                 sigma_refined_from = Some(sigma);
                 sigma = finer;
-                st = if cfg.patch.noise == Length::Auto {
-                    initial(sigma)
-                } else {
-                    None
-                };
-                noise = read_noise(&st);
+                noise = noise_at(sigma);
             }
         }
         thin = w;
@@ -227,17 +229,13 @@ pub fn probe_sigma(
                 ps.initial_patches,
                 graph.sigma,
                 graph.noise,
+                ps.median_spacing.map(|m| m * at.patch.sigma_factor),
                 at.feature.min_line_points,
             );
             if let Some(finer) = short.as_ref().and_then(|s| s.refined_sigma(&cfg.patch)) {
                 sigma_refined_from = Some(sigma);
                 sigma = finer;
-                st = if cfg.patch.noise == Length::Auto {
-                    initial(sigma)
-                } else {
-                    None
-                };
-                noise = read_noise(&st);
+                noise = noise_at(sigma);
             }
         }
     }
