@@ -325,7 +325,7 @@ pub fn build_graph(
                 run_cfg = std::borrow::Cow::Owned(c);
             }
             // A finer σ the floors refuse is nothing the user can act on
-            // (most real scans have some such lines: 29 of 73 files).
+            // (many real scans have such lines: 34 of 73 files).
             None if s.cure() => tracing::warn!("{s}"),
             None => tracing::info!("{s}"),
         }
