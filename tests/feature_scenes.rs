@@ -544,3 +544,56 @@ fn an_open_wedge_keeps_its_free_borders_and_loses_the_knife_edge() {
     assert!(on_knife <= 20, "{on_knife} border points on the knife edge");
     assert!(c0 > 0.9 && c1 > 0.9, "free edges covered {c0:.2}, {c1:.2}");
 }
+
+/// The generated terrain (scene seed 4) at the judge's 0.2 % noise, on the
+/// graph at the σ the run refines to for its short creases (5.77 → 4.77):
+/// many house edges are still under the 3σ prune length or lie under the
+/// 1.5σ pair distance from another (an eave above its wall's foot), and
+/// the paper's rules drop them as noise. Kept where their crease points
+/// are a clear break ([`feature::ShortLines::KeepStrong`], what the run
+/// does at that σ), the lines find more of the true creases and stay as
+/// precise (measured: 36 → 71 crease lines, recall 0.627 → 0.922,
+/// precision 0.948 → 0.961).
+#[test]
+#[ignore]
+fn terrain_short_creases_that_are_clear_breaks_are_kept_at_the_refined_sigma() {
+    let scene = Scene::build(
+        SceneKind::Terrain,
+        &SceneParams {
+            seed: 4,
+            ..SceneParams::default()
+        },
+    )
+    .unwrap();
+    let points = sample_uniform(&scene, 200_000, 0.002 * scene.diag, 4);
+    let cfg = Config::default();
+    let built = patchgraph::pipeline::local::build_graph(&points, [0.0; 3], &cfg, &Silent).unwrap();
+    assert!(
+        built.sigma_refined_from.is_some(),
+        "sigma refined for short creases"
+    );
+    let (pruned, _) = feature::extract_with(
+        &built.graph,
+        &points,
+        &built.cfg.feature,
+        &built.cfg.border,
+        feature::ShortLines::Prune,
+    );
+    let (r0, p0) = score(&scene, &pruned, LineKind::Crease, 0.5);
+    let (r1, p1) = score(&scene, &built.features, LineKind::Crease, 0.5);
+    let count = |fs: &FeatureSet| {
+        fs.lines
+            .iter()
+            .filter(|l| l.kind == LineKind::Crease)
+            .count()
+    };
+    eprintln!(
+        "terrain at sigma {:.3}: crease lines {} -> {}, recall {r0:.3} -> {r1:.3}, precision {p0:.3} -> {p1:.3}",
+        built.graph.sigma,
+        count(&pruned),
+        count(&built.features)
+    );
+    assert!(count(&built.features) > count(&pruned));
+    assert!(r1 >= r0 + 0.2, "recall {r0:.3} -> {r1:.3}");
+    assert!(p1 >= p0 - 0.03, "precision {p0:.3} -> {p1:.3}");
+}

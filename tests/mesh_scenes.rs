@@ -446,12 +446,13 @@ fn sharp_mesh_edges(m: &TriMesh, deg: f64) -> Vec<[[f64; 3]; 2]> {
 /// houses' edges are 6–22 m and σ for the noise 5.7 m, so many of their
 /// creases trace shorter than the 3σ prune length. The run reads that and
 /// builds the graph again at a finer σ (`patch.refine_short_creases`),
-/// and the mesh's sharp edges (dihedral over 25°) find more of the true
-/// creases, more precisely (measured: σ 5.77 → 4.77, recall 0.713 →
-/// 0.792, precision 0.615 → 0.715, F 0.66 → 0.75; with `gen`'s chunked
-/// sampling of the same scene recall 0.59 → 0.78, precision 0.55 →
-/// 0.68); the report says what it found. Release mode: 5 s for the two
-/// runs.
+/// keeping there the short lines that are clear breaks
+/// (`feature::ShortLines::KeepStrong`), and the mesh's sharp edges
+/// (dihedral over 25°) find more of the true creases, more precisely
+/// (measured: σ 5.77 → 4.77, recall 0.713 → 0.945, precision 0.615 →
+/// 0.875, F 0.66 → 0.91, loops 3 → 1; at the finer σ with the short lines
+/// pruned, session 39, recall 0.792 and precision 0.715); the report says
+/// what it found. Release mode: 5 s for the two runs.
 #[test]
 #[ignore = "release: two 200 k-point runs end to end (cargo test --release -- --ignored)"]
 fn terrain_with_creases_shorter_than_the_prune_length_is_meshed_at_a_finer_sigma() {
@@ -511,7 +512,7 @@ fn terrain_with_creases_shorter_than_the_prune_length_is_meshed_at_a_finer_sigma
         "recall {r0} -> {r1}, precision {p0} -> {p1}"
     );
     assert!(
-        f(r1, p1) > f(r0, p0) + 0.05,
+        f(r1, p1) > f(r0, p0) + 0.15,
         "F {} -> {}",
         f(r0, p0),
         f(r1, p1)

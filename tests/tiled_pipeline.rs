@@ -536,7 +536,8 @@ fn the_plan_refines_sigma_for_thin_walls_as_the_in_memory_run_does() {
 /// The generated terrain at 0.2 % noise (scene seed 4), whose houses'
 /// creases trace shorter than the prune length: the plan's probe builds
 /// the window's graph, reads them as the in-memory run does, and the
-/// tiles take the same finer σ (5.77 → 4.77).
+/// tiles take the same finer σ (5.77 → 4.77) and, as the in-memory run
+/// at that σ, keep the short lines that are clear breaks.
 #[test]
 #[ignore = "release: 200 k points in memory and over 2x2 tiles"]
 fn the_plan_refines_sigma_for_short_creases_as_the_in_memory_run_does() {
@@ -561,7 +562,20 @@ fn the_plan_refines_sigma_for_short_creases_as_the_in_memory_run_does() {
         "sigma {first:.5} -> untiled {:.5}, plan {:.5}, tiled report {:.5}",
         untiled.report.sigma, m.sigma, rec.report.sigma
     );
+    eprintln!(
+        "crease lines: untiled {}, tiled {}",
+        untiled.report.crease_lines, rec.report.crease_lines
+    );
     assert!(untiled.report.sigma < 0.95 * first);
+    assert!(m.keep_strong_short_lines, "the manifest tells the tiles");
+    // Measured 71 untiled, 66 tiled (the stitch joins lines across seams);
+    // with the short lines pruned, 36 untiled.
+    assert!(
+        rec.report.crease_lines * 5 >= untiled.report.crease_lines * 4,
+        "crease lines: untiled {}, tiled {}",
+        untiled.report.crease_lines,
+        rec.report.crease_lines
+    );
     let r = m.sigma / untiled.report.sigma;
     assert!(
         (r - 1.0).abs() < 1e-6,

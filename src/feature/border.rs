@@ -640,6 +640,8 @@ fn lines_from_candidates(
         .map(|c| FeaturePoint {
             pos: c.pos,
             tangent: c.tangent,
+            break_angle: 0.0,
+            linked: false,
         })
         .collect();
     let params = TraceParams {

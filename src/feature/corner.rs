@@ -806,11 +806,13 @@ pub(super) fn trim_to_long_ends(
 /// [`links_long_ends`]): a short line running from one long crease's end
 /// to another's is an edge of the object, e.g. the 2σ top edge of a pillar
 /// between two of its vertical edges. Only long lines vouch for a short
-/// one, so a web of short noise lines does not keep itself.
+/// one, so a web of short noise lines does not keep itself. A line `spare`
+/// accepts stays too (see `feature::strong`).
 fn prune_short(
     lines: &mut Vec<Traced>,
     min_length: f64,
     reach: &Reach,
+    spare: &dyn Fn(&Traced) -> bool,
     pruned: &mut Vec<super::PrunedLine>,
 ) {
     let ends = open_line_ends(lines);
@@ -820,6 +822,7 @@ fn prune_short(
             l.closed
                 || length(&l.points) > min_length
                 || meets_long_ends(lines, &ends, i, reach, |m| length(&m.points) > min_length)
+                || spare(l)
         })
         .collect();
     pruned.extend(
@@ -884,23 +887,25 @@ pub(super) fn merge_corners(
     step: f64,
     min_length: f64,
 ) -> Vec<[f64; 3]> {
-    merge_corners_pruning(lines, reach, step, min_length, &mut Vec::new())
+    merge_corners_pruning(lines, reach, step, min_length, &|_| false, &mut Vec::new())
 }
 
-/// Joins broken lines, prunes open lines not longer than `min_length` (see
-/// [`prune_short`]; their lengths go to `pruned`), then
+/// Joins broken lines, prunes open lines not longer than `min_length` but
+/// those `spare` accepts (see [`prune_short`]; their lengths go to
+/// `pruned`), then
 /// merges end clusters into corners; returns the corners. Lines are modified in place.
 pub(super) fn merge_corners_pruning(
     lines: &mut Vec<Traced>,
     reach: &Reach,
     step: f64,
     min_length: f64,
+    spare: &dyn Fn(&Traced) -> bool,
     pruned: &mut Vec<super::PrunedLine>,
 ) -> Vec<[f64; 3]> {
     let radius = reach.radius;
     join_pieces(lines, reach);
     // Prune after joining, so fragments of one crease count together.
-    prune_short(lines, min_length, reach, pruned);
+    prune_short(lines, min_length, reach, spare, pruned);
     let e = ends(lines);
     let spans: Vec<f64> = lines.iter().map(|l| length(&l.points)).collect();
     let mut corners = Vec::new();
@@ -996,9 +1001,16 @@ mod tests {
             line([0.0, 10.0, 0.0], [0.0, 0.0, 1.0], 0.0, 2.0, step),
             ring,
         ];
+        let stub = lines[1].clone();
+        let mut spared = lines.clone();
         let mut pruned = Vec::new();
-        merge_corners_pruning(&mut lines, &reach, step, 3.0, &mut pruned);
+        merge_corners_pruning(&mut lines, &reach, step, 3.0, &|_| false, &mut pruned);
         assert_eq!(lines.len(), 2, "the stub goes");
+        // Unless `spare` accepts it: kept, and not reported as pruned.
+        let mut none = Vec::new();
+        merge_corners_pruning(&mut spared, &reach, step, 3.0, &|l| *l == stub, &mut none);
+        assert_eq!(spared.len(), 3, "the stub stays");
+        assert!(none.is_empty(), "{none:?}");
         assert_eq!(pruned.len(), 1, "{pruned:?}");
         assert!((pruned[0].length - 2.0).abs() < 1e-9, "{pruned:?}");
         assert_eq!(pruned[0].ends, [[0.0, 10.0, 0.0], [0.0, 10.0, 2.0]]);
@@ -1010,7 +1022,7 @@ mod tests {
             line([10.0, 2.0, 0.0], [1.0, 0.0, 0.0], 0.0, 10.0, step),
         ];
         let mut pruned = Vec::new();
-        merge_corners_pruning(&mut lines, &reach, step, 3.0, &mut pruned);
+        merge_corners_pruning(&mut lines, &reach, step, 3.0, &|_| false, &mut pruned);
         assert_eq!(lines.len(), 3, "kept, not joined");
         assert!(pruned.is_empty(), "{pruned:?}");
     }

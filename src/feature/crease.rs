@@ -254,7 +254,7 @@ pub fn crease_pair_points(
                         && near_support(pb, fp.pos, points, SUPPORT_GAP * sigma)
                     {
                         out.push(PairPoint {
-                            point: fp,
+                            point: FeaturePoint { linked, ..fp },
                             a: a as u32,
                             b: b as u32,
                             linked,
@@ -359,5 +359,7 @@ pub fn intersect(
     Some(FeaturePoint {
         pos: x,
         tangent: normalize(tx)?,
+        break_angle: dot(n1, n2).abs().min(1.0).acos().to_degrees(),
+        linked: false,
     })
 }

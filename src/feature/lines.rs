@@ -15,11 +15,19 @@ use crate::spatial::KdIndex;
 
 use super::vec::{add, dist, dot, normalize, scale, sub};
 
-/// A feature point: a position and a unit tangent (sign-ambiguous).
+/// A feature point: a position and a unit tangent (sign-ambiguous), and
+/// for a crease point how the two surfaces break there.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FeaturePoint {
     pub pos: [f64; 3],
     pub tangent: [f64; 3],
+    /// Angle between the two surfaces' normals at `pos`, in degrees, either
+    /// way round (0–90); 0 for a border point.
+    pub break_angle: f64,
+    /// True if the pair's patches are connected in the topology graph (the
+    /// crease was found by the normal-break test alone, not by the
+    /// segmentation); false for a border point.
+    pub linked: bool,
 }
 
 /// How the tracer follows a cloud.

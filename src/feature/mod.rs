@@ -21,6 +21,7 @@ mod lines;
 pub mod metric;
 pub mod scale;
 pub mod spline;
+pub mod strong;
 mod vec;
 
 pub use border::{border_candidates, borders, borders_in_graph, BorderCandidate};
@@ -89,11 +90,37 @@ pub struct PrunedLine {
     pub ends: [[f64; 3]; 2],
 }
 
+/// What becomes of short crease lines: those nearer a longer line than the
+/// pair distance (stubs) and those of at most `feature.min_line_points` σ.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ShortLines {
+    /// Dropped as noise unless they link the ends of longer lines (the
+    /// paper's rule; what σ is chosen by).
+    #[default]
+    Prune,
+    /// As `Prune`, but a line the crease points call a break of its own
+    /// stays ([`strong`]): for a part made of short creases, where σ was
+    /// refined for them ([`scale::short_creases`]).
+    KeepStrong,
+}
+
 /// [`creases_from`] with the lengths of the lines kept and pruned.
 pub fn creases_measured(
     fp: &[FeaturePoint],
     sigma: f64,
     cfg: &FeatureConfig,
+) -> (FeatureSet, CreaseLengths) {
+    creases_traced(fp, sigma, cfg, ShortLines::Prune)
+}
+
+/// [`creases_measured`] with short lines treated as `short` says; with
+/// [`ShortLines::KeepStrong`] the lines spared are not in the pruned
+/// lengths.
+fn creases_traced(
+    fp: &[FeaturePoint],
+    sigma: f64,
+    cfg: &FeatureConfig,
+    short: ShortLines,
 ) -> (FeatureSet, CreaseLengths) {
     let cos_max = cfg.max_tangent_angle.to_radians().cos();
     let params = TraceParams {
@@ -130,12 +157,18 @@ pub fn creases_measured(
     // corners at its ends (a riser's edge against a wall, followed 1.1–1.3σ
     // on up the wall) is cut back to them; dropped, it left the mesh a hole
     // at each of the judge's stairs' riser/tread/wall corners it missed.
+    // With `KeepStrong`, also a line the crease points call a break of its
+    // own: on a part of short creases an eave lies under the pair distance
+    // above its wall's foot (see `strong`).
+    let strong = (short == ShortLines::KeepStrong).then(|| strong::StrongLines::new(fp, sigma));
+    let spare = |l: &Traced| strong.as_ref().is_some_and(|s| s.holds(l));
     drop_covered(
         &mut traced,
         cfg.pair_distance * sigma,
         SHORT_LINE_POINTS,
         0.0,
         Some(Across {
+            spare: &spare,
             cos_along: cos_max,
             reach,
         }),
@@ -152,6 +185,7 @@ pub fn creases_measured(
         &reach,
         params.step,
         cfg.min_line_points as f64 * sigma,
+        &spare,
         &mut pruned,
     );
     drop_doubled(&mut traced, params.radius);
@@ -188,11 +222,22 @@ pub fn extract_measured(
     fcfg: &FeatureConfig,
     bcfg: &BorderConfig,
 ) -> (FeatureSet, CreaseLengths) {
+    extract_with(graph, points, fcfg, bcfg, ShortLines::Prune)
+}
+
+/// [`extract_measured`] with short crease lines treated as `short` says.
+pub fn extract_with(
+    graph: &PatchGraph,
+    points: &[[f64; 3]],
+    fcfg: &FeatureConfig,
+    bcfg: &BorderConfig,
+    short: ShortLines,
+) -> (FeatureSet, CreaseLengths) {
     // The border test unfolds faces across creases where crease points
     // are, traced into a line or not (a knife edge's line has gaps).
     let pairs = crease_pair_points(graph, points, fcfg);
     let fp: Vec<FeaturePoint> = pairs.iter().map(|p| p.point).collect();
-    let (mut fs, lengths) = creases_measured(&fp, graph.sigma, fcfg);
+    let (mut fs, lengths) = creases_traced(&fp, graph.sigma, fcfg, short);
     let borders = border::borders_in_graph(graph, points, &pairs, bcfg, fcfg);
     fs.lines.extend(borders);
     junction::attach_crease_ends(
@@ -376,8 +421,11 @@ pub(crate) fn fill_gaps(pts: &[[f64; 3]], closed: bool, step: f64) -> Vec<[f64; 
 }
 
 /// When a short line near a longer one may stay (see [`drop_covered`]).
-#[derive(Clone, Copy, Debug)]
-struct Across {
+#[derive(Clone, Copy)]
+struct Across<'a> {
+    /// A line this accepts stays however near a longer one it runs (see
+    /// [`strong`]).
+    spare: &'a dyn Fn(&Traced) -> bool,
     /// Cosine of the largest angle between two lines running along each
     /// other.
     cos_along: f64,
@@ -398,7 +446,8 @@ struct Across {
 /// than `max_points` ([`corner::links_long_ends`]) and is not covered when
 /// only the points running along the longer line (directions within
 /// `cos_along`) count; or if, cut back to the ends of two longer lines it
-/// passes ([`corner::trim_to_long_ends`]), the cut is not covered that way.
+/// passes ([`corner::trim_to_long_ends`]), the cut is not covered that way;
+/// or if its `spare` accepts it.
 fn drop_covered(
     lines: &mut Vec<Traced>,
     radius: f64,
@@ -439,6 +488,7 @@ fn drop_covered(
         match corner::trim_to_long_ends(lines, i, a.reach.radius, is_long) {
             Some(cut) if !covered(&cut, a.cos_along) => lines[i].points = cut,
             _ if !along && corner::meets_long_ends(lines, &ends, i, &a.reach, is_long) => {}
+            _ if (a.spare)(&lines[i]) => {}
             _ => keep[i] = false,
         }
     }
@@ -567,6 +617,7 @@ mod tests {
     #[test]
     fn a_stub_beside_a_line_goes_and_a_short_line_linking_two_ends_stays() {
         let across = Across {
+            spare: &|_| false,
             cos_along: 30f64.to_radians().cos(),
             reach: corner::Reach::new(0.5, 1.5, 30f64.to_radians().cos()),
         };
@@ -587,14 +638,26 @@ mod tests {
         drop_covered(&mut lines, 1.5, SHORT_LINE_POINTS, 0.0, Some(across));
         assert_eq!(lines, vec![long(0.0), long(3.0)]);
         // Without the exception (the duplicate pass), both go.
-        let mut lines = vec![long(0.0), long(1.6), beside, link];
+        let mut lines = vec![long(0.0), long(1.6), beside.clone(), link.clone()];
         drop_covered(&mut lines, 1.5, SHORT_LINE_POINTS, 0.0, None);
         assert_eq!(lines, vec![long(0.0), long(1.6)]);
+        // A stub its `spare` accepts (a clear break, see `strong`) stays,
+        // and only that one.
+        let first = beside.points[0];
+        let spare = |l: &Traced| l.points[0] == first;
+        let keeping = Across {
+            spare: &spare,
+            ..across
+        };
+        let mut lines = vec![long(0.0), long(3.0), beside.clone(), link];
+        drop_covered(&mut lines, 1.5, SHORT_LINE_POINTS, 0.0, Some(keeping));
+        assert_eq!(lines, vec![long(0.0), long(3.0), beside]);
     }
 
     #[test]
     fn the_stub_pass_cuts_a_short_crease_back_to_the_corners_it_overshoots() {
         let across = Across {
+            spare: &|_| false,
             cos_along: 30f64.to_radians().cos(),
             reach: corner::Reach::new(1.0, 1.5, 30f64.to_radians().cos()),
         };
@@ -706,6 +769,7 @@ mod tests {
     fn the_stub_pass_keeps_a_short_crease_whose_ends_meet_two_long_lines_short_of_it() {
         let cos_max = 30f64.to_radians().cos();
         let across = Across {
+            spare: &|_| false,
             cos_along: cos_max,
             reach: corner::Reach::new(1.0, 1.5, cos_max),
         };

@@ -10,6 +10,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::config::{Config, Length};
+use crate::feature::ShortLines;
 use crate::geom::{Bounds3, FeatureSet, LineKind, TriMesh};
 use crate::mesh::topology::TopologyReport;
 use crate::mesh::{self, MeshOptions, MeshStats, PatchSurface};
@@ -318,7 +319,16 @@ pub fn build_graph(
                 (graph, ps) = patch::build(local, origin, &c, c.patch.seed, progress)?;
                 let t = Instant::now();
                 progress.start("features", None);
-                features = crate::feature::extract(&graph, local, &c.feature, &c.border);
+                // The part is made of short creases: the short lines that
+                // are clear breaks are edges of it (`feature::strong`).
+                features = crate::feature::extract_with(
+                    &graph,
+                    local,
+                    &c.feature,
+                    &c.border,
+                    ShortLines::KeepStrong,
+                )
+                .0;
                 progress.finish("features");
                 features_s += t.elapsed().as_secs_f64();
                 sigma_refined_from = Some(s.sigma);

@@ -486,7 +486,13 @@ fn compute_tile(
         }
         Err(e) => return Err(e.into()),
     };
-    let features = crate::feature::extract(&graph, &tp.points_local, &cfg.feature, &cfg.border);
+    let short = if m.keep_strong_short_lines {
+        crate::feature::ShortLines::KeepStrong
+    } else {
+        crate::feature::ShortLines::Prune
+    };
+    let (features, _) =
+        crate::feature::extract_with(&graph, &tp.points_local, &cfg.feature, &cfg.border, short);
 
     let owns = |p: [f64; 3]| index.core_tile(p[0] + tp.origin[0], p[1] + tp.origin[1]) == id;
     let mut local_id = vec![u32::MAX; graph.patches.len()];

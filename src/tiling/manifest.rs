@@ -17,7 +17,11 @@
 //!   says whether every input's own integers map exactly onto that lattice,
 //!   else `max_error` (= scale / 2) bounds the error per axis.
 //! - `crs`: the first input's CRS (inputs that disagree give a plan warning).
-//! - `sigma`, `sigma_source` (`"config"` or `"density"`), `halo` (width).
+//! - `sigma`, `sigma_source` (`"config"`, `"probe"` or `"density"`), `halo`
+//!   (width); `spacing` and `noise` the probe measured;
+//!   `keep_strong_short_lines` (present only when true) when the probe
+//!   refined σ for short creases and the tiles keep the short lines that
+//!   are clear breaks.
 //! - `columns`: whether spill files carry normals / classifications.
 //! - `zstd_level`, `block_points`: spill encoding parameters.
 //! - `tiles`: `id` (0-based, row-major by core min corner), `core` and
@@ -108,6 +112,11 @@ pub struct Manifest {
     /// measures its own.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub noise: Option<f64>,
+    /// σ was refined for creases shorter than the prune length: every tile
+    /// keeps the short lines that are clear breaks
+    /// ([`crate::feature::ShortLines::KeepStrong`]). Absent when false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub keep_strong_short_lines: bool,
     pub halo: f64,
     pub max_tile_points: u64,
     /// `"kd"` (refined from the density grid) or `"regular NxM"`.

@@ -70,6 +70,11 @@ pub struct PlanOptions {
     /// The noise level the probe measured, kept in the manifest for every
     /// tile to test against (`patch.noise`).
     pub noise_probe: Option<f64>,
+    /// The probe refined σ for creases shorter than the prune length: the
+    /// tiles keep the short lines that are clear breaks
+    /// ([`crate::feature::ShortLines::KeepStrong`]), as the in-memory run
+    /// does at that σ.
+    pub short_creases_probe: bool,
 }
 
 /// What plan reports before any heavy work.
@@ -489,6 +494,7 @@ pub fn plan(
             Length::Value(v) => Some(v),
             Length::Auto => opts.noise_probe,
         },
+        keep_strong_short_lines: sigma_source == "probe" && opts.short_creases_probe,
         halo,
         max_tile_points: budget,
         layout: layout_name.clone(),
@@ -653,6 +659,7 @@ pub fn plan_work_dir(
             }
             if let Some(c) = &p.short_creases {
                 if chose(c.sigma_wanted) {
+                    opts.short_creases_probe = true;
                     tracing::info!("{c}: the tiles take sigma {:.4}", p.sigma);
                 } else if c.cure() {
                     tracing::warn!("{c}");
