@@ -32,8 +32,9 @@ fn main() -> anyhow::Result<()> {
 
     let (local, origin) = common::read_local(&input)?;
 
-    let (graph, _) = patchgraph::patch::build(&local, origin, &cfg, cfg.patch.seed, &Silent)?;
-    let features = patchgraph::feature::extract(&graph, &local, &cfg.feature, &cfg.border);
+    // The graph and features the mesh of `reconstruct` comes from.
+    let (b, _) = common::build_as_reconstruct(local, origin, &cfg)?;
+    let (graph, features, cfg) = (b.graph, b.features, b.cfg);
     let rho = match cfg.mesh.edge_length {
         Length::Value(v) => v,
         Length::Auto => cfg.mesh.edge_factor * graph.sigma,

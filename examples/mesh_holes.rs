@@ -32,8 +32,8 @@ fn main() -> anyhow::Result<()> {
     let (local, origin) = common::read_local(&input)?;
 
     let t = Instant::now();
-    let (graph, _) = patchgraph::patch::build(&local, origin, &cfg, cfg.patch.seed, &Silent)?;
-    let features = patchgraph::feature::extract(&graph, &local, &cfg.feature, &cfg.border);
+    let (b, local) = common::build_as_reconstruct(local, origin, &cfg)?;
+    let (graph, features, cfg) = (b.graph, b.features, b.cfg);
     let t_graph = t.elapsed().as_secs_f64();
     let rho = match cfg.mesh.edge_length {
         Length::Value(v) => v,
