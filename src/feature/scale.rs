@@ -27,16 +27,22 @@ const COUNTED_SIGMAS: f64 = 1.0;
 /// are no evidence of a scale.
 const MIN_PRUNED_LINES: usize = 3;
 
-/// The pruned length, over the kept crease length, from which σ may be too
-/// coarse. Measured over 63 inputs (the judge's 7 scenes at 0.2 % and
-/// 0.8 % noise, seeds 1–2, 21 CAD models, 10 thin-walled parts, the
-/// generated terrain at scene seeds 1–4): the terrains at 0.2 % 0.15–0.39
-/// (the judge's 0.30 and 0.39: houses whose 6–22 m edges trace as lines
-/// of 6–17 m at σ 5.7 m); every other input 0.17 or less (the sphere and
-/// torus at 0.8 %, whose pruned lines are noise; a City3D-style building
-/// 0.14). The two overlap: above the ratio it is the noise floor that
-/// refuses noise lines (the sphere's σ would be 4.3 noise levels).
-const SHORT_CREASE_RATIO: f64 = 0.15;
+// No threshold on the pruned over the kept length (sessions 38-40 had
+// 0.15): it is no evidence of scale. Over 164 inputs (the judge's 7 scenes
+// noise-free and at 0.2, 0.4 and 0.8 %, seeds 1-3; 21 CAD models at 0.2 %;
+// the 73 real files) the floors of [`ShortCreases::cure`] pass 13, and on
+// the 9 of those a 0.15 ratio refused (the block at 0.4 %, seeds 1-3; the
+// fandisk and the room at 0.4 %, seed 2; the CAD conrod, twirl, 20 mm cube
+// and building) refining raised crease recall on all 9 (block
+// 0.81/0.75/0.76 -> 0.84/0.83/0.89, twirl 0.37 -> 0.76), precision on 8
+// (block 0.67/0.69/0.69 -> 0.78/0.76/0.85; the fandisk 0.796 -> 0.789)
+// and normal consistency on 8, and took the block's Hausdorff distance
+// from 0.049/0.019/0.055 to 0.009/0.010/0.009; the Chamfer distance rose
+// on three (+14 to +28 %: block seed 2, fandisk, 20 mm cube), boundary
+// loops on two (twirl 10 -> 12, building 6 -> 10). And the ratio falls as
+// the first graph improves (more crease length kept): a segmentation that
+// traced the terrain's eaves better at the coarse σ took one draw's ratio
+// to 0.126, left it at σ 5.8 and its crease recall at 0.67 against 0.91.
 
 /// A refined σ must be at most this fraction of the current one: a
 /// smaller change moves the graph by the patch draw, not by scale.
@@ -164,8 +170,8 @@ impl std::fmt::Display for ShortCreases {
 /// `lengths` a graph of `patches` patches over `points` points at `sigma`
 /// and `noise` (`density_sigma`: see [`ShortCreases::density_sigma`])
 /// traced with lines pruned at `min_line_points` σ. `None`
-/// when fewer than [`MIN_PRUNED_LINES`] pruned lines are longer than σ or
-/// they are under [`SHORT_CREASE_RATIO`] of the kept length.
+/// when fewer than [`MIN_PRUNED_LINES`] pruned lines are longer than σ;
+/// whether they are worth acting on is [`ShortCreases::cure`].
 pub fn short_creases(
     lengths: &CreaseLengths,
     points: usize,
@@ -201,7 +207,7 @@ pub fn short_creases(
         min_line_sigmas,
         sigma_wanted: median / min_line_sigmas,
     };
-    (s.ratio() >= SHORT_CREASE_RATIO).then_some(s)
+    Some(s)
 }
 
 #[cfg(test)]
@@ -246,17 +252,20 @@ mod tests {
         let mut fixed = cfg.clone();
         fixed.patch.sigma = Length::Value(5.74);
         assert_eq!(s.refined_sigma(&fixed.patch), None);
-        // Under 15 % of the kept length: silent.
-        assert!(short_creases(
+        // However little of the kept length they are: three lines of 12-14
+        // m against 300 m kept still ask for σ 4.33.
+        let few = short_creases(
             &lengths(&[12.0, 13.0, 14.0], 300.0),
             200_000,
             1354,
             5.74,
             0.63,
             Some(3.76),
-            3
+            3,
         )
-        .is_none());
+        .expect("short creases");
+        assert!(few.cure(), "{few}");
+        assert!((few.sigma_wanted - 13.0 / 3.0).abs() < 1e-12);
         // Two lines are no evidence.
         assert!(short_creases(
             &lengths(&[12.0, 13.0], 10.0),
