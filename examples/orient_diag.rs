@@ -1,8 +1,9 @@
-//! Patch-graph orientation against ground truth: runs initialisation and
-//! the full patch build on one point file (world coordinates, shifted to
-//! the local origin as `reconstruct` does) and writes, per stage, every
-//! patch's frame origin and normal (world frame) and the topology edges, so
-//! a script can compare the normals with the true outward ones.
+//! Patch-graph orientation against ground truth: builds the patch graph of
+//! one point file as `reconstruct` does (world coordinates shifted to the
+//! local origin, σ refined where it refines) and its initialisation at that
+//! σ, and writes, per stage, every patch's frame origin and normal (world
+//! frame) and the topology edges, so a script can compare the normals with
+//! the true outward ones.
 //!
 //! `cargo run --release --example orient_diag -- POINTS OUT [--set key=value]...`
 //!
@@ -54,9 +55,11 @@ fn main() -> anyhow::Result<()> {
 
     let (local, origin) = common::read_local(&input)?;
 
+    // The graph `reconstruct` meshes, and the initialisation at its σ.
+    let (b, local) = common::build_as_reconstruct(local, origin, &cfg)?;
+    let (graph, cfg) = (b.graph, b.cfg);
     let (init, init_stats) = patchgraph::patch::init::init(&local, origin, &cfg, &Silent)?;
     dump(&out, "init", &init, origin)?;
-    let (graph, _) = patchgraph::patch::build(&local, origin, &cfg, cfg.patch.seed, &Silent)?;
     dump(&out, "final", &graph, origin)?;
     println!(
         "sigma {:.5} noise {:.5} stacked edges removed {} patches {} -> {}",

@@ -21,12 +21,13 @@ use std::io::Write;
 use patchgraph::io::atomic::AtomicFile;
 use patchgraph::io::mesh_io::{write_features, MeshWriteOptions};
 use patchgraph::patch::Primitive;
-use patchgraph::progress::Silent;
 
 fn main() -> anyhow::Result<()> {
     let (input, out, cfg, _) = common::parse_args(&[])?;
     let (local, origin) = common::read_local(&input)?;
-    let (graph, _) = patchgraph::patch::build(&local, origin, &cfg, cfg.patch.seed, &Silent)?;
+    // The graph and lines `reconstruct` meshes.
+    let (b, local) = common::build_as_reconstruct(local, origin, &cfg)?;
+    let (graph, cfg) = (b.graph, b.cfg);
     let shift = |p: [f64; 3]| [p[0] + origin[0], p[1] + origin[1], p[2] + origin[2]];
 
     let pairs = patchgraph::feature::crease_pair_points(&graph, &local, &cfg.feature);
@@ -105,7 +106,7 @@ fn main() -> anyhow::Result<()> {
     }
     f.commit()?;
 
-    let mut fs = patchgraph::feature::extract(&graph, &local, &cfg.feature, &cfg.border);
+    let mut fs = b.features;
     for l in &mut fs.lines {
         for p in &mut l.points {
             *p = shift(*p);

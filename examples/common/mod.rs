@@ -59,9 +59,6 @@ pub fn parse_args(flags: &[&str]) -> anyhow::Result<(PathBuf, PathBuf, Config, V
 /// terrain at 0.2 % noise is not the one the mesh comes from (σ 5.74
 /// against 4.62; crease precision 0.44 against 0.80). Returns the build
 /// and the points kept; `build.cfg` is the configuration to mesh with.
-// Every example compiles this module on its own, and `orient_diag` and
-// `pair_diag` study the first graph.
-#[allow(dead_code)]
 pub fn build_as_reconstruct(
     local: Vec<[f64; 3]>,
     origin: [f64; 3],
