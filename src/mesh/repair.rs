@@ -2368,6 +2368,9 @@ fn face_shape(pos: &[V3], f: &[u32; 3]) -> (Option<V3>, f64) {
 fn crosses(f: &[u32; 3], pf: &[V3], t: &[u32; 3], pt: &[V3]) -> bool {
     let qf = [pf[f[0] as usize], pf[f[1] as usize], pf[f[2] as usize]];
     let qt = [pt[t[0] as usize], pt[t[1] as usize], pt[t[2] as usize]];
+    if boxes_apart(&qf, &qt) {
+        return false;
+    }
     for k in 0..3 {
         let (a, b) = (t[k], t[(k + 1) % 3]);
         if !f.contains(&a)
@@ -2385,6 +2388,29 @@ fn crosses(f: &[u32; 3], pf: &[V3], t: &[u32; 3], pt: &[V3]) -> bool {
         }
     }
     false
+}
+
+/// True when the two triangles' bounding boxes are apart by more than
+/// 1e-6 of their size on some axis, so no edge of one can cross the other:
+/// a crossing point lies on both. [`segment_crosses_triangle`]'s own
+/// tolerances (1e-7 of the size off the plane, 1e-9 in barycentric
+/// coordinates) only ever refuse near misses, so this changes no answer.
+/// Most pairs the relaxation and the repair test are neighbours in a grid
+/// cell, not overlapping: the exact test, six segments each, was 70 % of
+/// the triangulation of a 1 M-point block.
+fn boxes_apart(a: &[V3; 3], b: &[V3; 3]) -> bool {
+    let mut size: f64 = 0.0;
+    let mut lo = [[0.0; 3]; 2];
+    let mut hi = [[0.0; 3]; 2];
+    for (k, t) in [a, b].into_iter().enumerate() {
+        for i in 0..3 {
+            lo[k][i] = t[0][i].min(t[1][i]).min(t[2][i]);
+            hi[k][i] = t[0][i].max(t[1][i]).max(t[2][i]);
+            size = size.max(hi[k][i] - lo[k][i]);
+        }
+    }
+    let margin = 1e-6 * size;
+    (0..3).any(|i| lo[0][i] > hi[1][i] + margin || lo[1][i] > hi[0][i] + margin)
 }
 
 fn tri_normal(a: V3, b: V3, c: V3) -> Option<V3> {
