@@ -3526,6 +3526,51 @@ pub(super) mod tests {
     }
 
     /// The chain of [`crease_strips`] as crease constraint edges.
+    /// The box test only ever skips pairs the exact test would refuse:
+    /// over random pairs of triangles, many of them crossing, some with
+    /// boxes touching to within rounding, a pair it calls apart has no
+    /// edge of one crossing the other.
+    #[test]
+    fn triangles_with_boxes_apart_never_cross() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(42);
+        let mut apart = 0;
+        let mut crossing = 0;
+        for n in 0..20_000 {
+            let mut p = || -> V3 { [0, 1, 2].map(|_| rng.random_range(-1.0..1.0)) };
+            let a = [p(), p(), p()];
+            let mut b = [p(), p(), p()];
+            // Every fourth pair: b shifted so its box just touches a's on x.
+            if n % 4 == 0 {
+                let ahi = a.iter().map(|v| v[0]).fold(f64::MIN, f64::max);
+                let blo = b.iter().map(|v| v[0]).fold(f64::MAX, f64::min);
+                let d = ahi - blo + [-1e-12, 0.0, 1e-12, 1e-3][n / 4 % 4];
+                for v in &mut b {
+                    v[0] += d;
+                }
+            }
+            let exact = (0..3).any(|k| {
+                segment_crosses_triangle(b[k], b[(k + 1) % 3], a[0], a[1], a[2])
+                    || segment_crosses_triangle(a[k], a[(k + 1) % 3], b[0], b[1], b[2])
+            });
+            crossing += usize::from(exact);
+            if boxes_apart(&a, &b) {
+                apart += 1;
+                assert!(!exact, "pair {n}: {a:?} {b:?}");
+            }
+            let pos: Vec<V3> = a.iter().chain(&b).copied().collect();
+            assert_eq!(
+                crosses(&[0, 1, 2], &pos, &[3, 4, 5], &pos),
+                exact,
+                "pair {n}"
+            );
+        }
+        assert!(
+            apart > 1_000 && crossing > 1_000,
+            "{apart} apart, {crossing} crossing"
+        );
+    }
+
     fn strip_chain() -> FastMap<u64, LineKind> {
         (0..STRIP_N as u32 - 1)
             .map(|i| (key(i, i + 1), LineKind::Crease))
