@@ -3525,7 +3525,6 @@ pub(super) mod tests {
         }
     }
 
-    /// The chain of [`crease_strips`] as crease constraint edges.
     /// The box test only ever skips pairs the exact test would refuse:
     /// over random pairs of triangles, many of them crossing, some with
     /// boxes touching to within rounding, a pair it calls apart has no
@@ -3571,6 +3570,7 @@ pub(super) mod tests {
         );
     }
 
+    /// The chain of [`crease_strips`] as crease constraint edges.
     fn strip_chain() -> FastMap<u64, LineKind> {
         (0..STRIP_N as u32 - 1)
             .map(|i| (key(i, i + 1), LineKind::Crease))
