@@ -573,7 +573,7 @@ fn trace_one(g: &PatchGraph, at: f64, (lo, hi): (f64, f64), rho: f64) -> SeamSet
         hi,
         tiles: [0, 1],
     };
-    trace_seams(g, &[seam], &[], rho)
+    trace_seams(g, &[seam], &[], &[], rho)
 }
 
 /// `set` is one seam curve on the plane x = `at`, within `tol` of z = 0.3,

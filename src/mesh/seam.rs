@@ -55,6 +55,13 @@
 //! - A plane meets a surface in one curve per sheet: a traced curve (or a
 //!   bridge) lying wholly within [`MAX_DUPLICATE_GAP`] ρ of a longer one
 //!   of its seam is a second trace of it and is dropped.
+//! - Where a crease or border runs along the plane a fraction of a ρ
+//!   beside it, the sheet beyond it has an LSF that runs on past it and
+//!   crosses the plane where there is no surface: a seam point lying
+//!   across such a line from its own sheet's data is refused, as a seed
+//!   and as a step. A curve whose two ends lie on one other curve and
+//!   which keeps within [`MAX_DETOUR_GAP`] ρ of it is a detour and is
+//!   dropped (a section never branches).
 //! - Finally, vertices of different curves closer than 0.35 ρ to each other
 //!   (the mesher's feature-vertex snap radius is 0.3 ρ) are thinned, so the
 //!   mesher never merges two seam vertices in one tile but not in another.
@@ -179,10 +186,18 @@ pub struct SeamStats {
     /// point (see [`MAX_CORNER_JOIN`]).
     #[serde(default)]
     pub corner_joins: usize,
+    /// Seeds whose seam point lies beyond a feature line along the plane
+    /// (see `LineIndex::beyond`), not traced from.
+    #[serde(default)]
+    pub seeds_beyond_line: usize,
+    /// Curves dropped as detours beside another (see [`MAX_DETOUR_GAP`]).
+    #[serde(default)]
+    pub detours: usize,
     /// Why traces stopped (other than closing or leaving the range):
     /// "no projection", "parallel to the plane" (ill-conditioned), "no
     /// convergence", "jump" (the surface is not where the step expects
-    /// it), "stuck", "met another curve" (ends on its vertex).
+    /// it), "stuck", "met another curve" (ends on its vertex), "beyond a
+    /// feature line" (see `LineIndex::beyond`).
     pub stops: std::collections::BTreeMap<String, usize>,
     /// Where each of those stops happened (same frame as the graph).
     pub stop_points: Vec<(String, [f64; 3])>,
@@ -536,12 +551,15 @@ pub fn split_lines(lines: &[Polyline], seams: &[Seam]) -> (Vec<Polyline>, Vec<Cr
 }
 
 /// Traces the seam curves of `seams` on `graph` (same frame) at spacing
-/// `rho`, with the feature `crossings` inserted as shared vertices. Seams
+/// `rho`, with the feature `crossings` inserted as shared vertices; the
+/// feature `lines` keep traces off a far sheet's LSF beyond a crease
+/// along a plane ([`LineIndex::beyond`]). Seams
 /// are traced in parallel and collected in seam order, so the result does
 /// not depend on the thread count.
 pub fn trace_seams(
     graph: &PatchGraph,
     seams: &[Seam],
+    lines: &[Polyline],
     crossings: &[Crossing],
     rho: f64,
 ) -> SeamSet {
@@ -549,12 +567,14 @@ pub fn trace_seams(
     let sigma = graph.sigma;
     let centers: Vec<V3> = graph.patches.iter().map(|p| p.center).collect();
     let index = KdIndex::new(&centers);
+    let line_index = LineIndex::new(lines, sigma.max(rho));
     let ctx = Ctx {
         surf: &surf,
         graph,
         index: &index,
         rho,
         sigma,
+        lines: &line_index,
     };
     let mut set = SeamSet {
         stats: SeamStats {
@@ -607,6 +627,10 @@ pub fn trace_seams(
     set.stats.thinned = thin(&mut set.curves, &set.junctions, crossings, rho);
     set.curves.retain(|c| !c.points.is_empty());
     set.stats.spurs = prune_spurs(&mut set.curves, &set.junctions, crossings);
+    set.stats.detours = drop_detours(&mut set.curves, &set.junctions, crossings, rho);
+    if set.stats.detours > 0 {
+        set.stats.spurs += prune_spurs(&mut set.curves, &set.junctions, crossings);
+    }
     set.stats.bridges = bridge_loose_ends(
         &surf,
         &mut set.curves,
@@ -639,6 +663,140 @@ struct Ctx<'a> {
     index: &'a KdIndex,
     rho: f64,
     sigma: f64,
+    lines: &'a LineIndex,
+}
+
+/// A seam point lies beyond a feature line ([`LineIndex::beyond`]) if
+/// it lies this far (× ρ) or more from the line across it: nearer, the
+/// line's own error (about the noise) decides the side.
+const BEYOND_MIN: f64 = 0.5;
+
+/// Patch centres within this (× ρ) of a feature line across it count for
+/// neither side in [`LineIndex::beyond`].
+const BEYOND_SIDE_TOL: f64 = 0.25;
+
+/// A centre is of a seam point's own sheet in [`LineIndex::beyond`] if its
+/// frame normal is within 14° of the point's blended normal: the two sheets
+/// of a crease differ by the feature's 25° at least.
+const SAME_SHEET_COS: f64 = 0.97;
+
+/// A feature line runs along a seam curve in [`LineIndex::beyond`] where
+/// its segment is within 32° of the curve's tangent.
+const ALONG_COS: f64 = 0.85;
+
+/// The feature-line segments near a point, for [`LineIndex::beyond`].
+struct LineIndex {
+    segs: Vec<(V3, V3)>,
+    /// Segments by midpoint.
+    grid: Grid,
+    /// Half the longest segment: the grid query's extra reach.
+    half: f64,
+}
+
+impl LineIndex {
+    fn new(lines: &[Polyline], cell: f64) -> LineIndex {
+        let mut segs = Vec::new();
+        for l in lines {
+            let n = l.points.len();
+            let m = if l.closed { n } else { n.saturating_sub(1) };
+            for k in 0..m {
+                segs.push((l.points[k], l.points[(k + 1) % n]));
+            }
+        }
+        let half = segs
+            .iter()
+            .map(|s| 0.5 * dist(s.0, s.1))
+            .fold(0.0, f64::max);
+        let mut grid = Grid::new(cell);
+        for (i, s) in segs.iter().enumerate() {
+            grid.insert(i as u32, [0, 1, 2].map(|k| 0.5 * (s.0[k] + s.1[k])));
+        }
+        LineIndex { segs, grid, half }
+    }
+
+    /// Whether `p`, a point on the plane `x[axis] = …` with blended normal
+    /// `n`, lies across a feature line running along the seam curve from
+    /// the data of its own sheet: within σ of a segment within
+    /// [`ALONG_COS`] of the curve's tangent, at least [`BEYOND_MIN`] ρ from
+    /// it across the line (in the sheet, perpendicular to the line), with
+    /// two or more centres of its sheet ([`SAME_SHEET_COS`]) within 1.5 σ
+    /// of the line on the far side and none on its own.
+    ///
+    /// A crease parallel to a seam plane and a fraction of a ρ beside it
+    /// (a vertical pillar corner next to a vertical cut: every vertical
+    /// crease is parallel to every plane of the plan) makes the trace
+    /// ill-posed there. The plane crosses the near sheet, but the far
+    /// sheet's LSF runs on past the crease and crosses the plane too, on
+    /// the far side of the crease, where there is no surface: seeds on the
+    /// far sheet traced it as a second curve 1–2 ρ beside the real one,
+    /// touching it wherever the two came within 0.75 ρ. The branches left
+    /// both tiles' fronts short of the plane (the judge's room at 2×2,
+    /// seed 2, patch seed 12: a slit up the 0.4 m pillar, 13 seam segments
+    /// neither tile held).
+    fn beyond(
+        &self,
+        graph: &PatchGraph,
+        index: &KdIndex,
+        p: V3,
+        n: V3,
+        axis: usize,
+        rho: f64,
+    ) -> bool {
+        let sigma = graph.sigma;
+        let Some(tc) = seam_tangent(axis, n) else {
+            return false;
+        };
+        let mut out = false;
+        self.grid.for_each(p, sigma + self.half, |i| {
+            if out {
+                return;
+            }
+            let (a, b) = self.segs[i as usize];
+            let ab = sub(b, a);
+            let l = norm(ab);
+            if l <= 0.0 {
+                return;
+            }
+            let t = ab.map(|c| c / l);
+            if super::vec3::dot(t, tc).abs() < ALONG_COS {
+                return;
+            }
+            // The foot on the segment (a little past its ends, so a point
+            // beside a polyline's vertex is seen from one of its two
+            // segments).
+            let u = super::vec3::dot(sub(p, a), t) / l;
+            if !(-0.05..=1.05).contains(&u) {
+                return;
+            }
+            let f = [0, 1, 2].map(|k| a[k] + u * ab[k]);
+            let Some(mut w) = normalize(cross(n, t)) else {
+                return;
+            };
+            let mut dp = super::vec3::dot(sub(p, f), w);
+            if dp < 0.0 {
+                w = w.map(|c| -c);
+                dp = -dp;
+            }
+            if dp < BEYOND_MIN * rho || dp > sigma {
+                return;
+            }
+            let (mut mine, mut across) = (0usize, 0usize);
+            for (q, _) in index.within(&f, 1.5 * sigma) {
+                let patch = &graph.patches[q];
+                if super::vec3::dot(patch.frame.n, n).abs() < SAME_SHEET_COS {
+                    continue;
+                }
+                let side = super::vec3::dot(sub(patch.center, f), w);
+                if side > BEYOND_SIDE_TOL * rho {
+                    mine += 1;
+                } else if side < -BEYOND_SIDE_TOL * rho {
+                    across += 1;
+                }
+            }
+            out = across >= 2 && mine == 0;
+        });
+        out
+    }
 }
 
 /// The curves of seam `k` (seeded from the patches within σ of its plane,
@@ -678,9 +836,13 @@ fn trace_seam(
         .collect();
     for s in seeds {
         let c = graph.patches[s as usize].center;
-        let Some((p, _, piece)) = onto_seam(ctx.surf, c, a, sm.at, rho, Some(s)) else {
+        let Some((p, pn, piece)) = onto_seam(ctx.surf, c, a, sm.at, rho, Some(s)) else {
             continue;
         };
+        if ctx.lines.beyond(graph, ctx.index, p, pn, a, rho) {
+            stats.seeds_beyond_line += 1;
+            continue;
+        }
         if p[o] < sm.lo || p[o] > sm.hi {
             continue;
         }
@@ -1001,10 +1163,12 @@ fn trace_one(
                 }
             });
             match r {
-                Ok((np, _, pc)) => {
+                Ok((np, nn, pc)) => {
                     let fwd = super::vec3::dot(sub(np, p), t);
                     if dist(np, q) > 0.5 * f * rho {
                         why = "jump";
+                    } else if ctx.lines.beyond(ctx.graph, ctx.index, np, nn, a, rho) {
+                        why = "beyond a feature line";
                     } else if dist(np, p) < 0.5 * rho {
                         why = "stuck";
                     } else if fwd < -0.1 * rho || back.iter().any(|&b| dist(np, b) < 0.75 * rho) {
@@ -1265,6 +1429,76 @@ fn prune_spurs(curves: &mut Vec<SeamCurve>, junctions: &[V3], crossings: &[Cross
                 .any(|&(loose, joint)| d(loose) == 1 && !fixed(loose) && d(joint) >= 3)
         });
         match spur {
+            Some(i) => {
+                curves.remove(i);
+                dropped += 1;
+            }
+            None => return dropped,
+        }
+    }
+}
+
+/// A curve whose two ends are interior vertices of one other curve of its
+/// seam, and which lies within this (× ρ) of that curve, is a detour
+/// ([`drop_detours`]).
+pub const MAX_DETOUR_GAP: f64 = 3.0;
+
+/// Drops the detours ([`MAX_DETOUR_GAP`]), the first in curve order, one
+/// at a time, until none is left; returns how many.
+///
+/// A plane meets a surface in curves that never branch, so two paths
+/// between the same two points are one too many. A trace ends on a curve
+/// traced before when it comes within 0.75 ρ of it, so a second trace that
+/// wanders beside a curve and touches it twice (a far sheet's LSF beside
+/// a crease along the plane, where [`LineIndex::beyond`] has no line to
+/// go by) makes such a pair: the tiles then mesh neither side of the
+/// branch points. The curve through them is kept, as it runs on past both
+/// (a detour's ends are the first points another trace met). An end on a
+/// junction or a crossing is an exact point of the section and makes no
+/// detour.
+fn drop_detours(
+    curves: &mut Vec<SeamCurve>,
+    junctions: &[V3],
+    crossings: &[Crossing],
+    rho: f64,
+) -> usize {
+    let fixed = |p: V3| junctions.contains(&p) || crossings.iter().any(|x| x.point == p);
+    let mut dropped = 0;
+    loop {
+        let found = (0..curves.len()).find(|&i| {
+            let c = &curves[i];
+            let n = c.points.len();
+            if c.closed || n < 2 {
+                return false;
+            }
+            let (a, b) = (c.points[0], c.points[n - 1]);
+            if a == b || fixed(a) || fixed(b) {
+                return false;
+            }
+            curves.iter().enumerate().any(|(j, o)| {
+                if j == i || o.seam != c.seam {
+                    return false;
+                }
+                let m = o.points.len();
+                let interior = |p: V3| {
+                    o.points
+                        .iter()
+                        .enumerate()
+                        .any(|(k, &q)| q == p && (o.closed || (k > 0 && k + 1 < m)))
+                };
+                if !interior(a) || !interior(b) {
+                    return false;
+                }
+                let segs = if o.closed { m } else { m - 1 };
+                c.points.iter().all(|&p| {
+                    (0..segs).any(|k| {
+                        super::vec3::point_segment_dist(p, o.points[k], o.points[(k + 1) % m])
+                            <= MAX_DETOUR_GAP * rho
+                    })
+                })
+            })
+        });
+        match found {
             Some(i) => {
                 curves.remove(i);
                 dropped += 1;
@@ -2272,6 +2506,136 @@ mod tests {
         curves.push(spur2.clone());
         assert_eq!(prune_spurs(&mut curves, &[], &[crossing]), 1);
         assert_eq!(curves, vec![long, from_crossing, other]);
+    }
+
+    #[test]
+    fn a_curve_between_two_vertices_of_another_is_a_detour_and_is_dropped() {
+        let rho = 0.1;
+        let c = |seam: u32, pts: &[[f64; 2]]| SeamCurve {
+            seam,
+            points: pts.iter().map(|p| [0.0, p[0], p[1]]).collect(),
+            closed: false,
+        };
+        // Vertices at exact binary fractions: curves meet only on shared bits.
+        let long = c(
+            0,
+            &(0..=8).map(|i| [0.125 * i as f64, 0.0]).collect::<Vec<_>>(),
+        );
+        // From (0.3, 0) to (0.6, 0) of the long curve, 1.5 ρ beside it.
+        let detour = c(
+            0,
+            &[
+                [0.25, 0.0],
+                [0.35, 0.15],
+                [0.45, 0.15],
+                [0.55, 0.15],
+                [0.625, 0.0],
+            ],
+        );
+        // The same path 5 ρ out, another seam's copy, one from a crossing
+        // and one on to the long curve's end: none of them a detour.
+        let far = c(0, &[[0.25, 0.0], [0.35, 0.5], [0.55, 0.5], [0.625, 0.0]]);
+        let other = c(1, &[[0.25, 0.0], [0.45, 0.15], [0.625, 0.0]]);
+        let crossing = Crossing {
+            seam: 0,
+            point: [0.0, 0.25, 0.0],
+            kind: LineKind::Crease,
+        };
+        let to_end = c(0, &[[0.75, 0.0], [0.85, 0.15], [1.0, 0.0]]);
+        let mut curves = vec![
+            long.clone(),
+            detour.clone(),
+            far.clone(),
+            other.clone(),
+            to_end.clone(),
+        ];
+        assert_eq!(drop_detours(&mut curves, &[], &[], rho), 1);
+        assert_eq!(
+            curves,
+            vec![long.clone(), far.clone(), other.clone(), to_end.clone()]
+        );
+        let mut curves = vec![long.clone(), detour.clone()];
+        assert_eq!(drop_detours(&mut curves, &[], &[crossing], rho), 0);
+    }
+
+    /// Flat patches σ = 0.2 apart on the two sheets of a convex vertical
+    /// crease along the z axis: A runs from it along (1, 1)/√2, B along
+    /// (1, −1)/√2.
+    fn corner_graph() -> (PatchGraph, KdIndex) {
+        use crate::patch::{Frame, Lsf, Patch};
+        let r = std::f64::consts::FRAC_1_SQRT_2;
+        let mut patches = Vec::new();
+        for (d, n) in [([r, r, 0.0], [r, -r, 0.0]), ([r, -r, 0.0], [r, r, 0.0])] {
+            for i in 0..5 {
+                for j in 0..11 {
+                    let s = 0.1 + 0.2 * i as f64;
+                    let c = [d[0] * s, d[1] * s, 0.2 * j as f64];
+                    patches.push(Patch {
+                        center: c,
+                        frame: Frame {
+                            origin: c,
+                            u: [0.0, 0.0, 1.0],
+                            v: cross(n, [0.0, 0.0, 1.0]),
+                            n,
+                        },
+                        lsf: Lsf { c: [0.0; 6] },
+                        points: Vec::new(),
+                        residual: 0.01,
+                        kurtosis: 3.0,
+                        origin_patch: patches.len() as u32,
+                        primitive: None,
+                    });
+                }
+            }
+        }
+        let adjacency = vec![Vec::new(); patches.len()];
+        let centers: Vec<V3> = patches.iter().map(|p| p.center).collect();
+        let g = PatchGraph {
+            sigma: 0.2,
+            noise: 0.01,
+            patches,
+            adjacency,
+            point_normals: Vec::new(),
+            frame_origin: [0.0; 3],
+        };
+        (g, KdIndex::new(&centers))
+    }
+
+    #[test]
+    fn a_seam_point_across_a_crease_along_the_plane_from_its_sheet_is_beyond_it() {
+        let (g, index) = corner_graph();
+        let rho = 0.075;
+        let r = std::f64::consts::FRAC_1_SQRT_2;
+        let (na, nb) = ([r, -r, 0.0], [r, r, 0.0]);
+        let vertical = |kind| Polyline {
+            kind,
+            points: (0..=20).map(|j| [0.0, 0.0, 0.1 * j as f64]).collect(),
+            closed: false,
+        };
+        let crease = LineIndex::new(&[vertical(LineKind::Crease)], 0.2);
+        // The plane y = 0.047 (0.6 ρ beside the crease) meets A at x =
+        // 0.047; B's plane meets it at x = −0.047, beyond the crease.
+        let (real, ghost) = ([0.047, 0.047, 1.0], [-0.047, 0.047, 1.0]);
+        assert!(crease.beyond(&g, &index, ghost, nb, 1, rho));
+        assert!(!crease.beyond(&g, &index, real, na, 1, rho));
+        // B's own surface, and a point of it nearer the line than ρ/2.
+        assert!(!crease.beyond(&g, &index, [0.3 * r, -0.3 * r, 1.0], nb, 1, rho));
+        assert!(!crease.beyond(&g, &index, [-0.02 * r, 0.02 * r, 1.0], nb, 1, rho));
+        // A border along the plane is the same edge of B's data.
+        let border = LineIndex::new(&[vertical(LineKind::Border)], 0.2);
+        assert!(border.beyond(&g, &index, ghost, nb, 1, rho));
+        // No line, or one across the curve (horizontal, crossing the
+        // plane): nothing to go by.
+        assert!(!LineIndex::new(&[], 0.2).beyond(&g, &index, ghost, nb, 1, rho));
+        let across = LineIndex::new(
+            &[Polyline {
+                kind: LineKind::Crease,
+                points: vec![[-0.5, -0.5, 1.0], [0.5, 0.5, 1.0]],
+                closed: false,
+            }],
+            0.2,
+        );
+        assert!(!across.beyond(&g, &index, ghost, nb, 1, rho));
     }
 
     #[test]

@@ -75,8 +75,9 @@ pub const SEAMS_FORMAT: &str = "patchgraph-seams";
 /// ([`crate::mesh::PatchSurface::project_across`]). 10: lone crease
 /// crossings bridged, bridges at a crossing reach
 /// `seam::MAX_BRIDGE_CROSSING`. 11: seam vertices over two layers carry
-/// their layer offset ([`seam::SeamLayer`]).
-pub const SEAMS_VERSION: u32 = 11;
+/// their layer offset ([`seam::SeamLayer`]). 12: no seam point beyond a
+/// feature line along the plane, detours dropped (`seam::MAX_DETOUR_GAP`).
+pub const SEAMS_VERSION: u32 = 12;
 pub const MESH_FORMAT: &str = "patchgraph-tile-mesh";
 /// 2: binary arrays after a JSON head line (1 was all JSON). 3: no vertex
 /// without a face (a resumed run remeshes tiles written before). 4: slivers
@@ -797,7 +798,7 @@ fn compute_seams(
     );
     let seams = seam::seams_of(&cores);
     let (pieces, crossings) = seam::split_lines(&features.lines, &seams);
-    let set = seam::trace_seams(&graph, &seams, &crossings, rho);
+    let set = seam::trace_seams(&graph, &seams, &features.lines, &crossings, rho);
     let layers = seam::seam_layers(&graph, &set, rho);
     let owner = |p: [f64; 3]| seam::owner(&cores, p);
     let lines = pieces
