@@ -2562,7 +2562,6 @@ mod tests {
     /// crease along the z axis: A runs from it along (1, 1)/√2, B along
     /// (1, −1)/√2.
     fn corner_graph() -> (PatchGraph, KdIndex) {
-        use crate::patch::{Frame, Lsf, Patch};
         let r = std::f64::consts::FRAC_1_SQRT_2;
         let mut patches = Vec::new();
         for (d, n) in [([r, r, 0.0], [r, -r, 0.0]), ([r, -r, 0.0], [r, r, 0.0])] {
@@ -2570,35 +2569,13 @@ mod tests {
                 for j in 0..11 {
                     let s = 0.1 + 0.2 * i as f64;
                     let c = [d[0] * s, d[1] * s, 0.2 * j as f64];
-                    patches.push(Patch {
-                        center: c,
-                        frame: Frame {
-                            origin: c,
-                            u: [0.0, 0.0, 1.0],
-                            v: cross(n, [0.0, 0.0, 1.0]),
-                            n,
-                        },
-                        lsf: Lsf { c: [0.0; 6] },
-                        points: Vec::new(),
-                        residual: 0.01,
-                        kurtosis: 3.0,
-                        origin_patch: patches.len() as u32,
-                        primitive: None,
-                    });
+                    let v = cross(n, [0.0, 0.0, 1.0]);
+                    patches.push(flat_patch(c, [0.0, 0.0, 1.0], v, n, patches.len()));
                 }
             }
         }
-        let adjacency = vec![Vec::new(); patches.len()];
         let centers: Vec<V3> = patches.iter().map(|p| p.center).collect();
-        let g = PatchGraph {
-            sigma: 0.2,
-            noise: 0.01,
-            patches,
-            adjacency,
-            point_normals: Vec::new(),
-            frame_origin: [0.0; 3],
-        };
-        (g, KdIndex::new(&centers))
+        (unlinked_graph(patches), KdIndex::new(&centers))
     }
 
     #[test]
@@ -2842,36 +2819,46 @@ mod tests {
     /// (XY) at 45° to both axes, so it runs at no plane of a tiling (no
     /// patch reads |n·axis| > 0.8) and holds no feature line.
     fn slanted_wall(at: [f64; 2]) -> PatchGraph {
-        use crate::patch::{Frame, Lsf, Patch};
         let h = std::f64::consts::FRAC_1_SQRT_2;
         let mut patches = Vec::new();
         for i in -8..=8 {
             for j in 0..=10 {
                 let t = 0.2 * i as f64;
                 let c = [at[0] + h * t, at[1] + h * t, 0.2 * j as f64];
-                patches.push(Patch {
-                    center: c,
-                    frame: Frame {
-                        origin: c,
-                        u: [h, h, 0.0],
-                        v: [0.0, 0.0, 1.0],
-                        n: [h, -h, 0.0],
-                    },
-                    lsf: Lsf { c: [0.0; 6] },
-                    points: Vec::new(),
-                    residual: 0.01,
-                    kurtosis: 3.0,
-                    origin_patch: patches.len() as u32,
-                    primitive: None,
-                });
+                patches.push(flat_patch(
+                    c,
+                    [h, h, 0.0],
+                    [0.0, 0.0, 1.0],
+                    [h, -h, 0.0],
+                    patches.len(),
+                ));
             }
         }
-        let adjacency = vec![Vec::new(); patches.len()];
+        unlinked_graph(patches)
+    }
+
+    /// A plane patch (zero LSF) at `c` with frame `u`, `v`, `n`.
+    fn flat_patch(c: V3, u: V3, v: V3, n: V3, id: usize) -> crate::patch::Patch {
+        use crate::patch::{Frame, Lsf, Patch};
+        Patch {
+            center: c,
+            frame: Frame { origin: c, u, v, n },
+            lsf: Lsf { c: [0.0; 6] },
+            points: Vec::new(),
+            residual: 0.01,
+            kurtosis: 3.0,
+            origin_patch: id as u32,
+            primitive: None,
+        }
+    }
+
+    /// A graph of `patches` with σ = 0.2 and no topology edges.
+    fn unlinked_graph(patches: Vec<crate::patch::Patch>) -> PatchGraph {
         PatchGraph {
             sigma: 0.2,
             noise: 0.01,
+            adjacency: vec![Vec::new(); patches.len()],
             patches,
-            adjacency,
             point_normals: Vec::new(),
             frame_origin: [0.0; 3],
         }
