@@ -721,3 +721,16 @@ fn the_front_does_not_step_onto_the_opposite_sheet_of_an_acute_wedge() {
     assert!(total > 1.2, "both sheets meshed: area {total}");
     assert!(inward < 0.01 * total, "inward area {inward} of {total}");
 }
+
+#[test]
+fn own_fit_distance_is_the_distance_to_the_pieces_own_lsf() {
+    let sigma = 0.1;
+    let g = plane_grid_graph(sigma);
+    let s = PatchSurface::new(&g);
+    // The plane z = 0.3: a point 0.15 above it is 0.15 from every piece's
+    // fit, a point on it 0, whichever piece is asked.
+    for piece in [0u32, 17, 143] {
+        assert!((s.own_fit_distance([0.42, 0.37, 0.45], piece) - 0.15).abs() < 1e-9);
+        assert!(s.own_fit_distance([0.42, 0.37, 0.3], piece) < 1e-9);
+    }
+}

@@ -55,6 +55,13 @@ pub trait Surface: Sync {
     fn data_distance(&self, _p: [f64; 3], _piece: u32) -> f64 {
         0.0
     }
+    /// How far `p`, a projected point on `piece`, lies from that piece's
+    /// own fitted surface: the blend of neighbouring pieces moves it off,
+    /// most where two sheets meet at a crease and the blend cuts the
+    /// corner. Zero on an analytic surface (one exact piece).
+    fn own_fit_distance(&self, _p: [f64; 3], _piece: u32) -> f64 {
+        0.0
+    }
     /// Which side of the plane through `m` with normal `n` the data of
     /// `piece`'s sheet near `m` lies on: the mean signed offset along `n`
     /// of that data, `None` where the surface cannot tell (the default: an

@@ -287,6 +287,15 @@ impl Surface for PatchSurface<'_> {
         })
     }
 
+    /// The distance to the piece's own LSF (along its frame normal, as the
+    /// blend projects it).
+    fn own_fit_distance(&self, p: V3, piece: u32) -> f64 {
+        self.graph
+            .patches
+            .get(piece as usize)
+            .map_or(0.0, |pt| dist(pt.project(p).0, p))
+    }
+
     /// The distance to the patch centre, which stands for its points (they
     /// lie within ~0.7 σ of it; the graph keeps no point positions).
     fn data_distance(&self, p: V3, piece: u32) -> f64 {
