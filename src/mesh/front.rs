@@ -1585,15 +1585,7 @@ impl<'s> Mesher<'s> {
             if kind != LineKind::Crease {
                 return;
             }
-            let (a, b) = (self.p(x), self.p(y));
-            let ab = sub(b, a);
-            let l2 = dot(ab, ab);
-            let t = if l2 > 0.0 {
-                (dot(sub(p, a), ab) / l2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let d = sub(axpy(a, t, ab), p);
+            let d = sub(closest_on_segment(p, self.p(x), self.p(y)), p);
             let l = norm(d);
             if l > UNDER_CHAIN_MIN * rho
                 && l < UNDER_CHAIN_MAX * rho

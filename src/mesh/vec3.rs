@@ -85,8 +85,8 @@ pub fn any_perp(n: V3) -> V3 {
     normalize(u).unwrap_or([0.0, 0.0, 1.0])
 }
 
-/// Distance from `p` to the segment [a, b].
-pub fn point_segment_dist(p: V3, a: V3, b: V3) -> f64 {
+/// The point of the segment [a, b] nearest `p`.
+pub fn closest_on_segment(p: V3, a: V3, b: V3) -> V3 {
     let ab = sub(b, a);
     let l2 = dot(ab, ab);
     let t = if l2 > 0.0 {
@@ -94,5 +94,10 @@ pub fn point_segment_dist(p: V3, a: V3, b: V3) -> f64 {
     } else {
         0.0
     };
-    dist(p, axpy(a, t, ab))
+    axpy(a, t, ab)
+}
+
+/// Distance from `p` to the segment [a, b].
+pub fn point_segment_dist(p: V3, a: V3, b: V3) -> f64 {
+    dist(p, closest_on_segment(p, a, b))
 }
