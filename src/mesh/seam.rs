@@ -1486,16 +1486,11 @@ fn drop_detours(
                         .enumerate()
                         .any(|(k, &q)| q == p && (o.closed || (k > 0 && k + 1 < m)))
                 };
-                if !interior(a) || !interior(b) {
-                    return false;
-                }
-                let segs = if o.closed { m } else { m - 1 };
-                c.points.iter().all(|&p| {
-                    (0..segs).any(|k| {
-                        super::vec3::point_segment_dist(p, o.points[k], o.points[(k + 1) % m])
-                            <= MAX_DETOUR_GAP * rho
-                    })
-                })
+                interior(a)
+                    && interior(b)
+                    && c.points
+                        .iter()
+                        .all(|&p| curve_distance(p, o) <= MAX_DETOUR_GAP * rho)
             })
         });
         match found {
@@ -1874,6 +1869,19 @@ fn join_corner_ends(
 /// 136–180° against their neighbours beside one crease crossing).
 pub const MAX_DUPLICATE_GAP: f64 = 0.75;
 
+/// Distance from `p` to the polyline of `c` (to its one point if it has
+/// only one; infinite if it has none).
+fn curve_distance(p: V3, c: &SeamCurve) -> f64 {
+    let n = c.points.len();
+    if n == 1 {
+        return dist(p, c.points[0]);
+    }
+    let segs = if c.closed { n } else { n.saturating_sub(1) };
+    (0..segs)
+        .map(|j| super::vec3::point_segment_dist(p, c.points[j], c.points[(j + 1) % n]))
+        .fold(f64::INFINITY, f64::min)
+}
+
 /// Drops the curves that are second traces of a longer one on the same
 /// seam (see [`MAX_DUPLICATE_GAP`]); longer curves (more points, then the
 /// earlier) are kept first. Returns how many were dropped.
@@ -1888,15 +1896,7 @@ fn drop_duplicates(curves: &mut Vec<SeamCurve>, rho: f64) -> usize {
         let dup = c.points.len() >= 3
             && kept.iter().any(|&k| {
                 let o = &curves[k];
-                o.seam == c.seam
-                    && c.points.iter().all(|&p| {
-                        let n = o.points.len();
-                        let segs = if o.closed { n } else { n.saturating_sub(1) };
-                        (0..segs).any(|j| {
-                            super::vec3::point_segment_dist(p, o.points[j], o.points[(j + 1) % n])
-                                < r
-                        }) || (n == 1 && dist(p, o.points[0]) < r)
-                    })
+                o.seam == c.seam && c.points.iter().all(|&p| curve_distance(p, o) < r)
             });
         if dup {
             drop[i] = true;
